@@ -1,0 +1,63 @@
+// Stage 7, reconstruction: remodulate the (filtered) demodulated radiance with the
+// factored BRDF's factors (eq. 7, 8), add emission, expose, tone map, encode sRGB.
+// Without REMODULATE the path tracer's full estimate `radiance` is shown as it is.
+// TONEMAP: 0 clamp, 1 Reinhard (x / (1 + x)), 2 ACES (Narkowicz's fit).
+#include "lib/brdf.glsl"
+#include "lib/camera.glsl"
+
+#ifndef TONEMAP
+#define TONEMAP 0
+#endif
+
+uniform float u_exposure;      // stops
+uniform sampler2D u_radiance;
+uniform sampler2D u_emission;
+uniform sampler2D u_diffuse;
+uniform sampler2D u_specular;
+uniform sampler2D u_position;
+uniform sampler2D u_normal;
+uniform sampler2D u_albedo;
+uniform sampler2D u_material;
+
+layout(rgba32f) uniform writeonly image2D img_color;
+layout(rgba8) uniform writeonly image2D img_display;
+
+vec3 tonemap(vec3 x) {
+#if TONEMAP == 1
+    return x / (1.0 + x);
+#elif TONEMAP == 2
+    return clamp((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0);
+#else
+    return clamp(x, 0.0, 1.0);
+#endif
+}
+
+vec3 srgb_encode(vec3 c) {
+    c = clamp(c, 0.0, 1.0);
+    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
+}
+
+void shade(ivec2 pixel) {
+#ifdef REMODULATE
+    vec3 color = texelFetch(u_emission, pixel, 0).rgb;
+    vec4 pos = texelFetch(u_position, pixel, 0);
+    if (pos.w > 0.0) {
+        vec4 mat = texelFetch(u_material, pixel, 0);
+        Surface s = Surface(texelFetch(u_albedo, pixel, 0).rgb, mat.x, mat.y, mat.z, vec3(0.0));
+        vec3 kd, ks;
+        demodulation_factors(s, texelFetch(u_normal, pixel, 0).xyz, normalize(u_cam_pos - pos.xyz), kd, ks);
+        color += kd * texelFetch(u_diffuse, pixel, 0).rgb;
+#ifdef HAS_SPECULAR
+        color += ks * texelFetch(u_specular, pixel, 0).rgb;
+#endif
+    }
+#else
+    vec3 color = texelFetch(u_radiance, pixel, 0).rgb;
+#endif
+    if (!all_finite(color)) color = vec3(0.0);
+    color = max(color, vec3(0.0));
+    imageStore(img_color, pixel, vec4(color, 1.0));
+    imageStore(img_display, pixel, vec4(srgb_encode(tonemap(color * exp2(u_exposure))), 1.0));
+}
+
+#include "lib/entry.glsl"

@@ -1,0 +1,130 @@
+// The factored BRDF of eq. 3: f = m (1 - F)^2 + g F, with
+//   m: Lambert, albedo (1 - metallic) / pi,
+//   g: GGX, D G / (4 |n.wi| |n.wo|), alpha = roughness^2, G = G1(wi) G1(wo) (separable Smith),
+//   F: Schlick, F0 + (1 - F0)(1 - h.wo)^5, F0 = mix(specular, albedo, metallic).
+// Below DELTA_ALPHA the glossy lobe is a perfect mirror (a delta lobe).
+#include "lib/scene.glsl"
+
+const float DELTA_ALPHA = 1e-3;
+
+vec3 surface_f0(Surface s) { return mix(vec3(s.specular), s.albedo, s.metallic); }
+vec3 fresnel_schlick(vec3 f0, float cos_theta) {
+    float k = 1.0 - clamp(cos_theta, 0.0, 1.0);
+    float k2 = k * k;
+    return f0 + (1.0 - f0) * (k2 * k2 * k);
+}
+float ggx_alpha(Surface s) { return s.roughness * s.roughness; }
+bool is_delta(Surface s) { return ggx_alpha(s) < DELTA_ALPHA; }
+
+float ggx_d(float noh, float a) {
+    float a2 = a * a;
+    float d = noh * noh * (a2 - 1.0) + 1.0;
+    return a2 / (PI * d * d);
+}
+
+float smith_g1(float nov, float a) {
+    float a2 = a * a;
+    return 2.0 * nov / (nov + sqrt(a2 + (1.0 - a2) * nov * nov));
+}
+
+// The factors that eq. 7 and 8 take outside the sums, at the mirror direction ws
+// (for which h = n): diffuse kd = (1 - F(ws))^2 albedo (1 - metallic), specular ks = F(ws).
+// Radiance is stored divided by them (demodulated) and multiplied back in compose.
+void demodulation_factors(Surface s, vec3 n, vec3 wo, out vec3 kd, out vec3 ks) {
+    vec3 fs = fresnel_schlick(surface_f0(s), dot(n, wo));
+    kd = (1.0 - fs) * (1.0 - fs) * s.albedo * (1.0 - s.metallic);
+#ifdef HAS_SPECULAR
+    ks = fs;
+#else
+    ks = vec3(0.0);
+#endif
+}
+
+// Probability of sampling the glossy lobe: its share of the reflected energy at ws.
+float glossy_lobe_probability(Surface s, vec3 n, vec3 wo) {
+#ifdef HAS_SPECULAR
+    vec3 kd, ks;
+    demodulation_factors(s, n, wo, kd, ks);
+    float g = luminance(ks), m = luminance(kd);
+    return g + m > 0.0 ? g / (g + m) : 0.0;
+#else
+    return 0.0;
+#endif
+}
+
+// Both lobes of f for a pair of directions (n faces wo). f_glossy is 0 for a delta lobe.
+void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f_glossy) {
+    f_matte = vec3(0.0);
+    f_glossy = vec3(0.0);
+    float nol = dot(n, wi), nov = dot(n, wo);
+    if (nol <= 0.0 || nov <= 0.0) return;
+    vec3 h = normalize(wi + wo);
+    vec3 F = fresnel_schlick(surface_f0(s), dot(wo, h));
+    f_matte = (1.0 - F) * (1.0 - F) * s.albedo * (1.0 - s.metallic) / PI;
+#ifdef HAS_SPECULAR
+    if (!is_delta(s)) {
+        float a = ggx_alpha(s);
+        f_glossy = F * (ggx_d(dot(n, h), a) * smith_g1(nol, a) * smith_g1(nov, a) / (4.0 * nol * nov));
+    }
+#endif
+}
+
+// Solid-angle density of the one-sample mixture of the two lobes (the delta lobe excluded).
+float brdf_pdf(Surface s, vec3 n, vec3 wo, vec3 wi, float p_glossy) {
+    float nol = dot(n, wi);
+    if (nol <= 0.0) return 0.0;
+    float pdf = (1.0 - p_glossy) * nol / PI;                   // eq. 5
+#ifdef HAS_SPECULAR
+    if (!is_delta(s)) {
+        vec3 h = normalize(wi + wo);
+        float a = ggx_alpha(s);
+        pdf += p_glossy * ggx_d(dot(n, h), a) * dot(n, h) / (4.0 * max(dot(wo, h), 1e-8));
+    }
+#endif
+    return pdf;
+}
+
+struct BrdfSample {
+    vec3 wi;
+    vec3 weight_matte;   // f_matte |n.wi| / pdf
+    vec3 weight_glossy;  // f_glossy |n.wi| / pdf
+    float pdf;           // mixture density; 0 for the delta lobe
+    bool delta;
+};
+
+// u.x picks the lobe, (u.y, u.z) the direction.
+BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
+    BrdfSample bs;
+    bs.delta = false;
+    bs.weight_matte = vec3(0.0);
+    bs.weight_glossy = vec3(0.0);
+    bs.pdf = 0.0;
+    vec3 t, b;
+    make_basis(n, t, b);
+    float phi = 2.0 * PI * u.y;
+    if (u.x < p_glossy) {
+        if (is_delta(s)) {
+            bs.wi = reflect(-wo, n);
+            bs.delta = true;
+            bs.weight_glossy = fresnel_schlick(surface_f0(s), dot(n, wo)) / p_glossy;
+            return bs;
+        }
+        float a = ggx_alpha(s);
+        float cos2 = (1.0 - u.z) / (1.0 + (a * a - 1.0) * u.z);
+        float cos_t = sqrt(cos2), sin_t = sqrt(max(0.0, 1.0 - cos2));
+        vec3 h = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + n * cos_t);
+        bs.wi = 2.0 * dot(wo, h) * h - wo;
+    } else {
+        float sin_t = sqrt(u.z), cos_t = sqrt(max(0.0, 1.0 - u.z));
+        bs.wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + n * cos_t);
+    }
+    float nol = dot(n, bs.wi);
+    if (nol <= 0.0) return bs;           // below the surface: the path ends
+    bs.pdf = brdf_pdf(s, n, wo, bs.wi, p_glossy);
+    if (bs.pdf <= 0.0) return bs;
+    vec3 fm, fg;
+    brdf_eval(s, n, wo, bs.wi, fm, fg);
+    bs.weight_matte = fm * nol / bs.pdf;
+    bs.weight_glossy = fg * nol / bs.pdf;
+    return bs;
+}

@@ -1,0 +1,30 @@
+// Pinhole camera. Pixel row 0 is the top of the image; pixel centres at +0.5.
+uniform vec3 u_cam_pos;
+uniform vec3 u_cam_right;
+uniform vec3 u_cam_up;
+uniform vec3 u_cam_forward;
+uniform float u_tan_half_fov;  // tan(fov_y / 2)
+
+uniform vec3 u_prev_cam_pos;   // the previous frame's camera, for motion vectors
+uniform vec3 u_prev_cam_right;
+uniform vec3 u_prev_cam_up;
+uniform vec3 u_prev_cam_forward;
+uniform float u_prev_tan_half_fov;
+
+// Direction through a point of the image given in pixels (x right, y down).
+vec3 camera_ray(vec2 pixel_pos) {
+    float aspect = float(u_size.x) / float(u_size.y);
+    float sx = (2.0 * pixel_pos.x / float(u_size.x) - 1.0) * u_tan_half_fov * aspect;
+    float sy = (1.0 - 2.0 * pixel_pos.y / float(u_size.y)) * u_tan_half_fov;
+    return normalize(u_cam_forward + sx * u_cam_right + sy * u_cam_up);
+}
+
+// Where a camera-relative offset `d` lands in the previous frame's image, in pixels.
+vec2 project_previous(vec3 d) {
+    float aspect = float(u_size.x) / float(u_size.y);
+    float z = dot(d, u_prev_cam_forward);
+    if (z <= 1e-6) return vec2(-1e6);   // behind the previous camera: far off screen
+    float sx = dot(d, u_prev_cam_right) / (z * u_prev_tan_half_fov * aspect);
+    float sy = dot(d, u_prev_cam_up) / (z * u_prev_tan_half_fov);
+    return vec2((sx + 1.0) * 0.5 * float(u_size.x), (1.0 - sy) * 0.5 * float(u_size.y));
+}

@@ -1,0 +1,20 @@
+// Constants and small helpers every stage uses.
+const float PI = 3.14159265358979323846;
+const float INF = 1e30;
+
+uniform ivec2 u_size;          // image size in pixels (set by the dispatcher)
+
+float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
+float max3(vec3 v) { return max(v.x, max(v.y, v.z)); }
+bool all_finite(vec3 v) { return !any(isnan(v)) && !any(isinf(v)); }
+
+// Orthonormal basis around a unit vector (Duff et al. 2017, "Building an
+// Orthonormal Basis, Revisited"). The oracle uses the very same formula: the
+// sampled directions, and so the per-pixel comparison, depend on it.
+void make_basis(vec3 n, out vec3 t, out vec3 b) {
+    float s = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (s + n.z);
+    float c = n.x * n.y * a;
+    t = vec3(1.0 + s * n.x * n.x * a, s * c, -s * n.x);
+    b = vec3(c, s + n.y * n.y * a, -n.y);
+}

@@ -1,0 +1,118 @@
+// Stage 2, path trace: one sample per pixel per dispatch, `u_bounces` scattering events,
+// next-event estimation with MIS, the factored BRDF (eq. 3) sampled per lobe (eq. 5, GGX).
+// Radiance reflected at the primary hit is split by the lobe that the first scattering
+// chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl).
+// `radiance` is the full estimate, remodulated per sample (used when nothing is filtered).
+// Variants: PRIMARY_FROM_GBUFFER starts from the prepass (pixel centres); JITTER traces its
+// own primary ray through a random point of the pixel (a box filter, for references).
+// Sample s > 0 of a frame is averaged into the buffers (running mean).
+#include "lib/lights.glsl"
+#include "lib/camera.glsl"
+#include "lib/rng.glsl"
+
+uniform int u_bounces;
+uniform uint u_sample;
+
+#ifdef PRIMARY_FROM_GBUFFER
+uniform sampler2D u_position;
+uniform sampler2D u_normal;
+uniform sampler2D u_object_id;
+#endif
+
+layout(rgba32f) uniform image2D img_diffuse;
+layout(rgba32f) uniform image2D img_specular;
+layout(rgba32f) uniform image2D img_emission;
+layout(rgba32f) uniform image2D img_radiance;
+
+vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
+
+// A macro, as images cannot be passed to functions with their format qualifier.
+#define accumulate(img, pixel, value) { \
+        vec3 v_ = finite_or_zero(value); \
+        if (u_sample > 0u) v_ = mix(imageLoad(img, pixel).rgb, v_, 1.0 / float(u_sample + 1u)); \
+        imageStore(img, pixel, vec4(v_, 1.0)); }
+
+vec3 demodulate(vec3 v, vec3 factor) {
+    return vec3(factor.r > 1e-8 ? v.r / factor.r : 0.0, factor.g > 1e-8 ? v.g / factor.g : 0.0,
+                factor.b > 1e-8 ? v.b / factor.b : 0.0);
+}
+
+void shade(ivec2 pixel) {
+#ifdef JITTER
+    vec2 film = vec2(pixel) + rand4(pixel, u_sample, 0u).xy;
+#else
+    vec2 film = vec2(pixel) + 0.5;
+#endif
+    vec3 rd = camera_ray(film);
+#ifdef PRIMARY_FROM_GBUFFER
+    int obj = int(texelFetch(u_object_id, pixel, 0).r);
+    vec3 p = texelFetch(u_position, pixel, 0).xyz;
+    vec4 nf = texelFetch(u_normal, pixel, 0);
+    vec3 n = nf.xyz, ng = nf.xyz;
+    bool front = nf.w > 0.0;
+#else
+    Hit h = trace_scene(u_cam_pos, rd, INF, false);
+    int obj = h.object;
+    vec3 p = u_cam_pos + h.t * rd;
+    bool front = dot(rd, h.normal) < 0.0;
+    vec3 ng = h.normal, n = front ? h.normal : -h.normal;
+#endif
+    if (obj < 0) {
+        vec3 sky = escaped_radiance(rd, 0.0);
+        accumulate(img_diffuse, pixel, vec3(0.0));
+        accumulate(img_specular, pixel, vec3(0.0));
+        accumulate(img_emission, pixel, sky);
+        accumulate(img_radiance, pixel, sky);
+        return;
+    }
+    Surface s = surface_of(obj);
+    vec3 wo = -rd;
+    vec3 emission = front ? s.emission : vec3(0.0);
+    vec3 kd, ks;
+    demodulation_factors(s, n, wo, kd, ks);
+
+    vec3 acc_d = vec3(0.0), acc_g = vec3(0.0);
+    vec3 beta_d = vec3(1.0), beta_g = vec3(1.0);
+    for (int k = 0; k < u_bounces; ++k) {
+        float pg = glossy_lobe_probability(s, n, wo);
+        vec3 lm, lg;
+        direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), lm, lg);
+        if (k == 0) { acc_d += lm; acc_g += lg; }
+        else { acc_d += beta_d * (lm + lg); acc_g += beta_g * (lm + lg); }
+
+        BrdfSample bs = brdf_sample(s, n, wo, rand4(pixel, u_sample, 2u + 2u * uint(k)), pg);
+        if (k == 0) { beta_d = bs.weight_matte; beta_g = bs.weight_glossy; }
+        else { vec3 w = bs.weight_matte + bs.weight_glossy; beta_d *= w; beta_g *= w; }
+        if (max3(beta_d + beta_g) <= 0.0) break;
+
+        vec3 ro = offset_ray(p, ng, bs.wi);
+        Hit next = trace_scene(ro, bs.wi, INF, false);
+        float pdf_b = bs.delta ? 0.0 : bs.pdf;
+        if (next.object < 0) {
+            vec3 le = escaped_radiance(bs.wi, pdf_b);
+            acc_d += beta_d * le;
+            acc_g += beta_g * le;
+            break;
+        }
+        Surface s2 = surface_of(next.object);
+        bool front2 = dot(bs.wi, next.normal) < 0.0;
+        if (front2 && max3(s2.emission) > 0.0) {
+            float w = 1.0;
+            int li = objects[next.object].info.z;
+            if (li >= 0 && pdf_b > 0.0) w = power_heuristic(pdf_b, quad_light_pdf(li, bs.wi, next.t, next.normal));
+            acc_d += beta_d * s2.emission * w;
+            acc_g += beta_g * s2.emission * w;
+        }
+        p = ro + next.t * bs.wi;
+        ng = next.normal;
+        n = front2 ? next.normal : -next.normal;
+        wo = -bs.wi;
+        s = s2;
+    }
+    accumulate(img_diffuse, pixel, demodulate(acc_d, kd));
+    accumulate(img_specular, pixel, demodulate(acc_g, ks));
+    accumulate(img_emission, pixel, emission);
+    accumulate(img_radiance, pixel, emission + acc_d + acc_g);
+}
+
+#include "lib/entry.glsl"

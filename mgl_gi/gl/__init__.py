@@ -1,0 +1,1 @@
+"""OpenGL plumbing: the headless context, the GLSL preprocessor, compute dispatch and timers."""

@@ -1,0 +1,151 @@
+"""Running a per-pixel GLSL stage: program cache, kajiya-style binding, compute or fragment.
+
+A stage shader defines `void shade(ivec2 pixel)` and ends with
+`#include "lib/entry.glsl"`, which wraps it in a compute `main` or a fragment
+`main` (a full-screen triangle whose fragments write through imageStore).
+Which of the two runs is decided here and nowhere else (`ENTRY`): compute is
+the default on GPUs; see tools/bench_entry.py for the measurement on llvmpipe.
+
+    stage.call().read(gbuffer, "position", "normal").write(out, "diffuse") \
+         .uniforms(frame=3).dispatch(width, height)
+
+reads bind `sampler2D u_<name>`, writes bind `image2D img_<name>`.
+"""
+from __future__ import annotations
+
+import os
+
+import moderngl
+
+from ..errors import ShaderError
+from .preprocess import preprocess
+
+ENTRY_COMPUTE, ENTRY_FRAGMENT = "compute", "fragment"
+LOCAL_SIZE = 8
+
+_FULLSCREEN_VS = """#version 430
+void main() {
+    vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}
+"""
+
+
+def default_entry(ctx) -> str:
+    """compute unless MGL_GI_ENTRY says otherwise."""
+    return os.environ.get("MGL_GI_ENTRY", ENTRY_COMPUTE)
+
+
+class StageProgram:
+    """One compiled stage shader (one GLSL file with one set of #defines)."""
+
+    def __init__(self, ctx, stage_file: str, defines: dict, entry: str):
+        self.ctx, self.stage_file, self.entry = ctx, stage_file, entry
+        defines = dict(defines)
+        defines["ENTRY_COMPUTE" if entry == ENTRY_COMPUTE else "ENTRY_FRAGMENT"] = 1
+        defines["LOCAL_SIZE"] = LOCAL_SIZE
+        self.source, self.source_map = preprocess(stage_file, defines)
+        try:
+            if entry == ENTRY_COMPUTE:
+                self.program = ctx.compute_shader(self.source)
+            else:
+                self.program = ctx.program(vertex_shader=_FULLSCREEN_VS, fragment_shader=self.source)
+                self.vao = ctx.vertex_array(self.program, [])
+        except moderngl.Error as e:
+            raise ShaderError(f"{stage_file}: GLSL compile/link failed:\n{self.source_map.explain(str(e))}") from None
+        self._members = set(self.program)
+
+    def call(self) -> "Dispatch":
+        return Dispatch(self)
+
+
+class Dispatch:
+    """Binds named textures and uniforms for one run of a stage, then runs it over the image."""
+
+    def __init__(self, stage: StageProgram):
+        self.stage = stage
+        self._texture_unit = 0
+        self._image_unit = 0
+
+    def _set(self, name, value):
+        if name in self.stage._members:   # uniforms compiled out by #ifdef are skipped
+            self.stage.program[name].value = value
+
+    def read(self, buffers, *names) -> "Dispatch":
+        """Binds each named buffer as `sampler2D u_<name>`."""
+        for name in names:
+            if f"u_{name}" not in self.stage._members:
+                continue
+            buffers[name].use(location=self._texture_unit)
+            self._set(f"u_{name}", self._texture_unit)
+            self._texture_unit += 1
+        return self
+
+    def read_as(self, uniform: str, texture) -> "Dispatch":
+        """Binds a texture to an explicitly named sampler (e.g. a history buffer)."""
+        if uniform in self.stage._members:
+            texture.use(location=self._texture_unit)
+            self._set(uniform, self._texture_unit)
+            self._texture_unit += 1
+        return self
+
+    def write(self, buffers, *names) -> "Dispatch":
+        """Binds each named buffer as `image2D img_<name>` (read-write image unit)."""
+        for name in names:
+            self.write_as(f"img_{name}", buffers[name])
+        return self
+
+    def write_as(self, uniform: str, texture) -> "Dispatch":
+        if uniform in self.stage._members:
+            texture.bind_to_image(self._image_unit, read=True, write=True)
+            self._set(uniform, self._image_unit)
+            self._image_unit += 1
+        return self
+
+    def storage(self, binding: int, buffer) -> "Dispatch":
+        buffer.bind_to_storage_buffer(binding)
+        return self
+
+    def uniforms(self, **values) -> "Dispatch":
+        for k, v in values.items():
+            self._set(k, v)
+        return self
+
+    def dispatch(self, width: int, height: int):
+        self._set("u_size", (width, height))
+        ctx, st = self.stage.ctx, self.stage
+        if st.entry == ENTRY_COMPUTE:
+            st.program.run((width + LOCAL_SIZE - 1) // LOCAL_SIZE, (height + LOCAL_SIZE - 1) // LOCAL_SIZE, 1)
+        else:
+            fbo = _empty_framebuffer(ctx, width, height)
+            fbo.use()
+            ctx.viewport = (0, 0, width, height)
+            st.vao.render(mode=moderngl.TRIANGLES, vertices=3)
+        # Every later stage reads what this one wrote through images.
+        ctx.memory_barrier()
+
+
+_FBOS: dict = {}
+
+
+def _empty_framebuffer(ctx, width, height):
+    key = (id(ctx), width, height)
+    if key not in _FBOS:
+        rb = ctx.renderbuffer((width, height), components=1, dtype="f1")
+        _FBOS[key] = ctx.framebuffer(color_attachments=[rb])
+    return _FBOS[key]
+
+
+class ShaderCache:
+    """Compiles each (stage file, defines, entry) once per context."""
+
+    def __init__(self, ctx, entry: str | None = None):
+        self.ctx = ctx
+        self.entry = entry or default_entry(ctx)
+        self._programs: dict = {}
+
+    def get(self, stage_file: str, defines: dict | None = None) -> StageProgram:
+        key = (stage_file, tuple(sorted((defines or {}).items())))
+        if key not in self._programs:
+            self._programs[key] = StageProgram(self.ctx, stage_file, defines or {}, self.entry)
+        return self._programs[key]

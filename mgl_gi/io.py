@@ -1,0 +1,507 @@
+"""Image input/output for mgl_gi: EXR (beauty + AOV layers), PNG, NPY.
+
+Conventions (see DESIGN.md, "Image conventions"):
+
+* Arrays are ``H x W x C``, row 0 is the top of the image.
+* Float images are *linear* radiance; PNG files hold sRGB-encoded 8-bit.
+* An EXR file holds the beauty as channels ``R, G, B`` and each AOV layer
+  as ``<layer>.<suffix>`` channels, e.g. ``albedo.R``, ``normal.X``,
+  ``depth.Z``, ``motion.X``.  The suffixes of the known layers are in
+  :data:`LAYER_CHANNELS`; any other layer uses ``R,G,B`` / ``R,G,B,A`` for
+  3 / 4 channels and ``Y`` for one channel.
+* Nothing is half-written: every writer goes through :func:`atomic_write`
+  (write a temporary file in the same folder, then ``os.replace``).
+
+Errors a user can cause (bad path, unknown extension, wrong array shape)
+raise :class:`OutputError` with one line naming the path and the problem.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from typing import Callable, Mapping
+
+import numpy as np
+
+__all__ = [
+    "OutputError",
+    "LAYER_CHANNELS",
+    "SUPPORTED_READ_EXTENSIONS",
+    "SUPPORTED_WRITE_EXTENSIONS",
+    "TONEMAPS",
+    "atomic_write",
+    "srgb_encode",
+    "srgb_decode",
+    "apply_tonemap",
+    "to_display_u8",
+    "write_png",
+    "write_exr",
+    "read_exr",
+    "read_image",
+    "write_image",
+    "format_frame_path",
+]
+
+
+try:  # the package's base class of user-facing errors (CLI: one line, exit 2)
+    from .errors import MglGiError as _ErrorBase
+except ImportError:  # pragma: no cover - io.py used on its own
+    _ErrorBase = Exception
+
+
+class OutputError(_ErrorBase):
+    """A file could not be read or written; the message is one line naming
+    the path and what went wrong.  A subclass of ``mgl_gi.errors.MglGiError``
+    (so the CLI prints it as one line), hence of Exception."""
+
+
+#: Channel suffixes of the AOV layers named in DESIGN.md (in this order).
+LAYER_CHANNELS: dict[str, str] = {
+    "albedo": "RGB",
+    "diffuse": "RGB",
+    "specular": "RGB",
+    "emission": "RGB",
+    "normal": "XYZ",
+    "depth": "Z",
+    "motion": "XY",
+    "position": "XYZ",
+}
+
+#: Suffixes for layers not in LAYER_CHANNELS, by channel count.
+_FALLBACK_CHANNELS: dict[int, str] = {1: "Y", 3: "RGB", 4: "RGBA"}
+
+#: Order used to sort the channels of a layer read from a file when the
+#: layer is not in LAYER_CHANNELS (unknown suffixes come after, by name).
+_FALLBACK_READ_ORDER = "RGBAXYZWUV"
+
+SUPPORTED_READ_EXTENSIONS = (".exr", ".png", ".jpg", ".jpeg", ".npy")
+SUPPORTED_WRITE_EXTENSIONS = (".exr", ".png", ".npy")
+TONEMAPS = ("clamp", "reinhard", "aces")
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message of *exc* on a single line."""
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _ext(path) -> str:
+    return os.path.splitext(os.fspath(path))[1].lower()
+
+
+# --------------------------------------------------------------------------
+# atomic writing
+# --------------------------------------------------------------------------
+
+def atomic_write(path, write_fn: Callable[[str], object]) -> None:
+    """Write *path* atomically.
+
+    Creates the parent folder if needed, calls ``write_fn(tmp_path)`` with a
+    temporary path in the same folder that keeps the real extension (for
+    ``out.exr``: ``.out_<random>.tmp.exr``; libraries choose the format by
+    extension), then renames it to *path* with :func:`os.replace`.  On any
+    exception (including KeyboardInterrupt) the temporary file is removed
+    and the exception re-raised unchanged, so no half-written file is ever
+    left at *path* or beside it.  A *write_fn* that returns without creating
+    the temporary file raises :class:`OutputError`.
+    """
+    path = os.fspath(path)
+    parent = os.path.dirname(os.path.abspath(path))
+    stem, ext = os.path.splitext(os.path.basename(path))
+    os.makedirs(parent, exist_ok=True)
+    tmp = os.path.join(parent, f".{stem}_{secrets.token_hex(6)}.tmp{ext}")
+    try:
+        write_fn(tmp)
+        if not os.path.exists(tmp):
+            raise OutputError(f"{path}: the writer returned without creating a file")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.remove(tmp)
+        except FileNotFoundError:
+            pass
+        except OSError:  # pragma: no cover - best effort cleanup
+            pass
+        raise
+
+
+def _guarded_write(path, write_fn: Callable[[str], object], what: str) -> None:
+    """atomic_write, turning library/OS errors into one-line OutputErrors."""
+    try:
+        atomic_write(path, write_fn)
+    except OutputError:
+        raise
+    except Exception as exc:
+        raise OutputError(f"{os.fspath(path)}: could not write {what}: {_one_line(exc)}") from exc
+
+
+# --------------------------------------------------------------------------
+# colour encoding and tone mapping
+# --------------------------------------------------------------------------
+
+def _float_array(a) -> np.ndarray:
+    """*a* as a float array: float32 stays float32, everything else float64."""
+    a = np.asarray(a)
+    if a.dtype == np.float32:
+        return a
+    return a.astype(np.float64)
+
+
+def srgb_encode(linear) -> np.ndarray:
+    """Encode linear values with the sRGB transfer curve (IEC 61966-2-1).
+
+    The input is first clamped to [0, 1] (NaN -> 0, +Inf -> 1), so the
+    result is always in [0, 1].  float32 input gives float32 output, any
+    other input gives float64.
+    """
+    x = _float_array(linear)
+    x = np.clip(np.nan_to_num(x, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+    # 1.055 * 1 - 0.055 rounds to 1 - 2**-53 in float64; make white exactly 1.
+    return np.where(x >= 1.0, 1.0, y).astype(x.dtype, copy=False)
+
+
+def srgb_decode(x) -> np.ndarray:
+    """Decode sRGB-encoded values to linear (inverse of :func:`srgb_encode`).
+
+    Float input is taken as encoded values in [0, 1] (clamped; NaN -> 0);
+    ``uint8`` / ``uint16`` input is first divided by 255 / 65535.
+    float32 and integer input give float32, other floats give float64.
+    """
+    a = np.asarray(x)
+    if a.dtype == np.uint8:
+        a = a.astype(np.float32) / 255.0
+    elif a.dtype == np.uint16:
+        a = a.astype(np.float32) / 65535.0
+    else:
+        a = _float_array(a)
+    a = np.clip(np.nan_to_num(a, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+    return np.where(a <= 0.04045, a / 12.92,
+                    np.power((a + 0.055) / 1.055, 2.4)).astype(a.dtype, copy=False)
+
+
+def apply_tonemap(x, tonemap: str = "clamp") -> np.ndarray:
+    """Tone map linear values (per channel) into [0, 1].
+
+    ``"clamp"``: clip to [0, 1].  ``"reinhard"``: x / (1 + x).
+    ``"aces"``: Krzysztof Narkowicz's fit of the ACES filmic curve,
+    (x (2.51 x + 0.03)) / (x (2.43 x + 0.59) + 0.14), applied to x as given
+    (no 0.6 pre-exposure), then clipped to [0, 1].
+    Negative values become 0 first.  Unknown names raise ValueError.
+    """
+    x = np.maximum(_float_array(x), 0.0)
+    if tonemap == "clamp":
+        y = x
+    elif tonemap == "reinhard":
+        y = x / (1.0 + x)
+    elif tonemap == "aces":
+        y = (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)
+    else:
+        raise ValueError(f"unknown tone map {tonemap!r}; expected one of {', '.join(TONEMAPS)}")
+    return np.clip(y, 0.0, 1.0)
+
+
+def _as_rgb(a: np.ndarray, what: str = "image") -> np.ndarray:
+    """H x W, H x W x 1 -> grey replicated to 3 channels; H x W x 4 -> drop alpha."""
+    if a.ndim == 2:
+        a = a[:, :, None]
+    if a.ndim != 3 or a.shape[2] not in (1, 3, 4):
+        raise ValueError(f"{what} must be H x W x 3 (or H x W, H x W x 1, H x W x 4), got shape {a.shape}")
+    if a.shape[2] == 1:
+        a = np.repeat(a, 3, axis=2)
+    elif a.shape[2] == 4:
+        a = a[:, :, :3]
+    return a
+
+
+def to_display_u8(color_linear, exposure: float = 0.0, tonemap: str = "clamp") -> np.ndarray:
+    """Convert a linear float image to displayable 8-bit sRGB (H x W x 3 uint8).
+
+    Steps: NaN -> 0, +Inf -> largest finite value, -Inf -> 0 (so NaN shows
+    black and +Inf white); multiply by ``2**exposure``; clamp to [0, 1e6]
+    (keeps every tone map finite); apply *tonemap* (see
+    :func:`apply_tonemap`); sRGB-encode; round to the nearest of 0..255.
+    Accepts H x W x 3, and H x W / H x W x 1 (grey) / H x W x 4 (alpha
+    dropped).  This is the CPU path used for PNG output of float images.
+    """
+    a = np.asarray(color_linear, dtype=np.float32)
+    a = _as_rgb(a, "color_linear")
+    a = np.nan_to_num(a, nan=0.0, posinf=np.finfo(np.float32).max, neginf=0.0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = a * np.float32(np.exp2(np.float64(exposure)))
+    a = np.clip(np.nan_to_num(a, nan=0.0, posinf=1e6, neginf=0.0), 0.0, 1e6)
+    mapped = apply_tonemap(a, tonemap)
+    enc = srgb_encode(mapped)
+    return np.clip(np.floor(enc * 255.0 + 0.5), 0, 255).astype(np.uint8)
+
+
+# --------------------------------------------------------------------------
+# PNG
+# --------------------------------------------------------------------------
+
+def write_png(path, rgb) -> None:
+    """Write an 8-bit sRGB PNG atomically with Pillow.
+
+    *rgb* is either ``uint8`` H x W x 3 (written as is) or a float H x W x 3
+    linear image (converted by :func:`to_display_u8` with its defaults:
+    exposure 0, clamp).  Raises :class:`OutputError` on a bad shape or a
+    failed write.
+    """
+    from PIL import Image
+
+    path = os.fspath(path)
+    a = np.asarray(rgb)
+    if a.dtype == np.uint8:
+        if a.ndim != 3 or a.shape[2] != 3:
+            raise OutputError(f"{path}: a uint8 PNG image must be H x W x 3, got shape {a.shape}")
+        u8 = np.ascontiguousarray(a)
+    elif np.issubdtype(a.dtype, np.floating):
+        try:
+            u8 = to_display_u8(a)
+        except ValueError as exc:
+            raise OutputError(f"{path}: {_one_line(exc)}") from exc
+    else:
+        raise OutputError(f"{path}: PNG input must be uint8 or float, got dtype {a.dtype}")
+
+    def _write(tmp: str) -> None:
+        Image.fromarray(u8).save(tmp, format="PNG")
+
+    _guarded_write(path, _write, "PNG")
+
+
+# --------------------------------------------------------------------------
+# EXR
+# --------------------------------------------------------------------------
+
+def _layer_suffixes(path: str, name: str, arr: np.ndarray) -> tuple[str, np.ndarray]:
+    """Channel suffixes for layer *name* and the array as H x W x C."""
+    if arr.ndim == 2:
+        arr3 = arr[:, :, None]
+    elif arr.ndim == 3:
+        arr3 = arr
+    else:
+        raise OutputError(f"{path}: layer {name!r} must be H x W or H x W x C, got shape {arr.shape}")
+    c = arr3.shape[2]
+    if name in LAYER_CHANNELS:
+        suffixes = LAYER_CHANNELS[name]
+        if c != len(suffixes):
+            raise OutputError(
+                f"{path}: layer {name!r} needs {len(suffixes)} channel(s) ({','.join(suffixes)}), "
+                f"got shape {arr.shape}")
+    else:
+        if c not in _FALLBACK_CHANNELS:
+            raise OutputError(
+                f"{path}: layer {name!r} has {c} channels; a layer not in LAYER_CHANNELS "
+                f"must have 1, 3 or 4 channels (got shape {arr.shape})")
+        suffixes = _FALLBACK_CHANNELS[c]
+    return suffixes, arr3
+
+
+def write_exr(path, beauty, layers: Mapping[str, np.ndarray] | None = None) -> None:
+    """Write a single-part scanline EXR atomically: float32 pixels, ZIP compression.
+
+    *beauty* (H x W x 3) becomes channels ``R, G, B``.  Each entry of
+    *layers* maps a layer name to an H x W (one channel) or H x W x C array
+    written as ``<name>.<suffix>`` channels: suffixes from
+    :data:`LAYER_CHANNELS` (``albedo.R/G/B``, ``normal.X/Y/Z``,
+    ``depth.Z``, ``motion.X/Y``, ...), otherwise ``.R/.G/.B`` (3 channels),
+    ``.R/.G/.B/.A`` (4) or ``.Y`` (1).  A layer whose channel count does
+    not match its suffixes (e.g. a 2-D array for ``normal``), a size that
+    differs from the beauty, or a bad name raises :class:`OutputError`.
+    Values are stored as given (non-finite values included).
+    """
+    import OpenEXR
+
+    path = os.fspath(path)
+    b = np.asarray(beauty)
+    if b.ndim != 3 or b.shape[2] != 3:
+        raise OutputError(f"{path}: the beauty image must be H x W x 3, got shape {b.shape}")
+    h, w = b.shape[:2]
+    if h == 0 or w == 0:
+        raise OutputError(f"{path}: the beauty image is empty (shape {b.shape})")
+    channels: dict[str, np.ndarray] = {}
+    for i, s in enumerate("RGB"):
+        channels[s] = np.ascontiguousarray(b[:, :, i], dtype=np.float32)
+    for name, arr in (layers or {}).items():
+        if not isinstance(name, str) or not name or "." in name or name == "beauty":
+            raise OutputError(
+                f"{path}: bad layer name {name!r} (non-empty, no '.', not 'beauty')")
+        a = np.asarray(arr)
+        suffixes, a3 = _layer_suffixes(path, name, a)
+        if a3.shape[:2] != (h, w):
+            raise OutputError(
+                f"{path}: layer {name!r} is {a3.shape[1]}x{a3.shape[0]} but the beauty is {w}x{h}")
+        for i, s in enumerate(suffixes):
+            channels[f"{name}.{s}"] = np.ascontiguousarray(a3[:, :, i], dtype=np.float32)
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+
+    def _write(tmp: str) -> None:
+        # OpenEXR.File(header, channels) replaces the dict's values by Channel
+        # objects, so hand it a copy.
+        OpenEXR.File(header, dict(channels)).write(tmp)
+
+    _guarded_write(path, _write, "EXR")
+
+
+def _suffix_order(layer: str, suffixes: list[str]) -> list[str]:
+    known = LAYER_CHANNELS.get(layer)
+    if known is not None and sorted(suffixes) == sorted(known):
+        return list(known)
+
+    def key(s: str):
+        i = _FALLBACK_READ_ORDER.find(s) if len(s) == 1 else -1
+        return (0, i, s) if i >= 0 else (1, 0, s)
+
+    return sorted(suffixes, key=key)
+
+
+def read_exr(path) -> dict[str, np.ndarray]:
+    """Read an EXR file written by :func:`write_exr` (or any single-part EXR).
+
+    Returns ``{"beauty": H x W x 3, "<layer>": H x W x C or H x W, ...}``
+    as float32 arrays.  Channels ``R, G, B`` form the beauty; channels
+    ``<layer>.<suffix>`` are grouped by layer in the order of
+    :data:`LAYER_CHANNELS` (``normal`` -> X, Y, Z) or, for other layers,
+    R, G, B, A, X, Y, Z, W, U, V then by name; a layer of one channel is
+    returned 2-D.  Other channels without a dot (e.g. ``A``) are returned
+    under their own name.  A file without R, G, B has no ``"beauty"`` key.
+    Missing or unreadable files raise :class:`OutputError`.
+    """
+    import OpenEXR
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise OutputError(f"{path}: no such file")
+    try:
+        # separate_channels=True: one 2-D array per channel name.  The default
+        # (False) silently merges "R,G,B" into "RGB" and "albedo.R/G/B" into
+        # "albedo" but leaves "normal.X/Y/Z" apart.
+        f = OpenEXR.File(path, separate_channels=True)
+        chans = {name: np.asarray(ch.pixels) for name, ch in f.channels().items()}
+    except Exception as exc:
+        raise OutputError(f"{path}: could not read EXR: {_one_line(exc)}") from exc
+
+    out: dict[str, np.ndarray] = {}
+    groups: dict[str, dict[str, np.ndarray]] = {}
+    top: dict[str, np.ndarray] = {}
+    for name, px in chans.items():
+        px = px.astype(np.float32, copy=False)
+        if "." in name:
+            layer, suffix = name.rsplit(".", 1)
+            groups.setdefault(layer, {})[suffix] = px
+        else:
+            top[name] = px
+    if all(c in top for c in "RGB"):
+        out["beauty"] = np.stack([top.pop(c) for c in "RGB"], axis=-1)
+    for name, px in top.items():
+        out[name] = px
+    for layer, sub in groups.items():
+        order = _suffix_order(layer, list(sub))
+        out[layer] = sub[order[0]] if len(order) == 1 else np.stack([sub[s] for s in order], axis=-1)
+    return out
+
+
+# --------------------------------------------------------------------------
+# generic read / write
+# --------------------------------------------------------------------------
+
+def read_image(path) -> np.ndarray:
+    """Read an image as a float32 *linear* array (H x W x 3, or H x W x C).
+
+    ``.exr``: the beauty (``R, G, B``).  ``.png`` / ``.jpg`` / ``.jpeg``:
+    8-bit sRGB converted to RGB (alpha dropped, grey replicated) and decoded
+    to linear; 16-bit grey PNGs are decoded from 0..65535.  ``.npy``:
+    ``np.load`` as float32, unchanged.  An unknown extension, a missing
+    file, or an unreadable file raises :class:`OutputError`.
+    """
+    path = os.fspath(path)
+    ext = _ext(path)
+    if ext not in SUPPORTED_READ_EXTENSIONS:
+        raise OutputError(
+            f"{path}: unsupported image extension {ext or '(none)'!r}; "
+            f"supported: {', '.join(SUPPORTED_READ_EXTENSIONS)}")
+    if not os.path.isfile(path):
+        raise OutputError(f"{path}: no such file")
+    if ext == ".exr":
+        data = read_exr(path)
+        if "beauty" not in data:
+            raise OutputError(f"{path}: EXR has no R,G,B channels (has {', '.join(sorted(data))})")
+        return data["beauty"]
+    if ext == ".npy":
+        try:
+            return np.load(path, allow_pickle=False).astype(np.float32)
+        except Exception as exc:
+            raise OutputError(f"{path}: could not read NPY: {_one_line(exc)}") from exc
+    from PIL import Image
+
+    try:
+        with Image.open(path) as img:
+            if img.mode in ("I;16", "I;16B", "I;16L"):
+                a = np.asarray(img, dtype=np.uint16)
+                a = np.repeat(a[:, :, None], 3, axis=2)
+            else:
+                a = np.asarray(img.convert("RGB"), dtype=np.uint8)
+    except Exception as exc:
+        raise OutputError(f"{path}: could not read image: {_one_line(exc)}") from exc
+    return srgb_decode(a).astype(np.float32, copy=False)
+
+
+def write_image(path, rgb, layers: Mapping[str, np.ndarray] | None = None,
+                exposure: float = 0.0, tonemap: str = "clamp") -> None:
+    """Write *rgb* (linear H x W x 3) to *path*, choosing the format by extension.
+
+    ``.exr``: beauty + *layers*, linear float32 (exposure and tone map are
+    not applied).  ``.png``: exposure, *tonemap* and sRGB applied by
+    :func:`to_display_u8` (a uint8 image is written as is); layers ignored.
+    ``.npy``: the raw float32 beauty; layers ignored.  An unknown extension
+    raises :class:`OutputError` listing the supported ones.  All writes are
+    atomic.
+    """
+    path = os.fspath(path)
+    ext = _ext(path)
+    if ext == ".exr":
+        write_exr(path, rgb, layers)
+    elif ext == ".png":
+        a = np.asarray(rgb)
+        if a.dtype != np.uint8:
+            if tonemap not in TONEMAPS:
+                raise OutputError(
+                    f"{path}: unknown tone map {tonemap!r}; expected one of {', '.join(TONEMAPS)}")
+            try:
+                a = to_display_u8(a, exposure=exposure, tonemap=tonemap)
+            except ValueError as exc:
+                raise OutputError(f"{path}: {_one_line(exc)}") from exc
+        write_png(path, a)
+    elif ext == ".npy":
+        a = np.asarray(rgb, dtype=np.float32)
+
+        def _write(tmp: str) -> None:
+            with open(tmp, "wb") as fh:
+                np.save(fh, a, allow_pickle=False)
+
+        _guarded_write(path, _write, "NPY")
+    else:
+        raise OutputError(
+            f"{path}: unsupported output extension {ext or '(none)'!r}; "
+            f"supported: {', '.join(SUPPORTED_WRITE_EXTENSIONS)}")
+
+
+def format_frame_path(template: str, frame: int) -> str:
+    """Expand ``{frame}`` in an output path template with Python format syntax.
+
+    ``format_frame_path("out_{frame:04d}.exr", 7) == "out_0007.exr"``.
+    A template that does not contain ``{frame`` is returned unchanged
+    (other braces included).  A bad format spec, or another ``{field}``,
+    raises :class:`OutputError` naming the template.
+    """
+    template = os.fspath(template)
+    if "{frame" not in template:
+        return template
+    try:
+        return template.format(frame=frame)
+    except (KeyError, IndexError, ValueError, AttributeError, TypeError) as exc:
+        raise OutputError(
+            f"{template}: bad frame path template ({type(exc).__name__}: {_one_line(exc)}); "
+            "use e.g. 'out_{frame:04d}.exr'") from exc

@@ -1,0 +1,81 @@
+"""The pass contract.
+
+A pass is a small object with a name (= its module, its GLSL file in glsl/ and its
+NumPy oracle in mgl_gi/oracle/), the buffers it reads and writes, its parameters
+as a dataclass, `needed(features, settings)` for pass selection and `defines(...)`
+for shader variants. The pipeline alone decides the order and calls `run`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from ..scene.features import SceneFeatures
+
+
+@dataclass(frozen=True)
+class FrameSettings:
+    """What the pipeline decided for this render (after the command line overrode the file)."""
+    width: int
+    height: int
+    spp: int
+    bounces: int
+    seed: int
+    jitter: bool = False           # random point in the pixel per sample (references); else the centre
+    denoise: str = "none"          # "none" or "rnlm"
+    exposure: float = 0.0
+    tonemap: str = "clamp"
+
+
+@dataclass
+class FrameContext:
+    """Everything a pass needs to run one frame."""
+    ctx: Any
+    shaders: Any                   # gl.dispatch.ShaderCache
+    buffers: Any                   # buffers.BufferPool
+    scene_buffers: dict            # SSBO binding -> moderngl Buffer
+    scene_uniforms: dict           # uniforms of the packed scene (counts, epsilon, sky)
+    camera_uniforms: dict          # this frame's and the previous frame's camera
+    frame: int
+    settings: FrameSettings
+    features: SceneFeatures
+    defines: dict = field(default_factory=dict)   # the features' #defines, shared by all passes
+    state: dict = field(default_factory=dict)     # per-pipeline state kept across frames (history)
+
+
+class RenderPass:
+    name: ClassVar[str] = ""
+    reads: ClassVar[tuple[str, ...]] = ()
+    writes: ClassVar[tuple[str, ...]] = ()
+
+    @dataclass(frozen=True)
+    class Params:
+        pass
+
+    def __init__(self, params: "RenderPass.Params | None" = None):
+        self.params = params if params is not None else self.Params()
+
+    @property
+    def glsl_file(self) -> str:
+        return f"{self.name}.glsl"
+
+    def needed(self, features: SceneFeatures, settings: FrameSettings) -> bool:
+        return True
+
+    def defines(self, features: SceneFeatures, settings: FrameSettings) -> dict:
+        return {}
+
+    def program(self, fc: FrameContext):
+        d = dict(fc.defines)
+        d.update(self.defines(fc.features, fc.settings))
+        return fc.shaders.get(self.glsl_file, d)
+
+    def scene_call(self, fc: FrameContext):
+        """A dispatch with the scene's buffers and the camera bound (for passes that trace rays)."""
+        call = self.program(fc).call()
+        for binding, buf in fc.scene_buffers.items():
+            call.storage(binding, buf)
+        return call.uniforms(**fc.scene_uniforms, **fc.camera_uniforms)
+
+    def run(self, fc: FrameContext) -> None:
+        raise NotImplementedError

@@ -1,0 +1,157 @@
+"""The frame graph: the only module that knows the order of the passes.
+
+    prepass -> pathtrace -> [reconstruction passes] -> compose
+
+Each pass is asked whether this scene and these settings need it; the passes
+that run, and their GL-timed milliseconds, are reported per frame.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .buffers import BufferPool
+from .errors import MglGiError
+from .gl.context import create_context
+from .gl.dispatch import ShaderCache
+from .gl.timing import PassTimer
+from .passes.base import FrameContext, FrameSettings, RenderPass
+from .passes.compose import TONEMAPS, Compose
+from .passes.pathtrace import Pathtrace
+from .passes.prepass import Prepass
+from .scene import model as m
+from .scene.features import scene_features
+from .scene.gpu import camera_uniforms, pack_scene
+
+DENOISERS = ("none",)
+
+
+def build_passes(denoise: str) -> list[RenderPass]:
+    """The passes in frame order, before pass selection."""
+    if denoise not in DENOISERS:
+        raise MglGiError(f"unknown denoiser '{denoise}' (choose from {', '.join(DENOISERS)})")
+    return [Prepass(), Pathtrace(), Compose()]
+
+
+@dataclass
+class FrameStats:
+    frame: int
+    passes: dict[str, float]
+    total_ms: float
+    wall_ms: float
+
+
+@dataclass
+class Pipeline:
+    """Renders the frames of one scene at one size on one GL context."""
+    scene: m.Scene
+    settings: FrameSettings
+    ctx: object = None
+    passes: list = field(default_factory=list)
+
+    def __post_init__(self):
+        if self.settings.tonemap not in TONEMAPS:
+            raise MglGiError(f"unknown tone map '{self.settings.tonemap}' (choose from {', '.join(TONEMAPS)})")
+        self.ctx = self.ctx or create_context()
+        self.features = scene_features(self.scene)
+        self.shaders = ShaderCache(self.ctx)
+        self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height)
+        self.passes = [p for p in build_passes(self.settings.denoise) if p.needed(self.features, self.settings)]
+        self.timer = PassTimer(self.ctx)
+        self._ssbos: dict[int, object] = {}
+        self._state: dict = {}
+        self._last_frame: int | None = None
+
+    @property
+    def pass_names(self) -> list[str]:
+        return [p.name for p in self.passes]
+
+    def _upload_scene(self, frame: int):
+        packed = pack_scene(self.scene, frame)
+        for binding, arr in enumerate((packed.objects, packed.materials, packed.lights)):
+            data = arr.tobytes()
+            buf = self._ssbos.get(binding)
+            if buf is None or buf.size != len(data):
+                if buf is not None:
+                    buf.release()
+                buf = self.ctx.buffer(data)
+                self._ssbos[binding] = buf
+            else:
+                buf.write(data)
+        return {"u_num_objects": packed.num_objects, "u_num_lights": packed.num_lights,
+                "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
+                "u_scene_eps": float(packed.scene_eps)}
+
+    def frame_context(self, frame: int) -> FrameContext:
+        scene_uniforms = self._upload_scene(frame)
+        cam = self.scene.camera
+        cams = camera_uniforms(cam.at(frame), cam.at(frame - 1))
+        return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
+                            frame, self.settings, self.features, self.features.defines(), self._state)
+
+    def render_frame(self, frame: int) -> FrameStats:
+        """Runs every selected pass for one frame; the results stay in `self.buffers`."""
+        t0 = time.perf_counter()
+        fc = self.frame_context(frame)
+        for p in self.passes:
+            with self.timer.measure(p.name):
+                p.run(fc)
+        self.ctx.finish()
+        passes = self.timer.collect()
+        self._last_frame = frame
+        return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3)
+
+    def read(self, name: str) -> np.ndarray:
+        return self.buffers.read(name)
+
+    def release(self):
+        self.buffers.release()
+        for b in self._ssbos.values():
+            b.release()
+        self._ssbos.clear()
+
+
+AOV_BUFFERS = ("albedo", "normal", "depth", "motion", "diffuse", "specular", "position", "emission", "object_id")
+
+
+class Renderer:
+    """The Python API: render a scene's frames into NumPy arrays.
+
+        scene = mgl_gi.load_scene("scenes/cornell.toml")
+        r = mgl_gi.Renderer(scene, width=160, height=90, spp=16)
+        out = r.render(frame=0)      # dict: color (HxWx3 float32 linear), display (HxWx3 uint8), AOVs
+        r.stats                      # per-frame pass timings
+
+    Arguments left as None come from the scene file's [render] table.
+    """
+
+    def __init__(self, scene: m.Scene, width=None, height=None, spp=None, bounces=None, seed=None,
+                 denoise: str = "none", jitter: bool | None = None, exposure: float = 0.0,
+                 tonemap: str = "clamp", ctx=None):
+        scene = scene.with_render(width=width, height=height, spp=spp, bounces=bounces, seed=seed)
+        r = scene.render
+        if jitter is None:
+            jitter = r.spp > 1          # many samples per pixel: antialias them (a box filter)
+        self.scene = scene
+        self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap)
+        self.pipeline = Pipeline(scene, self.settings, ctx)
+        self.stats: list[FrameStats] = []
+
+    @property
+    def ctx(self):
+        return self.pipeline.ctx
+
+    def render(self, frame: int = 0, aovs: tuple[str, ...] = AOV_BUFFERS) -> dict[str, np.ndarray]:
+        """Renders one frame; returns `color`, `display` and the requested AOV buffers."""
+        self.stats.append(self.pipeline.render_frame(frame))
+        out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
+        for name in aovs:
+            if name in self.pipeline.buffers:
+                arr = self.pipeline.read(name)
+                out[name] = arr[..., :3] if arr.shape[-1] == 4 else (arr[..., 0] if arr.shape[-1] == 1 else arr)
+        return out
+
+    def release(self):
+        self.pipeline.release()

@@ -1,0 +1,54 @@
+"""What a scene uses, so the pipeline can skip what it does not need."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import model as m
+
+
+@dataclass(frozen=True)
+class SceneFeatures:
+    has_glossy: bool        # any material glossy by the threshold: SSDO runs
+    has_matte: bool         # any material matte: SSAO runs
+    has_specular: bool      # any specular lobe at all: the specular buffer exists
+    has_sdf: bool           # sphere-traced shapes: the marching code is compiled in
+    has_mandelbulb: bool
+    has_torus: bool
+    has_mesh: bool
+    has_emissive: bool      # emissive materials or quad lights
+    has_motion: bool        # the camera or an object moves: reprojection search runs
+    has_quad_light: bool
+    has_point_light: bool
+    has_sun: bool
+    has_environment: bool   # non-black sky
+
+    def defines(self) -> dict[str, int]:
+        """The shader #defines that these features switch on."""
+        names = {"HAS_SPECULAR": self.has_specular, "HAS_SDF": self.has_sdf,
+                 "HAS_MANDELBULB": self.has_mandelbulb, "HAS_TORUS": self.has_torus,
+                 "HAS_MESH": self.has_mesh, "HAS_QUAD_LIGHT": self.has_quad_light,
+                 "HAS_POINT_LIGHT": self.has_point_light, "HAS_SUN": self.has_sun}
+        return {k: 1 for k, v in names.items() if v}
+
+
+def scene_features(scene: m.Scene) -> SceneFeatures:
+    used = {o.material for o in scene.objects if o.material}
+    mats = [scene.materials[n] for n in scene.materials if n in used]
+    if any(isinstance(o, m.Mesh) and not o.material for o in scene.objects):
+        mats.append(m.Material("<mesh default>"))
+    th = scene.glossy_threshold
+    return SceneFeatures(
+        has_glossy=any(x.is_glossy(th) for x in mats),
+        has_matte=any(not x.is_glossy(th) for x in mats),
+        has_specular=any(x.has_specular_lobe for x in mats),
+        has_sdf=any(isinstance(o, m.SDF_SHAPES) for o in scene.objects),
+        has_mandelbulb=any(isinstance(o, m.Mandelbulb) for o in scene.objects),
+        has_torus=any(isinstance(o, m.Torus) for o in scene.objects),
+        has_mesh=any(isinstance(o, m.Mesh) for o in scene.objects),
+        has_emissive=any(x.is_emissive for x in mats) or any(isinstance(l, m.QuadLight) for l in scene.lights),
+        has_motion=scene.camera.animated or any(any(v != 0 for v in o.velocity) for o in scene.objects),
+        has_quad_light=any(isinstance(l, m.QuadLight) for l in scene.lights),
+        has_point_light=any(isinstance(l, m.PointLight) for l in scene.lights),
+        has_sun=any(isinstance(l, m.SunLight) for l in scene.lights),
+        has_environment=max(scene.environment.radiance) > 0.0,
+    )
