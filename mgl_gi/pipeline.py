@@ -26,6 +26,8 @@ from .scene.features import scene_features
 from .scene.gpu import camera_uniforms, pack_scene
 
 DENOISERS = ("none",)
+# Buffers of the reconstruction worth saving with `mgl-gi render --aov` (filled in by its passes).
+EXTRA_AOVS: tuple[str, ...] = ()
 
 
 def build_passes(denoise: str) -> list[RenderPass]:
@@ -84,17 +86,21 @@ class Pipeline:
                 "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
                 "u_scene_eps": float(packed.scene_eps)}
 
-    def frame_context(self, frame: int) -> FrameContext:
+    def frame_context(self, frame: int, progress=None) -> FrameContext:
         scene_uniforms = self._upload_scene(frame)
         cam = self.scene.camera
         cams = camera_uniforms(cam.at(frame), cam.at(frame - 1))
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
-                            frame, self.settings, self.features, self.features.defines(), self._state)
+                            frame, self.settings, self.features, self.features.defines(), self._state,
+                            progress)
 
-    def render_frame(self, frame: int) -> FrameStats:
-        """Runs every selected pass for one frame; the results stay in `self.buffers`."""
+    def render_frame(self, frame: int, progress=None) -> FrameStats:
+        """Runs every selected pass for one frame; the results stay in `self.buffers`.
+
+        `progress`, if given, is called after each sample of the path tracer.
+        """
         t0 = time.perf_counter()
-        fc = self.frame_context(frame)
+        fc = self.frame_context(frame, progress)
         for p in self.passes:
             with self.timer.measure(p.name):
                 p.run(fc)
@@ -138,6 +144,7 @@ class Renderer:
         self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap)
         self.pipeline = Pipeline(scene, self.settings, ctx)
         self.stats: list[FrameStats] = []
+        self.on_sample = None            # called after each path-traced sample (progress bars)
 
     @property
     def ctx(self):
@@ -145,7 +152,7 @@ class Renderer:
 
     def render(self, frame: int = 0, aovs: tuple[str, ...] = AOV_BUFFERS) -> dict[str, np.ndarray]:
         """Renders one frame; returns `color`, `display` and the requested AOV buffers."""
-        self.stats.append(self.pipeline.render_frame(frame))
+        self.stats.append(self.pipeline.render_frame(frame, self.on_sample))
         out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
         for name in aovs:
             if name in self.pipeline.buffers:

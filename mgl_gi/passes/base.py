@@ -41,6 +41,7 @@ class FrameContext:
     features: SceneFeatures
     defines: dict = field(default_factory=dict)   # the features' #defines, shared by all passes
     state: dict = field(default_factory=dict)     # per-pipeline state kept across frames (history)
+    progress: Any = None                          # called after each path-traced sample, if set
 
 
 class RenderPass:

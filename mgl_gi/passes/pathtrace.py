@@ -34,3 +34,6 @@ class Pathtrace(RenderPass):
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), u_sdf_max_steps=self.params.sdf_max_steps,
                 u_sdf_rel_eps=self.params.sdf_rel_eps).dispatch(s.width, s.height)
+            if fc.progress is not None:
+                fc.ctx.finish()
+                fc.progress()
