@@ -1,0 +1,82 @@
+"""The `mgl-gi` command: outputs, sequences, stats, info, help (small images)."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mgl_gi import io
+from mgl_gi.cli import main
+
+CORNELL = "scenes/cornell.toml"
+
+
+@pytest.fixture(autouse=True)
+def _repo_root(monkeypatch, request):
+    monkeypatch.chdir(request.config.rootpath)
+
+
+def test_render_png(tmp_path):
+    out = tmp_path / "c.png"
+    assert main(["render", CORNELL, "--width", "32", "--height", "18", "--out", str(out), "-q"]) == 0
+    img = io.read_image(out)
+    assert img.shape == (18, 32, 3) and img.max() > 0.0
+
+
+def test_render_exr_has_beauty_and_aovs(tmp_path):
+    out = tmp_path / "c.exr"
+    assert main(["render", CORNELL, "--width", "32", "--height", "18", "--spp", "2", "--out", str(out), "-q"]) == 0
+    layers = io.read_exr(out)
+    for name in ("beauty", "albedo", "normal", "depth", "motion", "diffuse", "specular"):
+        assert name in layers, name
+    assert np.isfinite(layers["beauty"]).all()
+    # depth is view-space z: the back wall (z = -1, camera at z = 3.9, looking down -z) is the
+    # farthest surface and lies at depth 4.9 across the whole wall; float32 tolerance.
+    assert layers["depth"].max() == pytest.approx(4.9, abs=1e-4)
+    assert layers["depth"].min() == 0.0          # the open sides of the box see the black sky
+
+
+def test_frame_sequence_and_stats(tmp_path):
+    stats = tmp_path / "s.json"
+    pattern = str(tmp_path / "f_{frame:03d}.npy")
+    assert main(["render", CORNELL, "--width", "16", "--height", "16", "--frames", "3", "--out", pattern,
+                 "--stats", str(stats), "-q"]) == 0
+    assert sorted(p.name for p in tmp_path.glob("f_*.npy")) == ["f_000.npy", "f_001.npy", "f_002.npy"]
+    doc = json.loads(stats.read_text())
+    assert doc["settings"]["width"] == 16 and doc["settings"]["spp"] == 1
+    assert [f["frame"] for f in doc["frames"]] == [0, 1, 2]
+    for f in doc["frames"]:
+        assert set(f["passes"]) == set(doc["passes_run"])
+        assert f["total_ms"] == pytest.approx(sum(f["passes"].values()), abs=1e-2)
+    assert "llvmpipe" in doc["renderer"] or doc["renderer"]
+
+
+def test_several_frames_without_template_are_numbered(tmp_path):
+    out = tmp_path / "seq.npy"
+    assert main(["render", CORNELL, "--width", "8", "--height", "8", "--frames", "2", "--out", str(out), "-q"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["seq_0000.npy", "seq_0001.npy"]
+
+
+def test_unknown_extension_is_a_clear_error(tmp_path, capsys):
+    assert main(["render", CORNELL, "--out", str(tmp_path / "x.bmp")]) == 2
+    err = capsys.readouterr().err
+    assert "x.bmp" in err and ".exr" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_default_scene_renders(tmp_path):
+    out = tmp_path / "d.png"
+    assert main(["render", "--width", "24", "--height", "16", "--out", str(out), "-q"]) == 0
+    assert out.is_file()
+
+
+def test_help_and_info():
+    proc = subprocess.run([sys.executable, "-m", "mgl_gi", "render", "--help"], capture_output=True, text=True)
+    assert proc.returncode == 0 and "--spp" in proc.stdout and "{frame" in proc.stdout
+    proc = subprocess.run([sys.executable, "-m", "mgl_gi", "info", "--json"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0
+    info = json.loads(proc.stdout)
+    assert info["version_code"] >= 430 and info["backend"]
