@@ -1,7 +1,11 @@
 // The factored BRDF of eq. 3: f = m (1 - F)^2 + g F, with
 //   m: Lambert, albedo (1 - metallic) / pi,
 //   g: GGX, D G / (4 |n.wi| |n.wo|), alpha = roughness^2, G = G1(wi) G1(wo) (separable Smith),
-//   F: Schlick, F0 + (1 - F0)(1 - h.wo)^5, F0 = mix(specular, albedo, metallic).
+//   F: Schlick, F0 + (F90 - F0)(1 - h.wo)^5, F0 = mix(specular, albedo, metallic),
+//      F90 = clamp(50 max(F0), 0, 1): 1 for every real material (F0 >= 0.02), but 0 when
+//      F0 = 0, so that `specular = 0, metallic = 0` is pure Lambert as DESIGN.md requires
+//      (plain Schlick would still reach F = 1 at grazing angles and darken m by (1 - F)^2;
+//      the furnace test caught it). The same F90 rule as Filament and UE4.
 // Below DELTA_ALPHA the glossy lobe is a perfect mirror (a delta lobe).
 #include "lib/scene.glsl"
 
@@ -9,9 +13,10 @@ const float DELTA_ALPHA = 1e-3;
 
 vec3 surface_f0(Surface s) { return mix(vec3(s.specular), s.albedo, s.metallic); }
 vec3 fresnel_schlick(vec3 f0, float cos_theta) {
+    float f90 = clamp(50.0 * max3(f0), 0.0, 1.0);
     float k = 1.0 - clamp(cos_theta, 0.0, 1.0);
     float k2 = k * k;
-    return f0 + (1.0 - f0) * (k2 * k2 * k);
+    return f0 + (f90 - f0) * (k2 * k2 * k);
 }
 float ggx_alpha(Surface s) { return s.roughness * s.roughness; }
 bool is_delta(Surface s) { return ggx_alpha(s) < DELTA_ALPHA; }
