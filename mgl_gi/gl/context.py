@@ -28,9 +28,10 @@ def create_context(require: int = REQUIRED_GL, backend: str | None = None):
         ctx = moderngl.create_standalone_context(require=require, **kwargs)
     except Exception as e:  # glcontext raises plain Exceptions with the loader's message
         text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        if "version" in text.lower() or "require" in text.lower():
-            raise GLContextError(f"OpenGL {require // 100}.{require % 100 // 10} is required but the "
-                                 f"{backend} context offers less ({text}); {_HOW_TO}") from None
+        offered = _offered_version(moderngl, kwargs)
+        if offered is not None and offered[0] < require:
+            raise GLContextError(f"OpenGL {require // 100}.{require % 100 // 10} is required, the {backend} "
+                                 f"driver gives {offered[1]}; {_HOW_TO}") from None
         raise GLContextError(f"cannot create a headless OpenGL context with backend '{backend}' "
                              f"({text}); {_HOW_TO}") from None
     if ctx.version_code < require:
@@ -40,6 +41,17 @@ def create_context(require: int = REQUIRED_GL, backend: str | None = None):
                              f"{version}; {_HOW_TO}")
     ctx.mgl_gi_backend = backend
     return ctx
+
+
+def _offered_version(moderngl, kwargs):
+    """(version_code, GL_VERSION) of the context the driver makes when nothing is required, or None."""
+    try:
+        probe = moderngl.create_standalone_context(**kwargs)
+    except Exception:
+        return None
+    out = (probe.version_code, probe.info.get("GL_VERSION", "?"))
+    probe.release()
+    return out
 
 
 def context_info(ctx) -> dict:
