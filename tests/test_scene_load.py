@@ -1,0 +1,59 @@
+"""Scene files: the built-in scenes load, features are detected, camera keys interpolate."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mgl_gi import load_scene, scene_features
+from mgl_gi.scene import model as m
+from mgl_gi.scene.load import parse_scene
+
+
+@pytest.mark.parametrize("name", ["cornell", "paper_room", "mandelbulb", "glossy"])
+def test_builtin_scenes_load(scenes_dir, name):
+    scene = load_scene(scenes_dir / f"{name}.toml")
+    assert scene.objects and scene.render.width > 0
+
+
+@pytest.mark.parametrize("name, expected", [
+    ("cornell", dict(has_glossy=False, has_matte=True, has_specular=False, has_sdf=False, has_quad_light=True,
+                     has_motion=False, has_emissive=True)),
+    ("glossy", dict(has_glossy=True, has_matte=True, has_specular=True, has_torus=True, has_sdf=True,
+                    has_point_light=True)),
+    ("mandelbulb", dict(has_mandelbulb=True, has_sdf=True, has_sun=True, has_motion=True, has_environment=True)),
+    ("paper_room", dict(has_glossy=True, has_matte=True, has_emissive=True, has_motion=True, has_sun=True)),
+])
+def test_features(scenes_dir, name, expected):
+    f = scene_features(load_scene(scenes_dir / f"{name}.toml"))
+    for key, value in expected.items():
+        assert getattr(f, key) == value, key
+
+
+def test_defines_follow_features(scenes_dir):
+    d = scene_features(load_scene(scenes_dir / "cornell.toml")).defines()
+    assert d == {"HAS_QUAD_LIGHT": 1}          # no SDF, no specular lobe, no mesh code compiled in
+
+
+def test_camera_keys_interpolate_and_hold():
+    cam = m.Camera(keys=(m.CameraKey(0, (0.0, 0.0, 0.0), (0.0, 0.0, -1.0)),
+                         m.CameraKey(10, (10.0, 0.0, 0.0), (10.0, 0.0, -1.0))))
+    assert cam.at(5).position == (5.0, 0.0, 0.0)
+    assert cam.at(-3).position == (0.0, 0.0, 0.0)      # held before the first key
+    assert cam.at(42).position == (10.0, 0.0, 0.0)     # held after the last
+    assert cam.animated
+
+
+def test_defaults_and_overrides():
+    scene = parse_scene({}, Path("empty.toml"))
+    assert scene.render == m.RenderSettings() and scene.objects == ()
+    assert scene.with_render(width=8, spp=None).render.width == 8
+    assert scene.with_render(width=8, spp=None).render.spp == 1
+
+
+def test_glossy_threshold_option():
+    data = {"materials": {"a": {"roughness": 0.3, "specular": 0.04}},
+            "objects": [{"shape": "sphere", "center": [0, 0, 0], "radius": 1.0, "material": "a"}]}
+    assert scene_features(parse_scene(data, Path("s.toml"))).has_glossy
+    data["options"] = {"glossy_threshold": 0.2}
+    assert not scene_features(parse_scene(data, Path("s.toml"))).has_glossy
