@@ -3,8 +3,11 @@
 A stage shader defines `void shade(ivec2 pixel)` and ends with
 `#include "lib/entry.glsl"`, which wraps it in a compute `main` or a fragment
 `main` (a full-screen triangle whose fragments write through imageStore).
-Which of the two runs is decided here and nowhere else (`ENTRY`): compute is
-the default on GPUs; see tools/bench_entry.py for the measurement on llvmpipe.
+Which of the two runs is decided here and nowhere else (`default_entry`): the
+fragment entry on software renderers, where `tools/bench_passes.py --entries`
+measured it ~20% faster than compute on llvmpipe (its fragment path runs whole
+tiles per thread), and compute on GPUs, where compute is usually the faster
+and needs no framebuffer. MGL_GI_ENTRY=compute|fragment overrides it.
 
     stage.call().read(gbuffer, "position", "normal").write(out, "diffuse") \
          .uniforms(frame=3).dispatch(width, height)
@@ -32,8 +35,15 @@ void main() {
 
 
 def default_entry(ctx) -> str:
-    """compute unless MGL_GI_ENTRY says otherwise."""
-    return os.environ.get("MGL_GI_ENTRY", ENTRY_COMPUTE)
+    """fragment on llvmpipe and other software renderers, compute on GPUs, unless MGL_GI_ENTRY says."""
+    from .context import is_software_renderer
+    chosen = os.environ.get("MGL_GI_ENTRY")
+    if chosen:
+        if chosen not in (ENTRY_COMPUTE, ENTRY_FRAGMENT):
+            from ..errors import MglGiError
+            raise MglGiError(f"MGL_GI_ENTRY must be '{ENTRY_COMPUTE}' or '{ENTRY_FRAGMENT}', found '{chosen}'")
+        return chosen
+    return ENTRY_FRAGMENT if is_software_renderer(ctx) else ENTRY_COMPUTE
 
 
 class StageProgram:
