@@ -8,7 +8,7 @@ that run, and their GL-timed milliseconds, are reported per frame.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -50,12 +50,15 @@ class Pipeline:
     settings: FrameSettings
     ctx: object = None
     passes: list = field(default_factory=list)
+    free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
 
     def __post_init__(self):
         if self.settings.tonemap not in TONEMAPS:
             raise MglGiError(f"unknown tone map '{self.settings.tonemap}' (choose from {', '.join(TONEMAPS)})")
         self.ctx = self.ctx or create_context()
         self.features = scene_features(self.scene)
+        if self.free_camera:        # select the reprojecting passes even if the file's camera is still
+            self.features = replace(self.features, has_motion=True)
         self.shaders = ShaderCache(self.ctx)
         self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height)
         self.passes = [p for p in build_passes(self.settings.denoise) if p.needed(self.features, self.settings)]
@@ -84,17 +87,25 @@ class Pipeline:
                 "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
                 "u_scene_eps": float(packed.scene_eps)}
 
-    def frame_context(self, frame: int) -> FrameContext:
+    def frame_context(self, frame: int, camera: m.CameraState | None = None,
+                      previous_camera: m.CameraState | None = None) -> FrameContext:
         scene_uniforms = self._upload_scene(frame)
-        cam = self.scene.camera
-        cams = camera_uniforms(cam.at(frame), cam.at(frame - 1))
+        if camera is None:
+            camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
+        cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features, self.features.defines(), self._state)
 
-    def render_frame(self, frame: int) -> FrameStats:
-        """Runs every selected pass for one frame; the results stay in `self.buffers`."""
+    def render_frame(self, frame: int, camera: m.CameraState | None = None,
+                     previous_camera: m.CameraState | None = None) -> FrameStats:
+        """Runs every selected pass for one frame; the results stay in `self.buffers`.
+
+        The camera is the scene's at `frame` and `frame - 1` (motion vectors, reprojection)
+        unless `camera` is given (an interactive viewer); then `previous_camera` is last
+        frame's camera, or `camera` itself (no camera motion) when left out.
+        """
         t0 = time.perf_counter()
-        fc = self.frame_context(frame)
+        fc = self.frame_context(frame, camera, previous_camera)
         for p in self.passes:
             with self.timer.measure(p.name):
                 p.run(fc)
