@@ -1,0 +1,739 @@
+"""`mgl-gi view`: a glfw window that flies through a scene with the live pipeline.
+
+The window's OpenGL 4.3 core context is handed to the same `Pipeline` the headless
+renderer uses (`ctx=`), so every pass runs unchanged; the viewer only drives the
+camera, picks which buffer to show and blits it to the window with a small
+full-screen-triangle program.
+
+    mgl-gi view scenes/cornell.toml                      # interactive
+    mgl-gi view scenes/cornell.toml --frames 30 --screenshot out/shot.png   # scripted
+
+Interactive camera: WASD move, Q/E down/up, Shift faster, left mouse drag to look,
+scroll to change the speed. The camera of this frame and of the last one go to
+`Pipeline.render_frame(frame, camera=, previous_camera=)`, so the motion vectors and
+the temporal filter's reprojection follow the flight. Press H for all keys.
+
+Scripted mode (`--frames N`) flies the scene's own camera path (its `[[camera.keys]]`,
+or its still camera when it has none) for frames 0..N-1, saves the screenshot of the
+last frame and exits; the frames are the headless renderer's frames exactly.
+
+Without a display it says, in one line, how to get one (Xvfb on a server).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import MglGiError
+
+REQUIRED_GL = (4, 3)
+XVFB_HINT = 'xvfb-run -s "-screen 0 1280x720x24" mgl-gi view ...'
+NO_DISPLAY = ("mgl-gi view needs a display: run it on a desktop session, or on a server under Xvfb "
+              f"(apt-get install xvfb; {XVFB_HINT}); `mgl-gi render` needs no display")
+
+
+class DisplayError(MglGiError):
+    """No window can be opened (no display, no glfw, no OpenGL 4.3 for windows): one line, how to fix."""
+
+
+# --------------------------------------------------------------------------------------------
+# What can be shown: a view is a buffer of the pool and how to map it to the screen.
+# --------------------------------------------------------------------------------------------
+
+MODE_SRGB8, MODE_LINEAR, MODE_NORMAL, MODE_DEPTH, MODE_SCALAR, MODE_SIGNED = range(6)
+
+
+@dataclass(frozen=True)
+class View:
+    name: str                    # what the title and the messages call it
+    buffers: tuple[str, ...]     # BufferPool names, first present wins (names other passes may use)
+    mode: int                    # how the blit maps the texels to colours
+    key: str                     # the key that shows it
+    exposed: bool = False        # multiplied by the exposure and tone mapped like the beauty
+    scale: float = 1.0           # MODE_SCALAR / MODE_SIGNED: value that maps to white
+
+
+# Buffers the reconstruction adds (ao, do, confidence, history length) exist only when its
+# passes ran; a view whose buffers are all missing is skipped, not an error.
+VIEWS = (
+    View("beauty", ("display",), MODE_SRGB8, "1"),
+    View("raw", ("radiance",), MODE_LINEAR, "2", exposed=True),
+    View("albedo", ("albedo",), MODE_LINEAR, "3"),
+    View("normal", ("normal",), MODE_NORMAL, "4"),
+    View("depth", ("depth",), MODE_DEPTH, "5"),
+    View("diffuse", ("diffuse",), MODE_LINEAR, "6", exposed=True),
+    View("specular", ("specular",), MODE_LINEAR, "7", exposed=True),
+    View("ao", ("ao",), MODE_SCALAR, "8"),
+    View("do", ("do",), MODE_LINEAR, "9"),
+    View("confidence", ("confidence",), MODE_SCALAR, "0"),
+    View("history length", ("history_length", "history_len", "history_count", "history_frames"),
+         MODE_SCALAR, "L", scale=32.0),
+    View("motion", ("motion",), MODE_SIGNED, "M", scale=8.0),
+    View("emission", ("emission",), MODE_LINEAR, "I", exposed=True),
+)
+VIEW_NAMES = tuple(v.name for v in VIEWS)
+
+
+def view_by_name(name: str) -> View:
+    for v in VIEWS:
+        if v.name == name or v.name.replace(" ", "_") == name:
+            return v
+    raise MglGiError(f"unknown view '{name}' (choose from {', '.join(n.replace(' ', '_') for n in VIEW_NAMES)})")
+
+
+def view_buffer(view: View, pool) -> str | None:
+    """The pool buffer that holds `view`, or None when this pipeline has none of its buffers."""
+    return next((b for b in view.buffers if b in pool), None)
+
+
+# --------------------------------------------------------------------------------------------
+# The fly camera (pure Python: unit-tested without a window)
+# --------------------------------------------------------------------------------------------
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else v
+
+
+class FlyCamera:
+    """Yaw about the scene's up axis and pitch towards it; moves in the view's own frame.
+
+    Starts at a `CameraState` (the scene's camera at frame 0) and gives one back per
+    frame. `look_at` stays at the start's distance in front, so saved keys read naturally.
+    """
+
+    MAX_PITCH = math.radians(89.0)
+
+    def __init__(self, state, speed: float):
+        self.fov_y = state.fov_y
+        self.up = _unit(state.up)
+        self.position = np.asarray(state.position, dtype=np.float64)
+        offset = np.asarray(state.look_at, dtype=np.float64) - self.position
+        self.distance = float(np.linalg.norm(offset)) or 1.0
+        forward = _unit(offset)
+        horizontal = forward - np.dot(forward, self.up) * self.up
+        if np.linalg.norm(horizontal) < 1e-9:          # looking straight along up: any horizontal axis
+            horizontal = np.cross(self.up, [1.0, 0.0, 0.0])
+            if np.linalg.norm(horizontal) < 1e-9:
+                horizontal = np.cross(self.up, [0.0, 0.0, 1.0])
+        self._e1 = _unit(horizontal)                     # yaw 0
+        self._e2 = np.cross(self.up, self._e1)           # yaw +90 degrees: turning left
+        self.yaw = 0.0
+        self.pitch = float(np.clip(math.asin(float(np.clip(np.dot(forward, self.up), -1, 1))),
+                                   -self.MAX_PITCH, self.MAX_PITCH))
+        self.speed = float(speed)                        # metres per second
+
+    @property
+    def forward(self) -> np.ndarray:
+        cp = math.cos(self.pitch)
+        return (cp * (math.cos(self.yaw) * self._e1 + math.sin(self.yaw) * self._e2)
+                + math.sin(self.pitch) * self.up)
+
+    @property
+    def right(self) -> np.ndarray:
+        return _unit(np.cross(self.forward, self.up))
+
+    def look(self, dx_radians: float, dy_radians: float) -> None:
+        """Turn right by dx and up by dy (a mouse drag: right and up are positive)."""
+        self.yaw -= dx_radians
+        self.pitch = float(np.clip(self.pitch + dy_radians, -self.MAX_PITCH, self.MAX_PITCH))
+
+    def move(self, forward: float, right: float, up: float, seconds: float) -> None:
+        """Move along the view direction, its right and the scene's up (each -1..1, times speed)."""
+        step = self.speed * seconds
+        self.position = self.position + step * (forward * self.forward + right * self.right + up * self.up)
+
+    def scale_speed(self, notches: float) -> None:
+        self.speed = float(np.clip(self.speed * 1.25 ** notches, 1e-4, 1e4))
+
+    def state(self):
+        from .scene.model import CameraState
+        look_at = self.position + self.distance * self.forward
+        return CameraState(tuple(map(float, self.position)), tuple(map(float, look_at)),
+                           tuple(map(float, self.up)), float(self.fov_y))
+
+
+def camera_key_toml(state, frame: int) -> str:
+    """The camera as a scene file's `[[camera.keys]]` table (DESIGN.md's format)."""
+    def vec(v):
+        return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
+    return (f"[[camera.keys]]\nframe = {int(frame)}\nposition = {vec(state.position)}\n"
+            f"look_at = {vec(state.look_at)}\n")
+
+
+# --------------------------------------------------------------------------------------------
+# Drawing a buffer into the window
+# --------------------------------------------------------------------------------------------
+
+_BLIT_VS = """#version 430
+out vec2 v_uv;                 // 0..1 across the viewport, y up
+void main() {
+    vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
+    v_uv = p;
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}
+"""
+
+# Same tone maps and sRGB curve as glsl/compose.glsl, so a linear view looks like the beauty.
+_BLIT_FS = """#version 430
+uniform sampler2D u_image;
+uniform int u_mode;
+uniform int u_tonemap;         // 0 clamp, 1 Reinhard, 2 ACES (Narkowicz)
+uniform float u_gain;          // exp2(exposure) for exposed views, else 1
+uniform float u_scale;         // value shown as white (scalar views), metres of depth
+in vec2 v_uv;
+out vec4 frag;
+
+vec3 tonemap(vec3 x) {
+    if (u_tonemap == 1) return x / (1.0 + x);
+    if (u_tonemap == 2) return clamp((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0);
+    return clamp(x, 0.0, 1.0);
+}
+
+vec3 srgb_encode(vec3 c) {
+    c = clamp(c, 0.0, 1.0);
+    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
+}
+
+bool finite(vec3 v) { return !any(isnan(v)) && !any(isinf(v)); }
+
+void main() {
+    ivec2 size = textureSize(u_image, 0);
+    // Buffers keep row 0 at the top; the viewport's y goes up. Not gl_FragCoord: Mesa (llvmpipe,
+    // GLX) keeps the window's flipped y for it after drawing to the window, in framebuffers too.
+    ivec2 texel = clamp(ivec2(floor(vec2(v_uv.x, 1.0 - v_uv.y) * vec2(size))), ivec2(0), size - 1);
+    vec4 t = texelFetch(u_image, texel, 0);
+    vec3 c;
+    if (u_mode == 0) {                       // already tone-mapped sRGB (the beauty)
+        c = t.rgb;
+    } else if (u_mode == 1) {                // linear radiance or colour
+        c = finite(t.rgb) ? srgb_encode(tonemap(max(t.rgb, vec3(0.0)) * u_gain)) : vec3(1.0, 0.0, 1.0);
+    } else if (u_mode == 2) {                // unit vectors
+        c = t.xyz * 0.5 + 0.5;
+    } else if (u_mode == 3) {                // view depth: near bright, far dark, sky black
+        c = vec3(t.r > 0.0 ? exp(-t.r / u_scale) : 0.0);
+    } else if (u_mode == 4) {                // 0..scale as black..white
+        c = vec3(clamp(t.r / u_scale, 0.0, 1.0));
+    } else {                                 // signed 2-vectors: red +x, green +y
+        c = vec3(clamp(0.5 + 0.5 * t.xy / u_scale, 0.0, 1.0), 0.5);
+    }
+    frag = vec4(c, 1.0);
+}
+"""
+
+TONEMAP_IDS = {"clamp": 0, "reinhard": 1, "aces": 2}
+
+
+class Blitter:
+    """Draws one buffer texture into the bound framebuffer, letterboxed to keep its aspect."""
+
+    def __init__(self, ctx):
+        import moderngl
+        self.ctx = ctx
+        self.program = ctx.program(vertex_shader=_BLIT_VS, fragment_shader=_BLIT_FS)
+        self.vao = ctx.vertex_array(self.program, [])
+        self._triangles = moderngl.TRIANGLES
+        self._offscreen = {}
+
+    def draw(self, texture, view: View, target_size, settings, depth_scale: float):
+        w, h = target_size
+        tw, th = texture.size
+        s = min(w / tw, h / th)
+        vw, vh = max(1, round(tw * s)), max(1, round(th * s))
+        vx, vy = (w - vw) // 2, (h - vh) // 2
+        self.ctx.viewport = (0, 0, w, h)
+        self.ctx.clear(0.0, 0.0, 0.0, 1.0)
+        self.ctx.viewport = (vx, vy, vw, vh)
+        texture.use(location=0)
+        p = self.program
+        p["u_image"].value = 0
+        p["u_mode"].value = view.mode
+        p["u_tonemap"].value = TONEMAP_IDS.get(settings.tonemap, 0) if view.exposed else 0
+        p["u_gain"].value = float(2.0 ** settings.exposure) if view.exposed else 1.0
+        p["u_scale"].value = float(depth_scale if view.mode == MODE_DEPTH else view.scale)
+        self.vao.render(mode=self._triangles, vertices=3)
+
+    def capture(self, texture, view: View, settings, depth_scale: float) -> np.ndarray:
+        """The view at the buffer's own size as H x W x 3 uint8 (row 0 at the top): a screenshot
+        that does not depend on the window's size or its pixel density."""
+        size = texture.size
+        fbo = self._offscreen.get(size)
+        if fbo is None:
+            fbo = self.ctx.framebuffer(color_attachments=[self.ctx.texture(size, 4, dtype="f1")])
+            self._offscreen[size] = fbo
+        fbo.use()
+        self.draw(texture, view, size, settings, depth_scale)
+        rgb = np.frombuffer(fbo.read(components=3, alignment=1), dtype=np.uint8)
+        return rgb.reshape(size[1], size[0], 3)[::-1].copy()
+
+
+# --------------------------------------------------------------------------------------------
+# The window
+# --------------------------------------------------------------------------------------------
+
+def _import_glfw():
+    try:
+        import glfw
+    except ImportError as e:
+        raise DisplayError(f"mgl-gi view needs glfw ({e}): pip install 'mgl_gi[viewer]' (or pip install glfw)") from None
+    return glfw
+
+
+def has_display() -> bool:
+    """Whether a window system is reachable (X11 or Wayland on Linux; always on macOS and Windows)."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def open_window(width: int, height: int, title: str, visible: bool = True, vsync: bool = False):
+    """A glfw window with a current OpenGL 4.3 core context, and that context as moderngl's."""
+    if not has_display():
+        raise DisplayError(NO_DISPLAY)
+    glfw = _import_glfw()
+    glfw.ERROR_REPORTING = "raise"           # glfw's failures become exceptions we can word
+    try:
+        if not glfw.init():
+            raise DisplayError(f"{NO_DISPLAY} (glfw could not initialise)")
+        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, REQUIRED_GL[0])
+        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, REQUIRED_GL[1])
+        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+        glfw.window_hint(glfw.VISIBLE, bool(visible))
+        window = glfw.create_window(width, height, title, None, None)
+    except glfw.GLFWError as e:
+        text = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+        glfw.terminate()
+        if "display" in text.lower():
+            raise DisplayError(f"{NO_DISPLAY} (glfw: {text})") from None
+        raise DisplayError(f"cannot open an OpenGL {REQUIRED_GL[0]}.{REQUIRED_GL[1]} core window ({text}); "
+                           f"install Mesa's GLX driver (apt-get install libgl1-mesa-dri libglx-mesa0) or a "
+                           f"GPU driver, or run under Xvfb: {XVFB_HINT}") from None
+    if not window:
+        glfw.terminate()
+        raise DisplayError(f"cannot open an OpenGL {REQUIRED_GL[0]}.{REQUIRED_GL[1]} core window; {NO_DISPLAY}")
+    glfw.make_context_current(window)
+    glfw.swap_interval(1 if vsync else 0)
+    import moderngl
+    try:
+        ctx = moderngl.create_context(require=REQUIRED_GL[0] * 100 + REQUIRED_GL[1] * 10)
+    except Exception as e:
+        glfw.terminate()
+        raise DisplayError(f"the window's OpenGL context is not usable ({str(e).strip().splitlines()[0]})") from None
+    return glfw, window, ctx
+
+
+# --------------------------------------------------------------------------------------------
+# The viewer
+# --------------------------------------------------------------------------------------------
+
+HELP = """mgl-gi view keys
+  W A S D        move forward / left / back / right      Q E   down / up      Shift: 4x faster
+  mouse drag     look around (left button)               scroll: movement speed
+  1..9 0 L M I   show beauty, raw, albedo, normal, depth, diffuse, specular, ao, do, confidence,
+                 history length, motion, emission (buffers this pipeline lacks are skipped)
+  Tab            next buffer (Shift+Tab: previous)
+  N              next denoiser                           ] [   bounces + / -
+  = -            samples per pixel x2 / /2                . ,   exposure + / - (half a stop)
+  P or F12       screenshot (PNG of the view + EXR of the beauty and its buffers)
+  C              save the camera as [[camera.keys]]       R     back to the scene's camera
+  H              this help                               Esc   quit"""
+
+
+def _settings(scene, denoise: str, exposure: float, tonemap: str):
+    """FrameSettings as `Renderer` makes them (many samples per pixel: jittered)."""
+    from .passes.base import FrameSettings
+    r = scene.render
+    return FrameSettings(width=r.width, height=r.height, spp=r.spp, bounces=r.bounces, seed=r.seed,
+                         jitter=r.spp > 1, denoise=denoise, exposure=exposure, tonemap=tonemap)
+
+
+class Viewer:
+    """The live pipeline in a window: camera, buffer choice, settings, stats, screenshots."""
+
+    def __init__(self, scene, denoise: str, exposure: float, tonemap: str, view: str = "beauty",
+                 scale: float = 1.0, free_camera: bool = True, visible: bool = True, vsync: bool = False,
+                 output_dir: Path = Path("."), camera_file: Path | None = None, quiet: bool = False):
+        from .scene.gpu import scene_extent
+        self.scene = scene
+        self.free_camera = free_camera
+        self.quiet = quiet
+        self.output_dir = Path(output_dir)
+        self.camera_file = Path(camera_file) if camera_file else self.output_dir / "camera_keys.toml"
+        self.extent = scene_extent(scene)
+        self.depth_scale = 0.5 * self.extent
+        self.settings = _settings(scene, denoise, exposure, tonemap)
+        r = scene.render
+        self.glfw, self.window, self.ctx = open_window(max(1, round(r.width * scale)), max(1, round(r.height * scale)),
+                                                       "mgl-gi view", visible=visible, vsync=vsync)
+        self.pipeline = None
+        try:
+            self.blitter = Blitter(self.ctx)
+            self._build_pipeline()
+        except BaseException:
+            self.close()
+            raise
+        self.view = view_by_name(view)
+        self.camera = FlyCamera(scene.camera.at(0), speed=0.25 * self.extent)
+        self.previous = None                 # last frame's CameraState
+        self.frame = 0
+        self.stats = None
+        self.history: list[dict] = []        # per frame: loop ms, render ms, present ms, pass ms
+        self._title_time = 0.0
+        self._drag = None
+        self._install_callbacks()
+
+    # -- pipeline and settings ------------------------------------------------------------
+    def _build_pipeline(self):
+        from .pipeline import Pipeline
+        old = self.pipeline
+        new = Pipeline(self.scene, self.settings, self.ctx, free_camera=self.free_camera)
+        if old is not None:
+            new.shaders = old.shaders        # same context: keep the compiled programs
+            old.release()
+        self.pipeline = new
+
+    def change_settings(self, **changes):
+        from .pipeline import build_passes
+        if "spp" in changes:
+            changes["jitter"] = changes["spp"] > 1
+        new = replace(self.settings, **changes)
+        build_passes(new.denoise)            # validates the denoiser's name
+        rebuild = any(getattr(new, k) != getattr(self.settings, k) for k in ("spp", "bounces", "denoise", "jitter"))
+        self.settings = new
+        if rebuild:
+            self._build_pipeline()           # passes are chosen per settings; history restarts
+        else:
+            self.pipeline.settings = new     # exposure and tone map only change the compose pass
+        self._say(f"denoise {new.denoise}, {new.bounces} bounces, {new.spp} spp, exposure {new.exposure:+.1f}")
+
+    def _say(self, text: str):
+        if not self.quiet:
+            print(f"mgl-gi view: {text}", flush=True)
+
+    # -- input ---------------------------------------------------------------------------
+    def _install_callbacks(self):
+        g = self.glfw
+        g.set_key_callback(self.window, self._on_key)
+        g.set_mouse_button_callback(self.window, self._on_mouse_button)
+        g.set_cursor_pos_callback(self.window, self._on_cursor)
+        g.set_scroll_callback(self.window, self._on_scroll)
+
+    def _on_key(self, window, key, scancode, action, mods):
+        g = self.glfw
+        if action != g.PRESS:
+            return
+        shift = bool(mods & g.MOD_SHIFT)
+        for v in VIEWS:
+            if key == getattr(g, f"KEY_{v.key}"):
+                self.show(v)
+                return
+        s = self.settings
+        from .pipeline import DENOISERS
+        if key == g.KEY_ESCAPE:
+            g.set_window_should_close(window, True)
+        elif key == g.KEY_TAB:
+            self.cycle_view(-1 if shift else 1)
+        elif key == g.KEY_N:
+            i = DENOISERS.index(s.denoise) if s.denoise in DENOISERS else -1
+            self.change_settings(denoise=DENOISERS[(i + 1) % len(DENOISERS)])
+        elif key == g.KEY_RIGHT_BRACKET:
+            self.change_settings(bounces=min(16, s.bounces + 1))
+        elif key == g.KEY_LEFT_BRACKET:
+            self.change_settings(bounces=max(0, s.bounces - 1))
+        elif key in (g.KEY_EQUAL, g.KEY_KP_ADD):
+            self.change_settings(spp=min(1024, s.spp * 2))
+        elif key in (g.KEY_MINUS, g.KEY_KP_SUBTRACT):
+            self.change_settings(spp=max(1, s.spp // 2))
+        elif key == g.KEY_PERIOD:
+            self.change_settings(exposure=s.exposure + 0.5)
+        elif key == g.KEY_COMMA:
+            self.change_settings(exposure=s.exposure - 0.5)
+        elif key in (g.KEY_P, g.KEY_F12):
+            stem = self.output_dir / f"{Path(self.scene.path).stem if self.scene.path else 'scene'}_{self.frame:05d}"
+            self.screenshot(stem)
+        elif key == g.KEY_C:
+            self.save_camera()
+        elif key == g.KEY_R:
+            self.camera = FlyCamera(self.scene.camera.at(0), speed=self.camera.speed)
+        elif key == g.KEY_H:
+            print(HELP, flush=True)
+
+    def _on_mouse_button(self, window, button, action, mods):
+        g = self.glfw
+        if button == g.MOUSE_BUTTON_LEFT:
+            self._drag = g.get_cursor_pos(window) if action == g.PRESS else None
+
+    def _on_cursor(self, window, x, y):
+        if self._drag is None:
+            return
+        px, py = self._drag
+        self._drag = (x, y)
+        _, h = self.glfw.get_window_size(window)
+        radians_per_pixel = math.radians(self.scene.camera.fov_y) / max(1, h)   # drag = the image follows the cursor
+        self.camera.look((x - px) * radians_per_pixel, -(y - py) * radians_per_pixel)
+
+    def _on_scroll(self, window, dx, dy):
+        self.camera.scale_speed(dy)
+        self._say(f"speed {self.camera.speed:.3g} m/s")
+
+    def _move_camera(self, seconds: float):
+        g, w = self.glfw, self.window
+        down = lambda k: g.get_key(w, k) == g.PRESS
+        f = down(g.KEY_W) - down(g.KEY_S)
+        r = down(g.KEY_D) - down(g.KEY_A)
+        u = down(g.KEY_E) - down(g.KEY_Q)
+        if f or r or u:
+            fast = 4.0 if (down(g.KEY_LEFT_SHIFT) or down(g.KEY_RIGHT_SHIFT)) else 1.0
+            self.camera.move(f, r, u, seconds * fast)
+
+    # -- views ---------------------------------------------------------------------------
+    def available_views(self) -> list[View]:
+        return [v for v in VIEWS if view_buffer(v, self.pipeline.buffers)]
+
+    def show(self, view: View):
+        if view_buffer(view, self.pipeline.buffers) is None:
+            self._say(f"no '{view.name}' buffer in this pipeline (passes: {', '.join(self.pipeline.pass_names)})")
+            return
+        self.view = view
+        self._say(f"showing {view.name}")
+
+    def cycle_view(self, step: int):
+        views = self.available_views()
+        names = [v.name for v in views]
+        i = names.index(self.view.name) if self.view.name in names else 0
+        self.show(views[(i + step) % len(views)])
+
+    def _shown_texture(self):
+        name = view_buffer(self.view, self.pipeline.buffers)
+        if name is None:                     # e.g. a denoiser switch removed it: back to the beauty
+            self.view = VIEWS[0]
+            name = "display"
+        return self.pipeline.buffers[name]
+
+    # -- one frame -----------------------------------------------------------------------
+    def render(self, camera, previous) -> None:
+        """Renders frame `self.frame` with these cameras and presents the shown buffer."""
+        t0 = time.perf_counter()
+        self.stats = self.pipeline.render_frame(self.frame, camera=camera, previous_camera=previous)
+        t1 = time.perf_counter()
+        self.ctx.screen.use()
+        self.blitter.draw(self._shown_texture(), self.view, self.glfw.get_framebuffer_size(self.window),
+                          self.settings, self.depth_scale)
+        self.glfw.swap_buffers(self.window)
+        t2 = time.perf_counter()
+        self.history.append({"frame": self.frame, "render_ms": (t1 - t0) * 1e3, "present_ms": (t2 - t1) * 1e3,
+                             "pipeline_wall_ms": self.stats.wall_ms, "passes": dict(self.stats.passes)})
+
+    def _update_title(self, loop_ms: float, force: bool = False):
+        now = time.perf_counter()
+        if not force and now - self._title_time < 0.25:
+            return
+        self._title_time = now
+        recent = self.history[-10:]
+        ms = float(np.median([h["loop_ms"] for h in recent if "loop_ms" in h] or [loop_ms]))
+        passes = "  ".join(f"{k} {v:.1f}" for k, v in self.stats.passes.items())
+        s = self.settings
+        present = float(np.median([h["present_ms"] for h in recent]))
+        self.glfw.set_window_title(self.window, (
+            f"mgl-gi view | {self.view.name} | {ms:.1f} ms/frame ({1000.0 / max(ms, 1e-6):.1f} fps) | "
+            f"{passes}  present {present:.1f} ms | {s.denoise}, {s.bounces} bounces, {s.spp} spp | frame {self.frame}"))
+
+    def run_interactive(self) -> int:
+        g = self.glfw
+        self._say("press H in the window for the keys")
+        last = time.perf_counter()
+        while not g.window_should_close(self.window):
+            g.poll_events()
+            now = time.perf_counter()
+            loop_ms, last = (now - last) * 1e3, now
+            self._move_camera(min(loop_ms * 1e-3, 0.25))   # a slow frame must not jump the camera
+            state = self.camera.state()
+            self.render(state, self.previous if self.previous is not None else state)
+            self.history[-1]["loop_ms"] = loop_ms
+            self._update_title(loop_ms)
+            self.previous = state
+            self.frame += 1
+            del self.history[:-200]
+        return 0
+
+    def run_scripted(self, frames: int, screenshot: Path | None, stats_json: Path | None) -> int:
+        """Flies frames 0..frames-1 of the scene's camera path, then saves and exits."""
+        g = self.glfw
+        cam = self.scene.camera
+        last = time.perf_counter()
+        for f in range(frames):
+            g.poll_events()
+            if g.window_should_close(self.window):
+                self._say(f"closed at frame {f}")
+                break
+            self.frame = f
+            self.render(cam.at(f), cam.at(f - 1))
+            now = time.perf_counter()
+            self.history[-1]["loop_ms"] = (now - last) * 1e3
+            last = now
+            self._update_title(self.history[-1]["loop_ms"])
+        if screenshot is not None:
+            self.screenshot(screenshot)
+        if stats_json is not None:
+            from .io import atomic_write
+            data = {"device": self.ctx.info.get("GL_RENDERER", "?"), "width": self.settings.width,
+                    "height": self.settings.height, "passes": self.pipeline.pass_names, "frames": self.history}
+            atomic_write(str(stats_json), lambda tmp: Path(tmp).write_text(json.dumps(data, indent=1)))
+        if self.history:
+            loop = np.median([h["loop_ms"] for h in self.history])
+            self._say(f"{len(self.history)} frames, median {loop:.1f} ms/frame "
+                      f"(passes: {', '.join(self.pipeline.pass_names)})")
+        return 0
+
+    # -- files ---------------------------------------------------------------------------
+    def screenshot(self, path) -> tuple[Path, Path]:
+        """Writes STEM.png (the shown view, at the render size) and STEM.exr (the linear beauty
+        as R,G,B and every buffer this pipeline has as a layer)."""
+        from .io import write_exr, write_png
+        path = Path(path)
+        stem = path.with_suffix("") if path.suffix.lower() in (".png", ".exr") else path
+        png, exr = stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".exr")
+        png.parent.mkdir(parents=True, exist_ok=True)
+        rgb = self.blitter.capture(self._shown_texture(), self.view, self.settings, self.depth_scale)
+        self.ctx.screen.use()
+        write_png(png, rgb)
+        layers = {}
+        for name in self.pipeline.buffers.names():
+            if name in ("color", "display"):
+                continue
+            arr = self.pipeline.read(name)
+            c = arr.shape[-1]
+            if c == 4:
+                arr = arr[..., :3]
+            elif c == 1:
+                arr = arr[..., 0]
+            elif name != "motion":           # no EXR channel names for other 2-channel buffers
+                continue
+            layers[name] = arr
+        write_exr(exr, self.pipeline.read("color")[..., :3], layers)
+        self._say(f"wrote {png} and {exr}")
+        return png, exr
+
+    def save_camera(self) -> str:
+        """Appends the camera as a `[[camera.keys]]` table to the camera file (and prints it)."""
+        text = camera_key_toml(self.camera.state(), self.frame)
+        self.camera_file.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.camera_file, "a") as f:
+            f.write(("\n" if self.camera_file.stat().st_size else "") + text)
+        self._say(f"appended to {self.camera_file}:\n{text}")
+        return text
+
+    def close(self):
+        if self.pipeline is not None:
+            self.pipeline.release()
+        self.glfw.terminate()
+
+
+# --------------------------------------------------------------------------------------------
+# Command line
+# --------------------------------------------------------------------------------------------
+
+def _configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    from .pipeline import DENOISERS
+    p.add_argument("scene", nargs="?", default=None,
+                   help="scene file, or the name of a built-in scene (default: cornell)")
+    p.add_argument("--width", type=int, help="render width in pixels (default: the scene's [render])")
+    p.add_argument("--height", type=int, help="render height in pixels")
+    p.add_argument("--spp", type=int, help="samples per pixel per frame")
+    p.add_argument("--bounces", type=int, help="scattering events per path")
+    p.add_argument("--seed", type=int, help="RNG seed")
+    p.add_argument("--denoise", default="rnlm" if "rnlm" in DENOISERS else DENOISERS[0],
+                   help=f"denoiser ({', '.join(DENOISERS)}); N switches it in the window")
+    p.add_argument("--exposure", type=float, default=0.0, help="stops")
+    p.add_argument("--tonemap", default="clamp", help="clamp, reinhard or aces")
+    p.add_argument("--show", default="beauty", metavar="VIEW",
+                   help=f"buffer shown first ({', '.join(n.replace(' ', '_') for n in VIEW_NAMES)})")
+    p.add_argument("--scale", type=float, default=1.0, help="window size / render size (default 1)")
+    p.add_argument("--vsync", action="store_true", help="wait for the display's refresh (off: frame time is the renderer's)")
+    p.add_argument("--frames", type=int, help="scripted: fly the scene's camera path for N frames, then exit")
+    p.add_argument("--screenshot", type=Path, metavar="PATH",
+                   help="scripted: save the last frame as PATH (.png and .exr, same stem)")
+    p.add_argument("--stats-json", type=Path, metavar="PATH", help="scripted: per-frame timings as JSON")
+    p.add_argument("--output-dir", type=Path, default=Path("."), help="where the P key saves screenshots")
+    p.add_argument("--camera-file", type=Path, help="where the C key appends camera keys (default OUTPUT_DIR/camera_keys.toml)")
+    p.add_argument("--hidden", action="store_true", help="scripted: do not show the window")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    return p
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds `view` to the `mgl-gi` command's subparsers; `run` is its handler (set as `func`)."""
+    p = subparsers.add_parser("view", help="fly through a scene in a window with the live pipeline",
+                              description=__doc__.split("\n\n")[0], epilog=HELP,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    _configure(p)
+    p.set_defaults(func=run)
+    return p
+
+
+def _load(args):
+    from .resources import builtin_scene
+    from .scene import load_scene
+    path = Path(args.scene) if args.scene else builtin_scene("cornell")
+    if args.scene and not path.exists() and builtin_scene(args.scene).exists():
+        path = builtin_scene(args.scene)
+    scene = load_scene(path)
+    for name in ("width", "height", "spp"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            raise MglGiError(f"--{name} must be at least 1, got {v}")
+    if args.bounces is not None and not 0 <= args.bounces <= 16:
+        raise MglGiError(f"--bounces must be in 0..16, got {args.bounces}")
+    return scene.with_render(width=args.width, height=args.height, spp=args.spp, bounces=args.bounces, seed=args.seed)
+
+
+def run(args) -> int:
+    """Runs the viewer for parsed arguments; returns the exit code (2 with one line on errors)."""
+    viewer = None
+    try:
+        if args.frames is not None and args.frames < 1:
+            raise MglGiError(f"--frames must be at least 1, got {args.frames}")
+        if args.screenshot is not None and args.frames is None:
+            raise MglGiError("--screenshot needs --frames N (interactively, press P)")
+        if args.scale <= 0:
+            raise MglGiError(f"--scale must be positive, got {args.scale}")
+        if not has_display():                # before loading anything: say it at once
+            raise DisplayError(NO_DISPLAY)
+        scene = _load(args)
+        view_by_name(args.show)
+        scripted = args.frames is not None
+        viewer = Viewer(scene, args.denoise, args.exposure, args.tonemap, view=args.show, scale=args.scale,
+                        free_camera=not scripted,   # scripted: the scene's own path, as the headless renderer
+                        visible=not args.hidden, vsync=args.vsync, output_dir=args.output_dir,
+                        camera_file=args.camera_file, quiet=args.quiet)
+        if scripted:
+            return viewer.run_scripted(args.frames, args.screenshot, args.stats_json)
+        return viewer.run_interactive()
+    except MglGiError as e:
+        print(f"mgl-gi view: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        if viewer is not None:
+            viewer.close()
+
+
+def main(argv=None) -> int:
+    p = _configure(argparse.ArgumentParser(prog="mgl-gi view", description=__doc__.split("\n\n")[0],
+                                           epilog=HELP, formatter_class=argparse.RawDescriptionHelpFormatter))
+    return run(p.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
