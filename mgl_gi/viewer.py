@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -288,6 +289,13 @@ def _import_glfw():
     return glfw
 
 
+def _glfw_message(e) -> str:
+    """glfw's description without pyGLFW's wrapping: '(65550) b'X11: ...'' -> 'X11: ...'."""
+    text = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+    m = re.match(r"^\(\d+\)\s*b?(['\"])(.*)\1$", text)
+    return m.group(2) if m else text
+
+
 def has_display() -> bool:
     """Whether a window system is reachable (X11 or Wayland on Linux; always on macOS and Windows)."""
     if not sys.platform.startswith("linux"):
@@ -311,7 +319,7 @@ def open_window(width: int, height: int, title: str, visible: bool = True, vsync
         glfw.window_hint(glfw.VISIBLE, bool(visible))
         window = glfw.create_window(width, height, title, None, None)
     except glfw.GLFWError as e:
-        text = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+        text = _glfw_message(e)
         glfw.terminate()
         if "display" in text.lower():
             raise DisplayError(f"{NO_DISPLAY} (glfw: {text})") from None
@@ -462,7 +470,10 @@ class Viewer:
             stem = self.output_dir / f"{Path(self.scene.path).stem if self.scene.path else 'scene'}_{self.frame:05d}"
             self.screenshot(stem)
         elif key == g.KEY_C:
-            self.save_camera()
+            try:
+                self.save_camera()
+            except MglGiError as e:          # a bad camera file must not end the session
+                self._say(f"error: {e}")
         elif key == g.KEY_R:
             self.camera = FlyCamera(self.scene.camera.at(0), speed=self.camera.speed)
         elif key == g.KEY_H:
@@ -497,14 +508,21 @@ class Viewer:
             self.camera.move(f, r, u, seconds * fast)
 
     # -- views ---------------------------------------------------------------------------
+    def _pool_known(self) -> bool:
+        """Whether the pool holds this pipeline's buffers yet (not before its first frame)."""
+        return bool(self.pipeline.buffers.names())
+
     def available_views(self) -> list[View]:
+        """The views whose buffers this pipeline has; all of them before its first frame."""
+        if not self._pool_known():
+            return list(VIEWS)
         return [v for v in VIEWS if view_buffer(v, self.pipeline.buffers)]
 
     def show(self, view: View):
-        if view_buffer(view, self.pipeline.buffers) is None:
+        if self._pool_known() and view_buffer(view, self.pipeline.buffers) is None:
             self._say(f"no '{view.name}' buffer in this pipeline (passes: {', '.join(self.pipeline.pass_names)})")
             return
-        self.view = view
+        self.view = view                     # before the first frame: checked when it is drawn
         self._say(f"showing {view.name}")
 
     def cycle_view(self, step: int):
@@ -515,7 +533,9 @@ class Viewer:
 
     def _shown_texture(self):
         name = view_buffer(self.view, self.pipeline.buffers)
-        if name is None:                     # e.g. a denoiser switch removed it: back to the beauty
+        if name is None:                     # not made by this pipeline's passes: back to the beauty
+            self._say(f"no '{self.view.name}' buffer in this pipeline (passes: "
+                      f"{', '.join(self.pipeline.pass_names)}); showing beauty")
             self.view = VIEWS[0]
             name = "display"
         return self.pipeline.buffers[name]
@@ -534,19 +554,22 @@ class Viewer:
         self.history.append({"frame": self.frame, "render_ms": (t1 - t0) * 1e3, "present_ms": (t2 - t1) * 1e3,
                              "pipeline_wall_ms": self.stats.wall_ms, "passes": dict(self.stats.passes)})
 
-    def _update_title(self, loop_ms: float, force: bool = False):
-        now = time.perf_counter()
-        if not force and now - self._title_time < 0.25:
-            return
-        self._title_time = now
+    def title(self) -> str:
+        """The window title: ms per frame (median of the last 10 frames) and per pass (last frame)."""
         recent = self.history[-10:]
-        ms = float(np.median([h["loop_ms"] for h in recent if "loop_ms" in h] or [loop_ms]))
+        ms = float(np.median([h["loop_ms"] for h in recent if "loop_ms" in h] or [h["render_ms"] for h in recent]))
         passes = "  ".join(f"{k} {v:.1f}" for k, v in self.stats.passes.items())
-        s = self.settings
         present = float(np.median([h["present_ms"] for h in recent]))
-        self.glfw.set_window_title(self.window, (
-            f"mgl-gi view | {self.view.name} | {ms:.1f} ms/frame ({1000.0 / max(ms, 1e-6):.1f} fps) | "
-            f"{passes}  present {present:.1f} ms | {s.denoise}, {s.bounces} bounces, {s.spp} spp | frame {self.frame}"))
+        s = self.settings
+        return (f"mgl-gi view | {self.view.name} | {ms:.1f} ms/frame ({1000.0 / max(ms, 1e-6):.1f} fps) | "
+                f"{passes}  present {present:.1f} ms | {s.denoise}, {s.bounces} bounces, {s.spp} spp | "
+                f"frame {self.frame}")
+
+    def _update_title(self):
+        now = time.perf_counter()
+        if now - self._title_time >= 0.25:   # a few times a second: readable, and costs nothing
+            self._title_time = now
+            self.glfw.set_window_title(self.window, self.title())
 
     def run_interactive(self) -> int:
         g = self.glfw
@@ -560,7 +583,7 @@ class Viewer:
             state = self.camera.state()
             self.render(state, self.previous if self.previous is not None else state)
             self.history[-1]["loop_ms"] = loop_ms
-            self._update_title(loop_ms)
+            self._update_title()
             self.previous = state
             self.frame += 1
             del self.history[:-200]
@@ -581,7 +604,7 @@ class Viewer:
             now = time.perf_counter()
             self.history[-1]["loop_ms"] = (now - last) * 1e3
             last = now
-            self._update_title(self.history[-1]["loop_ms"])
+            self._update_title()
         if screenshot is not None:
             self.screenshot(screenshot)
         if stats_json is not None:
@@ -625,8 +648,23 @@ class Viewer:
         return png, exr
 
     def save_camera(self) -> str:
-        """Appends the camera as a `[[camera.keys]]` table to the camera file (and prints it)."""
-        text = camera_key_toml(self.camera.state(), self.frame)
+        """Appends the camera as a `[[camera.keys]]` table to the camera file (and prints it).
+
+        The key's frame is the viewer's frame, or one past the file's last key, so the
+        keys stay distinct (the scene loader requires it) and in the order they were saved.
+        """
+        frame = self.frame
+        if self.camera_file.exists():
+            try:
+                import tomllib
+            except ImportError:              # Python 3.10
+                import tomli as tomllib
+            try:
+                keys = tomllib.loads(self.camera_file.read_text()).get("camera", {}).get("keys", [])
+                frame = max([frame] + [int(k["frame"]) + 1 for k in keys if "frame" in k])
+            except (tomllib.TOMLDecodeError, TypeError, ValueError) as e:
+                raise MglGiError(f"{self.camera_file}: not a file of [[camera.keys]] tables ({e})") from None
+        text = camera_key_toml(self.camera.state(), frame)
         self.camera_file.parent.mkdir(parents=True, exist_ok=True)
         with open(self.camera_file, "a") as f:
             f.write(("\n" if self.camera_file.stat().st_size else "") + text)
@@ -707,10 +745,15 @@ def run(args) -> int:
             raise MglGiError("--screenshot needs --frames N (interactively, press P)")
         if args.scale <= 0:
             raise MglGiError(f"--scale must be positive, got {args.scale}")
-        if not has_display():                # before loading anything: say it at once
-            raise DisplayError(NO_DISPLAY)
-        scene = _load(args)
+        from .passes.compose import TONEMAPS
+        from .pipeline import build_passes
+        build_passes(args.denoise)           # bad names fail before a window opens
+        if args.tonemap not in TONEMAPS:
+            raise MglGiError(f"unknown tone map '{args.tonemap}' (choose from {', '.join(TONEMAPS)})")
         view_by_name(args.show)
+        scene = _load(args)
+        if not has_display():                # the arguments are fine; the machine lacks a screen
+            raise DisplayError(NO_DISPLAY)
         scripted = args.frames is not None
         viewer = Viewer(scene, args.denoise, args.exposure, args.tonemap, view=args.show, scale=args.scale,
                         free_camera=not scripted,   # scripted: the scene's own path, as the headless renderer
