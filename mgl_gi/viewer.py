@@ -466,14 +466,15 @@ class Viewer:
             self.change_settings(exposure=s.exposure + 0.5)
         elif key == g.KEY_COMMA:
             self.change_settings(exposure=s.exposure - 0.5)
-        elif key in (g.KEY_P, g.KEY_F12):
-            stem = self.output_dir / f"{Path(self.scene.path).stem if self.scene.path else 'scene'}_{self.frame:05d}"
-            self.screenshot(stem)
-        elif key == g.KEY_C:
-            try:
-                self.save_camera()
-            except MglGiError as e:          # a bad camera file must not end the session
-                self._say(f"error: {e}")
+        elif key in (g.KEY_P, g.KEY_F12, g.KEY_C):
+            try:                             # a file that cannot be written must not end the session
+                if key == g.KEY_C:
+                    self.save_camera()
+                else:
+                    name = Path(self.scene.path).stem if self.scene.path else "scene"
+                    self.screenshot(self.output_dir / f"{name}_{self.frame:05d}")
+            except (MglGiError, OSError) as e:
+                print(f"mgl-gi view: error: {e}", file=sys.stderr, flush=True)
         elif key == g.KEY_R:
             self.camera = FlyCamera(self.scene.camera.at(0), speed=self.camera.speed)
         elif key == g.KEY_H:
@@ -622,7 +623,7 @@ class Viewer:
     def screenshot(self, path) -> tuple[Path, Path]:
         """Writes STEM.png (the shown view, at the render size) and STEM.exr (the linear beauty
         as R,G,B and every buffer this pipeline has as a layer)."""
-        from .io import write_exr, write_png
+        from .io import LAYER_CHANNELS, write_exr, write_png
         path = Path(path)
         stem = path.with_suffix("") if path.suffix.lower() in (".png", ".exr") else path
         png, exr = stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".exr")
@@ -635,14 +636,12 @@ class Viewer:
             if name in ("color", "display"):
                 continue
             arr = self.pipeline.read(name)
-            c = arr.shape[-1]
-            if c == 4:
-                arr = arr[..., :3]
-            elif c == 1:
-                arr = arr[..., 0]
-            elif name != "motion":           # no EXR channel names for other 2-channel buffers
+            known = LAYER_CHANNELS.get(name)
+            if known is not None:            # DESIGN.md's AOV layers: their own channels (normal.XYZ ...)
+                arr = arr[..., :len(known)]
+            elif arr.shape[-1] == 2:         # io has no channel names for other 2-channel buffers
                 continue
-            layers[name] = arr
+            layers[name] = arr[..., 0] if arr.shape[-1] == 1 else arr
         write_exr(exr, self.pipeline.read("color")[..., :3], layers)
         self._say(f"wrote {png} and {exr}")
         return png, exr
@@ -696,7 +695,8 @@ def _configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--tonemap", default="clamp", help="clamp, reinhard or aces")
     p.add_argument("--show", default="beauty", metavar="VIEW",
                    help=f"buffer shown first ({', '.join(n.replace(' ', '_') for n in VIEW_NAMES)})")
-    p.add_argument("--scale", type=float, default=1.0, help="window size / render size (default 1)")
+    p.add_argument("--scale", type=float, help="window size / render size (default 2 up to 640 pixels wide, "
+                   "else 1; screenshots are at the render size)")
     p.add_argument("--vsync", action="store_true", help="wait for the display's refresh (off: frame time is the renderer's)")
     p.add_argument("--frames", type=int, help="scripted: fly the scene's camera path for N frames, then exit")
     p.add_argument("--screenshot", type=Path, metavar="PATH",
@@ -743,7 +743,7 @@ def run(args) -> int:
             raise MglGiError(f"--frames must be at least 1, got {args.frames}")
         if args.screenshot is not None and args.frames is None:
             raise MglGiError("--screenshot needs --frames N (interactively, press P)")
-        if args.scale <= 0:
+        if args.scale is not None and args.scale <= 0:
             raise MglGiError(f"--scale must be positive, got {args.scale}")
         from .passes.compose import TONEMAPS
         from .pipeline import build_passes
@@ -755,7 +755,8 @@ def run(args) -> int:
         if not has_display():                # the arguments are fine; the machine lacks a screen
             raise DisplayError(NO_DISPLAY)
         scripted = args.frames is not None
-        viewer = Viewer(scene, args.denoise, args.exposure, args.tonemap, view=args.show, scale=args.scale,
+        scale = args.scale if args.scale is not None else (2.0 if scene.render.width <= 640 else 1.0)
+        viewer = Viewer(scene, args.denoise, args.exposure, args.tonemap, view=args.show, scale=scale,
                         free_camera=not scripted,   # scripted: the scene's own path, as the headless renderer
                         visible=not args.hidden, vsync=args.vsync, output_dir=args.output_dir,
                         camera_file=args.camera_file, quiet=args.quiet)

@@ -318,6 +318,9 @@ real_render(v.camera.state(), v.camera.state())
 press(glfw.KEY_P); press(glfw.KEY_C); press(glfw.KEY_C)
 log["files"] = sorted(p.name for p in out.iterdir())
 log["keys_text"] = (out / "camera_keys.toml").read_text()
+v._drag, yaw, speed = (10.0, 10.0), v.camera.yaw, v.camera.speed      # a drag 10 pixels right
+v._on_cursor(v.window, 20.0, 10.0); log["drag_turns_right"] = v.camera.yaw < yaw
+v._on_scroll(v.window, 0.0, 1.0); log["scroll_speed"] = v.camera.speed / speed
 press(glfw.KEY_ESCAPE); log["closing"] = bool(glfw.window_should_close(v.window))
 v.close()
 print(json.dumps(log))
@@ -341,7 +344,8 @@ def test_interactive_keys_and_loop(xvfb_display, path_scene, tmp_path):
     assert log["positions_advance"] and log["first_previous_is_current"]
     assert log["motion_after_moving"] > 0.1          # a 0.2 m/s dolly for 0.1 s moves some pixels
     assert log["bounces_spp"] == [2, 2, True] and log["bounces_spp_back"] == [1, 1, False]
-    assert log["exposure"] == 0.5
+    assert log["exposure"] == 0.5 and log["closing"]
+    assert log["drag_turns_right"] and log["scroll_speed"] == pytest.approx(1.25)
     assert log["denoise"] == DENOISERS[(DENOISERS.index("none") + 1) % len(DENOISERS)]
     assert log["view"] == "normal" and log["tab"] == "depth" and log["shift_tab"] == "normal"
     assert log["files"] == ["camera_keys.toml", "cornell_path_00004.exr", "cornell_path_00004.png"]

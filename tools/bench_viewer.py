@@ -2,13 +2,16 @@
 
     PYTHONPATH=. python tools/bench_viewer.py [SCENE] --width 320 --height 180 --frames 25 --rounds 3
 
-Each round runs, one after the other, in fresh processes:
+Each round runs both, one after the other, in fresh processes (the order alternates, so a
+change in the machine's load between rounds hits both sides alike):
   headless  Pipeline.render_frame on a standalone EGL context (the renderer's frame: every pass,
             ending in glFinish; no read-back), frames 0..N-1 of the scene's camera path;
   viewer    `python -m mgl_gi.viewer --frames N`: the whole loop per frame (events, the same
             render_frame, the blit to the window, swap), frame to frame.
 The first `--warmup` frames of each run (shader compilation, first allocations) are dropped;
-the medians are over the rest of all rounds (>= 21 frames each side by default). The
+the medians are over the rest of all rounds (>= 21 frames each side by default), and the
+ratio is also given as the median of the rounds' own ratios (paired, robust to a machine
+shared with other work). The
 viewer's own render_frame time is reported too: it shows whether the passes run slower in
 the window's context, apart from what the window adds (blit + swap).
 
@@ -66,7 +69,7 @@ def run_viewer(args) -> dict:
         stats = Path(tmp) / "stats.json"
         cmd = [sys.executable, "-m", "mgl_gi.viewer", args.scene, "--width", str(args.width),
                "--height", str(args.height), "--frames", str(args.frames), "--bounces", str(args.bounces),
-               "--denoise", args.denoise, "--stats-json", str(stats), "--quiet"]
+               "--denoise", args.denoise, "--stats-json", str(stats), "--quiet", "--scale", "1"]
         cmd += ["--spp", str(args.spp)] if args.spp else []
         r = subprocess.run(cmd, env=_env(), capture_output=True, text=True, cwd=ROOT)
         if r.returncode != 0:
@@ -79,9 +82,9 @@ def main(argv=None) -> int:
     p.add_argument("scene", nargs="?", default=str(ROOT / "scenes" / "cornell.toml"))
     p.add_argument("--width", type=int, default=320)
     p.add_argument("--height", type=int, default=180)
-    p.add_argument("--frames", type=int, default=11, help="frames per run (default 11)")
+    p.add_argument("--frames", type=int, default=8, help="frames per run (default 8)")
     p.add_argument("--warmup", type=int, default=3, help="frames dropped at the start of each run")
-    p.add_argument("--rounds", type=int, default=3, help="headless/viewer pairs (default 3)")
+    p.add_argument("--rounds", type=int, default=7, help="headless/viewer pairs (default 7)")
     p.add_argument("--bounces", type=int, default=4)
     p.add_argument("--spp", type=int)
     p.add_argument("--denoise", default="none")
@@ -101,10 +104,17 @@ def main(argv=None) -> int:
     headless, viewer, viewer_render, present = [], [], [], []
     pass_ms: dict[str, dict[str, list]] = {"headless": {}, "viewer": {}}
     device = "?"
-    for _ in range(args.rounds):
-        h = run_headless(args)
-        v = run_viewer(args)
+    round_ratios = []
+    for i in range(args.rounds):
+        if i % 2 == 0:
+            h = run_headless(args)
+            v = run_viewer(args)
+        else:
+            v = run_viewer(args)
+            h = run_headless(args)
         device = h["device"]
+        round_ratios.append(float(np.median([f["loop_ms"] for f in v["frames"][args.warmup:]])
+                                  / np.median([f["ms"] for f in h["frames"][args.warmup:]])))
         for fr in h["frames"][args.warmup:]:
             headless.append(fr["ms"])
             for k, ms in fr["passes"].items():
@@ -118,13 +128,17 @@ def main(argv=None) -> int:
     med = {"headless_ms": float(np.median(headless)), "viewer_loop_ms": float(np.median(viewer)),
            "viewer_render_frame_ms": float(np.median(viewer_render)), "viewer_present_ms": float(np.median(present))}
     med["ratio_viewer_to_headless"] = med["viewer_loop_ms"] / med["headless_ms"]
+    med["ratio_median_of_rounds"] = float(np.median(round_ratios))
+    med["round_ratios"] = round_ratios
     result = {"scene": args.scene, "size": [args.width, args.height], "device": device, "bounces": args.bounces,
               "spp": args.spp, "denoise": args.denoise, "samples_per_side": len(headless), **med,
               "passes_median_ms": {side: {k: float(np.median(x)) for k, x in d.items()} for side, d in pass_ms.items()}}
     print(f"{Path(args.scene).name} {args.width}x{args.height}, {device}, {len(headless)} frames per side "
           f"({args.rounds} rounds x {args.frames - args.warmup})")
     print(f"  headless renderer  {med['headless_ms']:8.2f} ms/frame (median)")
-    print(f"  viewer, whole loop {med['viewer_loop_ms']:8.2f} ms/frame  ratio {med['ratio_viewer_to_headless']:.3f}")
+    print(f"  viewer, whole loop {med['viewer_loop_ms']:8.2f} ms/frame  ratio {med['ratio_viewer_to_headless']:.3f}, "
+          f"median of the rounds' ratios {med['ratio_median_of_rounds']:.3f} "
+          f"({', '.join(f'{r:.2f}' for r in round_ratios)})")
     print(f"    of which render_frame {med['viewer_render_frame_ms']:.2f} ms, blit + swap {med['viewer_present_ms']:.2f} ms")
     for side, d in result["passes_median_ms"].items():
         print(f"  {side:8s} passes: " + ", ".join(f"{k} {v:.2f}" for k, v in d.items()))
