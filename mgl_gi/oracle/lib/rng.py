@@ -1,0 +1,61 @@
+"""Counter-based random numbers, bit for bit those of glsl/lib/rng.glsl.
+
+pcg4d (Jarzynski & Olano 2020, "Hash Functions for GPU Rendering") on uint32
+lanes with wrap-around arithmetic. A sample's four numbers are
+
+    h = pcg4d(x, y, frame ^ (seed * 0x9E3779B9 mod 2^32), sample * 64 + stream)
+    u = (h >> 8) / 2^24               (24 bits each: exact in float32 and float64)
+
+Streams (the shared protocol of oracle/pathtrace.py and glsl/pathtrace.glsl):
+0 = the primary jitter (u.xy), 1 + 2k = the light sample of scattering event k,
+2 + 2k = the BSDF sample of scattering event k; 64 streams per sample.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+GOLDEN = 0x9E3779B9
+STREAMS_PER_SAMPLE = 64
+STREAM_JITTER = 0
+
+
+def stream_light(k: int) -> int:
+    """The stream of the light sample at scattering event k (0-based)."""
+    return 1 + 2 * k
+
+
+def stream_bsdf(k: int) -> int:
+    """The stream of the BSDF sample at scattering event k (0-based)."""
+    return 2 + 2 * k
+
+
+def seed_hash(seed: int) -> int:
+    """The seed as it is mixed into the hash: seed * golden ratio, mod 2^32."""
+    return (int(seed) * GOLDEN) & 0xFFFFFFFF
+
+
+def pcg4d(v: np.ndarray) -> np.ndarray:
+    """pcg4d over an (..., 4) array of uint32 (a copy is returned)."""
+    v = np.array(v, dtype=np.uint32, copy=True)
+    with np.errstate(over="ignore"):
+        v = v * np.uint32(1664525) + np.uint32(1013904223)
+        x, y, z, w = (v[..., i] for i in range(4))
+        x += y * w; y += z * x; z += x * y; w += y * z
+        v = np.stack([x, y, z, w], axis=-1)
+        v ^= v >> np.uint32(16)
+        x, y, z, w = (v[..., i] for i in range(4))
+        x += y * w; y += z * x; z += x * y; w += y * z
+    return np.stack([x, y, z, w], axis=-1)
+
+
+def rand4(px, py, sample: int, stream: int, frame: int = 0, seed: int = 0) -> np.ndarray:
+    """Four uniform numbers in [0, 1) per pixel: an (N, 4) float64 array for pixel arrays px, py."""
+    px = np.asarray(px, dtype=np.int64).astype(np.uint32)
+    py = np.asarray(py, dtype=np.int64).astype(np.uint32)
+    v = np.empty(px.shape + (4,), dtype=np.uint32)
+    v[..., 0] = px
+    v[..., 1] = py
+    v[..., 2] = np.uint32((int(frame) & 0xFFFFFFFF) ^ seed_hash(seed))
+    v[..., 3] = np.uint32((int(sample) * STREAMS_PER_SAMPLE + int(stream)) & 0xFFFFFFFF)
+    h = pcg4d(v)
+    return (h >> np.uint32(8)).astype(np.float64) * (1.0 / 16777216.0)

@@ -1,0 +1,166 @@
+"""Oracle of stage 2 (glsl/pathtrace.glsl): the 1-spp path tracer with NEE and MIS, in NumPy.
+
+Written from the maths (DESIGN.md; the paper's eq. 3, 5, 7, 8), vectorized over
+pixels (paths are index arrays that shrink as paths end), float64. It draws the
+very same random numbers as the shader, so a GL frame and an oracle frame can be
+compared pixel by pixel; they part only where float32 and float64 disagree about
+a discrete event (an edge, a grazing hit, a light's border).
+
+The shared sampling protocol (what must match the GLSL for that; each lib module's
+docstring gives the details of its part):
+
+- Random numbers: rand4(pixel, sample, stream) of oracle/lib/rng.py; stream 0 is
+  the film jitter, 1 + 2k the light sample and 2 + 2k the BSDF sample at scattering
+  event k = 0 .. bounces - 1.
+- Primary vertex: with `jitter`, a ray through pixel + u.xy (stream 0), traced;
+  without, the G-buffer (pixel centres): its position, its camera-facing normal
+  (used as both shading and geometric normal) and its object id. On the sky the
+  pixel gets the sky and sun discs seen directly (weight 1) in emission and radiance.
+- `bounces` scattering events (DESIGN.md's counting: 0 = emission only, 1 = direct
+  light). At each: p_glossy from the lobe rule (lib/brdf.py); NEE (lib/lights.py);
+  then one BSDF sample; the path ends when its throughput is 0; the new ray starts
+  at the offset origin (lib/world.offset_ray). An escaping ray adds the sky and the
+  MIS-weighted sun discs and ends; a hit adds the emission of a front face, MIS-weighted
+  (power heuristic) against NEE if the object is a quad light and the BSDF direction
+  was not a delta one.
+- Emission counts on front faces only (the outward side; quads: edge1 x edge2).
+- The split (eq. 7, 8): what the first scattering event's NEE gives through the matte
+  lobe, and everything behind a first BSDF sample's matte weight, is `diffuse`;
+  the glossy lobe's share is `specular`. Later events carry the sum of both lobes.
+  Stored demodulated: diffuse / kd, specular / ks per channel (0 where the factor is
+  <= 1e-8), kd and ks from lib/brdf.demodulation_factors at the primary vertex.
+  `radiance` = emission + both sums (not demodulated).
+- A sample whose value is not finite is replaced by 0 (per buffer); spp samples are
+  averaged.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..scene import model as m
+from .lib.brdf import brdf_sample, demodulation_factors, dot, glossy_lobe_probability
+from .lib.camera import make_view, pixel_grid, ray_directions
+from .lib.lights import direct_light, escaped_radiance, power_heuristic, quad_light_pdf
+from .lib.rng import STREAM_JITTER, rand4, stream_bsdf, stream_light
+from .lib.shapes import trace
+from .lib.world import World, build_world, offset_ray
+from .prepass import prepass
+
+BUFFERS = ("diffuse", "specular", "emission", "radiance")
+
+
+def _demodulate(v: np.ndarray, factor: np.ndarray) -> np.ndarray:
+    ok = factor > 1e-8
+    return np.where(ok, v / np.where(ok, factor, 1.0), 0.0)
+
+
+def _finite_or_zero(v: np.ndarray) -> np.ndarray:
+    return np.where(np.all(np.isfinite(v), axis=1, keepdims=True), v, 0.0)
+
+
+def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer):
+    N = len(px)
+    out = {k: np.zeros((N, 3)) for k in BUFFERS}
+    if jitter:
+        film = np.stack([px, py], axis=1) + rand4(px, py, sample, STREAM_JITTER, frame, seed)[:, :2]
+        rd = ray_directions(view, film)
+        t, obj, nrm = trace(world, np.tile(view.position, (N, 1)), rd)
+        p = view.position + t[:, None] * rd
+        front = dot(rd, nrm) < 0.0
+        ng = nrm
+        n = np.where(front[:, None], nrm, -nrm)
+    else:
+        rd = ray_directions(view, np.stack([px + 0.5, py + 0.5], axis=1))
+        obj = np.rint(gbuffer["object_id"].reshape(-1)).astype(np.int64)
+        p = gbuffer["position"].reshape(N, -1)[:, :3].astype(np.float64)
+        nf = gbuffer["normal"].reshape(N, -1).astype(np.float64)
+        n = ng = nf[:, :3]
+        front = nf[:, 3] > 0.0
+    miss = obj < 0
+    sky = escaped_radiance(world, rd[miss], np.zeros(int(miss.sum())))
+    out["emission"][miss] = sky
+    out["radiance"][miss] = sky
+
+    pix = np.nonzero(~miss)[0]                 # the pixels whose path goes on
+    S = world.surfaces_of(obj[pix])
+    P, Nn, NG, WO = p[pix], n[pix], ng[pix], -rd[pix]
+    emission = np.where(front[pix, None], S.emission, 0.0)
+    kd, ks = demodulation_factors(S, Nn, WO, world.has_specular)
+    M = len(pix)
+    acc_d, acc_g = np.zeros((M, 3)), np.zeros((M, 3))
+    alive = np.arange(M)                       # rows of acc_d / acc_g still being traced
+    bd, bg = np.ones((M, 3)), np.ones((M, 3))
+    obj_light = np.array([o.light for o in world.objects], dtype=np.int64)
+    for k in range(bounces):
+        if len(alive) == 0:
+            break
+        qx, qy = px[pix[alive]], py[pix[alive]]
+        pg = glossy_lobe_probability(S, Nn, WO, world.has_specular)
+        lm, lg = direct_light(world, S, P, Nn, NG, WO, pg, rand4(qx, qy, sample, stream_light(k), frame, seed))
+        if k == 0:
+            acc_d[alive] += lm
+            acc_g[alive] += lg
+        else:
+            acc_d[alive] += bd * (lm + lg)
+            acc_g[alive] += bg * (lm + lg)
+        bs = brdf_sample(S, Nn, WO, rand4(qx, qy, sample, stream_bsdf(k), frame, seed), pg, world.has_specular)
+        if k == 0:
+            bd, bg = bs.weight_matte, bs.weight_glossy
+        else:
+            w = bs.weight_matte + bs.weight_glossy
+            bd, bg = bd * w, bg * w
+        keep = np.max(bd + bg, axis=1) > 0.0
+        alive, bd, bg, P, NG = alive[keep], bd[keep], bg[keep], P[keep], NG[keep]
+        wi, pdf_b = bs.wi[keep], np.where(bs.delta, 0.0, bs.pdf)[keep]
+        ro = offset_ray(world, P, NG, wi)
+        t, o2, nrm2 = trace(world, ro, wi)
+        esc = o2 < 0
+        if esc.any():
+            le = escaped_radiance(world, wi[esc], pdf_b[esc])
+            acc_d[alive[esc]] += bd[esc] * le
+            acc_g[alive[esc]] += bg[esc] * le
+        h = ~esc
+        alive, bd, bg, ro, wi, pdf_b, t, o2, nrm2 = (x[h] for x in (alive, bd, bg, ro, wi, pdf_b, t, o2, nrm2))
+        S2 = world.surfaces_of(o2)
+        front2 = dot(wi, nrm2) < 0.0
+        lit = front2 & (np.max(S2.emission, axis=1) > 0.0)
+        w = np.ones(len(o2))
+        li = obj_light[o2]
+        mis = lit & (li >= 0) & (pdf_b > 0.0)
+        if mis.any():
+            w[mis] = power_heuristic(pdf_b[mis], quad_light_pdf(world, li[mis], wi[mis], t[mis], nrm2[mis]))
+        e = np.where(lit[:, None], S2.emission * w[:, None], 0.0)
+        acc_d[alive] += bd * e
+        acc_g[alive] += bg * e
+        P = ro + t[:, None] * wi
+        NG = nrm2
+        Nn = np.where(front2[:, None], nrm2, -nrm2)
+        WO = -wi
+        S = S2
+    out["diffuse"][pix] = _demodulate(acc_d, kd)
+    out["specular"][pix] = _demodulate(acc_g, ks)
+    out["emission"][pix] = emission
+    out["radiance"][pix] = emission + acc_d + acc_g
+    return out
+
+
+def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, frame: int = 0, spp: int = 1,
+              jitter: bool = False, gbuffer: dict | None = None, sdf_max_steps: int = 256,
+              sdf_rel_eps: float = 2e-4) -> dict[str, np.ndarray]:
+    """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples.
+
+    Without jitter the primary vertices come from `gbuffer` (a dict with position,
+    normal, object_id, e.g. the GL prepass read back), or from oracle.prepass when
+    it is None.
+    """
+    world = build_world(scene, frame, sdf_max_steps, sdf_rel_eps)
+    view = make_view(scene.camera.at(frame), width, height)
+    px, py = pixel_grid(width, height)
+    if not jitter and gbuffer is None:
+        gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps)
+    sums = {k: np.zeros((width * height, 3)) for k in BUFFERS}
+    for s in range(spp):
+        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer)
+        for k in BUFFERS:
+            sums[k] += _finite_or_zero(one[k])
+    return {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}
