@@ -43,6 +43,16 @@ class FrameContext:
     state: dict = field(default_factory=dict)     # per-pipeline state kept across frames (history)
 
 
+@dataclass(frozen=True)
+class SdfParams:
+    """Sphere tracing of SDF shapes (glsl/lib/sdf.glsl), for every pass that traces rays."""
+    sdf_max_steps: int = 256       # sphere-tracing step budget per object
+    sdf_rel_eps: float = 2e-4      # hit when the distance is below this fraction of t
+
+    def sdf_uniforms(self) -> dict:
+        return {"u_sdf_max_steps": int(self.sdf_max_steps), "u_sdf_rel_eps": float(self.sdf_rel_eps)}
+
+
 class RenderPass:
     name: ClassVar[str] = ""
     reads: ClassVar[tuple[str, ...]] = ()

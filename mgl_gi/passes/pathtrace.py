@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .base import FrameContext, RenderPass
+from .base import FrameContext, RenderPass, SdfParams
 
 GOLDEN = 0x9E3779B9
 
@@ -19,9 +19,8 @@ class Pathtrace(RenderPass):
     writes = ("diffuse", "specular", "emission", "radiance")
 
     @dataclass(frozen=True)
-    class Params:
-        sdf_max_steps: int = 256       # sphere-tracing step budget per object
-        sdf_rel_eps: float = 2e-4      # hit when the distance is below this fraction of t
+    class Params(SdfParams):
+        pass
 
     def defines(self, features, settings) -> dict:
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
@@ -32,5 +31,4 @@ class Pathtrace(RenderPass):
         for sample in range(s.spp):
             self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
-                u_seed_hash=seed_hash(s.seed), u_sdf_max_steps=self.params.sdf_max_steps,
-                u_sdf_rel_eps=self.params.sdf_rel_eps).dispatch(s.width, s.height)
+                u_seed_hash=seed_hash(s.seed), **self.params.sdf_uniforms()).dispatch(s.width, s.height)

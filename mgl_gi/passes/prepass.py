@@ -1,7 +1,9 @@
 """Stage 1: primary visibility into the G-buffer (glsl/prepass.glsl; oracle: oracle/prepass.py)."""
 from __future__ import annotations
 
-from .base import FrameContext, RenderPass
+from dataclasses import dataclass
+
+from .base import FrameContext, RenderPass, SdfParams
 
 
 class Prepass(RenderPass):
@@ -9,6 +11,11 @@ class Prepass(RenderPass):
     reads = ()
     writes = ("position", "normal", "depth", "albedo", "material", "motion", "object_id")
 
+    @dataclass(frozen=True)
+    class Params(SdfParams):
+        pass
+
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
-        self.scene_call(fc).write(fc.buffers, *self.writes).dispatch(s.width, s.height)
+        self.scene_call(fc).write(fc.buffers, *self.writes).uniforms(
+            **self.params.sdf_uniforms()).dispatch(s.width, s.height)
