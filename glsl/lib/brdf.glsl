@@ -1,7 +1,8 @@
 // The factored BRDF of eq. 3: f = m (1 - F)^2 + g F, with
 //   m: Lambert, albedo (1 - metallic) / pi,
 //   g: GGX, D G / (4 |n.wi| |n.wo|), alpha = roughness^2, G = G1(wi) G1(wo) (separable Smith),
-//   F: Schlick, F0 + (1 - F0)(1 - h.wo)^5, F0 = mix(specular, albedo, metallic).
+//   F: Schlick, F0 + (1 - F0)(1 - h.wo)^5, F0 = mix(specular, albedo, metallic);
+//      F = 0 on surfaces without a specular lobe (specular = metallic = 0: pure Lambert).
 // Below DELTA_ALPHA the glossy lobe is a perfect mirror (a delta lobe).
 #include "lib/scene.glsl"
 
@@ -12,6 +13,13 @@ vec3 fresnel_schlick(vec3 f0, float cos_theta) {
     float k = 1.0 - clamp(cos_theta, 0.0, 1.0);
     float k2 = k * k;
     return f0 + (1.0 - f0) * (k2 * k2 * k);
+}
+// specular = 0 and metallic = 0 is pure Lambert (DESIGN.md): no specular lobe, F = 0.
+// Schlick alone would still give F = (1 - cos)^5 there, which takes up to 5% of the
+// light of a white "Lambert" surface at grazing angles (and breaks the furnace test).
+bool has_specular_lobe(Surface s) { return s.specular > 0.0 || s.metallic > 0.0; }
+vec3 surface_fresnel(Surface s, float cos_theta) {
+    return has_specular_lobe(s) ? fresnel_schlick(surface_f0(s), cos_theta) : vec3(0.0);
 }
 float ggx_alpha(Surface s) { return s.roughness * s.roughness; }
 bool is_delta(Surface s) { return ggx_alpha(s) < DELTA_ALPHA; }
@@ -31,7 +39,7 @@ float smith_g1(float nov, float a) {
 // (for which h = n): diffuse kd = (1 - F(ws))^2 albedo (1 - metallic), specular ks = F(ws).
 // Radiance is stored divided by them (demodulated) and multiplied back in compose.
 void demodulation_factors(Surface s, vec3 n, vec3 wo, out vec3 kd, out vec3 ks) {
-    vec3 fs = fresnel_schlick(surface_f0(s), dot(n, wo));
+    vec3 fs = surface_fresnel(s, dot(n, wo));
     kd = (1.0 - fs) * (1.0 - fs) * s.albedo * (1.0 - s.metallic);
 #ifdef HAS_SPECULAR
     ks = fs;
@@ -59,7 +67,7 @@ void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f
     float nol = dot(n, wi), nov = dot(n, wo);
     if (nol <= 0.0 || nov <= 0.0) return;
     vec3 h = normalize(wi + wo);
-    vec3 F = fresnel_schlick(surface_f0(s), dot(wo, h));
+    vec3 F = surface_fresnel(s, dot(wo, h));
     f_matte = (1.0 - F) * (1.0 - F) * s.albedo * (1.0 - s.metallic) / PI;
 #ifdef HAS_SPECULAR
     if (!is_delta(s)) {
@@ -106,7 +114,7 @@ BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
         if (is_delta(s)) {
             bs.wi = reflect(-wo, n);
             bs.delta = true;
-            bs.weight_glossy = fresnel_schlick(surface_f0(s), dot(n, wo)) / p_glossy;
+            bs.weight_glossy = surface_fresnel(s, dot(n, wo)) / p_glossy;
             return bs;
         }
         float a = ggx_alpha(s);

@@ -4,6 +4,7 @@
     m = albedo (1 - metallic) / pi                                  (Lambert)
     g = D(h) G1(wi) G1(wo) / (4 |n.wi| |n.wo|),  alpha = roughness^2 (GGX, separable Smith)
     F = F0 + (1 - F0) (1 - h.wo)^5,  F0 = mix(specular, albedo, metallic)   (Schlick)
+    F = 0 without a specular lobe (specular = metallic = 0): pure Lambert (DESIGN.md)
 
 The two lobes are returned apart: f_matte = m (1 - F)^2 and f_glossy = g F.
 
@@ -94,6 +95,11 @@ class Surfaces:
         return self.alpha < DELTA_ALPHA
 
     @property
+    def has_lobe(self) -> np.ndarray:
+        """A specular lobe at all: specular > 0 or metallic > 0 (else pure Lambert, F = 0)."""
+        return (self.specular > 0.0) | (self.metallic > 0.0)
+
+    @property
     def f0(self) -> np.ndarray:
         m = self.metallic[:, None]
         return self.specular[:, None] * (1.0 - m) + self.albedo * m
@@ -112,6 +118,11 @@ def fresnel_schlick(f0: np.ndarray, cos_theta: np.ndarray) -> np.ndarray:
     return f0 + (1.0 - f0) * (k ** 5)[:, None]
 
 
+def surface_fresnel(s: Surfaces, cos_theta: np.ndarray) -> np.ndarray:
+    """Schlick's F of the surfaces, 0 where they have no specular lobe."""
+    return np.where(s.has_lobe[:, None], fresnel_schlick(s.f0, cos_theta), 0.0)
+
+
 def ggx_d(noh: np.ndarray, a: np.ndarray) -> np.ndarray:
     a2 = a * a
     d = noh * noh * (a2 - 1.0) + 1.0
@@ -125,7 +136,7 @@ def smith_g1(nov: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 def demodulation_factors(s: Surfaces, n, wo, has_specular: bool = True):
     """kd = (1 - F(ws))^2 albedo (1 - metallic) and ks = F(ws) (eq. 7, 8), F at h = n."""
-    fs = fresnel_schlick(s.f0, dot(n, wo))
+    fs = surface_fresnel(s, dot(n, wo))
     kd = (1.0 - fs) ** 2 * s.albedo * (1.0 - s.metallic)[:, None]
     ks = fs if has_specular else np.zeros_like(fs)
     return kd, ks
@@ -145,7 +156,7 @@ def brdf_eval(s: Surfaces, n, wo, wi, has_specular: bool = True):
     nol, nov = dot(n, wi), dot(n, wo)
     ok = (nol > 0.0) & (nov > 0.0)
     h = normalize(wi + wo)
-    F = fresnel_schlick(s.f0, dot(wo, h))
+    F = surface_fresnel(s, dot(wo, h))
     fm = (1.0 - F) ** 2 * s.albedo * (1.0 - s.metallic)[:, None] / np.pi
     fg = np.zeros_like(fm)
     if has_specular:
@@ -206,7 +217,7 @@ def brdf_sample(s: Surfaces, n, wo, u, p_glossy, has_specular: bool = True) -> B
     scale = np.where(live, nol / np.where(live, pdf, 1.0), 0.0)[:, None]
     wm, wg = fm * scale, fg * scale
     with np.errstate(divide="ignore", invalid="ignore"):
-        wd = fresnel_schlick(s.f0, dot(n, wo)) / np.where(delta, p_glossy, 1.0)[:, None]
+        wd = surface_fresnel(s, dot(n, wo)) / np.where(delta, p_glossy, 1.0)[:, None]
     wg = np.where(delta[:, None], wd, wg)
     wm = np.where(delta[:, None], 0.0, wm)
     pdf = np.where(live, pdf, 0.0)
