@@ -39,6 +39,10 @@ def sun_disc(light: m.SunLight) -> tuple[float, float, np.ndarray]:
         return 1.0, 0.0, np.asarray(light.irradiance)
     half = math.radians(light.angle) / 2.0
     cos_max = math.cos(half)
+    if np.float32(cos_max) >= 1.0:
+        # Narrower than float32 can tell from a point (angle below ~0.03 degrees): the
+        # shaders would take it for a delta sun and scale its irradiance by 1 / (pi sin^2).
+        return 1.0, 0.0, np.asarray(light.irradiance)
     solid = 2.0 * math.pi * (1.0 - cos_max)
     # A disc of uniform radiance L gives E = L pi sin^2(half) on a surface facing it.
     return cos_max, solid, np.asarray(light.irradiance) / (math.pi * math.sin(half) ** 2)

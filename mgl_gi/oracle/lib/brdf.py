@@ -126,7 +126,8 @@ def surface_fresnel(s: Surfaces, cos_theta: np.ndarray) -> np.ndarray:
 def ggx_d(noh: np.ndarray, a: np.ndarray) -> np.ndarray:
     a2 = a * a
     d = noh * noh * (a2 - 1.0) + 1.0
-    return a2 / (np.pi * d * d)
+    with np.errstate(divide="ignore", invalid="ignore"):   # 0/0 for a mirror at h = n: masked by callers
+        return a2 / (np.pi * d * d)
 
 
 def smith_g1(nov: np.ndarray, a: np.ndarray) -> np.ndarray:
