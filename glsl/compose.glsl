@@ -57,7 +57,10 @@ void shade(ivec2 pixel) {
     if (!all_finite(color)) color = vec3(0.0);
     color = max(color, vec3(0.0));
     imageStore(img_color, pixel, vec4(color, 1.0));
-    imageStore(img_display, pixel, vec4(srgb_encode(tonemap(color * exp2(u_exposure))), 1.0));
+    // Clamped as io.to_display_u8 does, so every tone map stays finite: ACES squares its
+    // input (float32 overflows above ~1.8e19 and NaN showed black), Reinhard divides inf by inf.
+    vec3 exposed = min(color * exp2(u_exposure), vec3(1e6));
+    imageStore(img_display, pixel, vec4(srgb_encode(tonemap(exposed)), 1.0));
 }
 
 #include "lib/entry.glsl"

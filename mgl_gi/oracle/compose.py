@@ -6,7 +6,8 @@
   (eq. 7, 8; oracle/lib/brdf.py) of the G-buffer's albedo, material and normal with
   wo = normalize(camera - position); ks only with the specular lobe compiled in.
 - A non-finite colour becomes 0; negative channels are clamped to 0: `color`.
-- display = sRGB(tonemap(color * 2^exposure)), tone maps: clamp (to [0, 1]), reinhard
+- display = sRGB(tonemap(min(color * 2^exposure, 1e6))) (the clamp keeps every tone map
+  finite, as in mgl_gi.io.to_display_u8), tone maps: clamp (to [0, 1]), reinhard
   (x / (1 + x)), aces (Narkowicz's fit (x (2.51 x + 0.03)) / (x (2.43 x + 0.59) + 0.14),
   clamped); sRGB: 12.92 c below 0.0031308, else 1.055 c^(1/2.4) - 0.055, of c clamped
   to [0, 1]; 8 bits by rounding c * 255.
@@ -68,5 +69,6 @@ def compose(buffers: dict, scene: m.Scene, frame: int = 0, denoise: str = "none"
         color = np.asarray(buffers["radiance"], np.float64)[..., :3].copy()
     color = np.where(np.all(np.isfinite(color), axis=-1, keepdims=True), color, 0.0)
     color = np.maximum(color, 0.0)
-    display = np.rint(srgb_encode(tonemap(color * 2.0 ** exposure, tonemap_name)) * 255.0).astype(np.uint8)
+    exposed = np.minimum(color * 2.0 ** exposure, 1e6)
+    display = np.rint(srgb_encode(tonemap(exposed, tonemap_name)) * 255.0).astype(np.uint8)
     return {"color": color, "display": display}
