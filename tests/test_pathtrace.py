@@ -11,9 +11,9 @@ The rule, per case: a pixel agrees when every channel has |gl - oracle| <= 1e-3 
 1e-4 (float32 along a path of up to 4 scattering events with Schlick, GGX and 1 / pdf
 factors: ~1e-5 relative typically, 1e-4 near grazing; 1e-4 absolute for near-black
 pixels). At least `frac` of the pixels must agree (99% for analytic scenes: measured
->= 99.6% in every buffer), and the image means of radiance, diffuse and specular must agree
-within `mean` relative (1e-3 for analytic scenes: a few parted paths move a 2304-pixel mean
-by ~1e-4; measured <= 3e-4).
+>= 99.9% in every buffer, 100% for radiance), and the image means of radiance, diffuse and
+specular must agree within `mean` relative (1e-3 for analytic scenes: a few parted paths
+move a 2304-pixel mean by ~1e-4; measured <= 1.7e-4).
 
 Without jitter the primary vertex is the G-buffer: the oracle is given the GL's own
 G-buffer (the same inputs to both, as for every stage), so this checks stage 2 alone;

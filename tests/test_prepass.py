@@ -13,7 +13,7 @@ from mgl_gi.oracle.lib.shapes import sdf_normal, sdf_value
 from mgl_gi.oracle.lib.world import build_world
 from mgl_gi.oracle.prepass import prepass
 
-from oracle_support import close_fraction, render_gl, scene
+from oracle_support import render_gl, scene
 
 W, H = 64, 36
 
