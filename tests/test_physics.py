@@ -347,10 +347,8 @@ def test_brdf_white_furnace(case, params):
             assert abs(total - 1.0) <= 1e-3
 
 
-@pytest.mark.xfail(strict=True, reason="eq. 3 with Schlick F(h.wo) in (1 - F)^2 creates energy for smooth "
-                   "dielectrics at grazing view: albedo 1.07 at cos_o = 0.3 and 1.24 at 0.08 for roughness 0.3 "
-                   "(the matte lobe keeps (1 - F(h))^2 ~ 0.9 while the glossy lobe takes F(h) g up to 0.35); "
-                   "a design decision for DESIGN.md, not a shader bug")
+# eq. 3 with F(h.wo) inside (1 - F)^2 reflected up to 1.24x the incident light for these
+# materials at grazing view; the matte factor is now (1 - F(n.wi))(1 - F(n.wo)) (brdf.glsl).
 @pytest.mark.parametrize("roughness", [0.3, 0.15])
 def test_brdf_white_furnace_smooth_plastic(roughness):
     params = dict(roughness=roughness, metallic=0.0, specular=0.04)

@@ -1,4 +1,4 @@
-// The factored BRDF of eq. 3: f = m (1 - F)^2 + g F, with
+// The factored BRDF of eq. 3: f = m (1 - F(wi))(1 - F(wo)) + g F, with
 //   m: Lambert, albedo (1 - metallic) / pi,
 //   g: GGX, D G / (4 |n.wi| |n.wo|), alpha = roughness^2, G = G1(wi) G1(wo) (separable Smith),
 //   F: Schlick, F0 + (1 - F0)(1 - h.wo)^5, F0 = mix(specular, albedo, metallic);
@@ -68,7 +68,11 @@ void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f
     if (nol <= 0.0 || nov <= 0.0) return;
     vec3 h = normalize(wi + wo);
     vec3 F = surface_fresnel(s, dot(wo, h));
-    f_matte = (1.0 - F) * (1.0 - F) * s.albedo * (1.0 - s.metallic) / PI;
+    // The (1 - F)^2 of eq. 3 is taken as (1 - F(n.wi)) (1 - F(n.wo)): equal to it at the
+    // mirror direction ws, where eq. 7 factors it out (so demodulation is unchanged), and
+    // reciprocal. With F(h.wo) in both places a smooth plastic reflected up to 1.24x the
+    // light it received at grazing view (tests/test_physics.py's white furnace of the BRDF).
+    f_matte = (1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov)) * s.albedo * (1.0 - s.metallic) / PI;
 #ifdef HAS_SPECULAR
     if (!is_delta(s)) {
         float a = ggx_alpha(s);

@@ -158,7 +158,10 @@ def brdf_eval(s: Surfaces, n, wo, wi, has_specular: bool = True):
     ok = (nol > 0.0) & (nov > 0.0)
     h = normalize(wi + wo)
     F = surface_fresnel(s, dot(wo, h))
-    fm = (1.0 - F) ** 2 * s.albedo * (1.0 - s.metallic)[:, None] / np.pi
+    # (1 - F)^2 of eq. 3 taken as (1 - F(n.wi)) (1 - F(n.wo)): equal to it at the mirror
+    # direction, where eq. 7 factors it out, reciprocal, and it never creates energy.
+    fm = ((1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov))) * s.albedo \
+        * (1.0 - s.metallic)[:, None] / np.pi
     fg = np.zeros_like(fm)
     if has_specular:
         a = s.alpha
