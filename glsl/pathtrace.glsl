@@ -17,6 +17,9 @@ uniform uint u_sample;
 uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_object_id;
+#ifdef HAS_MESH
+uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric normal offsets rays
+#endif
 #endif
 
 layout(rgba32f) uniform image2D img_diffuse;
@@ -50,12 +53,18 @@ void shade(ivec2 pixel) {
     vec4 nf = texelFetch(u_normal, pixel, 0);
     vec3 n = nf.xyz, ng = nf.xyz;
     bool front = nf.w > 0.0;
+#ifdef HAS_MESH
+    ng = texelFetch(u_geo_normal, pixel, 0).xyz;
+#endif
 #else
     Hit h = trace_scene(u_cam_pos, rd, INF, false);
     int obj = h.object;
     vec3 p = u_cam_pos + h.t * rd;
     bool front = dot(rd, h.normal) < 0.0;
     vec3 ng = h.normal, n = front ? h.normal : -h.normal;
+#ifdef HAS_MESH
+    n = facing_shading_normal(h, n, -rd);
+#endif
 #endif
     if (obj < 0) {
         vec3 sky = escaped_radiance(rd, 0.0);
@@ -106,6 +115,9 @@ void shade(ivec2 pixel) {
         p = ro + next.t * bs.wi;
         ng = next.normal;
         n = front2 ? next.normal : -next.normal;
+#ifdef HAS_MESH
+        n = facing_shading_normal(next, n, -bs.wi);
+#endif
         wo = -bs.wi;
         s = s2;
     }

@@ -2,7 +2,11 @@
 // Writes: position (xyz, w = 1 on a hit), normal (world, facing the camera; w = +1 if the
 // front face was hit, -1 the back), depth (view-space z, 0 where nothing is hit), albedo,
 // material (roughness, metallic, specular, glossy flag), motion (pixels, current minus
-// previous), object_id (-1 where nothing is hit).
+// previous), object_id (-1 where nothing is hit); with meshes also geo_normal (the geometric
+// normal facing the camera, for ray offsets, where `normal` holds the smooth shading normal).
+// MESH_RASTER: the meshes were rasterized first (prepass_raster.glsl) into a visibility
+// buffer of triangle ids; here their hit is resolved and merged by depth with the rays of
+// the other shapes (the hybrid). Without it, primary rays trace the meshes' BVH too.
 #include "lib/intersect.glsl"
 #include "lib/camera.glsl"
 
@@ -13,11 +17,24 @@ layout(rgba32f) uniform writeonly image2D img_albedo;
 layout(rgba32f) uniform writeonly image2D img_material;
 layout(rg32f) uniform writeonly image2D img_motion;
 layout(r32f) uniform writeonly image2D img_object_id;
+#ifdef HAS_MESH
+layout(rgba16f) uniform writeonly image2D img_geo_normal;
+#endif
+#ifdef MESH_RASTER
+uniform isampler2D u_visibility;   // 1 + the triangle drawn at this pixel; 0: none
+#endif
 
 void shade(ivec2 pixel) {
     vec2 centre = vec2(pixel) + 0.5;
     vec3 rd = camera_ray(centre);
+#ifdef MESH_RASTER
+    Hit h = no_hit(INF);
+    int tri = texelFetch(u_visibility, pixel, 0).r - 1;
+    if (tri >= 0) resolve_triangle(tri, u_cam_pos, rd, h);
+    trace_objects(u_cam_pos, rd, h, false);     // the other shapes, where nearer than the mesh
+#else
     Hit h = trace_scene(u_cam_pos, rd, INF, false);
+#endif
     if (h.object < 0) {
         imageStore(img_position, pixel, vec4(0.0));
         imageStore(img_normal, pixel, vec4(0.0));
@@ -26,11 +43,18 @@ void shade(ivec2 pixel) {
         imageStore(img_material, pixel, vec4(0.0));
         imageStore(img_motion, pixel, vec4(centre - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
         imageStore(img_object_id, pixel, vec4(-1.0));
+#ifdef HAS_MESH
+        imageStore(img_geo_normal, pixel, vec4(0.0));
+#endif
         return;
     }
     vec3 p = u_cam_pos + h.t * rd;
     bool front = dot(rd, h.normal) < 0.0;
     vec3 n = front ? h.normal : -h.normal;
+#ifdef HAS_MESH
+    imageStore(img_geo_normal, pixel, vec4(n, front ? 1.0 : -1.0));
+    n = facing_shading_normal(h, n, -rd);
+#endif
     Material m = materials[objects[h.object].info.y];
     vec3 previous = p - objects[h.object].velocity.xyz;
     imageStore(img_position, pixel, vec4(p, 1.0));

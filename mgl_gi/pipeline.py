@@ -61,6 +61,8 @@ class Pipeline:
         self.passes = [p for p in build_passes(self.settings.denoise) if p.needed(self.features, self.settings)]
         self.timer = PassTimer(self.ctx)
         self._ssbos: dict[int, object] = {}
+        self._uploaded: dict[int, object] = {}
+        self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
         self._state: dict = {}
         self._last_frame: int | None = None
 
@@ -70,8 +72,14 @@ class Pipeline:
 
     def _upload_scene(self, frame: int):
         packed = pack_scene(self.scene, frame)
-        for binding, arr in enumerate((packed.objects, packed.materials, packed.lights)):
+        for binding, arr in packed.storage().items():
+            if self._uploaded.get(binding) is arr:     # static mesh data: uploaded once
+                continue
+            self._uploaded[binding] = arr
             data = arr.tobytes()
+            if len(data) > self._max_ssbo:
+                raise MglGiError(f"the scene's storage buffer {binding} needs {len(data) >> 20} MiB, more than "
+                                 f"this GL driver allows ({self._max_ssbo >> 20} MiB): use fewer triangles")
             buf = self._ssbos.get(binding)
             if buf is None or buf.size != len(data):
                 if buf is not None:
@@ -82,7 +90,7 @@ class Pipeline:
                 buf.write(data)
         return {"u_num_objects": packed.num_objects, "u_num_lights": packed.num_lights,
                 "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
-                "u_scene_eps": float(packed.scene_eps)}
+                "u_scene_eps": float(packed.scene_eps), **packed.mesh_uniforms()}
 
     def frame_context(self, frame: int) -> FrameContext:
         scene_uniforms = self._upload_scene(frame)
@@ -111,6 +119,7 @@ class Pipeline:
         for b in self._ssbos.values():
             b.release()
         self._ssbos.clear()
+        self._uploaded.clear()
 
 
 AOV_BUFFERS = ("albedo", "normal", "depth", "motion", "diffuse", "specular", "position", "emission", "object_id")

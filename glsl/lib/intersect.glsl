@@ -1,5 +1,6 @@
 // Closest-hit and any-hit queries over the scene's objects: analytic shapes
-// in closed form, SDF shapes (torus, mandelbulb) by sphere tracing (lib/sdf.glsl).
+// in closed form, SDF shapes (torus, mandelbulb) by sphere tracing (lib/sdf.glsl),
+// triangle meshes through their BVH (lib/bvh.glsl).
 #include "lib/scene.glsl"
 #ifdef HAS_SDF
 #include "lib/sdf.glsl"
@@ -8,8 +9,29 @@
 struct Hit {
     float t;
     int object;        // -1: nothing hit
-    vec3 normal;       // unit, outward (for quads and planes: their stated normal)
+    vec3 normal;       // unit, outward (for quads and planes: their stated normal); geometric
+    vec3 shading_normal;  // the normal to shade with: a mesh's interpolated vertex normal, else = normal
 };
+
+Hit no_hit(float tmax) {
+    Hit h;
+    h.t = tmax;
+    h.object = -1;
+    h.normal = vec3(0.0, 1.0, 0.0);
+    h.shading_normal = h.normal;
+    return h;
+}
+
+#ifdef HAS_MESH
+#include "lib/bvh.glsl"
+
+// The shading normal of a hit on the side of `n_facing` (its geometric normal turned
+// towards wo); where the interpolated normal turns away from wo, the geometric one.
+vec3 facing_shading_normal(Hit h, vec3 n_facing, vec3 wo) {
+    vec3 ns = dot(h.shading_normal, n_facing) < 0.0 ? -h.shading_normal : h.shading_normal;
+    return dot(ns, wo) > 0.0 ? ns : n_facing;
+}
+#endif
 
 vec3 rotate_y(vec3 v, float angle) {
     float c = cos(angle), s = sin(angle);
@@ -71,11 +93,8 @@ bool hit_quad(vec3 ro, vec3 rd, vec3 corner, vec3 e1, vec3 e2, float tmax, out f
     return alpha >= 0.0 && alpha <= 1.0 && beta >= 0.0 && beta <= 1.0;
 }
 
-Hit trace_scene(vec3 ro, vec3 rd, float tmax, bool any_hit) {
-    Hit h;
-    h.t = tmax;
-    h.object = -1;
-    h.normal = vec3(0.0, 1.0, 0.0);
+// The analytic and SDF objects nearer than h.t; updates h.
+void trace_objects(vec3 ro, vec3 rd, inout Hit h, bool any_hit) {
     for (int i = 0; i < u_num_objects; ++i) {
         Object o = objects[i];
         float t;
@@ -92,6 +111,11 @@ Hit trace_scene(vec3 ro, vec3 rd, float tmax, bool any_hit) {
         } else if (shape == SHAPE_QUAD) {
             hit = hit_quad(ro, rd, o.a.xyz, o.b.xyz, o.c.xyz, h.t, t, n);
         }
+#ifdef HAS_MESH
+        else if (shape == SHAPE_MESH) {
+            continue;                    // traced through its BVH (trace_meshes)
+        }
+#endif
 #ifdef HAS_SDF
         else {
             hit = march_sdf(o, ro, rd, h.t, t, n);
@@ -101,9 +125,19 @@ Hit trace_scene(vec3 ro, vec3 rd, float tmax, bool any_hit) {
             h.t = t;
             h.object = i;
             h.normal = n;
-            if (any_hit) return h;
+            h.shading_normal = n;
+            if (any_hit) return;
         }
     }
+}
+
+Hit trace_scene(vec3 ro, vec3 rd, float tmax, bool any_hit) {
+    Hit h = no_hit(tmax);
+#ifdef HAS_MESH
+    // Meshes first: their hit bounds the sphere tracing of SDF shapes.
+    if (trace_meshes(ro, rd, h, any_hit) && any_hit) return h;
+#endif
+    trace_objects(ro, rd, h, any_hit);
     return h;
 }
 

@@ -7,6 +7,7 @@
 #define SHAPE_QUAD 3
 #define SHAPE_TORUS 4
 #define SHAPE_MANDELBULB 5
+#define SHAPE_MESH 6
 
 #define LIGHT_QUAD 0
 #define LIGHT_POINT 1
@@ -14,11 +15,12 @@
 
 struct Object {
     vec4 a;            // sphere: centre, radius | box: centre, rotate_y (rad) | plane: point | quad: corner
-                       // torus: centre, major | mandelbulb: centre, scale
+                       // torus: centre, major | mandelbulb: centre, scale | mesh: bounds min at this frame
     vec4 b;            // box: half size | plane: unit normal | quad: edge1 | torus: minor | mandelbulb: power, iterations
+                       // mesh: bounds max
     vec4 c;            // quad: edge2
     vec4 velocity;     // metres per frame (motion vectors)
-    ivec4 info;        // shape, material index, light index (-1: none), 0
+    ivec4 info;        // shape, material index, light index (-1: none), mesh index (meshes[], lib/bvh.glsl)
 };
 
 struct Material {

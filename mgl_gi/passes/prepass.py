@@ -1,14 +1,141 @@
-"""Stage 1: primary visibility into the G-buffer (glsl/prepass.glsl; oracle: oracle/prepass.py)."""
+"""Stage 1: primary visibility into the G-buffer (glsl/prepass.glsl; oracle: oracle/prepass.py).
+
+Triangle meshes are either rasterized (`mesh_primary = "raster"`, the paper's hybrid:
+glsl/prepass_raster.glsl draws a visibility buffer, prepass.glsl resolves it and merges it
+by depth with the ray-traced shapes) or traced through their BVH like every other shape
+(`"ray"`). tools/bench_bvh.py measures both; the default is the faster one there.
+"""
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..buffers import BufferSpec, register_buffer
+from ..errors import ShaderError
+from ..gl.preprocess import preprocess
 from .base import FrameContext, RenderPass
+
+register_buffer(BufferSpec("geo_normal", 4, "f2", "rgba16f",
+                           "geometric normal facing the camera (ray offsets); differs from `normal` "
+                           "on smooth-shaded meshes; written only for scenes with meshes"))
+
+MESH_PRIMARY = ("raster", "ray")
 
 
 class Prepass(RenderPass):
     name = "prepass"
     reads = ()
-    writes = ("position", "normal", "depth", "albedo", "material", "motion", "object_id")
+    writes = ("position", "normal", "depth", "albedo", "material", "motion", "object_id", "geo_normal")
+
+    @dataclass(frozen=True)
+    class Params:
+        mesh_primary: str = "raster"   # how primary rays find meshes: "raster" or "ray" (BVH)
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        if self.params.mesh_primary not in MESH_PRIMARY:
+            raise ValueError(f"prepass: mesh_primary must be one of {MESH_PRIMARY}, not {self.params.mesh_primary!r}")
+        self._raster = None
+
+    def rasterizes(self, fc: FrameContext) -> bool:
+        return fc.features.has_mesh and self.params.mesh_primary == "raster"
+
+    def defines(self, features, settings) -> dict:
+        return {"MESH_RASTER": 1} if features.has_mesh and self.params.mesh_primary == "raster" else {}
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
-        self.scene_call(fc).write(fc.buffers, *self.writes).dispatch(s.width, s.height)
+        writes = self.writes if fc.features.has_mesh else tuple(w for w in self.writes if w != "geo_normal")
+        call = self.scene_call(fc)
+        if self.rasterizes(fc):
+            if self._raster is None or self._raster.ctx is not fc.ctx:
+                self._raster = MeshRasterizer(fc.ctx, fc.defines)
+            call.read_as("u_visibility", self._raster.draw(fc))
+        call.write(fc.buffers, *writes).dispatch(s.width, s.height)
+
+
+class MeshRasterizer:
+    """Draws all mesh triangles into a visibility buffer (R32I: 1 + triangle id, 0 = none)."""
+
+    def __init__(self, ctx, defines: dict):
+        import moderngl
+        self.ctx = ctx
+        sources = {}
+        for stage in ("VERTEX_STAGE", "FRAGMENT_STAGE"):
+            d = dict(defines)
+            d[stage] = 1
+            sources[stage] = preprocess("prepass_raster.glsl", d)
+        try:
+            self.program = ctx.program(vertex_shader=sources["VERTEX_STAGE"][0],
+                                       fragment_shader=sources["FRAGMENT_STAGE"][0])
+        except moderngl.Error as e:
+            raise ShaderError("prepass_raster.glsl: GLSL compile/link failed:\n"
+                              + sources["VERTEX_STAGE"][1].explain(str(e))) from None
+        self.vao = ctx.vertex_array(self.program, [])
+        self._targets = {}
+
+    def _target(self, width: int, height: int):
+        if (width, height) not in self._targets:
+            vis = self.ctx.texture((width, height), 1, dtype="i4")
+            vis.filter = (self.ctx.NEAREST, self.ctx.NEAREST)   # an integer texture must not filter
+            depth = self.ctx.depth_renderbuffer((width, height))
+            self._targets[(width, height)] = (vis, self.ctx.framebuffer([vis], depth))
+        return self._targets[(width, height)]
+
+    def draw(self, fc: FrameContext):
+        """Rasterizes this frame's meshes; returns the visibility texture."""
+        import moderngl
+        s = fc.settings
+        vis, fbo = self._target(s.width, s.height)
+        fbo.use()
+        self.ctx.viewport = (0, 0, s.width, s.height)
+        fbo.clear(depth=1.0)
+        vis.write(np.zeros((s.height, s.width), np.int32).tobytes())
+        u = fc.scene_uniforms
+        view_proj = view_projection(fc.camera_uniforms, s.width / s.height,
+                                    u["u_mesh_bounds_min"], u["u_mesh_bounds_max"])
+        if view_proj is None:                     # every mesh behind the camera
+            return vis
+        for binding, buf in fc.scene_buffers.items():
+            buf.bind_to_storage_buffer(binding)
+        for name, value in (("u_view_proj", view_proj), ("u_cam_pos", fc.camera_uniforms["u_cam_pos"])):
+            if name in self.program:
+                self.program[name].write(np.ascontiguousarray(value, np.float32).tobytes())
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)     # meshes are two-sided, as for the rays
+        try:
+            self.vao.render(moderngl.TRIANGLES, vertices=3 * int(u["u_num_triangles"]))
+        finally:
+            self.ctx.disable(moderngl.DEPTH_TEST)
+        return vis
+
+
+def view_projection(cam: dict, aspect: float, lo, hi):
+    """The matrix from camera-relative positions to clip space for the pixel-centre rays of
+    lib/camera.glsl, or None when the meshes' bounds lie behind the camera.
+
+    Near and far planes enclose the meshes' bounds: far just past the farthest corner, near
+    at the nearest one, but no nearer than 1e-4 of far (24-bit depth keeps ~1e-3 relative
+    resolution there). Geometry nearer than that to the camera is clipped.
+    """
+    f = np.asarray(cam["u_cam_forward"], np.float64)
+    r = np.asarray(cam["u_cam_right"], np.float64)
+    up = np.asarray(cam["u_cam_up"], np.float64)
+    t = float(cam["u_tan_half_fov"])
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    z = (corners - np.asarray(cam["u_cam_pos"])) @ f
+    far = float(z.max()) * 1.001
+    if not far > 0:
+        return None
+    near = max(float(z.min()) * 0.999, 1e-4 * far)
+    if not math.isfinite(near) or near >= far:
+        near = 1e-4 * far
+    a, b = (far + near) / (far - near), -2.0 * far * near / (far - near)
+    m = np.zeros((4, 4))
+    m[0, :3] = r / (t * aspect)
+    m[1, :3] = -up / t                # image row 0 (the top) at texture row 0: flip y
+    m[2, :3], m[2, 3] = a * f, b
+    m[3, :3] = f
+    return m.T                        # GLSL mat4 uniforms are column-major

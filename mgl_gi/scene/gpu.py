@@ -6,16 +6,39 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import MglGiError
 from . import model as m
+from .bvh import NODE_DTYPE
+from .mesh import mesh_geometry
 
-SHAPE_IDS = {m.Sphere: 0, m.Box: 1, m.Plane: 2, m.Quad: 3, m.Torus: 4, m.Mandelbulb: 5}
+SHAPE_IDS = {m.Sphere: 0, m.Box: 1, m.Plane: 2, m.Quad: 3, m.Torus: 4, m.Mandelbulb: 5, m.Mesh: 6}
 LIGHT_QUAD, LIGHT_POINT, LIGHT_SUN = 0, 1, 2
 
 OBJECT_DTYPE = np.dtype([("a", "<f4", 4), ("b", "<f4", 4), ("c", "<f4", 4), ("velocity", "<f4", 4), ("info", "<i4", 4)])
 MATERIAL_DTYPE = np.dtype([("albedo_roughness", "<f4", 4), ("emission_metallic", "<f4", 4), ("specular_glossy", "<f4", 4)])
 LIGHT_DTYPE = np.dtype([("info", "<i4", 4), ("a", "<f4", 4), ("b", "<f4", 4), ("c", "<f4", 4), ("radiance", "<f4", 4)])
+# Meshes (glsl/lib/bvh.glsl): an instance per scene mesh, the BVH nodes and triangles of all of
+# them (each mesh's nodes and triangles contiguous), 3 octahedral vertex normals per triangle.
+MESH_DTYPE = np.dtype([("offset", "<f4", 4), ("info", "<i4", 4)])
+TRIANGLE_DTYPE = np.dtype([("v0", "<f4", 3), ("mesh", "<i4"), ("v1", "<f4", 3), ("has_normals", "<i4"),
+                           ("v2", "<f4", 3), ("pad", "<i4")])
+TRIANGLE_NORMALS_DTYPE = np.dtype([("n", "<u4", 3), ("pad", "<u4")])
 assert OBJECT_DTYPE.itemsize == 80 and MATERIAL_DTYPE.itemsize == 48 and LIGHT_DTYPE.itemsize == 80
+assert MESH_DTYPE.itemsize == 32 and TRIANGLE_DTYPE.itemsize == 48 and TRIANGLE_NORMALS_DTYPE.itemsize == 16
+
+# SSBO bindings, as glsl/lib/scene.glsl and glsl/lib/bvh.glsl declare them.
+BIND_OBJECTS, BIND_MATERIALS, BIND_LIGHTS = 0, 1, 2
+BIND_MESHES, BIND_BVH_NODES, BIND_TRIANGLES, BIND_TRIANGLE_NORMALS = 3, 4, 5, 6
+
+
+@dataclass
+class PackedMeshes:
+    """The static part of a scene's meshes: built once, uploaded once, moved by `MESH_DTYPE.offset`."""
+    nodes: np.ndarray           # NODE_DTYPE, every mesh's BVH, child indices global
+    triangles: np.ndarray       # TRIANGLE_DTYPE, in leaf order
+    normals: np.ndarray         # TRIANGLE_NORMALS_DTYPE, one per triangle (1 dummy if no mesh is smooth)
+    roots: list                 # root node of each mesh
+    bounds: list                # (lo, hi) of each mesh at frame 0
+    base_colors: list           # linear RGB from each file, or None
 
 
 @dataclass
@@ -26,6 +49,31 @@ class PackedScene:
     num_objects: int
     num_lights: int
     scene_eps: float
+    meshes: np.ndarray = None       # MESH_DTYPE per mesh at this frame; None without meshes
+    mesh_data: PackedMeshes = None
+    mesh_bounds: tuple = None       # (lo, hi) of all meshes at this frame
+
+    @property
+    def num_meshes(self) -> int:
+        return 0 if self.meshes is None else len(self.meshes)
+
+    def storage(self) -> dict:
+        """SSBO binding -> array. The mesh arrays are the same objects from frame to frame
+        (cached), so an uploader can skip them when they have not changed."""
+        out = {BIND_OBJECTS: self.objects, BIND_MATERIALS: self.materials, BIND_LIGHTS: self.lights}
+        if self.meshes is not None:
+            out.update({BIND_MESHES: self.meshes, BIND_BVH_NODES: self.mesh_data.nodes,
+                        BIND_TRIANGLES: self.mesh_data.triangles,
+                        BIND_TRIANGLE_NORMALS: self.mesh_data.normals})
+        return out
+
+    def mesh_uniforms(self) -> dict:
+        """The uniforms glsl/lib/bvh.glsl and the rasterized prepass read (empty without meshes)."""
+        if self.meshes is None:
+            return {}
+        lo, hi = self.mesh_bounds
+        return {"u_num_meshes": self.num_meshes, "u_num_triangles": len(self.mesh_data.triangles),
+                "u_mesh_bounds_min": tuple(map(float, lo)), "u_mesh_bounds_max": tuple(map(float, hi))}
 
 
 def _unit(v):
@@ -59,6 +107,8 @@ def scene_extent(scene: m.Scene) -> float:
             pts += [tuple(c + s * (o.major + o.minor) for c in o.center) for s in (-1, 1)]
         elif isinstance(o, m.Mandelbulb):
             pts += [tuple(c + s * 1.25 * o.scale for c in o.center) for s in (-1, 1)]
+        elif isinstance(o, m.Mesh):
+            pts += [tuple(map(float, b)) for b in mesh_geometry(o).bounds]
     for l in scene.lights:
         if isinstance(l, m.QuadLight):
             pts += [l.corner, tuple(a + b + c for a, b, c in zip(l.corner, l.edge1, l.edge2))]
@@ -68,22 +118,93 @@ def scene_extent(scene: m.Scene) -> float:
     return float(max(np.max(p.max(axis=0) - p.min(axis=0)), 1e-6))
 
 
+def _oct_encode(n: np.ndarray) -> np.ndarray:
+    """Unit vectors (... x 3) as octahedral coordinates in one uint32 (GLSL unpackSnorm2x16: x low)."""
+    p = n[..., :2] / np.maximum(np.abs(n).sum(axis=-1, keepdims=True), 1e-30)
+    sign = np.where(p >= 0.0, 1.0, -1.0)
+    folded = (1.0 - np.abs(p[..., ::-1])) * sign
+    p = np.where(n[..., 2:3] < 0.0, folded, p)
+    q = np.round(np.clip(p, -1.0, 1.0) * 32767.0).astype(np.int32) & 0xFFFF
+    return (q[..., 0] | (q[..., 1] << 16)).astype(np.uint32)
+
+
+_PACKED_MESHES: dict = {}
+
+
+def pack_meshes(meshes: tuple) -> PackedMeshes:
+    """Every scene mesh's triangles and BVH in one set of arrays (cached for the last scene)."""
+    geoms = [mesh_geometry(o) for o in meshes]
+    hit = _PACKED_MESHES.get("last")
+    if hit is not None and len(hit[0]) == len(geoms) and all(a is b for a, b in zip(hit[0], geoms)):
+        return hit[1]
+    n_tri = sum(len(g.triangles) for g in geoms)
+    n_nodes = sum(len(g.bvh.nodes) for g in geoms)
+    nodes = np.zeros(n_nodes, NODE_DTYPE)
+    tris = np.zeros(n_tri, TRIANGLE_DTYPE)
+    smooth = any(g.normals is not None for g in geoms)
+    normals = np.zeros(n_tri if smooth else 1, TRIANGLE_NORMALS_DTYPE)
+    roots, node0, tri0 = [], 0, 0
+    for mi, g in enumerate(geoms):
+        nn, nt = len(g.bvh.nodes), len(g.triangles)
+        block = g.bvh.nodes.copy()
+        block["left_first"] += np.where(block["count"] > 0, tri0, node0)
+        nodes[node0:node0 + nn] = block
+        t = tris[tri0:tri0 + nt]
+        t["v0"], t["v1"], t["v2"] = g.triangles[:, 0], g.triangles[:, 1], g.triangles[:, 2]
+        t["mesh"] = mi
+        if g.normals is not None:
+            good = np.all(np.linalg.norm(g.normals, axis=2) > 0.5, axis=1)   # zero normals: flat
+            t["has_normals"] = good
+            normals["n"][tri0:tri0 + nt] = _oct_encode(g.normals)
+        roots.append(node0)
+        node0 += nn
+        tri0 += nt
+    packed = PackedMeshes(nodes, tris, normals, roots, [g.bounds for g in geoms], [g.base_color for g in geoms])
+    _PACKED_MESHES["last"] = (geoms, packed)
+    return packed
+
+
 def pack_scene(scene: m.Scene, frame: float = 0.0) -> PackedScene:
-    """The scene at `frame` (objects moved by velocity * frame), as std430 arrays."""
+    """The scene at `frame` (objects moved by velocity * frame), as std430 arrays.
+
+    Objects keep the scene file's order (their index is the G-buffer's object_id); the
+    quad lights' emitting quads follow. Materials: the file's, then one per quad light,
+    then one per mesh without a `material` (the file's base colour on the defaults).
+    """
     mats = list(scene.materials.values())
     n_quad_lights = sum(isinstance(l, m.QuadLight) for l in scene.lights)
-    materials = np.zeros(max(1, len(mats) + n_quad_lights), MATERIAL_DTYPE)
+    meshes = [o for o in scene.objects if isinstance(o, m.Mesh)]
+    mesh_data = pack_meshes(tuple(meshes)) if meshes else None
+    n_mesh_mats = sum(not o.material for o in meshes)
+    materials = np.zeros(max(1, len(mats) + n_quad_lights + n_mesh_mats), MATERIAL_DTYPE)
     for i, mat in enumerate(mats):
         materials[i] = ((*mat.albedo, mat.roughness), (*mat.emission, mat.metallic),
                         (mat.specular, float(mat.is_glossy(scene.glossy_threshold)), 0, 0))
-    analytic = [o for o in scene.objects if not isinstance(o, m.Mesh)]
-    if len(analytic) != len(scene.objects):
-        raise MglGiError("mesh objects need the BVH tracer, which this build does not have yet")
-    objects = np.zeros(max(1, len(analytic) + n_quad_lights), OBJECT_DTYPE)
-    for i, o in enumerate(analytic):
+    objects = np.zeros(max(1, len(scene.objects) + n_quad_lights), OBJECT_DTYPE)
+    instances = np.zeros(len(meshes), MESH_DTYPE) if meshes else None
+    next_mesh_material = len(mats) + n_quad_lights
+    bounds_lo, bounds_hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for i, o in enumerate(scene.objects):
         rec = objects[i]
         shift = np.asarray(o.velocity) * frame
         rec["velocity"][:3] = o.velocity
+        if isinstance(o, m.Mesh):
+            mi = len([x for x in scene.objects[:i] if isinstance(x, m.Mesh)])
+            if o.material:
+                mat = scene.material_index(o.material)
+            else:
+                mat = next_mesh_material
+                next_mesh_material += 1
+                d = m.Material("<mesh default>")
+                albedo = mesh_data.base_colors[mi] or d.albedo
+                materials[mat] = ((*albedo, d.roughness), (*d.emission, d.metallic),
+                                  (d.specular, float(d.is_glossy(scene.glossy_threshold)), 0, 0))
+            rec["info"] = (SHAPE_IDS[m.Mesh], mat, -1, mi)
+            lo, hi = mesh_data.bounds[mi]
+            rec["a"][:3], rec["b"][:3] = lo + shift, hi + shift
+            instances[mi] = ((*shift, 0.0), (mesh_data.roots[mi], i, mat, 0))
+            bounds_lo, bounds_hi = np.minimum(bounds_lo, lo + shift), np.maximum(bounds_hi, hi + shift)
+            continue
         rec["info"] = (SHAPE_IDS[type(o)], scene.material_index(o.material), -1, 0)
         if isinstance(o, m.Sphere):
             rec["a"] = (*(np.asarray(o.center) + shift), o.radius)
@@ -104,7 +225,7 @@ def pack_scene(scene: m.Scene, frame: float = 0.0) -> PackedScene:
             rec["a"] = (*(np.asarray(o.center) + shift), o.scale)
             rec["b"][:2] = (o.power, o.iterations)
     lights = np.zeros(max(1, len(scene.lights)), LIGHT_DTYPE)
-    next_object, next_material = len(analytic), len(mats)
+    next_object, next_material = len(scene.objects), len(mats)
     for li, l in enumerate(scene.lights):
         rec = lights[li]
         if isinstance(l, m.QuadLight):
@@ -128,7 +249,8 @@ def pack_scene(scene: m.Scene, frame: float = 0.0) -> PackedScene:
             rec["a"][:3] = _unit(l.direction)
             rec["b"][:2] = (cos_max, solid)
             rec["radiance"][:3] = radiance
-    return PackedScene(objects, materials, lights, next_object, len(scene.lights), 1e-5 * scene_extent(scene))
+    return PackedScene(objects, materials, lights, next_object, len(scene.lights), 1e-5 * scene_extent(scene),
+                       instances, mesh_data, (bounds_lo, bounds_hi) if meshes else None)
 
 
 def camera_basis(state: m.CameraState):

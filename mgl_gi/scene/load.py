@@ -225,6 +225,11 @@ def _mesh(r: _Reader, mat: str, base: Path) -> m.Mesh:
     resolved = (base / file) if not Path(file).is_absolute() else Path(file)
     if not resolved.is_file():
         r.fail("file", "an existing mesh file (relative to the scene file's folder)", str(resolved))
+    from .mesh import MeshError, load_mesh_file     # trimesh is imported only for scenes with meshes
+    try:
+        load_mesh_file(resolved)                     # read once here (cached): errors name the key
+    except MeshError as e:
+        r.fail("file", "a mesh file with triangles (OBJ, PLY, STL, GLB/glTF)", f"<{e}>")
     return m.Mesh(mat, str(resolved), r.vec3("translate", (0.0, 0.0, 0.0)),
                   r.number("scale", 1.0, positive=True), r.number("rotate_y", 0.0), _velocity(r))
 
