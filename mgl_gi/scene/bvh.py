@@ -91,7 +91,9 @@ def build_bvh(lo: np.ndarray, hi: np.ndarray, max_leaf: int = MAX_LEAF, bins: in
         axis = np.argmax(ext, axis=1)
         rk = np.arange(k)
         ext_a, cmin_a = ext[rk, axis], cmin[rk, axis]
-        scale = (nb / np.where(ext_a > 0, ext_a, 1) * (ext_a > 0)).astype(np.float32)
+        # float64: nb / ext stays finite for the tiniest float32 extents.
+        ext_a = ext_a.astype(np.float64)
+        scale = np.where(ext_a > 0, nb / np.where(ext_a > 0, ext_a, 1.0), 0.0)
         c_a = np.take_along_axis(c, axis[seg][:, None], 1)[:, 0]
         b = np.clip((c_a - cmin_a[seg]) * scale[seg], 0, (nb - 1)[seg]).astype(np.int32)
         best_cost, best_plane, best_nl = _best_splits(seg, b, tlo, thi, count, nb)
@@ -99,8 +101,8 @@ def build_bvh(lo: np.ndarray, hi: np.ndarray, max_leaf: int = MAX_LEAF, bins: in
         with np.errstate(divide="ignore", invalid="ignore"):
             split_cost = TRAVERSAL_COST + best_cost / node_area
         valid = np.isfinite(best_cost) & (node_area > 0)
-        leaf = (count <= 1) | ((count <= max_leaf) & (~valid | (split_cost >= count)))
-        if depth == max_depth and np.any(~leaf):
+        leaf = (count <= 1) | ((count <= max_leaf) & (~valid | (split_cost >= count) | (depth >= max_depth)))
+        if depth >= max_depth and np.any(~leaf):
             raise AssertionError("build_bvh: depth guard failed")   # cannot happen: see the cap invariant
         # SAH splits that would leave a child too big for the remaining depth: median instead.
         child_cap = cap[min(depth + 1, max_depth)]
@@ -257,8 +259,9 @@ def intersect_watertight(orig, dirs, v0, v1, v2, tmax=np.inf):
     between two triangles that share an edge. Returns t (inf on a miss), the triangle
     index (-1) and the barycentric weights of v0, v1, v2 (R x 3).
     """
-    orig = np.asarray(orig, np.float64); dirs = np.asarray(dirs, np.float64)
-    v0, v1, v2 = (np.asarray(v, np.float64) for v in (v0, v1, v2))
+    orig = np.asarray(orig, np.float64).reshape(-1, 3)
+    dirs = np.asarray(dirs, np.float64).reshape(-1, 3)
+    v0, v1, v2 = (np.asarray(v, np.float64).reshape(-1, 3) for v in (v0, v1, v2))
     r = len(orig)
     best_t = np.broadcast_to(np.asarray(tmax, np.float64), (r,)).copy()
     best_i = np.full(r, -1, np.int64)
@@ -266,37 +269,37 @@ def intersect_watertight(orig, dirs, v0, v1, v2, tmax=np.inf):
     kz = np.argmax(np.abs(dirs), axis=1)
     kx = (kz + 1) % 3
     ky = (kx + 1) % 3
-    flip = np.take_along_axis(dirs, kz[:, None], 1)[:, 0] < 0
+    flip = dirs[np.arange(r), kz] < 0
     kx, ky = np.where(flip, ky, kx), np.where(flip, kx, ky)
-    perm = np.stack([kx, ky, kz], axis=1)
-    d = np.take_along_axis(dirs, perm, 1)
-    sx, sy, sz = d[:, 0] / d[:, 2], d[:, 1] / d[:, 2], 1.0 / d[:, 2]
-    chunk = max(1, 1_000_000 // max(1, r))
-    for t0 in range(0, len(v0), chunk):
-        sl = slice(t0, t0 + chunk)
-        a, b, c = (np.take_along_axis(v[sl][None, :, :] - orig[:, None, :],
-                                      np.broadcast_to(perm[:, None, :], (r, len(v[sl]), 3)), 2)
-                   for v in (v0, v1, v2))
-        ax, ay = a[..., 0] - sx[:, None] * a[..., 2], a[..., 1] - sy[:, None] * a[..., 2]
-        bx, by = b[..., 0] - sx[:, None] * b[..., 2], b[..., 1] - sy[:, None] * b[..., 2]
-        cx, cy = c[..., 0] - sx[:, None] * c[..., 2], c[..., 1] - sy[:, None] * c[..., 2]
-        u = cx * by - cy * bx
-        v = ax * cy - ay * cx
-        w = bx * ay - by * ax
-        inside = ~(((u < 0) | (v < 0) | (w < 0)) & ((u > 0) | (v > 0) | (w > 0)))
-        det = u + v + w
-        inside &= det != 0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (u * a[..., 2] + v * b[..., 2] + w * c[..., 2]) * sz[:, None] / det
-        t = np.where(inside & (t > 0), t, np.inf)
-        j = np.argmin(t, axis=1)
-        tj = t[np.arange(r), j]
-        better = tj < best_t
-        best_t[better] = tj[better]
-        best_i[better] = j[better] + t0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bary = np.stack([u, v, w], axis=-1)[np.arange(r), j] / det[np.arange(r), j][:, None]
-        best_b[better] = bary[better]
+    perms = np.stack([kx, ky, kz], axis=1)
+    for perm in np.unique(perms, axis=0):          # rays with the same axis permutation together
+        rays = np.flatnonzero(np.all(perms == perm, axis=1))
+        o, d = orig[rays][:, perm], dirs[rays][:, perm]
+        sx, sy, sz = (d[:, 0] / d[:, 2])[:, None], (d[:, 1] / d[:, 2])[:, None], (1.0 / d[:, 2])[:, None]
+        chunk = max(1, 2_000_000 // max(1, len(rays)))
+        for t0 in range(0, len(v0), chunk):
+            a, b, c = (v[t0:t0 + chunk][:, perm][None] - o[:, None] for v in (v0, v1, v2))
+            ax, ay = a[..., 0] - sx * a[..., 2], a[..., 1] - sy * a[..., 2]
+            bx, by = b[..., 0] - sx * b[..., 2], b[..., 1] - sy * b[..., 2]
+            cx, cy = c[..., 0] - sx * c[..., 2], c[..., 1] - sy * c[..., 2]
+            u = cx * by - cy * bx
+            v = ax * cy - ay * cx
+            w = bx * ay - by * ax
+            inside = ~(((u < 0) | (v < 0) | (w < 0)) & ((u > 0) | (v > 0) | (w > 0)))
+            det = u + v + w
+            inside &= det != 0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (u * a[..., 2] + v * b[..., 2] + w * c[..., 2]) * sz / det
+            t = np.where(inside & (t > 0), t, np.inf)
+            j = np.argmin(t, axis=1)
+            rr = np.arange(len(rays))
+            tj = t[rr, j]
+            better = tj < best_t[rays]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                bary = np.stack([u[rr, j], v[rr, j], w[rr, j]], axis=1) / det[rr, j][:, None]
+            best_t[rays[better]] = tj[better]
+            best_i[rays[better]] = j[better] + t0
+            best_b[rays[better]] = bary[better]
     best_t[best_i < 0] = np.inf
     return best_t, best_i, best_b
 

@@ -132,7 +132,7 @@ def _read(path: str) -> MeshData:
             raise MeshError(f"{path}: a face refers to a vertex that does not exist")
         if not np.all(np.isfinite(v)):
             bad = int(np.count_nonzero(~np.isfinite(v).all(axis=1)))
-            raise MeshError(f"{path}: {bad} vertices have NaN or infinite coordinates")
+            raise MeshError(f"{path}: {bad} {'vertex has' if bad == 1 else 'vertices have'} NaN or infinite coordinates")
         # trimesh keeps a file's normals in the cache and computes them otherwise:
         # only cached normals came from the file.
         has_n = "vertex_normals" in g._cache
