@@ -304,6 +304,7 @@ def test_no_bvh_code_is_compiled_without_meshes(gl_ctx, tmp_path):
     assert r.pipeline.passes[0]._raster is None
     r.release()
     meshy = mgl_gi.Renderer(_blob_scene(tmp_path).with_render(width=16, height=16), ctx=gl_ctx)
+    meshy.pipeline.passes[0] = Prepass(Prepass.Params(mesh_primary="raster"))
     meshy.render()
     assert all("#define HAS_MESH" in p.source for p in compiled(meshy))
     assert any("u_num_meshes" in p._members for p in compiled(meshy))
@@ -321,4 +322,16 @@ def test_mesh_scene_file_renders(gl_ctx):
     ids = out["object_id"]
     assert np.count_nonzero(ids == 5) > 20 and np.count_nonzero(ids == 6) > 20
     np.testing.assert_allclose(out["albedo"][ids == 6][0], [0.85, 0.45, 0.12], atol=1 / 255)
+    r.release()
+
+
+@pytest.mark.parametrize("case, size, rasterized", [(0, (128, 96), True), (1, (32, 16), False)])
+def test_auto_primary_rasterizes_only_small_meshes(gl_ctx, tmp_path, case, size, rasterized):
+    """mesh_primary "auto" (the default) rasterizes while the meshes have at most 0.7 triangles
+    per pixel (where tools/bench_bvh.py found the rasterizer faster) and traces the BVH beyond."""
+    scene = _blob_scene(tmp_path).with_render(width=size[0], height=size[1])   # 5120 triangles
+    r = mgl_gi.Renderer(scene, ctx=gl_ctx)
+    assert r.pipeline.passes[0].params.mesh_primary == "auto"
+    r.render()
+    assert (r.pipeline.passes[0]._raster is not None) == rasterized
     r.release()

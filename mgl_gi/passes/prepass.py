@@ -3,7 +3,10 @@
 Triangle meshes are either rasterized (`mesh_primary = "raster"`, the paper's hybrid:
 glsl/prepass_raster.glsl draws a visibility buffer, prepass.glsl resolves it and merges it
 by depth with the ray-traced shapes) or traced through their BVH like every other shape
-(`"ray"`). tools/bench_bvh.py measures both; the default is the faster one there.
+(`"ray"`). The default, `"auto"`, keeps whichever is faster: tools/bench_bvh.py measured
+the rasterizer's cost growing with the triangle count and the BVH's with the pixel count
+(barely with triangles), crossing near 0.7 triangles per pixel on llvmpipe (320x180:
+16k triangles raster 0.91x the time of rays, 64k 1.16x, 1M 7x; 160x90: 1k 0.37x).
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ register_buffer(BufferSpec("geo_normal", 4, "f2", "rgba16f",
                            "geometric normal facing the camera (ray offsets); differs from `normal` "
                            "on smooth-shaded meshes; written only for scenes with meshes"))
 
-MESH_PRIMARY = ("raster", "ray")
+MESH_PRIMARY = ("auto", "raster", "ray")
 
 
 class Prepass(RenderPass):
@@ -31,25 +34,34 @@ class Prepass(RenderPass):
 
     @dataclass(frozen=True)
     class Params:
-        mesh_primary: str = "raster"   # how primary rays find meshes: "raster" or "ray" (BVH)
+        mesh_primary: str = "auto"     # how primary rays find meshes: "raster", "ray" (BVH) or "auto"
+        raster_max_triangles_per_pixel: float = 0.7   # "auto" rasterizes up to this many (llvmpipe)
 
     def __init__(self, params=None):
         super().__init__(params)
         if self.params.mesh_primary not in MESH_PRIMARY:
             raise ValueError(f"prepass: mesh_primary must be one of {MESH_PRIMARY}, not {self.params.mesh_primary!r}")
         self._raster = None
+        self._rasterize = self.params.mesh_primary == "raster"
 
     def rasterizes(self, fc: FrameContext) -> bool:
-        return fc.features.has_mesh and self.params.mesh_primary == "raster"
+        """Whether this frame's meshes are rasterized (else traced through their BVH)."""
+        if not fc.features.has_mesh or self.params.mesh_primary == "ray":
+            return False
+        if self.params.mesh_primary == "raster":
+            return True
+        pixels = fc.settings.width * fc.settings.height
+        return fc.scene_uniforms.get("u_num_triangles", 0) <= self.params.raster_max_triangles_per_pixel * pixels
 
     def defines(self, features, settings) -> dict:
-        return {"MESH_RASTER": 1} if features.has_mesh and self.params.mesh_primary == "raster" else {}
+        return {"MESH_RASTER": 1} if features.has_mesh and self._rasterize else {}
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
         writes = self.writes if fc.features.has_mesh else tuple(w for w in self.writes if w != "geo_normal")
+        self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
         call = self.scene_call(fc)
-        if self.rasterizes(fc):
+        if self._rasterize:
             if self._raster is None or self._raster.ctx is not fc.ctx:
                 self._raster = MeshRasterizer(fc.ctx, fc.defines)
             call.read_as("u_visibility", self._raster.draw(fc))
