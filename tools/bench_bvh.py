@@ -13,7 +13,8 @@ vertex normals, and placed in the same scene (floor, sun, fixed camera). For eac
   time / pixels) and of incoherent rays (the raycast kernel, random rays from points around
   the torus), medians of --runs runs;
 - the prepass with mesh_primary="raster" against "ray" (the hybrid against all rays);
-- one full frame (prepass, 1 spp path trace with 4 bounces, compose) at the large size.
+- one full frame (prepass with the default mesh_primary "auto", 1 spp path trace with
+  4 bounces, compose) at each size.
 
 Ratios (large / small) are taken within the same run. Timings on llvmpipe count CPU time
 between glFinish calls; the machine may be shared, so only the ratios are meaningful.
@@ -157,8 +158,12 @@ def bench_size(ctx, folder: Path, triangles: int, args) -> dict:
     out["incoherent_ray_ns"] = median_ms(lambda: rc.trace(origins, dirs), args.runs) * 1e6 / k
     rc.release()
 
-    # A whole frame with the default prepass (prepass, path trace, compose).
-    r = renderers[Prepass.Params().mesh_primary]
+    for r in renderers.values():
+        r.release()
+    # A whole frame with the default prepass ("auto": rays or raster by triangles per pixel).
+    r = mgl_gi.Renderer(scene, ctx=ctx)
+    r.render()
+    out["frame_prepass_rasterized"] = r.pipeline.passes[0]._raster is not None
     frame_ms = []
     for i in range(max(3, args.runs // 4)):
         t0 = time.perf_counter()
@@ -166,8 +171,7 @@ def bench_size(ctx, folder: Path, triangles: int, args) -> dict:
         frame_ms.append((time.perf_counter() - t0) * 1e3)
     out["frame_ms"] = statistics.median(frame_ms)
     out["frame_passes_ms"] = r.pipeline.render_frame(0).passes
-    for r in renderers.values():
-        r.release()
+    r.release()
     return out
 
 

@@ -15,7 +15,7 @@ def seed_hash(seed: int) -> int:
 
 class Pathtrace(RenderPass):
     name = "pathtrace"
-    reads = ("position", "normal", "object_id")
+    reads = ("position", "normal", "object_id", "geo_normal")   # geo_normal: meshes only
     writes = ("diffuse", "specular", "emission", "radiance")
 
     @dataclass(frozen=True)
