@@ -99,15 +99,15 @@ def bench_size(ctx, folder: Path, triangles: int, args) -> dict:
     import mgl_gi
     from mgl_gi.gl.raycast import RayCaster
     from mgl_gi.passes.prepass import Prepass
-    from mgl_gi.scene.gpu import pack_scene
-    from mgl_gi.scene.mesh import clear_caches, mesh_geometry
+    from mgl_gi.scene.gpu import clear_mesh_caches, pack_scene
+    from mgl_gi.scene.mesh import mesh_geometry
 
     out: dict = {}
     f, n = write_torus(folder, triangles)
     out["triangles"] = n
     scene_file = folder / f"scene_{n}.toml"
     scene_file.write_text(SCENE.format(w=args.width, h=args.height, file=f.name))
-    clear_caches()
+    clear_mesh_caches()
     t0 = time.perf_counter()
     scene = mgl_gi.load_scene(scene_file)                 # reads the PLY (trimesh)
     out["load_s"] = time.perf_counter() - t0

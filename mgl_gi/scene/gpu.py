@@ -131,6 +131,13 @@ def _oct_encode(n: np.ndarray) -> np.ndarray:
 _PACKED_MESHES: dict = {}
 
 
+def clear_mesh_caches() -> None:
+    """Forgets every mesh read, built or packed (frees their memory)."""
+    from .mesh import clear_caches
+    clear_caches()
+    _PACKED_MESHES.clear()
+
+
 def pack_meshes(meshes: tuple) -> PackedMeshes:
     """Every scene mesh's triangles and BVH in one set of arrays (cached for the last scene)."""
     geoms = [mesh_geometry(o) for o in meshes]
