@@ -19,10 +19,10 @@ uniform sampler2D u_normal;
 uniform sampler2D u_object_id;
 #endif
 
-layout(rgba32f) uniform image2D img_diffuse;
-layout(rgba32f) uniform image2D img_specular;
-layout(rgba32f) uniform image2D img_emission;
-layout(rgba32f) uniform image2D img_radiance;
+layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
+layout(RADIANCE_FORMAT) uniform image2D img_specular;
+layout(RADIANCE_FORMAT) uniform image2D img_emission;
+layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 
 vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
 

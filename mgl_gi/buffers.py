@@ -1,9 +1,11 @@
 """The named image buffers that passes read and write (DESIGN.md's AOV names), and their formats."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+
+PRECISIONS = ("full", "half")
 
 
 @dataclass(frozen=True)
@@ -13,6 +15,7 @@ class BufferSpec:
     dtype: str          # moderngl dtype: f4 (float32), f2 (half), f1 (unorm8)
     glsl_format: str    # the image format qualifier the shaders use
     doc: str
+    half_ok: bool = False  # may be stored as half floats (precision="half"); rgba only
 
 
 _SPECS = [
@@ -23,10 +26,10 @@ _SPECS = [
     BufferSpec("material", 4, "f4", "rgba32f", "roughness, metallic, specular, glossy flag"),
     BufferSpec("motion", 2, "f4", "rg32f", "pixels, current minus previous position"),
     BufferSpec("object_id", 1, "f4", "r32f", "object index; -1 on the sky"),
-    BufferSpec("diffuse", 4, "f4", "rgba32f", "demodulated matte radiance (eq. 7)"),
-    BufferSpec("specular", 4, "f4", "rgba32f", "demodulated glossy radiance (eq. 8)"),
-    BufferSpec("emission", 4, "f4", "rgba32f", "emitted radiance at the primary hit, or the sky"),
-    BufferSpec("radiance", 4, "f4", "rgba32f", "the path tracer's full estimate"),
+    BufferSpec("diffuse", 4, "f4", "rgba32f", "demodulated matte radiance (eq. 7)", half_ok=True),
+    BufferSpec("specular", 4, "f4", "rgba32f", "demodulated glossy radiance (eq. 8)", half_ok=True),
+    BufferSpec("emission", 4, "f4", "rgba32f", "emitted radiance at the primary hit, or the sky", half_ok=True),
+    BufferSpec("radiance", 4, "f4", "rgba32f", "the path tracer's full estimate", half_ok=True),
     BufferSpec("color", 4, "f4", "rgba32f", "final linear colour"),
     BufferSpec("display", 4, "f1", "rgba8", "tone-mapped sRGB, 8 bit"),
 ]
@@ -40,16 +43,37 @@ def register_buffer(spec: BufferSpec) -> None:
     BUFFERS[spec.name] = spec
 
 
-class BufferPool:
-    """The textures of one image size, created on first use, addressed by buffer name."""
+def half_spec(spec: BufferSpec) -> BufferSpec:
+    """The half-float version of a buffer: rgba16f, NumPy float16 (about 3 significant digits, max 65504)."""
+    return replace(spec, dtype="f2", glsl_format=spec.glsl_format.replace("32f", "16f"))
 
-    def __init__(self, ctx, width: int, height: int):
-        self.ctx, self.width, self.height = ctx, width, height
+
+class BufferPool:
+    """The textures of one image size, created on first use, addressed by buffer name.
+
+    precision="half" stores the buffers marked `half_ok` (the radiance and filter
+    buffers) as rgba16f; the G-buffer, moments and everything else stay 32-bit.
+    Shaders learn the format from `format_defines()` (RADIANCE_FORMAT).
+    """
+
+    def __init__(self, ctx, width: int, height: int, precision: str = "full"):
+        if precision not in PRECISIONS:
+            raise ValueError(f"unknown precision '{precision}' (choose from {', '.join(PRECISIONS)})")
+        self.ctx, self.width, self.height, self.precision = ctx, width, height, precision
         self._textures: dict = {}
+
+    def spec(self, name: str) -> BufferSpec:
+        """The buffer's format in this pool (half where precision="half" and the buffer allows it)."""
+        spec = BUFFERS[name]
+        return half_spec(spec) if self.precision == "half" and spec.half_ok else spec
+
+    def format_defines(self) -> dict:
+        """The #define that tells shaders the image format of the `half_ok` buffers."""
+        return {"RADIANCE_FORMAT": "rgba16f" if self.precision == "half" else "rgba32f"}
 
     def __getitem__(self, name: str):
         if name not in self._textures:
-            spec = BUFFERS[name]
+            spec = self.spec(name)
             tex = self.ctx.texture((self.width, self.height), spec.components, dtype=spec.dtype)
             tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST) if hasattr(self.ctx, "NEAREST") else tex.filter
             tex.repeat_x = tex.repeat_y = False
@@ -68,7 +92,7 @@ class BufferPool:
 
     def read(self, name: str) -> np.ndarray:
         """The buffer as a NumPy array, H x W x C (row 0 at the top), float32 or uint8."""
-        spec = BUFFERS[name]
+        spec = self.spec(name)
         raw = self[name].read()
         dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
         arr = np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.components)
@@ -76,7 +100,7 @@ class BufferPool:
 
     def write(self, name: str, data: np.ndarray) -> None:
         """Uploads an H x W x C (or H x W) array into the buffer."""
-        spec = BUFFERS[name]
+        spec = self.spec(name)
         data = np.asarray(data)
         if data.ndim == 2:
             data = data[..., None]

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .buffers import BufferPool
+from .buffers import PRECISIONS, BufferPool
 from .errors import MglGiError
 from .gl.context import create_context
 from .gl.dispatch import ShaderCache
@@ -21,18 +21,27 @@ from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import TONEMAPS, Compose
 from .passes.pathtrace import Pathtrace
 from .passes.prepass import Prepass
+from .passes.svgf_atrous import SvgfAtrous
+from .passes.svgf_temporal import SvgfTemporal
+from .passes.svgf_variance import SvgfVariance
 from .scene import model as m
 from .scene.features import scene_features
 from .scene.gpu import camera_uniforms, pack_scene
 
-DENOISERS = ("none",)
+DENOISERS = ("none", "svgf", "oidn")
 
 
 def build_passes(denoise: str) -> list[RenderPass]:
     """The passes in frame order, before pass selection."""
     if denoise not in DENOISERS:
         raise MglGiError(f"unknown denoiser '{denoise}' (choose from {', '.join(DENOISERS)})")
-    return [Prepass(), Pathtrace(), Compose()]
+    filters: list[RenderPass] = []
+    if denoise == "svgf":              # the baseline of Schied et al. 2017, on diffuse and specular
+        filters = [SvgfTemporal(), SvgfVariance(), SvgfAtrous()]
+    elif denoise == "oidn":            # a CPU step on `radiance` (optional dependency pyoidn)
+        from .passes.oidn import Oidn
+        filters = [Oidn()]
+    return [Prepass(), Pathtrace(), *filters, Compose()]
 
 
 @dataclass
@@ -54,10 +63,12 @@ class Pipeline:
     def __post_init__(self):
         if self.settings.tonemap not in TONEMAPS:
             raise MglGiError(f"unknown tone map '{self.settings.tonemap}' (choose from {', '.join(TONEMAPS)})")
+        if self.settings.precision not in PRECISIONS:
+            raise MglGiError(f"unknown precision '{self.settings.precision}' (choose from {', '.join(PRECISIONS)})")
         self.ctx = self.ctx or create_context()
         self.features = scene_features(self.scene)
         self.shaders = ShaderCache(self.ctx)
-        self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height)
+        self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.settings.precision)
         self.passes = [p for p in build_passes(self.settings.denoise) if p.needed(self.features, self.settings)]
         self.timer = PassTimer(self.ctx)
         self._ssbos: dict[int, object] = {}
@@ -89,14 +100,15 @@ class Pipeline:
         cam = self.scene.camera
         cams = camera_uniforms(cam.at(frame), cam.at(frame - 1))
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
-                            frame, self.settings, self.features, self.features.defines(), self._state)
+                            frame, self.settings, self.features,
+                            {**self.features.defines(), **self.buffers.format_defines()}, self._state)
 
     def render_frame(self, frame: int) -> FrameStats:
         """Runs every selected pass for one frame; the results stay in `self.buffers`."""
         t0 = time.perf_counter()
         fc = self.frame_context(frame)
         for p in self.passes:
-            with self.timer.measure(p.name):
+            with self.timer.measure(p.name, cpu=getattr(p, "cpu", False)):
                 p.run(fc)
         self.ctx.finish()
         passes = self.timer.collect()
@@ -129,13 +141,14 @@ class Renderer:
 
     def __init__(self, scene: m.Scene, width=None, height=None, spp=None, bounces=None, seed=None,
                  denoise: str = "none", jitter: bool | None = None, exposure: float = 0.0,
-                 tonemap: str = "clamp", ctx=None):
+                 tonemap: str = "clamp", ctx=None, precision: str = "full"):
         scene = scene.with_render(width=width, height=height, spp=spp, bounces=bounces, seed=seed)
         r = scene.render
         if jitter is None:
             jitter = r.spp > 1          # many samples per pixel: antialias them (a box filter)
         self.scene = scene
-        self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap)
+        self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap,
+                                      precision)
         self.pipeline = Pipeline(scene, self.settings, ctx)
         self.stats: list[FrameStats] = []
 

@@ -18,3 +18,9 @@ void make_basis(vec3 n, out vec3 t, out vec3 b) {
     t = vec3(1.0 + s * n.x * n.x * a, s * c, -s * n.x);
     b = vec3(c, s + n.y * n.y * a, -n.y);
 }
+
+// Image format of the radiance and filter buffers: rgba16f when the pipeline runs
+// with precision="half" (mgl_gi/buffers.py, BufferPool.format_defines), else rgba32f.
+#ifndef RADIANCE_FORMAT
+#define RADIANCE_FORMAT rgba32f
+#endif

@@ -23,12 +23,13 @@ class PassTimer:
         self.method = "gl_timer_query" if self._supported else "cpu_finish"
 
     @contextmanager
-    def measure(self, name: str):
+    def measure(self, name: str, cpu: bool = False):
+        """Times the block as pass `name`; cpu=True: always on the CPU (for a pass that is CPU work)."""
         if not self.enabled:
             yield
             return
         query = None
-        if self._supported:
+        if self._supported and not cpu:
             try:
                 query = self.ctx.query(time=True)
             except Exception:

@@ -22,9 +22,10 @@ class FrameSettings:
     bounces: int
     seed: int
     jitter: bool = False           # random point in the pixel per sample (references); else the centre
-    denoise: str = "none"          # "none" or "rnlm"
+    denoise: str = "none"          # one of pipeline.DENOISERS
     exposure: float = 0.0
     tonemap: str = "clamp"
+    precision: str = "full"        # "half": radiance and filter buffers as rgba16f (buffers.BufferPool)
 
 
 @dataclass

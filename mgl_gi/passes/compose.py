@@ -13,7 +13,7 @@ class Compose(RenderPass):
 
     def defines(self, features, settings) -> dict:
         d = {"TONEMAP": TONEMAPS[settings.tonemap]}
-        if settings.denoise != "none":
+        if settings.denoise not in ("none", "oidn"):   # oidn denoises `radiance` itself
             d["REMODULATE"] = 1        # the filtered, demodulated buffers are multiplied back
         return d
 

@@ -1,0 +1,56 @@
+"""SVGF 3/3: the edge-avoiding a-trous wavelet filter, `iterations` dispatches with steps
+1, 2, 4, ... (glsl/svgf_atrous.glsl; oracle: oracle/svgf_atrous.py).
+
+Ping-pongs between svgf_diffuse_b / svgf_diffuse (and specular); iteration
+`feedback_tap` also writes the colour history; the last iteration writes the
+filtered result into `diffuse` and `specular`. See passes/svgf_temporal.py.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import MglGiError
+from .base import FrameContext, RenderPass
+from . import svgf_temporal  # noqa: F401  (registers the SVGF buffers)
+
+
+class SvgfAtrous(RenderPass):
+    name = "svgf_atrous"
+    reads = ("svgf_diffuse_b", "svgf_specular_b", "svgf_diffuse", "svgf_specular", "svgf_depth_grad",
+             "depth", "normal", "object_id")
+    writes = ("svgf_diffuse", "svgf_specular", "svgf_diffuse_b", "svgf_specular_b",
+              "svgf_history_diffuse", "svgf_history_specular", "diffuse", "specular")
+
+    @dataclass(frozen=True)
+    class Params:
+        iterations: int = 5
+        feedback_tap: int = 0          # the iteration whose output is the colour history (paper: the first)
+        sigma_z: float = 1.0
+        sigma_n: float = 128.0
+        sigma_l: float = 4.0
+
+    def schedule(self) -> list[tuple[int, str, str]]:
+        """(step, source suffix, destination suffix) per iteration: 'b' / '' ping-pong, 'out' the last."""
+        out, src = [], "b"
+        for i in range(self.params.iterations):
+            dst = "out" if i == self.params.iterations - 1 else ("" if src == "b" else "b")
+            out.append((1 << i, src, dst))
+            src = dst
+        return out
+
+    def run(self, fc: FrameContext) -> None:
+        s, p, b = fc.settings, self.params, fc.buffers
+        if not 0 <= p.feedback_tap < p.iterations:
+            raise MglGiError(f"svgf_atrous: feedback_tap must be in [0, iterations), got {p.feedback_tap} "
+                             f"with {p.iterations} iterations")
+        prog = self.program(fc)
+        names = {"b": ("svgf_diffuse_b", "svgf_specular_b"), "": ("svgf_diffuse", "svgf_specular"),
+                 "out": ("diffuse", "specular")}
+        for i, (step, src, dst) in enumerate(self.schedule()):
+            (sd, ss), (dd, ds) = names[src], names[dst]
+            prog.call().read_as("u_src_diffuse", b[sd]).read_as("u_src_specular", b[ss]) \
+                .read(b, "svgf_depth_grad", "depth", "normal", "object_id") \
+                .write_as("img_dst_diffuse", b[dd]).write_as("img_dst_specular", b[ds]) \
+                .write(b, "svgf_history_diffuse", "svgf_history_specular") \
+                .uniforms(u_step=step, u_write_history=int(i == p.feedback_tap), u_sigma_z=float(p.sigma_z),
+                          u_sigma_n=float(p.sigma_n), u_sigma_l=float(p.sigma_l)).dispatch(s.width, s.height)
