@@ -18,6 +18,12 @@ from ..errors import SceneError
 from . import model as m
 
 REQUIRED = object()
+_FLOAT32_MAX = 3.4028234663852886e38
+
+
+def _fits_f32(x) -> bool:
+    """Finite, and still finite once packed into the GPU's float32 buffers (1e300 would become inf)."""
+    return math.isfinite(x) and abs(x) <= _FLOAT32_MAX
 
 
 class _Reader:
@@ -48,8 +54,8 @@ class _Reader:
         v, given = self._get(name, default)
         if not given:
             return v
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.fail(name, "a finite number", v)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not _fits_f32(v):
+            self.fail(name, "a finite number (|x| <= 3.4e38, the GPU's float32)", v)
         if positive and v <= 0:
             self.fail(name, "a number > 0", v)
         if minimum is not None and v < minimum:
@@ -85,9 +91,9 @@ class _Reader:
         if not given:
             return v
         ok = (isinstance(v, list) and len(v) == 3 and
-              all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v))
+              all(isinstance(x, (int, float)) and not isinstance(x, bool) and _fits_f32(x) for x in v))
         if not ok:
-            self.fail(name, "an array of 3 finite numbers", v)
+            self.fail(name, "an array of 3 finite numbers (|x| <= 3.4e38, the GPU's float32)", v)
         if nonnegative and min(v) < 0:
             self.fail(name, "3 numbers >= 0", v)
         if nonzero and all(x == 0 for x in v):
