@@ -1,0 +1,80 @@
+"""tools/sweep.py: the fastest setting runs end to end through a Dask LocalCluster (so the
+sweep cannot rot), and references are cached by scene, size, frame and spp."""
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SWEEP = ROOT / "tools" / "sweep.py"
+
+
+def _sweep_module():
+    spec = importlib.util.spec_from_file_location("mgl_gi_tools_sweep", SWEEP)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_smoke_sweep_runs_through_dask(tmp_path):
+    pytest.importorskip("distributed", reason="optional dependency dask[distributed] is not installed")
+    pytest.importorskip("matplotlib", reason="optional dependency matplotlib is not installed")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = tmp_path / "sweep"
+    proc = subprocess.run([sys.executable, str(SWEEP), "--smoke", "--out", str(out), "--cache", str(tmp_path / "cache")],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((out / "results.json").read_text())
+    from mgl_gi.pipeline import DENOISERS
+    from mgl_gi.passes.oidn import oidn_available
+    expected = {"raw1", "raw2"} | {d for d in DENOISERS if d != "none" and (d != "oidn" or oidn_available()[0])}
+    assert {r["method"] for r in result["rows"]} == expected
+    assert result["meta"]["scheduler"].startswith("LocalCluster")
+    assert result["meta"]["references_rendered"] == 2          # 2 frames, none cached yet
+    for r in result["rows"]:
+        assert len(r["per_frame"]) == 2 and r["nonfinite"] == 0
+        for k in ("relmse", "psnr", "ssim", "ms_per_frame"):
+            assert isinstance(r[k], float) and math.isfinite(r[k]) and r[k] > 0, (r["method"], k)
+        assert r["flicker"] is not None
+    rows = {r["method"]: r for r in result["rows"]}
+    # 2 spp averages two 1-spp estimates: about half the relMSE; 0.8 leaves room for 32x18 noise
+    assert rows["raw2"]["relmse"] < 0.8 * rows["raw1"]["relmse"]
+    md = (out / "results.md").read_text()
+    assert "| raw1 |" in md and "| svgf |" in md
+    for name in ("error_vs_time_cornell.png", "error_per_frame_cornell.png"):
+        assert (out / name).stat().st_size > 1000
+
+
+def test_reference_cache_is_keyed_and_reused(gl_ctx, tmp_path, monkeypatch):
+    sweep = _sweep_module()
+    monkeypatch.setattr(sweep, "_LOCAL_CTX", gl_ctx)
+    spec = {"scene": str(ROOT / "scenes" / "cornell.toml"), "size": [16, 9], "frames": 2, "orbit": 10.0, "bounces": 2}
+    a = sweep.reference_job(spec, 1, 4, str(tmp_path))
+    b = sweep.reference_job(spec, 1, 4, str(tmp_path))
+    assert not a["cached"] and b["cached"] and a["path"] == b["path"]
+    assert np.load(a["path"]).shape == (9, 16, 3)
+    other = [sweep.reference_job({**spec, "orbit": 11.0}, 1, 4, str(tmp_path)),
+             sweep.reference_job(spec, 0, 4, str(tmp_path)), sweep.reference_job(spec, 1, 8, str(tmp_path)),
+             sweep.reference_job({**spec, "size": [16, 10]}, 1, 4, str(tmp_path))]
+    assert len({a["path"]} | {o["path"] for o in other}) == 5 and not any(o["cached"] for o in other)
+    assert sorted(p.suffix for p in tmp_path.iterdir()) == [".npy"] * 5      # no temporary files left
+
+
+def test_orbit_moves_the_camera_only_without_keys():
+    sweep = _sweep_module()
+    spec = {"scene": str(ROOT / "scenes" / "cornell.toml"), "size": [16, 9], "frames": 5, "orbit": 90.0}
+    cam = sweep.load_path_scene(spec).camera
+    assert cam.animated
+    start, end = np.array(cam.at(0).position), np.array(cam.at(4).position)
+    look = np.array(cam.look_at)
+    # a quarter turn about +Y around look_at: same distance and height, perpendicular offsets
+    assert np.linalg.norm(end - look) == pytest.approx(np.linalg.norm(start - look), rel=1e-9)
+    assert end[1] == pytest.approx(start[1]) and np.dot(end - look, start - look) == pytest.approx(0.0, abs=1e-9)

@@ -1,0 +1,417 @@
+#!/usr/bin/env python
+"""The benchmark sweep: error against time for every method along a scene's camera path.
+
+    PYTHONPATH=. python tools/sweep.py [--scene scenes/cornell.toml ...] [--size 320x180]
+        [--frames 16] [--orbit 20] [--spp 1 2 4 8 16 32 64] [--denoisers svgf oidn ...]
+        [--ref-spp 512] [--min-timing-samples 21] [--workers 1 | --scheduler ADDRESS]
+        [--out out/sweep] [--cache .cache/sweep]
+    PYTHONPATH=. python tools/sweep.py --smoke --out /tmp/sweep     # tiny; what CI runs
+
+For each scene, each frame of its camera path gets a many-spp reference (jittered, no reuse),
+cached under --cache by scene content, size, bounces, frame and spp. Each method renders the
+whole path in order (temporal filters need their history) and every frame is compared with
+its reference: raw 1 spp; raw N spp (the equal-time curve); each denoiser of
+mgl_gi.pipeline.DENOISERS (RNLM appears once it is merged; OIDN when pyoidn imports).
+Reported per method: median ms per frame (the GL-timed sum of the passes; the first,
+compiling frame excluded; the path is re-rendered until --min-timing-samples frames were
+timed), mean relMSE, PSNR, SSIM, FLIP over the frames, and the temporal flicker
+(mgl_gi.metrics.temporal_flicker). Writes results.json, results.md, and per scene
+error_vs_time_<scene>.png and error_per_frame_<scene>.png.
+
+Jobs (references, then one per scene x method) are independent and run through Dask: a
+LocalCluster by default, or the cluster at --scheduler ADDRESS (its workers need this
+checkout on PYTHONPATH and --cache on a shared file system); each worker keeps its own
+EGL context. The default is one local worker: on a small machine two workers would share
+the cores and distort the times they measure. `--scheduler synchronous` runs the jobs in
+this process, without Dask.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+METRICS = ("relmse", "psnr", "ssim", "flip")
+
+
+# ------------------------------------------------------------------ scenes ------
+
+def load_path_scene(spec: dict):
+    """The scene of a job: the file, with an orbit camera path when it has none of its own."""
+    import mgl_gi
+    from mgl_gi.scene import model as m
+    scene = mgl_gi.load_scene(spec["scene"])
+    if spec.get("bounces") is not None:
+        scene = scene.with_render(bounces=spec["bounces"])
+    orbit = spec.get("orbit") or 0.0
+    if orbit and not scene.camera.keys:
+        cam = scene.camera
+        keys = []
+        for frame, deg in ((0, 0.0), (max(spec["frames"] - 1, 1), orbit)):
+            a = math.radians(deg)
+            d = np.subtract(cam.position, cam.look_at)
+            rot = (d[0] * math.cos(a) + d[2] * math.sin(a), d[1], -d[0] * math.sin(a) + d[2] * math.cos(a))
+            pos = tuple(float(c + r) for c, r in zip(cam.look_at, rot))
+            keys.append(m.CameraKey(frame, pos, cam.look_at))
+        scene = replace(scene, camera=replace(cam, keys=tuple(keys)))
+    return scene
+
+
+def scene_key(spec: dict) -> str:
+    """Stem and a hash of what changes the images: file content, orbit, bounces, frames (orbit speed)."""
+    text = Path(spec["scene"]).read_bytes()
+    extra = json.dumps([spec.get("orbit") or 0.0, spec.get("bounces"), spec["frames"] if spec.get("orbit") else 0])
+    digest = hashlib.sha1(text + extra.encode()).hexdigest()[:10]
+    return f"{Path(spec['scene']).stem}-{digest}"
+
+
+# ---------------------------------------------------------- worker side ------
+
+_LOCAL_CTX = None
+
+
+def worker_context():
+    """This worker's own GL context, created on its first job and kept on the Dask worker."""
+    global _LOCAL_CTX
+    try:
+        from distributed import get_worker
+        holder = get_worker()
+    except Exception:                   # not in a Dask worker (synchronous runs)
+        holder = None
+    ctx = getattr(holder, "_mgl_gi_ctx", None) if holder is not None else _LOCAL_CTX
+    if ctx is None:
+        from mgl_gi.gl.context import create_context
+        ctx = create_context()
+        if holder is not None:
+            holder._mgl_gi_ctx = ctx
+        else:
+            _LOCAL_CTX = ctx
+    return ctx
+
+
+def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
+    """Renders (or finds in the cache) the many-spp reference of one frame."""
+    import mgl_gi
+    from mgl_gi.io import atomic_write
+    w, h = spec["size"]
+    path = Path(cache) / f"{scene_key(spec)}_{w}x{h}_f{frame}_s{spp}.npy"
+    if path.is_file():
+        return {"frame": frame, "path": str(path), "cached": True, "seconds": 0.0}
+    t0 = time.perf_counter()
+    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, spp=spp, jitter=True, ctx=worker_context())
+    img = r.render(frame, aovs=())["color"]
+    r.release()
+
+    def save(tmp):
+        with open(tmp, "wb") as f:
+            np.save(f, img.astype(np.float32), allow_pickle=False)
+
+    atomic_write(path, save)            # a killed job leaves no half-written reference
+    return {"frame": frame, "path": str(path), "cached": False, "seconds": time.perf_counter() - t0}
+
+
+def method_settings(method: str) -> dict:
+    """Renderer keyword arguments of a method name: raw<N> (N spp) or a denoiser name."""
+    if method.startswith("raw"):
+        return {"spp": int(method[3:])}
+    return {"denoise": method}
+
+
+def method_job(spec: dict, method: str, refs: list[str], min_timing_samples: int) -> dict:
+    """Renders the camera path with one method; per-frame metrics against the references."""
+    import mgl_gi
+    from mgl_gi import metrics
+    w, h = spec["size"]
+    frames = spec["frames"]
+    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, ctx=worker_context(), **method_settings(method))
+    images, per_frame, samples, wall = [], [], [], []
+    for frame in range(frames):
+        img = r.render(frame, aovs=())["color"]
+        images.append(img)
+        if frame > 0:                   # frame 0 compiles the shaders
+            samples.append(r.stats[-1].total_ms)
+            wall.append(r.stats[-1].wall_ms)
+    refs_img = [np.load(p) for p in refs]
+    for frame, (img, ref) in enumerate(zip(images, refs_img)):
+        vals = metrics.compare(img, ref)
+        per_frame.append({"frame": frame, **{k: vals[k] for k in METRICS}, "nonfinite": vals["nonfinite"],
+                          "ms": r.stats[frame].total_ms})
+    while len(samples) < min_timing_samples:     # re-render the path for more timed frames
+        for frame in range(frames):
+            r.render(frame, aovs=())
+            samples.append(r.stats[-1].total_ms)
+            wall.append(r.stats[-1].wall_ms)
+    passes = {}
+    for st in r.stats[1:]:
+        for k, v in st.passes.items():
+            passes.setdefault(k, []).append(v)
+    r.release()
+    flicker = metrics.temporal_flicker(images, refs_img) if frames > 1 else math.nan
+    if not samples:                     # a single frame: its time, compile included
+        samples, wall = [r.stats[0].total_ms], [r.stats[0].wall_ms]
+    return {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames,
+            "ms_per_frame": statistics.median(samples), "wall_ms_per_frame": statistics.median(wall),
+            "timing_samples": len(samples), "pass_ms": {k: statistics.median(v) for k, v in passes.items()},
+            **{k: _mean([f[k] for f in per_frame]) for k in METRICS},
+            "flicker": flicker, "nonfinite": sum(f["nonfinite"] for f in per_frame), "per_frame": per_frame}
+
+
+def _mean(values):
+    vals = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    if any(math.isinf(v) for v in vals):
+        finite = [v for v in vals if not math.isinf(v)]
+        return statistics.fmean(finite) if finite else math.inf
+    return statistics.fmean(vals) if vals else math.nan
+
+
+# ---------------------------------------------------------- driver side ------
+
+class Synchronous:
+    """Runs jobs in this process with the subset of dask.distributed.Client that the sweep uses."""
+
+    class _Done:
+        def __init__(self, value):
+            self.value = value
+
+        def result(self):
+            return self.value
+
+    def submit(self, fn, *args, **kwargs):
+        kwargs.pop("pure", None)
+        return self._Done(fn(*args, **kwargs))
+
+    def gather(self, futures):
+        return [f.result() for f in futures]
+
+    def close(self):
+        pass
+
+
+def make_client(args):
+    if args.scheduler == "synchronous":
+        return Synchronous(), None
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as e:
+        raise SystemExit(f"sweep: dask.distributed is not installed ({e}); pip install 'dask[distributed]' "
+                         f"or use --scheduler synchronous")
+    if args.scheduler:
+        return Client(args.scheduler), None
+    # Spawned workers import mgl_gi from this checkout.
+    os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "tools")] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+    cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                           host="127.0.0.1")
+    return Client(cluster), cluster
+
+
+def methods_for(args) -> tuple[list[str], dict]:
+    """The method names, and {skipped method: reason}."""
+    from mgl_gi.pipeline import DENOISERS
+    skipped = {}
+    methods = [f"raw{n}" for n in args.spp]
+    wanted = [d for d in DENOISERS if d != "none"] if args.denoisers is None else args.denoisers
+    for d in wanted:
+        if d not in DENOISERS:
+            raise SystemExit(f"sweep: unknown denoiser '{d}' (choose from {', '.join(DENOISERS)})")
+        if d == "oidn":
+            from mgl_gi.passes.oidn import oidn_available
+            ok, why = oidn_available()
+            if not ok:
+                skipped[d] = why
+                continue
+        methods.append(d)
+    return methods, skipped
+
+
+def run_sweep(args) -> dict:
+    methods, skipped = methods_for(args)
+    specs = [{"scene": str(Path(s).resolve()), "size": list(args.size), "frames": args.frames, "orbit": args.orbit,
+              "bounces": args.bounces} for s in args.scene]
+    for spec in specs:                  # fail here, with one line, before any job starts
+        load_path_scene(spec)
+    client, cluster = make_client(args)
+    t0 = time.perf_counter()
+    try:
+        ref_futures = {(i, f): client.submit(reference_job, spec, f, args.ref_spp, args.cache, pure=False)
+                       for i, spec in enumerate(specs) for f in range(spec["frames"])}
+        refs = {k: fut.result() for k, fut in ref_futures.items()}
+        futures = [client.submit(method_job, spec, m, [refs[(i, f)]["path"] for f in range(spec["frames"])],
+                                 args.min_timing_samples, pure=False)
+                   for i, spec in enumerate(specs) for m in methods]
+        rows = client.gather(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    from mgl_gi.gl.context import context_info
+    info = context_info(worker_context())
+    return {"meta": {"size": f"{args.size[0]}x{args.size[1]}", "frames": args.frames, "orbit": args.orbit,
+                     "ref_spp": args.ref_spp, "renderer": info.get("GL_RENDERER", "?"),
+                     "scheduler": args.scheduler or f"LocalCluster({args.workers} worker)",
+                     "seconds": time.perf_counter() - t0,
+                     "references_rendered": sum(not r["cached"] for r in refs.values()),
+                     "references_cached": sum(r["cached"] for r in refs.values()), "skipped": skipped},
+            "rows": rows}
+
+
+def _fmt(v, spec=".4g"):
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "n/a"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf"
+    return format(v, spec)
+
+
+def markdown(result: dict) -> str:
+    meta, rows = result["meta"], result["rows"]
+    lines = [f"Sweep: {meta['size']}, {meta['frames']} frames, orbit {meta['orbit']} deg, reference {meta['ref_spp']} spp, "
+             f"{meta['renderer']}. ms per frame: median of the GL-timed pass sums; errors: means over the frames.", ""]
+    for scene in sorted({r["scene"] for r in rows}):
+        sub = [r for r in rows if r["scene"] == scene]
+        oidn = next((r["ms_per_frame"] for r in sub if r["method"] == "oidn"), None)
+        head = "| method | ms/frame | relMSE | PSNR (dB) | SSIM | FLIP | flicker |" + (" ms / OIDN ms |" if oidn else "")
+        lines += [f"### {scene}", "", head, "|---" * (head.count("|") - 1) + "|"]
+        for r in sub:
+            cells = [r["method"], _fmt(r["ms_per_frame"], ".2f"), _fmt(r["relmse"]), _fmt(r["psnr"], ".2f"),
+                     _fmt(r["ssim"], ".4f"), _fmt(r["flip"], ".4f"), _fmt(r["flicker"])]
+            if oidn:
+                cells.append(_fmt(r["ms_per_frame"] / oidn, ".3f"))
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    if meta["skipped"]:
+        lines += ["Skipped: " + "; ".join(f"{k}: {v}" for k, v in meta["skipped"].items()), ""]
+    return "\n".join(lines)
+
+
+def plots(result: dict, out: Path) -> list[str]:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    written = []
+    rows = result["rows"]
+    for scene in sorted({r["scene"] for r in rows}):
+        sub = [r for r in rows if r["scene"] == scene]
+        raw = sorted((r for r in sub if r["method"].startswith("raw")), key=lambda r: int(r["method"][3:]))
+        fig, ax = plt.subplots(figsize=(6.4, 4.4))
+        if raw:
+            ax.plot([r["ms_per_frame"] for r in raw], [r["relmse"] for r in raw], "o-", color="0.4",
+                    label="raw N spp (equal time)")
+            for r in raw:
+                ax.annotate(r["method"][3:], (r["ms_per_frame"], r["relmse"]), textcoords="offset points",
+                            xytext=(3, 3), fontsize=7, color="0.3")
+        for r in sub:
+            if not r["method"].startswith("raw"):
+                ax.plot([r["ms_per_frame"]], [r["relmse"]], "s", markersize=8, label=r["method"])
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("ms per frame (median)")
+        ax.set_ylabel("relMSE (mean over frames)")
+        ax.set_title(f"{scene}: error against time")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        path = out / f"error_vs_time_{scene}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(str(path))
+
+        fig, ax = plt.subplots(figsize=(6.4, 4.4))
+        for r in sub:
+            if r["method"] in ("raw1",) or not r["method"].startswith("raw"):
+                ax.plot([f["frame"] for f in r["per_frame"]], [f["relmse"] for f in r["per_frame"]], ".-",
+                        label=r["method"])
+        ax.set_yscale("log")
+        ax.set_xlabel("frame")
+        ax.set_ylabel("relMSE")
+        ax.set_title(f"{scene}: error per frame along the path")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        path = out / f"error_per_frame_{scene}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(str(path))
+    return written
+
+
+def _json_safe(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    return w, h
+
+
+def parse_args(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scene", nargs="+", default=[str(ROOT / "scenes" / "cornell.toml")])
+    ap.add_argument("--size", type=_size, default=(320, 180))
+    ap.add_argument("--frames", type=int, default=16)
+    ap.add_argument("--orbit", type=float, default=20.0,
+                    help="degrees the camera orbits its look_at over the frames, for scenes without camera keys")
+    ap.add_argument("--bounces", type=int, default=None, help="override the scene's bounces")
+    ap.add_argument("--spp", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64], help="raw N spp methods")
+    ap.add_argument("--denoisers", nargs="*", default=None, help="default: every denoiser in pipeline.DENOISERS")
+    ap.add_argument("--ref-spp", type=int, default=512)
+    ap.add_argument("--min-timing-samples", type=int, default=21)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--scheduler", default=None, help="a Dask scheduler ADDRESS, or 'synchronous'")
+    ap.add_argument("--out", default=str(ROOT / "out" / "sweep"))
+    ap.add_argument("--cache", default=str(ROOT / ".cache" / "sweep"))
+    ap.add_argument("--smoke", action="store_true",
+                    help="the fastest setting (CI): 32x18, 2 frames, raw 1 and 2 spp, every denoiser, 16-spp references")
+    ap.add_argument("--no-plots", action="store_true")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.size, args.frames, args.spp, args.ref_spp, args.min_timing_samples = (32, 18), 2, [1, 2], 16, 0
+    if args.frames < 1 or min(args.size) < 1 or args.ref_spp < 1 or min(args.spp) < 1:
+        ap.error("--frames, --size, --ref-spp and --spp must be positive")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    from mgl_gi.errors import MglGiError
+    try:
+        result = run_sweep(args)
+    except MglGiError as e:
+        print(f"sweep: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(_json_safe(result), indent=1))
+    md = markdown(result)
+    (out / "results.md").write_text(md)
+    if not args.no_plots:
+        result["meta"]["plots"] = plots(result, out)
+    print(md)
+    print(f"wrote {out / 'results.json'}, {out / 'results.md'}" + ("" if args.no_plots else ", plots") +
+          f" in {result['meta']['seconds']:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
