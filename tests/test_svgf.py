@@ -8,7 +8,9 @@ reprojection tests, plus real buffers from the path tracer for the chained passe
 """
 from __future__ import annotations
 
+import tomllib
 from dataclasses import asdict
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -56,9 +58,7 @@ radiance = [10.0, 10.0, 10.0]
 """
 
 
-def _scene(text: str, tmp_path=None):
-    import tomllib
-    from pathlib import Path
+def _scene(text: str):
     return parse_scene(tomllib.loads(text), Path("test_svgf.toml"))
 
 
@@ -277,10 +277,9 @@ def test_atrous_iteration_matches_oracle(gl_ctx, step):
     d0, s0 = svgf_variance(t["svgf_diffuse"], t["svgf_specular"], t["svgf_moments"], t["svgf_history_len"],
                            t["svgf_depth_grad"], g["depth"], g["normal"], g["object_id"])
     pipe = _pipeline(gl_ctx, _scene(GLOSSY_SCENE))
-    p = SvgfAtrous(SvgfAtrous.Params(iterations=1))
+    p = SvgfAtrous()
     common = {"svgf_depth_grad": t["svgf_depth_grad"], **{k: g[k] for k in ("depth", "normal", "object_id")}}
-    # With one iteration it reads svgf_*_b and writes diffuse / specular and the history.
-    p_step = step
+    # One dispatch of the pass's shader at this step (the pass itself always starts at step 1).
     fc = pipe.frame_context(0)
     for name, arr in {**common, "svgf_diffuse_b": d0, "svgf_specular_b": s0}.items():
         pipe.buffers.write(name, arr)
@@ -290,7 +289,7 @@ def test_atrous_iteration_matches_oracle(gl_ctx, step):
         .read(b, "svgf_depth_grad", "depth", "normal", "object_id") \
         .write_as("img_dst_diffuse", b["diffuse"]).write_as("img_dst_specular", b["specular"]) \
         .write(b, "svgf_history_diffuse", "svgf_history_specular") \
-        .uniforms(u_step=p_step, u_write_history=0, u_sigma_z=1.0, u_sigma_n=128.0, u_sigma_l=4.0).dispatch(W, H)
+        .uniforms(u_step=step, u_write_history=0, u_sigma_z=1.0, u_sigma_n=128.0, u_sigma_l=4.0).dispatch(W, H)
     rd, rs = atrous_iteration(d0, s0, step, t["svgf_depth_grad"], g["depth"], g["normal"], g["object_id"])
     # 24 weights exp(-x) * (n.n)^128 in float32 (GPU exp/pow: a few ulp, pow's error times
     # 128): 1e-4 relative; the variance is divided by (sum w)^2: 2e-4 relative.

@@ -305,6 +305,8 @@ def plots(result: dict, out: Path) -> list[str]:
     for scene in sorted({r["scene"] for r in rows}):
         sub = [r for r in rows if r["scene"] == scene]
         raw = sorted((r for r in sub if r["method"].startswith("raw")), key=lambda r: int(r["method"][3:]))
+        filtered = [r["method"] for r in sub if not r["method"].startswith("raw")]
+        colour = {"raw1": "0.4", **{m: f"C{i}" for i, m in enumerate(filtered)}}   # the same in both plots
         fig, ax = plt.subplots(figsize=(6.4, 4.4))
         if raw:
             ax.plot([r["ms_per_frame"] for r in raw], [r["relmse"] for r in raw], "o-", color="0.4",
@@ -314,7 +316,8 @@ def plots(result: dict, out: Path) -> list[str]:
                             xytext=(3, 3), fontsize=7, color="0.3")
         for r in sub:
             if not r["method"].startswith("raw"):
-                ax.plot([r["ms_per_frame"]], [r["relmse"]], "s", markersize=8, label=r["method"])
+                ax.plot([r["ms_per_frame"]], [r["relmse"]], "s", markersize=8, color=colour[r["method"]],
+                        label=r["method"])
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("ms per frame (median)")
@@ -332,7 +335,7 @@ def plots(result: dict, out: Path) -> list[str]:
         for r in sub:
             if r["method"] in ("raw1",) or not r["method"].startswith("raw"):
                 ax.plot([f["frame"] for f in r["per_frame"]], [f["relmse"] for f in r["per_frame"]], ".-",
-                        label=r["method"])
+                        color=colour[r["method"]], label=r["method"])
         ax.set_yscale("log")
         ax.set_xlabel("frame")
         ax.set_ylabel("relMSE")

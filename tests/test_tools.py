@@ -1,0 +1,56 @@
+"""The benchmark tools run (tiny settings) and write what they promise; their numbers are
+measurements, not test assertions (see the tools' docstrings)."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _run(tool, *args, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / tool), *args, "--out", str(tmp_path)],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads((tmp_path / "results.json").read_text())
+
+
+def test_bench_precision_runs(tmp_path):
+    res = _run("bench_precision.py", "--size", "16x9", "--frames", "2", "--ref-spp", "2", tmp_path=tmp_path)
+    rows = {r["denoise"]: r for r in res["rows"]}
+    assert set(rows) == {"none", "svgf"}
+    for r in rows.values():
+        assert r["ms_full"] > 0 and r["ms_half"] > 0
+        # half floats keep ~3 significant digits: the image of the same samples is within 1e-3 relMSE
+        assert r["relmse_half_vs_full"] < 1e-3
+    assert (tmp_path / "results.md").read_text().startswith("Precision benchmark")
+
+
+def test_bench_bounces_runs(tmp_path):
+    pytest.importorskip("matplotlib", reason="optional dependency matplotlib is not installed")
+    res = _run("bench_bounces.py", "--size", "16x9", "--bounces", "1", "3", "--stage-sizes", "16x9",
+               "--frames", "1", "--denoise", "svgf", tmp_path=tmp_path)
+    assert set(res["figure3"]) == {"none", "svgf"} and set(res["figure3"]["none"]) == {"1", "3"}
+    stages = {row["denoise"]: row["passes"] for row in res["table2"]}
+    assert {"prepass", "pathtrace", "compose"} <= set(stages["none"])
+    assert {"svgf_temporal", "svgf_variance", "svgf_atrous"} <= set(stages["svgf"])
+    assert (tmp_path / "figure3.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("tool, extra", [("bench_precision.py", []), ("bench_bounces.py", []),
+                                         ("sweep.py", ["--scheduler", "synchronous"])])
+def test_bad_scene_is_one_line_exit_2(tmp_path, tool, extra):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[camera\n")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / tool), "--scene", str(bad), "--out",
+                           str(tmp_path / "o"), *extra], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert len(proc.stderr.strip().splitlines()) == 1 and "expected valid TOML" in proc.stderr, proc.stderr
+    assert not (tmp_path / "o").exists()                     # nothing written
