@@ -1,6 +1,13 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [reconstruction passes] -> compose
+    prepass -> pathtrace -> [ssao -> ssdo -> rnlm_temporal -> rnlm_spatial] -> compose
+
+The reconstruction (denoise="rnlm"): SSAO and SSDO need only the G-buffer (and SSDO last
+frame's `color`, so both run before compose overwrites it); the temporal RNLM (eq. 2) fuses
+the raw 1 spp input with its own previous output and is the only recursive state; the
+spatial RNLM filters that for display with AO/DO as guides. Why temporal before spatial:
+a display filter's bias then never enters the recursion, so a static view keeps
+converging (tools/eval_paper_claim.py measures both claims).
 
 Each pass is asked whether this scene and these settings need it; the passes
 that run, and their GL-timed milliseconds, are reported per frame.
@@ -21,18 +28,39 @@ from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import TONEMAPS, Compose
 from .passes.pathtrace import Pathtrace
 from .passes.prepass import Prepass
+from .passes.rnlm_spatial import RnlmSpatial
+from .passes.rnlm_temporal import RnlmTemporal
+from .passes.ssao import Ssao
+from .passes.ssdo import Ssdo
 from .scene import model as m
 from .scene.features import scene_features
 from .scene.gpu import camera_uniforms, pack_scene
 
-DENOISERS = ("none",)
+DENOISERS = ("none", "rnlm")
+DEFAULT_DENOISER = "rnlm"
+RECONSTRUCTION_PASSES = (Ssao, Ssdo, RnlmTemporal, RnlmSpatial)
+
+# Buffers the reconstruction writes that are worth saving as AOVs (the CLI's --aov).
+EXTRA_AOVS = ("confidence", "history_length", "variance", "ao", "do", "denoised_diffuse", "denoised_specular")
 
 
-def build_passes(denoise: str) -> list[RenderPass]:
-    """The passes in frame order, before pass selection."""
+def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
+    """The passes in frame order, before pass selection.
+
+    `params` maps a pass name to its Params (e.g. {"ssao": Ssao.Params(enabled=False)}).
+    """
     if denoise not in DENOISERS:
         raise MglGiError(f"unknown denoiser '{denoise}' (choose from {', '.join(DENOISERS)})")
-    return [Prepass(), Pathtrace(), Compose()]
+    params = dict(params or {})
+    classes = [Prepass, Pathtrace]
+    if denoise == "rnlm":
+        classes += list(RECONSTRUCTION_PASSES)
+    classes.append(Compose)
+    known = {c.name for c in classes}
+    unknown = sorted(set(params) - known)
+    if unknown:
+        raise MglGiError(f"parameters for unknown pass(es) {', '.join(unknown)} (passes: {', '.join(sorted(known))})")
+    return [c(params.get(c.name)) for c in classes]
 
 
 @dataclass
@@ -49,6 +77,7 @@ class Pipeline:
     scene: m.Scene
     settings: FrameSettings
     ctx: object = None
+    pass_params: dict | None = None
     passes: list = field(default_factory=list)
 
     def __post_init__(self):
@@ -58,7 +87,7 @@ class Pipeline:
         self.features = scene_features(self.scene)
         self.shaders = ShaderCache(self.ctx)
         self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height)
-        self.passes = [p for p in build_passes(self.settings.denoise) if p.needed(self.features, self.settings)]
+        self.passes = [p for p in build_passes(self.settings.denoise, self.pass_params) if p.needed(self.features, self.settings)]
         self.timer = PassTimer(self.ctx)
         self._ssbos: dict[int, object] = {}
         self._state: dict = {}
@@ -106,6 +135,10 @@ class Pipeline:
     def read(self, name: str) -> np.ndarray:
         return self.buffers.read(name)
 
+    def reset_history(self):
+        """Forgets the temporal state: the next frame starts the history afresh."""
+        self._state.clear()
+
     def release(self):
         self.buffers.release()
         for b in self._ssbos.values():
@@ -124,19 +157,21 @@ class Renderer:
         out = r.render(frame=0)      # dict: color (HxWx3 float32 linear), display (HxWx3 uint8), AOVs
         r.stats                      # per-frame pass timings
 
-    Arguments left as None come from the scene file's [render] table.
+    Arguments left as None come from the scene file's [render] table. `denoise` is "rnlm"
+    (the reconstruction; render frames in order for temporal reuse) or "none" (the raw path
+    tracer's estimate, e.g. for references); `pass_params` maps pass names to Params.
     """
 
     def __init__(self, scene: m.Scene, width=None, height=None, spp=None, bounces=None, seed=None,
-                 denoise: str = "none", jitter: bool | None = None, exposure: float = 0.0,
-                 tonemap: str = "clamp", ctx=None):
+                 denoise: str = DEFAULT_DENOISER, jitter: bool | None = None, exposure: float = 0.0,
+                 tonemap: str = "clamp", ctx=None, pass_params: dict | None = None):
         scene = scene.with_render(width=width, height=height, spp=spp, bounces=bounces, seed=seed)
         r = scene.render
         if jitter is None:
             jitter = r.spp > 1          # many samples per pixel: antialias them (a box filter)
         self.scene = scene
         self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap)
-        self.pipeline = Pipeline(scene, self.settings, ctx)
+        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params)
         self.stats: list[FrameStats] = []
 
     @property

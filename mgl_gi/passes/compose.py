@@ -19,5 +19,15 @@ class Compose(RenderPass):
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
-        self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
+        call = self.program(fc).call()
+        reads = self.reads
+        if s.denoise == "rnlm":
+            # The reconstruction's output stands in for the raw demodulated buffers (AO and DO
+            # have already entered it as guides of the spatial filter: nothing else changes here).
+            call.read_as("u_diffuse", fc.buffers["denoised_diffuse"])
+            if fc.features.has_specular:
+                call.read_as("u_specular", fc.buffers["denoised_specular"])
+            reads = tuple(r for r in reads if r not in ("diffuse", "specular"))
+        call.read(fc.buffers, *reads).write(fc.buffers, *self.writes).uniforms(
             u_exposure=float(s.exposure), **fc.camera_uniforms).dispatch(s.width, s.height)
+        fc.state["compose_frame"] = fc.frame      # `color` now holds this frame (SSDO's bounce source)

@@ -1,0 +1,125 @@
+// Stage 3, spatial non-local means over the temporal RNLM's output, for display (it is not
+// fed back: the recursion's state stays the unfiltered running estimate, so a static view
+// keeps converging). Oracle: mgl_gi/oracle/rnlm_spatial.py.
+//
+// For every pixel i, a (2 RADIUS + 1)^2 search window; neighbour j gets
+//   w(i,j) = G(i,j) exp(-max(0, d2(i,j))),
+//   G = exp(-(plane distance / (plane_sigma footprint))^2) max(n_i.n_j, 0)^normal_power,
+//   d2 = ((u_i - u_j)^2 - (v_i + min(v_i, v_j))) / (eps + k^2 (v_i + v_j))
+// (Rousselle, Knaus & Zwicker 2012's variance-cancelling patch distance), where u is the
+// 3x3 block mean of the history's luminance and v its variance (rnlm_guide). This is the
+// "fast approximated" NLM: the patch distance between two blocks is taken between their
+// means (one fetch per neighbour instead of one per block texel). Since v is the variance
+// of the *estimate*, the filter is strong where the history is short or was rejected (the
+// first frame, disocclusions: low confidence) and fades as the history converges.
+// Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
+// rough_ref pixels; a mirror is not filtered) and neighbours must have similar roughness.
+// USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
+// lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max]: the filter
+// then averages radiance relative to the screen-space occlusion estimate, so contact
+// shadows and occluded reflections are not blurred away (SSAO / SSDO as guides).
+#include "lib/screen.glsl"
+
+#ifndef RADIUS
+#define RADIUS 3
+#endif
+
+const float EPS_VAR = 1e-6;
+
+uniform sampler2D u_history_diffuse;
+uniform sampler2D u_history_specular;
+uniform sampler2D u_rnlm_guide;
+uniform sampler2D u_history_geometry;   // this frame's position and object id (after the swap)
+uniform sampler2D u_history_normal;     // this frame's normal and roughness
+#ifdef USE_AO
+uniform sampler2D u_ao;
+#endif
+#ifdef USE_DO
+uniform sampler2D u_do;
+#endif
+
+layout(rgba32f) uniform writeonly image2D img_denoised_diffuse;
+layout(rgba32f) uniform writeonly image2D img_denoised_specular;
+
+uniform float u_k;
+uniform float u_plane_sigma;
+uniform float u_normal_power;
+uniform float u_rough_ref;
+uniform float u_rough_sigma;     // roughness difference scale of the specular weights
+uniform float u_ratio_max;
+
+float nlm_weight(float ui, float vi, float uj, float vj) {
+    float d2 = ((ui - uj) * (ui - uj) - (vi + min(vi, vj))) / (EPS_VAR + u_k * u_k * (vi + vj));
+    return exp(-max(d2, 0.0));
+}
+
+float guide_ratio(float ai, float aj) {
+    return clamp(ai / max(aj, 1e-4), 1.0 / u_ratio_max, u_ratio_max);
+}
+
+void shade(ivec2 pixel) {
+    vec4 geo = texelFetch(u_history_geometry, pixel, 0);
+    vec3 yd = texelFetch(u_history_diffuse, pixel, 0).rgb;
+    vec3 ys = texelFetch(u_history_specular, pixel, 0).rgb;
+    if (geo.w < 0.0) {                   // the sky
+        imageStore(img_denoised_diffuse, pixel, vec4(yd, 1.0));
+        imageStore(img_denoised_specular, pixel, vec4(ys, 1.0));
+        return;
+    }
+    vec3 p = geo.xyz;
+    vec4 nr = texelFetch(u_history_normal, pixel, 0);
+    vec3 n = nr.xyz;
+    float rough = nr.w;
+    float fp = pixel_footprint(view_depth(p));
+    vec4 gi = texelFetch(u_rnlm_guide, pixel, 0);
+#ifdef USE_AO
+    float ao_i = texelFetch(u_ao, pixel, 0).r;
+#endif
+#ifdef USE_DO
+    float do_i = luminance(texelFetch(u_do, pixel, 0).rgb);
+#endif
+    float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
+    vec3 sum_d = yd, sum_s = ys;
+    float w_d = 1.0, w_s = 1.0;
+    for (int dy = -RADIUS; dy <= RADIUS; ++dy)
+        for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
+            if (dx == 0 && dy == 0) continue;
+            ivec2 q = pixel + ivec2(dx, dy);
+            if (!on_screen(q)) continue;
+            vec4 gq = texelFetch(u_history_geometry, q, 0);
+            if (gq.w < 0.0) continue;
+            vec4 nq = texelFetch(u_history_normal, q, 0);
+            float plane = abs(dot(n, gq.xyz - p)) / (u_plane_sigma * fp);
+            float g = exp(-plane * plane) * pow(max(dot(n, nq.xyz), 0.0), u_normal_power);
+            if (g <= 0.0) continue;
+            vec4 gj = texelFetch(u_rnlm_guide, q, 0);
+            float wd = g * nlm_weight(gi.x, gi.y, gj.x, gj.y);
+            vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
+#ifdef USE_AO
+            vd *= guide_ratio(ao_i, texelFetch(u_ao, q, 0).r);
+#endif
+            sum_d += wd * vd;
+            w_d += wd;
+#ifdef HAS_SPECULAR
+            if (sig_s > 0.0) {
+                float dr = (nq.w - rough) / u_rough_sigma;
+                float ws = g * nlm_weight(gi.z, gi.w, gj.z, gj.w)
+                         * exp(-float(dx * dx + dy * dy) / (2.0 * sig_s * sig_s) - dr * dr);
+                vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
+#ifdef USE_DO
+                float do_q = luminance(texelFetch(u_do, q, 0).rgb);
+                if (do_i > 0.0 && do_q > 0.0) vs *= guide_ratio(do_i, do_q);
+#endif
+                sum_s += ws * vs;
+                w_s += ws;
+            }
+#endif
+        }
+    vec3 out_d = sum_d / w_d, out_s = sum_s / w_s;
+    if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
+    if (!all_finite(out_s)) out_s = ys;
+    imageStore(img_denoised_diffuse, pixel, vec4(out_d, 1.0));
+    imageStore(img_denoised_specular, pixel, vec4(out_s, 1.0));
+}
+
+#include "lib/entry.glsl"

@@ -1,0 +1,365 @@
+// Stage 4, temporal recursive non-local means (eq. 2; Ali & Hardie 2017), for the demodulated
+// diffuse and specular radiance separately. Oracle: mgl_gi/oracle/rnlm_temporal.py.
+//
+//   e_k(i) = ( w_e e_{k-1}(p_k(i)) + sum_{j in eps(i)} w_y(i,j) y_k(j) ) / W
+//
+// y_k is this frame's raw 1 spp input, e_{k-1} the previous *output* (the history). p_k(i) is
+// found by block matching (BMA) in a (2 SEARCH_RADIUS + 1)^2 window of the previous frame
+// around the reverse-reprojected position (motion vectors). Candidates must show the same
+// object with a consistent plane and normal (the previous G-buffer is kept in
+// history_geometry / history_normal); the block distance compares the block means of
+// e_{k-1} (rnlm_guide, written by the GUIDE variant last frame) with this frame's block
+// means of y_k, in units of their noise. The in-frame sum runs over a
+// (2 INFRAME_RADIUS + 1)^2 window with NLM weights on (2 BLOCK_RADIUS + 1)^2 block means,
+// guided by the G-buffer (plane distance, normals).
+//
+// Weights: the recursive weight is w_e = n W_y, with n the history length at p_k(i) times
+// the confidence of the match, so e_k = (n e_{k-1} + S_k) / (n + 1) where S_k is the
+// normalised in-frame estimate; the in-frame neighbours' weights shrink as lambda / (1 + n).
+// So: the first frame (n = 0) is single-frame NLM, as in Ali & Hardie; a long history is a
+// running mean of the input that keeps converging (no filter bias stays in the recursion).
+// Under motion n is capped (u_n_max; u_n_max_spec for glossy specular, scaled by roughness,
+// since reflections do not follow the surface's motion vectors). STATIC (no motion in the
+// scene): no search, p_k(i) = i, no cap: progressive accumulation.
+//
+// Robustness: NaN/Inf samples are dropped, negative channels clamped to 0, luminance clamped
+// to a cap (fireflies): without history, k_n times a robust mean of the 3x3 ring; with one,
+// also mean + k_h sigma sqrt(n + 1), which grows with n so that the accumulation stays
+// consistent. Moments of the (clamped) input give the per-sample variance; `variance` is the
+// variance of the estimate itself, carried through the recursion.
+//
+// Variant GUIDE: the 3x3 block means of the new history and their variance -> rnlm_guide,
+// read by rnlm_spatial this frame and by the block matching next frame.
+#include "lib/screen.glsl"
+#include "lib/scene.glsl"
+
+#ifndef INFRAME_RADIUS
+#define INFRAME_RADIUS 1
+#endif
+#ifndef BLOCK_RADIUS
+#define BLOCK_RADIUS 1
+#endif
+#ifndef SEARCH_RADIUS
+#define SEARCH_RADIUS 1
+#endif
+
+const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on black regions
+const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
+
+#ifdef GUIDE
+uniform sampler2D u_history_diffuse;
+uniform sampler2D u_history_specular;
+uniform sampler2D u_variance;
+layout(rgba32f) uniform writeonly image2D img_rnlm_guide;
+
+void shade(ivec2 pixel) {
+    float sd = 0.0, ss = 0.0, vd = 0.0, vs = 0.0, count = 0.0;
+    for (int dy = -BLOCK_RADIUS; dy <= BLOCK_RADIUS; ++dy)
+        for (int dx = -BLOCK_RADIUS; dx <= BLOCK_RADIUS; ++dx) {
+            ivec2 q = pixel + ivec2(dx, dy);
+            if (!on_screen(q)) continue;
+            sd += luminance(texelFetch(u_history_diffuse, q, 0).rgb);
+            ss += luminance(texelFetch(u_history_specular, q, 0).rgb);
+            vec2 v = texelFetch(u_variance, q, 0).xy;
+            vd += v.x;
+            vs += v.y;
+            count += 1.0;
+        }
+    // Block mean, and the variance of that mean (independent pixels).
+    imageStore(img_rnlm_guide, pixel, vec4(sd / count, vd / (count * count), ss / count, vs / (count * count)));
+}
+
+#else
+
+uniform sampler2D u_position;
+uniform sampler2D u_normal;
+uniform sampler2D u_material;
+uniform sampler2D u_motion;
+uniform sampler2D u_object_id;
+uniform sampler2D u_diffuse;
+uniform sampler2D u_specular;
+uniform sampler2D u_history_diffuse;
+uniform sampler2D u_history_specular;
+uniform sampler2D u_history_moments;
+uniform sampler2D u_history_length;
+uniform sampler2D u_history_geometry;
+uniform sampler2D u_history_normal;
+uniform sampler2D u_variance;
+uniform sampler2D u_rnlm_guide;
+
+layout(rgba32f) uniform writeonly image2D img_history_diffuse_next;
+layout(rgba32f) uniform writeonly image2D img_history_specular_next;
+layout(rgba32f) uniform writeonly image2D img_history_moments_next;
+layout(rg32f) uniform writeonly image2D img_history_length_next;
+layout(rgba32f) uniform writeonly image2D img_history_geometry_next;
+layout(rgba16f) uniform writeonly image2D img_history_normal_next;
+layout(rg32f) uniform writeonly image2D img_variance_next;
+layout(rg32f) uniform writeonly image2D img_confidence;
+
+uniform int u_reset;             // 1: the history is not this camera's previous frame
+uniform float u_n_max;           // longest history under motion, frames
+uniform float u_n_max_spec;      // ... for the specular of a surface with roughness 0
+uniform float u_rough_ref;       // roughness at and above which specular gets the full cap / footprint
+uniform float u_lambda;          // in-frame neighbour strength at history length 0
+uniform float u_k_inframe;       // NLM bandwidth k of the in-frame weights
+uniform float u_plane_sigma;     // plane distance scale of the in-frame weights, pixel footprints
+uniform float u_normal_power;    // exponent of n_i.n_j in the in-frame weights
+uniform float u_plane_tol;       // reprojection: plane distance tolerance, pixel footprints
+uniform float u_normal_tol;      // reprojection: smallest cosine between normals
+uniform float u_subpixel_weight; // BMA cost of a candidate's distance to the reprojected point, per px^2
+uniform float u_radiance_weight; // BMA cost per unit of the noise-normalised block distance
+uniform float u_reject_z2;       // squared z-score of the block distance above which history fades
+uniform float u_k_ring;          // firefly cap without history: k_n x robust ring mean
+uniform float u_k_hist;          // firefly cap with history: mean + k_h sigma sqrt(n + 1)
+
+const int T = INFRAME_RADIUS + BLOCK_RADIUS;   // half size of the raw tile
+const int TS = 2 * T + 1;
+
+vec3 tile_d[TS * TS];
+vec3 tile_s[TS * TS];
+bool tile_ok[TS * TS];
+
+int tidx(int dx, int dy) { return (dy + T) * TS + (dx + T); }
+
+float block_mean(bool spec, int cx, int cy) {
+    float s = 0.0, c = 0.0;
+    for (int by = -BLOCK_RADIUS; by <= BLOCK_RADIUS; ++by)
+        for (int bx = -BLOCK_RADIUS; bx <= BLOCK_RADIUS; ++bx) {
+            int k = tidx(cx + bx, cy + by);
+            if (!tile_ok[k]) continue;
+            s += luminance(spec ? tile_s[k] : tile_d[k]);
+            c += 1.0;
+        }
+    return c > 0.0 ? s / c : 0.0;
+}
+
+// Robust firefly cap from the 3x3 ring: k times the ring's mean without its largest value.
+float ring_cap(bool spec) {
+    float s = 0.0, m = 0.0, c = 0.0;
+    for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+            if (dx == 0 && dy == 0) continue;
+            int k = tidx(dx, dy);
+            if (!tile_ok[k]) continue;
+            float l = luminance(spec ? tile_s[k] : tile_d[k]);
+            s += l;
+            m = max(m, l);
+            c += 1.0;
+        }
+    return u_k_ring * (c > 1.0 ? (s - m) / (c - 1.0) : s) + CAP_FLOOR;
+}
+
+// Sample variance of the luminance over the 3x3 around the centre (the spatial estimate).
+float spatial_variance(bool spec) {
+    float s = 0.0, s2 = 0.0, c = 0.0;
+    for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+            int k = tidx(dx, dy);
+            if (!tile_ok[k]) continue;
+            float l = luminance(spec ? tile_s[k] : tile_d[k]);
+            s += l;
+            s2 += l * l;
+            c += 1.0;
+        }
+    return c > 1.0 ? max(s2 - s * s / c, 0.0) / (c - 1.0) : 0.0;
+}
+
+void write_empty(ivec2 pixel) {
+    imageStore(img_history_diffuse_next, pixel, vec4(0.0));
+    imageStore(img_history_specular_next, pixel, vec4(0.0));
+    imageStore(img_history_moments_next, pixel, vec4(0.0));
+    imageStore(img_history_length_next, pixel, vec4(0.0));
+    imageStore(img_history_geometry_next, pixel, vec4(0.0, 0.0, 0.0, -1.0));
+    imageStore(img_history_normal_next, pixel, vec4(0.0));
+    imageStore(img_variance_next, pixel, vec4(0.0));
+    imageStore(img_confidence, pixel, vec4(0.0));
+}
+
+void shade(ivec2 pixel) {
+    vec4 pos = texelFetch(u_position, pixel, 0);
+    if (pos.w <= 0.0) { write_empty(pixel); return; }     // the sky: nothing to filter
+    vec3 p = pos.xyz;
+    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float rough = texelFetch(u_material, pixel, 0).x;
+    float id = texelFetch(u_object_id, pixel, 0).r;
+    float fp = pixel_footprint(view_depth(p));
+    float rough_t = clamp(rough / u_rough_ref, 0.0, 1.0);
+
+    // 1. This frame's raw input around the pixel, sanitised.
+    for (int dy = -T; dy <= T; ++dy)
+        for (int dx = -T; dx <= T; ++dx) {
+            int k = tidx(dx, dy);
+            ivec2 q = pixel + ivec2(dx, dy);
+            bool okd = false, oks = false;
+            tile_d[k] = vec3(0.0);
+            tile_s[k] = vec3(0.0);
+            if (on_screen(q)) {
+                tile_d[k] = sanitize(texelFetch(u_diffuse, q, 0).rgb, okd);
+#ifdef HAS_SPECULAR
+                tile_s[k] = sanitize(texelFetch(u_specular, q, 0).rgb, oks);
+#else
+                oks = true;
+#endif
+            }
+            tile_ok[k] = okd && oks;
+        }
+    float cap_d = ring_cap(false), cap_s = ring_cap(true);
+    // Block means and noise for the block matching, with the ring cap alone.
+    float yb_d = 0.0, yb_s = 0.0, s = 0.0, c = 0.0, s_s = 0.0;
+    for (int by = -BLOCK_RADIUS; by <= BLOCK_RADIUS; ++by)
+        for (int bx = -BLOCK_RADIUS; bx <= BLOCK_RADIUS; ++bx) {
+            int k = tidx(bx, by);
+            if (!tile_ok[k]) continue;
+            s += min(luminance(tile_d[k]), cap_d);
+            s_s += min(luminance(tile_s[k]), cap_s);
+            c += 1.0;
+        }
+    yb_d = c > 0.0 ? s / c : 0.0;
+    yb_s = c > 0.0 ? s_s / c : 0.0;
+    float nb = max(c, 1.0);
+
+    // 2. The previous output at p_k(i).
+    bool found = false;
+    ivec2 best = pixel;
+    float conf_d = 0.0, conf_s = 0.0;
+    if (u_reset == 0) {
+#ifdef STATIC
+        found = true;
+        conf_d = conf_s = 1.0;
+#else
+        vec2 prev = vec2(pixel) + 0.5 - texelFetch(u_motion, pixel, 0).xy;
+        ivec2 base = ivec2(floor(prev));
+        vec3 p_expected = p - objects[int(id + 0.5)].velocity.xyz;   // where this point was
+        float var_yd = spatial_variance(false) / nb, var_ys = spatial_variance(true) / nb;
+        float best_cost = INF;
+        for (int dy = -SEARCH_RADIUS; dy <= SEARCH_RADIUS; ++dy)
+            for (int dx = -SEARCH_RADIUS; dx <= SEARCH_RADIUS; ++dx) {
+                ivec2 q = base + ivec2(dx, dy);
+                if (!on_screen(q)) continue;
+                vec4 hg = texelFetch(u_history_geometry, q, 0);
+                if (abs(hg.w - id) > 0.5) continue;                  // another object, or the sky
+                float nd = dot(n, texelFetch(u_history_normal, q, 0).xyz);
+                if (nd < u_normal_tol) continue;
+                float plane = abs(dot(n, hg.xyz - p_expected)) / (u_plane_tol * fp);
+                if (plane > 3.0) continue;
+                vec4 g = texelFetch(u_rnlm_guide, q, 0);
+                float zd = (g.x - yb_d) * (g.x - yb_d) / (g.y + var_yd + EPS_VAR);
+                float zs = (g.z - yb_s) * (g.z - yb_s) / (g.w + var_ys + EPS_VAR);
+                vec2 off = vec2(q) + 0.5 - prev;
+                float cost = plane * plane + (1.0 - nd) / (1.0 - u_normal_tol)
+                           + u_subpixel_weight * dot(off, off) + u_radiance_weight * (zd + zs);
+                if (cost < best_cost) {
+                    best_cost = cost;
+                    best = q;
+                    float cg = exp(-plane * plane) * clamp((nd - u_normal_tol) / (1.0 - u_normal_tol), 0.0, 1.0);
+                    conf_d = cg * exp(-max(zd - u_reject_z2, 0.0) / u_reject_z2);
+                    conf_s = cg * exp(-max(zs - u_reject_z2, 0.0) / u_reject_z2);
+                    found = true;
+                }
+            }
+#endif
+    }
+    vec3 h_d = vec3(0.0), h_s = vec3(0.0);
+    vec4 mom = vec4(0.0);
+    vec2 var_prev = vec2(0.0);
+    float n_d = 0.0, n_s = 0.0;
+    if (found) {
+        h_d = texelFetch(u_history_diffuse, best, 0).rgb;
+        h_s = texelFetch(u_history_specular, best, 0).rgb;
+        mom = texelFetch(u_history_moments, best, 0);
+        var_prev = texelFetch(u_variance, best, 0).xy;
+        vec2 len = texelFetch(u_history_length, best, 0).xy;
+        n_d = len.x * conf_d;
+        n_s = len.y * conf_s;
+#ifndef STATIC
+        n_d = min(n_d, u_n_max);
+        n_s = min(n_s, mix(u_n_max_spec, u_n_max, rough_t));
+#endif
+        // A poisoned history (it should never be) is dropped rather than propagated.
+        if (!all_finite(h_d) || !all_finite(vec3(mom.xy, var_prev.x))) {
+            n_d = 0.0; h_d = vec3(0.0); mom.xy = vec2(0.0); var_prev.x = 0.0;
+        }
+        if (!all_finite(h_s) || !all_finite(vec3(mom.zw, var_prev.y))) {
+            n_s = 0.0; h_s = vec3(0.0); mom.zw = vec2(0.0); var_prev.y = 0.0;
+        }
+    }
+
+    // 3. Firefly caps: the ring's, raised by what the history has seen.
+    if (n_d > 0.0) cap_d = max(cap_d, mom.x + u_k_hist * sqrt(max(mom.y - mom.x * mom.x, 0.0)) * sqrt(n_d + 1.0));
+    if (n_s > 0.0) cap_s = max(cap_s, mom.z + u_k_hist * sqrt(max(mom.w - mom.z * mom.z, 0.0)) * sqrt(n_s + 1.0));
+    for (int k = 0; k < TS * TS; ++k) {
+        tile_d[k] = clamp_luminance(tile_d[k], cap_d);
+        tile_s[k] = clamp_luminance(tile_s[k], cap_s);
+    }
+    float sv_d = spatial_variance(false), sv_s = spatial_variance(true);
+    float vb_d = sv_d / nb, vb_s = sv_s / nb;
+
+    // 4. The in-frame sum of eq. 2: NLM weights on block means, guided by the G-buffer.
+    float yc_d = block_mean(false, 0, 0), yc_s = block_mean(true, 0, 0);
+    float lam_d = u_lambda / (1.0 + n_d), lam_s = u_lambda / (1.0 + n_s) * rough_t;
+    vec3 sum_d = vec3(0.0), sum_s = vec3(0.0);
+    float w_d = 0.0, w2_d = 0.0, w_s = 0.0, w2_s = 0.0;
+    for (int dy = -INFRAME_RADIUS; dy <= INFRAME_RADIUS; ++dy)
+        for (int dx = -INFRAME_RADIUS; dx <= INFRAME_RADIUS; ++dx) {
+            int k = tidx(dx, dy);
+            if (!tile_ok[k]) continue;
+            float wd, ws;
+            if (dx == 0 && dy == 0) {
+                wd = ws = 1.0;
+            } else {
+                ivec2 q = pixel + ivec2(dx, dy);
+                vec4 pq = texelFetch(u_position, q, 0);
+                if (pq.w <= 0.0) continue;
+                float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
+                float g = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), u_normal_power);
+                float bd = block_mean(false, dx, dy) - yc_d, bs = block_mean(true, dx, dy) - yc_s;
+                float dd = (bd * bd - 2.0 * vb_d) / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_d);
+                float ds = (bs * bs - 2.0 * vb_s) / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_s);
+                wd = lam_d * g * exp(-max(dd, 0.0));
+                ws = lam_s * g * exp(-max(ds, 0.0));
+            }
+            sum_d += wd * tile_d[k];
+            w_d += wd;
+            w2_d += wd * wd;
+            sum_s += ws * tile_s[k];
+            w_s += ws;
+            w2_s += ws * ws;
+        }
+
+    // 5. The recursion. All-zero weights (a NaN centre with no usable neighbour) keep the history.
+    bool center_ok = tile_ok[tidx(0, 0)];
+    vec3 e_d = h_d, e_s = h_s;
+    vec4 mom_new = mom;
+    vec2 len_new = vec2(n_d, n_s);
+    vec2 var_new = var_prev;
+    if (w_d > 0.0) {
+        vec3 S = sum_d / w_d;
+        float l = luminance(center_ok ? tile_d[tidx(0, 0)] : S);
+        e_d = (n_d * h_d + S) / (n_d + 1.0);
+        mom_new.xy = (n_d * mom.xy + vec2(l, l * l)) / (n_d + 1.0);
+        float sigma2 = mix(sv_d, max(mom_new.y - mom_new.x * mom_new.x, 0.0), min(1.0, (n_d + 1.0) / 4.0));
+        var_new.x = (n_d * n_d * var_prev.x + sigma2 * w2_d / (w_d * w_d)) / ((n_d + 1.0) * (n_d + 1.0));
+        len_new.x = n_d + 1.0;
+    }
+    if (w_s > 0.0) {
+        vec3 S = sum_s / w_s;
+        float l = luminance(center_ok ? tile_s[tidx(0, 0)] : S);
+        e_s = (n_s * h_s + S) / (n_s + 1.0);
+        mom_new.zw = (n_s * mom.zw + vec2(l, l * l)) / (n_s + 1.0);
+        float sigma2 = mix(sv_s, max(mom_new.w - mom_new.z * mom_new.z, 0.0), min(1.0, (n_s + 1.0) / 4.0));
+        var_new.y = (n_s * n_s * var_prev.y + sigma2 * w2_s / (w_s * w_s)) / ((n_s + 1.0) * (n_s + 1.0));
+        len_new.y = n_s + 1.0;
+    }
+
+    imageStore(img_history_diffuse_next, pixel, vec4(e_d, 1.0));
+    imageStore(img_history_specular_next, pixel, vec4(e_s, 1.0));
+    imageStore(img_history_moments_next, pixel, mom_new);
+    imageStore(img_history_length_next, pixel, vec4(len_new, 0.0, 0.0));
+    imageStore(img_history_geometry_next, pixel, vec4(p, id));
+    imageStore(img_history_normal_next, pixel, vec4(n, rough));
+    imageStore(img_variance_next, pixel, vec4(var_new, 0.0, 0.0));
+    imageStore(img_confidence, pixel, vec4(found ? conf_d : 0.0, found ? conf_s : 0.0, 0.0, 0.0));
+}
+#endif
+
+#include "lib/entry.glsl"

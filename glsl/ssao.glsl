@@ -1,0 +1,88 @@
+// Stage 5, screen-space ambient occlusion on matte surfaces (Mittring 2007; normal-oriented
+// hemisphere as in Bavoil & Sainz), 3x3 filtered. Oracle: mgl_gi/oracle/ssao.py.
+// SAMPLES points in the hemisphere around the normal, at up to `u_radius` metres, from a
+// fixed golden-angle spiral (cosine distributed, denser near the point) rotated per pixel
+// by the 3x3 interleave; a sample is occluded when the depth buffer at its pixel is in
+// front of it by more than the bias, weighted by a range check so that distant geometry
+// in front does not count, and the sample must lie below the tangent plane of the surface
+// seen at its pixel. ao = 1 - occluded fraction (1: open, 0: closed).
+// Variant BLUR: the 3x3 geometry-aware box that removes the interleave pattern -> `ao`.
+// Glossy pixels (SSDO's) and the sky get ao = 1.
+#include "lib/screen.glsl"
+
+#ifndef SAMPLES
+#define SAMPLES 8
+#endif
+
+const float GOLDEN_ANGLE = 2.39996323;
+
+uniform sampler2D u_position;
+uniform sampler2D u_normal;
+uniform sampler2D u_material;
+
+#ifdef BLUR
+uniform sampler2D u_ao_raw;
+layout(r32f) uniform writeonly image2D img_ao;
+
+void shade(ivec2 pixel) {
+    vec4 pos = texelFetch(u_position, pixel, 0);
+    if (pos.w <= 0.0 || texelFetch(u_material, pixel, 0).w > 0.5) {
+        imageStore(img_ao, pixel, vec4(1.0));
+        return;
+    }
+    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float fp = pixel_footprint(view_depth(pos.xyz));
+    float sum = texelFetch(u_ao_raw, pixel, 0).r, wsum = 1.0;
+    for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+            ivec2 q = pixel + ivec2(dx, dy);
+            if ((dx == 0 && dy == 0) || !on_screen(q)) continue;
+            vec4 pq = texelFetch(u_position, q, 0);
+            if (pq.w <= 0.0 || texelFetch(u_material, q, 0).w > 0.5) continue;
+            float plane = abs(dot(n, pq.xyz - pos.xyz)) / fp;
+            float w = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), 16.0);
+            sum += w * texelFetch(u_ao_raw, q, 0).r;
+            wsum += w;
+        }
+    imageStore(img_ao, pixel, vec4(sum / wsum));
+}
+
+#else
+uniform sampler2D u_depth;
+uniform float u_radius;        // metres
+uniform float u_bias;          // fraction of the radius
+layout(r32f) uniform writeonly image2D img_ao_raw;
+
+void shade(ivec2 pixel) {
+    vec4 pos = texelFetch(u_position, pixel, 0);
+    if (pos.w <= 0.0 || texelFetch(u_material, pixel, 0).w > 0.5) {
+        imageStore(img_ao_raw, pixel, vec4(1.0));
+        return;
+    }
+    vec3 p = pos.xyz;
+    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    vec3 t, b;
+    make_basis(n, t, b);
+    float zp = view_depth(p);
+    float phi0 = interleave_angle(pixel);
+    float occ = 0.0;
+    for (int k = 0; k < SAMPLES; ++k) {
+        float u = (float(k) + 0.5) / float(SAMPLES);
+        float r = sqrt(u), phi = float(k) * GOLDEN_ANGLE + phi0;
+        vec3 dir = vec3(r * cos(phi), r * sin(phi), sqrt(1.0 - u));
+        vec3 s = p + u_radius * mix(0.2, 1.0, u) * (t * dir.x + b * dir.y + n * dir.z);
+        ivec2 q = ivec2(floor(project_current(s)));
+        if (!on_screen(q)) continue;
+        float dq = texelFetch(u_depth, q, 0).r;
+        if (dq <= 0.0) continue;                    // the sky occludes nothing
+        // In front of the sample, and the sample below the tangent plane of what is seen there
+        // (a depth test alone finds false occluders at grazing angles, see ssdo.glsl).
+        if (dq < view_depth(s) - u_bias * u_radius &&
+            dot(texelFetch(u_normal, q, 0).xyz, s - texelFetch(u_position, q, 0).xyz) < 0.0)
+            occ += smoothstep(0.0, 1.0, u_radius / max(abs(zp - dq), 1e-6));
+    }
+    imageStore(img_ao_raw, pixel, vec4(1.0 - occ / float(SAMPLES)));
+}
+#endif
+
+#include "lib/entry.glsl"

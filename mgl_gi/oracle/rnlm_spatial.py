@@ -1,0 +1,77 @@
+"""Oracle of stage 3, spatial NLM for display (glsl/rnlm_spatial.glsl)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .screen import luminance, pixel_footprint, shift, view_depth
+
+EPS_VAR = 1e-6
+
+
+def _nlm(ui, vi, uj, vj, k):
+    d2 = ((ui - uj) ** 2 - (vi + np.minimum(vi, vj))) / (EPS_VAR + k * k * (vi + vj))
+    return np.exp(-np.maximum(d2, 0.0))
+
+
+def _ratio(ai, aj, rmax):
+    return np.clip(ai / np.maximum(aj, 1e-4), 1.0 / rmax, rmax)
+
+
+def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: bool = False,
+           use_do: bool = False) -> dict:
+    """denoised_diffuse, denoised_specular (H x W x 4) from the temporal output and its guide."""
+    P = params
+    geo = inp["history_geometry"].astype(np.float64)
+    h, w = geo.shape[:2]
+    sky = geo[..., 3] < 0.0
+    p = geo[..., :3]
+    nr = inp["history_normal"].astype(np.float64)
+    n, rough = nr[..., :3], nr[..., 3]
+    fp = pixel_footprint(view_depth(p, camera), camera, h)
+    gi = inp["rnlm_guide"].astype(np.float64)
+    yd = inp["history_diffuse"][..., :3].astype(np.float64)
+    ys = inp["history_specular"][..., :3].astype(np.float64)
+    ao = inp["ao"][..., 0].astype(np.float64) if use_ao else None
+    do = luminance(inp["do"].astype(np.float64)) if use_do else None
+    sig_s = P.radius * np.clip(rough / P.rough_ref, 0.0, 1.0)
+    sum_d, sum_s = yd.copy(), ys.copy()
+    w_d, w_s = np.ones((h, w)), np.ones((h, w))
+    R = P.radius
+    for dy in range(-R, R + 1):
+        for dx in range(-R, R + 1):
+            if dx == 0 and dy == 0:
+                continue
+            gq, m = shift(geo, dx, dy)
+            m = m & (gq[..., 3] >= 0.0)
+            nq, _ = shift(nr, dx, dy)
+            plane = np.abs(np.sum(n * (gq[..., :3] - p), -1)) / (P.plane_sigma * fp)
+            g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power
+            m = m & (g > 0.0)
+            gj, _ = shift(gi, dx, dy)
+            wd = np.where(m, g * _nlm(gi[..., 0], gi[..., 1], gj[..., 0], gj[..., 1], P.k), 0.0)
+            vd, _ = shift(yd, dx, dy)
+            if use_ao:
+                aq, _ = shift(ao, dx, dy)
+                vd = vd * _ratio(ao, aq, P.ratio_max)[..., None]
+            sum_d += wd[..., None] * vd
+            w_d += wd
+            if has_specular:
+                spec = m & (sig_s > 0.0)
+                dr = (nq[..., 3] - rough) / P.rough_sigma
+                ss = np.where(sig_s > 0, sig_s, 1.0)
+                ws = np.where(spec, g * _nlm(gi[..., 2], gi[..., 3], gj[..., 2], gj[..., 3], P.k)
+                              * np.exp(-(dx * dx + dy * dy) / (2.0 * ss * ss) - dr * dr), 0.0)
+                vs, _ = shift(ys, dx, dy)
+                if use_do:
+                    dq, _ = shift(do, dx, dy)
+                    both = (do > 0.0) & (dq > 0.0)
+                    vs = vs * np.where(both, _ratio(do, dq, P.ratio_max), 1.0)[..., None]
+                sum_s += ws[..., None] * vs
+                w_s += ws
+    out_d = sum_d / w_d[..., None]
+    out_s = sum_s / w_s[..., None]
+    out_d = np.where(sky[..., None], yd, out_d)
+    out_s = np.where(sky[..., None], ys, out_s)
+    one = np.ones((h, w, 1))
+    return {"denoised_diffuse": np.concatenate([out_d, one], -1),
+            "denoised_specular": np.concatenate([out_s, one], -1)}

@@ -1,0 +1,56 @@
+"""Stage 5: SSAO on matte surfaces, 3x3 filtered (glsl/ssao.glsl; oracle: oracle/ssao.py).
+
+How it enters the estimate: as a guide of the spatial RNLM (rnlm_spatial, use_ao), which
+averages a neighbour's diffuse radiance rescaled by ao_i / ao_j, so contact shadows and
+corners are not blurred away where the history is short. Whether that earns its cost is
+measured by tools/eval_paper_claim.py (--ablation); see SsaoParams.enabled's default.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..buffers import BufferSpec, register_buffer
+from ..errors import MglGiError
+from .base import FrameContext, RenderPass
+
+register_buffer(BufferSpec("ao_raw", 1, "f4", "r32f", "SSAO before its 3x3 filter"))
+register_buffer(BufferSpec("ao", 1, "f4", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces)"))
+
+
+class Ssao(RenderPass):
+    name = "ssao"
+    reads = ("position", "normal", "material", "depth")
+    writes = ("ao",)
+
+    @dataclass(frozen=True)
+    class Params:
+        enabled: bool = True
+        samples: int = 8          # hemisphere samples per pixel (x9 through the 3x3 interleave)
+        radius: float = 0.5       # metres
+        bias: float = 0.05        # depth bias, fraction of the radius
+
+        def __post_init__(self):
+            if not (isinstance(self.samples, int) and 1 <= self.samples <= 64):
+                raise MglGiError(f"ssao.samples: expected an integer in 1..64, got {self.samples!r}")
+            if not self.radius > 0:
+                raise MglGiError(f"ssao.radius: expected a number > 0, got {self.radius!r}")
+            if not self.bias >= 0:
+                raise MglGiError(f"ssao.bias: expected a number >= 0, got {self.bias!r}")
+
+    def needed(self, features, settings) -> bool:
+        return settings.denoise == "rnlm" and self.params.enabled and features.has_matte
+
+    def defines(self, features, settings) -> dict:
+        return {"SAMPLES": self.params.samples}
+
+    def run(self, fc: FrameContext) -> None:
+        s, p = fc.settings, self.params
+        cam = fc.camera_uniforms
+        self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, "ao_raw").uniforms(
+            **cam, u_radius=p.radius, u_bias=p.bias).dispatch(s.width, s.height)
+        d = dict(fc.defines)
+        d.update(self.defines(fc.features, fc.settings))
+        d["BLUR"] = 1
+        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "position", "normal", "material", "ao_raw") \
+            .write(fc.buffers, "ao").uniforms(**cam).dispatch(s.width, s.height)
+        fc.state["ssao_frame"] = fc.frame

@@ -1,0 +1,64 @@
+"""Stage 6: SSDO on glossy surfaces, along the specular lobe (glsl/ssdo.glsl; oracle: oracle/ssdo.py).
+
+How it enters the estimate: as a guide of the spatial RNLM's specular filter (rnlm_spatial,
+use_do): a glossy neighbour's specular is rescaled by lum(do_i) / lum(do_j), so the filter
+averages reflected radiance relative to what the screen says is reflected there. Its
+one-bounce radiance comes from the previous frame's `color`, so it must run before compose.
+Whether it earns its cost is measured by tools/eval_paper_claim.py (--ablation).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..buffers import BufferSpec, register_buffer
+from ..errors import MglGiError
+from .base import FrameContext, RenderPass
+
+register_buffer(BufferSpec("do_raw", 4, "f4", "rgba32f", "SSDO before its 3x3 filter"))
+register_buffer(BufferSpec("do", 4, "f4", "rgba32f", "SSDO: mean incoming radiance along the specular lobe, unoccluded fraction"))
+
+
+class Ssdo(RenderPass):
+    name = "ssdo"
+    reads = ("position", "normal", "material", "depth", "object_id", "color")
+    writes = ("do",)
+
+    @dataclass(frozen=True)
+    class Params:
+        enabled: bool = True
+        samples: int = 8          # lobe directions per pixel (x9 through the 3x3 interleave)
+        steps: int = 6            # screen-space march steps per direction
+        radius: float = 1.0       # metres
+        thickness: float = 0.3    # metres
+        bias: float = 0.02        # start offset along the normal, fraction of the radius
+
+        def __post_init__(self):
+            for f, hi in (("samples", 64), ("steps", 32)):
+                v = getattr(self, f)
+                if not (isinstance(v, int) and 1 <= v <= hi):
+                    raise MglGiError(f"ssdo.{f}: expected an integer in 1..{hi}, got {v!r}")
+            for f in ("radius", "thickness"):
+                if not getattr(self, f) > 0:
+                    raise MglGiError(f"ssdo.{f}: expected a number > 0, got {getattr(self, f)!r}")
+            if not self.bias >= 0:
+                raise MglGiError(f"ssdo.bias: expected a number >= 0, got {self.bias!r}")
+
+    def needed(self, features, settings) -> bool:
+        return settings.denoise == "rnlm" and self.params.enabled and features.has_glossy and features.has_specular
+
+    def defines(self, features, settings) -> dict:
+        return {"SAMPLES": self.params.samples, "STEPS": self.params.steps}
+
+    def run(self, fc: FrameContext) -> None:
+        s, p = fc.settings, self.params
+        have_prev = fc.state.get("compose_frame") == fc.frame - 1 or (
+            not fc.features.has_motion and fc.state.get("compose_frame") is not None)
+        self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, "do_raw").uniforms(
+            u_have_prev=int(have_prev), u_radius=p.radius, u_thickness=p.thickness,
+            u_bias=p.bias).dispatch(s.width, s.height)
+        d = dict(fc.defines)
+        d.update(self.defines(fc.features, fc.settings))
+        d["BLUR"] = 1
+        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "position", "normal", "material", "do_raw") \
+            .write(fc.buffers, "do").uniforms(**fc.camera_uniforms).dispatch(s.width, s.height)
+        fc.state["ssdo_frame"] = fc.frame

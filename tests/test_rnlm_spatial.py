@@ -1,0 +1,98 @@
+"""Spatial RNLM (display filter): GL against the oracle, footprint, guides, and what it must keep."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import mgl_gi
+from mgl_gi.oracle import rnlm_spatial as oracle
+from mgl_gi.passes.rnlm_spatial import RnlmSpatial
+
+from conftest import SCENES
+from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
+
+
+@pytest.fixture(scope="module")
+def room():
+    return mgl_gi.load_scene(SCENES / "paper_room.toml")
+
+
+def with_material(scene, name, **changes):
+    mats = dict(scene.materials)
+    mats[name] = dataclasses.replace(mats[name], **changes)
+    return dataclasses.replace(scene, materials=mats)
+
+
+INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "history_geometry", "history_normal", "ao", "do")
+
+# (id, scene file, pass params, frames before)
+CASES = [
+    ("guides", "paper_room.toml", {}, [0, 1, 2]),
+    ("no_guides", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(use_ao=False, use_do=False)}, [0, 1, 2]),
+    ("first_frame", "paper_room.toml", {}, []),
+    ("no_specular_lobe", "cornell.toml", {}, [0]),
+]
+
+# float32 against float64: sums of <= 49 weighted terms whose weights are exponentials of
+# noise-normalised distances; measured agreement is ~1e-5 relative, 1e-4 leaves margin,
+# with 0.5% of pixels allowed beyond it (near-black pixels where the distance is huge).
+RTOL, ATOL, MIN_FRACTION = 1e-4, 1e-6, 0.995
+
+
+@pytest.mark.parametrize("case,scene_file,params,before", CASES, ids=[c[0] for c in CASES])
+def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
+    scene = mgl_gi.load_scene(SCENES / scene_file)
+    pipe = make_pipeline(scene, gl_ctx, params=params)
+    for f in before:
+        render(pipe, f)
+    fc, sp = run_until(pipe, len(before), "rnlm_spatial")
+    use_ao, use_do = sp.guides(fc)
+    assert use_ao == (case in ("guides", "first_frame", "no_specular_lobe"))
+    assert use_do == (case in ("guides", "first_frame"))
+    inp = snapshot(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
+    sp.run(fc)
+    want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do)
+    for name in ("denoised_diffuse", "denoised_specular"):
+        if name == "denoised_specular" and not fc.features.has_specular:
+            continue
+        frac = close_fraction(pipe.read(name), want[name], RTOL, ATOL)
+        assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
+    pipe.release()
+
+
+def test_mirror_specular_is_not_filtered(gl_ctx, room):
+    """The specular footprint follows roughness: at roughness 0 only the pixel itself counts."""
+    scene = with_material(room, "glossy_gold", roughness=0.0)
+    pipe = make_pipeline(scene, gl_ctx)
+    render(pipe, 0)
+    mirror = (pipe.read("material")[..., 0] == 0.0) & (pipe.read("position")[..., 3] > 0)
+    assert mirror.sum() > 50
+    got = pipe.read("denoised_specular")[..., :3][mirror]
+    np.testing.assert_array_equal(got, pipe.read("history_specular")[..., :3][mirror])
+    assert np.all(np.isfinite(pipe.read("color")))
+    pipe.release()
+
+
+def test_constant_input_stays_constant(gl_ctx, room):
+    """A flat radiance field is a fixed point of the whole reconstruction (weights are normalised)."""
+    pipe = make_pipeline(room, gl_ctx)
+
+    def inject(p):
+        p.buffers.write("diffuse", np.full((36, 64, 3), 0.7, np.float32))
+        p.buffers.write("specular", np.full((36, 64, 3), 0.3, np.float32))
+
+    for f in range(3):
+        render(pipe, f, inject)
+    hit = pipe.read("position")[..., 3] > 0
+    # AO/DO ratios rescale neighbours, so a flat field is a fixed point only without them.
+    np.testing.assert_allclose(pipe.read("history_diffuse")[..., :3][hit], 0.7, rtol=1e-5)
+    np.testing.assert_allclose(pipe.read("history_specular")[..., :3][hit], 0.3, rtol=1e-5)
+    pipe.release()
+    pipe = make_pipeline(room, gl_ctx, params={"rnlm_spatial": RnlmSpatial.Params(use_ao=False, use_do=False)})
+    for f in range(3):
+        render(pipe, f, inject)
+    np.testing.assert_allclose(pipe.read("denoised_diffuse")[..., :3][hit], 0.7, rtol=1e-5)
+    np.testing.assert_allclose(pipe.read("denoised_specular")[..., :3][hit], 0.3, rtol=1e-5)
+    pipe.release()

@@ -1,0 +1,121 @@
+"""Temporal RNLM (eq. 2): the GL pass against its NumPy oracle, and the recursion's algebra.
+
+Images are 64x36 renders of the paper's study case (or variants of it), so the inputs are
+real G-buffers and 1 spp radiance; the oracle gets the very buffers the shader read.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import mgl_gi
+from mgl_gi.oracle import rnlm_temporal as oracle
+from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
+
+from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
+
+
+def static_version(scene):
+    c0 = scene.camera.at(0)
+    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, position=c0.position,
+                                                                 look_at=c0.look_at, keys=()))
+
+
+@pytest.fixture(scope="module")
+def room(scenes_dir_module):
+    return mgl_gi.load_scene(scenes_dir_module / "paper_room.toml")
+
+
+@pytest.fixture(scope="module")
+def scenes_dir_module():
+    from conftest import SCENES
+    return SCENES
+
+
+# (case id, scene variant, frames rendered before the checked one, checked frame)
+CASES = [
+    ("first_frame", "moving", [], 0),        # no history: single-frame NLM (Ali & Hardie's first frame)
+    ("moving", "moving", [0, 1, 2], 3),      # block matching around the reprojected position
+    ("static", "static", [0, 1, 2], 3),      # progressive accumulation, no search
+    ("jump", "moving", [0, 1], 5),           # frames out of order: the history restarts
+]
+
+# Tolerances: the shader runs in float32 and the oracle in float64. The NLM weights are
+# exponentials of noise-normalised distances, which amplify rounding on near-black pixels,
+# and the block matching's argmin can flip between two candidates of equal cost, so 0.5% of
+# the pixels may differ; the rest agree to 1e-3 relative (measured: 100% within 3e-3,
+# 99% within 2e-5: float32 exp/pow over ~50 terms).
+RTOL, ATOL, MIN_FRACTION = 1e-3, 1e-5, 0.995
+
+
+@pytest.mark.parametrize("case,variant,before,frame", CASES, ids=[c[0] for c in CASES])
+def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame):
+    scene = room if variant == "moving" else static_version(room)
+    pipe = make_pipeline(scene, gl_ctx)
+    for f in before:
+        render(pipe, f)
+    fc, rt = run_until(pipe, frame, "rnlm_temporal")
+    names = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular", "rnlm_guide") + HISTORY_BUFFERS
+    inp = snapshot(pipe, names)
+    reset = not rt.history_valid(fc)
+    assert reset == (case in ("first_frame", "jump"))
+    rt.run(fc)
+    want = oracle.fuse(inp, rt.params, fc.camera_uniforms, velocities(scene, frame), reset,
+                       static=not fc.features.has_motion, has_specular=fc.features.has_specular)
+    for name in ("history_diffuse", "history_specular", "history_moments", "history_length", "variance"):
+        got = pipe.read(name)
+        frac = close_fraction(got, want[name + "_next"], RTOL, ATOL)
+        assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
+    frac = close_fraction(pipe.read("confidence"), want["confidence"], RTOL, 1e-4)
+    assert frac >= MIN_FRACTION, f"{case}: confidence agrees on {frac:.3%}"
+    np.testing.assert_allclose(pipe.read("history_geometry"), want["history_geometry_next"], rtol=1e-6, atol=1e-6)
+    # history_normal is half precision: 2^-11 relative.
+    np.testing.assert_allclose(pipe.read("history_normal"), want["history_normal_next"], rtol=1e-3, atol=1e-3)
+    # The guide (second dispatch) from the new history.
+    g = oracle.guide(pipe.read("history_diffuse"), pipe.read("history_specular"), pipe.read("variance"),
+                     rt.params.block_radius)
+    np.testing.assert_allclose(pipe.read("rnlm_guide"), g, rtol=1e-4, atol=1e-7)
+    pipe.release()
+
+
+def test_static_recursion_is_the_running_mean(gl_ctx, room):
+    """With the in-frame neighbours off, a static view's history is exactly the mean of its inputs."""
+    scene = static_version(room)
+    params = {"rnlm_temporal": RnlmTemporal.Params(lam=1e-12)}
+    pipe = make_pipeline(scene, gl_ctx, params=params)
+    rng = np.random.default_rng(1)
+    inputs = []
+
+    def inject(p):
+        x = rng.uniform(0.0, 2.0, (36, 64, 3)).astype(np.float32)
+        inputs.append(x)
+        p.buffers.write("diffuse", x)
+
+    for f in range(6):
+        render(pipe, f, inject)
+    hit = pipe.read("position")[..., 3] > 0
+    got = pipe.read("history_diffuse")[..., :3][hit]
+    want = np.mean(inputs, axis=0)[hit]
+    # Each frame adds ~1e-7 relative rounding to the running mean; 6 frames stay below 1e-5.
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(pipe.read("history_length")[..., 0][hit], 6.0)
+    pipe.release()
+
+
+def test_history_cap_under_motion(gl_ctx, room):
+    """Under motion the history length never exceeds n_max + 1 (a moving average, not a mean)."""
+    params = {"rnlm_temporal": RnlmTemporal.Params(n_max=3.0)}
+    pipe = make_pipeline(room, gl_ctx, params=params)
+    for f in range(7):
+        render(pipe, f)
+    assert pipe.read("history_length")[..., 0].max() <= 4.0 + 1e-6
+    pipe.release()
+
+
+def test_bad_params_are_one_line_errors():
+    with pytest.raises(mgl_gi.MglGiError, match="search_radius"):
+        RnlmTemporal.Params(search_radius=9)
+    with pytest.raises(mgl_gi.MglGiError, match="normal_tol"):
+        RnlmTemporal.Params(normal_tol=1.0)

@@ -1,0 +1,81 @@
+"""SSAO on matte surfaces: GL against the oracle, and geometry with known answers."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import mgl_gi
+from mgl_gi.oracle import ssao as oracle
+from mgl_gi.scene import model as m
+
+from conftest import SCENES
+from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
+
+WHITE = m.Material("white", albedo=(0.7, 0.7, 0.7), roughness=1.0, specular=0.04)
+GLOSSY = m.Material("glossy", albedo=(0.9, 0.9, 0.9), roughness=0.1, metallic=1.0)
+
+
+def scene_of(objects, materials=(WHITE,), position=(0.0, 1.0, 3.0), look_at=(0.0, 0.3, 0.0)):
+    return m.Scene(render=m.RenderSettings(64, 36, 1, 2, 0),
+                   camera=m.Camera(position=position, look_at=look_at, fov_y=50.0),
+                   environment=m.Environment((0.5, 0.6, 0.8)),
+                   materials={x.name: x for x in materials}, objects=tuple(objects))
+
+
+FLOOR = m.Quad("white", (-3.0, 0.0, -3.0), (0.0, 0.0, 6.0), (6.0, 0.0, 0.0))
+WALL = m.Quad("white", (-3.0, 0.0, -0.5), (6.0, 0.0, 0.0), (0.0, 3.0, 0.0))
+
+
+@pytest.mark.parametrize("scene_file,frame", [("paper_room.toml", 0), ("cornell.toml", 0)])
+def test_ssao_matches_oracle(gl_ctx, scene_file, frame):
+    scene = mgl_gi.load_scene(SCENES / scene_file)
+    pipe = make_pipeline(scene, gl_ctx)
+    fc, ssao = run_until(pipe, frame, "ssao")
+    inp = snapshot(pipe, ("position", "normal", "material", "depth"))
+    ssao.run(fc)
+    raw = oracle.raw(inp, ssao.params, fc.camera_uniforms)
+    # A sample's occlusion is a depth comparison at a projected pixel: float32 projection can
+    # land one pixel over on an edge, so 2% of the pixels may differ by one sample (1/8);
+    # the rest agree to float32 rounding (1e-5).
+    assert close_fraction(pipe.read("ao_raw")[..., 0], raw, 1e-5, 1e-5) >= 0.98
+    assert np.max(np.abs(pipe.read("ao_raw")[..., 0] - raw)) <= 2.0 / ssao.params.samples + 1e-5
+    # The blur from the GL raw AO: only weights, 1e-5.
+    blurred = oracle.blur(inp, pipe.read("ao_raw")[..., 0], fc.camera_uniforms)
+    np.testing.assert_allclose(pipe.read("ao")[..., 0], blurred, rtol=1e-5, atol=1e-5)
+    pipe.release()
+
+
+def test_open_floor_is_unoccluded(gl_ctx):
+    """A plane alone occludes nothing: ao = 1 (the bias keeps it from occluding itself)."""
+    pipe = make_pipeline(scene_of([FLOOR]), gl_ctx)
+    render(pipe, 0)
+    hit = pipe.read("position")[..., 3] > 0
+    assert hit.sum() > 500
+    np.testing.assert_allclose(pipe.read("ao")[..., 0][hit], 1.0, atol=1e-6)
+    pipe.release()
+
+
+def test_corner_is_occluded_and_fades_with_distance(gl_ctx):
+    """Floor meeting a wall: the floor next to the wall is occluded, a radius away it is not."""
+    pipe = make_pipeline(scene_of([FLOOR, WALL]), gl_ctx)
+    render(pipe, 0)
+    pos, ao = pipe.read("position"), pipe.read("ao")[..., 0]
+    floor = (pos[..., 3] > 0) & (np.abs(pos[..., 1]) < 1e-4)
+    dist = pos[..., 2] + 0.5                      # distance from the wall, metres
+    near, far = floor & (dist < 0.25), floor & (dist > 0.6)   # pixels are ~0.1 m here
+    assert near.sum() >= 3 and far.sum() > 50
+    assert ao[near].mean() < 0.95                 # part of the hemisphere is closed next to a corner
+    np.testing.assert_allclose(ao[far], 1.0, atol=1e-6)   # beyond the 0.5 m radius: open
+    pipe.release()
+
+
+def test_glossy_pixels_get_no_ao(gl_ctx):
+    sphere = m.Sphere("glossy", (0.0, 0.5, 0.0), 0.5)
+    pipe = make_pipeline(scene_of([FLOOR, sphere], (WHITE, GLOSSY)), gl_ctx)
+    render(pipe, 0)
+    glossy = pipe.read("material")[..., 3] > 0.5
+    assert glossy.sum() > 20
+    np.testing.assert_array_equal(pipe.read("ao")[..., 0][glossy], 1.0)
+    pipe.release()

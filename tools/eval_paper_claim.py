@@ -1,0 +1,173 @@
+"""The paper's claims on its study case, measured (issue 3, "What must hold").
+
+1. Along paper_room's camera path: a denoised 1 spp frame after 10 frames of history has a
+   lower relMSE than a raw 32 spp frame, and far lower than raw 1 spp, against a 4096 spp
+   reference of the same frame. Each evaluated frame f starts a fresh denoiser at f - 10
+   and renders f - 10 .. f in order; raw and reference frames are pixel-centre samples
+   (jitter off), like the 1 spp frames the denoiser sees.
+2. On a static view (the path's first camera, held) the denoised output keeps converging:
+   after 256 frames its relMSE is within 2x of a raw 256 spp frame's.
+3. --ablation: the same table without SSAO, without SSDO, without both, and with other
+   variants of the reconstruction (each must earn its place).
+
+References are cached as .npy under --cache (gitignored). Usage:
+
+    PYTHONPATH=. python tools/eval_paper_claim.py                 # claims 1 and 2
+    PYTHONPATH=. python tools/eval_paper_claim.py --ablation      # and the ablations
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import mgl_gi  # noqa: E402
+from mgl_gi.metrics import psnr, relmse  # noqa: E402
+from mgl_gi.passes.rnlm_spatial import RnlmSpatial  # noqa: E402
+from mgl_gi.passes.rnlm_temporal import RnlmTemporal  # noqa: E402
+from mgl_gi.passes.ssao import Ssao  # noqa: E402
+from mgl_gi.passes.ssdo import Ssdo  # noqa: E402
+
+VARIANTS = {
+    "rnlm": {},
+    "no_ssao": {"ssao": Ssao.Params(enabled=False)},
+    "no_ssdo": {"ssdo": Ssdo.Params(enabled=False)},
+    "no_ssao_ssdo": {"ssao": Ssao.Params(enabled=False), "ssdo": Ssdo.Params(enabled=False)},
+    "no_inframe": {"rnlm_temporal": RnlmTemporal.Params(lam=1e-9)},
+    "no_spatial": {"rnlm_spatial": RnlmSpatial.Params(radius=0)},
+}
+
+
+def scene_key(scene, *extra) -> str:
+    """A stable digest of what the image depends on (Python's hash() of str is salted per process)."""
+    text = repr((scene.camera, scene.environment, tuple(scene.materials.items()), scene.objects, scene.lights,
+                 scene.glossy_threshold, scene.render.bounces, scene.render.seed, extra))
+    return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def reference(scene, frame: int, w: int, h: int, spp: int, cache: Path, ctx, tag: str) -> np.ndarray:
+    """The many-spp pixel-centre reference of one frame (cached)."""
+    path = cache / f"ref_{tag}_{scene_key(scene, w, h, spp)}_{w}x{h}_{spp}spp_f{frame:03d}.npy"
+    if path.exists():
+        return np.load(path)
+    t0 = time.perf_counter()
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=spp, jitter=False, denoise="none", ctx=ctx)
+    img = r.render(frame, aovs=())["color"]
+    r.release()
+    cache.mkdir(parents=True, exist_ok=True)
+    np.save(path, img)
+    print(f"  reference frame {frame}: {spp} spp in {time.perf_counter() - t0:.0f} s -> {path.name}", flush=True)
+    return img
+
+
+def raw(scene, frame, w, h, spp, ctx) -> np.ndarray:
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=spp, jitter=False, denoise="none", ctx=ctx)
+    img = r.render(frame, aovs=())["color"]
+    r.release()
+    return img
+
+
+def denoised(scene, frame, w, h, history, ctx, params=None) -> tuple[np.ndarray, float]:
+    """The denoised 1 spp frame after `history` frames; and the median ms per frame."""
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=1, denoise="rnlm", ctx=ctx, pass_params=params)
+    for f in range(max(frame - history, 0), frame + 1):
+        out = r.render(f, aovs=())
+    ms = float(np.median([s.wall_ms for s in r.stats[1:]])) if len(r.stats) > 1 else r.stats[0].wall_ms
+    r.release()
+    return out["color"], ms
+
+
+def claim_path(scene, args, ctx, variants) -> dict:
+    rows = []
+    for f in args.frames:
+        ref = reference(scene, f, args.width, args.height, args.ref_spp, args.cache, ctx, "path")
+        row = {"frame": f,
+               "raw_1spp": relmse(raw(scene, f, args.width, args.height, 1, ctx), ref),
+               "raw_32spp": relmse(raw(scene, f, args.width, args.height, 32, ctx), ref)}
+        for name in variants:
+            img, ms = denoised(scene, f, args.width, args.height, args.history, ctx, VARIANTS[name])
+            row[name] = relmse(img, ref)
+            row[name + "_psnr"] = psnr(img, ref)
+            row[name + "_ms"] = ms
+        rows.append(row)
+        print("  " + "  ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+    return {"rows": rows}
+
+
+def claim_static(scene, args, ctx) -> dict:
+    cam0 = scene.camera.at(0)
+    static = dataclasses.replace(scene, camera=dataclasses.replace(
+        scene.camera, position=cam0.position, look_at=cam0.look_at, keys=()))
+    n = args.static_frames
+    ref = reference(static, 0, args.width, args.height, args.ref_spp, args.cache, ctx, "static")
+    r = mgl_gi.Renderer(static, width=args.width, height=args.height, spp=1, denoise="rnlm", ctx=ctx)
+    checkpoints = {1, 4, 16, 64, n}
+    curve = []
+    for f in range(n):
+        out = r.render(f, aovs=())
+        if f + 1 in checkpoints:
+            raw_n = raw(static, 0, args.width, args.height, f + 1, ctx)
+            curve.append({"frames": f + 1, "denoised": relmse(out["color"], ref), "raw_same_spp": relmse(raw_n, ref)})
+            print(f"  static: {curve[-1]}", flush=True)
+    r.release()
+    last = curve[-1]
+    return {"curve": curve, "ratio_at_end": last["denoised"] / last["raw_same_spp"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scene", default=str(ROOT / "scenes" / "paper_room.toml"))
+    ap.add_argument("--width", type=int, default=160)
+    ap.add_argument("--height", type=int, default=90)
+    ap.add_argument("--frames", type=lambda s: [int(x) for x in s.split(",")], default=[10, 20, 30, 40, 50])
+    ap.add_argument("--history", type=int, default=10)
+    ap.add_argument("--ref-spp", type=int, default=4096)
+    ap.add_argument("--static-frames", type=int, default=256)
+    ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "eval")
+    ap.add_argument("--ablation", action="store_true", help="also run the variants without SSAO/SSDO/...")
+    ap.add_argument("--variants", default=None, help="comma-separated subset of: " + ", ".join(VARIANTS))
+    ap.add_argument("--skip-static", action="store_true")
+    ap.add_argument("--skip-path", action="store_true")
+    ap.add_argument("--json", type=Path, default=None, help="write the results here")
+    args = ap.parse_args(argv)
+
+    scene = mgl_gi.load_scene(args.scene)
+    variants = args.variants.split(",") if args.variants else (list(VARIANTS) if args.ablation else ["rnlm"])
+    ctx = mgl_gi.Renderer(scene, width=8, height=8, denoise="none").ctx
+    print(f"{Path(args.scene).name} at {args.width}x{args.height}, {ctx.info['GL_RENDERER']}", flush=True)
+    results = {"scene": Path(args.scene).name, "size": [args.width, args.height], "ref_spp": args.ref_spp,
+               "history": args.history, "renderer": ctx.info["GL_RENDERER"]}
+    ok = True
+    if not args.skip_path:
+        results["path"] = claim_path(scene, args, ctx, variants)
+        print("\nrelMSE along the path (denoised: 1 spp after %d frames of history)" % args.history)
+        cols = ["raw_1spp", "raw_32spp"] + variants
+        print("| frame | " + " | ".join(cols) + " |")
+        print("|---|" + "---|" * len(cols))
+        for row in results["path"]["rows"]:
+            print(f"| {row['frame']} | " + " | ".join(f"{row[c]:.4f}" for c in cols) + " |")
+            ok &= row["rnlm"] < row["raw_32spp"] if "rnlm" in row else True
+        print("claim 1 (denoised < raw 32 spp on every frame):", "holds" if ok else "FAILS")
+    if not args.skip_static:
+        results["static"] = claim_static(scene, args, ctx)
+        ratio = results["static"]["ratio_at_end"]
+        print(f"claim 2 (static view, {args.static_frames} frames): denoised / raw relMSE = {ratio:.3f}",
+              "holds" if ratio <= 2.0 else "FAILS")
+        ok &= ratio <= 2.0
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
