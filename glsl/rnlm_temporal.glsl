@@ -23,7 +23,8 @@
 // scene): no search, p_k(i) = i, no cap: progressive accumulation.
 //
 // Robustness: NaN/Inf samples are dropped, negative channels clamped to 0, luminance clamped
-// to a cap (fireflies): without history, k_n times a robust mean of the 3x3 ring; with one,
+// to a cap (fireflies): without history, k_n times a robust mean of the 3x3 block (its three
+// largest values left out); with one,
 // also mean + k_h sigma sqrt(n + 1), which grows with n so that the accumulation stays
 // consistent. Moments of the (clamped) input give the per-sample variance; `variance` is the
 // variance of the estimate itself, carried through the recursion.
@@ -109,7 +110,7 @@ uniform float u_normal_tol;      // reprojection: smallest cosine between normal
 uniform float u_subpixel_weight; // BMA cost of a candidate's distance to the reprojected point, per px^2
 uniform float u_radiance_weight; // BMA cost per unit of the noise-normalised block distance
 uniform float u_reject_z2;       // squared z-score of the block distance above which history fades
-uniform float u_k_ring;          // firefly cap without history: k_n x robust ring mean
+uniform float u_k_ring;          // firefly cap without history: k_n x robust 3x3 mean
 uniform float u_k_hist;          // firefly cap with history: mean + k_h sigma sqrt(n + 1)
 
 const int T = INFRAME_RADIUS + BLOCK_RADIUS;   // half size of the raw tile
@@ -133,20 +134,25 @@ float block_mean(bool spec, int cx, int cy) {
     return c > 0.0 ? s / c : 0.0;
 }
 
-// Robust firefly cap from the 3x3 ring: k times the ring's mean without its largest value.
+// Robust firefly cap from the 3x3 block: k times its mean without its three largest values
+// (so up to three fireflies around a pixel, itself included, do not raise the cap).
 float ring_cap(bool spec) {
-    float s = 0.0, m = 0.0, c = 0.0;
+    // The three largest are kept apart and everything else summed in `rest`, so that no
+    // large value is ever subtracted (float32 cancellation next to a 1e6 firefly).
+    float rest = 0.0, m1 = 0.0, m2 = 0.0, m3 = 0.0, c = 0.0;
     for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
-            if (dx == 0 && dy == 0) continue;
             int k = tidx(dx, dy);
             if (!tile_ok[k]) continue;
             float l = luminance(spec ? tile_s[k] : tile_d[k]);
-            s += l;
-            m = max(m, l);
             c += 1.0;
+            if (l > m1) { rest += m3; m3 = m2; m2 = m1; m1 = l; }
+            else if (l > m2) { rest += m3; m3 = m2; m2 = l; }
+            else if (l > m3) { rest += m3; m3 = l; }
+            else rest += l;
         }
-    return u_k_ring * (c > 1.0 ? (s - m) / (c - 1.0) : s) + CAP_FLOOR;
+    float robust = c >= 6.0 ? rest / (c - 3.0) : (c > 1.0 ? (rest + m2 + m3) / (c - 1.0) : m1);
+    return u_k_ring * robust + CAP_FLOOR;
 }
 
 // Sample variance of the luminance over the 3x3 around the centre (the spatial estimate).
@@ -163,6 +169,8 @@ float spatial_variance(bool spec) {
         }
     return c > 1.0 ? max(s2 - s * s / c, 0.0) / (c - 1.0) : 0.0;
 }
+
+float var_ratio(float w, float w2) { return w2 > 0.0 ? clamp((w2 / w) / w, 0.0, 1.0) : 1.0; }
 
 void write_empty(ivec2 pixel) {
     imageStore(img_history_diffuse_next, pixel, vec4(0.0));
@@ -327,6 +335,8 @@ void shade(ivec2 pixel) {
         }
 
     // 5. The recursion. All-zero weights (a NaN centre with no usable neighbour) keep the history.
+    // var_ratio: the in-frame estimate's variance over one sample's, sum w^2 / (sum w)^2, in a
+    // form that cannot overflow, and 1 where tiny weights underflow (w^2 flushed to 0).
     bool center_ok = tile_ok[tidx(0, 0)];
     vec3 e_d = h_d, e_s = h_s;
     vec4 mom_new = mom;
@@ -338,7 +348,7 @@ void shade(ivec2 pixel) {
         e_d = (n_d * h_d + S) / (n_d + 1.0);
         mom_new.xy = (n_d * mom.xy + vec2(l, l * l)) / (n_d + 1.0);
         float sigma2 = mix(sv_d, max(mom_new.y - mom_new.x * mom_new.x, 0.0), min(1.0, (n_d + 1.0) / 4.0));
-        var_new.x = (n_d * n_d * var_prev.x + sigma2 * w2_d / (w_d * w_d)) / ((n_d + 1.0) * (n_d + 1.0));
+        var_new.x = (n_d * n_d * var_prev.x + sigma2 * var_ratio(w_d, w2_d)) / ((n_d + 1.0) * (n_d + 1.0));
         len_new.x = n_d + 1.0;
     }
     if (w_s > 0.0) {
@@ -347,7 +357,7 @@ void shade(ivec2 pixel) {
         e_s = (n_s * h_s + S) / (n_s + 1.0);
         mom_new.zw = (n_s * mom.zw + vec2(l, l * l)) / (n_s + 1.0);
         float sigma2 = mix(sv_s, max(mom_new.w - mom_new.z * mom_new.z, 0.0), min(1.0, (n_s + 1.0) / 4.0));
-        var_new.y = (n_s * n_s * var_prev.y + sigma2 * w2_s / (w_s * w_s)) / ((n_s + 1.0) * (n_s + 1.0));
+        var_new.y = (n_s * n_s * var_prev.y + sigma2 * var_ratio(w_s, w2_s)) / ((n_s + 1.0) * (n_s + 1.0));
         len_new.y = n_s + 1.0;
     }
 

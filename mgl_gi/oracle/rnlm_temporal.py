@@ -38,20 +38,19 @@ def guide(history_diffuse, history_specular, variance, block_radius: int = 1) ->
 
 
 def _ring_cap(lum, ok, k_ring):
-    s = np.zeros(lum.shape[:2])
-    mx = np.zeros(lum.shape[:2])
-    c = np.zeros(lum.shape[:2])
+    """k times the mean of the valid 3x3 values without the three largest (fewer than 6: the largest)."""
+    vals = []
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
-            if dx == 0 and dy == 0:
-                continue
             l, m = shift(lum, dx, dy)
             o, _ = shift(ok, dx, dy, False)
-            m = m & o
-            s += np.where(m, l, 0.0)
-            mx = np.where(m, np.maximum(mx, l), mx)
-            c += m
-    robust = np.where(c > 1.0, (s - mx) / np.maximum(c - 1.0, 1.0), s)
+            vals.append(np.where(m & o, l, np.nan))
+    v = np.stack(vals, -1)
+    c = np.sum(~np.isnan(v), -1)
+    s = np.nansum(v, -1)
+    top = -np.sort(-np.nan_to_num(v, nan=0.0), axis=-1)        # descending, missing as 0
+    robust = np.where(c >= 6, (s - top[..., 0] - top[..., 1] - top[..., 2]) / np.maximum(c - 3, 1),
+                      np.where(c > 1, (s - top[..., 0]) / np.maximum(c - 1, 1), s))
     return k_ring * robust + CAP_FLOOR
 
 
@@ -278,8 +277,9 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
         m_old = mom[..., mslice]
         m_new = np.where(has[..., None], (nn[..., None] * m_old + np.stack([l, l * l], -1)) / (nn[..., None] + 1.0), m_old)
         sigma2 = sv + (np.maximum(m_new[..., 1] - m_new[..., 0] ** 2, 0.0) - sv) * np.minimum(1.0, (nn + 1.0) / 4.0)
-        v_new = np.where(has, (nn * nn * var_prev[..., vi] + sigma2 * W2 / np.where(has, W * W, 1.0)) / (nn + 1.0) ** 2,
-                         var_prev[..., vi])
+        Ws = np.where(has, W, 1.0)
+        ratio = np.where(W2 > 0, np.clip((W2 / Ws) / Ws, 0.0, 1.0), 1.0)
+        v_new = np.where(has, (nn * nn * var_prev[..., vi] + sigma2 * ratio) / (nn + 1.0) ** 2, var_prev[..., vi])
         len_new = np.where(has, nn + 1.0, nn)
         res[key] = (e, m_new, v_new, len_new)
 

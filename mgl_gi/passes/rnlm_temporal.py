@@ -57,7 +57,7 @@ class RnlmTemporal(RenderPass):
         subpixel_weight: float = 1.0  # BMA cost per px^2 away from the reprojected point
         radiance_weight: float = 0.1  # BMA cost per unit of noise-normalised block distance
         reject_z2: float = 9.0        # block distance (squared z-score) above which history fades
-        k_ring: float = 8.0           # firefly cap without history: k x robust mean of the 3x3 ring
+        k_ring: float = 8.0           # firefly cap without history: k x robust mean of the 3x3 block
         k_hist: float = 4.0           # firefly cap with history: mean + k sigma sqrt(n + 1)
 
         def __post_init__(self):
