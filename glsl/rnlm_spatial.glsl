@@ -7,17 +7,23 @@
 //   G = exp(-(plane distance / (plane_sigma footprint))^2) max(n_i.n_j, 0)^normal_power,
 //   d2 = ((u_i - u_j)^2 - (v_i + min(v_i, v_j))) / (eps + k^2 (v_i + v_j))
 // (Rousselle, Knaus & Zwicker 2012's variance-cancelling patch distance), where u is the
-// 3x3 block mean of the history's luminance and v its variance (rnlm_guide). This is the
+// 3x3 block mean of the history's luminance and v its variance (rnlm_guide), times
+// fade / (fade + n) for a history of n frames. This is the
 // "fast approximated" NLM: the patch distance between two blocks is taken between their
 // means (one fetch per neighbour instead of one per block texel). Since v is the variance
 // of the *estimate*, the filter is strong where the history is short or was rejected (the
-// first frame, disocclusions: low confidence) and fades as the history converges.
+// first frame, disocclusions: low confidence). The explicit fade is needed because this
+// distance's bias scales like k^2 times the variance, i.e. like the history's own error:
+// measured on a static view, without it the filter *added* error after ~100 frames.
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
 // rough_ref pixels; a mirror is not filtered) and neighbours must have similar roughness.
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
-// lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max]: the filter
-// then averages radiance relative to the screen-space occlusion estimate, so contact
-// shadows and occluded reflections are not blurred away (SSAO / SSDO as guides).
+// lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
+// 1 / (1 + n / guide_history) (n: the pixel's history length), so the screen-space estimate
+// shapes the result only where the temporal confidence is low: the filter then averages
+// radiance relative to the occlusion estimate, so contact shadows and occluded reflections
+// are not blurred away (SSAO / SSDO as guides). GUIDE_WEIGHT instead uses them as
+// edge-stopping features of the weights.
 #include "lib/screen.glsl"
 
 #ifndef RADIUS
@@ -31,6 +37,7 @@ uniform sampler2D u_history_specular;
 uniform sampler2D u_rnlm_guide;
 uniform sampler2D u_history_geometry;   // this frame's position and object id (after the swap)
 uniform sampler2D u_history_normal;     // this frame's normal and roughness
+uniform sampler2D u_history_length;
 #ifdef USE_AO
 uniform sampler2D u_ao;
 #endif
@@ -53,8 +60,19 @@ float nlm_weight(float ui, float vi, float uj, float vj) {
     return exp(-max(d2, 0.0));
 }
 
-float guide_ratio(float ai, float aj) {
-    return clamp(ai / max(aj, 1e-4), 1.0 / u_ratio_max, u_ratio_max);
+uniform float u_guide_sigma;     // GUIDE_WEIGHT: AO difference scale; DO relative difference scale
+uniform float u_guide_history;   // the guides' strength is 1 / (1 + n / u_guide_history), n the history length
+uniform float u_fade_frames;     // neighbour weights x fade / (fade + n): the filter hands over to the history
+
+// The ratio, raised to the strength: the guides act where the history is short (low confidence).
+float guide_ratio(float ai, float aj, float strength) {
+    return pow(clamp(ai / max(aj, 1e-4), 1.0 / u_ratio_max, u_ratio_max), strength);
+}
+
+// GUIDE_WEIGHT: the guides stop the filter instead of rescaling (an edge-stopping feature).
+float guide_weight(float ai, float aj, bool relative) {
+    float d = (ai - aj) / (u_guide_sigma * (relative ? max(max(ai, aj), 1e-4) : 1.0));
+    return exp(-d * d);
 }
 
 void shade(ivec2 pixel) {
@@ -79,6 +97,9 @@ void shade(ivec2 pixel) {
     float do_i = luminance(texelFetch(u_do, pixel, 0).rgb);
 #endif
     float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
+    vec2 len = texelFetch(u_history_length, pixel, 0).xy;
+    vec2 strength = 1.0 / (1.0 + len / u_guide_history);
+    vec2 fade = u_fade_frames / (u_fade_frames + len);
     vec3 sum_d = yd, sum_s = ys;
     float w_d = 1.0, w_s = 1.0;
     for (int dy = -RADIUS; dy <= RADIUS; ++dy)
@@ -93,22 +114,30 @@ void shade(ivec2 pixel) {
             float g = exp(-plane * plane) * pow(max(dot(n, nq.xyz), 0.0), u_normal_power);
             if (g <= 0.0) continue;
             vec4 gj = texelFetch(u_rnlm_guide, q, 0);
-            float wd = g * nlm_weight(gi.x, gi.y, gj.x, gj.y);
+            float wd = fade.x * g * nlm_weight(gi.x, gi.y, gj.x, gj.y);
             vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
 #ifdef USE_AO
-            vd *= guide_ratio(ao_i, texelFetch(u_ao, q, 0).r);
+#ifdef GUIDE_WEIGHT
+            wd *= guide_weight(ao_i, texelFetch(u_ao, q, 0).r, false);
+#else
+            vd *= guide_ratio(ao_i, texelFetch(u_ao, q, 0).r, strength.x);
+#endif
 #endif
             sum_d += wd * vd;
             w_d += wd;
 #ifdef HAS_SPECULAR
             if (sig_s > 0.0) {
                 float dr = (nq.w - rough) / u_rough_sigma;
-                float ws = g * nlm_weight(gi.z, gi.w, gj.z, gj.w)
+                float ws = fade.y * g * nlm_weight(gi.z, gi.w, gj.z, gj.w)
                          * exp(-float(dx * dx + dy * dy) / (2.0 * sig_s * sig_s) - dr * dr);
                 vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
 #ifdef USE_DO
                 float do_q = luminance(texelFetch(u_do, q, 0).rgb);
-                if (do_i > 0.0 && do_q > 0.0) vs *= guide_ratio(do_i, do_q);
+#ifdef GUIDE_WEIGHT
+                if (do_i > 0.0 && do_q > 0.0) ws *= guide_weight(do_i, do_q, true);
+#else
+                if (do_i > 0.0 && do_q > 0.0) vs *= guide_ratio(do_i, do_q, strength.y);
+#endif
 #endif
                 sum_s += ws * vs;
                 w_s += ws;

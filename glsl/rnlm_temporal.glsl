@@ -9,7 +9,8 @@
 // object with a consistent plane and normal (the previous G-buffer is kept in
 // history_geometry / history_normal); the block distance compares the block means of
 // e_{k-1} (rnlm_guide, written by the GUIDE variant last frame) with this frame's block
-// means of y_k, in units of their noise. The in-frame sum runs over a
+// means of y_k, in units of their noise. The confidence is 1 inside the geometric
+// tolerances and while the block distance is below u_reject_z2, and fades beyond. The in-frame sum runs over a
 // (2 INFRAME_RADIUS + 1)^2 window with NLM weights on (2 BLOCK_RADIUS + 1)^2 block means,
 // guided by the G-buffer (plane distance, normals).
 //
@@ -51,14 +52,23 @@ const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 uniform sampler2D u_history_diffuse;
 uniform sampler2D u_history_specular;
 uniform sampler2D u_variance;
+uniform sampler2D u_history_geometry;   // this frame's (after the swap)
+uniform sampler2D u_history_normal;
 layout(rgba32f) uniform writeonly image2D img_rnlm_guide;
 
+// The block is the part of the 3x3 on the pixel's own surface (same object, normals within
+// ~37 degrees): a block mean across a silhouette would make an edge pixel unlike its own
+// surface and leave it unfiltered.
 void shade(ivec2 pixel) {
+    vec4 g0 = texelFetch(u_history_geometry, pixel, 0);
+    vec3 n0 = texelFetch(u_history_normal, pixel, 0).xyz;
     float sd = 0.0, ss = 0.0, vd = 0.0, vs = 0.0, count = 0.0;
     for (int dy = -BLOCK_RADIUS; dy <= BLOCK_RADIUS; ++dy)
         for (int dx = -BLOCK_RADIUS; dx <= BLOCK_RADIUS; ++dx) {
             ivec2 q = pixel + ivec2(dx, dy);
             if (!on_screen(q)) continue;
+            if (abs(texelFetch(u_history_geometry, q, 0).w - g0.w) > 0.5) continue;
+            if ((dx != 0 || dy != 0) && dot(texelFetch(u_history_normal, q, 0).xyz, n0) < 0.8) continue;
             sd += luminance(texelFetch(u_history_diffuse, q, 0).rgb);
             ss += luminance(texelFetch(u_history_specular, q, 0).rgb);
             vec2 v = texelFetch(u_variance, q, 0).xy;
@@ -238,7 +248,7 @@ void shade(ivec2 pixel) {
         vec2 prev = vec2(pixel) + 0.5 - texelFetch(u_motion, pixel, 0).xy;
         ivec2 base = ivec2(floor(prev));
         vec3 p_expected = p - objects[int(id + 0.5)].velocity.xyz;   // where this point was
-        float var_yd = spatial_variance(false) / nb, var_ys = spatial_variance(true) / nb;
+        float sv_yd = spatial_variance(false), sv_ys = spatial_variance(true);
         float best_cost = INF;
         for (int dy = -SEARCH_RADIUS; dy <= SEARCH_RADIUS; ++dy)
             for (int dx = -SEARCH_RADIUS; dx <= SEARCH_RADIUS; ++dx) {
@@ -251,6 +261,10 @@ void shade(ivec2 pixel) {
                 float plane = abs(dot(n, hg.xyz - p_expected)) / (u_plane_tol * fp);
                 if (plane > 3.0) continue;
                 vec4 g = texelFetch(u_rnlm_guide, q, 0);
+                // The noise of this frame's block mean: the 3x3 sample variance over the block
+                // size. (The history's variance is steadier but includes moving highlights, which
+                // the test must reject: measured, it made glossy reflections ghost.)
+                float var_yd = sv_yd / nb, var_ys = sv_ys / nb;
                 float zd = (g.x - yb_d) * (g.x - yb_d) / (g.y + var_yd + EPS_VAR);
                 float zs = (g.z - yb_s) * (g.z - yb_s) / (g.w + var_ys + EPS_VAR);
                 vec2 off = vec2(q) + 0.5 - prev;
@@ -259,7 +273,11 @@ void shade(ivec2 pixel) {
                 if (cost < best_cost) {
                     best_cost = cost;
                     best = q;
-                    float cg = exp(-plane * plane) * clamp((nd - u_normal_tol) / (1.0 - u_normal_tol), 0.0, 1.0);
+                    // Full confidence inside the tolerances (plane <= 1, normals within half the
+                    // cone), fading to 0 at the limits: a confidence c < 1 every frame would
+                    // cap the history at c / (1 - c) frames.
+                    float cg = clamp(1.5 - 0.5 * plane, 0.0, 1.0)
+                             * smoothstep(u_normal_tol, 0.5 * (1.0 + u_normal_tol), nd);
                     conf_d = cg * exp(-max(zd - u_reject_z2, 0.0) / u_reject_z2);
                     conf_s = cg * exp(-max(zs - u_reject_z2, 0.0) / u_reject_z2);
                     found = true;

@@ -6,7 +6,7 @@
 // the depth buffer (by less than `u_thickness`) and below the tangent plane of the surface
 // seen at its pixel is an occluder: the direction brings that
 // pixel's radiance, one indirect bounce, read from the previous frame's final `color` at
-// the occluder's reprojected position (black on the first frame). A direction that leaves
+// the occluder's reprojected position (no previous frame: no estimate, do = 0). A direction that leaves
 // the screen or the radius unoccluded brings the sky (u_env_radiance).
 // do.rgb: the lobe's mean incoming radiance, an estimate of the demodulated specular;
 // do.a: the unoccluded fraction. Non-glossy pixels and the sky get 0.
@@ -65,7 +65,6 @@ layout(rgba32f) uniform writeonly image2D img_do_raw;
 
 // Radiance leaving the occluder seen at pixel q, from last frame's output.
 vec3 occluder_radiance(ivec2 q) {
-    if (u_have_prev == 0) return vec3(0.0);
     int id = int(texelFetch(u_object_id, q, 0).r + 0.5);
     vec3 w = texelFetch(u_position, q, 0).xyz - objects[id].velocity.xyz;
     ivec2 pq = ivec2(floor(project_previous(w - u_prev_cam_pos)));
@@ -75,7 +74,9 @@ vec3 occluder_radiance(ivec2 q) {
 void shade(ivec2 pixel) {
     vec4 pos = texelFetch(u_position, pixel, 0);
     vec4 mat = texelFetch(u_material, pixel, 0);
-    if (pos.w <= 0.0 || mat.w <= 0.5) {
+    // No previous frame: the bounce is unknown, and sky visibility alone is a poor guide
+    // (measured: it raised the first frame's error), so there is no estimate (0: not used).
+    if (pos.w <= 0.0 || mat.w <= 0.5 || u_have_prev == 0) {
         imageStore(img_do_raw, pixel, vec4(0.0));
         return;
     }

@@ -56,7 +56,7 @@ def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
     if denoise == "rnlm":
         classes += list(RECONSTRUCTION_PASSES)
     classes.append(Compose)
-    known = {c.name for c in classes}
+    known = {c.name for c in (Prepass, Pathtrace, Compose) + RECONSTRUCTION_PASSES}   # e.g. ssao params with "none": ignored
     unknown = sorted(set(params) - known)
     if unknown:
         raise MglGiError(f"parameters for unknown pass(es) {', '.join(unknown)} (passes: {', '.join(sorted(known))})")

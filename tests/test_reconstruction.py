@@ -12,6 +12,7 @@ from mgl_gi.metrics import relmse
 from mgl_gi.pipeline import DENOISERS, EXTRA_AOVS, build_passes
 from mgl_gi.passes.rnlm_temporal import RnlmTemporal
 from mgl_gi.passes.ssao import Ssao
+from mgl_gi.passes.ssdo import Ssdo
 from mgl_gi.scene import model as m
 from mgl_gi.scene.features import scene_features
 
@@ -39,15 +40,16 @@ def only_glossy(scene):
 
 # ---------------------------------------------------------------- pass selection
 
-RECON = ["ssao", "ssdo", "rnlm_temporal", "rnlm_spatial"]
+ON = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
+RNLM = ["rnlm_temporal", "rnlm_spatial"]
 SELECTION = [
     # (id, scene builder, denoise, params, expected passes between pathtrace and compose)
-    ("paper_room", lambda room, cornell: room, "rnlm", None, RECON),
-    ("none", lambda room, cornell: room, "none", None, []),
-    ("cornell_no_glossy", lambda room, cornell: cornell, "rnlm", None, ["ssao", "rnlm_temporal", "rnlm_spatial"]),
-    ("all_glossy_no_matte", lambda room, cornell: only_glossy(room), "rnlm", None, ["ssdo", "rnlm_temporal", "rnlm_spatial"]),
-    ("ssao_off", lambda room, cornell: room, "rnlm", {"ssao": Ssao.Params(enabled=False)},
-     ["ssdo", "rnlm_temporal", "rnlm_spatial"]),
+    ("paper_room_default", lambda room, cornell: room, "rnlm", None, RNLM),   # SSAO/SSDO are options
+    ("paper_room_all", lambda room, cornell: room, "rnlm", ON, ["ssao", "ssdo"] + RNLM),
+    ("none", lambda room, cornell: room, "none", ON, []),
+    ("cornell_no_glossy", lambda room, cornell: cornell, "rnlm", ON, ["ssao"] + RNLM),
+    ("all_glossy_no_matte", lambda room, cornell: only_glossy(room), "rnlm", ON, ["ssdo"] + RNLM),
+    ("ssao_off", lambda room, cornell: room, "rnlm", {"ssdo": Ssdo.Params(enabled=True)}, ["ssdo"] + RNLM),
 ]
 
 
@@ -91,7 +93,7 @@ def test_denoisers_and_bad_names():
 
 
 def test_renderer_defaults_to_rnlm_and_returns_the_aovs(gl_ctx, room):
-    r = mgl_gi.Renderer(room, width=W, height=H, ctx=gl_ctx)
+    r = mgl_gi.Renderer(room, width=W, height=H, ctx=gl_ctx, pass_params=ON)
     assert r.settings.denoise == "rnlm"
     out = r.render(0, aovs=EXTRA_AOVS)
     for name in EXTRA_AOVS:
@@ -114,7 +116,7 @@ def poison(rng, shape, fraction=0.02):
     return inject
 
 
-def run(scene, ctx, frames, inject_at=(), seed=3, params=None):
+def run(scene, ctx, frames, inject_at=(), seed=3, params=ON):
     """Colour and history of each frame; the poison is injected on the frames in inject_at."""
     pipe = make_pipeline(scene, ctx, W, H, params)
     rng = np.random.default_rng(seed)
@@ -187,7 +189,7 @@ def test_mirror_and_grazing_geometry_stay_finite(gl_ctx):
     scene = m.Scene(render=m.RenderSettings(W, H, 1, 3, 0), camera=m.Camera(keys=keys, fov_y=60.0),
                     environment=m.Environment((0.6, 0.7, 0.9)), materials={x.name: x for x in mats},
                     objects=objects, lights=(m.SunLight((0.3, 1.0, 0.2), (2.0, 2.0, 2.0)),))
-    pipe = make_pipeline(scene, gl_ctx, W, H)
+    pipe = make_pipeline(scene, gl_ctx, W, H, ON)
     for f in range(4):
         render(pipe, f)
         for name in ("color", "history_diffuse", "history_specular", "variance", "confidence", "ao", "do",

@@ -9,6 +9,8 @@ import pytest
 import mgl_gi
 from mgl_gi.oracle import rnlm_spatial as oracle
 from mgl_gi.passes.rnlm_spatial import RnlmSpatial
+from mgl_gi.passes.ssao import Ssao
+from mgl_gi.passes.ssdo import Ssdo
 
 from conftest import SCENES
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
@@ -25,14 +27,18 @@ def with_material(scene, name, **changes):
     return dataclasses.replace(scene, materials=mats)
 
 
-INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "history_geometry", "history_normal", "ao", "do")
+INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "history_geometry", "history_normal", "history_length",
+          "ao", "do")
 
 # (id, scene file, pass params, frames before)
+GUIDES_ON = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
 CASES = [
-    ("guides", "paper_room.toml", {}, [0, 1, 2]),
-    ("no_guides", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(use_ao=False, use_do=False)}, [0, 1, 2]),
-    ("first_frame", "paper_room.toml", {}, []),
-    ("no_specular_lobe", "cornell.toml", {}, [0]),
+    ("guides", "paper_room.toml", GUIDES_ON, [0, 1, 2]),
+    ("guides_as_weights", "paper_room.toml", {**GUIDES_ON, "rnlm_spatial": RnlmSpatial.Params(guide_mode="weight")},
+     [0, 1, 2]),
+    ("no_guides", "paper_room.toml", {}, [0, 1, 2]),       # the default: SSAO and SSDO are options
+    ("first_frame", "paper_room.toml", GUIDES_ON, []),
+    ("no_specular_lobe", "cornell.toml", GUIDES_ON, [0]),
 ]
 
 # float32 against float64: sums of <= 49 weighted terms whose weights are exponentials of
@@ -49,8 +55,8 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
         render(pipe, f)
     fc, sp = run_until(pipe, len(before), "rnlm_spatial")
     use_ao, use_do = sp.guides(fc)
-    assert use_ao == (case in ("guides", "first_frame", "no_specular_lobe"))
-    assert use_do == (case in ("guides", "first_frame"))
+    assert use_ao == (case != "no_guides")
+    assert use_do == (case not in ("no_guides", "no_specular_lobe"))     # cornell has no glossy surface
     inp = snapshot(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
     sp.run(fc)
     want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do)
@@ -86,13 +92,9 @@ def test_constant_input_stays_constant(gl_ctx, room):
     for f in range(3):
         render(pipe, f, inject)
     hit = pipe.read("position")[..., 3] > 0
-    # AO/DO ratios rescale neighbours, so a flat field is a fixed point only without them.
     np.testing.assert_allclose(pipe.read("history_diffuse")[..., :3][hit], 0.7, rtol=1e-5)
     np.testing.assert_allclose(pipe.read("history_specular")[..., :3][hit], 0.3, rtol=1e-5)
-    pipe.release()
-    pipe = make_pipeline(room, gl_ctx, params={"rnlm_spatial": RnlmSpatial.Params(use_ao=False, use_do=False)})
-    for f in range(3):
-        render(pipe, f, inject)
+    # (With the AO/DO ratio guides on, a flat field is not a fixed point: they rescale neighbours.)
     np.testing.assert_allclose(pipe.read("denoised_diffuse")[..., :3][hit], 0.7, rtol=1e-5)
     np.testing.assert_allclose(pipe.read("denoised_specular")[..., :3][hit], 0.3, rtol=1e-5)
     pipe.release()

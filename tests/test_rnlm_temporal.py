@@ -75,7 +75,7 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame):
     np.testing.assert_allclose(pipe.read("history_normal"), want["history_normal_next"], rtol=1e-3, atol=1e-3)
     # The guide (second dispatch) from the new history.
     g = oracle.guide(pipe.read("history_diffuse"), pipe.read("history_specular"), pipe.read("variance"),
-                     rt.params.block_radius)
+                     pipe.read("history_geometry"), pipe.read("history_normal"), rt.params.block_radius)
     np.testing.assert_allclose(pipe.read("rnlm_guide"), g, rtol=1e-4, atol=1e-7)
     pipe.release()
 

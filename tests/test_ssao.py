@@ -11,7 +11,10 @@ from mgl_gi.oracle import ssao as oracle
 from mgl_gi.scene import model as m
 
 from conftest import SCENES
+from mgl_gi.passes.ssao import Ssao
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
+
+ON = {"ssao": Ssao.Params(enabled=True)}     # an option, off by default
 
 WHITE = m.Material("white", albedo=(0.7, 0.7, 0.7), roughness=1.0, specular=0.04)
 GLOSSY = m.Material("glossy", albedo=(0.9, 0.9, 0.9), roughness=0.1, metallic=1.0)
@@ -31,7 +34,7 @@ WALL = m.Quad("white", (-3.0, 0.0, -0.5), (6.0, 0.0, 0.0), (0.0, 3.0, 0.0))
 @pytest.mark.parametrize("scene_file,frame", [("paper_room.toml", 0), ("cornell.toml", 0)])
 def test_ssao_matches_oracle(gl_ctx, scene_file, frame):
     scene = mgl_gi.load_scene(SCENES / scene_file)
-    pipe = make_pipeline(scene, gl_ctx)
+    pipe = make_pipeline(scene, gl_ctx, params=ON)
     fc, ssao = run_until(pipe, frame, "ssao")
     inp = snapshot(pipe, ("position", "normal", "material", "depth"))
     ssao.run(fc)
@@ -49,7 +52,7 @@ def test_ssao_matches_oracle(gl_ctx, scene_file, frame):
 
 def test_open_floor_is_unoccluded(gl_ctx):
     """A plane alone occludes nothing: ao = 1 (the bias keeps it from occluding itself)."""
-    pipe = make_pipeline(scene_of([FLOOR]), gl_ctx)
+    pipe = make_pipeline(scene_of([FLOOR]), gl_ctx, params=ON)
     render(pipe, 0)
     hit = pipe.read("position")[..., 3] > 0
     assert hit.sum() > 500
@@ -59,7 +62,7 @@ def test_open_floor_is_unoccluded(gl_ctx):
 
 def test_corner_is_occluded_and_fades_with_distance(gl_ctx):
     """Floor meeting a wall: the floor next to the wall is occluded, a radius away it is not."""
-    pipe = make_pipeline(scene_of([FLOOR, WALL]), gl_ctx)
+    pipe = make_pipeline(scene_of([FLOOR, WALL]), gl_ctx, params=ON)
     render(pipe, 0)
     pos, ao = pipe.read("position"), pipe.read("ao")[..., 0]
     floor = (pos[..., 3] > 0) & (np.abs(pos[..., 1]) < 1e-4)
@@ -73,7 +76,7 @@ def test_corner_is_occluded_and_fades_with_distance(gl_ctx):
 
 def test_glossy_pixels_get_no_ao(gl_ctx):
     sphere = m.Sphere("glossy", (0.0, 0.5, 0.0), 0.5)
-    pipe = make_pipeline(scene_of([FLOOR, sphere], (WHITE, GLOSSY)), gl_ctx)
+    pipe = make_pipeline(scene_of([FLOOR, sphere], (WHITE, GLOSSY)), gl_ctx, params=ON)
     render(pipe, 0)
     glossy = pipe.read("material")[..., 3] > 0.5
     assert glossy.sum() > 20

@@ -9,7 +9,10 @@ from mgl_gi.oracle import ssdo as oracle
 from mgl_gi.scene import model as m
 
 from conftest import SCENES
+from mgl_gi.passes.ssdo import Ssdo
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
+
+ON = {"ssdo": Ssdo.Params(enabled=True)}     # an option, off by default
 from test_ssao import FLOOR, WALL, scene_of
 
 SKY = (0.5, 0.6, 0.8)
@@ -22,7 +25,7 @@ def glossy(roughness):
 @pytest.mark.parametrize("frames", [[0], [0, 1, 2]], ids=["first_frame", "with_previous_colour"])
 def test_ssdo_matches_oracle(gl_ctx, frames):
     scene = mgl_gi.load_scene(SCENES / "paper_room.toml")
-    pipe = make_pipeline(scene, gl_ctx)
+    pipe = make_pipeline(scene, gl_ctx, params=ON)
     for f in frames[:-1]:
         render(pipe, f)
     fc, ssdo = run_until(pipe, frames[-1], "ssdo")
@@ -33,7 +36,13 @@ def test_ssdo_matches_oracle(gl_ctx, frames):
                      scene.environment.radiance, have_prev)
     got = pipe.read("do_raw")
     glossy_px = inp["material"][..., 3] > 0.5
-    assert glossy_px.sum() > 30 and np.abs(raw).max() > 0
+    assert glossy_px.sum() > 30
+    if not have_prev:                               # no previous colour: no estimate at all
+        np.testing.assert_array_equal(got, 0.0)
+        np.testing.assert_array_equal(raw, 0.0)
+        pipe.release()
+        return
+    assert np.abs(raw).max() > 0
     # March steps are depth comparisons at projected pixels; float32 may move one of them by a
     # pixel at an occluder's edge, changing one of the 8 samples: 3% of the glossy pixels may
     # differ, the rest agree to float32 rounding.
@@ -51,8 +60,9 @@ def test_open_glossy_floor_sees_the_sky(gl_ctx, roughness):
     floor = m.Quad("shiny", FLOOR.corner, FLOOR.edge1, FLOOR.edge2)
     scene = scene_of([floor], (glossy(roughness),))
     scene = mgl_gi.scene.model.Scene(**{**scene.__dict__, "environment": m.Environment(SKY)})
-    pipe = make_pipeline(scene, gl_ctx)
+    pipe = make_pipeline(scene, gl_ctx, params=ON)
     render(pipe, 0)
+    render(pipe, 1)                         # SSDO needs a previous frame
     hit = pipe.read("position")[..., 3] > 0
     do = pipe.read("do")
     assert np.all(np.isfinite(do))
@@ -69,7 +79,7 @@ def test_wall_in_front_of_a_glossy_floor_is_reflected(gl_ctx):
     wall = m.Quad("red", WALL.corner, WALL.edge1, WALL.edge2)
     scene = scene_of([floor, wall], (glossy(0.2), red))
     scene = mgl_gi.scene.model.Scene(**{**scene.__dict__, "environment": m.Environment(SKY)})
-    pipe = make_pipeline(scene, gl_ctx)
+    pipe = make_pipeline(scene, gl_ctx, params=ON)
     render(pipe, 0)
     render(pipe, 1)                         # frame 1 has frame 0's colour to reflect
     pos, do = pipe.read("position"), pipe.read("do")

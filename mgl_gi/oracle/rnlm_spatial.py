@@ -13,8 +13,13 @@ def _nlm(ui, vi, uj, vj, k):
     return np.exp(-np.maximum(d2, 0.0))
 
 
-def _ratio(ai, aj, rmax):
-    return np.clip(ai / np.maximum(aj, 1e-4), 1.0 / rmax, rmax)
+def _ratio(ai, aj, rmax, strength):
+    return np.clip(ai / np.maximum(aj, 1e-4), 1.0 / rmax, rmax) ** strength
+
+
+def _guide_weight(ai, aj, sigma, relative):
+    scale = sigma * (np.maximum(np.maximum(ai, aj), 1e-4) if relative else 1.0)
+    return np.exp(-((ai - aj) / scale) ** 2)
 
 
 def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: bool = False,
@@ -34,6 +39,9 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     ao = inp["ao"][..., 0].astype(np.float64) if use_ao else None
     do = luminance(inp["do"].astype(np.float64)) if use_do else None
     sig_s = P.radius * np.clip(rough / P.rough_ref, 0.0, 1.0)
+    length = inp["history_length"][..., :2].astype(np.float64)
+    strength = 1.0 / (1.0 + length / P.guide_history)
+    fade = P.fade_frames / (P.fade_frames + length)
     sum_d, sum_s = yd.copy(), ys.copy()
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
     R = P.radius
@@ -48,24 +56,30 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
             g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power
             m = m & (g > 0.0)
             gj, _ = shift(gi, dx, dy)
-            wd = np.where(m, g * _nlm(gi[..., 0], gi[..., 1], gj[..., 0], gj[..., 1], P.k), 0.0)
+            wd = np.where(m, fade[..., 0] * g * _nlm(gi[..., 0], gi[..., 1], gj[..., 0], gj[..., 1], P.k), 0.0)
             vd, _ = shift(yd, dx, dy)
             if use_ao:
                 aq, _ = shift(ao, dx, dy)
-                vd = vd * _ratio(ao, aq, P.ratio_max)[..., None]
+                if P.guide_mode == "weight":
+                    wd = wd * _guide_weight(ao, aq, P.guide_sigma, False)
+                else:
+                    vd = vd * _ratio(ao, aq, P.ratio_max, strength[..., 0])[..., None]
             sum_d += wd[..., None] * vd
             w_d += wd
             if has_specular:
                 spec = m & (sig_s > 0.0)
                 dr = (nq[..., 3] - rough) / P.rough_sigma
                 ss = np.where(sig_s > 0, sig_s, 1.0)
-                ws = np.where(spec, g * _nlm(gi[..., 2], gi[..., 3], gj[..., 2], gj[..., 3], P.k)
+                ws = np.where(spec, fade[..., 1] * g * _nlm(gi[..., 2], gi[..., 3], gj[..., 2], gj[..., 3], P.k)
                               * np.exp(-(dx * dx + dy * dy) / (2.0 * ss * ss) - dr * dr), 0.0)
                 vs, _ = shift(ys, dx, dy)
                 if use_do:
                     dq, _ = shift(do, dx, dy)
                     both = (do > 0.0) & (dq > 0.0)
-                    vs = vs * np.where(both, _ratio(do, dq, P.ratio_max), 1.0)[..., None]
+                    if P.guide_mode == "weight":
+                        ws = ws * np.where(both, _guide_weight(do, dq, P.guide_sigma, True), 1.0)
+                    else:
+                        vs = vs * np.where(both, _ratio(do, dq, P.ratio_max, strength[..., 1]), 1.0)[..., None]
                 sum_s += ws[..., None] * vs
                 w_s += ws
     out_d = sum_d / w_d[..., None]

@@ -16,10 +16,14 @@ EPS_VAR = 1e-6
 CAP_FLOOR = 1e-3
 
 
-def guide(history_diffuse, history_specular, variance, block_radius: int = 1) -> np.ndarray:
-    """H x W x 4: block mean of lum(diffuse), its variance, the same for specular."""
+def guide(history_diffuse, history_specular, variance, history_geometry, history_normal,
+          block_radius: int = 1) -> np.ndarray:
+    """H x W x 4: block mean of lum(diffuse), its variance, the same for specular; the block is
+    the part of the (2r+1)^2 on the pixel's surface (same object id, n.n' >= 0.8)."""
     h, w = history_diffuse.shape[:2]
     ld, ls = luminance(history_diffuse), luminance(history_specular)
+    oid = history_geometry[..., 3]
+    n = history_normal[..., :3]
     acc = np.zeros((h, w, 4))
     count = np.zeros((h, w))
     for dy in range(-block_radius, block_radius + 1):
@@ -27,6 +31,11 @@ def guide(history_diffuse, history_specular, variance, block_radius: int = 1) ->
             sd, m = shift(ld, dx, dy)
             ss, _ = shift(ls, dx, dy)
             v, _ = shift(variance[..., :2], dx, dy)
+            oq, _ = shift(oid, dx, dy)
+            nq, _ = shift(n, dx, dy)
+            m = m & (np.abs(oq - oid) <= 0.5)
+            if dx or dy:
+                m = m & (np.sum(nq * n, -1) >= 0.8)
             acc += np.stack([sd, v[..., 0], ss, v[..., 1]], axis=-1) * m[..., None]
             count += m
     out = acc.copy()
@@ -139,8 +148,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
             vel = np.asarray(velocities, dtype=np.float64)[np.clip((oid + 0.5).astype(np.int64), 0, len(velocities) - 1)]
             p_exp = p - vel
             # spatial variance of the *uncapped* tile values (the GLSL computes it before capping)
-            var_yd = _spatial_variance(ld, ok) / nb
-            var_ys = _spatial_variance(ls, ok) / nb
+            sv_yd, sv_ys = _spatial_variance(ld, ok), _spatial_variance(ls, ok)
             best_cost = np.full((h, w), np.inf)
             R = P.search_radius
             for dy in range(-R, R + 1):
@@ -149,6 +157,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
                     hg, on = gather(inp["history_geometry"].astype(np.float64), qx, qy)
                     hn, _ = gather(inp["history_normal"].astype(np.float64), qx, qy)
                     g, _ = gather(inp["rnlm_guide"].astype(np.float64), qx, qy)
+                    var_yd, var_ys = sv_yd / nb, sv_ys / nb
                     nd = np.sum(n * hn[..., :3], -1)
                     plane = np.abs(np.sum(n * (hg[..., :3] - p_exp), -1)) / (P.plane_tol * fp)
                     valid = on & hit & (np.abs(hg[..., 3] - oid) <= 0.5) & (nd >= P.normal_tol) & (plane <= 3.0)
@@ -161,7 +170,8 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
                     best_cost = np.where(better, cost, best_cost)
                     bx = np.where(better, qx, bx)
                     by = np.where(better, qy, by)
-                    cg = np.exp(-plane ** 2) * np.clip((nd - P.normal_tol) / (1.0 - P.normal_tol), 0.0, 1.0)
+                    t = np.clip((nd - P.normal_tol) / (0.5 * (1.0 + P.normal_tol) - P.normal_tol), 0.0, 1.0)
+                    cg = np.clip(1.5 - 0.5 * plane, 0.0, 1.0) * t * t * (3.0 - 2.0 * t)
                     conf_d = np.where(better, cg * np.exp(-np.maximum(zd - P.reject_z2, 0.0) / P.reject_z2), conf_d)
                     conf_s = np.where(better, cg * np.exp(-np.maximum(zs - P.reject_z2, 0.0) / P.reject_z2), conf_s)
                     found |= better

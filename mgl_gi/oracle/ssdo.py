@@ -14,7 +14,7 @@ def raw(inp: dict, params, camera: dict, velocities: np.ndarray, env_radiance, h
     pos = inp["position"].astype(np.float64)
     h, w = pos.shape[:2]
     mat = inp["material"].astype(np.float64)
-    glossy = (pos[..., 3] > 0.0) & (mat[..., 3] > 0.5)
+    glossy = (pos[..., 3] > 0.0) & (mat[..., 3] > 0.5) & have_prev
     p, n = pos[..., :3], inp["normal"][..., :3].astype(np.float64)
     wo = np.asarray(camera["u_cam_pos"]) - p
     wo /= np.maximum(np.linalg.norm(wo, axis=-1, keepdims=True), 1e-30)
@@ -29,8 +29,6 @@ def raw(inp: dict, params, camera: dict, velocities: np.ndarray, env_radiance, h
     env = np.asarray(env_radiance, dtype=np.float64)
 
     def occluder_radiance(qx, qy):
-        if not have_prev:
-            return np.zeros(qx.shape + (3,))
         ids = np.clip((oid[qy, qx] + 0.5).astype(np.int64), 0, len(vel) - 1)
         wpt = pos[qy, qx, :3] - vel[ids]
         pp = np.floor(project(wpt, camera, w, h, prefix="u_prev_cam")).astype(np.int64)

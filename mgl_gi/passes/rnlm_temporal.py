@@ -48,7 +48,7 @@ class RnlmTemporal(RenderPass):
         n_max: float = 32.0           # longest history under motion, frames
         n_max_spec: float = 4.0       # ... for the specular of a mirror (grows to n_max at rough_ref)
         rough_ref: float = 0.5        # roughness from which specular is reused/filtered like diffuse
-        lam: float = 1.0              # in-frame neighbour strength at history length 0
+        lam: float = 2.0              # in-frame neighbour strength at history length 0
         k_inframe: float = 1.0        # NLM bandwidth of the in-frame weights
         plane_sigma: float = 1.0      # in-frame plane distance scale, pixel footprints
         normal_power: float = 16.0    # in-frame normal weight exponent
@@ -56,7 +56,7 @@ class RnlmTemporal(RenderPass):
         normal_tol: float = 0.9       # reprojection: smallest cosine between normals
         subpixel_weight: float = 1.0  # BMA cost per px^2 away from the reprojected point
         radiance_weight: float = 0.1  # BMA cost per unit of noise-normalised block distance
-        reject_z2: float = 9.0        # block distance (squared z-score) above which history fades
+        reject_z2: float = 16.0       # block distance (squared z-score) above which history fades
         k_ring: float = 8.0           # firefly cap without history: k x robust mean of the 3x3 block
         k_hist: float = 4.0           # firefly cap with history: mean + k sigma sqrt(n + 1)
 
@@ -112,5 +112,6 @@ class RnlmTemporal(RenderPass):
         d = dict(fc.defines)
         d.update(self.defines(fc.features, fc.settings))
         d["GUIDE"] = 1
-        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "history_diffuse", "history_specular", "variance") \
+        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "history_diffuse", "history_specular", "variance", "history_geometry",
+                                                      "history_normal") \
             .write(fc.buffers, "rnlm_guide").dispatch(s.width, s.height)

@@ -24,7 +24,7 @@ class Ssao(RenderPass):
 
     @dataclass(frozen=True)
     class Params:
-        enabled: bool = True
+        enabled: bool = False     # an option: measured, it does not lower the error for its cost (module doc)
         samples: int = 8          # hemisphere samples per pixel (x9 through the 3x3 interleave)
         radius: float = 0.5       # metres
         bias: float = 0.05        # depth bias, fraction of the radius

@@ -25,7 +25,7 @@ class Ssdo(RenderPass):
 
     @dataclass(frozen=True)
     class Params:
-        enabled: bool = True
+        enabled: bool = False     # an option: measured, it does not lower the error for its cost (module doc)
         samples: int = 8          # lobe directions per pixel (x9 through the 3x3 interleave)
         steps: int = 6            # screen-space march steps per direction
         radius: float = 1.0       # metres
