@@ -27,7 +27,7 @@
 #include "lib/screen.glsl"
 
 #ifndef RADIUS
-#define RADIUS 3
+#define RADIUS 2
 #endif
 
 const float EPS_VAR = 1e-6;
@@ -55,9 +55,23 @@ uniform float u_rough_ref;
 uniform float u_rough_sigma;     // roughness difference scale of the specular weights
 uniform float u_ratio_max;
 
-float nlm_weight(float ui, float vi, float uj, float vj) {
+// The exponent of the NLM weight (exp(-nlm_distance) is the weight): exponents of one
+// neighbour are summed and exponentiated once.
+float nlm_distance(float ui, float vi, float uj, float vj) {
     float d2 = ((ui - uj) * (ui - uj) - (vi + min(vi, vj))) / (EPS_VAR + u_k * u_k * (vi + vj));
-    return exp(-max(d2, 0.0));
+    return max(d2, 0.0);
+}
+
+// max(c, 0)^u_normal_power; the default 16 as four squarings (pow is exp(log) on CPUs).
+float normal_weight(float c) {
+    c = max(c, 0.0);
+    if (u_normal_power == 16.0) {
+        c *= c;
+        c *= c;
+        c *= c;
+        return c * c;
+    }
+    return pow(c, u_normal_power);
 }
 
 uniform float u_guide_sigma;     // GUIDE_WEIGHT: AO difference scale; DO relative difference scale
@@ -111,10 +125,11 @@ void shade(ivec2 pixel) {
             if (gq.w < 0.0) continue;
             vec4 nq = texelFetch(u_history_normal, q, 0);
             float plane = abs(dot(n, gq.xyz - p)) / (u_plane_sigma * fp);
-            float g = exp(-plane * plane) * pow(max(dot(n, nq.xyz), 0.0), u_normal_power);
-            if (g <= 0.0) continue;
+            float gn = normal_weight(dot(n, nq.xyz));
+            if (gn <= 0.0) continue;
             vec4 gj = texelFetch(u_rnlm_guide, q, 0);
-            float wd = fade.x * g * nlm_weight(gi.x, gi.y, gj.x, gj.y);
+            float plane2 = plane * plane;
+            float wd = fade.x * gn * exp(-plane2 - nlm_distance(gi.x, gi.y, gj.x, gj.y));
             vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
 #ifdef USE_AO
 #ifdef GUIDE_WEIGHT
@@ -128,8 +143,8 @@ void shade(ivec2 pixel) {
 #ifdef HAS_SPECULAR
             if (sig_s > 0.0) {
                 float dr = (nq.w - rough) / u_rough_sigma;
-                float ws = fade.y * g * nlm_weight(gi.z, gi.w, gj.z, gj.w)
-                         * exp(-float(dx * dx + dy * dy) / (2.0 * sig_s * sig_s) - dr * dr);
+                float ws = fade.y * gn * exp(-plane2 - nlm_distance(gi.z, gi.w, gj.z, gj.w)
+                                             - float(dx * dx + dy * dy) / (2.0 * sig_s * sig_s) - dr * dr);
                 vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
 #ifdef USE_DO
                 float do_q = luminance(texelFetch(u_do, q, 0).rgb);

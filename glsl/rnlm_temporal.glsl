@@ -125,23 +125,49 @@ uniform float u_k_hist;          // firefly cap with history: mean + k_h sigma s
 
 const int T = INFRAME_RADIUS + BLOCK_RADIUS;   // half size of the raw tile
 const int TS = 2 * T + 1;
+const int WS = 2 * INFRAME_RADIUS + 1;         // the in-frame window
+const int BS = 2 * BLOCK_RADIUS + 1;
 
+// The raw tile around the pixel: values, their luminance (computed once), validity (0/1).
 vec3 tile_d[TS * TS];
 vec3 tile_s[TS * TS];
-bool tile_ok[TS * TS];
+float lum_d[TS * TS];
+float lum_s[TS * TS];
+float tile_w[TS * TS];
+// Block means of the (capped) luminance at the in-frame window's positions.
+float bm_d[WS * WS];
+float bm_s[WS * WS];
 
 int tidx(int dx, int dy) { return (dy + T) * TS + (dx + T); }
 
-float block_mean(bool spec, int cx, int cy) {
-    float s = 0.0, c = 0.0;
-    for (int by = -BLOCK_RADIUS; by <= BLOCK_RADIUS; ++by)
-        for (int bx = -BLOCK_RADIUS; bx <= BLOCK_RADIUS; ++bx) {
-            int k = tidx(cx + bx, cy + by);
-            if (!tile_ok[k]) continue;
-            s += luminance(spec ? tile_s[k] : tile_d[k]);
-            c += 1.0;
+// Separable box sums of min(lum, cap) over the blocks centred on the in-frame window.
+void block_means(float cap_d, float cap_s) {
+    float row_d[TS * WS], row_s[TS * WS], row_c[TS * WS];
+    for (int y = 0; y < TS; ++y)
+        for (int x = 0; x < WS; ++x) {
+            float sd = 0.0, ss = 0.0, c = 0.0;
+            for (int t = 0; t < BS; ++t) {
+                int k = y * TS + x + t;
+                sd += tile_w[k] * min(lum_d[k], cap_d);
+                ss += tile_w[k] * min(lum_s[k], cap_s);
+                c += tile_w[k];
+            }
+            row_d[y * WS + x] = sd;
+            row_s[y * WS + x] = ss;
+            row_c[y * WS + x] = c;
         }
-    return c > 0.0 ? s / c : 0.0;
+    for (int y = 0; y < WS; ++y)
+        for (int x = 0; x < WS; ++x) {
+            float sd = 0.0, ss = 0.0, c = 0.0;
+            for (int t = 0; t < BS; ++t) {
+                int k = (y + t) * WS + x;
+                sd += row_d[k];
+                ss += row_s[k];
+                c += row_c[k];
+            }
+            bm_d[y * WS + x] = c > 0.0 ? sd / c : 0.0;
+            bm_s[y * WS + x] = c > 0.0 ? ss / c : 0.0;
+        }
 }
 
 // Robust firefly cap from the 3x3 block: k times its mean without its three largest values
@@ -153,8 +179,8 @@ float ring_cap(bool spec) {
     for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
             int k = tidx(dx, dy);
-            if (!tile_ok[k]) continue;
-            float l = luminance(spec ? tile_s[k] : tile_d[k]);
+            if (tile_w[k] == 0.0) continue;
+            float l = spec ? lum_s[k] : lum_d[k];
             c += 1.0;
             if (l > m1) { rest += m3; m3 = m2; m2 = m1; m1 = l; }
             else if (l > m2) { rest += m3; m3 = m2; m2 = l; }
@@ -165,20 +191,22 @@ float ring_cap(bool spec) {
     return u_k_ring * robust + CAP_FLOOR;
 }
 
-// Sample variance of the luminance over the 3x3 around the centre (the spatial estimate).
-float spatial_variance(bool spec) {
+// Sample variance of min(lum, cap) over the 3x3 around the centre (the spatial estimate).
+float spatial_variance(bool spec, float cap) {
     float s = 0.0, s2 = 0.0, c = 0.0;
     for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
             int k = tidx(dx, dy);
-            if (!tile_ok[k]) continue;
-            float l = luminance(spec ? tile_s[k] : tile_d[k]);
-            s += l;
-            s2 += l * l;
-            c += 1.0;
+            float l = min(spec ? lum_s[k] : lum_d[k], cap);
+            s += tile_w[k] * l;
+            s2 += tile_w[k] * l * l;
+            c += tile_w[k];
         }
     return c > 1.0 ? max(s2 - s * s / c, 0.0) / (c - 1.0) : 0.0;
 }
+
+// clamp_luminance with the luminance already known.
+vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (cap / l) : v; }
 
 float var_ratio(float w, float w2) { return w2 > 0.0 ? clamp((w2 / w) / w, 0.0, 1.0) : 1.0; }
 
@@ -219,21 +247,22 @@ void shade(ivec2 pixel) {
                 oks = true;
 #endif
             }
-            tile_ok[k] = okd && oks;
+            tile_w[k] = (okd && oks) ? 1.0 : 0.0;
+            lum_d[k] = luminance(tile_d[k]);
+            lum_s[k] = luminance(tile_s[k]);
         }
     float cap_d = ring_cap(false), cap_s = ring_cap(true);
     // Block means and noise for the block matching, with the ring cap alone.
-    float yb_d = 0.0, yb_s = 0.0, s = 0.0, c = 0.0, s_s = 0.0;
+    float yb_d = 0.0, yb_s = 0.0, c = 0.0;
     for (int by = -BLOCK_RADIUS; by <= BLOCK_RADIUS; ++by)
         for (int bx = -BLOCK_RADIUS; bx <= BLOCK_RADIUS; ++bx) {
             int k = tidx(bx, by);
-            if (!tile_ok[k]) continue;
-            s += min(luminance(tile_d[k]), cap_d);
-            s_s += min(luminance(tile_s[k]), cap_s);
-            c += 1.0;
+            yb_d += tile_w[k] * min(lum_d[k], cap_d);
+            yb_s += tile_w[k] * min(lum_s[k], cap_s);
+            c += tile_w[k];
         }
-    yb_d = c > 0.0 ? s / c : 0.0;
-    yb_s = c > 0.0 ? s_s / c : 0.0;
+    yb_d = c > 0.0 ? yb_d / c : 0.0;
+    yb_s = c > 0.0 ? yb_s / c : 0.0;
     float nb = max(c, 1.0);
 
     // 2. The previous output at p_k(i).
@@ -248,7 +277,7 @@ void shade(ivec2 pixel) {
         vec2 prev = vec2(pixel) + 0.5 - texelFetch(u_motion, pixel, 0).xy;
         ivec2 base = ivec2(floor(prev));
         vec3 p_expected = p - objects[int(id + 0.5)].velocity.xyz;   // where this point was
-        float sv_yd = spatial_variance(false), sv_ys = spatial_variance(true);
+        float sv_yd = spatial_variance(false, INF), sv_ys = spatial_variance(true, INF);
         float best_cost = INF;
         for (int dy = -SEARCH_RADIUS; dy <= SEARCH_RADIUS; ++dy)
             for (int dx = -SEARCH_RADIUS; dx <= SEARCH_RADIUS; ++dx) {
@@ -313,22 +342,21 @@ void shade(ivec2 pixel) {
     // 3. Firefly caps: the ring's, raised by what the history has seen.
     if (n_d > 0.0) cap_d = max(cap_d, mom.x + u_k_hist * sqrt(max(mom.y - mom.x * mom.x, 0.0)) * sqrt(n_d + 1.0));
     if (n_s > 0.0) cap_s = max(cap_s, mom.z + u_k_hist * sqrt(max(mom.w - mom.z * mom.z, 0.0)) * sqrt(n_s + 1.0));
-    for (int k = 0; k < TS * TS; ++k) {
-        tile_d[k] = clamp_luminance(tile_d[k], cap_d);
-        tile_s[k] = clamp_luminance(tile_s[k], cap_s);
-    }
-    float sv_d = spatial_variance(false), sv_s = spatial_variance(true);
+    float sv_d = spatial_variance(false, cap_d), sv_s = spatial_variance(true, cap_s);
     float vb_d = sv_d / nb, vb_s = sv_s / nb;
+    block_means(cap_d, cap_s);
 
     // 4. The in-frame sum of eq. 2: NLM weights on block means, guided by the G-buffer.
-    float yc_d = block_mean(false, 0, 0), yc_s = block_mean(true, 0, 0);
+    float yc_d = bm_d[INFRAME_RADIUS * WS + INFRAME_RADIUS], yc_s = bm_s[INFRAME_RADIUS * WS + INFRAME_RADIUS];
     float lam_d = u_lambda / (1.0 + n_d), lam_s = u_lambda / (1.0 + n_s) * rough_t;
+    float inv_d = 1.0 / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_d);
+    float inv_s = 1.0 / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_s);
     vec3 sum_d = vec3(0.0), sum_s = vec3(0.0);
     float w_d = 0.0, w2_d = 0.0, w_s = 0.0, w2_s = 0.0;
     for (int dy = -INFRAME_RADIUS; dy <= INFRAME_RADIUS; ++dy)
         for (int dx = -INFRAME_RADIUS; dx <= INFRAME_RADIUS; ++dx) {
             int k = tidx(dx, dy);
-            if (!tile_ok[k]) continue;
+            if (tile_w[k] == 0.0) continue;
             float wd, ws;
             if (dx == 0 && dy == 0) {
                 wd = ws = 1.0;
@@ -338,16 +366,19 @@ void shade(ivec2 pixel) {
                 if (pq.w <= 0.0) continue;
                 float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
                 float g = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), u_normal_power);
-                float bd = block_mean(false, dx, dy) - yc_d, bs = block_mean(true, dx, dy) - yc_s;
-                float dd = (bd * bd - 2.0 * vb_d) / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_d);
-                float ds = (bs * bs - 2.0 * vb_s) / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_s);
+                int b = (dy + INFRAME_RADIUS) * WS + dx + INFRAME_RADIUS;
+                float bd = bm_d[b] - yc_d, bs = bm_s[b] - yc_s;
+                float dd = (bd * bd - 2.0 * vb_d) * inv_d;
+                float ds = (bs * bs - 2.0 * vb_s) * inv_s;
                 wd = lam_d * g * exp(-max(dd, 0.0));
                 ws = lam_s * g * exp(-max(ds, 0.0));
             }
-            sum_d += wd * tile_d[k];
+            vec3 vd = clamp_luminance_known(tile_d[k], lum_d[k], cap_d);
+            vec3 vs = clamp_luminance_known(tile_s[k], lum_s[k], cap_s);
+            sum_d += wd * vd;
             w_d += wd;
             w2_d += wd * wd;
-            sum_s += ws * tile_s[k];
+            sum_s += ws * vs;
             w_s += ws;
             w2_s += ws * ws;
         }
@@ -355,14 +386,15 @@ void shade(ivec2 pixel) {
     // 5. The recursion. All-zero weights (a NaN centre with no usable neighbour) keep the history.
     // var_ratio: the in-frame estimate's variance over one sample's, sum w^2 / (sum w)^2, in a
     // form that cannot overflow, and 1 where tiny weights underflow (w^2 flushed to 0).
-    bool center_ok = tile_ok[tidx(0, 0)];
+    int kc = tidx(0, 0);
+    bool center_ok = tile_w[kc] > 0.0;
     vec3 e_d = h_d, e_s = h_s;
     vec4 mom_new = mom;
     vec2 len_new = vec2(n_d, n_s);
     vec2 var_new = var_prev;
     if (w_d > 0.0) {
         vec3 S = sum_d / w_d;
-        float l = luminance(center_ok ? tile_d[tidx(0, 0)] : S);
+        float l = center_ok ? min(lum_d[kc], cap_d) : luminance(S);
         e_d = (n_d * h_d + S) / (n_d + 1.0);
         mom_new.xy = (n_d * mom.xy + vec2(l, l * l)) / (n_d + 1.0);
         float sigma2 = mix(sv_d, max(mom_new.y - mom_new.x * mom_new.x, 0.0), min(1.0, (n_d + 1.0) / 4.0));
@@ -371,7 +403,7 @@ void shade(ivec2 pixel) {
     }
     if (w_s > 0.0) {
         vec3 S = sum_s / w_s;
-        float l = luminance(center_ok ? tile_s[tidx(0, 0)] : S);
+        float l = center_ok ? min(lum_s[kc], cap_s) : luminance(S);
         e_s = (n_s * h_s + S) / (n_s + 1.0);
         mom_new.zw = (n_s * mom.zw + vec2(l, l * l)) / (n_s + 1.0);
         float sigma2 = mix(sv_s, max(mom_new.w - mom_new.z * mom_new.z, 0.0), min(1.0, (n_s + 1.0) / 4.0));

@@ -37,13 +37,20 @@ from mgl_gi.passes.rnlm_temporal import RnlmTemporal  # noqa: E402
 from mgl_gi.passes.ssao import Ssao  # noqa: E402
 from mgl_gi.passes.ssdo import Ssdo  # noqa: E402
 
+# The default (SSAO and SSDO are options, off) and the ablations: each stage's error with and
+# without it, all else equal.
 VARIANTS = {
     "rnlm": {},
-    "no_ssao": {"ssao": Ssao.Params(enabled=False)},
-    "no_ssdo": {"ssdo": Ssdo.Params(enabled=False)},
-    "no_ssao_ssdo": {"ssao": Ssao.Params(enabled=False), "ssdo": Ssdo.Params(enabled=False)},
-    "no_inframe": {"rnlm_temporal": RnlmTemporal.Params(lam=1e-9)},
+    "with_ssao": {"ssao": Ssao.Params(enabled=True)},
+    "with_ssdo": {"ssdo": Ssdo.Params(enabled=True)},
+    "with_ssao_ssdo": {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)},
+    "guides_as_weights": {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True),
+                          "rnlm_spatial": RnlmSpatial.Params(guide_mode="weight")},
+    "no_inframe": {"rnlm_temporal": RnlmTemporal.Params(inframe_radius=0)},
+    "no_radiance_bma": {"rnlm_temporal": RnlmTemporal.Params(radiance_weight=0.0)},
     "no_spatial": {"rnlm_spatial": RnlmSpatial.Params(radius=0)},
+    "spatial_radius3": {"rnlm_spatial": RnlmSpatial.Params(radius=3, k=3.0)},
+    "no_fade": {"rnlm_spatial": RnlmSpatial.Params(fade_frames=1e9)},
 }
 
 
@@ -103,13 +110,14 @@ def claim_path(scene, args, ctx, variants) -> dict:
     return {"rows": rows}
 
 
-def claim_static(scene, args, ctx) -> dict:
+def claim_static(scene, args, ctx, variant="rnlm") -> dict:
     cam0 = scene.camera.at(0)
     static = dataclasses.replace(scene, camera=dataclasses.replace(
         scene.camera, position=cam0.position, look_at=cam0.look_at, keys=()))
     n = args.static_frames
     ref = reference(static, 0, args.width, args.height, args.ref_spp, args.cache, ctx, "static")
-    r = mgl_gi.Renderer(static, width=args.width, height=args.height, spp=1, denoise="rnlm", ctx=ctx)
+    r = mgl_gi.Renderer(static, width=args.width, height=args.height, spp=1, denoise="rnlm", ctx=ctx,
+                        pass_params=VARIANTS[variant])
     checkpoints = {1, 4, 16, 64, n}
     curve = []
     for f in range(n):
@@ -117,7 +125,7 @@ def claim_static(scene, args, ctx) -> dict:
         if f + 1 in checkpoints:
             raw_n = raw(static, 0, args.width, args.height, f + 1, ctx)
             curve.append({"frames": f + 1, "denoised": relmse(out["color"], ref), "raw_same_spp": relmse(raw_n, ref)})
-            print(f"  static: {curve[-1]}", flush=True)
+            print(f"  static ({variant}): {curve[-1]}", flush=True)
     r.release()
     last = curve[-1]
     return {"curve": curve, "ratio_at_end": last["denoised"] / last["raw_same_spp"]}
@@ -133,10 +141,11 @@ def main(argv=None) -> int:
     ap.add_argument("--ref-spp", type=int, default=4096)
     ap.add_argument("--static-frames", type=int, default=256)
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "eval")
-    ap.add_argument("--ablation", action="store_true", help="also run the variants without SSAO/SSDO/...")
+    ap.add_argument("--ablation", action="store_true", help="also run the variants with SSAO/SSDO, without parts ...")
     ap.add_argument("--variants", default=None, help="comma-separated subset of: " + ", ".join(VARIANTS))
     ap.add_argument("--skip-static", action="store_true")
     ap.add_argument("--skip-path", action="store_true")
+    ap.add_argument("--static-variants", default="rnlm", help="comma-separated variants for the static check")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args(argv)
 
@@ -158,11 +167,17 @@ def main(argv=None) -> int:
             ok &= row["rnlm"] < row["raw_32spp"] if "rnlm" in row else True
         print("claim 1 (denoised < raw 32 spp on every frame):", "holds" if ok else "FAILS")
     if not args.skip_static:
-        results["static"] = claim_static(scene, args, ctx)
-        ratio = results["static"]["ratio_at_end"]
-        print(f"claim 2 (static view, {args.static_frames} frames): denoised / raw relMSE = {ratio:.3f}",
-              "holds" if ratio <= 2.0 else "FAILS")
-        ok &= ratio <= 2.0
+        results["static"] = {}
+        for v in args.static_variants.split(","):
+            res = results["static"][v] = claim_static(scene, args, ctx, v)
+            ratio = res["ratio_at_end"]
+            print(f"claim 2 ({v}, static view, {args.static_frames} frames): denoised / raw relMSE = {ratio:.3f}",
+                  "holds" if ratio <= 2.0 else "FAILS")
+            print("| frames | denoised | raw, same spp |\n|---|---|---|")
+            for c in res["curve"]:
+                print(f"| {c['frames']} | {c['denoised']:.5f} | {c['raw_same_spp']:.5f} |")
+            if v == "rnlm":
+                ok &= ratio <= 2.0
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2))

@@ -25,9 +25,9 @@ class RnlmSpatial(RenderPass):
 
     @dataclass(frozen=True)
     class Params:
-        radius: int = 3               # search window (2r+1)^2
+        radius: int = 2               # search window (2r+1)^2 (3: -2% relMSE for 2x the cost, measured)
         fade_frames: float = 32.0     # neighbour weights x fade / (fade + n), n = history length
-        k: float = 3.0                # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
+        k: float = 4.0                # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
         plane_sigma: float = 1.0      # plane distance scale, pixel footprints
         normal_power: float = 16.0    # normal weight exponent
         rough_ref: float = 0.5        # roughness at which the specular footprint is the whole window
