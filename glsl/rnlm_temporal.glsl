@@ -3,35 +3,43 @@
 //
 //   e_k(i) = ( w_e e_{k-1}(p_k(i)) + sum_{j in eps(i)} w_y(i,j) y_k(j) ) / W
 //
-// y_k is this frame's raw 1 spp input, e_{k-1} the previous *output* (the history). p_k(i) is
-// found by block matching (BMA) in a (2 SEARCH_RADIUS + 1)^2 window of the previous frame
-// around the reverse-reprojected position (motion vectors). Candidates must show the same
-// object with a consistent plane and normal (the previous G-buffer is kept in
-// history_geometry / history_normal); the block distance compares the block means of
-// e_{k-1} (rnlm_guide, written by the GUIDE variant last frame) with this frame's block
-// means of y_k, in units of their noise. The confidence is 1 inside the geometric
-// tolerances and while the block distance is below u_reject_z2, and fades beyond. The in-frame sum runs over a
-// (2 INFRAME_RADIUS + 1)^2 window with NLM weights on (2 BLOCK_RADIUS + 1)^2 block means,
-// guided by the G-buffer (plane distance, normals).
+// y_k is this frame's raw 1 spp input, e_{k-1} the previous *output* (the history).
 //
-// Weights: the recursive weight is w_e = n W_y, with n the history length at p_k(i) times
-// the confidence of the match, so e_k = (n e_{k-1} + S_k) / (n + 1) where S_k is the
-// normalised in-frame estimate; the in-frame neighbours' weights shrink as lambda / (1 + n).
-// So: the first frame (n = 0) is single-frame NLM, as in Ali & Hardie; a long history is a
-// running mean of the input that keeps converging (no filter bias stays in the recursion).
-// Under motion n is capped (u_n_max; u_n_max_spec for glossy specular, scaled by roughness,
-// since reflections do not follow the surface's motion vectors). STATIC (no motion in the
-// scene): no search, p_k(i) = i, no cap: progressive accumulation.
+// p_k(i), block matching (BMA): the candidates are the (2 SEARCH_RADIUS + 1)^2 pixels of the
+// previous frame around the reverse-reprojected position (motion vectors). A candidate must
+// show the same object with a consistent plane and normal (the previous G-buffer is kept in
+// history_geometry / history_normal). Its cost adds the plane distance, the normal angle,
+// the distance to the reprojected point and the block distance: the block mean of e_{k-1}
+// there (rnlm_guide, written by the GUIDE variant last frame) against this frame's block
+// mean of y_k, in units of their noise. Measured on paper_room: without the block distance
+// the reconstruction's relMSE doubles (moving highlights ghost, or get rejected).
+// Confidence (per buffer): 1 inside the geometric tolerances and while the block distance
+// (a squared z-score) stays below u_reject_z2, fading beyond; 0 without a candidate
+// (disocclusion, off screen): the pixel restarts from the in-frame estimate.
+//
+// The in-frame sum eps(i): a (2 INFRAME_RADIUS + 1)^2 window, NLM weights on the
+// (2 BLOCK_RADIUS + 1)^2 block means of y_k with Rousselle et al.'s variance-cancelling
+// distance, times G-buffer weights (plane distance, normals).
+//
+// Weights: the recursive weight is w_e = n W_y, n = the history length at p_k(i) times the
+// confidence, so e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised in-frame
+// estimate, whose neighbour weights shrink as lambda / (1 + n). The first frame (n = 0) is
+// single-frame NLM, as in Ali & Hardie; a long history is a running mean of the input, and
+// the display filter (rnlm_spatial) runs after this pass and is not fed back, so a static
+// view keeps converging. Under motion n is capped (u_n_max; u_n_max_spec for the specular
+// of a mirror, growing to u_n_max at u_rough_ref, since reflections do not follow the
+// surface's motion). STATIC (no motion in the scene): no search, p_k(i) = i, no cap:
+// progressive accumulation.
 //
 // Robustness: NaN/Inf samples are dropped, negative channels clamped to 0, luminance clamped
-// to a cap (fireflies): without history, k_n times a robust mean of the 3x3 block (its three
-// largest values left out); with one,
-// also mean + k_h sigma sqrt(n + 1), which grows with n so that the accumulation stays
-// consistent. Moments of the (clamped) input give the per-sample variance; `variance` is the
-// variance of the estimate itself, carried through the recursion.
+// to a cap (fireflies): without history, k_ring times a robust mean of the 3x3 block (its
+// three largest values left out); with one, at least mean + k_hist sigma sqrt(n + 1), which
+// grows with n so that a long accumulation is (nearly) unclamped. The luminance moments of
+// the clamped input give the per-sample variance; `variance` is the variance of the
+// estimate itself, carried through the recursion. All-zero weights keep the history.
 //
-// Variant GUIDE: the 3x3 block means of the new history and their variance -> rnlm_guide,
-// read by rnlm_spatial this frame and by the block matching next frame.
+// Variant GUIDE: the block means of the new history over the pixel's own surface and their
+// variance -> rnlm_guide, read by rnlm_spatial this frame and by the BMA next frame.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
 

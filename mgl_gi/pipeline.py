@@ -1,13 +1,15 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [ssao -> ssdo -> rnlm_temporal -> rnlm_spatial] -> compose
+    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose
 
-The reconstruction (denoise="rnlm"): SSAO and SSDO need only the G-buffer (and SSDO last
-frame's `color`, so both run before compose overwrites it); the temporal RNLM (eq. 2) fuses
-the raw 1 spp input with its own previous output and is the only recursive state; the
-spatial RNLM filters that for display with AO/DO as guides. Why temporal before spatial:
-a display filter's bias then never enters the recursion, so a static view keeps
-converging (tools/eval_paper_claim.py measures both claims).
+The reconstruction (denoise="rnlm"): the temporal RNLM (eq. 2) fuses the raw 1 spp input
+with its own previous output and is the only recursive state; the spatial RNLM filters
+that for display, fading as the history grows. Why temporal before spatial: a display
+filter's bias then never enters the recursion, so a static view keeps converging
+(tools/eval_paper_claim.py measures both claims). SSAO and SSDO (options, off by default:
+measured, they do not lower the error for their cost) need only the G-buffer and, for
+SSDO, last frame's `color`, so both run before compose overwrites it; they enter as
+confidence-weighted guides of the spatial filter.
 
 Each pass is asked whether this scene and these settings need it; the passes
 that run, and their GL-timed milliseconds, are reported per frame.

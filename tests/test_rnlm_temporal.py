@@ -14,6 +14,7 @@ import mgl_gi
 from mgl_gi.oracle import rnlm_temporal as oracle
 from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
 
+from conftest import SCENES
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
 
 
@@ -24,14 +25,8 @@ def static_version(scene):
 
 
 @pytest.fixture(scope="module")
-def room(scenes_dir_module):
-    return mgl_gi.load_scene(scenes_dir_module / "paper_room.toml")
-
-
-@pytest.fixture(scope="module")
-def scenes_dir_module():
-    from conftest import SCENES
-    return SCENES
+def room():
+    return mgl_gi.load_scene(SCENES / "paper_room.toml")
 
 
 # (case id, scene variant, frames rendered before the checked one, checked frame)

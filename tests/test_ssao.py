@@ -1,8 +1,6 @@
 """SSAO on matte surfaces: GL against the oracle, and geometry with known answers."""
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 

@@ -22,15 +22,19 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import mgl_gi  # noqa: E402
+from mgl_gi.passes.ssao import Ssao  # noqa: E402
+from mgl_gi.passes.ssdo import Ssdo  # noqa: E402
 
 FILTERS = ("rnlm_temporal", "rnlm_spatial", "ssao", "ssdo")
 TABLE_II = {"Spatio-temporal filter (matte & glossy)": ("rnlm_temporal", "rnlm_spatial"),
             "SSAO (matte surfaces)": ("ssao",), "SSDO (glossy surfaces)": ("ssdo",)}
+CONFIGS = {"default": None,   # SSAO and SSDO are options, off by default
+           "all_stages": {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}}
 PAPER_MS = {"Spatio-temporal filter (matte & glossy)": 45.0, "SSAO (matte surfaces)": 5.0, "SSDO (glossy surfaces)": 15.0}
 
 
-def bench(scene, width, height, runs, warmup, ctx):
-    r = mgl_gi.Renderer(scene, width=width, height=height, spp=1, denoise="rnlm", ctx=ctx)
+def bench(scene, width, height, runs, warmup, ctx, params=None):
+    r = mgl_gi.Renderer(scene, width=width, height=height, spp=1, denoise="rnlm", ctx=ctx, pass_params=params)
     for f in range(warmup):
         r.render(f, aovs=())
     r.stats.clear()
@@ -62,19 +66,21 @@ def main(argv=None) -> int:
     for size in args.sizes.split(","):
         w, h = (int(x) for x in size.split("x"))
         runs = args.runs_large if (args.runs_large and w > 640) else args.runs
-        res = bench(scene, w, h, runs, args.warmup, ctx)
-        results.append(res)
-        p = res["passes"]
-        filt = sum(p.get(n, 0.0) for n in FILTERS)
-        print(f"\n{w}x{h}: median of {runs} frames (timing: {res['timing']})")
-        print("| pass | ms |\n|---|---|")
-        for n, ms in p.items():
-            print(f"| {n} | {ms:.2f} |")
-        print(f"| total (sum of passes) | {res['total_ms']:.2f} |")
-        print(f"filters (rnlm_temporal + rnlm_spatial + ssao + ssdo): {filt:.2f} ms = "
-              f"{filt / max(p.get('pathtrace', 1e-9), 1e-9):.2f} x the path trace ({p.get('pathtrace', 0.0):.2f} ms)")
-        print("Table II grouping: " + "; ".join(
-            f"{k}: {sum(p.get(n, 0.0) for n in v):.2f} ms (paper ~{PAPER_MS[k]:.0f})" for k, v in TABLE_II.items()))
+        for config, params in CONFIGS.items():
+            res = bench(scene, w, h, runs, args.warmup, ctx, params)
+            res["config"] = config
+            results.append(res)
+            p = res["passes"]
+            filt = sum(p.get(n, 0.0) for n in FILTERS)
+            print(f"\n{w}x{h}, {config}: median of {runs} frames (timing: {res['timing']})")
+            print("| pass | ms |\n|---|---|")
+            for n, ms in p.items():
+                print(f"| {n} | {ms:.2f} |")
+            print(f"| total (sum of passes) | {res['total_ms']:.2f} |")
+            print(f"filters ({' + '.join(n for n in FILTERS if n in p)}): {filt:.2f} ms = "
+                  f"{filt / max(p.get('pathtrace', 1e-9), 1e-9):.2f} x the path trace ({p.get('pathtrace', 0.0):.2f} ms)")
+            print("Table II grouping: " + "; ".join(
+                f"{k}: {sum(p.get(n, 0.0) for n in v):.2f} ms (paper ~{PAPER_MS[k]:.0f})" for k, v in TABLE_II.items()))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"renderer": ctx.info["GL_RENDERER"], "results": results}, indent=2))

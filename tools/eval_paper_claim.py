@@ -163,7 +163,7 @@ def main(argv=None) -> int:
         print("| frame | " + " | ".join(cols) + " |")
         print("|---|" + "---|" * len(cols))
         for row in results["path"]["rows"]:
-            print(f"| {row['frame']} | " + " | ".join(f"{row[c]:.4f}" for c in cols) + " |")
+            print(f"| {row['frame']} | " + " | ".join(f"{row[c]:.5f}" for c in cols) + " |")
             ok &= row["rnlm"] < row["raw_32spp"] if "rnlm" in row else True
         print("claim 1 (denoised < raw 32 spp on every frame):", "holds" if ok else "FAILS")
     if not args.skip_static:

@@ -84,11 +84,6 @@ def _spatial_variance(lum, ok):
     return np.where(c > 1.0, np.maximum(s2 - s * s / np.maximum(c, 1.0), 0.0) / np.maximum(c - 1.0, 1.0), 0.0)
 
 
-def _block_mean(lum, ok, radius):
-    s, _, c = _box_stats(lum, ok, radius)
-    return np.where(c > 0, s / np.maximum(c, 1.0), 0.0)
-
-
 def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, static: bool,
          has_specular: bool = True) -> dict:
     """The outputs of the main dispatch: history_*_next, variance_next, confidence."""

@@ -1,9 +1,16 @@
 """Stage 5: SSAO on matte surfaces, 3x3 filtered (glsl/ssao.glsl; oracle: oracle/ssao.py).
 
 How it enters the estimate: as a guide of the spatial RNLM (rnlm_spatial, use_ao), which
-averages a neighbour's diffuse radiance rescaled by ao_i / ao_j, so contact shadows and
-corners are not blurred away where the history is short. Whether that earns its cost is
-measured by tools/eval_paper_claim.py (--ablation); see SsaoParams.enabled's default.
+averages a neighbour's diffuse radiance rescaled by (ao_i / ao_j)^s, s = 1 / (1 + n) for a
+history of n frames: the occlusion estimate shapes the result only where the temporal
+confidence is low (the paper's suggestion), so contact shadows are not blurred away there.
+
+It is an option, off by default, because it does not earn its cost (tools/eval_paper_claim.py
+--ablation, paper_room at 160x90 against 4096 spp): relMSE -0.07% along the camera path
+(1 spp after 10 frames of history), -1.0% on a frame without history; it costs ~13 ms at
+320x180 on llvmpipe plus ~8 ms more in rnlm_spatial, against ~60 ms for the whole filter.
+Applied at full strength (no confidence weighting) it raised the path's relMSE by 3.7%;
+as an edge-stopping feature instead of a ratio (guide_mode="weight"), by 1.3%.
 """
 from __future__ import annotations
 

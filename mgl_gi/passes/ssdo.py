@@ -1,10 +1,16 @@
 """Stage 6: SSDO on glossy surfaces, along the specular lobe (glsl/ssdo.glsl; oracle: oracle/ssdo.py).
 
 How it enters the estimate: as a guide of the spatial RNLM's specular filter (rnlm_spatial,
-use_do): a glossy neighbour's specular is rescaled by lum(do_i) / lum(do_j), so the filter
-averages reflected radiance relative to what the screen says is reflected there. Its
-one-bounce radiance comes from the previous frame's `color`, so it must run before compose.
-Whether it earns its cost is measured by tools/eval_paper_claim.py (--ablation).
+use_do): a glossy neighbour's specular is rescaled by (lum(do_i) / lum(do_j))^s,
+s = 1 / (1 + n), so where the history is short the filter averages reflected radiance
+relative to what the screen says is reflected there. Its one-bounce radiance comes from the
+previous frame's `color`, so it runs before compose; without a previous frame it gives no
+estimate (sky visibility alone raised the first frame's relMSE by 1.6%).
+
+It is an option, off by default, because it does not earn its cost (tools/eval_paper_claim.py
+--ablation, paper_room at 160x90 against 4096 spp): relMSE -0.05% along the camera path,
+-0.11% together with SSAO; it costs ~12 ms at 320x180 on llvmpipe plus the guide's share of
+rnlm_spatial's extra ~17 ms.
 """
 from __future__ import annotations
 
