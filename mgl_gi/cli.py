@@ -37,7 +37,7 @@ def _nonnegative_int(text: str) -> int:
 
 
 def _add_render(sub):
-    from .pipeline import DENOISERS, EXTRA_AOVS
+    from .pipeline import DEFAULT_DENOISER, DENOISERS, EXTRA_AOVS
     p = sub.add_parser(
         "render", help="render a scene to EXR/PNG/NPY",
         description="Render SCENE (a TOML scene file; the built-in paper scene when omitted) headless. "
@@ -59,7 +59,9 @@ def _add_render(sub):
     p.add_argument("--frames", type=_positive_int, default=1, help="render frames 0..K-1 along the camera keys")
     p.add_argument("--seed", type=_nonnegative_int, help="random seed (a frame is reproducible from it)")
     p.add_argument("--denoise", choices=DENOISERS, default=None,
-                   help="reconstruction: " + ", ".join(DENOISERS) + " (default: the first)")
+                   help="reconstruction: rnlm (the paper's: recursive non-local means, temporal and spatial), "
+                        "none (the raw path-traced estimate), svgf (Schied et al. 2017), oidn (Intel Open Image "
+                        f"Denoise, needs pyoidn); default {DEFAULT_DENOISER}, or none when --spp > 1")
     p.add_argument("--aov", action="store_true",
                    help="also write the reconstruction's intermediate buffers (" + ", ".join(EXTRA_AOVS or ("none yet",)) +
                         ") into the EXR")
@@ -100,7 +102,7 @@ def _progress(total: int, desc: str, quiet: bool):
 
 def _render(args) -> int:
     from . import io
-    from .pipeline import DENOISERS, EXTRA_AOVS, Renderer
+    from .pipeline import DEFAULT_DENOISER, EXTRA_AOVS, Renderer
     from .scene import load_scene
     scene = load_scene(_resolve_scene(args.scene))
     out_template = args.out
@@ -112,8 +114,12 @@ def _render(args) -> int:
         p = Path(out_template)
         out_template = str(p.with_name(p.stem + "_{frame:04d}" + p.suffix))
     io.format_frame_path(out_template, 0)        # a bad template fails before any rendering
+    denoise = args.denoise
+    if denoise is None:                 # many samples per pixel (a reference): show the estimate itself
+        spp = args.spp if args.spp is not None else scene.render.spp
+        denoise = "none" if spp > 1 else DEFAULT_DENOISER
     renderer = Renderer(scene, width=args.width, height=args.height, spp=args.spp, bounces=args.bounces,
-                        seed=args.seed, denoise=args.denoise or DENOISERS[0], jitter=args.jitter,
+                        seed=args.seed, denoise=denoise, jitter=args.jitter,
                         exposure=args.exposure, tonemap=args.tonemap)
     st = renderer.settings
     frames_bar = _progress(args.frames, "frames", args.quiet)

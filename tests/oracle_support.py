@@ -50,6 +50,7 @@ def render_gl(ctx, s: m.Scene, width: int, height: int, bounces: int = 1, seed: 
     """Renders one frame on the GL side; returns (renderer, every buffer it wrote, read back whole).
 
     Buffers keep their channel count; one-channel buffers come back as H x W."""
+    kw.setdefault("denoise", "none")      # the path tracer's own estimate is what the oracles compute
     r = mgl_gi.Renderer(s, width=width, height=height, spp=spp, bounces=bounces, seed=seed, jitter=jitter,
                         ctx=ctx, **kw)
     r.render(frame)

@@ -34,7 +34,8 @@ def test_cornell_matches_mitsuba(gl_ctx, scenes_dir, bounces):
     scene = mgl_gi.load_scene(scenes_dir / "cornell.toml")
     keep = _light_mask(scene)
     ref = render_mitsuba(scene, W, H, SPP, bounces, seed=1)
-    r = mgl_gi.Renderer(scene, width=W, height=H, spp=SPP, bounces=bounces, seed=1, jitter=True, ctx=gl_ctx)
+    r = mgl_gi.Renderer(scene, width=W, height=H, spp=SPP, bounces=bounces, seed=1, jitter=True, denoise="none",
+                        ctx=gl_ctx)
     ours = r.render()["color"]
     r.release()
     ratio = ours[keep].mean(axis=0) / ref[keep].mean(axis=0)

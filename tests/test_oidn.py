@@ -39,8 +39,9 @@ def test_oidn_denoises_cornell(gl_ctx, scenes_dir):
     import mgl_gi
     from mgl_gi.metrics import relmse
     scene = mgl_gi.load_scene(scenes_dir / "cornell.toml")
-    ref = mgl_gi.Renderer(scene, width=160, height=90, spp=256, jitter=False, ctx=gl_ctx).render(0)["color"]
-    raw = mgl_gi.Renderer(scene, width=160, height=90, ctx=gl_ctx).render(0)["color"]
+    ref = mgl_gi.Renderer(scene, width=160, height=90, spp=256, jitter=False, denoise="none",
+                          ctx=gl_ctx).render(0)["color"]
+    raw = mgl_gi.Renderer(scene, width=160, height=90, denoise="none", ctx=gl_ctx).render(0)["color"]
     r = mgl_gi.Renderer(scene, width=160, height=90, denoise="oidn", ctx=gl_ctx)
     out = r.render(0)["color"]
     assert [p.name for p in r.pipeline.passes] == ["prepass", "pathtrace", "oidn", "compose"]

@@ -400,8 +400,8 @@ def test_svgf_lowers_the_error_of_one_sample(gl_ctx):
     from mgl_gi import Renderer
     from mgl_gi.metrics import relmse
     scene = _scene(GLOSSY_SCENE)
-    ref = Renderer(scene, width=64, height=40, spp=256, jitter=False, ctx=gl_ctx).render(3)["color"]
-    raw = Renderer(scene, width=64, height=40, ctx=gl_ctx).render(3)["color"]
+    ref = Renderer(scene, width=64, height=40, spp=256, jitter=False, denoise="none", ctx=gl_ctx).render(3)["color"]
+    raw = Renderer(scene, width=64, height=40, denoise="none", ctx=gl_ctx).render(3)["color"]
     r = Renderer(scene, width=64, height=40, denoise="svgf", ctx=gl_ctx)
     for f in range(4):
         out = r.render(f)["color"]

@@ -50,6 +50,7 @@ def path_scene(tmp_path_factory) -> Path:
 
 def _headless(gl_ctx, scene_path, frames, **kw):
     """The headless renderer's outputs for the last of frames 0..frames-1 (history included)."""
+    kw.setdefault("denoise", "none")
     r = Renderer(load_scene(scene_path), width=W, height=H, bounces=2, ctx=gl_ctx, **kw)
     for f in range(frames):
         out = r.render(f, aovs=("normal", "motion"))
@@ -188,8 +189,9 @@ def _read_png(path) -> np.ndarray:
     return np.asarray(Image.open(path).convert("RGB")).astype(np.int32)
 
 
+@pytest.mark.parametrize("denoise", ["none", "rnlm"])
 @pytest.mark.parametrize("entry", ["compute", "fragment"])
-def test_scripted_flight_matches_the_headless_renderer(gl_ctx, xvfb_display, path_scene, tmp_path, entry):
+def test_scripted_flight_matches_the_headless_renderer(gl_ctx, xvfb_display, path_scene, tmp_path, entry, denoise):
     """The window's frame 2 of the path is the headless renderer's frame 2.
 
     The same shaders run on the same Mesa in both, the seed is the frame's, and the beauty is
@@ -200,11 +202,11 @@ def test_scripted_flight_matches_the_headless_renderer(gl_ctx, xvfb_display, pat
     """
     shot = tmp_path / "shot.png"
     stats = tmp_path / "stats.json"
-    r = _viewer([path_scene, "--width", W, "--height", H, "--bounces", 2, "--denoise", "none",
+    r = _viewer([path_scene, "--width", W, "--height", H, "--bounces", 2, "--denoise", denoise,
                  "--frames", FRAMES, "--screenshot", shot, "--stats-json", stats], xvfb_display,
                 {"MGL_GI_ENTRY": entry})
     assert r.returncode == 0, r.stderr
-    ref = _headless(gl_ctx, path_scene, FRAMES)  # MGL_GI_ENTRY is not set here: compute
+    ref = _headless(gl_ctx, path_scene, FRAMES, denoise=denoise)  # MGL_GI_ENTRY not set here: the default
     png = _read_png(shot)
     assert png.shape == (H, W, 3)
     assert np.abs(png - ref["display"].astype(np.int32)).max() <= 1
