@@ -132,7 +132,7 @@ def _render(args) -> int:
     for frame in range(args.frames):
         out = renderer.render(frame, aovs=aovs)
         path = io.format_frame_path(out_template, frame)
-        layers = {k: v for k, v in out.items() if k in aovs}
+        layers = _exr_layers(out, aovs, pairs=EXTRA_AOVS)
         if suffix == ".png":
             io.write_png(path, out["display"])
         else:
@@ -152,6 +152,22 @@ def _render(args) -> int:
               f"{st.width}x{st.height}, {st.spp} spp, {st.bounces} bounces, {elapsed:.2f} s)", file=sys.stderr)
     renderer.release()
     return 0
+
+
+def _exr_layers(out: dict, aovs, pairs=()) -> dict:
+    """The AOVs as EXR layers. The reconstruction's two-channel buffers (confidence,
+    history_length, variance) hold a (diffuse, specular) pair: each becomes two one-channel
+    layers, `<name>_diffuse.Y` and `<name>_specular.Y`."""
+    layers = {}
+    for name in aovs:
+        if name not in out:
+            continue
+        v = out[name]
+        if name in pairs and v.ndim == 3 and v.shape[-1] == 2:
+            layers[f"{name}_diffuse"], layers[f"{name}_specular"] = v[..., 0], v[..., 1]
+        else:
+            layers[name] = v
+    return layers
 
 
 def _write_stats(path: str, renderer, scene) -> None:

@@ -80,3 +80,15 @@ def test_help_and_info():
     assert proc.returncode == 0
     info = json.loads(proc.stdout)
     assert info["version_code"] >= 430 and info["backend"]
+
+
+def test_aov_writes_the_reconstruction_buffers(tmp_path):
+    """--aov adds the reconstruction's buffers; its (diffuse, specular) pairs become two layers."""
+    pattern = str(tmp_path / "a_{frame}.exr")
+    assert main(["render", "--width", "32", "--height", "18", "--frames", "2", "--aov", "--out", pattern, "-q"]) == 0
+    layers = io.read_exr(tmp_path / "a_1.exr")
+    for name in ("confidence_diffuse", "confidence_specular", "history_length_diffuse", "denoised_diffuse"):
+        assert name in layers, sorted(layers)
+    assert layers["motion"].shape == (18, 32, 2)        # a true two-channel layer stays one layer
+    # frame 1 reuses frame 0: some pixels hold two frames of history
+    assert layers["history_length_diffuse"].max() >= 2.0
