@@ -102,7 +102,7 @@ def _progress(total: int, desc: str, quiet: bool):
 
 def _render(args) -> int:
     from . import io
-    from .pipeline import DEFAULT_DENOISER, EXTRA_AOVS, Renderer
+    from .pipeline import EXTRA_AOVS, Renderer
     from .scene import load_scene
     scene = load_scene(_resolve_scene(args.scene))
     out_template = args.out
@@ -114,12 +114,8 @@ def _render(args) -> int:
         p = Path(out_template)
         out_template = str(p.with_name(p.stem + "_{frame:04d}" + p.suffix))
     io.format_frame_path(out_template, 0)        # a bad template fails before any rendering
-    denoise = args.denoise
-    if denoise is None:                 # many samples per pixel (a reference): show the estimate itself
-        spp = args.spp if args.spp is not None else scene.render.spp
-        denoise = "none" if spp > 1 else DEFAULT_DENOISER
     renderer = Renderer(scene, width=args.width, height=args.height, spp=args.spp, bounces=args.bounces,
-                        seed=args.seed, denoise=denoise, jitter=args.jitter,
+                        seed=args.seed, denoise=args.denoise, jitter=args.jitter,
                         exposure=args.exposure, tonemap=args.tonemap)
     st = renderer.settings
     frames_bar = _progress(args.frames, "frames", args.quiet)

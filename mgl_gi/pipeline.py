@@ -194,18 +194,23 @@ class Renderer:
         out = r.render(frame=0)      # dict: color (HxWx3 float32 linear), display (HxWx3 uint8), AOVs
         r.stats                      # per-frame pass timings
 
-    Arguments left as None come from the scene file's [render] table. `denoise` is "rnlm"
-    (the reconstruction; render frames in order for temporal reuse) or "none" (the raw path
-    tracer's estimate, e.g. for references); `pass_params` maps pass names to Params.
+    Arguments left as None come from the scene file's [render] table. `denoise` is one of
+    DENOISERS: "rnlm" (the paper's reconstruction; render frames in order for temporal
+    reuse), "none" (the raw path tracer's estimate), "svgf", "oidn"; left as None it is
+    "rnlm" at 1 spp and "none" for more samples per pixel (a reference is not filtered).
+    `jitter` left as None is on when spp > 1 (a box filter). `pass_params` maps pass names
+    to their Params.
     """
 
     def __init__(self, scene: m.Scene, width=None, height=None, spp=None, bounces=None, seed=None,
-                 denoise: str = DEFAULT_DENOISER, jitter: bool | None = None, exposure: float = 0.0,
+                 denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
                  tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None):
         scene = scene.with_render(width=width, height=height, spp=spp, bounces=bounces, seed=seed)
         r = scene.render
         if jitter is None:
             jitter = r.spp > 1          # many samples per pixel: antialias them (a box filter)
+        if denoise is None:             # 1 spp: the paper's reconstruction; many spp (a reference): as traced
+            denoise = DEFAULT_DENOISER if r.spp == 1 else "none"
         self.scene = scene
         self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap,
                                       precision)

@@ -111,7 +111,8 @@ def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
     if path.is_file():
         return {"frame": frame, "path": str(path), "cached": True, "seconds": 0.0}
     t0 = time.perf_counter()
-    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, spp=spp, jitter=True, ctx=worker_context())
+    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, spp=spp, jitter=True, denoise="none",
+                        ctx=worker_context())
     img = r.render(frame, aovs=())["color"]
     r.release()
 
@@ -126,7 +127,7 @@ def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
 def method_settings(method: str) -> dict:
     """Renderer keyword arguments of a method name: raw<N> (N spp) or a denoiser name."""
     if method.startswith("raw"):
-        return {"spp": int(method[3:])}
+        return {"spp": int(method[3:]), "denoise": "none"}
     return {"denoise": method}
 
 
