@@ -68,6 +68,17 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
     pipe.release()
 
 
+def test_radius_0_passes_the_temporal_output_through(gl_ctx, room):
+    """radius 0 (the sweep's rnlm-no-spatial) is the identity on the temporal output, exactly:
+    one weight, the pixel's own, normalised."""
+    pipe = make_pipeline(room, gl_ctx, params={"rnlm_spatial": RnlmSpatial.Params(radius=0)})
+    for f in range(3):
+        render(pipe, f)
+    for lobe in ("diffuse", "specular"):
+        np.testing.assert_array_equal(pipe.read("denoised_" + lobe)[..., :3], pipe.read("history_" + lobe)[..., :3])
+    pipe.release()
+
+
 def test_mirror_specular_is_not_filtered(gl_ctx, room):
     """The specular footprint follows roughness: at roughness 0 only the pixel itself counts."""
     scene = with_material(room, "glossy_gold", roughness=0.0)

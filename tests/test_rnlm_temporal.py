@@ -29,13 +29,15 @@ def room():
     return mgl_gi.load_scene(SCENES / "paper_room.toml")
 
 
-# (case id, scene variant, frames rendered before the checked one, checked frame)
+# (case id, scene variant, frames rendered before the checked one, checked frame, Params)
 CASES = [
-    ("first_frame", "moving", [], 0),        # no history: single-frame NLM (Ali & Hardie's first frame)
-    ("moving", "moving", [0, 1, 2], 3),      # block matching around the reprojected position
-    ("static", "static", [0, 1, 2], 3),      # progressive accumulation, no search
-    ("jump", "moving", [0, 1], 5),           # frames out of order: the history restarts
+    ("first_frame", "moving", [], 0, {}),        # no history: single-frame NLM (Ali & Hardie's first frame)
+    ("moving", "moving", [0, 1, 2], 3, {}),      # block matching around the reprojected position
+    ("static", "static", [0, 1, 2], 3, {}),      # progressive accumulation, no search
+    ("jump", "moving", [0, 1], 5, {}),           # frames out of order: the history restarts
+    ("no_reuse", "moving", [0, 1, 2], 3, {"reuse_history": False}),   # the no-temporal ablation: restarts
 ]
+RESTARTS = ("first_frame", "jump", "no_reuse")
 
 # Tolerances: the shader runs in float32 and the oracle in float64. The NLM weights are
 # exponentials of noise-normalised distances, which amplify rounding on near-black pixels,
@@ -45,17 +47,17 @@ CASES = [
 RTOL, ATOL, MIN_FRACTION = 1e-3, 1e-5, 0.995
 
 
-@pytest.mark.parametrize("case,variant,before,frame", CASES, ids=[c[0] for c in CASES])
-def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame):
+@pytest.mark.parametrize("case,variant,before,frame,params", CASES, ids=[c[0] for c in CASES])
+def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, params):
     scene = room if variant == "moving" else static_version(room)
-    pipe = make_pipeline(scene, gl_ctx)
+    pipe = make_pipeline(scene, gl_ctx, params={"rnlm_temporal": RnlmTemporal.Params(**params)})
     for f in before:
         render(pipe, f)
     fc, rt = run_until(pipe, frame, "rnlm_temporal")
     names = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular", "rnlm_guide") + HISTORY_BUFFERS
     inp = snapshot(pipe, names)
-    reset = not rt.history_valid(fc)
-    assert reset == (case in ("first_frame", "jump"))
+    reset = rt.restarts(fc)
+    assert reset == (case in RESTARTS)
     rt.run(fc)
     want = oracle.fuse(inp, rt.params, fc.camera_uniforms, velocities(scene, frame), reset,
                        static=not fc.features.has_motion, has_specular=fc.features.has_specular)
@@ -109,7 +111,23 @@ def test_history_cap_under_motion(gl_ctx, room):
     pipe.release()
 
 
+def test_without_reuse_the_history_never_grows(gl_ctx, room):
+    """reuse_history=False (the sweep's rnlm-no-temporal): frame 3 after frames 0..2 has the
+    history length of a first frame, the same (exactly) as a fresh pipeline's frame 3."""
+    params = {"rnlm_temporal": RnlmTemporal.Params(reuse_history=False)}
+    pipe, fresh = make_pipeline(room, gl_ctx, params=params), make_pipeline(room, gl_ctx)
+    for f in range(4):
+        render(pipe, f)
+    render(fresh, 3)
+    np.testing.assert_array_equal(pipe.read("history_length"), fresh.read("history_length"))
+    assert pipe.read("history_length").max() <= 1.0          # one frame, not four
+    pipe.release()
+    fresh.release()
+
+
 def test_bad_params_are_one_line_errors():
+    with pytest.raises(mgl_gi.MglGiError, match="reuse_history"):
+        RnlmTemporal.Params(reuse_history=1)
     with pytest.raises(mgl_gi.MglGiError, match="search_radius"):
         RnlmTemporal.Params(search_radius=9)
     with pytest.raises(mgl_gi.MglGiError, match="normal_tol"):

@@ -86,7 +86,11 @@ def _spatial_variance(lum, ok):
 
 def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, static: bool,
          has_specular: bool = True) -> dict:
-    """The outputs of the main dispatch: history_*_next, variance_next, confidence."""
+    """The outputs of the main dispatch: history_*_next, variance_next, confidence.
+
+    `reset`: the history is not used (no valid previous frame, or params.reuse_history off:
+    the pass then restarts every frame, which is all that flag does).
+    """
     P = params
     pos = inp["position"].astype(np.float64)
     h, w = pos.shape[:2]

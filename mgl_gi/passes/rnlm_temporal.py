@@ -59,6 +59,8 @@ class RnlmTemporal(RenderPass):
         reject_z2: float = 16.0       # block distance (squared z-score) above which history fades
         k_ring: float = 8.0           # firefly cap without history: k x robust mean of the 3x3 block
         k_hist: float = 4.0           # firefly cap with history: mean + k sigma sqrt(n + 1)
+        reuse_history: bool = True    # False: every frame restarts the history (the no-temporal
+                                      # ablation: eq. 2's in-frame NLM alone, then the spatial filter)
 
         def __post_init__(self):
             for f in ("inframe_radius", "block_radius", "search_radius"):
@@ -69,6 +71,8 @@ class RnlmTemporal(RenderPass):
                       "plane_tol", "reject_z2", "k_ring", "k_hist"):
                 if not getattr(self, f) > 0:
                     raise MglGiError(f"rnlm_temporal.{f}: expected a number > 0, got {getattr(self, f)!r}")
+            if not isinstance(self.reuse_history, bool):
+                raise MglGiError(f"rnlm_temporal.reuse_history: expected true or false, got {self.reuse_history!r}")
             if not 0.0 <= self.normal_tol < 1.0:
                 raise MglGiError(f"rnlm_temporal.normal_tol: expected a number in [0, 1), got {self.normal_tol!r}")
 
@@ -100,9 +104,13 @@ class RnlmTemporal(RenderPass):
             return False
         return (not fc.features.has_motion) or fc.frame == last + 1
 
+    def restarts(self, fc: FrameContext) -> bool:
+        """Whether this frame starts the history afresh: no valid history, or reuse is off."""
+        return not (self.params.reuse_history and self.history_valid(fc))
+
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
-        reset = not self.history_valid(fc)
+        reset = self.restarts(fc)
         fc.state["rnlm_temporal_frame"] = fc.frame
         self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
             u_reset=int(reset), **self.uniforms()).dispatch(s.width, s.height)
