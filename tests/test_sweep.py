@@ -33,9 +33,9 @@ def test_smoke_sweep_runs_through_dask(tmp_path):
                           env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads((out / "results.json").read_text())
-    from mgl_gi.pipeline import DENOISERS
     from mgl_gi.passes.oidn import oidn_available
-    expected = {"raw1", "raw2"} | {d for d in DENOISERS if d != "none" and (d != "oidn" or oidn_available()[0])}
+    sweep = _sweep_module()
+    expected = {"raw1", "raw2"} | {m for m in sweep.METHODS if m != "oidn" or oidn_available()[0]}
     assert {r["method"] for r in result["rows"]} == expected
     assert result["meta"]["scheduler"].startswith("LocalCluster")
     assert result["meta"]["references_rendered"] == 2          # 2 frames, none cached yet
@@ -47,9 +47,16 @@ def test_smoke_sweep_runs_through_dask(tmp_path):
     rows = {r["method"]: r for r in result["rows"]}
     # 2 spp averages two 1-spp estimates: about half the relMSE; 0.8 leaves room for 32x18 noise
     assert rows["raw2"]["relmse"] < 0.8 * rows["raw1"]["relmse"]
+    # Each method ran the passes its table entry asks for (an ablation that silently ran the
+    # default would look like a measurement of the ablation).
+    passes = {m: set(r["passes"]) for m, r in rows.items()}
+    assert passes["raw1"].isdisjoint({"rnlm_temporal", "rnlm_spatial", "svgf_temporal"})
+    assert {"ssao", "ssdo"} <= passes["rnlm+ao/do"] and passes["rnlm"].isdisjoint({"ssao", "ssdo"})
+    assert {"rnlm_temporal", "rnlm_spatial"} <= passes["rnlm-no-spatial"] & passes["rnlm-no-temporal"]
+    assert "svgf_atrous" in passes["svgf"]
     md = (out / "results.md").read_text()
-    assert "| raw1 |" in md and "| svgf |" in md
-    for name in ("error_vs_time_cornell.png", "error_per_frame_cornell.png"):
+    assert "| raw1 |" in md and "| svgf |" in md and "| rnlm-no-temporal |" in md
+    for name in ("error_vs_time_paper_room.png", "error_per_frame_paper_room.png"):
         assert (out / name).stat().st_size > 1000
 
 
@@ -66,6 +73,17 @@ def test_reference_cache_is_keyed_and_reused(gl_ctx, tmp_path, monkeypatch):
              sweep.reference_job({**spec, "size": [16, 10]}, 1, 4, str(tmp_path))]
     assert len({a["path"]} | {o["path"] for o in other}) == 5 and not any(o["cached"] for o in other)
     assert sorted(p.suffix for p in tmp_path.iterdir()) == [".npy"] * 5      # no temporary files left
+
+
+def test_every_denoiser_is_in_the_method_table():
+    """Adding a denoiser to the pipeline without adding it to the sweep would hide it."""
+    from mgl_gi.pipeline import DENOISERS
+    sweep = _sweep_module()
+    assert {d for d, _ in sweep.METHODS.values()} == set(DENOISERS) - {"none"}
+    assert sweep.method_settings("raw8") == {"spp": 8, "denoise": "none"}
+    assert sweep.method_settings("rnlm-no-spatial")["pass_params"]["rnlm_spatial"].radius == 0
+    with pytest.raises(KeyError, match="unknown method"):
+        sweep.method_settings("rnlm-typo")
 
 
 def test_orbit_moves_the_camera_only_without_keys():

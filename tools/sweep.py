@@ -1,20 +1,23 @@
 #!/usr/bin/env python
 """The benchmark sweep: error against time for every method along a scene's camera path.
 
-    PYTHONPATH=. python tools/sweep.py [--scene scenes/cornell.toml ...] [--size 320x180]
-        [--frames 16] [--orbit 20] [--spp 1 2 4 8 16 32 64] [--denoisers svgf oidn ...]
-        [--ref-spp 512] [--min-timing-samples 21] [--workers 1 | --scheduler ADDRESS]
+    PYTHONPATH=. python tools/sweep.py [--scene scenes/paper_room.toml ...] [--size 160x90]
+        [--frames 16] [--orbit 20] [--spp 1 2 4 8 16 32 64] [--methods rnlm svgf oidn ...]
+        [--ref-spp 1024] [--min-timing-samples 21] [--workers 1 | --scheduler ADDRESS]
         [--out out/sweep] [--cache .cache/sweep]
+    PYTHONPATH=. python tools/sweep.py --out docs/results          # the README's results
     PYTHONPATH=. python tools/sweep.py --smoke --out /tmp/sweep     # tiny; what CI runs
 
-For each scene, each frame of its camera path gets a many-spp reference (jittered, no reuse),
-cached under --cache by scene content, size, bounces, frame and spp. Each method renders the
-whole path in order (temporal filters need their history) and every frame is compared with
-its reference: raw 1 spp; raw N spp (the equal-time curve); each denoiser of
-mgl_gi.pipeline.DENOISERS (RNLM appears once it is merged; OIDN when pyoidn imports).
-Reported per method: median ms per frame (the GL-timed sum of the passes; the first,
-compiling frame excluded; the path is re-rendered until --min-timing-samples frames were
-timed), mean relMSE, PSNR, SSIM, FLIP over the frames, and the temporal flicker
+For each scene, each frame of its camera path (frames 0 .. --frames - 1; an orbit for a
+scene without camera keys) gets a many-spp reference (jittered: the pixel's box-filtered
+integral; no denoiser), cached under --cache by scene content, size, bounces, frame and spp.
+Each method renders the whole path in order (temporal filters need their history) and
+every frame is compared with its reference: raw N spp for each --spp (the equal-time
+curve), and every method of METHODS: RNLM as shipped, its ablations, SVGF and OIDN (when
+pyoidn imports), each on the 1 spp pixel-centre frames. Reported per method: median ms
+per frame (the GL-timed sum of the passes, OIDN's CPU time included; the first, compiling
+frame excluded; the path is re-rendered until --min-timing-samples frames were timed),
+mean relMSE, PSNR, SSIM, FLIP over the frames, and the temporal flicker
 (mgl_gi.metrics.temporal_flicker). Writes results.json, results.md, and per scene
 error_vs_time_<scene>.png and error_per_frame_<scene>.png.
 
@@ -44,7 +47,29 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from mgl_gi.passes.rnlm_spatial import RnlmSpatial  # noqa: E402
+from mgl_gi.passes.rnlm_temporal import RnlmTemporal  # noqa: E402
+from mgl_gi.passes.ssao import Ssao  # noqa: E402
+from mgl_gi.passes.ssdo import Ssdo  # noqa: E402
+
 METRICS = ("relmse", "psnr", "ssim", "flip")
+
+# The filtered methods: name -> (denoiser, pass_params), all on 1 spp frames. Raw N spp
+# ("raw<N>", from --spp) is ("none", {}) at N spp. The RNLM ablations switch one stage off
+# and change nothing else: SSAO and SSDO are options (off by default), radius 0 makes the
+# spatial filter the identity, and reuse_history=False restarts the temporal recursion
+# every frame (eq. 2's in-frame NLM alone).
+METHODS = {
+    "rnlm": ("rnlm", {}),
+    "rnlm+ao/do": ("rnlm", {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}),
+    "rnlm-no-spatial": ("rnlm", {"rnlm_spatial": RnlmSpatial.Params(radius=0)}),
+    "rnlm-no-temporal": ("rnlm", {"rnlm_temporal": RnlmTemporal.Params(reuse_history=False)}),
+    "svgf": ("svgf", {}),
+    "oidn": ("oidn", {}),
+}
+# Part of the reference cache's key: bump it when the way references are made changes
+# (2: references are the raw estimate, denoise="none"; before, the default denoiser ran).
+REFERENCE_VERSION = 2
 
 
 # ------------------------------------------------------------------ scenes ------
@@ -73,7 +98,8 @@ def load_path_scene(spec: dict):
 def scene_key(spec: dict) -> str:
     """Stem and a hash of what changes the images: file content, orbit, bounces, frames (orbit speed)."""
     text = Path(spec["scene"]).read_bytes()
-    extra = json.dumps([spec.get("orbit") or 0.0, spec.get("bounces"), spec["frames"] if spec.get("orbit") else 0])
+    extra = json.dumps([spec.get("orbit") or 0.0, spec.get("bounces"), spec["frames"] if spec.get("orbit") else 0,
+                        REFERENCE_VERSION])
     digest = hashlib.sha1(text + extra.encode()).hexdigest()[:10]
     return f"{Path(spec['scene']).stem}-{digest}"
 
@@ -111,7 +137,8 @@ def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
     if path.is_file():
         return {"frame": frame, "path": str(path), "cached": True, "seconds": 0.0}
     t0 = time.perf_counter()
-    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, spp=spp, jitter=True, ctx=worker_context())
+    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, spp=spp, jitter=True, denoise="none",
+                        ctx=worker_context())
     img = r.render(frame, aovs=())["color"]
     r.release()
 
@@ -124,19 +151,24 @@ def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
 
 
 def method_settings(method: str) -> dict:
-    """Renderer keyword arguments of a method name: raw<N> (N spp) or a denoiser name."""
-    if method.startswith("raw"):
-        return {"spp": int(method[3:])}
-    return {"denoise": method}
+    """Renderer keyword arguments of a method name: raw<N> (N spp, no denoiser) or a METHODS name."""
+    if method.startswith("raw") and method[3:].isdigit():
+        return {"spp": int(method[3:]), "denoise": "none"}
+    if method not in METHODS:
+        raise KeyError(f"unknown method '{method}' (choose from raw<N>, {', '.join(METHODS)})")
+    denoise, params = METHODS[method]
+    return {"spp": 1, "denoise": denoise, "pass_params": dict(params)}
 
 
-def method_job(spec: dict, method: str, refs: list[str], min_timing_samples: int) -> dict:
-    """Renders the camera path with one method; per-frame metrics against the references."""
+def method_job(spec: dict, method: str, settings: dict, refs: list[str], min_timing_samples: int) -> dict:
+    """Renders the camera path with one method (Renderer keyword arguments `settings`);
+    per-frame metrics against the references."""
     import mgl_gi
     from mgl_gi import metrics
     w, h = spec["size"]
     frames = spec["frames"]
-    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, ctx=worker_context(), **method_settings(method))
+    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, ctx=worker_context(), **settings)
+    pass_names = r.pipeline.pass_names
     images, per_frame, samples, wall = [], [], [], []
     for frame in range(frames):
         img = r.render(frame, aovs=())["color"]
@@ -162,7 +194,7 @@ def method_job(spec: dict, method: str, refs: list[str], min_timing_samples: int
     flicker = metrics.temporal_flicker(images, refs_img) if frames > 1 else math.nan
     if not samples:                     # a single frame: its time, compile included
         samples, wall = [r.stats[0].total_ms], [r.stats[0].wall_ms]
-    return {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames,
+    return {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames, "passes": pass_names,
             "ms_per_frame": statistics.median(samples), "wall_ms_per_frame": statistics.median(wall),
             "timing_samples": len(samples), "pass_ms": {k: statistics.median(v) for k, v in passes.items()},
             **{k: _mean([f[k] for f in per_frame]) for k in METRICS},
@@ -219,20 +251,18 @@ def make_client(args):
 
 def methods_for(args) -> tuple[list[str], dict]:
     """The method names, and {skipped method: reason}."""
-    from mgl_gi.pipeline import DENOISERS
     skipped = {}
     methods = [f"raw{n}" for n in args.spp]
-    wanted = [d for d in DENOISERS if d != "none"] if args.denoisers is None else args.denoisers
-    for d in wanted:
-        if d not in DENOISERS:
-            raise SystemExit(f"sweep: unknown denoiser '{d}' (choose from {', '.join(DENOISERS)})")
-        if d == "oidn":
+    for name in (list(METHODS) if args.methods is None else args.methods):
+        if name not in METHODS:
+            raise SystemExit(f"sweep: unknown method '{name}' (choose from {', '.join(METHODS)})")
+        if METHODS[name][0] == "oidn":
             from mgl_gi.passes.oidn import oidn_available
             ok, why = oidn_available()
             if not ok:
-                skipped[d] = why
+                skipped[name] = why
                 continue
-        methods.append(d)
+        methods.append(name)
     return methods, skipped
 
 
@@ -248,7 +278,8 @@ def run_sweep(args) -> dict:
         ref_futures = {(i, f): client.submit(reference_job, spec, f, args.ref_spp, args.cache, pure=False)
                        for i, spec in enumerate(specs) for f in range(spec["frames"])}
         refs = {k: fut.result() for k, fut in ref_futures.items()}
-        futures = [client.submit(method_job, spec, m, [refs[(i, f)]["path"] for f in range(spec["frames"])],
+        futures = [client.submit(method_job, spec, m, method_settings(m),
+                                 [refs[(i, f)]["path"] for f in range(spec["frames"])],
                                  args.min_timing_samples, pure=False)
                    for i, spec in enumerate(specs) for m in methods]
         rows = client.gather(futures)
@@ -291,9 +322,49 @@ def markdown(result: dict) -> str:
                 cells.append(_fmt(r["ms_per_frame"] / oidn, ".3f"))
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
+        lines += aims(sub)
     if meta["skipped"]:
         lines += ["Skipped: " + "; ".join(f"{k}: {v}" for k, v in meta["skipped"].items()), ""]
     return "\n".join(lines)
+
+
+def raw_at(rows: list[dict], ms: float, key: str = "relmse") -> float:
+    """The raw N spp curve's error at `ms` per frame (log-log interpolation; nan outside it)."""
+    raw = sorted((r for r in rows if r["method"].startswith("raw")), key=lambda r: r["ms_per_frame"])
+    for a, b in zip(raw, raw[1:]):
+        if a["ms_per_frame"] <= ms <= b["ms_per_frame"] and a[key] > 0 and b[key] > 0:
+            t = math.log(ms / a["ms_per_frame"]) / math.log(b["ms_per_frame"] / a["ms_per_frame"])
+            return math.exp(math.log(a[key]) + t * (math.log(b[key]) - math.log(a[key])))
+    return math.nan
+
+
+def aims(rows: list[dict]) -> list[str]:
+    """The issue's aims, stated from the rows: RNLM >= 10x cheaper than OIDN; better than SVGF
+    at equal cost (here: its relMSE against SVGF's, each at its own measured cost, and the raw
+    N spp curve's relMSE at each one's cost)."""
+    by = {r["method"]: r for r in rows}
+    rnlm = by.get("rnlm")
+    if rnlm is None:
+        return []
+    out = []
+    if "oidn" in by:
+        ratio = rnlm["ms_per_frame"] / by["oidn"]["ms_per_frame"]
+        out.append(f"- RNLM / OIDN ms per frame: {ratio:.3f} (aim <= 0.1: {'holds' if ratio <= 0.1 else 'does not hold'}); "
+                   f"relMSE {_fmt(rnlm['relmse'])} against OIDN's {_fmt(by['oidn']['relmse'])}.")
+    if "svgf" in by:
+        sv = by["svgf"]
+        better = rnlm["relmse"] < sv["relmse"]
+        cheaper = rnlm["ms_per_frame"] <= sv["ms_per_frame"]
+        verdict = ("holds" if better and cheaper else
+                   "not shown: RNLM has the lower error but costs more" if better else "does not hold")
+        out.append(f"- RNLM against SVGF: relMSE {_fmt(rnlm['relmse'])} vs {_fmt(sv['relmse'])}, "
+                   f"FLIP {_fmt(rnlm['flip'], '.4f')} vs {_fmt(sv['flip'], '.4f')}, at {rnlm['ms_per_frame']:.2f} vs "
+                   f"{sv['ms_per_frame']:.2f} ms per frame (better at no more cost: {verdict}).")
+    for name in ("rnlm", "svgf"):
+        if name in by:
+            out.append(f"- raw N spp at {name}'s cost ({by[name]['ms_per_frame']:.2f} ms): relMSE "
+                       f"{_fmt(raw_at(rows, by[name]['ms_per_frame']))} (interpolated on the raw curve).")
+    return out + [""] if out else []
 
 
 def plots(result: dict, out: Path) -> list[str]:
@@ -370,22 +441,23 @@ def _size(text: str) -> tuple[int, int]:
 
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scene", nargs="+", default=[str(ROOT / "scenes" / "cornell.toml")])
-    ap.add_argument("--size", type=_size, default=(320, 180))
+    ap.add_argument("--scene", nargs="+", default=[str(ROOT / "scenes" / "paper_room.toml")])
+    ap.add_argument("--size", type=_size, default=(160, 90))
     ap.add_argument("--frames", type=int, default=16)
     ap.add_argument("--orbit", type=float, default=20.0,
                     help="degrees the camera orbits its look_at over the frames, for scenes without camera keys")
     ap.add_argument("--bounces", type=int, default=None, help="override the scene's bounces")
     ap.add_argument("--spp", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64], help="raw N spp methods")
-    ap.add_argument("--denoisers", nargs="*", default=None, help="default: every denoiser in pipeline.DENOISERS")
-    ap.add_argument("--ref-spp", type=int, default=512)
+    ap.add_argument("--methods", nargs="*", default=None, help=f"default: all of {', '.join(METHODS)}")
+    ap.add_argument("--ref-spp", type=int, default=1024)
     ap.add_argument("--min-timing-samples", type=int, default=21)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--scheduler", default=None, help="a Dask scheduler ADDRESS, or 'synchronous'")
     ap.add_argument("--out", default=str(ROOT / "out" / "sweep"))
     ap.add_argument("--cache", default=str(ROOT / ".cache" / "sweep"))
     ap.add_argument("--smoke", action="store_true",
-                    help="the fastest setting (CI): 32x18, 2 frames, raw 1 and 2 spp, every denoiser, 16-spp references")
+                    help="the fastest setting (CI): 32x18, 2 frames, raw 1 and 2 spp, every method, "
+                         "16-spp references")
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     if args.smoke:
