@@ -34,13 +34,28 @@ def test_bench_precision_runs(tmp_path):
 
 def test_bench_bounces_runs(tmp_path):
     pytest.importorskip("matplotlib", reason="optional dependency matplotlib is not installed")
-    res = _run("bench_bounces.py", "--size", "16x9", "--bounces", "1", "3", "--stage-sizes", "16x9",
-               "--frames", "1", "--denoise", "svgf", tmp_path=tmp_path)
-    assert set(res["figure3"]) == {"none", "svgf"} and set(res["figure3"]["none"]) == {"1", "3"}
-    stages = {row["denoise"]: row["passes"] for row in res["table2"]}
-    assert {"prepass", "pathtrace", "compose"} <= set(stages["none"])
-    assert {"svgf_temporal", "svgf_variance", "svgf_atrous"} <= set(stages["svgf"])
+    res = _run("bench_bounces.py", "--size", "16x9", "--bounces", "1", "3", "--sizes", "16x9,24x12",
+               "--frames", "1", "--denoise", "svgf", "rnlm+ao/do", "--entries", tmp_path=tmp_path)
+    assert set(res["figure3"]) == {"none", "svgf", "rnlm+ao/do"} and set(res["figure3"]["none"]) == {"1", "3"}
+    stages = {(row["size"], row["denoise"]): row["passes"] for row in res["table2"]}
+    assert set(stages) == {(s, d) for s in ("16x9", "24x12") for d in ("none", "svgf", "rnlm+ao/do")}
+    assert {"prepass", "pathtrace", "compose"} <= set(stages["16x9", "none"])
+    assert {"svgf_temporal", "svgf_variance", "svgf_atrous"} <= set(stages["16x9", "svgf"])
+    assert {"ssao", "ssdo", "rnlm_temporal", "rnlm_spatial"} <= set(stages["16x9", "rnlm+ao/do"])
+    # --entries: each method timed with both entry points, which really were the ones used
+    for d, row in res["entries"]["rows"].items():
+        assert row["compute"]["entries_used"] == ["compute"] and row["fragment"]["entries_used"] == ["fragment"], d
+        assert row["compute"]["ms"] > 0 and row["fragment"]["ms"] > 0 and row["fragment_over_compute"] > 0, d
     assert (tmp_path / "figure3.png").stat().st_size > 1000
+    assert "Compute against fragment entry" in (tmp_path / "results.md").read_text()
+
+
+def test_bench_bounces_unknown_method_is_one_line(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_bounces.py"), "--denoise", "nlm",
+                           "--out", str(tmp_path / "o")], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode != 0 and "unknown --denoise 'nlm'" in proc.stderr
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.mark.parametrize("tool, extra", [("bench_precision.py", []), ("bench_bounces.py", []),

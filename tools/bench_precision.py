@@ -48,7 +48,8 @@ def bench(scene, size, frames: int, denoise: str, ref_spp: int, ctx, warmup: int
     errs = []
     ref_errs = []
     last = warmup + frames - 1
-    ref = mgl_gi.Renderer(scene, width=w, height=h, spp=ref_spp, jitter=False, ctx=ctx).render(last)["color"]
+    ref = mgl_gi.Renderer(scene, width=w, height=h, spp=ref_spp, jitter=False, denoise="none",
+                         ctx=ctx).render(last)["color"]
     for frame in range(warmup + frames):
         out = {}
         for p, r in renderers.items():

@@ -46,11 +46,13 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     ref = render_mitsuba(scene, w, h, args.spp, args.bounces, seed=0)
     t_ref = time.perf_counter() - t0
-    r = mgl_gi.Renderer(scene, width=w, height=h, spp=args.spp, bounces=args.bounces, seed=0, jitter=True)
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=args.spp, bounces=args.bounces, seed=0, jitter=True,
+                        denoise="none")
     t0 = time.perf_counter()
     ours = r.render()["color"]
     t_ours = time.perf_counter() - t0
-    r2 = mgl_gi.Renderer(scene, width=w, height=h, spp=args.spp, bounces=args.bounces, seed=1, jitter=True, ctx=r.ctx)
+    r2 = mgl_gi.Renderer(scene, width=w, height=h, spp=args.spp, bounces=args.bounces, seed=1, jitter=True,
+                         denoise="none", ctx=r.ctx)
     ours_b = r2.render()["color"]
 
     ratio = ours.mean(axis=(0, 1)) / ref.mean(axis=(0, 1))
