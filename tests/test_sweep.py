@@ -54,6 +54,11 @@ def test_smoke_sweep_runs_through_dask(tmp_path):
     assert {"ssao", "ssdo"} <= passes["rnlm+ao/do"] and passes["rnlm"].isdisjoint({"ssao", "ssdo"})
     assert {"rnlm_temporal", "rnlm_spatial"} <= passes["rnlm-no-spatial"] & passes["rnlm-no-temporal"]
     assert "svgf_atrous" in passes["svgf"]
+    # Times come from the interleaved timing job (--smoke: 1 round); the filter's share excludes
+    # the passes every method runs, so raw N spp has none.
+    assert all(r["timing_samples"] == 1 for r in rows.values())
+    assert rows["raw1"]["filter_ms"] == 0 and rows["rnlm"]["filter_ms"] > 0
+    assert rows["rnlm"]["filter_ms"] < rows["rnlm"]["ms_per_frame"]
     md = (out / "results.md").read_text()
     assert "| raw1 |" in md and "| svgf |" in md and "| rnlm-no-temporal |" in md
     for name in ("error_vs_time_paper_room.png", "error_per_frame_paper_room.png"):

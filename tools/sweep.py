@@ -3,7 +3,7 @@
 
     PYTHONPATH=. python tools/sweep.py [--scene scenes/paper_room.toml ...] [--size 160x90]
         [--frames 16] [--orbit 20] [--spp 1 2 4 8 16 32 64] [--methods rnlm svgf oidn ...]
-        [--ref-spp 1024] [--min-timing-samples 21] [--workers 1 | --scheduler ADDRESS]
+        [--ref-spp 1024] [--timing-rounds 21] [--workers 1 | --scheduler ADDRESS]
         [--out out/sweep] [--cache .cache/sweep]
     PYTHONPATH=. python tools/sweep.py --out docs/results          # the README's results
     PYTHONPATH=. python tools/sweep.py --smoke --out /tmp/sweep     # tiny; what CI runs
@@ -15,8 +15,10 @@ Each method renders the whole path in order (temporal filters need their history
 every frame is compared with its reference: raw N spp for each --spp (the equal-time
 curve), and every method of METHODS: RNLM as shipped, its ablations, SVGF and OIDN (when
 pyoidn imports), each on the 1 spp pixel-centre frames. Reported per method: median ms
-per frame (the GL-timed sum of the passes, OIDN's CPU time included; the first, compiling
-frame excluded; the path is re-rendered until --min-timing-samples frames were timed),
+per frame (the GL-timed sum of the passes, OIDN's CPU time included, timed apart from the quality
+run: all methods interleaved frame by frame on one context for --timing-rounds
+rounds, the compiling frame excluded; and the filter's share, without prepass,
+pathtrace and compose),
 mean relMSE, PSNR, SSIM, FLIP over the frames, and the temporal flicker
 (mgl_gi.metrics.temporal_flicker). Writes results.json, results.md, and per scene
 error_vs_time_<scene>.png and error_per_frame_<scene>.png.
@@ -160,45 +162,64 @@ def method_settings(method: str) -> dict:
     return {"spp": 1, "denoise": denoise, "pass_params": dict(params)}
 
 
-def method_job(spec: dict, method: str, settings: dict, refs: list[str], min_timing_samples: int) -> dict:
-    """Renders the camera path with one method (Renderer keyword arguments `settings`);
-    per-frame metrics against the references."""
+def method_job(spec: dict, method: str, settings: dict, refs: list[str]) -> dict:
+    """Renders the camera path once with one method (Renderer keyword arguments `settings`);
+    per-frame metrics against the references. Its times are in timing_job."""
     import mgl_gi
     from mgl_gi import metrics
     w, h = spec["size"]
     frames = spec["frames"]
     r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, ctx=worker_context(), **settings)
     pass_names = r.pipeline.pass_names
-    images, per_frame, samples, wall = [], [], [], []
-    for frame in range(frames):
-        img = r.render(frame, aovs=())["color"]
-        images.append(img)
-        if frame > 0:                   # frame 0 compiles the shaders
-            samples.append(r.stats[-1].total_ms)
-            wall.append(r.stats[-1].wall_ms)
+    images = [r.render(frame, aovs=())["color"] for frame in range(frames)]
+    r.release()
     refs_img = [np.load(p) for p in refs]
+    per_frame = []
     for frame, (img, ref) in enumerate(zip(images, refs_img)):
         vals = metrics.compare(img, ref)
-        per_frame.append({"frame": frame, **{k: vals[k] for k in METRICS}, "nonfinite": vals["nonfinite"],
-                          "ms": r.stats[frame].total_ms})
-    while len(samples) < min_timing_samples:     # re-render the path for more timed frames
-        for frame in range(frames):
-            r.render(frame, aovs=())
-            samples.append(r.stats[-1].total_ms)
-            wall.append(r.stats[-1].wall_ms)
-    passes = {}
-    for st in r.stats[1:]:
-        for k, v in st.passes.items():
-            passes.setdefault(k, []).append(v)
-    r.release()
+        per_frame.append({"frame": frame, **{k: vals[k] for k in METRICS}, "nonfinite": vals["nonfinite"]})
     flicker = metrics.temporal_flicker(images, refs_img) if frames > 1 else math.nan
-    if not samples:                     # a single frame: its time, compile included
-        samples, wall = [r.stats[0].total_ms], [r.stats[0].wall_ms]
     return {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames, "passes": pass_names,
-            "ms_per_frame": statistics.median(samples), "wall_ms_per_frame": statistics.median(wall),
-            "timing_samples": len(samples), "pass_ms": {k: statistics.median(v) for k, v in passes.items()},
             **{k: _mean([f[k] for f in per_frame]) for k in METRICS},
             "flicker": flicker, "nonfinite": sum(f["nonfinite"] for f in per_frame), "per_frame": per_frame}
+
+
+# Passes that every method runs (the frame's G-buffer, samples and display); the rest is the filter.
+FRAME_PASSES = ("prepass", "pathtrace", "compose")
+
+
+def timing_job(spec: dict, settings: dict[str, dict], rounds: int) -> dict:
+    """Times every method on one context, interleaved: each round renders the next frame of
+    the path with each method in turn, so the load of a shared machine hits all of them alike
+    and their ratios come from the same run. One renderer per method keeps its own history;
+    the path repeats (its first frame then restarts the temporal filters, for every method).
+    Frame 0 (compiling the shaders) is not timed."""
+    import mgl_gi
+    w, h = spec["size"]
+    frames = spec["frames"]
+    scene = load_path_scene(spec)
+    renderers = {m: mgl_gi.Renderer(scene, width=w, height=h, ctx=worker_context(), **kw) for m, kw in settings.items()}
+    for r in renderers.values():
+        r.render(0, aovs=())
+    for k in range(rounds):
+        frame = (k + 1) % frames
+        for r in renderers.values():
+            r.render(frame, aovs=())
+    out = {}
+    for m, r in renderers.items():
+        stats = r.stats[1:] or r.stats      # a single frame: its time, compile included
+        passes = {}
+        for st in stats:
+            for name, v in st.passes.items():
+                passes.setdefault(name, []).append(v)
+        pass_ms = {name: statistics.median(v) for name, v in passes.items()}
+        out[m] = {"ms_per_frame": statistics.median(st.total_ms for st in stats),
+                  "wall_ms_per_frame": statistics.median(st.wall_ms for st in stats),
+                  "filter_ms": statistics.median(sum(v for n, v in st.passes.items() if n not in FRAME_PASSES)
+                                                 for st in stats),
+                  "timing_samples": len(stats), "pass_ms": pass_ms}
+        r.release()
+    return out
 
 
 def _mean(values):
@@ -279,10 +300,15 @@ def run_sweep(args) -> dict:
                        for i, spec in enumerate(specs) for f in range(spec["frames"])}
         refs = {k: fut.result() for k, fut in ref_futures.items()}
         futures = [client.submit(method_job, spec, m, method_settings(m),
-                                 [refs[(i, f)]["path"] for f in range(spec["frames"])],
-                                 args.min_timing_samples, pure=False)
+                                 [refs[(i, f)]["path"] for f in range(spec["frames"])], pure=False)
                    for i, spec in enumerate(specs) for m in methods]
         rows = client.gather(futures)
+        # Times last, one scene at a time, on one worker with nothing else running.
+        for i, spec in enumerate(specs):
+            times = client.submit(timing_job, spec, {m: method_settings(m) for m in methods},
+                                  args.timing_rounds, pure=False).result()
+            for row in rows[i * len(methods):(i + 1) * len(methods)]:
+                row.update(times[row["method"]])
     finally:
         client.close()
         if cluster is not None:
@@ -290,7 +316,8 @@ def run_sweep(args) -> dict:
     from mgl_gi.gl.context import context_info
     info = context_info(worker_context())
     return {"meta": {"size": f"{args.size[0]}x{args.size[1]}", "frames": args.frames, "orbit": args.orbit,
-                     "ref_spp": args.ref_spp, "renderer": info.get("GL_RENDERER", "?"),
+                     "ref_spp": args.ref_spp, "timing_rounds": args.timing_rounds,
+                     "renderer": info.get("GL_RENDERER", "?"),
                      "scheduler": args.scheduler or f"LocalCluster({args.workers} worker)",
                      "seconds": time.perf_counter() - t0,
                      "references_rendered": sum(not r["cached"] for r in refs.values()),
@@ -309,14 +336,18 @@ def _fmt(v, spec=".4g"):
 def markdown(result: dict) -> str:
     meta, rows = result["meta"], result["rows"]
     lines = [f"Sweep: {meta['size']}, {meta['frames']} frames, orbit {meta['orbit']} deg, reference {meta['ref_spp']} spp, "
-             f"{meta['renderer']}. ms per frame: median of the GL-timed pass sums; errors: means over the frames.", ""]
+             f"{meta['renderer']}. ms per frame: median of the GL-timed pass sums over {meta['timing_rounds']} "
+             f"interleaved rounds; filter ms: its passes alone (no prepass, pathtrace, compose); errors: means over "
+             f"the frames.", ""]
     for scene in sorted({r["scene"] for r in rows}):
         sub = [r for r in rows if r["scene"] == scene]
         oidn = next((r["ms_per_frame"] for r in sub if r["method"] == "oidn"), None)
-        head = "| method | ms/frame | relMSE | PSNR (dB) | SSIM | FLIP | flicker |" + (" ms / OIDN ms |" if oidn else "")
+        head = ("| method | ms/frame | filter ms | relMSE | PSNR (dB) | SSIM | FLIP | flicker |" +
+                (" ms / OIDN ms |" if oidn else ""))
         lines += [f"### {scene}", "", head, "|---" * (head.count("|") - 1) + "|"]
         for r in sub:
-            cells = [r["method"], _fmt(r["ms_per_frame"], ".2f"), _fmt(r["relmse"]), _fmt(r["psnr"], ".2f"),
+            cells = [r["method"], _fmt(r["ms_per_frame"], ".2f"), _fmt(r["filter_ms"], ".2f"), _fmt(r["relmse"]),
+                     _fmt(r["psnr"], ".2f"),
                      _fmt(r["ssim"], ".4f"), _fmt(r["flip"], ".4f"), _fmt(r["flicker"])]
             if oidn:
                 cells.append(_fmt(r["ms_per_frame"] / oidn, ".3f"))
@@ -349,8 +380,10 @@ def aims(rows: list[dict]) -> list[str]:
     out = []
     if "oidn" in by:
         ratio = rnlm["ms_per_frame"] / by["oidn"]["ms_per_frame"]
-        out.append(f"- RNLM / OIDN ms per frame: {ratio:.3f} (aim <= 0.1: {'holds' if ratio <= 0.1 else 'does not hold'}); "
-                   f"relMSE {_fmt(rnlm['relmse'])} against OIDN's {_fmt(by['oidn']['relmse'])}.")
+        fratio = rnlm["filter_ms"] / by["oidn"]["filter_ms"]
+        out.append(f"- RNLM / OIDN ms per frame: {ratio:.3f}, filters alone {fratio:.3f} (aim <= 0.1: "
+                   f"{'holds' if ratio <= 0.1 else 'does not hold'}); relMSE {_fmt(rnlm['relmse'])} against "
+                   f"OIDN's {_fmt(by['oidn']['relmse'])}.")
     if "svgf" in by:
         sv = by["svgf"]
         better = rnlm["relmse"] < sv["relmse"]
@@ -450,7 +483,7 @@ def parse_args(argv=None):
     ap.add_argument("--spp", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64], help="raw N spp methods")
     ap.add_argument("--methods", nargs="*", default=None, help=f"default: all of {', '.join(METHODS)}")
     ap.add_argument("--ref-spp", type=int, default=1024)
-    ap.add_argument("--min-timing-samples", type=int, default=21)
+    ap.add_argument("--timing-rounds", type=int, default=21, help="timed frames per method (interleaved)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--scheduler", default=None, help="a Dask scheduler ADDRESS, or 'synchronous'")
     ap.add_argument("--out", default=str(ROOT / "out" / "sweep"))
@@ -461,9 +494,9 @@ def parse_args(argv=None):
     ap.add_argument("--no-plots", action="store_true")
     args = ap.parse_args(argv)
     if args.smoke:
-        args.size, args.frames, args.spp, args.ref_spp, args.min_timing_samples = (32, 18), 2, [1, 2], 16, 0
-    if args.frames < 1 or min(args.size) < 1 or args.ref_spp < 1 or min(args.spp) < 1:
-        ap.error("--frames, --size, --ref-spp and --spp must be positive")
+        args.size, args.frames, args.spp, args.ref_spp, args.timing_rounds = (32, 18), 2, [1, 2], 16, 1
+    if args.frames < 1 or min(args.size) < 1 or args.ref_spp < 1 or min(args.spp) < 1 or args.timing_rounds < 1:
+        ap.error("--frames, --size, --ref-spp, --spp and --timing-rounds must be positive")
     return args
 
 
