@@ -44,7 +44,7 @@ def test_bench_bounces_runs(tmp_path):
     assert {"ssao", "ssdo", "rnlm_temporal", "rnlm_spatial"} <= set(stages["16x9", "rnlm+ao/do"])
     # --entries: each method timed with both entry points, which really were the ones used
     for d, row in res["entries"]["rows"].items():
-        assert row["compute"]["entries_used"] == ["compute"] and row["fragment"]["entries_used"] == ["fragment"], d
+        assert row["compute"]["entry"] == "compute" and row["fragment"]["entry"] == "fragment", d
         assert row["compute"]["ms"] > 0 and row["fragment"]["ms"] > 0 and row["fragment_over_compute"] > 0, d
     assert (tmp_path / "figure3.png").stat().st_size > 1000
     assert "Compute against fragment entry" in (tmp_path / "results.md").read_text()

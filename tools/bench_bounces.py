@@ -8,14 +8,16 @@ compute against the fragment entry point of the same passes.
 
 Figure 3: for each bounce count, the median over --frames frames (after 2 warm-up frames)
 of the GL-timed ms per frame of 1-spp path tracing (denoise none, always included) and of
-each --denoise, at --size, as a table and a plot. --denoise takes a denoiser of
+each --denoise, at --size, as a table and a plot. The methods of one bounce count (or one
+size) render in turn, one frame each, so that the machine's load hits all alike and their
+ratios come from the same run. --denoise takes a denoiser of
 mgl_gi.pipeline.DENOISERS or a method of tools/sweep.py's METHODS table (e.g. rnlm+ao/do:
 RNLM with SSAO and SSDO, the paper's Table II stages). Table II: for each of --sizes and
 each method, the median ms of every pass at the scene's bounces (the pipeline's own
 per-pass timings: GL timer queries on a GPU, CPU time between two glFinish calls on
 llvmpipe; the output says which). --entries: the same frames with the compute and with the
-fragment entry point (mgl_gi/gl/dispatch.py chooses one per renderer), interleaved in
-three rounds at --size so that the machine's load hits both alike. Each frame is a new
+fragment entry point (mgl_gi/gl/dispatch.py chooses one per renderer), interleaved frame
+by frame at --size. Each frame is a new
 camera position along the scene's keys. One process, one context, one job at a time:
 timings from a Dask sweep would share the cores. Writes results.json, results.md and
 figure3.png.
@@ -64,44 +66,44 @@ def method_kwargs(name: str) -> dict:
                      f"{', '.join(dict.fromkeys(list(DENOISERS) + list(METHODS)))})")
 
 
-def time_frames(scene, size, frames: int, ctx, warmup: int = 2, entry: str | None = None, **kw) -> dict:
-    """Median total and per-pass ms over `frames` consecutive frames (after `warmup` frames)."""
-    w, h = size
+def _renderer(scene, size, ctx, entry: str | None = None, **kw):
     if entry:
         os.environ["MGL_GI_ENTRY"] = entry        # read once, when the renderer's shader cache is made
     try:
-        r = mgl_gi.Renderer(scene, width=w, height=h, spp=1, ctx=ctx, **kw)
+        return mgl_gi.Renderer(scene, width=size[0], height=size[1], spp=1, ctx=ctx, **kw)
     finally:
         os.environ.pop("MGL_GI_ENTRY", None)
+
+
+def time_interleaved(scene, size, frames: int, ctx, configs: dict[str, dict], warmup: int = 2) -> dict:
+    """Median total and per-pass ms of each configuration (Renderer keyword arguments, plus
+    `entry`) over `frames` consecutive frames after `warmup` frames. The configurations render
+    in turn, one frame each, so the load of a shared machine hits all of them alike."""
+    renderers = {name: _renderer(scene, size, ctx, **kw) for name, kw in configs.items()}
     for f in range(warmup + frames):
-        r.render(f, aovs=())
-    stats = r.stats[warmup:]
-    timing = r.pipeline.timer.method
-    entry_used = r.pipeline.shaders.entry
-    r.release()
-    passes = {}
-    for st in stats:
-        for k, v in st.passes.items():
-            passes.setdefault(k, []).append(v)
-    return {"ms": statistics.median(s.total_ms for s in stats),
-            "wall_ms": statistics.median(s.wall_ms for s in stats),
-            "passes": {k: statistics.median(v) for k, v in passes.items()},
-            "timing": timing, "entry": entry_used}
+        for r in renderers.values():
+            r.render(f, aovs=())
+    out = {}
+    for name, r in renderers.items():
+        stats = r.stats[warmup:]
+        passes = {}
+        for st in stats:
+            for k, v in st.passes.items():
+                passes.setdefault(k, []).append(v)
+        out[name] = {"ms": statistics.median(s.total_ms for s in stats),
+                     "wall_ms": statistics.median(s.wall_ms for s in stats),
+                     "passes": {k: statistics.median(v) for k, v in passes.items()},
+                     "timing": r.pipeline.timer.method, "entry": r.pipeline.shaders.entry}
+        r.release()
+    return out
 
 
 def compare_entries(scene, size, frames: int, ctx, methods: list[str]) -> dict:
-    """Median ms per pass with each entry point, three interleaved rounds per method."""
+    """Median ms per pass of each method with the compute and with the fragment entry point, interleaved."""
     out = {}
     for d in methods:
-        rounds = {ENTRY_COMPUTE: [], ENTRY_FRAGMENT: []}
-        for _ in range(3):
-            for entry in rounds:
-                rounds[entry].append(time_frames(scene, size, max(7, frames // 3), ctx, entry=entry,
-                                                 **method_kwargs(d)))
-        row = {}
-        for entry, ts in rounds.items():
-            row[entry] = {"ms": statistics.median(t["ms"] for t in ts), "entries_used": sorted({t["entry"] for t in ts}),
-                          "passes": {k: statistics.median(t["passes"][k] for t in ts) for k in ts[0]["passes"]}}
+        row = time_interleaved(scene, size, frames, ctx, {e: {"entry": e, **method_kwargs(d)}
+                                                          for e in (ENTRY_COMPUTE, ENTRY_FRAGMENT)})
         row["fragment_over_compute"] = row[ENTRY_FRAGMENT]["ms"] / row[ENTRY_COMPUTE]["ms"]
         out[d] = row
     return out
@@ -123,7 +125,7 @@ def markdown(args, renderer: str, timing: str, fig3: dict, table2: dict, entries
         cells = [f"{v['passes'][s]:.2f}" if s in v["passes"] else "-" for s in stages]
         lines.append(f"| {size} | {d} | " + " | ".join(cells) + f" | {v['ms']:.2f} |")
     if entries:
-        lines += ["", f"Compute against fragment entry at {args.size[0]}x{args.size[1]} (3 interleaved rounds)", "",
+        lines += ["", f"Compute against fragment entry at {args.size[0]}x{args.size[1]} (interleaved)", "",
                   "| denoise | entry | " + " | ".join(stages) + " | total | fragment / compute |",
                   "|---" * (len(stages) + 4) + "|"]
         for d, row in entries.items():
@@ -187,12 +189,15 @@ def main(argv=None) -> int:
 
     fig3 = {d: {} for d in denoisers}
     for b in args.bounces:
+        times = time_interleaved(scene, args.size, args.frames, ctx,
+                                 {d: {"bounces": b, **method_kwargs(d)} for d in denoisers})
         for d in denoisers:
-            fig3[d][b] = time_frames(scene, args.size, args.frames, ctx, bounces=b, **method_kwargs(d))
+            fig3[d][b] = times[d]
     table2 = {}
     for size in args.sizes:
+        times = time_interleaved(scene, size, args.frames, ctx, {d: method_kwargs(d) for d in denoisers})
         for d in denoisers:
-            table2[(f"{size[0]}x{size[1]}", d)] = time_frames(scene, size, args.frames, ctx, **method_kwargs(d))
+            table2[(f"{size[0]}x{size[1]}", d)] = times[d]
     entries = compare_entries(scene, args.size, args.frames, ctx, denoisers) if args.entries else None
     timing = next(iter(fig3["none"].values()))["timing"]
     md = markdown(args, renderer, timing, fig3, table2, entries)
