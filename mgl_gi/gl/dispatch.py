@@ -135,15 +135,16 @@ class Dispatch:
         ctx.memory_barrier()
 
 
-_FBOS: dict = {}
-
-
 def _empty_framebuffer(ctx, width, height):
-    key = (id(ctx), width, height)
-    if key not in _FBOS:
+    """A framebuffer of the image's size for the fragment entry (its colour is never written).
+    Cached on the context itself, so a released context's framebuffers go with it."""
+    fbos = getattr(ctx, "_mgl_gi_fbos", None)
+    if fbos is None:
+        fbos = ctx._mgl_gi_fbos = {}
+    if (width, height) not in fbos:
         rb = ctx.renderbuffer((width, height), components=1, dtype="f1")
-        _FBOS[key] = ctx.framebuffer(color_attachments=[rb])
-    return _FBOS[key]
+        fbos[(width, height)] = ctx.framebuffer(color_attachments=[rb])
+    return fbos[(width, height)]
 
 
 class ShaderCache:
