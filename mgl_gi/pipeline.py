@@ -1,6 +1,9 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose
+    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose   denoise="rnlm"
+    prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous]       -> compose   denoise="svgf"
+    prepass -> pathtrace -> [oidn (CPU)]                                           -> compose   denoise="oidn"
+    prepass -> pathtrace                                                           -> compose   denoise="none"
 
 The reconstruction (denoise="rnlm"): the temporal RNLM (eq. 2) fuses the raw 1 spp input
 with its own previous output and is the only recursive state; the spatial RNLM filters
@@ -110,7 +113,6 @@ class Pipeline:
         self._uploaded: dict[int, object] = {}
         self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
         self._state: dict = {}
-        self._last_frame: int | None = None
 
     @property
     def pass_names(self) -> list[str]:
@@ -165,7 +167,6 @@ class Pipeline:
                 p.run(fc)
         self.ctx.finish()
         passes = self.timer.collect()
-        self._last_frame = frame
         return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3)
 
     def read(self, name: str) -> np.ndarray:
