@@ -62,6 +62,11 @@ def _add_render(sub):
                    help="reconstruction: rnlm (the paper's: recursive non-local means, temporal and spatial), "
                         "none (the raw path-traced estimate), svgf (Schied et al. 2017), oidn (Intel Open Image "
                         f"Denoise, needs pyoidn); default {DEFAULT_DENOISER}, or none when --spp > 1")
+    p.add_argument("--ssao", action="store_true",
+                   help="with rnlm: add SSAO on matte surfaces (an option: it lowered the paper scene's error "
+                        "by under 1%% for its cost, so it is off by default)")
+    p.add_argument("--ssdo", action="store_true",
+                   help="with rnlm: add SSDO along the specular lobe of glossy surfaces (an option, like --ssao)")
     p.add_argument("--aov", action="store_true",
                    help="also write the reconstruction's intermediate buffers (" + ", ".join(EXTRA_AOVS or ("none yet",)) +
                         ") into the EXR")
@@ -115,7 +120,7 @@ def _render(args) -> int:
         out_template = str(p.with_name(p.stem + "_{frame:04d}" + p.suffix))
     io.format_frame_path(out_template, 0)        # a bad template fails before any rendering
     renderer = Renderer(scene, width=args.width, height=args.height, spp=args.spp, bounces=args.bounces,
-                        seed=args.seed, denoise=args.denoise, jitter=args.jitter,
+                        seed=args.seed, denoise=args.denoise, jitter=args.jitter, pass_params=_pass_params(args),
                         exposure=args.exposure, tonemap=args.tonemap)
     st = renderer.settings
     frames_bar = _progress(args.frames, "frames", args.quiet)
@@ -148,6 +153,18 @@ def _render(args) -> int:
               f"{st.width}x{st.height}, {st.spp} spp, {st.bounces} bounces, {elapsed:.2f} s)", file=sys.stderr)
     renderer.release()
     return 0
+
+
+def _pass_params(args) -> dict:
+    """Pass parameters chosen on the command line (SSAO and SSDO are off unless asked)."""
+    from .passes.ssao import Ssao
+    from .passes.ssdo import Ssdo
+    params = {}
+    if args.ssao:
+        params["ssao"] = Ssao.Params(enabled=True)
+    if args.ssdo:
+        params["ssdo"] = Ssdo.Params(enabled=True)
+    return params
 
 
 def _exr_layers(out: dict, aovs, pairs=()) -> dict:

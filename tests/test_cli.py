@@ -82,6 +82,17 @@ def test_help_and_info():
     assert info["version_code"] >= 430 and info["backend"]
 
 
+def test_ssao_ssdo_flags_add_their_passes_and_aovs(tmp_path):
+    stats, out = tmp_path / "s.json", tmp_path / "o.exr"
+    assert main(["render", "--width", "32", "--height", "18", "--ssao", "--ssdo", "--aov", "--out", str(out),
+                 "--stats", str(stats), "-q"]) == 0
+    doc = json.loads(stats.read_text())
+    assert {"ssao", "ssdo"} <= set(doc["passes_run"])      # paper_room has matte and glossy surfaces
+    layers = io.read_exr(out)
+    assert "ao" in layers and "do" in layers
+    assert 0.0 <= layers["ao"].min() and layers["ao"].max() <= 1.0
+
+
 def test_aov_writes_the_reconstruction_buffers(tmp_path):
     """--aov adds the reconstruction's buffers; its (diffuse, specular) pairs become two layers."""
     pattern = str(tmp_path / "a_{frame}.exr")
