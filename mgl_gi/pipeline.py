@@ -26,7 +26,7 @@ import numpy as np
 
 from .buffers import PRECISIONS, BufferPool
 from .errors import MglGiError
-from .gl.context import create_context
+from .gl.context import create_context, make_current
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
 from .passes.base import FrameContext, FrameSettings, RenderPass
@@ -161,6 +161,7 @@ class Pipeline:
         given, is called after each sample of the path tracer.
         """
         t0 = time.perf_counter()
+        make_current(self.ctx)
         fc = self.frame_context(frame, camera, previous_camera, progress)
         for p in self.passes:
             with self.timer.measure(p.name, cpu=getattr(p, "cpu", False)):
@@ -170,6 +171,7 @@ class Pipeline:
         return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3)
 
     def read(self, name: str) -> np.ndarray:
+        make_current(self.ctx)
         return self.buffers.read(name)
 
     def reset_history(self):
@@ -177,6 +179,7 @@ class Pipeline:
         self._state.clear()
 
     def release(self):
+        make_current(self.ctx)
         self.buffers.release()
         for b in self._ssbos.values():
             b.release()

@@ -83,3 +83,19 @@ def test_compute_and_fragment_entries_agree(gl_ctx, scenes_dir, monkeypatch):
         images[entry] = r.render()["color"]
         r.release()
     assert np.array_equal(images["compute"], images["fragment"])
+
+
+def test_a_released_context_does_not_stop_the_others(gl_ctx, scenes_dir):
+    """Releasing a context (another Renderer's, or create_context's probe after a refusal)
+    leaves no context current in EGL; every Pipeline call makes its own current again."""
+    scene = mgl_gi.load_scene(scenes_dir / "cornell.toml")
+    before = mgl_gi.Renderer(scene, width=24, height=16, denoise="none", ctx=gl_ctx).render(0)["color"]
+    assert before.max() > 0
+    other = mgl_gi.Renderer(scene, width=24, height=16, denoise="none")   # its own context, now current
+    assert np.array_equal(other.render(0)["color"], before)
+    other.release()
+    other.ctx.release()                                                  # nothing is current now
+    with pytest.raises(GLContextError):                                  # a refused context, and its probe
+        create_context(require=990)
+    after = mgl_gi.Renderer(scene, width=24, height=16, denoise="none", ctx=gl_ctx).render(0)["color"]
+    assert np.array_equal(after, before)

@@ -40,7 +40,21 @@ def create_context(require: int = REQUIRED_GL, backend: str | None = None):
         raise GLContextError(f"OpenGL {require // 100}.{require % 100 // 10} is required, the driver gives "
                              f"{version}; {_HOW_TO}")
     ctx.mgl_gi_backend = backend
+    ctx.mgl_gi_standalone = True
     return ctx
+
+
+def make_current(ctx) -> None:
+    """Makes a standalone context current (and leaves it so).
+
+    EGL keeps one current context per thread: releasing another context (another
+    Renderer's, or the probe in create_context after a refusal) leaves none current, and
+    every later GL call is lost. The pipeline's entry points call this first. (Not a
+    `with ctx:` block: glcontext's exit makes no context current rather than the previous
+    one.) Contexts made by someone else (the viewer's window) are left as their owner set them.
+    """
+    if getattr(ctx, "mgl_gi_standalone", False):
+        ctx.mglo.__enter__()
 
 
 def _offered_version(moderngl, kwargs):
