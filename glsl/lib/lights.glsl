@@ -60,7 +60,11 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         if (cos_l <= 0.0) return;                // one-sided emitter seen from behind
         pdf_light = select * d2 / (l.c.w * cos_l);
         Li = l.radiance.rgb / pdf_light;
-        dist *= 1.0 - 1e-4;                      // stop short of the light itself
+        // The shadow ray runs from the offset origin to just short of where it meets the
+        // light's plane from there: measured from p, the offset could carry it past a near or
+        // grazing light, which then shadowed itself.
+        vec3 ro = offset_ray(p, ng, wi);
+        dist = dot(y - ro, nl) / dot(wi, nl) * (1.0 - 1e-4);
     } else if (l.info.x == LIGHT_POINT) {
         vec3 d = l.a.xyz - p;
         float d2 = dot(d, d);

@@ -5,7 +5,8 @@ Shared protocol with glsl/lib/lights.glsl:
   the product taken in float32 as on the GPU; selection probability 1/n.
 - Quad light: the point corner + u.y edge1 + u.z edge2 (uniform in area); seen
   from behind (cos_l = -wi.n_l <= 0) it gives nothing; solid-angle density
-  pdf = d^2 / (area cos_l) / n; the shadow ray stops at (1 - 1e-4) of the distance.
+  pdf = d^2 / (area cos_l) / n; the shadow ray runs from the offset origin to (1 - 1e-4) of
+  where it meets the light's plane from there.
 - Point light: intensity / (d^2 / n), no MIS (a delta light).
 - Sun: a delta sun (angle 0) gives irradiance n along its direction; a disc is
   sampled uniformly in its cone, cos theta = 1 - u.y (1 - cos_max), phi = 2 pi u.z,
@@ -93,7 +94,12 @@ def direct_light(world: World, s: Surfaces, p, n, ng, wo, p_glossy, u):
             cos_l = -(w @ lt.normal)
             ok = cos_l > 0.0
             pdf = select * d2 / (lt.area * np.where(ok, cos_l, 1.0))
-            wi[i], dist[i] = w, r * (1.0 - 1e-4)
+            # from the offset origin to just short of the light's plane (as the shader does:
+            # measured from p, the offset could carry a shadow ray past a near, grazing light)
+            ro = offset_ray(world, p[i], ng[i], w)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                to_plane = ((y - ro) @ lt.normal) / (w @ lt.normal) * (1.0 - 1e-4)
+            wi[i], dist[i] = w, np.where(ok, to_plane, 0.0)
             pdf_l[i] = np.where(ok, pdf, 0.0)
             Li[i] = np.where(ok[:, None], lt.radiance / pdf[:, None], 0.0)
             valid[i] &= ok
