@@ -400,6 +400,20 @@ def aims(rows: list[dict]) -> list[str]:
     return out + [""] if out else []
 
 
+def _finish_plot(plt, fig, ax, path: Path, title: str, xlabel: str, ylabel: str) -> str:
+    """Log-scale y, labels, grid and legend; saves the figure and returns its path."""
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
 def plots(result: dict, out: Path) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
@@ -423,34 +437,16 @@ def plots(result: dict, out: Path) -> list[str]:
                 ax.plot([r["ms_per_frame"]], [r["relmse"]], "s", markersize=8, color=colour[r["method"]],
                         label=r["method"])
         ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("ms per frame (median)")
-        ax.set_ylabel("relMSE (mean over frames)")
-        ax.set_title(f"{scene}: error against time")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        path = out / f"error_vs_time_{scene}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(str(path))
+        written.append(_finish_plot(plt, fig, ax, out / f"error_vs_time_{scene}.png", f"{scene}: error against time",
+                                    "ms per frame (median)", "relMSE (mean over frames)"))
 
         fig, ax = plt.subplots(figsize=(6.4, 4.4))
         for r in sub:
             if r["method"] in ("raw1",) or not r["method"].startswith("raw"):
                 ax.plot([f["frame"] for f in r["per_frame"]], [f["relmse"] for f in r["per_frame"]], ".-",
                         color=colour[r["method"]], label=r["method"])
-        ax.set_yscale("log")
-        ax.set_xlabel("frame")
-        ax.set_ylabel("relMSE")
-        ax.set_title(f"{scene}: error per frame along the path")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        path = out / f"error_per_frame_{scene}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(str(path))
+        written.append(_finish_plot(plt, fig, ax, out / f"error_per_frame_{scene}.png",
+                                    f"{scene}: error per frame along the path", "frame", "relMSE"))
     return written
 
 
