@@ -1,5 +1,5 @@
 // Stage 2, path trace: one sample per pixel per dispatch, `u_bounces` scattering events,
-// next-event estimation with MIS, the factored BRDF (eq. 3) sampled per lobe (eq. 5, GGX).
+// next-event estimation with MIS over every emitter (lib/lights.glsl), the factored BRDF (eq. 3) sampled per lobe (eq. 5, GGX).
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
 // chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl).
 // `radiance` is the full estimate, remodulated per sample (used when nothing is filtered).
@@ -67,7 +67,7 @@ void shade(ivec2 pixel) {
 #endif
 #endif
     if (obj < 0) {
-        vec3 sky = escaped_radiance(rd, 0.0);
+        vec3 sky = escaped_radiance(rd, 0.0, u_cam_pos, -rd);
         accumulate(img_diffuse, pixel, vec3(0.0));
         accumulate(img_specular, pixel, vec3(0.0));
         accumulate(img_emission, pixel, sky);
@@ -85,7 +85,12 @@ void shade(ivec2 pixel) {
     for (int k = 0; k < u_bounces; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
-        direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), lm, lg);
+#if defined(LIGHT_SELECT_POWER) || defined(HAS_MESH_LIGHT)
+        vec4 v = rand4(pixel, u_sample, 33u + uint(k));       // the extra light stream (lib/rng.glsl)
+#else
+        vec4 v = vec4(0.0);
+#endif
+        direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), v, lm, lg);
         if (k == 0) { acc_d += lm; acc_g += lg; }
         else { acc_d += beta_d * (lm + lg); acc_g += beta_g * (lm + lg); }
 
@@ -98,7 +103,7 @@ void shade(ivec2 pixel) {
         Hit next = trace_scene(ro, bs.wi, INF, false);
         float pdf_b = bs.delta ? 0.0 : bs.pdf;
         if (next.object < 0) {
-            vec3 le = escaped_radiance(bs.wi, pdf_b);
+            vec3 le = escaped_radiance(bs.wi, pdf_b, p, n);
             acc_d += beta_d * le;
             acc_g += beta_g * le;
             break;
@@ -108,7 +113,7 @@ void shade(ivec2 pixel) {
         if (front2 && max3(s2.emission) > 0.0) {
             float w = 1.0;
             int li = objects[next.object].info.z;
-            if (li >= 0 && pdf_b > 0.0) w = power_heuristic(pdf_b, quad_light_pdf(li, bs.wi, next.t, next.normal));
+            if (li >= 0 && pdf_b > 0.0) w = power_heuristic(pdf_b, light_hit_pdf(li, p, n, bs.wi, next.t, next.normal));
             acc_d += beta_d * s2.emission * w;
             acc_g += beta_g * s2.emission * w;
         }

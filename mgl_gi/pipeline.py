@@ -138,7 +138,7 @@ class Pipeline:
                 buf.write(data)
         return {"u_num_objects": packed.num_objects, "u_num_lights": packed.num_lights,
                 "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
-                "u_scene_eps": float(packed.scene_eps), **packed.mesh_uniforms()}
+                "u_scene_eps": float(packed.scene_eps), **packed.light_uniforms(), **packed.mesh_uniforms()}
 
     def frame_context(self, frame: int, camera: m.CameraState | None = None,
                       previous_camera: m.CameraState | None = None, progress=None) -> FrameContext:

@@ -1,8 +1,11 @@
 """Physics the renderer must obey whatever its code looks like: furnaces, a Lambert plane under
 a uniform sky, energy never gained, reproducible seeds, and the BRDF's reciprocity and energy.
 
-The closed-form cases have zero variance by construction (every path sample has the
-same value), so they hold per pixel at one sample, on the GL side and in the oracle alike.
+The closed-form cases without emitters in view of NEE have zero variance by construction
+(every path sample has the same value), so they hold per pixel at one sample, on the GL side and
+in the oracle alike. Where the emitters are lights for next-event estimation (the furnace's
+emissive walls and objects), MIS splits each sample between two estimators whose sum is exact
+only in expectation: those cases check the mean, with the tolerance from the samples' spread.
 """
 from __future__ import annotations
 
@@ -102,6 +105,7 @@ def _render(impl, gl_ctx, s, bounces, seed=1, spp=1, jitter=False, w=W, h=H):
 
 FURNACE = [("01-b0", 0, False), ("02-b1", 1, False), ("03-b2", 2, False), ("04-b4", 4, False),
            ("05-b4-jitter", 4, True), ("06-b8", 8, False)]
+FURNACE_SPP = {"gl": 64, "oracle": 16}
 
 
 @pytest.mark.parametrize("impl", ["gl", "oracle"])
@@ -109,14 +113,30 @@ FURNACE = [("01-b0", 0, False), ("02-b1", 1, False), ("03-b2", 2, False), ("04-b
 def test_furnace(gl_ctx, impl, case, bounces, jitter):
     """Inside a closed box whose every surface has albedo a and emission E, radiance is
     E sum_{k=0..bounces} a^k everywhere (each scattering event returns a times what arrives,
-    and what arrives is again the same everywhere). Every path sample has exactly this value,
-    so it holds per pixel at 1 spp: tolerance 1e-5 relative (float32 over up to 8 events),
-    on every pixel (no ray may leak out between the quads or through the torus)."""
+    and what arrives is again the same everywhere).
+
+    With 0 bounces every sample is exactly E: per pixel at 1 spp, 1e-5 relative (float32).
+    Beyond, the walls, the sphere and the box are lights for NEE (the torus is not: an SDF), so
+    a sample is MIS's sum of a light and a BSDF estimate, exact only in expectation. At 64 spp
+    (GL; 16 for the oracle): the image mean within 5 of its standard errors + 1e-5, the standard
+    error from the pixels' own spread (in a furnace every pixel has the same expectation, so the
+    spread is noise alone; measured 1.2-1.5% per pixel at 64 spp, a standard error of ~3e-4);
+    a bias such as a lost light sample or a doubly counted emitter is 1-30%. And no pixel more
+    than 8 of those standard deviations off (Gaussian tails reach ~3.5 over these 576 pixels; a
+    ray leaking out between the quads or through the torus makes a dark outlier)."""
     a, E = 0.6, 0.5
     expect = E * sum(a ** k for k in range(bounces + 1))
-    L = _render(impl, gl_ctx, furnace(a, E), bounces, jitter=jitter)
-    err = np.abs(L / expect - 1.0)
-    assert err.max() <= 1e-5, f"{impl} {case}: {np.mean(err > 1e-5):.4f} of pixels off, worst {err.max():.3g}"
+    spp = 1 if bounces == 0 else FURNACE_SPP[impl]
+    r = _render(impl, gl_ctx, furnace(a, E), bounces, jitter=jitter, spp=spp) / expect
+    err = np.abs(r - 1.0)
+    if bounces == 0:
+        assert err.max() <= 1e-5, f"{impl} {case}: {np.mean(err > 1e-5):.4f} of pixels off, worst {err.max():.3g}"
+        return
+    spread = float(r.std())
+    se = spread / np.sqrt(r.size)
+    assert 0.0 < spread < 0.05, f"{impl} {case}: per-pixel spread {spread:.4f}"
+    assert abs(r.mean() - 1.0) <= 5.0 * se + 1e-5, f"{impl} {case}: mean {r.mean():.5f}, standard error {se:.1e}"
+    assert err.max() <= 8.0 * spread, f"{impl} {case}: a pixel {err.max():.3f} off, spread {spread:.4f}"
 
 
 PLANE = """

@@ -346,33 +346,45 @@ emission = [0.25, 0.5, 1.0]
 @pytest.mark.parametrize("precision", ["full", "half"])
 def test_14_albedo_one_closed_box(gl_ctx, tmp_path, bounces, denoise, precision):
     """A furnace: walls of albedo 1 emitting E, seen from inside. The throughput never decays,
-    so this guards against blow-up: the image is finite, at least E (seen directly), never
-    more than E (bounces + 1) (energy is never gained), and exactly E with 0 bounces.
-    Tolerance 1e-4 relative (float32 sums over up to 9 vertices); 2e-3 with half floats
-    (rgba16f keeps 11 significant bits: 4.9e-4 relative per rounding)."""
+    so this guards against blow-up: the image is finite, at least E (seen directly), exactly E
+    with 0 bounces (tolerance 1e-4 relative: float32; 2e-3 with half floats, rgba16f keeps 11
+    significant bits: 4.9e-4 relative per rounding), and E (bounces + 1) on average.
+
+    The walls are lights for next-event estimation, so one sample is MIS's sum of a light and a
+    BSDF estimate, exact only in expectation: no pixel of a 1 spp frame beyond 2 E (bounces + 1)
+    (measured up to 1.33x), and the image mean within 5 standard errors (from the pixels' own
+    spread: every pixel has the same expectation) + 1e-3 of E (bounces + 1). SVGF averages
+    neighbours (the spread no longer measures the mean's error) and remodulates with the
+    mirror direction's kd (measured up to 0.75% above): its mean within 2%."""
     scene = _load(tmp_path, _furnace(bounces))
     out = _render(scene, gl_ctx, frames=2, denoise=denoise, precision=precision)[-1]
     _assert_finite(out)
     e = np.float32([0.25, 0.5, 1.0])
     rtol = 2e-3 if precision == "half" else 1e-4
     c = out["color"]
-    # SVGF averages demodulated radiance over neighbours and remodulates with this pixel's kd,
-    # taken at the mirror direction (an approximation of the paths' own (1 - F)^2): measured up
-    # to 0.75% above the bound, allowed 2%.
-    upper = rtol if denoise == "none" else 0.02
-    assert np.all(c <= e * (bounces + 1) * (1 + upper)), "energy gained"
     assert np.all(c >= e * (1 - rtol))
     if bounces == 0:
         np.testing.assert_allclose(c, np.broadcast_to(e, c.shape), rtol=rtol)
+        return
+    r = c / (e * (bounces + 1))
+    assert r.max() <= 2.0, f"a pixel reaches {r.max():.2f} E (bounces + 1)"
+    tol = 0.02 if denoise == "svgf" else 5.0 * r.std() / np.sqrt(r.size) + 1e-3
+    assert abs(r.mean() - 1.0) <= tol, f"mean {r.mean():.4f} of E (bounces + 1), tolerance {tol:.4f}"
 
 
 @pytest.mark.parametrize("bounces", [4])
-def test_14b_white_furnace_is_exact(gl_ctx, tmp_path, bounces):
-    """DESIGN.md's furnace: radiance E (bounces + 1) everywhere, noise-free (every path carries E
-    per vertex). Tolerance 1e-4 relative (float32 sums over 5 vertices)."""
-    out = _render(_load(tmp_path, _furnace(bounces)), gl_ctx)[0]
-    e = np.float32([0.25, 0.5, 1.0]) * (bounces + 1)
-    np.testing.assert_allclose(out["color"], np.broadcast_to(e, out["color"].shape), rtol=1e-4)
+def test_14b_white_furnace_converges(gl_ctx, tmp_path, bounces):
+    """DESIGN.md's furnace: radiance E (bounces + 1) everywhere. Every path carries E per vertex,
+    so BSDF sampling alone would be noise-free; with the walls as NEE lights each sample is exact
+    only in expectation. At 64 spp: the image mean within 5 standard errors (from the pixels'
+    spread, noise alone here) + 1e-4 (float32 sums over 5 vertices), each pixel within 8 of
+    those spreads (Gaussian tails reach ~3.5 over 576 pixels)."""
+    out = _render(_load(tmp_path, _furnace(bounces)), gl_ctx, spp=64)[0]
+    r = out["color"] / (np.float32([0.25, 0.5, 1.0]) * (bounces + 1))
+    spread = float(r.std())
+    assert 0.0 < spread < 0.05
+    assert abs(r.mean() - 1.0) <= 5.0 * spread / np.sqrt(r.size) + 1e-4, r.mean()
+    assert np.abs(r - 1.0).max() <= 8.0 * spread
 
 
 # -------------------------------------------------------- 6. degenerate scenes ------

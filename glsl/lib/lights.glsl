@@ -1,33 +1,194 @@
-// Next-event estimation: one light picked uniformly, one point on it, one shadow ray.
-// Hits on quad lights and sun discs found by BSDF sampling are weighted by the power
-// heuristic against this strategy (light_pdf below), so nothing is counted twice.
+// Next-event estimation: one light picked per shading point, one point (or direction) on it, one
+// shadow ray. Every emitter is a light: quad lights, point lights, suns, and the emissive spheres
+// (sampled by their visible cone), boxes (a face turned towards the point, then uniform on it),
+// quads (as quad lights) and meshes (a triangle by area, then uniform on it). Emissive planes and
+// SDF shapes are left to BSDF sampling. BSDF-sampled hits on any light, and on sun discs, are
+// weighted by the power heuristic against this strategy's density (light_hit_pdf below, the
+// selection probability included), so nothing is counted twice. The oracle is
+// mgl_gi/oracle/lib/lights.py; its docstring states the shared protocol.
+//
+// Light selection, one of (a #define from the pass; mgl_gi/scene/light_selection.py):
+//   LIGHT_SELECT_UNIFORM     1 / n
+//   LIGHT_SELECT_POWER       an alias table by estimated power: O(1), for many lights
+//   LIGHT_SELECT_IMPORTANCE  per point, proportional to a bound on the light's unshadowed
+//                            irradiance (pbrt-v4's LightBounds::Importance), suns included: O(n)
+// Each kind's code is compiled only where the scene has that kind (HAS_SUN, HAS_BOX_LIGHT, ...):
+// on llvmpipe a branch inside the path loop costs about all of its sides.
 #include "lib/intersect.glsl"
 #include "lib/brdf.glsl"
+
+#ifdef HAS_MESH_LIGHT
+struct EmitterTriangle {
+    float prob;            // alias table over a mesh's triangles by area: keep this row ...
+    int triangle;          // ... whose triangle (index into triangles[]) is this,
+    int alias_triangle;    // ... else take this one
+    int pad;
+};
+layout(std430, binding = 8) readonly buffer EmitterTriangleBuffer { EmitterTriangle emitter_triangles[]; };
+#endif
 
 float power_heuristic(float a, float b) {
     float a2 = a * a, b2 = b * b;
     return a2 + b2 > 0.0 ? a2 / (a2 + b2) : 0.0;
 }
 
-// Solid-angle density with which NEE would pick direction `wi` towards quad light `li`
-// from `p`, given that the ray hit it at distance t with light normal n.
-float quad_light_pdf(int li, vec3 wi, float t, vec3 n_light) {
-    float cos_l = -dot(wi, n_light);
-    if (cos_l <= 0.0) return 0.0;
-    return t * t / (lights[li].c.w * cos_l) / float(u_num_lights);
+// --- light selection ------------------------------------------------------------------------
+
+#ifdef LIGHT_SELECT_IMPORTANCE
+// cos(max(0, a - b)) for angles a, b in [0, pi] given by their cosines.
+float cos_sub_clamped(float cos_a, float cos_b) {
+    if (cos_a >= cos_b) return 1.0;
+    return cos_a * cos_b + sqrt(max(0.0, 1.0 - cos_a * cos_a)) * sqrt(max(0.0, 1.0 - cos_b * cos_b));
 }
 
-// Radiance arriving along an escaping ray: the sky, and sun discs (MIS-weighted unless
-// the ray came from a delta lobe or the camera, `pdf_brdf` = 0).
-vec3 escaped_radiance(vec3 rd, float pdf_brdf) {
+// A bound on the irradiance light i gives at p (normal n), relative to the other lights': its phi
+// over the squared distance to its bounding sphere's centre (at least the radius squared), times
+// the cosine at the emitter (the angle from its normal cone to p, less the angle theta_u that the
+// bounding sphere subtends; 0 beyond 90 degrees) and at the receiver (theta_i less theta_u).
+// Suns: phi cos(theta_i less the disc's half angle).
+float light_importance(int i, vec3 p, vec3 n) {
+    LightSelect ls = light_select[i];
+#ifdef HAS_SUN
+    if (i < u_num_suns) return max(0.0, ls.phi * cos_sub_clamped(dot(n, ls.bound.xyz), ls.bound.w));
+#endif
+    vec3 d = p - ls.bound.xyz;
+    float d2 = dot(d, d);
+    float r2 = ls.bound.w * ls.bound.w;
+    vec3 wl = d * inversesqrt(max(d2, 1e-30));          // from the light towards p
+    float cos_u = d2 > r2 ? sqrt(1.0 - r2 / d2) : -1.0;
+    float cos_p = cos_sub_clamped(cos_sub_clamped(dot(ls.cone.xyz, wl), ls.cone.w), cos_u);
+    if (cos_p <= 0.0) return 0.0;
+    float cos_i = cos_sub_clamped(-dot(n, wl), cos_u);
+    return max(0.0, ls.phi * cos_p * cos_i / max(max(d2, r2), 1e-30));
+}
+#endif
+
+// The probability that NEE at p (normal n) picks light li.
+float light_select_pmf(int li, vec3 p, vec3 n) {
+#if defined(LIGHT_SELECT_IMPORTANCE)
+    float total = 0.0, mine = 0.0;
+    for (int i = 0; i < u_num_lights; ++i) {
+        float w = light_importance(i, p, n);
+        total += w;
+        if (i == li) mine = w;
+    }
+    return total > 0.0 ? mine / total : 0.0;
+#elif defined(LIGHT_SELECT_POWER)
+    return light_select[li].pmf;
+#else
+    return 1.0 / float(u_num_lights);
+#endif
+}
+
+// Picks a light with u (and, for the alias table, coin); -1 if none can contribute.
+int select_light(float u, float coin, vec3 p, vec3 n, out float pmf) {
+#if defined(LIGHT_SELECT_IMPORTANCE)
+    float total = 0.0;
+    for (int i = 0; i < u_num_lights; ++i) total += light_importance(i, p, n);
+    pmf = 0.0;
+    if (!(total > 0.0)) return -1;
+    float target = u * total, acc = 0.0;
+    int chosen = -1, last = -1;
+    float w_chosen = 0.0, w_last = 0.0;
+    for (int i = 0; i < u_num_lights; ++i) {
+        float w = light_importance(i, p, n);
+        acc += w;
+        if (w > 0.0) {
+            if (chosen < 0 && target < acc) { chosen = i; w_chosen = w; }
+            last = i;
+            w_last = w;
+        }
+    }
+    if (chosen < 0) { chosen = last; w_chosen = w_last; }   // u * total rounded up to the total
+    pmf = w_chosen / total;
+    return chosen;
+#elif defined(LIGHT_SELECT_POWER)
+    int j = min(int(u * float(u_num_lights)), u_num_lights - 1);
+    int i = coin < light_select[j].prob ? j : light_select[j].alias;
+    pmf = light_select[i].pmf;
+    return i;
+#else
+    pmf = 1.0 / float(u_num_lights);
+    return min(int(u * float(u_num_lights)), u_num_lights - 1);
+#endif
+}
+
+// --- emitters' geometry ---------------------------------------------------------------------
+
+#ifdef HAS_SPHERE_LIGHT
+// 1 - cos of the half angle of the cone a sphere (r^2) subtends at squared distance d2 > r2,
+// without the cancellation of 1 - sqrt(1 - x) for small spheres far away.
+float sphere_cone_one_minus_cos(float r2, float d2) {
+    float x = r2 / d2;
+    return x / (1.0 + sqrt(max(0.0, 1.0 - x)));
+}
+#endif
+
+#ifdef HAS_BOX_LIGHT
+// The faces of box light l turned towards p, weighted by their solid angle as a small face would
+// subtend it: area (|o_a| - h_a) / d^3, o = p in the box's frame, d the distance to the face's
+// centre; 0 for faces turned away. `o` returns p in the box's frame.
+vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
+    o = rotate_y(p - l.a.xyz, -l.a.w);
+    vec3 h = l.b.xyz;
+    vec3 w;
+    for (int k = 0; k < 3; ++k) {
+        float above = abs(o[k]) - h[k];
+        vec3 d = o;
+        d[k] -= (o[k] > 0.0 ? h[k] : -h[k]);
+        float d2 = dot(d, d);
+        float area = 4.0 * h[(k + 1) % 3] * h[(k + 2) % 3];
+        w[k] = above > 0.0 ? area * above / (d2 * sqrt(d2)) : 0.0;
+    }
+    return w;
+}
+#endif
+
+// Solid-angle density with which NEE at p (normal n) picks direction wi towards light li, whose
+// surface a ray from there met at distance t with outward normal n_light (BSDF hits, MIS).
+float light_hit_pdf(int li, vec3 p, vec3 n, vec3 wi, float t, vec3 n_light) {
+    Light l = lights[li];
+    int kind = l.info.x;
+    float pdf = 0.0;
+    float cos_l = -dot(wi, n_light);
+    if (cos_l <= 0.0) return 0.0;
+#ifdef HAS_QUAD_LIGHT
+    if (kind == LIGHT_QUAD) pdf = t * t / (l.c.w * cos_l);
+#endif
+#ifdef HAS_SPHERE_LIGHT
+    if (kind == LIGHT_SPHERE) {
+        vec3 dc = l.a.xyz - p;
+        float d2 = dot(dc, dc), r2 = l.a.w * l.a.w;
+        pdf = d2 > r2 ? 1.0 / (2.0 * PI * sphere_cone_one_minus_cos(r2, d2)) : 0.0;
+    }
+#endif
+#ifdef HAS_BOX_LIGHT
+    if (kind == LIGHT_BOX) {
+        vec3 o;
+        vec3 w = box_face_weights(l, p, o);
+        vec3 nl = abs(rotate_y(n_light, -l.a.w));
+        int a = nl.x >= nl.y && nl.x >= nl.z ? 0 : (nl.y >= nl.z ? 1 : 2);
+        float total = w.x + w.y + w.z;
+        float area = 4.0 * l.b[(a + 1) % 3] * l.b[(a + 2) % 3];
+        pdf = total > 0.0 ? w[a] / total * t * t / (area * cos_l) : 0.0;
+    }
+#endif
+#ifdef HAS_MESH_LIGHT
+    if (kind == LIGHT_MESH) pdf = t * t / (l.c.w * cos_l);
+#endif
+    return pdf > 0.0 ? pdf * light_select_pmf(li, p, n) : 0.0;
+}
+
+// Radiance arriving along an escaping ray from p (normal n): the sky, and sun discs
+// (MIS-weighted unless the ray came from a delta lobe or the camera, `pdf_brdf` = 0).
+vec3 escaped_radiance(vec3 rd, float pdf_brdf, vec3 p, vec3 n) {
     vec3 L = u_env_radiance;
 #ifdef HAS_SUN
-    for (int i = 0; i < u_num_lights; ++i) {
+    for (int i = 0; i < u_num_suns; ++i) {
         Light l = lights[i];
-        if (l.info.x != LIGHT_SUN || l.b.x >= 1.0) continue;   // delta suns cannot be hit
+        if (l.b.x >= 1.0) continue;                            // delta suns cannot be hit
         if (dot(rd, l.a.xyz) >= l.b.x) {
-            float pdf_light = 1.0 / (l.b.y * float(u_num_lights));
-            float w = pdf_brdf > 0.0 ? power_heuristic(pdf_brdf, pdf_light) : 1.0;
+            float w = pdf_brdf > 0.0 ? power_heuristic(pdf_brdf, light_select_pmf(i, p, n) / l.b.y) : 1.0;
             L += w * l.radiance.rgb;
         }
     }
@@ -35,43 +196,122 @@ vec3 escaped_radiance(vec3 rd, float pdf_brdf) {
     return L;
 }
 
-// Direct light at p (normal n facing wo, geometric normal ng), split into the matte and
-// glossy parts of the BRDF. `u`: x picks the light, (y, z) the point on it.
-void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, vec4 u,
+// Direct light at p (normal n facing wo, geometric normal ng), split into the matte and glossy
+// parts of the BRDF. u (light stream): x picks the light, (y, z) the point on it, w a box's face
+// or a mesh's triangle; v (the extra light stream): x the alias coin of power selection, y that
+// of a mesh's triangle.
+void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, vec4 u, vec4 v,
                   out vec3 L_matte, out vec3 L_glossy) {
     L_matte = vec3(0.0);
     L_glossy = vec3(0.0);
     if (u_num_lights == 0) return;
-    int li = min(int(u.x * float(u_num_lights)), u_num_lights - 1);
+    float select;
+    int li = select_light(u.x, v.x, p, n, select);
+    if (li < 0) return;
     Light l = lights[li];
-    float select = 1.0 / float(u_num_lights);
-    vec3 wi;
-    float dist;
-    vec3 Li;               // radiance (area, disc) or intensity-like term, already divided by the pdf
+    int kind = l.info.x;
+    vec3 wi = n;
+    float dist = INF;
+    vec3 Li = vec3(0.0);   // radiance (area, disc) or intensity-like term, already divided by the pdf
     float pdf_light = 0.0; // solid-angle pdf, 0 for delta lights (no MIS)
-    if (l.info.x == LIGHT_QUAD) {
-        vec3 y = l.a.xyz + u.y * l.b.xyz + u.z * l.c.xyz;
+    // Area emitters give a point y with normal nl and its area density (the face choice included).
+    bool on_area = false;
+    vec3 y = vec3(0.0), nl = vec3(0.0, 1.0, 0.0);
+    float pdf_area = 0.0;
+#ifdef HAS_QUAD_LIGHT
+    if (kind == LIGHT_QUAD) {
+        on_area = true;
+        y = l.a.xyz + u.y * l.b.xyz + u.z * l.c.xyz;
+        nl = normalize(cross(l.b.xyz, l.c.xyz));
+        pdf_area = 1.0 / l.c.w;
+    }
+#endif
+#ifdef HAS_BOX_LIGHT
+    if (kind == LIGHT_BOX) {
+        vec3 o;
+        vec3 w = box_face_weights(l, p, o);
+        float total = w.x + w.y + w.z;
+        if (!(total > 0.0)) return;                            // inside the box: nothing faces p
+        float target = u.w * total, acc = 0.0;
+        int a = -1, last = 0;
+        for (int k = 0; k < 3; ++k) {
+            acc += w[k];
+            if (w[k] > 0.0) {
+                if (a < 0 && target < acc) a = k;
+                last = k;
+            }
+        }
+        if (a < 0) a = last;
+        int b = (a + 1) % 3, c = (a + 2) % 3;
+        vec3 h = l.b.xyz;
+        float side = o[a] > 0.0 ? 1.0 : -1.0;
+        vec3 local = vec3(0.0), axis = vec3(0.0);
+        local[a] = side * h[a];
+        local[b] = (2.0 * u.y - 1.0) * h[b];
+        local[c] = (2.0 * u.z - 1.0) * h[c];
+        axis[a] = side;
+        on_area = true;
+        y = l.a.xyz + rotate_y(local, l.a.w);
+        nl = rotate_y(axis, l.a.w);
+        pdf_area = w[a] / total / (4.0 * h[b] * h[c]);
+    }
+#endif
+#ifdef HAS_MESH_LIGHT
+    if (kind == LIGHT_MESH) {
+        int rows = l.info.w;
+        EmitterTriangle e = emitter_triangles[l.info.z + min(int(u.w * float(rows)), rows - 1)];
+        Triangle tr = triangles[v.y < e.prob ? e.triangle : e.alias_triangle];
+        float su = sqrt(u.y);
+        on_area = true;
+        y = (1.0 - su) * tr.v0 + (su * (1.0 - u.z)) * tr.v1 + (su * u.z) * tr.v2 + l.a.xyz;
+        nl = normalize(cross(tr.v1 - tr.v0, tr.v2 - tr.v0));
+        pdf_area = 1.0 / l.c.w;
+    }
+#endif
+    if (on_area) {
         vec3 d = y - p;
         float d2 = dot(d, d);
-        dist = sqrt(d2);
-        wi = d / dist;
-        vec3 nl = normalize(cross(l.b.xyz, l.c.xyz));
+        wi = d * inversesqrt(d2);
         float cos_l = -dot(wi, nl);
         if (cos_l <= 0.0) return;                // one-sided emitter seen from behind
-        pdf_light = select * d2 / (l.c.w * cos_l);
+        pdf_light = select * pdf_area * d2 / cos_l;
         Li = l.radiance.rgb / pdf_light;
         // The shadow ray runs from the offset origin to just short of where it meets the
         // light's plane from there: measured from p, the offset could carry it past a near or
         // grazing light, which then shadowed itself.
         vec3 ro = offset_ray(p, ng, wi);
         dist = dot(y - ro, nl) / dot(wi, nl) * (1.0 - 1e-4);
-    } else if (l.info.x == LIGHT_POINT) {
+    }
+#ifdef HAS_SPHERE_LIGHT
+    if (kind == LIGHT_SPHERE) {                  // uniform in the cone the sphere subtends
+        vec3 dc = l.a.xyz - p;
+        float d2 = dot(dc, dc), r2 = l.a.w * l.a.w;
+        if (d2 <= r2) return;                    // inside: its one-sided surface faces away
+        float omc = sphere_cone_one_minus_cos(r2, d2);
+        float k = u.y * omc;
+        float cos_t = 1.0 - k, sin_t = sqrt(max(0.0, k * (2.0 - k)));
+        float phi = 2.0 * PI * u.z;
+        vec3 axis = dc * inversesqrt(d2), t, b;
+        make_basis(axis, t, b);
+        wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + axis * cos_t);
+        pdf_light = select / (2.0 * PI * omc);
+        Li = l.radiance.rgb / pdf_light;
+        vec3 oc = offset_ray(p, ng, wi) - l.a.xyz;  // to just short of the sphere, from the offset origin
+        float bb = dot(oc, wi);
+        dist = (-bb - sqrt(max(0.0, bb * bb - (dot(oc, oc) - r2)))) * (1.0 - 1e-4);
+    }
+#endif
+#ifdef HAS_POINT_LIGHT
+    if (kind == LIGHT_POINT) {
         vec3 d = l.a.xyz - p;
         float d2 = dot(d, d);
         dist = sqrt(d2);
         wi = d / dist;
         Li = l.radiance.rgb / (d2 * select);
-    } else {
+    }
+#endif
+#ifdef HAS_SUN
+    if (kind == LIGHT_SUN) {
         dist = INF;
         if (l.b.x >= 1.0) {                      // a delta sun: irradiance
             wi = l.a.xyz;
@@ -87,6 +327,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
             Li = l.radiance.rgb / pdf_light;
         }
     }
+#endif
     float nol = dot(n, wi);
     if (nol <= 0.0) return;
     vec3 fm, fg;

@@ -4,7 +4,9 @@
 // (mgl_gi/oracle/lib/rng.py) draws exactly the same numbers for each pixel.
 //
 // Streams: 0 = primary jitter; 1 + 2k = light sample at scattering event k;
-// 2 + 2k = BSDF sample at scattering event k. 64 streams per sample.
+// 2 + 2k = BSDF sample at scattering event k; 33 + k = the extra light sample at event k
+// (alias-table coins: light selection by power, a mesh emitter's triangle), drawn only where
+// those are compiled in. 64 streams per sample (k < 16, the most bounces a scene may ask for).
 
 uniform uint u_frame;
 uniform uint u_seed_hash;      // seed * 0x9E3779B9, computed on the CPU

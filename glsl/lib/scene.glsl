@@ -9,9 +9,12 @@
 #define SHAPE_MANDELBULB 5
 #define SHAPE_MESH 6
 
-#define LIGHT_QUAD 0
+#define LIGHT_QUAD 0          // quad lights and emissive quads
 #define LIGHT_POINT 1
 #define LIGHT_SUN 2
+#define LIGHT_SPHERE 3        // emissive spheres
+#define LIGHT_BOX 4           // emissive boxes
+#define LIGHT_MESH 5          // emissive triangle meshes
 
 struct Object {
     vec4 a;            // sphere: centre, radius | box: centre, rotate_y (rad) | plane: point | quad: corner
@@ -29,20 +32,35 @@ struct Material {
     vec4 specular_glossy;  // specular (F0 of dielectrics), glossy flag, 0, 0
 };
 
+// The lights NEE picks from: suns first (u_num_suns of them), then the other [[lights]], then the
+// emissive objects (mgl_gi/scene/gpu.py: light_order). An emitting object's info.z is its light.
 struct Light {
-    ivec4 info;        // kind, object index (quad lights), 0, 0
+    ivec4 info;        // kind, object index (-1: none), mesh: first row in emitter_triangles[], rows
     vec4 a;            // quad: corner | point: position | sun: unit direction towards the light
-    vec4 b;            // quad: edge1 | sun: cos of the half angle (x), solid angle (y)
-    vec4 c;            // quad: edge2, area (w)
-    vec4 radiance;     // quad: radiance | point: intensity | sun: irradiance (delta) or disc radiance
+                       // sphere: centre, radius | box: centre, rotate_y | mesh: translation at this frame
+    vec4 b;            // quad: edge1 | sun: cos of the half angle (x), solid angle (y) | box: half size
+    vec4 c;            // quad: edge2, area (w) | mesh: area (w)
+    vec4 radiance;     // emitters: radiance | point: intensity | sun: irradiance (delta) or disc radiance
+};
+
+// What light selection knows of each light (lib/lights.glsl).
+struct LightSelect {
+    vec4 bound;        // bounding sphere: centre, radius | sun: unit direction, cos of the half angle
+    vec4 cone;         // emission axis, cos of the spread of the emitter's normals (-1: all directions)
+    float phi;         // importance numerator (irradiance at unit distance, relative to the largest)
+    float pmf;         // probability under power selection
+    float prob;        // alias table: probability of keeping this entry
+    int alias;         //              the entry taken otherwise
 };
 
 layout(std430, binding = 0) readonly buffer ObjectBuffer { Object objects[]; };
 layout(std430, binding = 1) readonly buffer MaterialBuffer { Material materials[]; };
 layout(std430, binding = 2) readonly buffer LightBuffer { Light lights[]; };
+layout(std430, binding = 7) readonly buffer LightSelectBuffer { LightSelect light_select[]; };
 
 uniform int u_num_objects;
 uniform int u_num_lights;
+uniform int u_num_suns;
 uniform vec3 u_env_radiance;
 uniform float u_scene_eps;     // absolute part of the ray offset, from the scene's extent
 

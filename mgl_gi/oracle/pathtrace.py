@@ -10,8 +10,8 @@ The shared sampling protocol (what must match the GLSL for that; each lib module
 docstring gives the details of its part):
 
 - Random numbers: rand4(pixel, sample, stream) of oracle/lib/rng.py; stream 0 is
-  the film jitter, 1 + 2k the light sample and 2 + 2k the BSDF sample at scattering
-  event k = 0 .. bounces - 1.
+  the film jitter, 1 + 2k the light sample, 2 + 2k the BSDF sample and 33 + k the
+  extra light sample (alias coins) at scattering event k = 0 .. bounces - 1.
 - Primary vertex: with `jitter`, a ray through pixel + u.xy (stream 0), traced;
   without, the G-buffer (pixel centres): its position, its camera-facing normal
   (used as both shading and geometric normal) and its object id. On the sky the
@@ -21,8 +21,10 @@ docstring gives the details of its part):
   then one BSDF sample; the path ends when its throughput is 0; the new ray starts
   at the offset origin (lib/world.offset_ray). An escaping ray adds the sky and the
   MIS-weighted sun discs and ends; a hit adds the emission of a front face, MIS-weighted
-  (power heuristic) against NEE if the object is a quad light and the BSDF direction
-  was not a delta one.
+  (power heuristic) against NEE if the object is a light (quad lights, emissive spheres,
+  boxes, quads) and the BSDF direction was not a delta one; the light density is that of
+  NEE at the vertex the ray left (its point and shading normal: the selection depends on
+  them).
 - Emission counts on front faces only (the outward side; quads: edge1 x edge2).
 - The split (eq. 7, 8): what the first scattering event's NEE gives through the matte
   lobe, and everything behind a first BSDF sample's matte weight, is `diffuse`;
@@ -40,8 +42,8 @@ import numpy as np
 from ..scene import model as m
 from .lib.brdf import brdf_sample, demodulation_factors, dot, glossy_lobe_probability
 from .lib.camera import make_view, pixel_grid, ray_directions
-from .lib.lights import direct_light, escaped_radiance, power_heuristic, quad_light_pdf
-from .lib.rng import STREAM_JITTER, rand4, stream_bsdf, stream_light
+from .lib.lights import direct_light, escaped_radiance, light_hit_pdf, power_heuristic
+from .lib.rng import STREAM_JITTER, rand4, stream_bsdf, stream_light, stream_light_extra
 from .lib.shapes import trace
 from .lib.world import World, build_world, offset_ray
 from .prepass import prepass
@@ -96,7 +98,8 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
             break
         qx, qy = px[pix[alive]], py[pix[alive]]
         pg = glossy_lobe_probability(S, Nn, WO, world.has_specular)
-        lm, lg = direct_light(world, S, P, Nn, NG, WO, pg, rand4(qx, qy, sample, stream_light(k), frame, seed))
+        lm, lg = direct_light(world, S, P, Nn, NG, WO, pg, rand4(qx, qy, sample, stream_light(k), frame, seed),
+                              rand4(qx, qy, sample, stream_light_extra(k), frame, seed))
         if k == 0:
             acc_d[alive] += lm
             acc_g[alive] += lg
@@ -110,17 +113,18 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
             w = bs.weight_matte + bs.weight_glossy
             bd, bg = bd * w, bg * w
         keep = np.max(bd + bg, axis=1) > 0.0
-        alive, bd, bg, P, NG = alive[keep], bd[keep], bg[keep], P[keep], NG[keep]
+        alive, bd, bg, P, NG, Nn = alive[keep], bd[keep], bg[keep], P[keep], NG[keep], Nn[keep]
         wi, pdf_b = bs.wi[keep], np.where(bs.delta, 0.0, bs.pdf)[keep]
         ro = offset_ray(world, P, NG, wi)
         t, o2, nrm2 = trace(world, ro, wi)
         esc = o2 < 0
         if esc.any():
-            le = escaped_radiance(world, wi[esc], pdf_b[esc])
+            le = escaped_radiance(world, wi[esc], pdf_b[esc], P[esc], Nn[esc])
             acc_d[alive[esc]] += bd[esc] * le
             acc_g[alive[esc]] += bg[esc] * le
         h = ~esc
-        alive, bd, bg, ro, wi, pdf_b, t, o2, nrm2 = (x[h] for x in (alive, bd, bg, ro, wi, pdf_b, t, o2, nrm2))
+        alive, bd, bg, ro, wi, pdf_b, t, o2, nrm2, P, Nn = (
+            x[h] for x in (alive, bd, bg, ro, wi, pdf_b, t, o2, nrm2, P, Nn))
         S2 = world.surfaces_of(o2)
         front2 = dot(wi, nrm2) < 0.0
         lit = front2 & (np.max(S2.emission, axis=1) > 0.0)
@@ -128,7 +132,8 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
         li = obj_light[o2]
         mis = lit & (li >= 0) & (pdf_b > 0.0)
         if mis.any():
-            w[mis] = power_heuristic(pdf_b[mis], quad_light_pdf(world, li[mis], wi[mis], t[mis], nrm2[mis]))
+            w[mis] = power_heuristic(pdf_b[mis], light_hit_pdf(world, li[mis], P[mis], Nn[mis], wi[mis], t[mis],
+                                                               nrm2[mis]))
         e = np.where(lit[:, None], S2.emission * w[:, None], 0.0)
         acc_d[alive] += bd * e
         acc_g[alive] += bg * e
@@ -146,14 +151,15 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
 
 def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, frame: int = 0, spp: int = 1,
               jitter: bool = False, gbuffer: dict | None = None, sdf_max_steps: int = 256,
-              sdf_rel_eps: float = 2e-4) -> dict[str, np.ndarray]:
+              sdf_rel_eps: float = 2e-4, light_selection: str = "auto") -> dict[str, np.ndarray]:
     """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples.
 
     Without jitter the primary vertices come from `gbuffer` (a dict with position,
     normal, object_id, e.g. the GL prepass read back), or from oracle.prepass when
-    it is None.
+    it is None. `light_selection` as the GL pass's parameter of that name (auto, uniform,
+    power, importance).
     """
-    world = build_world(scene, frame, sdf_max_steps, sdf_rel_eps)
+    world = build_world(scene, frame, sdf_max_steps, sdf_rel_eps, light_selection)
     view = make_view(scene.camera.at(frame), width, height)
     px, py = pixel_grid(width, height)
     if not jitter and gbuffer is None:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..scene.light_selection import resolve_light_selection
 from .base import FrameContext, RenderPass, SdfParams
 
 GOLDEN = 0x9E3779B9
@@ -20,11 +21,18 @@ class Pathtrace(RenderPass):
 
     @dataclass(frozen=True)
     class Params(SdfParams):
-        pass
+        # How NEE picks a light (mgl_gi/scene/light_selection.py): auto, uniform, power, importance.
+        light_selection: str = "auto"
+
+        def __post_init__(self):
+            resolve_light_selection(self.light_selection, 0)      # an unknown name fails here
 
     def defines(self, features, settings) -> dict:
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
-        return {"JITTER": 1} if settings.jitter else {"PRIMARY_FROM_GBUFFER": 1}
+        d = {"JITTER": 1} if settings.jitter else {"PRIMARY_FROM_GBUFFER": 1}
+        mode = resolve_light_selection(self.params.light_selection, features.num_lights)
+        d[f"LIGHT_SELECT_{mode.upper()}"] = 1
+        return d
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings

@@ -21,14 +21,36 @@ class SceneFeatures:
     has_point_light: bool
     has_sun: bool
     has_environment: bool   # non-black sky
+    # Emissive objects that next-event estimation samples (glsl/lib/lights.glsl): emissive quads
+    # are quad lights (has_quad_light), spheres by their cone, boxes by their faces, meshes by area.
+    has_sphere_light: bool = False
+    has_box_light: bool = False
+    has_mesh_light: bool = False
+    num_lights: int = 0     # lights NEE picks from: the scene's lights and the emitters above
 
     def defines(self) -> dict[str, int]:
         """The shader #defines that these features switch on."""
         names = {"HAS_SPECULAR": self.has_specular, "HAS_SDF": self.has_sdf,
                  "HAS_MANDELBULB": self.has_mandelbulb, "HAS_TORUS": self.has_torus,
                  "HAS_MESH": self.has_mesh, "HAS_QUAD_LIGHT": self.has_quad_light,
-                 "HAS_POINT_LIGHT": self.has_point_light, "HAS_SUN": self.has_sun}
+                 "HAS_POINT_LIGHT": self.has_point_light, "HAS_SUN": self.has_sun,
+                 "HAS_SPHERE_LIGHT": self.has_sphere_light, "HAS_BOX_LIGHT": self.has_box_light,
+                 "HAS_MESH_LIGHT": self.has_mesh_light}
         return {k: 1 for k, v in names.items() if v}
+
+
+SAMPLED_EMITTER_SHAPES = (m.Sphere, m.Box, m.Quad, m.Mesh)
+
+
+def emitter_objects(scene: m.Scene) -> list[int]:
+    """Indices of the objects that are lights for next-event estimation: spheres, boxes, quads
+    and meshes whose material emits. Emissive planes (infinite) and SDF shapes (no closed-form
+    sampling) are found by BSDF sampling alone."""
+    out = []
+    for i, o in enumerate(scene.objects):
+        if isinstance(o, SAMPLED_EMITTER_SHAPES) and o.material and scene.materials[o.material].is_emissive:
+            out.append(i)
+    return out
 
 
 def scene_features(scene: m.Scene) -> SceneFeatures:
@@ -37,6 +59,7 @@ def scene_features(scene: m.Scene) -> SceneFeatures:
     if any(isinstance(o, m.Mesh) and not o.material for o in scene.objects):
         mats.append(m.Material("<mesh default>"))
     th = scene.glossy_threshold
+    emitters = [scene.objects[i] for i in emitter_objects(scene)]
     return SceneFeatures(
         has_glossy=any(x.is_glossy(th) for x in mats),
         has_matte=any(not x.is_glossy(th) for x in mats),
@@ -47,8 +70,13 @@ def scene_features(scene: m.Scene) -> SceneFeatures:
         has_mesh=any(isinstance(o, m.Mesh) for o in scene.objects),
         has_emissive=any(x.is_emissive for x in mats) or any(isinstance(l, m.QuadLight) for l in scene.lights),
         has_motion=scene.camera.animated or any(any(v != 0 for v in o.velocity) for o in scene.objects),
-        has_quad_light=any(isinstance(l, m.QuadLight) for l in scene.lights),
+        has_quad_light=any(isinstance(l, m.QuadLight) for l in scene.lights)
+        or any(isinstance(o, m.Quad) for o in emitters),
         has_point_light=any(isinstance(l, m.PointLight) for l in scene.lights),
         has_sun=any(isinstance(l, m.SunLight) for l in scene.lights),
         has_environment=max(scene.environment.radiance) > 0.0,
+        has_sphere_light=any(isinstance(o, m.Sphere) for o in emitters),
+        has_box_light=any(isinstance(o, m.Box) for o in emitters),
+        has_mesh_light=any(isinstance(o, m.Mesh) for o in emitters),
+        num_lights=len(scene.lights) + len(emitters),
     )

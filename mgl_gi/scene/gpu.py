@@ -8,10 +8,13 @@ import numpy as np
 
 from . import model as m
 from .bvh import NODE_DTYPE
+from .features import emitter_objects
+from .light_selection import alias_table
 from .mesh import mesh_geometry
 
 SHAPE_IDS = {m.Sphere: 0, m.Box: 1, m.Plane: 2, m.Quad: 3, m.Torus: 4, m.Mandelbulb: 5, m.Mesh: 6}
-LIGHT_QUAD, LIGHT_POINT, LIGHT_SUN = 0, 1, 2
+LIGHT_QUAD, LIGHT_POINT, LIGHT_SUN, LIGHT_SPHERE, LIGHT_BOX, LIGHT_MESH = 0, 1, 2, 3, 4, 5
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])      # as luminance() in glsl/lib/common.glsl
 
 OBJECT_DTYPE = np.dtype([("a", "<f4", 4), ("b", "<f4", 4), ("c", "<f4", 4), ("velocity", "<f4", 4), ("info", "<i4", 4)])
 MATERIAL_DTYPE = np.dtype([("albedo_roughness", "<f4", 4), ("emission_metallic", "<f4", 4), ("specular_glossy", "<f4", 4)])
@@ -22,12 +25,21 @@ MESH_DTYPE = np.dtype([("offset", "<f4", 4), ("info", "<i4", 4)])
 TRIANGLE_DTYPE = np.dtype([("v0", "<f4", 3), ("mesh", "<i4"), ("v1", "<f4", 3), ("has_normals", "<i4"),
                            ("v2", "<f4", 3), ("pad", "<i4")])
 TRIANGLE_NORMALS_DTYPE = np.dtype([("n", "<u4", 3), ("pad", "<u4")])
+# Light selection (glsl/lib/lights.glsl): a bound per light for the per-point importance, and the
+# power alias table. bound: bounding-sphere centre and radius (suns: unit direction, cos of the
+# half angle); cone: emission axis and cos of the normals' spread (-1: every direction).
+LIGHT_SELECT_DTYPE = np.dtype([("bound", "<f4", 4), ("cone", "<f4", 4), ("phi", "<f4"), ("pmf", "<f4"),
+                               ("prob", "<f4"), ("alias", "<i4")])
+# Emissive meshes: per triangle of each, in the mesh's leaf order, its alias-table entry (sampling by area).
+EMITTER_TRIANGLE_DTYPE = np.dtype([("prob", "<f4"), ("triangle", "<i4"), ("alias_triangle", "<i4"), ("pad", "<i4")])
 assert OBJECT_DTYPE.itemsize == 80 and MATERIAL_DTYPE.itemsize == 48 and LIGHT_DTYPE.itemsize == 80
+assert LIGHT_SELECT_DTYPE.itemsize == 48 and EMITTER_TRIANGLE_DTYPE.itemsize == 16
 assert MESH_DTYPE.itemsize == 32 and TRIANGLE_DTYPE.itemsize == 48 and TRIANGLE_NORMALS_DTYPE.itemsize == 16
 
 # SSBO bindings, as glsl/lib/scene.glsl and glsl/lib/bvh.glsl declare them.
 BIND_OBJECTS, BIND_MATERIALS, BIND_LIGHTS = 0, 1, 2
 BIND_MESHES, BIND_BVH_NODES, BIND_TRIANGLES, BIND_TRIANGLE_NORMALS = 3, 4, 5, 6
+BIND_LIGHT_SELECT, BIND_EMITTER_TRIANGLES = 7, 8
 
 
 @dataclass
@@ -37,6 +49,7 @@ class PackedMeshes:
     triangles: np.ndarray       # TRIANGLE_DTYPE, in leaf order
     normals: np.ndarray         # TRIANGLE_NORMALS_DTYPE, one per triangle (1 dummy if no mesh is smooth)
     roots: list                 # root node of each mesh
+    first_triangles: list       # index of each mesh's first triangle in `triangles`
     bounds: list                # (lo, hi) of each mesh at frame 0
     base_colors: list           # linear RGB from each file, or None
 
@@ -52,6 +65,9 @@ class PackedScene:
     meshes: np.ndarray = None       # MESH_DTYPE per mesh at this frame; None without meshes
     mesh_data: PackedMeshes = None
     mesh_bounds: tuple = None       # (lo, hi) of all meshes at this frame
+    light_select: np.ndarray = None     # LIGHT_SELECT_DTYPE per light
+    num_suns: int = 0                   # suns come first in `lights`
+    emitter_triangles: np.ndarray = None    # EMITTER_TRIANGLE_DTYPE; None without emissive meshes
 
     @property
     def num_meshes(self) -> int:
@@ -60,12 +76,19 @@ class PackedScene:
     def storage(self) -> dict:
         """SSBO binding -> array. The mesh arrays are the same objects from frame to frame
         (cached), so an uploader can skip them when they have not changed."""
-        out = {BIND_OBJECTS: self.objects, BIND_MATERIALS: self.materials, BIND_LIGHTS: self.lights}
+        out = {BIND_OBJECTS: self.objects, BIND_MATERIALS: self.materials, BIND_LIGHTS: self.lights,
+               BIND_LIGHT_SELECT: self.light_select}
+        if self.emitter_triangles is not None:
+            out[BIND_EMITTER_TRIANGLES] = self.emitter_triangles
         if self.meshes is not None:
             out.update({BIND_MESHES: self.meshes, BIND_BVH_NODES: self.mesh_data.nodes,
                         BIND_TRIANGLES: self.mesh_data.triangles,
                         BIND_TRIANGLE_NORMALS: self.mesh_data.normals})
         return out
+
+    def light_uniforms(self) -> dict:
+        """The uniforms of light selection (glsl/lib/lights.glsl) besides u_num_lights."""
+        return {"u_num_suns": self.num_suns}
 
     def mesh_uniforms(self) -> dict:
         """The uniforms glsl/lib/bvh.glsl and the rasterized prepass read (empty without meshes)."""
@@ -98,6 +121,12 @@ def sun_disc(light: m.SunLight) -> tuple[float, float, np.ndarray]:
 
 def scene_extent(scene: m.Scene) -> float:
     """Size of the finite part of the scene (objects, lights, camera), for scale-aware epsilons."""
+    lo, hi = scene_bounds(scene)
+    return float(max(np.max(hi - lo), 1e-6))
+
+
+def scene_bounds(scene: m.Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding box (lo, hi) of the finite part of the scene (objects, lights, camera)."""
     pts = [scene.camera.position, scene.camera.look_at] + [k.position for k in scene.camera.keys]
     for o in scene.objects:
         if isinstance(o, m.Sphere):
@@ -119,7 +148,7 @@ def scene_extent(scene: m.Scene) -> float:
         elif isinstance(l, m.PointLight):
             pts.append(l.position)
     p = np.asarray(pts, dtype=np.float64)
-    return float(max(np.max(p.max(axis=0) - p.min(axis=0)), 1e-6))
+    return p.min(axis=0), p.max(axis=0)
 
 
 def _oct_encode(n: np.ndarray) -> np.ndarray:
@@ -154,7 +183,7 @@ def pack_meshes(meshes: tuple) -> PackedMeshes:
     tris = np.zeros(n_tri, TRIANGLE_DTYPE)
     smooth = any(g.normals is not None for g in geoms)
     normals = np.zeros(n_tri if smooth else 1, TRIANGLE_NORMALS_DTYPE)
-    roots, node0, tri0 = [], 0, 0
+    roots, firsts, node0, tri0 = [], [], 0, 0
     for mi, g in enumerate(geoms):
         nn, nt = len(g.bvh.nodes), len(g.triangles)
         block = g.bvh.nodes.copy()
@@ -168,9 +197,10 @@ def pack_meshes(meshes: tuple) -> PackedMeshes:
             t["has_normals"] = good
             normals["n"][tri0:tri0 + nt] = _oct_encode(g.normals)
         roots.append(node0)
+        firsts.append(tri0)
         node0 += nn
         tri0 += nt
-    packed = PackedMeshes(nodes, tris, normals, roots, [g.bounds for g in geoms], [g.base_color for g in geoms])
+    packed = PackedMeshes(nodes, tris, normals, roots, firsts, [g.bounds for g in geoms], [g.base_color for g in geoms])
     _PACKED_MESHES["last"] = (geoms, packed)
     return packed
 
@@ -235,33 +265,171 @@ def pack_scene(scene: m.Scene, frame: float = 0.0) -> PackedScene:
         elif isinstance(o, m.Mandelbulb):
             rec["a"] = (*(np.asarray(o.center) + shift), o.scale)
             rec["b"][:2] = (o.power, o.iterations)
-    lights = np.zeros(max(1, len(scene.lights)), LIGHT_DTYPE)
-    next_object, next_material = len(scene.objects), len(mats)
+    lights, select, num_lights, num_suns, emitter_tris = _pack_lights(scene, frame, objects, materials, len(mats),
+                                                                       mesh_data)
+    return PackedScene(objects, materials, lights, len(scene.objects) + n_quad_lights, num_lights,
+                       1e-5 * scene_extent(scene), instances, mesh_data,
+                       (bounds_lo, bounds_hi) if meshes else None, select, num_suns, emitter_tris)
+
+
+def _luminance(rgb) -> float:
+    return max(float(np.dot(LUMINANCE, np.asarray(rgb, np.float64))), 0.0)
+
+
+def light_order(scene: m.Scene) -> list:
+    """The lights next-event estimation picks from, in their packed order: suns first (so that
+    escaping rays loop over u_num_suns only), then the other [[lights]] in file order, then the
+    emissive objects (features.emitter_objects) in object order. Items: ("light", index into
+    scene.lights) or ("object", index into scene.objects)."""
+    suns = [("light", i) for i, l in enumerate(scene.lights) if isinstance(l, m.SunLight)]
+    rest = [("light", i) for i, l in enumerate(scene.lights) if not isinstance(l, m.SunLight)]
+    return suns + rest + [("object", i) for i in emitter_objects(scene)]
+
+
+_EMITTER_TRIANGLES: dict = {}
+
+
+def _mesh_emitter_table(mesh_data: PackedMeshes, mi: int) -> tuple[np.ndarray, float, np.ndarray, float, float]:
+    """Alias table over mesh mi's triangles by area (EMITTER_TRIANGLE_DTYPE rows), its area, and its
+    normal cone (axis, cos of the spread) and projected area along the axis (cached)."""
+    key = (id(mesh_data), mi)
+    hit = _EMITTER_TRIANGLES.get(key)
+    if hit is not None and hit[0] is mesh_data:
+        return hit[1]
+    t0 = mesh_data.first_triangles[mi]
+    n = (mesh_data.first_triangles + [len(mesh_data.triangles)])[mi + 1] - t0
+    tri = mesh_data.triangles[t0:t0 + n]
+    v0, v1, v2 = (tri[k].astype(np.float64) for k in ("v0", "v1", "v2"))
+    cross = np.cross(v1 - v0, v2 - v0)
+    areas = 0.5 * np.linalg.norm(cross, axis=1)
+    _, prob, alias = alias_table(areas)
+    rows = np.zeros(n, EMITTER_TRIANGLE_DTYPE)
+    rows["prob"], rows["triangle"], rows["alias_triangle"] = prob, t0 + np.arange(n), t0 + alias
+    s_vec = 0.5 * cross.sum(axis=0)                 # sum of area-weighted unit normals
+    s_len = float(np.linalg.norm(s_vec))
+    axis, cos_o = np.array([0.0, 1.0, 0.0]), -1.0
+    if s_len > 1e-6 * areas.sum():
+        axis = s_vec / s_len
+        unit = cross / np.maximum(2.0 * areas, 1e-30)[:, None]
+        cos_o = float(np.min(unit @ axis))
+    out = (rows, float(areas.sum()), axis, cos_o, s_len)
+    _EMITTER_TRIANGLES.clear()
+    _EMITTER_TRIANGLES[key] = (mesh_data, out)
+    return out
+
+
+def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materials: int, mesh_data):
+    """The light list (light_order) as LIGHT_DTYPE and LIGHT_SELECT_DTYPE rows; makes the quad
+    lights' quads (objects after the file's, materials after the file's) and points every emitting
+    object at its light (info.z)."""
+    order = light_order(scene)
+    n = len(order)
+    lights = np.zeros(max(1, n), LIGHT_DTYPE)
+    select = np.zeros(max(1, n), LIGHT_SELECT_DTYPE)
+    lo, hi = scene_bounds(scene)
+    scene_radius = 0.5 * float(np.linalg.norm(hi - lo))
+    quad_object = {}                                   # scene.lights index -> its quad's object index
+    next_object = len(scene.objects)
     for li, l in enumerate(scene.lights):
-        rec = lights[li]
         if isinstance(l, m.QuadLight):
-            # A quad light is also geometry: a black quad that emits, so every ray sees it.
-            materials[next_material] = ((0, 0, 0, 1.0), (*l.radiance, 0.0), (0, 0, 0, 0))
-            objects[next_object] = ((*l.corner, 0), (*l.edge1, 0), (*l.edge2, 0), (0, 0, 0, 0),
-                                    (SHAPE_IDS[m.Quad], next_material, li, 0))
-            rec["info"] = (LIGHT_QUAD, next_object, 0, 0)
-            rec["a"][:3], rec["b"][:3] = l.corner, l.edge1
-            rec["c"] = (*l.edge2, l.area)
-            rec["radiance"][:3] = l.radiance
+            quad_object[li] = next_object
             next_object += 1
-            next_material += 1
-        elif isinstance(l, m.PointLight):
-            rec["info"] = (LIGHT_POINT, -1, 0, 0)
-            rec["a"][:3] = l.position
-            rec["radiance"][:3] = l.intensity
-        else:
-            cos_max, solid, radiance = sun_disc(l)
-            rec["info"] = (LIGHT_SUN, -1, 0, 0)
-            rec["a"][:3] = _unit(l.direction)
-            rec["b"][:2] = (cos_max, solid)
-            rec["radiance"][:3] = radiance
-    return PackedScene(objects, materials, lights, next_object, len(scene.lights), 1e-5 * scene_extent(scene),
-                       instances, mesh_data, (bounds_lo, bounds_hi) if meshes else None)
+    phi, power = np.zeros(n), np.zeros(n)
+    tables = []
+    n_tables = 0
+    mesh_index = {i: k for k, i in enumerate(i for i, o in enumerate(scene.objects) if isinstance(o, m.Mesh))}
+    for k, (what, idx) in enumerate(order):
+        rec, sel = lights[k], select[k]
+        sel["cone"] = (0.0, 1.0, 0.0, -1.0)           # every direction unless narrowed below
+        if what == "light":
+            l = scene.lights[idx]
+            if isinstance(l, m.QuadLight):
+                obj = quad_object[idx]
+                mat = n_file_materials + sum(isinstance(x, m.QuadLight) for x in scene.lights[:idx])
+                # A quad light is also geometry: a black quad that emits, so every ray sees it.
+                materials[mat] = ((0, 0, 0, 1.0), (*l.radiance, 0.0), (0, 0, 0, 0))
+                objects[obj] = ((*l.corner, 0), (*l.edge1, 0), (*l.edge2, 0), (0, 0, 0, 0),
+                                (SHAPE_IDS[m.Quad], mat, k, 0))
+                _quad_light(rec, sel, obj, l.corner, l.edge1, l.edge2, l.radiance)
+                phi[k], power[k] = _luminance(l.radiance) * l.area, math.pi * _luminance(l.radiance) * l.area
+            elif isinstance(l, m.PointLight):
+                rec["info"] = (LIGHT_POINT, -1, 0, 0)
+                rec["a"][:3] = l.position
+                rec["radiance"][:3] = l.intensity
+                sel["bound"] = (*l.position, 0.0)
+                phi[k], power[k] = _luminance(l.intensity), 4.0 * math.pi * _luminance(l.intensity)
+            else:
+                cos_max, solid, radiance = sun_disc(l)
+                rec["info"] = (LIGHT_SUN, -1, 0, 0)
+                rec["a"][:3] = _unit(l.direction)
+                rec["b"][:2] = (cos_max, solid)
+                rec["radiance"][:3] = radiance
+                sel["bound"] = (*_unit(l.direction), cos_max)
+                e = _luminance(l.irradiance)
+                phi[k], power[k] = e, e * math.pi * scene_radius ** 2
+            continue
+        o = scene.objects[idx]
+        objects[idx]["info"][2] = k
+        a = objects[idx]["a"]                          # already moved to this frame
+        emission = scene.materials[o.material].emission
+        lum = _luminance(emission)
+        rec["radiance"][:3] = emission
+        if isinstance(o, m.Quad):
+            _quad_light(rec, sel, idx, a[:3], o.edge1, o.edge2, emission)
+            area = float(np.linalg.norm(np.cross(o.edge1, o.edge2)))
+            phi[k], power[k] = lum * area, math.pi * lum * area
+        elif isinstance(o, m.Sphere):
+            rec["info"] = (LIGHT_SPHERE, idx, 0, 0)
+            rec["a"] = a
+            sel["bound"] = a
+            phi[k] = lum * math.pi * o.radius ** 2                 # its cross-section
+            power[k] = math.pi * lum * 4.0 * math.pi * o.radius ** 2
+        elif isinstance(o, m.Box):
+            rec["info"] = (LIGHT_BOX, idx, 0, 0)
+            rec["a"], rec["b"] = a, objects[idx]["b"]
+            sx, sy, sz = o.size
+            surface = 2.0 * (sx * sy + sy * sz + sz * sx)
+            sel["bound"] = (*a[:3], 0.5 * math.sqrt(sx * sx + sy * sy + sz * sz))
+            phi[k] = lum * surface / 4.0                           # a convex body's mean cross-section
+            power[k] = math.pi * lum * surface
+        else:                                                      # a mesh
+            mi = mesh_index[idx]
+            rows, area, axis, cos_o, projected = _mesh_emitter_table(mesh_data, mi)
+            shift = np.asarray(o.velocity) * frame
+            rec["info"] = (LIGHT_MESH, idx, n_tables, len(rows))
+            rec["a"][:3] = shift
+            rec["c"][3] = area
+            blo, bhi = mesh_data.bounds[mi]
+            sel["bound"] = (*(0.5 * (blo + bhi) + shift), 0.5 * float(np.linalg.norm(bhi - blo)))
+            if cos_o > 0.0:             # all its normals within a hemisphere: a one-sided patch
+                sel["cone"] = (*axis, cos_o)
+                phi[k] = lum * projected
+            else:
+                phi[k] = lum * area / 4.0
+            power[k] = math.pi * lum * area
+            tables.append(rows)
+            n_tables += len(rows)
+    # Importance numerators relative to the largest (float32 sums stay finite); power alias table.
+    top = phi.max() if n else 0.0
+    select["phi"][:n] = phi / top if top > 0.0 else phi
+    pmf, prob, alias = alias_table(power)
+    select["pmf"][:n], select["prob"][:n], select["alias"][:n] = pmf, prob, alias
+    num_suns = sum(isinstance(l, m.SunLight) for l in scene.lights)
+    emitter_tris = np.concatenate(tables) if tables else None
+    return lights, select, n, num_suns, emitter_tris
+
+
+def _quad_light(rec, sel, obj: int, corner, edge1, edge2, radiance) -> None:
+    corner, e1, e2 = (np.asarray(v, np.float64) for v in (corner, edge1, edge2))
+    cr = np.cross(e1, e2)
+    area = float(np.linalg.norm(cr))
+    rec["info"] = (LIGHT_QUAD, obj, 0, 0)
+    rec["a"][:3], rec["b"][:3] = corner, e1
+    rec["c"] = (*e2, area)
+    rec["radiance"][:3] = radiance
+    radius = 0.5 * max(float(np.linalg.norm(e1 + e2)), float(np.linalg.norm(e1 - e2)))
+    sel["bound"] = (*(corner + 0.5 * (e1 + e2)), radius)
+    sel["cone"] = (*(cr / area), 1.0)
 
 
 def camera_basis(state: m.CameraState):

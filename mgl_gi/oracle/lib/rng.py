@@ -8,7 +8,8 @@ lanes with wrap-around arithmetic. A sample's four numbers are
 
 Streams (the shared protocol of oracle/pathtrace.py and glsl/pathtrace.glsl):
 0 = the primary jitter (u.xy), 1 + 2k = the light sample of scattering event k,
-2 + 2k = the BSDF sample of scattering event k; 64 streams per sample.
+2 + 2k = the BSDF sample of scattering event k, 33 + k = the extra light sample of
+scattering event k (alias-table coins); 64 streams per sample (k < 16).
 """
 from __future__ import annotations
 
@@ -27,6 +28,11 @@ def stream_light(k: int) -> int:
 def stream_bsdf(k: int) -> int:
     """The stream of the BSDF sample at scattering event k (0-based)."""
     return 2 + 2 * k
+
+
+def stream_light_extra(k: int) -> int:
+    """The stream of the extra light sample (alias coins) at scattering event k (0-based)."""
+    return 33 + k
 
 
 def seed_hash(seed: int) -> int:
