@@ -12,6 +12,7 @@
 //   LIGHT_SELECT_POWER       an alias table by estimated power: O(1), for many lights
 //   LIGHT_SELECT_IMPORTANCE  per point, proportional to a bound on the light's unshadowed
 //                            irradiance (pbrt-v4's LightBounds::Importance), suns included: O(n)
+//   LIGHT_SELECT_NONE        no NEE: BSDF sampling alone (a reference for tests)
 // Each kind's code is compiled only where the scene has that kind (HAS_SUN, HAS_BOX_LIGHT, ...):
 // on llvmpipe a branch inside the path loop costs about all of its sides.
 #include "lib/intersect.glsl"
@@ -75,6 +76,8 @@ float light_select_pmf(int li, vec3 p, vec3 n) {
     return total > 0.0 ? mine / total : 0.0;
 #elif defined(LIGHT_SELECT_POWER)
     return light_select[li].pmf;
+#elif defined(LIGHT_SELECT_NONE)
+    return 0.0;
 #else
     return 1.0 / float(u_num_lights);
 #endif
@@ -102,6 +105,9 @@ int select_light(float u, float coin, vec3 p, vec3 n, out float pmf) {
     if (chosen < 0) { chosen = last; w_chosen = w_last; }   // u * total rounded up to the total
     pmf = w_chosen / total;
     return chosen;
+#elif defined(LIGHT_SELECT_NONE)
+    pmf = 0.0;
+    return -1;
 #elif defined(LIGHT_SELECT_POWER)
     int j = min(int(u * float(u_num_lights)), u_num_lights - 1);
     int i = coin < light_select[j].prob ? j : light_select[j].alias;
@@ -204,6 +210,9 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
                   out vec3 L_matte, out vec3 L_glossy) {
     L_matte = vec3(0.0);
     L_glossy = vec3(0.0);
+#ifdef LIGHT_SELECT_NONE
+    return;
+#endif
     if (u_num_lights == 0) return;
     float select;
     int li = select_light(u.x, v.x, p, n, select);

@@ -13,7 +13,9 @@ Three strategies, each with an exact probability for every light at every point 
   included with E cos(theta_i). O(n) per sample (and again for the MIS weight of a BSDF hit on a
   light), so only for few lights.
 
-"auto" is "importance" up to IMPORTANCE_MAX_LIGHTS lights and "power" beyond.
+"auto" is "importance" up to IMPORTANCE_MAX_LIGHTS lights and "power" beyond. "none" turns
+next-event estimation off (BSDF sampling alone, every emitter hit counted whole; point lights
+and delta suns then give nothing): a reference for tests and a baseline for measurements.
 
 Measured (tools/compare_variance.py, see the README's light-sampling section): on the paper
 room (sun + emissive cube) uniform selection gives the sun only half the samples and is the
@@ -23,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-LIGHT_SELECTIONS = ("auto", "uniform", "power", "importance")
+LIGHT_SELECTIONS = ("auto", "uniform", "power", "importance", "none")
 IMPORTANCE_MAX_LIGHTS = 16
 
 

@@ -8,6 +8,7 @@ w a box's face), v from the extra light stream (x: the alias coin of power selec
   - uniform: li = min(floor(u.x n), n - 1), the product rounded to float32 as on the GPU; 1/n.
   - power: j = min(floor(u.x n), n - 1) (float32 product); li = j if v.x < prob_j else alias_j;
     pmf_li of the power table.
+  - none: no light (NEE off: BSDF sampling alone, every emitter hit weighted 1).
   - importance: w_i = importance(i, p, n) for every light, total = sum; none when total <= 0;
     else the first i with w_i > 0 and u.x total < (w_0 + .. + w_i), or the last with w_i > 0
     when rounding leaves none; pmf = w_i / total. importance: for a sun, phi cos(max(0, theta_i -
@@ -100,6 +101,8 @@ def importance(world: World, p: np.ndarray, n: np.ndarray) -> np.ndarray:
 def select_light(world: World, u_x, v_x, p, n):
     """The light NEE picks at each point (-1: none) and its probability."""
     N, L = len(p), len(world.lights)
+    if world.light_selection == "none":
+        return np.full(N, -1), np.zeros(N)
     if world.light_selection == "uniform":
         return pick_light(u_x, L), np.full(N, 1.0 / L)
     if world.light_selection == "power":
@@ -122,8 +125,8 @@ def select_light(world: World, u_x, v_x, p, n):
 
 def select_pmf(world: World, li: np.ndarray, p: np.ndarray, n: np.ndarray) -> np.ndarray:
     """The probability that NEE at (p, n) picks light li (per point)."""
-    if len(li) == 0:
-        return np.zeros(0)
+    if len(li) == 0 or world.light_selection == "none":
+        return np.zeros(len(li))
     if world.light_selection == "uniform":
         return np.full(len(li), 1.0 / len(world.lights))
     if world.light_selection == "power":
