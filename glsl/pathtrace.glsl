@@ -67,7 +67,7 @@ void shade(ivec2 pixel) {
 #endif
 #endif
     if (obj < 0) {
-        vec3 sky = escaped_radiance(rd, 0.0, u_cam_pos, -rd);
+        vec3 sky = escaped_radiance(rd, 0.0, u_cam_pos, -rd, 0.0);
         accumulate(img_diffuse, pixel, vec3(0.0));
         accumulate(img_specular, pixel, vec3(0.0));
         accumulate(img_emission, pixel, sky);
@@ -85,12 +85,14 @@ void shade(ivec2 pixel) {
     for (int k = 0; k < u_bounces; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
+        float select_total;    // light selection at (p, n), for the MIS weights of this vertex's BSDF ray
 #if defined(LIGHT_SELECT_POWER) || defined(HAS_MESH_LIGHT)
         vec4 v = rand4(pixel, u_sample, 33u + uint(k));       // the extra light stream (lib/rng.glsl)
 #else
         vec4 v = vec4(0.0);
 #endif
-        direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), v, lm, lg);
+        direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), v, lm, lg,
+                     select_total);
         if (k == 0) { acc_d += lm; acc_g += lg; }
         else { acc_d += beta_d * (lm + lg); acc_g += beta_g * (lm + lg); }
 
@@ -103,7 +105,7 @@ void shade(ivec2 pixel) {
         Hit next = trace_scene(ro, bs.wi, INF, false);
         float pdf_b = bs.delta ? 0.0 : bs.pdf;
         if (next.object < 0) {
-            vec3 le = escaped_radiance(bs.wi, pdf_b, p, n);
+            vec3 le = escaped_radiance(bs.wi, pdf_b, p, n, select_total);
             acc_d += beta_d * le;
             acc_g += beta_g * le;
             break;
@@ -113,7 +115,8 @@ void shade(ivec2 pixel) {
         if (front2 && max3(s2.emission) > 0.0) {
             float w = 1.0;
             int li = objects[next.object].info.z;
-            if (li >= 0 && pdf_b > 0.0) w = power_heuristic(pdf_b, light_hit_pdf(li, p, n, bs.wi, next.t, next.normal));
+            if (li >= 0 && pdf_b > 0.0) w = power_heuristic(pdf_b, light_hit_pdf(li, p, n, select_total, bs.wi, next.t,
+                                                                         next.normal));
             acc_d += beta_d * s2.emission * w;
             acc_g += beta_g * s2.emission * w;
         }

@@ -36,44 +36,51 @@ float power_heuristic(float a, float b) {
 // --- light selection ------------------------------------------------------------------------
 
 #ifdef LIGHT_SELECT_IMPORTANCE
-// cos(max(0, a - b)) for angles a, b in [0, pi] given by their cosines.
-float cos_sub_clamped(float cos_a, float cos_b) {
-    if (cos_a >= cos_b) return 1.0;
-    return cos_a * cos_b + sqrt(max(0.0, 1.0 - cos_a * cos_a)) * sqrt(max(0.0, 1.0 - cos_b * cos_b));
-}
-
+// LIGHT_COUNT = u_num_lights, as a constant: the selection loop unrolls (measured 4% of the pass).
 // A bound on the irradiance light i gives at p (normal n), relative to the other lights': its phi
 // over the squared distance to its bounding sphere's centre (at least the radius squared), times
 // the cosine at the emitter (the angle from its normal cone to p, less the angle theta_u that the
 // bounding sphere subtends; 0 beyond 90 degrees) and at the receiver (theta_i less theta_u).
-// Suns: phi cos(theta_i less the disc's half angle).
+// Suns: phi cos(theta_i less the disc's half angle). Angles are differences clamped at 0,
+// cos(max(0, a - b)), from their cosines and sines (2 or 3 square roots in all).
 float light_importance(int i, vec3 p, vec3 n) {
     LightSelect ls = light_select[i];
 #ifdef HAS_SUN
-    if (i < u_num_suns) return max(0.0, ls.phi * cos_sub_clamped(dot(n, ls.bound.xyz), ls.bound.w));
+    if (i < u_num_suns) {
+        float c = dot(n, ls.bound.xyz), sn = sqrt(max(0.0, 1.0 - c * c));
+        return max(0.0, ls.phi * (c >= ls.bound.w ? 1.0 : c * ls.bound.w + sn * ls.sin_o));
+    }
 #endif
     vec3 d = p - ls.bound.xyz;
-    float d2 = dot(d, d);
+    float d2 = max(dot(d, d), 1e-30);
     float r2 = ls.bound.w * ls.bound.w;
-    vec3 wl = d * inversesqrt(max(d2, 1e-30));          // from the light towards p
-    float cos_u = d2 > r2 ? sqrt(1.0 - r2 / d2) : -1.0;
-    float cos_p = cos_sub_clamped(cos_sub_clamped(dot(ls.cone.xyz, wl), ls.cone.w), cos_u);
-    if (cos_p <= 0.0) return 0.0;
-    float cos_i = cos_sub_clamped(-dot(n, wl), cos_u);
-    return max(0.0, ls.phi * cos_p * cos_i / max(max(d2, r2), 1e-30));
+    float inv_d = inversesqrt(d2);
+    vec3 wl = d * inv_d;                                        // from the light towards p
+    bool outside = d2 > r2;
+    float sin_u = outside ? ls.bound.w * inv_d : 0.0;
+    float cos_u = outside ? sqrt(max(0.0, 1.0 - sin_u * sin_u)) : -1.0;
+    float cos_p = 1.0;                  // the emitter's cosine; 1 for normals in every direction
+    if (ls.cone.w > -1.0) {             // the same for all lanes (i is): a real branch, even on llvmpipe
+        float cos_w = dot(ls.cone.xyz, wl), sin_w = sqrt(max(0.0, 1.0 - cos_w * cos_w));
+        bool within = cos_w >= ls.cone.w;                       // inside the normal cone
+        float cos_x = within ? 1.0 : cos_w * ls.cone.w + sin_w * ls.sin_o;
+        float sin_x = within ? 0.0 : sin_w * ls.cone.w - cos_w * ls.sin_o;
+        cos_p = cos_x >= cos_u ? 1.0 : cos_x * cos_u + sin_x * sin_u;
+    }
+    float cos_i = -dot(n, wl), sin_i = sqrt(max(0.0, 1.0 - cos_i * cos_i));
+    float cos_ip = cos_i >= cos_u ? 1.0 : cos_i * cos_u + sin_i * sin_u;
+    return cos_p > 0.0 ? max(0.0, ls.phi * cos_p * cos_ip / max(d2, r2)) : 0.0;
 }
+
+// Each light's importance at the last point select_light ran at (this invocation's own copy).
+float selected_importance[LIGHT_COUNT];
 #endif
 
-// The probability that NEE at p (normal n) picks light li.
-float light_select_pmf(int li, vec3 p, vec3 n) {
+// The probability that NEE at p (normal n) picks light li. `total`: the sum of the importance
+// of all lights at (p, n), as select_light returned it there (importance selection only).
+float light_select_pmf(int li, vec3 p, vec3 n, float total) {
 #if defined(LIGHT_SELECT_IMPORTANCE)
-    float total = 0.0, mine = 0.0;
-    for (int i = 0; i < u_num_lights; ++i) {
-        float w = light_importance(i, p, n);
-        total += w;
-        if (i == li) mine = w;
-    }
-    return total > 0.0 ? mine / total : 0.0;
+    return total > 0.0 ? selected_importance[li] / total : 0.0;
 #elif defined(LIGHT_SELECT_POWER)
     return light_select[li].pmf;
 #elif defined(LIGHT_SELECT_NONE)
@@ -83,27 +90,32 @@ float light_select_pmf(int li, vec3 p, vec3 n) {
 #endif
 }
 
-// Picks a light with u (and, for the alias table, coin); -1 if none can contribute.
-int select_light(float u, float coin, vec3 p, vec3 n, out float pmf) {
+// Picks a light with u (and, for the alias table, coin); -1 if none can contribute. `total`
+// returns the sum of the lights' importance at (p, n) for light_select_pmf (importance only).
+// Importance: one pass, each light with w > 0 replacing the choice so far with probability
+// w / (the running sum), u rescaled to stay uniform (a weighted reservoir of one): light i ends
+// chosen with probability w_i / total.
+int select_light(float u, float coin, vec3 p, vec3 n, out float pmf, out float total) {
+    total = 0.0;
 #if defined(LIGHT_SELECT_IMPORTANCE)
-    float total = 0.0;
-    for (int i = 0; i < u_num_lights; ++i) total += light_importance(i, p, n);
-    pmf = 0.0;
-    if (!(total > 0.0)) return -1;
-    float target = u * total, acc = 0.0;
-    int chosen = -1, last = -1;
-    float w_chosen = 0.0, w_last = 0.0;
-    for (int i = 0; i < u_num_lights; ++i) {
+    int chosen = -1;
+    float w_chosen = 0.0;
+    for (int i = 0; i < LIGHT_COUNT; ++i) {
         float w = light_importance(i, p, n);
-        acc += w;
+        selected_importance[i] = w;
         if (w > 0.0) {
-            if (chosen < 0 && target < acc) { chosen = i; w_chosen = w; }
-            last = i;
-            w_last = w;
+            total += w;
+            float q = w / total;
+            if (u < q) {
+                chosen = i;
+                w_chosen = w;
+                u = u / q;
+            } else {
+                u = min((u - q) / (1.0 - q), 0.99999994);
+            }
         }
     }
-    if (chosen < 0) { chosen = last; w_chosen = w_last; }   // u * total rounded up to the total
-    pmf = w_chosen / total;
+    pmf = chosen >= 0 ? w_chosen / total : 0.0;
     return chosen;
 #elif defined(LIGHT_SELECT_NONE)
     pmf = 0.0;
@@ -152,7 +164,8 @@ vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
 
 // Solid-angle density with which NEE at p (normal n) picks direction wi towards light li, whose
 // surface a ray from there met at distance t with outward normal n_light (BSDF hits, MIS).
-float light_hit_pdf(int li, vec3 p, vec3 n, vec3 wi, float t, vec3 n_light) {
+// `select_total`: what direct_light returned at (p, n).
+float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t, vec3 n_light) {
     Light l = lights[li];
     int kind = l.info.x;
     float pdf = 0.0;
@@ -182,19 +195,20 @@ float light_hit_pdf(int li, vec3 p, vec3 n, vec3 wi, float t, vec3 n_light) {
 #ifdef HAS_MESH_LIGHT
     if (kind == LIGHT_MESH) pdf = t * t / (l.c.w * cos_l);
 #endif
-    return pdf > 0.0 ? pdf * light_select_pmf(li, p, n) : 0.0;
+    return pdf > 0.0 ? pdf * light_select_pmf(li, p, n, select_total) : 0.0;
 }
 
-// Radiance arriving along an escaping ray from p (normal n): the sky, and sun discs
-// (MIS-weighted unless the ray came from a delta lobe or the camera, `pdf_brdf` = 0).
-vec3 escaped_radiance(vec3 rd, float pdf_brdf, vec3 p, vec3 n) {
+// Radiance arriving along an escaping ray from p (normal n; `select_total` from direct_light
+// there): the sky, and sun discs (MIS-weighted unless the ray came from a delta lobe or the
+// camera, `pdf_brdf` = 0).
+vec3 escaped_radiance(vec3 rd, float pdf_brdf, vec3 p, vec3 n, float select_total) {
     vec3 L = u_env_radiance;
 #ifdef HAS_SUN
     for (int i = 0; i < u_num_suns; ++i) {
         Light l = lights[i];
         if (l.b.x >= 1.0) continue;                            // delta suns cannot be hit
         if (dot(rd, l.a.xyz) >= l.b.x) {
-            float w = pdf_brdf > 0.0 ? power_heuristic(pdf_brdf, light_select_pmf(i, p, n) / l.b.y) : 1.0;
+            float w = pdf_brdf > 0.0 ? power_heuristic(pdf_brdf, light_select_pmf(i, p, n, select_total) / l.b.y) : 1.0;
             L += w * l.radiance.rgb;
         }
     }
@@ -205,17 +219,18 @@ vec3 escaped_radiance(vec3 rd, float pdf_brdf, vec3 p, vec3 n) {
 // Direct light at p (normal n facing wo, geometric normal ng), split into the matte and glossy
 // parts of the BRDF. u (light stream): x picks the light, (y, z) the point on it, w a box's face
 // or a mesh's triangle; v (the extra light stream): x the alias coin of power selection, y that
-// of a mesh's triangle.
+// of a mesh's triangle. `select_total` returns what light_select_pmf needs at (p, n).
 void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, vec4 u, vec4 v,
-                  out vec3 L_matte, out vec3 L_glossy) {
+                  out vec3 L_matte, out vec3 L_glossy, out float select_total) {
     L_matte = vec3(0.0);
     L_glossy = vec3(0.0);
+    select_total = 0.0;
 #ifdef LIGHT_SELECT_NONE
     return;
 #endif
     if (u_num_lights == 0) return;
     float select;
-    int li = select_light(u.x, v.x, p, n, select);
+    int li = select_light(u.x, v.x, p, n, select, select_total);
     if (li < 0) return;
     Light l = lights[li];
     int kind = l.info.x;

@@ -47,10 +47,12 @@ struct Light {
 struct LightSelect {
     vec4 bound;        // bounding sphere: centre, radius | sun: unit direction, cos of the half angle
     vec4 cone;         // emission axis, cos of the spread of the emitter's normals (-1: all directions)
+    float sin_o;       // sin of that spread | sun: sin of the half angle
     float phi;         // importance numerator (irradiance at unit distance, relative to the largest)
     float pmf;         // probability under power selection
     float prob;        // alias table: probability of keeping this entry
     int alias;         //              the entry taken otherwise
+    int pad0, pad1, pad2;
 };
 
 layout(std430, binding = 0) readonly buffer ObjectBuffer { Object objects[]; };

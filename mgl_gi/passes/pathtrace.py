@@ -32,6 +32,8 @@ class Pathtrace(RenderPass):
         d = {"JITTER": 1} if settings.jitter else {"PRIMARY_FROM_GBUFFER": 1}
         mode = resolve_light_selection(self.params.light_selection, features.num_lights)
         d[f"LIGHT_SELECT_{mode.upper()}"] = 1
+        if mode == "importance":
+            d["LIGHT_COUNT"] = features.num_lights      # the selection loop's bound, as a constant
         return d
 
     def run(self, fc: FrameContext) -> None:

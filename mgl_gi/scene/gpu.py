@@ -28,12 +28,12 @@ TRIANGLE_NORMALS_DTYPE = np.dtype([("n", "<u4", 3), ("pad", "<u4")])
 # Light selection (glsl/lib/lights.glsl): a bound per light for the per-point importance, and the
 # power alias table. bound: bounding-sphere centre and radius (suns: unit direction, cos of the
 # half angle); cone: emission axis and cos of the normals' spread (-1: every direction).
-LIGHT_SELECT_DTYPE = np.dtype([("bound", "<f4", 4), ("cone", "<f4", 4), ("phi", "<f4"), ("pmf", "<f4"),
-                               ("prob", "<f4"), ("alias", "<i4")])
+LIGHT_SELECT_DTYPE = np.dtype([("bound", "<f4", 4), ("cone", "<f4", 4), ("sin_o", "<f4"), ("phi", "<f4"),
+                               ("pmf", "<f4"), ("prob", "<f4"), ("alias", "<i4"), ("pad", "<i4", 3)])
 # Emissive meshes: per triangle of each, in the mesh's leaf order, its alias-table entry (sampling by area).
 EMITTER_TRIANGLE_DTYPE = np.dtype([("prob", "<f4"), ("triangle", "<i4"), ("alias_triangle", "<i4"), ("pad", "<i4")])
 assert OBJECT_DTYPE.itemsize == 80 and MATERIAL_DTYPE.itemsize == 48 and LIGHT_DTYPE.itemsize == 80
-assert LIGHT_SELECT_DTYPE.itemsize == 48 and EMITTER_TRIANGLE_DTYPE.itemsize == 16
+assert LIGHT_SELECT_DTYPE.itemsize == 64 and EMITTER_TRIANGLE_DTYPE.itemsize == 16
 assert MESH_DTYPE.itemsize == 32 and TRIANGLE_DTYPE.itemsize == 48 and TRIANGLE_NORMALS_DTYPE.itemsize == 16
 
 # SSBO bindings, as glsl/lib/scene.glsl and glsl/lib/bvh.glsl declare them.
@@ -409,7 +409,11 @@ def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materi
             power[k] = math.pi * lum * area
             tables.append(rows)
             n_tables += len(rows)
-    # Importance numerators relative to the largest (float32 sums stay finite); power alias table.
+    # sin of the cone's spread (suns: of the half angle, from the cos in bound.w); importance
+    # numerators relative to the largest (float32 sums stay finite); the power alias table.
+    cos_spread = np.where(np.arange(len(select)) < sum(isinstance(l, m.SunLight) for l in scene.lights),
+                          select["bound"][:, 3].astype(np.float64), select["cone"][:, 3].astype(np.float64))
+    select["sin_o"] = np.sqrt(np.maximum(0.0, 1.0 - cos_spread ** 2))
     top = phi.max() if n else 0.0
     select["phi"][:n] = phi / top if top > 0.0 else phi
     pmf, prob, alias = alias_table(power)

@@ -13,7 +13,8 @@ Three strategies, each with an exact probability for every light at every point 
   included with E cos(theta_i). O(n) per sample (and again for the MIS weight of a BSDF hit on a
   light), so only for few lights.
 
-"auto" is "importance" up to IMPORTANCE_MAX_LIGHTS lights and "power" beyond. "none" turns
+"auto" is "importance" up to IMPORTANCE_MAX_LIGHTS lights and "power" beyond ("uniform" for a
+single light: the same probability, 1, at no cost). "none" turns
 next-event estimation off (BSDF sampling alone, every emitter hit counted whole; point lights
 and delta suns then give nothing): a reference for tests and a baseline for measurements.
 
@@ -36,6 +37,8 @@ def resolve_light_selection(requested: str, num_lights: int) -> str:
         raise MglGiError(f"unknown light selection '{requested}' (choose from {', '.join(LIGHT_SELECTIONS)})")
     if requested != "auto":
         return requested
+    if num_lights <= 1:
+        return "uniform"                 # the same probability (1), without the importance loops
     return "importance" if num_lights <= IMPORTANCE_MAX_LIGHTS else "power"
 
 

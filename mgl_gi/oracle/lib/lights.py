@@ -9,9 +9,10 @@ w a box's face), v from the extra light stream (x: the alias coin of power selec
   - power: j = min(floor(u.x n), n - 1) (float32 product); li = j if v.x < prob_j else alias_j;
     pmf_li of the power table.
   - none: no light (NEE off: BSDF sampling alone, every emitter hit weighted 1).
-  - importance: w_i = importance(i, p, n) for every light, total = sum; none when total <= 0;
-    else the first i with w_i > 0 and u.x total < (w_0 + .. + w_i), or the last with w_i > 0
-    when rounding leaves none; pmf = w_i / total. importance: for a sun, phi cos(max(0, theta_i -
+  - importance: w_i = importance(i, p, n) for every light, in order, a weighted reservoir of
+    one: each light with w_i > 0 adds to the running sum S and, with q = w_i / S, becomes the
+    choice if u < q (then u = u / q), else u = min((u - q) / (1 - q), 1 - 2^-24); none when no
+    light has w_i > 0; pmf = w_chosen / total. importance: for a sun, phi cos(max(0, theta_i -
     theta_b)) (theta_i from n to its direction, theta_b its half angle), at least 0. Else (pbrt-v4's
     LightBounds::Importance) with d = p - centre, theta_u the half angle of the bounding sphere
     seen from p (pi inside it), theta_w between the cone's axis and d: theta_p = max(0,
@@ -111,15 +112,21 @@ def select_light(world: World, u_x, v_x, p, n):
         li = np.where(keep, j, world.select_alias[j])
         return li, world.select_pmf[li]
     w = importance(world, p, n)
-    total = w.sum(axis=1)
-    acc = np.cumsum(w, axis=1)
-    ok = (u_x * total)[:, None] < acc
-    cand = ok & (w > 0.0)
-    first = np.where(cand.any(axis=1), np.argmax(cand, axis=1), -1)
-    last = np.where((w > 0.0).any(axis=1), L - 1 - np.argmax((w > 0.0)[:, ::-1], axis=1), -1)
-    li = np.where(first >= 0, first, last)
-    li = np.where(total > 0.0, li, -1)
-    pmf = np.where(li >= 0, w[np.arange(N), np.maximum(li, 0)] / np.where(total > 0.0, total, 1.0), 0.0)
+    total = np.zeros(N)
+    li = np.full(N, -1)
+    w_chosen = np.zeros(N)
+    u = np.array(u_x, dtype=np.float64, copy=True)
+    for i in range(L):                   # a weighted reservoir of one, in light order
+        pos = w[:, i] > 0.0
+        total = np.where(pos, total + w[:, i], total)
+        q = np.where(pos, w[:, i] / np.where(pos, total, 1.0), 0.0)
+        take = pos & (u < q)
+        li = np.where(take, i, li)
+        w_chosen = np.where(take, w[:, i], w_chosen)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(take, u / np.where(take, q, 1.0),
+                         np.where(pos, np.minimum((u - q) / np.where(pos & (q < 1.0), 1.0 - q, 1.0), 0.99999994), u))
+    pmf = np.where(li >= 0, w_chosen / np.where(total > 0.0, total, 1.0), 0.0)
     return li, pmf
 
 
