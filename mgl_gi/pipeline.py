@@ -101,6 +101,7 @@ class Pipeline:
         if self.settings.precision not in PRECISIONS:
             raise MglGiError(f"unknown precision '{self.settings.precision}' (choose from {', '.join(PRECISIONS)})")
         self.ctx = self.ctx or create_context()
+        make_current(self.ctx)         # another context may be current: buffers and programs are made below
         self.features = scene_features(self.scene)
         if self.free_camera:        # select the reprojecting passes even if the file's camera is still
             self.features = replace(self.features, has_motion=True)
