@@ -36,6 +36,14 @@ def _nonnegative_int(text: str) -> int:
     return v
 
 
+def _add_backend(p):
+    from .gl.context import BACKENDS
+    p.add_argument("--backend", choices=BACKENDS, default=None,
+                   help="headless OpenGL context: auto (EGL, and OSMesa when EGL gives none), egl, osmesa "
+                        "(Mesa's libOSMesa: no libEGL, display or GPU needed), default (glcontext's platform "
+                        "default, e.g. GLX); default: $MGL_GI_BACKEND, else auto")
+
+
 def _add_render(sub):
     from .pipeline import DEFAULT_DENOISER, DENOISERS, EXTRA_AOVS
     p = sub.add_parser(
@@ -77,6 +85,7 @@ def _add_render(sub):
                    help="tone map for PNG output (default clamp)")
     p.add_argument("--stats", metavar="PATH.json", help="write settings and per-pass GL timings as JSON")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
+    _add_backend(p)
     p.set_defaults(func=_render)
 
 
@@ -84,6 +93,7 @@ def _add_info(sub):
     p = sub.add_parser("info", help="print the OpenGL renderer, version, limits and backend",
                        description="Create the headless OpenGL context mgl_gi uses and print what it offers.")
     p.add_argument("--json", action="store_true", help="print JSON")
+    _add_backend(p)
     p.set_defaults(func=_info)
 
 
@@ -121,7 +131,7 @@ def _render(args) -> int:
     io.format_frame_path(out_template, 0)        # a bad template fails before any rendering
     renderer = Renderer(scene, width=args.width, height=args.height, spp=args.spp, bounces=args.bounces,
                         seed=args.seed, denoise=args.denoise, jitter=args.jitter, pass_params=_pass_params(args),
-                        exposure=args.exposure, tonemap=args.tonemap)
+                        exposure=args.exposure, tonemap=args.tonemap, backend=args.backend)
     st = renderer.settings
     frames_bar = _progress(args.frames, "frames", args.quiet)
     samples_bar = _progress(st.spp, "samples", args.quiet) if args.frames == 1 and st.spp >= 16 else None
@@ -190,6 +200,7 @@ def _write_stats(path: str, renderer, scene) -> None:
     doc = {
         "settings": {**asdict(renderer.settings), "scene": str(scene.path) if scene.path else None},
         "renderer": f"{info.get('GL_RENDERER', '?')} ({info.get('GL_VERSION', '?')})",
+        "backend": getattr(renderer.ctx, "mgl_gi_backend", "?"),
         "timing": renderer.pipeline.timer.method,
         "passes_run": renderer.pipeline.pass_names,
         "frames": [{"frame": s.frame, "passes": {k: round(v, 4) for k, v in s.passes.items()},
@@ -204,8 +215,8 @@ def _write_stats(path: str, renderer, scene) -> None:
 
 
 def _info(args) -> int:
-    from .gl.context import context_info, create_context
-    ctx = create_context()
+    from .gl.context import context_info, create_context, release_context
+    ctx = create_context(backend=args.backend)
     info = context_info(ctx)
     if args.json:
         print(json.dumps(info, indent=2, default=str))
@@ -213,7 +224,7 @@ def _info(args) -> int:
         width = max(len(k) for k in info)
         for k, v in info.items():
             print(f"{k:<{width}}  {v}")
-    ctx.release()
+    release_context(ctx)
     return 0
 
 

@@ -94,13 +94,14 @@ class Pipeline:
     pass_params: dict | None = None
     passes: list = field(default_factory=list)
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
+    backend: str | None = None  # of the context made when ctx is None (gl.context.BACKENDS)
 
     def __post_init__(self):
         if self.settings.tonemap not in TONEMAPS:
             raise MglGiError(f"unknown tone map '{self.settings.tonemap}' (choose from {', '.join(TONEMAPS)})")
         if self.settings.precision not in PRECISIONS:
             raise MglGiError(f"unknown precision '{self.settings.precision}' (choose from {', '.join(PRECISIONS)})")
-        self.ctx = self.ctx or create_context()
+        self.ctx = self.ctx or create_context(backend=self.backend)
         make_current(self.ctx)         # another context may be current: buffers and programs are made below
         self.features = scene_features(self.scene)
         if self.free_camera:        # select the reprojecting passes even if the file's camera is still
@@ -204,12 +205,16 @@ class Renderer:
     reuse), "none" (the raw path tracer's estimate), "svgf", "oidn"; left as None it is
     "rnlm" at 1 spp and "none" for more samples per pixel (a reference is not filtered).
     `jitter` left as None is on when spp > 1 (a box filter). `pass_params` maps pass names
-    to their Params.
+    to their Params. `backend` picks the headless context made when `ctx` is None:
+    "auto" (EGL, else OSMesa), "egl", "osmesa" or "default"; None reads MGL_GI_BACKEND.
     """
 
     def __init__(self, scene: m.Scene, width=None, height=None, spp=None, bounces=None, seed=None,
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
-                 tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None):
+                 tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None,
+                 backend: str | None = None):
+        if ctx is not None and backend is not None:
+            raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = scene.with_render(width=width, height=height, spp=spp, bounces=bounces, seed=seed)
         r = scene.render
         if jitter is None:
@@ -219,7 +224,7 @@ class Renderer:
         self.scene = scene
         self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap,
                                       precision)
-        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params)
+        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend)
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
 

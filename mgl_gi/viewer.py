@@ -712,7 +712,9 @@ def _configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Adds `view` to the `mgl-gi` command's subparsers; `run` is its handler (set as `func`)."""
     p = subparsers.add_parser("view", help="fly through a scene in a window with the live pipeline",
-                              description=__doc__.split("\n\n")[0], epilog=HELP,
+                              description=__doc__.split("\n\n")[0] + " It draws with the window's own OpenGL "
+                              "context (glfw), so the headless backends (mgl-gi render/info --backend, "
+                              "MGL_GI_BACKEND: EGL, OSMesa) do not apply to it.", epilog=HELP,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     _configure(p)
     p.set_defaults(func=run)

@@ -70,13 +70,15 @@ def create_context(require: int = REQUIRED_GL, backend: str | None = None):
         try:
             ctx = _create("osmesa", require)
         except GLContextError as osmesa_error:
-            raise GLContextError(f"no headless OpenGL {_version(require)} context: EGL: {egl_error}; "
-                                 f"OSMesa: {osmesa_error}") from None
+            raise GLContextError(f"no headless OpenGL {_version(require)} context: EGL: {_reason(egl_error)}; "
+                                 f"OSMesa: {_reason(osmesa_error)}; install Mesa's EGL (Debian/Ubuntu: apt-get "
+                                 "install libegl1 libegl-mesa0 libgl1-mesa-dri) or its off-screen library "
+                                 "(apt-get install libosmesa6), or a GPU driver with EGL") from None
         _auto_choice = "osmesa"
         if not _fallback_said:
             _fallback_said = True
-            print(f"mgl-gi: EGL gave no OpenGL context, using OSMesa ({egl_error}); "
-                  "set MGL_GI_BACKEND=osmesa to skip EGL", file=sys.stderr)
+            print(f"mgl-gi: EGL gave no OpenGL {_version(require)} context ({_reason(egl_error)}), using OSMesa; "
+                  "MGL_GI_BACKEND=osmesa skips EGL", file=sys.stderr)
         return ctx
 
 
@@ -136,10 +138,20 @@ def _version(code: int) -> str:
     return f"{code // 100}.{code % 100 // 10}"
 
 
+def _error(backend: str, reason: str) -> GLContextError:
+    """GLContextError "<reason>; <how to get the backend>", with the reason kept for auto's messages."""
+    e = GLContextError(f"{reason}; {_HOW_TO[backend]}")
+    e.reason = reason
+    return e
+
+
+def _reason(e: GLContextError) -> str:
+    return getattr(e, "reason", str(e))
+
+
 def _too_old(backend: str, require: int, offered: str) -> GLContextError:
     """The one line for a driver below the required version (the same for every backend)."""
-    return GLContextError(f"OpenGL {_version(require)} is required, the {backend} driver gives {offered}; "
-                          f"{_HOW_TO[backend]}")
+    return _error(backend, f"OpenGL {_version(require)} is required, the {backend} driver gives {offered}")
 
 
 def _create(backend: str, require: int):
@@ -176,8 +188,7 @@ def _create_glcontext(moderngl, backend: str, require: int):
         offered = _offered_version(moderngl, kwargs)
         if offered is not None and offered[0] < require:
             raise _too_old(backend, require, offered[1]) from None
-        raise GLContextError(f"cannot create a headless OpenGL context with backend '{backend}' "
-                             f"({text}); {_HOW_TO[backend]}") from None
+        raise _error(backend, f"cannot create a headless OpenGL context with backend '{backend}' ({text})") from None
 
 
 def _offered_version(moderngl, kwargs):
@@ -234,10 +245,10 @@ def _osmesa_library():
             errors.append(_first_line(e))
     if lib is None:
         what = f"MGL_GI_OSMESA_LIBRARY={path} cannot be loaded ({errors[0]})" if path else "libOSMesa is not installed"
-        raise GLContextError(f"{what}; {_HOW_TO['osmesa']}")
+        raise _error("osmesa", what)
     if not hasattr(lib, "OSMesaCreateContextAttribs"):
-        raise GLContextError(f"{lib._name} has no OSMesaCreateContextAttribs (Mesa older than 11.2 cannot make a "
-                             f"core-profile context); {_HOW_TO['osmesa']}")
+        raise _error("osmesa", f"{lib._name} has no OSMesaCreateContextAttribs (a Mesa older than 11.2 cannot make "
+                               "a core-profile context)")
     lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
     lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int), ctypes.c_void_p]
     lib.OSMesaMakeCurrent.restype = ctypes.c_ubyte
@@ -314,7 +325,7 @@ def _create_osmesa(moderngl, require: int):
                              "pip install -U moderngl") from None
     except Exception as e:
         native.release()
-        raise GLContextError(f"cannot create an OSMesa context ({_first_line(e)}); {_HOW_TO['osmesa']}") from None
+        raise _error("osmesa", f"cannot create an OSMesa context ({_first_line(e)})") from None
 
 
 def _osmesa_offered(lib) -> str:
