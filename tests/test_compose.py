@@ -14,6 +14,7 @@ from mgl_gi.oracle.pathtrace import pathtrace
 from mgl_gi.oracle.prepass import prepass
 from mgl_gi.passes.compose import Compose
 
+from gl_backends import on_both_backends
 from oracle_support import render_gl, scene, with_lights
 
 W, H = 32, 18
@@ -43,6 +44,7 @@ CASES = [("01-clamp-ev0", "clamp", 0.0), ("02-clamp-ev+1.5", "clamp", 1.5), ("03
          ("04-reinhard-ev-1", "reinhard", -1.0), ("05-aces-ev0", "aces", 0.0), ("06-aces-ev+2", "aces", 2.0)]
 
 
+@on_both_backends
 @pytest.mark.parametrize("case,tm,ev", CASES, ids=[c[0] for c in CASES])
 def test_tonemap_exposure_srgb_match_oracle(gl_ctx, case, tm, ev):
     """color equals the path tracer's radiance (no denoiser: nothing to remodulate), to float32

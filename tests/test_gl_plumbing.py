@@ -65,7 +65,7 @@ def test_unknown_backend_is_one_clear_line():
     with pytest.raises(GLContextError) as info:
         create_context(backend="no-such-backend")
     msg = str(info.value)
-    assert "\n" not in msg and "no-such-backend" in msg and "apt-get install" in msg
+    assert "\n" not in msg and "no-such-backend" in msg and "egl, osmesa" in msg
 
 
 def test_too_new_gl_is_a_clear_error():

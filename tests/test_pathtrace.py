@@ -35,6 +35,7 @@ from mgl_gi.oracle.lib.rng import rand4
 from mgl_gi.oracle.pathtrace import pathtrace
 from mgl_gi.scene import model as m
 
+from gl_backends import on_both_backends
 from oracle_support import close_fraction, rel_mean_error, render_gl, scene, with_lights, with_sky
 
 W, H = 64, 36
@@ -118,6 +119,7 @@ def _run(gl_ctx, c: Case):
     return s, gl, ref
 
 
+@on_both_backends
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
 def test_radiance_matches_oracle(gl_ctx, c):
     s, gl, ref = _run(gl_ctx, c)

@@ -16,6 +16,7 @@ from mgl_gi.oracle.lib.brdf import Surfaces, brdf_eval, brdf_pdf, brdf_sample, g
 from mgl_gi.oracle.pathtrace import pathtrace
 from mgl_gi.scene import model as m
 
+from gl_backends import on_both_backends
 from oracle_support import render_gl, scene_from_toml
 
 W, H = 32, 18
@@ -104,6 +105,7 @@ FURNACE = [("01-b0", 0, False), ("02-b1", 1, False), ("03-b2", 2, False), ("04-b
            ("05-b4-jitter", 4, True), ("06-b8", 8, False)]
 
 
+@on_both_backends
 @pytest.mark.parametrize("impl", ["gl", "oracle"])
 @pytest.mark.parametrize("case,bounces,jitter", FURNACE, ids=[c[0] for c in FURNACE])
 def test_furnace(gl_ctx, impl, case, bounces, jitter):
@@ -140,6 +142,7 @@ material = "ground"
 """
 
 
+@on_both_backends
 @pytest.mark.parametrize("impl", ["gl", "oracle"])
 @pytest.mark.parametrize("bounces,jitter", [(0, False), (1, False), (2, True), (4, False)])
 def test_lambert_plane_under_uniform_sky(gl_ctx, impl, bounces, jitter):
@@ -156,6 +159,7 @@ def test_lambert_plane_under_uniform_sky(gl_ctx, impl, bounces, jitter):
     assert np.all(ground | up), f"{impl}: {np.sum(~(ground | up))} pixels are neither"
 
 
+@on_both_backends
 def test_seeds_give_reproducible_frames(gl_ctx):
     """The same seed and frame give the identical image (bit for bit, twice in one process);
     another seed or another frame gives another (most pixels differ: 1 spp of noise)."""
@@ -184,6 +188,7 @@ radiance = [{le}, {le}, {le}]
 """
 
 
+@on_both_backends
 def test_energy_never_gained_in_a_lit_box(gl_ctx):
     """A closed box of Lambert albedo a < 1 (walls and objects), lit by a quad light of
     radiance Le under its ceiling. Whatever the geometry, no surface other than the light can

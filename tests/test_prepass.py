@@ -13,6 +13,7 @@ from mgl_gi.oracle.lib.shapes import sdf_normal, sdf_value
 from mgl_gi.oracle.lib.world import build_world
 from mgl_gi.oracle.prepass import prepass
 
+from gl_backends import on_both_backends
 from oracle_support import render_gl, scene
 
 W, H = 64, 36
@@ -37,6 +38,7 @@ def _both(gl_ctx, name, frame):
     return s, gl, prepass(s, W, H, frame)
 
 
+@on_both_backends
 @pytest.mark.parametrize("case,name,frame", ANALYTIC + SDF, ids=[c[0] for c in ANALYTIC + SDF])
 def test_object_ids_agree(gl_ctx, case, name, frame):
     """The same object is seen through (almost) every pixel centre.
@@ -54,6 +56,7 @@ def test_object_ids_agree(gl_ctx, case, name, frame):
         assert err <= 1e-4, f"{case}: pixels with different ids are {err:.3g} m apart (not an edge tie)"
 
 
+@on_both_backends
 @pytest.mark.parametrize("case,name,frame", ANALYTIC, ids=[c[0] for c in ANALYTIC])
 def test_gbuffer_matches_oracle(gl_ctx, case, name, frame):
     """Every G-buffer channel agrees on pixels that see the same object.

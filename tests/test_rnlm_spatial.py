@@ -13,6 +13,7 @@ from mgl_gi.passes.ssao import Ssao
 from mgl_gi.passes.ssdo import Ssdo
 
 from conftest import SCENES
+from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
 
 
@@ -47,6 +48,7 @@ CASES = [
 RTOL, ATOL, MIN_FRACTION = 1e-4, 1e-6, 0.995
 
 
+@on_both_backends
 @pytest.mark.parametrize("case,scene_file,params,before", CASES, ids=[c[0] for c in CASES])
 def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
     scene = mgl_gi.load_scene(SCENES / scene_file)

@@ -15,6 +15,7 @@ from mgl_gi.oracle import rnlm_temporal as oracle
 from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
 
 from conftest import SCENES
+from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
 
 
@@ -47,6 +48,7 @@ RESTARTS = ("first_frame", "jump", "no_reuse")
 RTOL, ATOL, MIN_FRACTION = 1e-3, 1e-5, 0.995
 
 
+@on_both_backends
 @pytest.mark.parametrize("case,variant,before,frame,params", CASES, ids=[c[0] for c in CASES])
 def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, params):
     scene = room if variant == "moving" else static_version(room)

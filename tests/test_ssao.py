@@ -10,6 +10,7 @@ from mgl_gi.scene import model as m
 
 from conftest import SCENES
 from mgl_gi.passes.ssao import Ssao
+from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
 
 ON = {"ssao": Ssao.Params(enabled=True)}     # an option, off by default
@@ -29,6 +30,7 @@ FLOOR = m.Quad("white", (-3.0, 0.0, -3.0), (0.0, 0.0, 6.0), (6.0, 0.0, 0.0))
 WALL = m.Quad("white", (-3.0, 0.0, -0.5), (6.0, 0.0, 0.0), (0.0, 3.0, 0.0))
 
 
+@on_both_backends
 @pytest.mark.parametrize("scene_file,frame", [("paper_room.toml", 0), ("cornell.toml", 0)])
 def test_ssao_matches_oracle(gl_ctx, scene_file, frame):
     scene = mgl_gi.load_scene(SCENES / scene_file)

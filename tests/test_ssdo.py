@@ -10,6 +10,7 @@ from mgl_gi.scene import model as m
 
 from conftest import SCENES
 from mgl_gi.passes.ssdo import Ssdo
+from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
 
 ON = {"ssdo": Ssdo.Params(enabled=True)}     # an option, off by default
@@ -22,6 +23,7 @@ def glossy(roughness):
     return m.Material("shiny", albedo=(0.9, 0.9, 0.9), roughness=roughness, metallic=1.0)
 
 
+@on_both_backends
 @pytest.mark.parametrize("frames", [[0], [0, 1, 2]], ids=["first_frame", "with_previous_colour"])
 def test_ssdo_matches_oracle(gl_ctx, frames):
     scene = mgl_gi.load_scene(SCENES / "paper_room.toml")

@@ -26,6 +26,8 @@ from mgl_gi.passes.svgf_variance import SvgfVariance
 from mgl_gi.pipeline import Pipeline
 from mgl_gi.scene.load import parse_scene
 
+from gl_backends import on_both_backends
+
 H, W = 24, 40
 
 GLOSSY_SCENE = """
@@ -336,6 +338,7 @@ position = [0.4, 1.1, 2.9]
 look_at = [0.0, 0.6, 0.0]""")
 
 
+@on_both_backends
 def test_svgf_chain_on_path_traced_frames_matches_oracle(gl_ctx):
     """Three frames of a moving camera: the GL passes against the oracle chain fed with the
     same noisy path-traced buffers and the G-buffer (real motion vectors and silhouettes)."""
