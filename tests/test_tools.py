@@ -50,6 +50,17 @@ def test_bench_bounces_runs(tmp_path):
     assert "Compute against fragment entry" in (tmp_path / "results.md").read_text()
 
 
+def test_bench_backends_runs(tmp_path):
+    res = _run("bench_backends.py", "--sizes", "16x9", "--frames", "2", "--denoise", "none", "rnlm", tmp_path=tmp_path)
+    assert [(r["size"], r["denoise"]) for r in res["rows"]] == [("16x9", "none"), ("16x9", "rnlm")]
+    same_driver = res["renderers"]["egl"] == res["renderers"]["osmesa"]      # llvmpipe behind both here
+    for r in res["rows"]:
+        assert r["egl"]["wall_ms"] > 0 and r["osmesa"]["wall_ms"] > 0 and r["osmesa_over_egl"] > 0
+        assert r["bit_for_bit"] is True or not same_driver       # same Mesa: tests/test_backends.py
+    assert set(res["create_release_ms"]) == {"egl", "osmesa"}
+    assert "OSMesa / EGL" in (tmp_path / "results.md").read_text()
+
+
 def test_bench_bounces_unknown_method_is_one_line(tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_bounces.py"), "--denoise", "nlm",
@@ -58,7 +69,7 @@ def test_bench_bounces_unknown_method_is_one_line(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("tool, extra", [("bench_precision.py", []), ("bench_bounces.py", []),
+@pytest.mark.parametrize("tool, extra", [("bench_precision.py", []), ("bench_bounces.py", []), ("bench_backends.py", []),
                                          ("sweep.py", ["--scheduler", "synchronous"])])
 def test_bad_scene_is_one_line_exit_2(tmp_path, tool, extra):
     bad = tmp_path / "bad.toml"
