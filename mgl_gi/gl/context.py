@@ -21,6 +21,7 @@ import ctypes.util
 import os
 import sys
 import threading
+import weakref
 
 from ..errors import GLContextError
 
@@ -39,7 +40,6 @@ _HOW_TO = {
 
 _fallback_said = False           # "EGL failed, using OSMesa" is printed once per process
 _auto_choice: str | None = None  # once auto fell back to OSMesa, later contexts go there directly
-_lock = threading.Lock()
 
 
 def requested_backend(backend: str | None = None) -> str:
@@ -87,8 +87,8 @@ def release_context(ctx) -> None:
 
     Release the pipeline's GL objects first (Pipeline.release): they die with the context.
     """
-    if getattr(_bound, "ctx", None) is ctx:
-        _bound.ctx = None
+    if _bound_context() is ctx:
+        _bound.ref = None
     ctx.release()
 
 
@@ -109,16 +109,21 @@ def make_current(ctx) -> None:
     """
     if not getattr(ctx, "mgl_gi_standalone", False):
         return
-    previous = getattr(_bound, "ctx", None)
+    previous = _bound_context()
     if previous is not None and previous is not ctx:
         _unbind(previous)
     if ctx.mgl_gi_backend != "osmesa":
         ctx.mglo.__exit__(None, None, None)      # glcontext: eglMakeCurrent(no context)
     ctx.mglo.__enter__()
-    _bound.ctx = ctx
+    _bound.ref = weakref.ref(ctx)
 
 
-_bound = threading.local()           # the standalone context make_current bound last on this thread
+_bound = threading.local()           # .ref: the standalone context make_current bound last on this thread
+
+
+def _bound_context():
+    ref = getattr(_bound, "ref", None)
+    return ref() if ref is not None else None
 
 
 def _unbind(ctx) -> None:
@@ -159,10 +164,10 @@ def _create(backend: str, require: int):
         import moderngl
     except ImportError as e:
         raise GLContextError(f"moderngl is not installed ({e}); pip install moderngl") from None
-    previous = getattr(_bound, "ctx", None)      # a new context becomes current: unbind ours first
+    previous = _bound_context()                  # a new context becomes current: unbind ours first
     if previous is not None:
         _unbind(previous)
-        _bound.ctx = None
+        _bound.ref = None
     if backend == "osmesa":
         ctx = _create_osmesa(moderngl, require)
     else:
@@ -173,7 +178,7 @@ def _create(backend: str, require: int):
         raise _too_old(backend, require, version)
     ctx.mgl_gi_backend = backend
     ctx.mgl_gi_standalone = True
-    _bound.ctx = ctx
+    _bound.ref = weakref.ref(ctx)
     return ctx
 
 
@@ -315,8 +320,7 @@ def _create_osmesa(moderngl, require: int):
         raise _too_old("osmesa", require, _osmesa_offered(lib))
     try:
         native.__enter__()
-        with _lock:        # moderngl.create_context keeps the newest context in a module global
-            ctx = moderngl.create_context(require=require, standalone=True, context=native)
+        ctx = moderngl.create_context(require=require, standalone=True, context=native)
         ctx.mgl_gi_native = native
         return ctx
     except TypeError as e:
