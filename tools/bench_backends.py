@@ -25,25 +25,16 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+for _p in (ROOT, ROOT / "tools"):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
 
 import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import context_info, create_context, release_context  # noqa: E402
 from mgl_gi.pipeline import DENOISERS  # noqa: E402
+from bench_bounces import _size_list  # noqa: E402  (WIDTHxHEIGHT, space or comma separated)
 
 BACKENDS = ("egl", "osmesa")
-
-
-def _sizes(texts: list[str]) -> list[tuple[int, int]]:
-    out = []
-    for text in (t for chunk in texts for t in chunk.split(",") if t):
-        try:
-            w, h = (int(v) for v in text.lower().split("x"))
-        except ValueError:
-            raise SystemExit(f"bench_backends: expected WIDTHxHEIGHT, got {text!r}") from None
-        out.append((w, h))
-    return out
 
 
 def time_backends(scene, size, denoise: str, frames: int, ctxs: dict, warmup: int = 2) -> dict:
@@ -107,7 +98,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.frames < 1:
         ap.error("--frames must be positive")
-    sizes = _sizes(args.sizes)
+    try:
+        sizes = _size_list(args.sizes)
+    except argparse.ArgumentTypeError as e:
+        ap.error(str(e))
     try:
         scene = mgl_gi.load_scene(args.scene)
         ctxs = {b: create_context(backend=b) for b in BACKENDS}
