@@ -83,13 +83,15 @@ def create_context(require: int = REQUIRED_GL, backend: str | None = None):
 
 
 def release_context(ctx) -> None:
-    """Frees a context made by `create_context` (safe to call twice).
-
-    Release the pipeline's GL objects first (Pipeline.release): they die with the context.
-    """
+    """Destroys a standalone context made by `create_context`, and every GL object in it
+    (for OSMesa: OSMesaDestroyContext). A context made elsewhere (a window's) is left to its
+    owner; releasing twice is harmless."""
+    if not getattr(ctx, "mgl_gi_standalone", False):
+        return
     if _bound_context() is ctx:
         _bound.ref = None
-    ctx.release()
+    if type(ctx.mglo).__name__ != "InvalidObject":
+        ctx.release()
 
 
 def make_current(ctx) -> None:
