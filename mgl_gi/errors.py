@@ -21,3 +21,7 @@ class GLContextError(MglGiError):
 
 class ShaderError(MglGiError):
     """A GLSL compile or link error, with the shader file and line."""
+
+
+class SceneWarning(UserWarning):
+    """A scene renders, but not usefully (nothing emits light, no objects): one line naming the file."""

@@ -76,6 +76,18 @@ class _Reader:
             self.fail(name, f"an integer <= {maximum}", v)
         return int(v)
 
+    def limited(self, name, default=REQUIRED):
+        """A setting with a shared limit (mgl_gi.settings.LIMITS: the CLI and the API check the same)."""
+        from ..settings import LIMITS
+        v, given = self._get(name, default)
+        if not given:
+            return v
+        limit = LIMITS[name]
+        expected = limit.problem(v)
+        if expected is not None:
+            self.fail(name, expected, v)
+        return limit.kind(v)
+
     def string(self, name, default=REQUIRED, *, choices=None) -> str:
         v, given = self._get(name, default)
         if not given:
@@ -119,14 +131,25 @@ class _Reader:
                 self.fail(k, "a known key (unknown key; check its spelling)", k)
 
 
+def file_problem(path: Path) -> str | None:
+    """Why `path` is not a readable file ('<no such file>', '<File name too long>' ...), or None.
+    Path.is_file() raises for some errors (a name longer than the file system allows)."""
+    try:
+        if Path(path).is_file():
+            return None
+        return "<a folder>" if Path(path).is_dir() else "<no such file>"
+    except OSError as e:
+        return f"<{e.strerror or type(e).__name__}>"
+
+
 def _render(r: _Reader) -> m.RenderSettings:
     d = m.RenderSettings()
     out = m.RenderSettings(
-        width=r.integer("width", d.width, minimum=1, maximum=16384),
-        height=r.integer("height", d.height, minimum=1, maximum=16384),
-        spp=r.integer("spp", d.spp, minimum=1),
-        bounces=r.integer("bounces", d.bounces, minimum=0, maximum=16),
-        seed=r.integer("seed", d.seed, minimum=0, maximum=2**32 - 1))
+        width=r.limited("width", d.width),
+        height=r.limited("height", d.height),
+        spp=r.limited("spp", d.spp),
+        bounces=r.limited("bounces", d.bounces),
+        seed=r.limited("seed", d.seed))
     r.done()
     return out
 
@@ -229,8 +252,10 @@ def _torus(r: _Reader, mat: str) -> m.Torus:
 def _mesh(r: _Reader, mat: str, base: Path) -> m.Mesh:
     file = r.string("file")
     resolved = (base / file) if not Path(file).is_absolute() else Path(file)
-    if not resolved.is_file():
-        r.fail("file", "an existing mesh file (relative to the scene file's folder)", str(resolved))
+    problem = file_problem(resolved)
+    if problem is not None:
+        r.fail("file", "an existing mesh file (relative to the scene file's folder)",
+               str(resolved) if problem == "<no such file>" else f"<{resolved}: {problem[1:]}")
     from .mesh import MeshError, load_mesh_file     # trimesh is imported only for scenes with meshes
     try:
         load_mesh_file(resolved)                     # read once here (cached): errors name the key
@@ -285,8 +310,9 @@ def parse_scene(data: dict, path: Path) -> m.Scene:
 def load_scene(path) -> m.Scene:
     """Loads and validates a TOML scene file (DESIGN.md's format). Raises SceneError with one clear line."""
     path = Path(path)
-    if not path.is_file():
-        raise SceneError(path, "<file>", "an existing scene file", "<no such file>")
+    problem = file_problem(path)
+    if problem is not None:
+        raise SceneError(path, "<file>", "an existing scene file", problem)
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)
@@ -295,3 +321,21 @@ def load_scene(path) -> m.Scene:
     except (OSError, UnicodeDecodeError) as e:
         raise SceneError(path, "<file>", "a readable UTF-8 file", f"<{e}>") from None
     return parse_scene(data, path)
+
+
+def scene_warnings(scene: m.Scene) -> list[str]:
+    """What is missing from a scene that renders without error but cannot show anything useful:
+    no objects (only the sky shows), or nothing that emits light (the image is black).
+    One line each, naming the file; the CLI prints them, `Renderer` warns with SceneWarning."""
+    where = f"{scene.path}: " if scene.path else ""
+    out = []
+    if not scene.objects:
+        out.append(f"{where}the scene has no [[objects]]: only the sky shows")
+    light_power = [max(getattr(li, k)) for li in scene.lights
+                   for k in ("radiance", "intensity", "irradiance") if hasattr(li, k)]
+    used = {o.material for o in scene.objects}
+    emissive = [n for n, mat in scene.materials.items() if n in used and max(mat.emission) > 0]
+    if not any(p > 0 for p in light_power) and not emissive and max(scene.environment.radiance) <= 0:
+        out.append(f"{where}nothing emits light (no [[lights]] with power, no object with an emissive material, "
+                   "environment.radiance is black): the image will be black")
+    return out
