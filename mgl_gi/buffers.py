@@ -71,6 +71,19 @@ class BufferPool:
         """The #define that tells shaders the image format of the `half_ok` buffers."""
         return {"RADIANCE_FORMAT": "rgba16f" if self.precision == "half" else "rgba32f"}
 
+    def bytes_per_pixel(self, names) -> tuple[int, int]:
+        """(bytes per pixel of these buffers on the GL side, bytes per pixel of reading each back
+        once as `read` returns it: float32, or uint8 for 8-bit buffers). Unknown names are skipped."""
+        stored = readback = 0
+        for name in set(names):
+            if name not in BUFFERS:
+                continue
+            spec = self.spec(name)
+            size = {"f1": 1, "f2": 2}.get(spec.dtype, 4)
+            stored += spec.components * size
+            readback += spec.components * (1 if spec.dtype == "f1" else 4)
+        return stored, readback
+
     def __getitem__(self, name: str):
         if name not in self._textures:
             spec = self.spec(name)

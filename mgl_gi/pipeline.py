@@ -19,18 +19,21 @@ that run, and their GL-timed milliseconds, are reported per frame.
 """
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .buffers import PRECISIONS, BufferPool
-from .errors import MglGiError
-from .gl.context import create_context, make_current
+from . import capacity
+from .buffers import BUFFERS, BufferPool
+from .errors import MglGiError, SceneWarning
+from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
 from .passes.base import FrameContext, FrameSettings, RenderPass
-from .passes.compose import TONEMAPS, Compose
+from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
 from .passes.prepass import Prepass
 from .passes.rnlm_spatial import RnlmSpatial
@@ -42,10 +45,9 @@ from .passes.svgf_temporal import SvgfTemporal
 from .passes.svgf_variance import SvgfVariance
 from .scene import model as m
 from .scene.features import scene_features
+from .scene.load import scene_warnings
 from .scene.gpu import camera_uniforms, pack_scene
-
-DENOISERS = ("rnlm", "none", "svgf", "oidn")
-DEFAULT_DENOISER = "rnlm"
+from .settings import DEFAULT_DENOISER, DENOISERS, check, check_frame_settings, frame_settings  # noqa: F401
 RECONSTRUCTION_PASSES = (Ssao, Ssdo, RnlmTemporal, RnlmSpatial)
 SVGF_PASSES = (SvgfTemporal, SvgfVariance, SvgfAtrous)
 
@@ -74,6 +76,10 @@ def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
     unknown = sorted(set(params) - known)
     if unknown:
         raise MglGiError(f"parameters for unknown pass(es) {', '.join(unknown)} (passes: {', '.join(sorted(known))})")
+    for c in classes:
+        given = params.get(c.name)
+        if given is not None and not isinstance(given, c.Params):
+            raise MglGiError(f"pass_params['{c.name}']: expected {c.__name__}.Params(...), found {given!r}")
     return [c(params.get(c.name)) for c in classes]
 
 
@@ -87,32 +93,91 @@ class FrameStats:
 
 @dataclass
 class Pipeline:
-    """Renders the frames of one scene at one size on one GL context."""
+    """Renders the frames of one scene at one size on one GL context.
+
+    With `ctx` left as None the pipeline makes its own context and `release()` destroys
+    it (and everything in it); a context passed in stays the caller's, and `release()`
+    frees only what the pipeline made in it. `shaders` may be a ShaderCache to share
+    between pipelines on one context (the viewer's); its programs then stay the
+    caller's too. The size is checked against the GL driver's limits and the buffers'
+    memory against what is free before anything is allocated. A context manager:
+    `with Pipeline(...) as p:` releases on exit.
+    """
     scene: m.Scene
     settings: FrameSettings
     ctx: object = None
     pass_params: dict | None = None
     passes: list = field(default_factory=list)
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
+    shaders: ShaderCache | None = None
 
     def __post_init__(self):
-        if self.settings.tonemap not in TONEMAPS:
-            raise MglGiError(f"unknown tone map '{self.settings.tonemap}' (choose from {', '.join(TONEMAPS)})")
-        if self.settings.precision not in PRECISIONS:
-            raise MglGiError(f"unknown precision '{self.settings.precision}' (choose from {', '.join(PRECISIONS)})")
+        if not isinstance(self.scene, m.Scene):
+            raise MglGiError(f"scene: expected a Scene (mgl_gi.load_scene(path)), found {type(self.scene).__name__}")
+        if not isinstance(self.settings, FrameSettings):
+            raise MglGiError(f"settings: expected FrameSettings (mgl_gi.settings.frame_settings(...)), "
+                             f"found {type(self.settings).__name__}")
+        check_frame_settings(self.settings)
+        if self.ctx is not None and not hasattr(self.ctx, "texture"):
+            raise MglGiError(f"ctx: expected a moderngl.Context or None, found {type(self.ctx).__name__}")
+        # build the passes before any GL work: bad pass parameters fail without a context
+        passes = build_passes(self.settings.denoise, self.pass_params)
+        self._released = False
+        self._owns_ctx, self._owns_shaders = self.ctx is None, self.shaders is None
         self.ctx = self.ctx or create_context()
-        self.features = scene_features(self.scene)
-        if self.free_camera:        # select the reprojecting passes even if the file's camera is still
-            self.features = replace(self.features, has_motion=True)
-        self.shaders = ShaderCache(self.ctx)
-        self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.settings.precision)
-        self.passes = [p for p in build_passes(self.settings.denoise, self.pass_params)
-                       if p.needed(self.features, self.settings)]
-        self.timer = PassTimer(self.ctx)
+        try:
+            make_current(self.ctx)
+            self.features = scene_features(self.scene)
+            if self.free_camera:    # select the reprojecting passes even if the file's camera is still
+                self.features = replace(self.features, has_motion=True)
+            self.passes = [p for p in passes if p.needed(self.features, self.settings)]
+            self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.settings.precision)
+            self._check_capacity()
+            self.shaders = self.shaders or ShaderCache(self.ctx)
+            self.timer = PassTimer(self.ctx)
+        except BaseException:
+            if self._owns_ctx:
+                release_context(self.ctx)
+            raise
         self._ssbos: dict[int, object] = {}
         self._uploaded: dict[int, object] = {}
         self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
         self._state: dict = {}
+
+    def buffer_names(self) -> set[str]:
+        """The buffers the selected passes declare (they are created on first use)."""
+        return {"color", "display"} | {n for p in self.passes for n in tuple(p.reads) + tuple(p.writes)}
+
+    def memory_needed(self) -> tuple[int, int, str]:
+        """(bytes of the image buffers, bytes of reading each back once, a description): an
+        estimate from the buffers the selected passes declare, plus the fragment entry's
+        8-bit framebuffer."""
+        names = self.buffer_names()
+        stored, readback = self.buffers.bytes_per_pixel(names)
+        pixels = self.settings.width * self.settings.height
+        return pixels * (stored + 1), pixels * readback, f"{len(names)} buffers, {stored + 1} bytes a pixel"
+
+    def _check_capacity(self):
+        from .gl.memory import gpu_memory_free
+        s = self.settings
+        capacity.check_image_size(s.width, s.height, self.ctx.info)
+        device, host, what = self.memory_needed()
+        software = is_software_renderer(self.ctx)
+        capacity.check_memory(s.width, s.height, device, host, software,
+                              None if software else gpu_memory_free(self.ctx),
+                              capacity.host_memory_available(), what)
+
+    def _alive(self):
+        if self._released:
+            raise MglGiError("this Pipeline was released: make a new one to render again")
+        make_current(self.ctx)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
 
     @property
     def pass_names(self) -> list[str]:
@@ -161,7 +226,8 @@ class Pipeline:
         given, is called after each sample of the path tracer.
         """
         t0 = time.perf_counter()
-        make_current(self.ctx)
+        self._alive()
+        check("frame", frame)
         fc = self.frame_context(frame, camera, previous_camera, progress)
         for p in self.passes:
             with self.timer.measure(p.name, cpu=getattr(p, "cpu", False)):
@@ -171,7 +237,7 @@ class Pipeline:
         return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3)
 
     def read(self, name: str) -> np.ndarray:
-        make_current(self.ctx)
+        self._alive()
         return self.buffers.read(name)
 
     def reset_history(self):
@@ -179,12 +245,21 @@ class Pipeline:
         self._state.clear()
 
     def release(self):
+        """Frees the buffers, the scene's storage buffers and (if this pipeline made them) the
+        programs and the GL context. Releasing twice is harmless; rendering after it is an error."""
+        if self._released:
+            return
+        self._released = True
         make_current(self.ctx)
         self.buffers.release()
         for b in self._ssbos.values():
             b.release()
         self._ssbos.clear()
         self._uploaded.clear()
+        if self._owns_shaders:
+            self.shaders.release()
+        if self._owns_ctx:
+            release_context(self.ctx)
 
 
 AOV_BUFFERS = ("albedo", "normal", "depth", "motion", "diffuse", "specular", "position", "emission", "object_id")
@@ -194,30 +269,34 @@ class Renderer:
     """The Python API: render a scene's frames into NumPy arrays.
 
         scene = mgl_gi.load_scene("scenes/cornell.toml")
-        r = mgl_gi.Renderer(scene, width=160, height=90, spp=16)
-        out = r.render(frame=0)      # dict: color (HxWx3 float32 linear), display (HxWx3 uint8), AOVs
-        r.stats                      # per-frame pass timings
+        with mgl_gi.Renderer(scene, width=160, height=90, spp=16) as r:
+            out = r.render(frame=0)  # dict: color (HxWx3 float32 linear), display (HxWx3 uint8), AOVs
+            r.stats                  # per-frame pass timings
 
-    Arguments left as None come from the scene file's [render] table. `denoise` is one of
-    DENOISERS: "rnlm" (the paper's reconstruction; render frames in order for temporal
-    reuse), "none" (the raw path tracer's estimate), "svgf", "oidn"; left as None it is
-    "rnlm" at 1 spp and "none" for more samples per pixel (a reference is not filtered).
-    `jitter` left as None is on when spp > 1 (a box filter). `pass_params` maps pass names
-    to their Params.
+    `scene` is a Scene (mgl_gi.load_scene) or the path of a scene file. Arguments left as
+    None come from the scene file's [render] table; every value is checked against the
+    limits the scene file and the CLI use (mgl_gi.settings.LIMITS), with the same messages
+    (MglGiError). `denoise` is one of DENOISERS: "rnlm" (the paper's reconstruction; render
+    frames in order for temporal reuse), "none" (the raw path tracer's estimate), "svgf",
+    "oidn"; left as None it follows `settings.default_denoiser` (rnlm at 1 spp, none for
+    more: a reference is not filtered). `jitter` left as None follows
+    `settings.default_jitter` (on when spp > 1, a box filter). `pass_params` maps pass
+    names to their Params. With `ctx` left as None the renderer makes its own GL context
+    and `release()` (or leaving the `with` block) destroys it; a context passed in stays
+    the caller's. A released renderer refuses to render.
     """
 
-    def __init__(self, scene: m.Scene, width=None, height=None, spp=None, bounces=None, seed=None,
+    def __init__(self, scene, width=None, height=None, spp=None, bounces=None, seed=None,
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
                  tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None):
-        scene = scene.with_render(width=width, height=height, spp=spp, bounces=bounces, seed=seed)
-        r = scene.render
-        if jitter is None:
-            jitter = r.spp > 1          # many samples per pixel: antialias them (a box filter)
-        if denoise is None:             # 1 spp: the paper's reconstruction; many spp (a reference): as traced
-            denoise = DEFAULT_DENOISER if r.spp == 1 else "none"
+        scene = _as_scene(scene)
+        overrides = {"width": width, "height": height, "spp": spp, "bounces": bounces, "seed": seed}
+        scene = scene.with_render(**{k: check(k, v) for k, v in overrides.items() if v is not None})
         self.scene = scene
-        self.settings = FrameSettings(r.width, r.height, r.spp, r.bounces, r.seed, jitter, denoise, exposure, tonemap,
-                                      precision)
+        self.settings = frame_settings(scene.render, denoise=denoise, jitter=jitter, exposure=exposure,
+                                       tonemap=tonemap, precision=precision)
+        for text in scene_warnings(scene):
+            warnings.warn(text, SceneWarning, stacklevel=2)
         self.pipeline = Pipeline(scene, self.settings, ctx, pass_params)
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
@@ -227,7 +306,16 @@ class Renderer:
         return self.pipeline.ctx
 
     def render(self, frame: int = 0, aovs: tuple[str, ...] = AOV_BUFFERS) -> dict[str, np.ndarray]:
-        """Renders one frame; returns `color`, `display` and the requested AOV buffers."""
+        """Renders one frame; returns `color`, `display` and the requested AOV buffers (those
+        the selected passes made; a name no pass can make is an error)."""
+        if isinstance(aovs, str):
+            aovs = (aovs,)
+        unknown = [a for a in aovs if a not in BUFFERS]
+        if unknown:
+            raise MglGiError(f"aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
+                             f"(known: {', '.join(sorted(BUFFERS))})")
+        if self.pipeline._released:
+            raise MglGiError("this Renderer was released: make a new one to render again")
         self.stats.append(self.pipeline.render_frame(frame, progress=self.on_sample))
         out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
         for name in aovs:
@@ -237,4 +325,23 @@ class Renderer:
         return out
 
     def release(self):
+        """Frees the GPU resources (and the context, if the renderer made it). Idempotent."""
         self.pipeline.release()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
+
+
+def _as_scene(scene) -> m.Scene:
+    """A Scene as given, or loaded from a path; anything else is one clear line."""
+    if isinstance(scene, m.Scene):
+        return scene
+    if isinstance(scene, (str, os.PathLike)):
+        from .scene import load_scene
+        return load_scene(scene)
+    raise MglGiError(f"scene: expected a Scene (mgl_gi.load_scene(path)) or the path of a scene file, "
+                     f"found {type(scene).__name__}")

@@ -57,6 +57,14 @@ def make_current(ctx) -> None:
         ctx.mglo.__enter__()
 
 
+def release_context(ctx) -> None:
+    """Destroys a standalone context made by `create_context`, and every GL object in it
+    (textures, programs, buffers: a Pipeline that made its context frees it all this way).
+    A context made elsewhere (a window's) is left to its owner; releasing twice is harmless."""
+    if getattr(ctx, "mgl_gi_standalone", False) and type(ctx.mglo).__name__ != "InvalidObject":
+        ctx.release()
+
+
 def _offered_version(moderngl, kwargs):
     """(version_code, GL_VERSION) of the context the driver makes when nothing is required, or None."""
     try:

@@ -68,6 +68,13 @@ class StageProgram:
     def call(self) -> "Dispatch":
         return Dispatch(self)
 
+    def release(self) -> None:
+        """Frees the GL program (and the fragment entry's vertex array)."""
+        vao = getattr(self, "vao", None)
+        if vao is not None:
+            vao.release()
+        self.program.release()
+
 
 class Dispatch:
     """Binds named textures and uniforms for one run of a stage, then runs it over the image."""
@@ -160,3 +167,9 @@ class ShaderCache:
         if key not in self._programs:
             self._programs[key] = StageProgram(self.ctx, stage_file, defines or {}, self.entry)
         return self._programs[key]
+
+    def release(self) -> None:
+        """Frees every compiled program (a context shared by many pipelines would keep them all)."""
+        for program in self._programs.values():
+            program.release()
+        self._programs.clear()

@@ -18,6 +18,9 @@ class PassTimer:
         from .context import is_software_renderer
         self.ctx, self.enabled = ctx, enabled
         self._pending: list[tuple[str, object]] = []
+        # moderngl's queries cannot be released: each is made once and reused every frame
+        self._queries: dict[str, list] = {}
+        self._used: dict[str, int] = {}
         self._cpu: dict[str, float] = {}
         self._supported = (not is_software_renderer(ctx)) if use_queries is None else use_queries
         self.method = "gl_timer_query" if self._supported else "cpu_finish"
@@ -31,7 +34,7 @@ class PassTimer:
         query = None
         if self._supported and not cpu:
             try:
-                query = self.ctx.query(time=True)
+                query = self._query(name)
             except Exception:
                 self._supported = False
         if query is None:                  # no timer queries: CPU time around a finish
@@ -45,6 +48,14 @@ class PassTimer:
             yield
         self._pending.append((name, query))
 
+    def _query(self, name: str):
+        """The next unused timer query of pass `name` this frame (made on first need)."""
+        made, i = self._queries.setdefault(name, []), self._used.get(name, 0)
+        if i == len(made):
+            made.append(self.ctx.query(time=True))
+        self._used[name] = i + 1
+        return made[i]
+
     def collect(self) -> dict[str, float]:
         """Milliseconds per pass for the frame (summed when a pass ran more than once)."""
         out = dict(self._cpu)
@@ -52,4 +63,5 @@ class PassTimer:
             out[name] = out.get(name, 0.0) + q.elapsed / 1e6
         self._pending.clear()
         self._cpu = {}
+        self._used.clear()
         return out
