@@ -41,6 +41,9 @@ __all__ = [
     "read_image",
     "write_image",
     "format_frame_path",
+    "sequence_paths",
+    "check_outputs",
+    "write_json",
 ]
 
 
@@ -110,6 +113,8 @@ def atomic_write(path, write_fn: Callable[[str], object]) -> None:
     parent = os.path.dirname(os.path.abspath(path))
     stem, ext = os.path.splitext(os.path.basename(path))
     os.makedirs(parent, exist_ok=True)
+    # the stem is cut so the temporary name stays short (a 250-byte name must still work)
+    stem = stem.encode()[:max(1, 200 - len(ext.encode()))].decode(errors="ignore") or "out"
     tmp = os.path.join(parent, f".{stem}_{secrets.token_hex(6)}.tmp{ext}")
     try:
         write_fn(tmp)
@@ -127,13 +132,29 @@ def atomic_write(path, write_fn: Callable[[str], object]) -> None:
 
 
 def _guarded_write(path, write_fn: Callable[[str], object], what: str) -> None:
-    """atomic_write, turning library/OS errors into one-line OutputErrors."""
+    """atomic_write, turning library/OS errors into one-line OutputErrors that name *path*
+    (never the temporary file)."""
     try:
         atomic_write(path, write_fn)
     except OutputError:
         raise
+    except OSError as exc:
+        raise OutputError(f"{os.fspath(path)}: could not write {what}: {exc.strerror or _one_line(exc)}") from exc
     except Exception as exc:
         raise OutputError(f"{os.fspath(path)}: could not write {what}: {_one_line(exc)}") from exc
+
+
+def write_json(path, doc) -> None:
+    """Write *doc* as indented JSON (atomically; OutputError naming *path* on failure)."""
+    import json
+
+    text = json.dumps(doc, indent=2) + "\n"
+
+    def _write(tmp: str) -> None:
+        with open(tmp, "w") as f:
+            f.write(text)
+
+    _guarded_write(path, _write, "JSON")
 
 
 # --------------------------------------------------------------------------
@@ -488,20 +509,168 @@ def write_image(path, rgb, layers: Mapping[str, np.ndarray] | None = None,
             f"supported: {', '.join(SUPPORTED_WRITE_EXTENSIONS)}")
 
 
+def _frame_field(template: str) -> bool:
+    """Whether *template* numbers frames with a ``{frame...}`` field; OutputError (naming the
+    field) for any other field or a malformed brace."""
+    import string
+
+    hint = "use {frame}, e.g. out_{frame:04d}.exr; write {{ and }} for a literal brace"
+    has_frame = False
+    try:
+        for _literal, field, _spec, _conversion in string.Formatter().parse(template):
+            if field is None:
+                continue
+            if field != "frame":
+                raise OutputError(f"{template}: unknown field {{{field}}} in the output path ({hint})")
+            has_frame = True
+        template.format(frame=0)
+    except OutputError:
+        raise
+    except (KeyError, IndexError, ValueError, AttributeError, TypeError) as exc:
+        raise OutputError(
+            f"{template}: bad frame path template ({type(exc).__name__}: {_one_line(exc)}); {hint}") from exc
+    return has_frame
+
+
 def format_frame_path(template: str, frame: int) -> str:
     """Expand ``{frame}`` in an output path template with Python format syntax.
 
     ``format_frame_path("out_{frame:04d}.exr", 7) == "out_0007.exr"``.
-    A template that does not contain ``{frame`` is returned unchanged
-    (other braces included).  A bad format spec, or another ``{field}``,
-    raises :class:`OutputError` naming the template.
+    The path is a template: ``{{`` and ``}}`` stand for literal braces, and a
+    field other than ``{frame...}`` (``{x}``, ``{frame.real}``, ``{}``) or a
+    bad format spec raises :class:`OutputError` naming the template and the field.
     """
     template = os.fspath(template)
-    if "{frame" not in template:
-        return template
+    _frame_field(template)
+    return template.format(frame=frame)
+
+
+#: The suffix added to an output path without {frame} when several frames are rendered.
+AUTO_FRAME_SUFFIX = "_{frame:04d}"
+
+
+def sequence_paths(template: str, frames: int) -> list[str]:
+    """The file each of frames 0..frames-1 is written to.
+
+    A template with ``{frame...}`` is expanded per frame; without one, a single
+    frame goes to the path itself and several frames get the automatic suffix
+    before the extension (``seq.png`` -> ``seq_0000.png``, ``seq_0001.png``, ...).
+    Two frames that would land in one file raise :class:`OutputError`.
+    """
+    template = os.fspath(template)
+    if not _frame_field(template) and frames > 1:
+        stem, ext = os.path.splitext(template)
+        template = stem + AUTO_FRAME_SUFFIX + ext
+    paths = [template.format(frame=f) for f in range(frames)]
+    seen: dict[str, int] = {}
+    for f, p in enumerate(paths):
+        if p in seen:
+            raise OutputError(f"{template}: frames {seen[p]} and {f} would both be written to {p} "
+                              "(the template must give each frame its own name)")
+        seen[p] = f
+    return paths
+
+
+# --------------------------------------------------------------------------
+# checking where a command will write, before it works
+# --------------------------------------------------------------------------
+
+def _identity(path: str):
+    """(device, inode) of an existing file, else None."""
     try:
-        return template.format(frame=frame)
-    except (KeyError, IndexError, ValueError, AttributeError, TypeError) as exc:
-        raise OutputError(
-            f"{template}: bad frame path template ({type(exc).__name__}: {_one_line(exc)}); "
-            "use e.g. 'out_{frame:04d}.exr'") from exc
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino)
+
+
+def _name_max(folder: str) -> int:
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        return 255
+
+
+def _nearest_existing(folder: str) -> str:
+    while folder and not os.path.lexists(folder):
+        up = os.path.dirname(folder)
+        if up == folder:
+            break
+        folder = up
+    return folder or os.curdir
+
+
+def check_outputs(outputs, inputs=()) -> None:
+    """Checks every file a command will write before it does any work.
+
+    *outputs* holds ``(option, path, extensions)`` triples (``("--stats", "s.json",
+    (".json",))``; a sequence repeats the option once per frame), *inputs* ``(what, path)``
+    pairs of files the command reads (the scene file, its meshes). Raises
+    :class:`OutputError`, one line naming the option and the path as given, when a path
+
+    * does not end in one of its *extensions*,
+    * is a folder, or ends in a separator,
+    * is the same file as an input (nothing the user owns is overwritten) or another output,
+    * has a name longer than the file system allows,
+    * lies where no file can be made: under a file, or in a folder that refuses a new file
+      (checked by creating and removing an empty hidden file in the nearest existing folder).
+    """
+    taken: dict = {}
+    for what, path in inputs:
+        path = os.fspath(path)
+        taken[os.path.realpath(path)] = what
+        ident = _identity(path)
+        if ident is not None:
+            taken[ident] = what
+    real_parents: dict[str, str] = {}
+    probed: dict[str, str | None] = {}
+    name_max: dict[str, int] = {}
+    for option, path, extensions in outputs:
+        path = os.fspath(path)
+        where = f"{option} {path}"
+        if not path or path.endswith((os.sep, "/")) or os.path.isdir(path):
+            raise OutputError(f"{where}: is a folder; give a file name")
+        ext = _ext(path)
+        if extensions and ext not in extensions:
+            raise OutputError(f"{where}: must end in {' or '.join(extensions)} (found {ext or 'no extension'!r})")
+        parent = os.path.dirname(os.path.abspath(path))
+        if parent not in real_parents:
+            real_parents[parent] = os.path.realpath(parent)
+        real = os.path.join(real_parents[parent], os.path.basename(path))
+        ident = _identity(path)
+        for key in (real, ident):
+            if key is not None and key in taken:
+                other = taken[key]
+                raise OutputError(f"{where}: is also {other}; refusing to overwrite it"
+                                  if not other.startswith("-") else f"{where}: is also the {other} file")
+        taken[real] = option
+        if ident is not None:
+            taken[ident] = option
+        if parent not in probed:
+            probed[parent] = _folder_problem(parent)
+            name_max[parent] = _name_max(_nearest_existing(parent))
+        limit = name_max[parent]
+        for part in os.path.abspath(path).split(os.sep):
+            if len(part.encode()) > limit:
+                raise OutputError(f"{where}: a name of {len(part.encode())} bytes, longer than the file system "
+                                  f"allows ({limit})")
+        if probed[parent] is not None:
+            raise OutputError(f"{where}: {probed[parent]}")
+
+
+def _folder_problem(folder: str) -> str | None:
+    """Why no file can be created in *folder* (made if missing), or None."""
+    existing = _nearest_existing(folder)
+    if not os.path.isdir(existing):
+        return f"{existing} is a file, not a folder"
+    import tempfile
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".mgl_gi_probe_", dir=existing)
+    except OSError as exc:
+        return f"cannot write in {existing} ({exc.strerror or _one_line(exc)})"
+    os.close(fd)
+    try:
+        os.remove(probe)
+    except OSError:  # pragma: no cover - best effort
+        pass
+    return None
