@@ -22,7 +22,6 @@ Without a display it says, in one line, how to get one (Xvfb on a server).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import re
@@ -357,12 +356,10 @@ HELP = """mgl-gi view keys
   H              this help                               Esc   quit"""
 
 
-def _settings(scene, denoise: str, exposure: float, tonemap: str):
-    """FrameSettings as `Renderer` makes them (many samples per pixel: jittered)."""
-    from .passes.base import FrameSettings
-    r = scene.render
-    return FrameSettings(width=r.width, height=r.height, spp=r.spp, bounces=r.bounces, seed=r.seed,
-                         jitter=r.spp > 1, denoise=denoise, exposure=exposure, tonemap=tonemap)
+def _settings(scene, denoise: str | None, exposure: float, tonemap: str, jitter: bool | None = None):
+    """FrameSettings as `Renderer` makes them (settings.frame_settings: the same rules and checks)."""
+    from .settings import frame_settings
+    return frame_settings(scene.render, denoise=denoise, jitter=jitter, exposure=exposure, tonemap=tonemap)
 
 
 class Viewer:
@@ -370,7 +367,9 @@ class Viewer:
 
     def __init__(self, scene, denoise: str, exposure: float, tonemap: str, view: str = "beauty",
                  scale: float = 1.0, free_camera: bool = True, visible: bool = True, vsync: bool = False,
-                 output_dir: Path = Path("."), camera_file: Path | None = None, quiet: bool = False):
+                 output_dir: Path = Path("."), camera_file: Path | None = None, quiet: bool = False,
+                 jitter: bool | None = None):
+        from .gl.dispatch import ShaderCache
         from .scene.gpu import scene_extent
         self.scene = scene
         self.free_camera = free_camera
@@ -379,12 +378,14 @@ class Viewer:
         self.camera_file = Path(camera_file) if camera_file else self.output_dir / "camera_keys.toml"
         self.extent = scene_extent(scene)
         self.depth_scale = 0.5 * self.extent
-        self.settings = _settings(scene, denoise, exposure, tonemap)
+        self.jitter_choice = jitter          # None: the rule (settings.default_jitter) as spp changes
+        self.settings = _settings(scene, denoise, exposure, tonemap, jitter)
         r = scene.render
         self.glfw, self.window, self.ctx = open_window(max(1, round(r.width * scale)), max(1, round(r.height * scale)),
                                                        "mgl-gi view", visible=visible, vsync=vsync)
-        self.pipeline = None
+        self.pipeline = self.shaders = None
         try:
+            self.shaders = ShaderCache(self.ctx)   # the viewer's: every pipeline it builds shares it
             self.blitter = Blitter(self.ctx)
             self._build_pipeline()
         except BaseException:
@@ -404,18 +405,22 @@ class Viewer:
     def _build_pipeline(self):
         from .pipeline import Pipeline
         old = self.pipeline
-        new = Pipeline(self.scene, self.settings, self.ctx, free_camera=self.free_camera)
+        # same context: the compiled programs are kept (the viewer's ShaderCache)
+        new = Pipeline(self.scene, self.settings, self.ctx, free_camera=self.free_camera, shaders=self.shaders)
         if old is not None:
-            new.shaders = old.shaders        # same context: keep the compiled programs
             old.release()
         self.pipeline = new
 
     def change_settings(self, **changes):
-        from .pipeline import build_passes
-        if "spp" in changes:
-            changes["jitter"] = changes["spp"] > 1
+        from .settings import check_frame_settings, default_jitter
+        if "spp" in changes and self.jitter_choice is None:
+            changes["jitter"] = default_jitter(changes["spp"])
         new = replace(self.settings, **changes)
-        build_passes(new.denoise)            # validates the denoiser's name
+        try:
+            check_frame_settings(new)        # the limits every other way in uses
+        except MglGiError as e:
+            self._say(f"{e}; settings unchanged")
+            return
         rebuild = any(getattr(new, k) != getattr(self.settings, k) for k in ("spp", "bounces", "denoise", "jitter"))
         self.settings = new
         if rebuild:
@@ -609,10 +614,10 @@ class Viewer:
         if screenshot is not None:
             self.screenshot(screenshot)
         if stats_json is not None:
-            from .io import atomic_write
+            from .io import write_json
             data = {"device": self.ctx.info.get("GL_RENDERER", "?"), "width": self.settings.width,
                     "height": self.settings.height, "passes": self.pipeline.pass_names, "frames": self.history}
-            atomic_write(str(stats_json), lambda tmp: Path(tmp).write_text(json.dumps(data, indent=1)))
+            write_json(stats_json, data)
         if self.history:
             loop = np.median([h["loop_ms"] for h in self.history])
             self._say(f"{len(self.history)} frames, median {loop:.1f} ms/frame "
@@ -624,9 +629,7 @@ class Viewer:
         """Writes STEM.png (the shown view, at the render size) and STEM.exr (the linear beauty
         as R,G,B and every buffer this pipeline has as a layer)."""
         from .io import LAYER_CHANNELS, write_exr, write_png
-        path = Path(path)
-        stem = path.with_suffix("") if path.suffix.lower() in (".png", ".exr") else path
-        png, exr = stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".exr")
+        png, exr = _screenshot_paths(Path(path))
         png.parent.mkdir(parents=True, exist_ok=True)
         rgb = self.blitter.capture(self._shown_texture(), self.view, self.settings, self.depth_scale)
         self.ctx.screen.use()
@@ -673,6 +676,8 @@ class Viewer:
     def close(self):
         if self.pipeline is not None:
             self.pipeline.release()
+        if self.shaders is not None:
+            self.shaders.release()
         self.glfw.terminate()
 
 
@@ -680,102 +685,105 @@ class Viewer:
 # Command line
 # --------------------------------------------------------------------------------------------
 
+DEFAULT_SCENE = "cornell"
+
+
 def _configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    from .pipeline import DENOISERS
-    p.add_argument("scene", nargs="?", default=None,
-                   help="scene file, or the name of a built-in scene (default: cornell)")
-    p.add_argument("--width", type=int, help="render width in pixels (default: the scene's [render])")
-    p.add_argument("--height", type=int, help="render height in pixels")
-    p.add_argument("--spp", type=int, help="samples per pixel per frame")
-    p.add_argument("--bounces", type=int, help="scattering events per path")
-    p.add_argument("--seed", type=int, help="RNG seed")
-    p.add_argument("--denoise", default="rnlm" if "rnlm" in DENOISERS else DENOISERS[0],
-                   help=f"denoiser ({', '.join(DENOISERS)}); N switches it in the window")
-    p.add_argument("--exposure", type=float, default=0.0, help="stops")
-    p.add_argument("--tonemap", default="clamp", help="clamp, reinhard or aces")
+    """The view-only options (the scene, size, sampling and display options are
+    options.shared_options, the same as `mgl-gi render`'s)."""
+    from .options import limit_help, limited
     p.add_argument("--show", default="beauty", metavar="VIEW",
                    help=f"buffer shown first ({', '.join(n.replace(' ', '_') for n in VIEW_NAMES)})")
-    p.add_argument("--scale", type=float, help="window size / render size (default 2 up to 640 pixels wide, "
-                   "else 1; screenshots are at the render size)")
+    p.add_argument("--scale", type=limited("scale"),
+                   help=limit_help("scale", "window size / render size; screenshots are at the render size",
+                                   "2 up to 640 pixels wide, else 1"))
     p.add_argument("--vsync", action="store_true", help="wait for the display's refresh (off: frame time is the renderer's)")
-    p.add_argument("--frames", type=int, help="scripted: fly the scene's camera path for N frames, then exit")
+    p.add_argument("--frames", type=limited("frames"),
+                   help=limit_help("frames", "scripted: fly the scene's camera path for N frames, then exit",
+                                   "interactive"))
     p.add_argument("--screenshot", type=Path, metavar="PATH",
                    help="scripted: save the last frame as PATH (.png and .exr, same stem)")
-    p.add_argument("--stats-json", type=Path, metavar="PATH", help="scripted: per-frame timings as JSON")
+    p.add_argument("--stats-json", type=Path, metavar="PATH.json", help="scripted: per-frame timings as JSON")
     p.add_argument("--output-dir", type=Path, default=Path("."), help="where the P key saves screenshots")
-    p.add_argument("--camera-file", type=Path, help="where the C key appends camera keys (default OUTPUT_DIR/camera_keys.toml)")
+    p.add_argument("--camera-file", type=Path, metavar="PATH.toml",
+                   help="where the C key appends camera keys (default OUTPUT_DIR/camera_keys.toml)")
     p.add_argument("--hidden", action="store_true", help="scripted: do not show the window")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Adds `view` to the `mgl-gi` command's subparsers; `run` is its handler (set as `func`)."""
+    from .options import shared_options
     p = subparsers.add_parser("view", help="fly through a scene in a window with the live pipeline",
                               description=__doc__.split("\n\n")[0], epilog=HELP,
+                              parents=[shared_options(DEFAULT_SCENE)],
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     _configure(p)
     p.set_defaults(func=run)
     return p
 
 
-def _load(args):
-    from .resources import builtin_scene
-    from .scene import load_scene
-    path = Path(args.scene) if args.scene else builtin_scene("cornell")
-    if args.scene and not path.exists() and builtin_scene(args.scene).exists():
-        path = builtin_scene(args.scene)
-    scene = load_scene(path)
-    for name in ("width", "height", "spp"):
-        v = getattr(args, name)
-        if v is not None and v < 1:
-            raise MglGiError(f"--{name} must be at least 1, got {v}")
-    if args.bounces is not None and not 0 <= args.bounces <= 16:
-        raise MglGiError(f"--bounces must be in 0..16, got {args.bounces}")
-    return scene.with_render(width=args.width, height=args.height, spp=args.spp, bounces=args.bounces, seed=args.seed)
+def _screenshot_paths(path: Path) -> tuple[Path, Path]:
+    """STEM.png and STEM.exr for a screenshot PATH (with or without .png/.exr)."""
+    stem = path.with_suffix("") if path.suffix.lower() in (".png", ".exr") else path
+    return stem.with_name(stem.name + ".png"), stem.with_name(stem.name + ".exr")
+
+
+def _check_outputs(args, scene) -> None:
+    """Every file the viewer may write, checked before a window opens (io.check_outputs)."""
+    from .io import check_outputs
+    from .options import scene_inputs
+    outputs = []
+    if args.screenshot is not None:
+        png, exr = _screenshot_paths(args.screenshot)
+        outputs += [("--screenshot", png, (".png",)), ("--screenshot", exr, (".exr",))]
+    if args.stats_json is not None:
+        outputs.append(("--stats-json", args.stats_json, (".json",)))
+    camera_file = args.camera_file or args.output_dir / "camera_keys.toml"
+    if args.output_dir.exists() and not args.output_dir.is_dir():
+        raise MglGiError(f"--output-dir {args.output_dir}: is a file, not a folder")
+    outputs.append(("--camera-file", camera_file, ()))       # appended to, never the scene
+    check_outputs(outputs, scene_inputs(scene))
 
 
 def run(args) -> int:
     """Runs the viewer for parsed arguments; returns the exit code (2 with one line on errors)."""
+    from .options import run_guarded
+    return run_guarded(_run, args, "mgl-gi view")
+
+
+def _run(args) -> int:
+    from .options import frame_settings_arg, load_scene_arg, print_scene_warnings
     viewer = None
     try:
-        if args.frames is not None and args.frames < 1:
-            raise MglGiError(f"--frames must be at least 1, got {args.frames}")
         if args.screenshot is not None and args.frames is None:
             raise MglGiError("--screenshot needs --frames N (interactively, press P)")
-        if args.scale is not None and args.scale <= 0:
-            raise MglGiError(f"--scale must be positive, got {args.scale}")
-        from .passes.compose import TONEMAPS
-        from .pipeline import build_passes
-        build_passes(args.denoise)           # bad names fail before a window opens
-        if args.tonemap not in TONEMAPS:
-            raise MglGiError(f"unknown tone map '{args.tonemap}' (choose from {', '.join(TONEMAPS)})")
         view_by_name(args.show)
-        scene = _load(args)
+        scene = load_scene_arg(args, DEFAULT_SCENE)
+        settings = frame_settings_arg(scene, args)        # the checks `mgl-gi render` and Renderer make
+        _check_outputs(args, scene)
         if not has_display():                # the arguments are fine; the machine lacks a screen
             raise DisplayError(NO_DISPLAY)
+        print_scene_warnings(scene, "mgl-gi view")
         scripted = args.frames is not None
         scale = args.scale if args.scale is not None else (2.0 if scene.render.width <= 640 else 1.0)
-        viewer = Viewer(scene, args.denoise, args.exposure, args.tonemap, view=args.show, scale=scale,
+        viewer = Viewer(scene, settings.denoise, args.exposure, args.tonemap, view=args.show, scale=scale,
                         free_camera=not scripted,   # scripted: the scene's own path, as the headless renderer
                         visible=not args.hidden, vsync=args.vsync, output_dir=args.output_dir,
-                        camera_file=args.camera_file, quiet=args.quiet)
+                        camera_file=args.camera_file, quiet=args.quiet, jitter=args.jitter)
         if scripted:
             return viewer.run_scripted(args.frames, args.screenshot, args.stats_json)
         return viewer.run_interactive()
-    except MglGiError as e:
-        print(f"mgl-gi view: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
     finally:
         if viewer is not None:
             viewer.close()
 
 
 def main(argv=None) -> int:
-    p = _configure(argparse.ArgumentParser(prog="mgl-gi view", description=__doc__.split("\n\n")[0],
-                                           epilog=HELP, formatter_class=argparse.RawDescriptionHelpFormatter))
+    from .options import OneLineParser, shared_options
+    p = _configure(OneLineParser(prog="mgl-gi view", description=__doc__.split("\n\n")[0], epilog=HELP,
+                                 parents=[shared_options(DEFAULT_SCENE)],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter))
     return run(p.parse_args(argv))
 
 

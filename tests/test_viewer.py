@@ -272,7 +272,7 @@ def test_no_display_says_how_to_run_it():
 
 @pytest.mark.parametrize("case, args, words", [
     (0, ["--screenshot", "x.png"], "--frames"),
-    (1, ["--frames", "0"], "at least 1"),
+    (1, ["--frames", "0"], "expected an integer >= 1, found 0"),   # the limit render and the scene file use
 ])
 def test_bad_arguments_are_one_line(case, args, words):
     r = _viewer(args, display=None, timeout=60)
