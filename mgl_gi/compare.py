@@ -3,7 +3,9 @@
 EXR, PNG or NPY in (mgl_gi.io.read_image: linear values; PNG is sRGB-decoded). The numbers
 are those of mgl_gi.metrics.compare (relMSE, RMSE, SMAPE on linear values; PSNR, SSIM, FLIP
 on tone-mapped images) and, with --hdr-flip, mean HDR-FLIP. A file that cannot be read, or
-images of different sizes, give one line on stderr and exit code 2.
+images of different shapes, or a side whose pixels are mostly NaN/Inf, give one line on
+stderr and exit code 2; a few NaN/Inf pixels are counted on both sides, scored as 0 and
+named in a warning line.
 
 The lead wires this into mgl_gi/cli.py with `compare.add_parser(subparsers)`; the parser's
 `func` default is `run`. It also runs alone: `python -m mgl_gi.compare TEST REF`.
@@ -15,10 +17,16 @@ import json
 import math
 import sys
 
-ORDER = ("relmse", "rmse", "psnr", "ssim", "smape", "flip", "hdr_flip", "nonfinite")
+ORDER = ("relmse", "rmse", "psnr", "ssim", "smape", "flip", "hdr_flip", "nonfinite", "nonfinite_test_pixels",
+         "nonfinite_ref_pixels")
 _DOC = {"relmse": "mean (x-y)^2/(y^2+0.01), linear", "rmse": "linear", "psnr": "dB, tone-mapped",
         "ssim": "tone-mapped", "smape": "linear", "flip": "mean LDR-FLIP, tone-mapped",
-        "hdr_flip": "mean HDR-FLIP, linear", "nonfinite": "NaN/Inf values in TEST (set to 0)"}
+        "hdr_flip": "mean HDR-FLIP, linear", "nonfinite": "NaN/Inf values in TEST (set to 0)",
+        "nonfinite_test_pixels": "pixels of TEST with a NaN/Inf channel (set to 0)",
+        "nonfinite_ref_pixels": "pixels of REF with a NaN/Inf channel (set to 0)"}
+
+#: More than this fraction of a side's pixels non-finite: not an image to score (exit 2).
+MOSTLY_NONFINITE = 0.5
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -38,21 +46,46 @@ def _arguments(p: argparse.ArgumentParser) -> None:
 
 
 def compare_files(test: str, ref: str, hdr_flip: bool = False) -> dict:
-    """The metrics of two image files (raises MglGiError or ValueError on bad input)."""
+    """The metrics of two image files (raises MglGiError or ValueError on bad input).
+
+    Non-finite pixels (a NaN or Inf in any channel) are counted on both sides
+    (`nonfinite_test_pixels`, `nonfinite_ref_pixels`) and scored as 0; a side whose pixels
+    are mostly non-finite (> MOSTLY_NONFINITE) is refused with MglGiError."""
+    import numpy as np
+
     from . import metrics
+    from .errors import MglGiError
     from .io import read_image
     x, y = read_image(test), read_image(ref)
     if x.ndim == 3 and x.shape[-1] == 4:
         x = x[..., :3]
     if y.ndim == 3 and y.shape[-1] == 4:
         y = y[..., :3]
+    for path, a in ((test, x), (ref, y)):
+        if a.ndim not in (2, 3) or a.size == 0:
+            raise ValueError(f"{path}: expected an H x W or H x W x C image, found shape {_shape(a)}")
     if x.shape != y.shape:
-        raise ValueError(f"{test} is {'x'.join(map(str, x.shape))} but {ref} is {'x'.join(map(str, y.shape))}: "
-                         f"the images must have the same size")
+        raise ValueError(f"{test} is {_shape(x)} but {ref} is {_shape(y)}: the images must have the same "
+                         f"height, width and channels")
+    bad = {}
+    for side, path, a in (("test", test, x), ("ref", ref, y)):
+        per_pixel = ~np.isfinite(a) if a.ndim == 2 else ~np.isfinite(a).all(axis=-1)
+        bad[side] = int(np.count_nonzero(per_pixel))
+        total = per_pixel.size
+        if bad[side] > MOSTLY_NONFINITE * total:
+            raise MglGiError(f"{path}: {bad[side]} of {total} pixels are NaN or infinite: not an image to "
+                             f"{'score' if side == 'test' else 'score against'}")
     out = metrics.compare(x, y)
     if hdr_flip:
         out["hdr_flip"] = metrics.hdr_flip(x, y)
+    out["nonfinite_test_pixels"], out["nonfinite_ref_pixels"] = bad["test"], bad["ref"]
     return out
+
+
+def _shape(a) -> str:
+    """'90x160x3 (H x W x C)' or '90x160 (H x W, one channel)'."""
+    dims = "x".join(map(str, a.shape))
+    return f"{dims} (H x W, one channel)" if a.ndim == 2 else (f"{dims} (H x W x C)" if a.ndim == 3 else dims)
 
 
 def _fmt(v) -> str:
@@ -91,6 +124,11 @@ def run(args) -> int:
     except (MglGiError, ValueError, OSError) as e:
         print(f"mgl-gi compare: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
+    for side, path in (("test", args.test), ("ref", args.ref)):
+        n = values[f"nonfinite_{side}_pixels"]
+        if n:
+            print(f"mgl-gi compare: warning: {path}: {n} pixel{'s' * (n != 1)} with NaN or Inf (scored as 0)",
+                  file=sys.stderr)
     if args.json:
         print(json.dumps({"test": args.test, "ref": args.ref, **_json_safe(values)}))
     else:
@@ -99,9 +137,10 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="mgl-gi compare", description=__doc__.split("\n\n")[0])
+    from .options import OneLineParser, run_guarded
+    p = OneLineParser(prog="mgl-gi compare", description=__doc__.split("\n\n")[0])
     _arguments(p)
-    return run(p.parse_args(argv))
+    return run_guarded(run, p.parse_args(argv), "mgl-gi compare")
 
 
 if __name__ == "__main__":
