@@ -113,6 +113,9 @@ def _read(path: str) -> MeshData:
         raise MeshError(f"{path}: not a mesh format mgl_gi reads (use {', '.join(MESH_SUFFIXES)})")
     try:
         scene = trimesh.load_scene(path, process=False)
+    except ImportError as e:     # a package trimesh needs for this file is missing: say which
+        raise MeshError(f"{path}: reading this file needs the Python package '{e.name or e}', which is not "
+                        f"installed (pip install {e.name or 'it'})") from None
     except Exception as e:       # trimesh raises many kinds; the user needs one line
         text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise MeshError(f"{path}: cannot read the mesh file ({text})") from None
