@@ -227,7 +227,10 @@ def main(argv: list[str] | None = None) -> int:
     line) for anything unexpected; --debug or MGL_GI_DEBUG=1 adds the traceback."""
     from .options import run_guarded
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:           # --help, --version, or a bad argument (one line already printed)
+        return int(e.code or 0) if not isinstance(e.code, str) else 2
     return run_guarded(args.func, args, "mgl-gi")
 
 
