@@ -22,7 +22,6 @@ import mgl_gi
 from mgl_gi import capacity, io
 from mgl_gi.cli import build_parser, main
 from mgl_gi.errors import MglGiError, SceneError, SceneWarning
-from mgl_gi.settings import LIMITS
 
 ROOT = Path(__file__).resolve().parent.parent
 CORNELL = ROOT / "scenes" / "cornell.toml"
@@ -232,10 +231,16 @@ def test_output_in_a_folder_that_refuses_files(scene_copy, tmp_path, capsys, no_
 
 
 def test_a_late_write_error_names_the_users_path(tmp_path):
-    (tmp_path / "f").write_text("a file")
+    """A folder that exists but takes no new file (checked only by check_outputs): the writer's
+    error must name the path given, not its hidden temporary file."""
+    if os.geteuid() == 0 and os.path.isdir("/proc/self"):
+        target = Path("/proc/mgl_gi_x.png")            # root may write anywhere but in /proc
+    else:
+        (tmp_path / "ro").mkdir(mode=0o555)
+        target = tmp_path / "ro" / "x.png"
     with pytest.raises(io.OutputError) as info:
-        io.write_png(tmp_path / "f" / "x.png", np.zeros((2, 2, 3), np.uint8))
-    assert str(info.value).startswith(str(tmp_path / "f" / "x.png")) and ".tmp" not in str(info.value)
+        io.write_png(target, np.zeros((2, 2, 3), np.uint8))
+    assert str(info.value).startswith(f"{target}: could not write PNG") and ".tmp" not in str(info.value)
 
 
 def test_a_long_but_legal_name_can_be_written(tmp_path):
