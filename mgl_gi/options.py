@@ -73,9 +73,11 @@ def shared_options(default_scene: str) -> argparse.ArgumentParser:
                         f"default: {default_scene}")
     g = p.add_argument_group("image and sampling (override the scene file's [render] table)")
     g.add_argument("--width", type=limited("width"),
-                   help=limit_help("width", "image width in pixels", f"the scene's [render], else {d.width}"))
+                   help=limit_help("width", "image width in pixels; a GL driver may allow less",
+                                   f"the scene's [render], else {d.width}"))
     g.add_argument("--height", type=limited("height"),
-                   help=limit_help("height", "image height in pixels", f"the scene's [render], else {d.height}"))
+                   help=limit_help("height", "image height in pixels; a GL driver may allow less",
+                                   f"the scene's [render], else {d.height}"))
     g.add_argument("--spp", type=limited("spp"),
                    help=limit_help("spp", "samples per pixel averaged inside each frame (references: 4096)",
                                    f"the scene's [render], else {d.spp}"))
@@ -96,7 +98,7 @@ def shared_options(default_scene: str) -> argparse.ArgumentParser:
     g.add_argument("--tonemap", choices=tuple(TONEMAPS), default="clamp",
                    help="tone map of the displayed image (default clamp)")
     p.add_argument("--quiet", "-q", action="store_true",
-                   help="no progress bar and no summary (errors and warnings still print)")
+                   help="print only errors and warnings (no progress bar, no summary)")
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help=f"show the traceback of an error (also: {DEBUG_ENV}=1)")
     return p
