@@ -7,10 +7,10 @@ the reconstruction of Malipatil & Manvi (recursive non-local means, SSAO, SSDO).
     scene = mgl_gi.load_scene("scenes/cornell.toml")
     image = mgl_gi.Renderer(scene, width=160, height=90).render()["color"]
 """
-from .errors import GLContextError, MglGiError, SceneError, ShaderError
+from .errors import GLContextError, MglGiError, SceneError, SceneWarning, ShaderError
 from .scene import load_scene, scene_features
 from .pipeline import Renderer
 
 __version__ = "0.1.0"
 __all__ = ["load_scene", "scene_features", "Renderer", "MglGiError", "SceneError", "GLContextError",
-           "ShaderError", "__version__"]
+           "ShaderError", "SceneWarning", "__version__"]
