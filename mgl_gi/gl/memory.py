@@ -2,7 +2,9 @@
 
 Core OpenGL has no such query; NVIDIA's and AMD's drivers answer these two extensions.
 moderngl does not expose glGetIntegerv, so it is called through ctypes on the function
-the context's loader gives (eglGetProcAddress, else the GL library's own symbol).
+eglGetProcAddress gives; only for the EGL contexts `create_context` makes. Not yet run on
+a GPU in this project's tests (llvmpipe has neither extension): a driver that answers
+nothing leaves the check to the machine's memory alone.
 """
 from __future__ import annotations
 
@@ -14,8 +16,11 @@ GL_TEXTURE_FREE_MEMORY_ATI = 0x87FC                          # four ints, the fi
 
 
 def _get_integerv():
+    """glGetIntegerv as EGL hands it out (the headless contexts mgl_gi makes are EGL's)."""
     proto = ctypes.CFUNCTYPE(None, ctypes.c_uint, ctypes.POINTER(ctypes.c_int))
-    for lib in ("libEGL.so.1", "libEGL.so"):
+    for lib in ("libEGL.so.1", "libEGL.so", ctypes.util.find_library("EGL")):
+        if not lib:
+            continue
         try:
             egl = ctypes.CDLL(lib)
         except OSError:
@@ -25,19 +30,15 @@ def _get_integerv():
         addr = egl.eglGetProcAddress(b"glGetIntegerv")
         if addr:
             return proto(addr)
-    for lib in ("libOpenGL.so.0", "libGL.so.1", ctypes.util.find_library("GL")):
-        if not lib:
-            continue
-        try:
-            return ctypes.CDLL(lib).glGetIntegerv
-        except (OSError, AttributeError):
-            continue
     return None
 
 
 def gpu_memory_free(ctx) -> int | None:
     """Bytes of GPU memory the driver reports free, or None when it does not say (llvmpipe,
-    Intel, an extension missing). `ctx` must be current (the pipeline makes it so)."""
+    Intel, an extension missing, a context that is not mgl_gi's own EGL context, such as the
+    viewer's window). `ctx` must be current (the pipeline makes it so)."""
+    if getattr(ctx, "mgl_gi_backend", None) != "egl":
+        return None
     extensions = getattr(ctx, "extensions", set())
     if "GL_NVX_gpu_memory_info" in extensions:
         pname, count = GL_GPU_MEMORY_INFO_CURRENT_AVAILABLE_VIDMEM_NVX, 1
