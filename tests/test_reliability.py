@@ -183,6 +183,21 @@ def test_gl_size_limit_is_checked(gl_ctx, monkeypatch):
         mgl_gi.Renderer(str(CORNELL), width=17, height=8, ctx=gl_ctx)
 
 
+def test_gpu_memory_query_reaches_the_driver(gl_ctx):
+    """The ctypes path the NVX/ATI memory query takes, checked on a limit moderngl also reads
+    (llvmpipe answers neither memory extension, so the query itself says None here)."""
+    import ctypes
+
+    from mgl_gi.gl.context import make_current
+    from mgl_gi.gl.memory import _get_integerv, gpu_memory_free
+    make_current(gl_ctx)
+    out = (ctypes.c_int * 1)()
+    _get_integerv()(0x0D33, out)                       # GL_MAX_TEXTURE_SIZE
+    assert out[0] == gl_ctx.info["GL_MAX_TEXTURE_SIZE"]
+    free = gpu_memory_free(gl_ctx)
+    assert free is None if not ({"GL_NVX_gpu_memory_info", "GL_ATI_meminfo"} & set(gl_ctx.extensions)) else free > 0
+
+
 @pytest.mark.parametrize("denoise", ["rnlm", "svgf", "none"])
 def test_memory_estimate_covers_the_buffers_made(gl_ctx, denoise):
     """The estimate counts the buffers the selected passes declare. Measured: 1.02-1.08x the
