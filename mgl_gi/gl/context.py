@@ -84,7 +84,8 @@ def create_context(require: int = REQUIRED_GL, backend: str | None = None):
 
 def release_context(ctx) -> None:
     """Destroys a standalone context made by `create_context`, and every GL object in it
-    (for OSMesa: OSMesaDestroyContext). A context made elsewhere (a window's) is left to its
+    (textures, programs, buffers: a Pipeline that made its context frees it all this way;
+    for OSMesa, OSMesaDestroyContext). A context made elsewhere (a window's) is left to its
     owner; releasing twice is harmless."""
     if not getattr(ctx, "mgl_gi_standalone", False):
         return
