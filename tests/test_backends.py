@@ -128,9 +128,10 @@ def test_renderer_backend_argument_and_environment(monkeypatch):
     assert r.ctx.mgl_gi_backend == "osmesa" and r.render(0)["color"].max() > 0
     with pytest.raises(MglGiError, match="not both"):
         mgl_gi.Renderer(scene, width=16, height=9, ctx=r.ctx, backend="egl")
-    r.release()
-    release_context(r.ctx)
-    release_context(r.ctx)                                        # twice is harmless
+    native = r.ctx.mgl_gi_native
+    r.release()                                                   # the renderer made it: destroys it
+    assert native.handle is None
+    release_context(r.ctx)                                        # again is harmless
     for backend in BACKENDS:
         monkeypatch.setenv("MGL_GI_BACKEND", backend)
         ctx = create_context()
