@@ -15,6 +15,14 @@ from .errors import MglGiError
 DEFAULT_SCENE = "paper_room"
 
 
+def _add_backend(p):
+    from .gl.context import BACKENDS
+    p.add_argument("--backend", choices=BACKENDS, default=None,
+                   help="headless OpenGL context: auto (EGL, and OSMesa when EGL gives none), egl, osmesa "
+                        "(Mesa's libOSMesa: no libEGL, display or GPU needed), default (glcontext's platform "
+                        "default, e.g. GLX); default: $MGL_GI_BACKEND, else auto")
+
+
 def _add_render(sub):
     from .options import limit_help, limited, shared_options
     from .pipeline import EXTRA_AOVS
@@ -44,6 +52,7 @@ def _add_render(sub):
                    help="also write the reconstruction's intermediate buffers (" + ", ".join(EXTRA_AOVS or ("none yet",)) +
                         ") into the EXR")
     p.add_argument("--stats", metavar="PATH.json", help="write settings and per-pass GL timings as JSON")
+    _add_backend(p)
     p.set_defaults(func=_render)
 
 
@@ -51,6 +60,7 @@ def _add_info(sub):
     p = sub.add_parser("info", help="print the OpenGL renderer, version, limits and backend",
                        description="Create the headless OpenGL context mgl_gi uses and print what it offers.")
     p.add_argument("--json", action="store_true", help="print JSON")
+    _add_backend(p)
     p.set_defaults(func=_info)
 
 
@@ -95,7 +105,7 @@ def _render(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SceneWarning)  # printed above, as one line each
         renderer = Renderer(scene, denoise=args.denoise, jitter=args.jitter, pass_params=_pass_params(args),
-                            exposure=args.exposure, tonemap=args.tonemap)
+                            exposure=args.exposure, tonemap=args.tonemap, backend=args.backend)
     try:
         return _render_frames(args, renderer, scene, paths)
     finally:
@@ -178,6 +188,7 @@ def _write_stats(path: str, renderer, scene) -> None:
     doc = {
         "settings": {**asdict(renderer.settings), "scene": str(scene.path) if scene.path else None},
         "renderer": f"{info.get('GL_RENDERER', '?')} ({info.get('GL_VERSION', '?')})",
+        "backend": getattr(renderer.ctx, "mgl_gi_backend", "?"),
         "timing": renderer.pipeline.timer.method,
         "passes_run": renderer.pipeline.pass_names,
         "frames": [{"frame": s.frame, "passes": {k: round(v, 4) for k, v in s.passes.items()},
@@ -187,8 +198,8 @@ def _write_stats(path: str, renderer, scene) -> None:
 
 
 def _info(args) -> int:
-    from .gl.context import context_info, create_context
-    ctx = create_context()
+    from .gl.context import context_info, create_context, release_context
+    ctx = create_context(backend=args.backend)
     info = context_info(ctx)
     if args.json:
         print(json.dumps(info, indent=2, default=str))
@@ -196,7 +207,7 @@ def _info(args) -> int:
         width = max(len(k) for k in info)
         for k, v in info.items():
             print(f"{k:<{width}}  {v}")
-    ctx.release()
+    release_context(ctx)
     return 0
 
 

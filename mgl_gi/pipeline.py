@@ -110,6 +110,7 @@ class Pipeline:
     passes: list = field(default_factory=list)
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
     shaders: ShaderCache | None = None
+    backend: str | None = None  # of the context made when ctx is None (gl.context.BACKENDS)
 
     def __post_init__(self):
         if not isinstance(self.scene, m.Scene):
@@ -124,7 +125,7 @@ class Pipeline:
         passes = build_passes(self.settings.denoise, self.pass_params)
         self._released = False
         self._owns_ctx, self._owns_shaders = self.ctx is None, self.shaders is None
-        self.ctx = self.ctx or create_context()
+        self.ctx = self.ctx or create_context(backend=self.backend)
         try:
             make_current(self.ctx)
             self.features = scene_features(self.scene)
@@ -283,12 +284,17 @@ class Renderer:
     `settings.default_jitter` (on when spp > 1, a box filter). `pass_params` maps pass
     names to their Params. With `ctx` left as None the renderer makes its own GL context
     and `release()` (or leaving the `with` block) destroys it; a context passed in stays
-    the caller's. A released renderer refuses to render.
+    the caller's. `backend` picks the headless context made when `ctx` is None: "auto"
+    (EGL, else OSMesa), "egl", "osmesa" or "default"; None reads MGL_GI_BACKEND. A
+    released renderer refuses to render.
     """
 
     def __init__(self, scene, width=None, height=None, spp=None, bounces=None, seed=None,
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
-                 tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None):
+                 tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None,
+                 backend: str | None = None):
+        if ctx is not None and backend is not None:
+            raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = _as_scene(scene)
         overrides = {"width": width, "height": height, "spp": spp, "bounces": bounces, "seed": seed}
         scene = scene.with_render(**{k: check(k, v) for k, v in overrides.items() if v is not None})
@@ -297,7 +303,7 @@ class Renderer:
                                        tonemap=tonemap, precision=precision)
         for text in scene_warnings(scene):
             warnings.warn(text, SceneWarning, stacklevel=2)
-        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params)
+        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend)
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
 

@@ -160,7 +160,7 @@ def test_memory_is_checked_before_anything_is_allocated(monkeypatch):
     import mgl_gi.pipeline
     made = []
     real = mgl_gi.pipeline.create_context
-    monkeypatch.setattr(mgl_gi.pipeline, "create_context", lambda: made.append(real()) or made[-1])
+    monkeypatch.setattr(mgl_gi.pipeline, "create_context", lambda **kw: made.append(real(**kw)) or made[-1])
     monkeypatch.setattr(capacity, "host_memory_available", lambda: 1 << 30)
     with pytest.raises(capacity.CapacityError) as info:
         mgl_gi.Renderer(str(CORNELL), width=4096, height=4096)
