@@ -10,7 +10,8 @@ from mgl_gi.scene import model as m
 from mgl_gi.scene.load import parse_scene
 
 
-@pytest.mark.parametrize("name", ["cornell", "paper_room", "mandelbulb", "glossy"])
+@pytest.mark.parametrize("name", ["cornell", "paper_room", "mandelbulb", "glossy", "cornell_sphere_light",
+                                  "corridor_lamps"])
 def test_builtin_scenes_load(scenes_dir, name):
     scene = load_scene(scenes_dir / f"{name}.toml")
     assert scene.objects and scene.render.width > 0
@@ -22,7 +23,10 @@ def test_builtin_scenes_load(scenes_dir, name):
     ("glossy", dict(has_glossy=True, has_matte=True, has_specular=True, has_torus=True, has_sdf=True,
                     has_point_light=True)),
     ("mandelbulb", dict(has_mandelbulb=True, has_sdf=True, has_sun=True, has_motion=True, has_environment=True)),
-    ("paper_room", dict(has_glossy=True, has_matte=True, has_emissive=True, has_motion=True, has_sun=True)),
+    ("paper_room", dict(has_glossy=True, has_matte=True, has_emissive=True, has_motion=True, has_sun=True,
+                        has_box_light=True, has_sphere_light=False, num_lights=2)),
+    ("cornell_sphere_light", dict(has_quad_light=False, has_sphere_light=True, has_emissive=True, num_lights=1)),
+    ("corridor_lamps", dict(has_sphere_light=True, has_environment=False, num_lights=8)),
 ])
 def test_features(scenes_dir, name, expected):
     f = scene_features(load_scene(scenes_dir / f"{name}.toml"))

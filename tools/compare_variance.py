@@ -16,6 +16,9 @@ A still scene (no camera path, nothing moving) has one reference for all frames,
 are independent repetitions (the frame number enters the random numbers): a single frame's
 relMSE ratio at 4 spp varies by ~10% from seed to seed, so give such scenes several frames.
 
+--reference mgl_gi compares the strategies alone, against mgl_gi's own high-spp estimate, for
+scenes Mitsuba cannot take (mirrors, SDF shapes, sun discs).
+
 Mitsuba's variant: llvm_ad_rgb when DRJIT_LIBLLVM_PATH points at a usable libLLVM (see
 /work/wt/notes/COMMON.md), else scalar_rgb (much slower with non-Lambert materials, whose
 BSDF is a Python plugin: mgl_gi/reference.py). Times are of the render calls alone (mgl_gi:
@@ -72,15 +75,34 @@ class MitsubaScene:
         return img, time.perf_counter() - t0
 
 
-def reference(ms: MitsubaScene, args, frame: int) -> np.ndarray:
-    if not scene_features(ms.scene).has_motion:
+class MglGiScene:
+    """mgl_gi's own high-spp estimate as the reference (--reference mgl_gi: scenes Mitsuba cannot
+    take, e.g. mirrors or SDF shapes), per-point importance selection, its own seed."""
+
+    def __init__(self, scene, w, h, bounces):
+        self.scene, self.w, self.h, self.bounces = scene, w, h, bounces
+
+    def render(self, frame: int, spp: int, seed: int) -> tuple[np.ndarray, float]:
+        r = mgl_gi.Renderer(self.scene, width=self.w, height=self.h, spp=spp, bounces=self.bounces, seed=seed,
+                            jitter=True, denoise="none",
+                            pass_params={"pathtrace": Pathtrace.Params(light_selection="importance")})
+        t0 = time.perf_counter()
+        img = r.render(frame, aovs=())["color"]
+        seconds = time.perf_counter() - t0
+        r.release()
+        return img, seconds
+
+
+def reference(ref, args, frame: int) -> np.ndarray:
+    if not scene_features(ref.scene).has_motion:
         frame = 0                                   # every frame is the same image
     key = hashlib.sha1(Path(args.scene).read_bytes() + json.dumps(
-        [args.size, args.bounces, args.ref_spp, frame, 1]).encode()).hexdigest()[:12]
+        [args.size, args.bounces, args.ref_spp, frame, 1] + ([] if args.reference == "mitsuba" else ["mgl_gi"])
+    ).encode()).hexdigest()[:12]
     path = Path(args.cache) / f"{Path(args.scene).stem}_{key}.npy"
     if path.is_file():
         return np.load(path)
-    img, _ = ms.render(frame, args.ref_spp, seed=1_000_003)
+    img, _ = ref.render(frame, args.ref_spp, seed=1_000_003)
 
     def save(tmp):
         with open(tmp, "wb") as f:
@@ -101,25 +123,29 @@ def main(argv=None) -> int:
     ap.add_argument("--bounces", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--light-selection", nargs="+", default=["auto"], choices=LIGHT_SELECTIONS)
+    ap.add_argument("--reference", choices=("mitsuba", "mgl_gi"), default="mitsuba",
+                    help="who renders the reference; with mgl_gi, Mitsuba is not run at all")
     ap.add_argument("--cache", default=str(ROOT / ".cache" / "mitsuba_refs"))
     ap.add_argument("--json", help="write the figures as JSON")
     args = ap.parse_args(argv)
     w, h = map(int, args.size.lower().split("x"))
     frames = frame_list(args.frames)
     scene = mgl_gi.load_scene(args.scene)
-    ms = MitsubaScene(scene, w, h, args.bounces)
+    with_mitsuba = args.reference == "mitsuba"
+    ms = MitsubaScene(scene, w, h, args.bounces) if with_mitsuba else None
     renderers = {}
     t_ref = time.perf_counter()
-    refs = {f: reference(ms, args, f) for f in frames}
+    refs = {f: reference(ms or MglGiScene(scene, w, h, args.bounces), args, f) for f in frames}
     t_ref = time.perf_counter() - t_ref
     rows = {("mitsuba", spp): [] for spp in args.spp}
     times = {}
     sums = {mode: [np.zeros(3), 0.0] for mode in args.light_selection}
     for frame in frames:
         for spp in args.spp:
-            img, sec = ms.render(frame, spp, seed=args.seed + 7919 * frame + 1)
-            rows[("mitsuba", spp)].append((metrics.relmse(img, refs[frame]), metrics.mse(img, refs[frame])))
-            times.setdefault(("mitsuba", spp), []).append(sec)
+            if with_mitsuba:
+                img, sec = ms.render(frame, spp, seed=args.seed + 7919 * frame + 1)
+                rows[("mitsuba", spp)].append((metrics.relmse(img, refs[frame]), metrics.mse(img, refs[frame])))
+                times.setdefault(("mitsuba", spp), []).append(sec)
             for mode in args.light_selection:
                 r = renderers.get((mode, spp))
                 if r is None:
@@ -144,28 +170,28 @@ def main(argv=None) -> int:
             sums[mode][1] += 1
             r_mean.release()
     ref_mean = np.mean([refs[f].mean(axis=(0, 1)) for f in frames], axis=0)
+    who = f"Mitsuba {ms.mi.variant()}" if with_mitsuba else "mgl_gi, importance selection"
     figures = {"scene": args.scene, "frames": args.frames, "size": [w, h], "bounces": args.bounces,
-               "reference_spp": args.ref_spp, "mitsuba_variant": ms.mi.variant(),
-               "reference_seconds": round(t_ref, 1), "rows": []}
-    print(f"{args.scene}, frames {args.frames}, {w}x{h}, {args.bounces} bounces, reference {args.ref_spp} spp "
-          f"(Mitsuba {ms.mi.variant()})")
+               "reference_spp": args.ref_spp, "reference": who, "reference_seconds": round(t_ref, 1), "rows": []}
+    print(f"{args.scene}, frames {args.frames}, {w}x{h}, {args.bounces} bounces, reference {args.ref_spp} spp ({who})")
     print(f"{'light selection':<16}{'spp':>5}{'relMSE mgl_gi':>15}{'relMSE Mitsuba':>16}{'ratio':>8}"
           f"{'MSE ratio':>11}{'s/frame ours':>14}{'s/frame Mitsuba':>17}")
+    nan = float("nan")
     for mode in args.light_selection:
         mean_ratio = (sums[mode][0] / sums[mode][1]) / ref_mean
         for spp in args.spp:
             ours = np.mean(rows[(mode, spp)], axis=0)
-            theirs = np.mean(rows[("mitsuba", spp)], axis=0)
+            theirs = np.mean(rows[("mitsuba", spp)], axis=0) if with_mitsuba else np.array([nan, nan])
             row = {"light_selection": mode, "spp": spp, "relmse_mgl_gi": float(ours[0]),
                    "relmse_mitsuba": float(theirs[0]), "relmse_ratio": float(ours[0] / theirs[0]),
                    "mse_ratio": float(ours[1] / theirs[1]), "mean_ratio_rgb": mean_ratio.round(5).tolist(),
                    "seconds_mgl_gi": float(np.median(times[(mode, spp)])),
-                   "seconds_mitsuba": float(np.median(times[("mitsuba", spp)]))}
+                   "seconds_mitsuba": float(np.median(times[("mitsuba", spp)])) if with_mitsuba else nan}
             figures["rows"].append(row)
             print(f"{mode:<16}{spp:>5}{ours[0]:>15.4g}{theirs[0]:>16.4g}{row['relmse_ratio']:>8.3f}"
                   f"{row['mse_ratio']:>11.3f}{row['seconds_mgl_gi']:>14.3f}{row['seconds_mitsuba']:>17.3f}")
         print(f"{mode:<16} mean / reference per channel: {' '.join(f'{x:.4f}' for x in mean_ratio)}")
-    for r in renderers.values():
+    for r in reversed(list(renderers.values())):     # the first made the context: released last
         r.release()
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

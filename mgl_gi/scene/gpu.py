@@ -340,7 +340,7 @@ def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materi
     mesh_index = {i: k for k, i in enumerate(i for i, o in enumerate(scene.objects) if isinstance(o, m.Mesh))}
     for k, (what, idx) in enumerate(order):
         rec, sel = lights[k], select[k]
-        sel["cone"] = (0.0, 1.0, 0.0, -1.0)           # every direction unless narrowed below
+        sel["cone"] = (0.0, 1.0, 0.0, -1.0)           # every direction unless narrowed below (sin_o 0)
         if what == "light":
             l = scene.lights[idx]
             if isinstance(l, m.QuadLight):
@@ -365,6 +365,7 @@ def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materi
                 rec["b"][:2] = (cos_max, solid)
                 rec["radiance"][:3] = radiance
                 sel["bound"] = (*_unit(l.direction), cos_max)
+                sel["sin_o"] = math.sqrt(max(0.0, 1.0 - cos_max * cos_max))   # of the half angle
                 e = _luminance(l.irradiance)
                 phi[k], power[k] = e, e * math.pi * scene_radius ** 2
             continue
@@ -403,17 +404,14 @@ def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materi
             sel["bound"] = (*(0.5 * (blo + bhi) + shift), 0.5 * float(np.linalg.norm(bhi - blo)))
             if cos_o > 0.0:             # all its normals within a hemisphere: a one-sided patch
                 sel["cone"] = (*axis, cos_o)
+                sel["sin_o"] = math.sqrt(max(0.0, 1.0 - cos_o * cos_o))
                 phi[k] = lum * projected
             else:
                 phi[k] = lum * area / 4.0
             power[k] = math.pi * lum * area
             tables.append(rows)
             n_tables += len(rows)
-    # sin of the cone's spread (suns: of the half angle, from the cos in bound.w); importance
-    # numerators relative to the largest (float32 sums stay finite); the power alias table.
-    cos_spread = np.where(np.arange(len(select)) < sum(isinstance(l, m.SunLight) for l in scene.lights),
-                          select["bound"][:, 3].astype(np.float64), select["cone"][:, 3].astype(np.float64))
-    select["sin_o"] = np.sqrt(np.maximum(0.0, 1.0 - cos_spread ** 2))
+    # Importance numerators relative to the largest (float32 sums stay finite); power alias table.
     top = phi.max() if n else 0.0
     select["phi"][:n] = phi / top if top > 0.0 else phi
     pmf, prob, alias = alias_table(power)

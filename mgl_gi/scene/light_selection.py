@@ -10,17 +10,31 @@ Three strategies, each with an exact probability for every light at every point 
 - "importance": proportional to a bound on each light's unshadowed irradiance at the point
   (pbrt-v4's LightBounds::Importance: power over squared distance, the emitter's normal cone and
   the receiver's cosine, both widened by the angle the light's bounding sphere subtends), the sun
-  included with E cos(theta_i). O(n) per sample (and again for the MIS weight of a BSDF hit on a
-  light), so only for few lights.
+  included with E cos(theta_i). O(n) per sample (the MIS weights of the vertex's BSDF ray reuse
+  the n values), so only for few lights.
 
 "auto" is "importance" up to IMPORTANCE_MAX_LIGHTS lights and "power" beyond ("uniform" for a
 single light: the same probability, 1, at no cost). "none" turns
 next-event estimation off (BSDF sampling alone, every emitter hit counted whole; point lights
 and delta suns then give nothing): a reference for tests and a baseline for measurements.
 
-Measured (tools/compare_variance.py, see the README's light-sampling section): on the paper
-room (sun + emissive cube) uniform selection gives the sun only half the samples and is the
-worst; per-point importance gives surfaces facing away from the sun all of them to the cube.
+Measured (tools/compare_variance.py, 160x90, 4 bounces, relMSE of the raw estimate against a
+4096-spp Mitsuba 3 reference; the README's "Light sampling" section has the whole table):
+
+| scene (frames) | spp | uniform | power | importance | Mitsuba 3 (uniform) |
+|---|---|---|---|---|---|
+| paper_room (10-23): sun + emissive cube | 4 | 0.872 | 0.564 | 0.581 | 2.19 |
+| | 32 | 0.156 | 0.0736 | 0.0659 | 0.229 |
+| corridor_lamps (0-5): 8 small lamps | 4 | 0.330 | = uniform | 0.0366 | 0.333 |
+| | 32 | 0.0415 | = uniform | 0.00471 | 0.0412 |
+
+Uniform selection gives the paper room's sun half the samples (the trap an earlier attempt fell
+into); power selection fixes that but not local lights (the corridor: every lamp has the same
+power, so the alias table is the uniform choice); per-point importance does both, for 11% more path-trace time than uniform on the
+corridor (8 lights) and 12% on the paper room (2), hence "auto". With a single light all are one.
+Beyond IMPORTANCE_MAX_LIGHTS the power alias table keeps the cost per sample constant (1,000
+point lights: 0.6x the pass time of 10 with importance, tests/test_lights.py); a light BVH
+(pbrt-v4's BVHLightSampler) would keep per-point quality there and is not built.
 """
 from __future__ import annotations
 
