@@ -80,3 +80,40 @@ def test_bad_scene_is_one_line_exit_2(tmp_path, tool, extra):
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert len(proc.stderr.strip().splitlines()) == 1 and "expected valid TOML" in proc.stderr, proc.stderr
     assert not (tmp_path / "o").exists()                     # nothing written
+
+
+def _run_json(tool, *args, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = tmp_path / "figures.json"
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / tool), *args, "--json", str(out)],
+                          env=env, capture_output=True, text=True, timeout=180, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text()), proc.stdout
+
+
+def test_compare_variance_runs(tmp_path):
+    """Both references: Mitsuba (the optional dependency; scalar variant unless DRJIT_LIBLLVM_PATH
+    is set) and mgl_gi's own; a row per strategy and spp, mean ratios positive and finite (at 16x9
+    the lamp is a sub-pixel sphere whose coverage is most of the image's noise: measured 0.8)."""
+    pytest.importorskip("mitsuba", reason="optional dependency mitsuba is not installed")
+    common = ["--scene", "scenes/cornell_sphere_light.toml", "--frames", "0-1", "--size", "16x9", "--spp", "2", "4",
+              "--ref-spp", "64", "--mean-spp", "64", "--cache", str(tmp_path / "cache")]
+    res, text = _run_json("compare_variance.py", *common, "--light-selection", "importance", "uniform",
+                          tmp_path=tmp_path)
+    assert [(r["light_selection"], r["spp"]) for r in res["rows"]] == [
+        ("importance", 2), ("importance", 4), ("uniform", 2), ("uniform", 4)]
+    for r in res["rows"]:
+        assert r["relmse_mgl_gi"] > 0 and r["relmse_mitsuba"] > 0 and r["relmse_ratio"] > 0
+        assert all(0.5 < x < 2.0 for x in r["mean_ratio_rgb"])
+    assert "mean / reference per channel" in text
+    res, _ = _run_json("compare_variance.py", *common, "--reference", "mgl_gi", tmp_path=tmp_path)
+    assert res["reference"].startswith("mgl_gi") and res["rows"][0]["relmse_mgl_gi"] > 0
+
+
+def test_bench_pathtrace_ab_runs(tmp_path):
+    """This checkout against itself: both sides time the pass, their ratio is a number."""
+    res, text = _run_json("bench_pathtrace_ab.py", "--baseline", str(ROOT), "--scenes", "scenes/cornell.toml",
+                          "--size", "16x9", "--frames", "2", "--rounds", "1", "--light-selection", "uniform",
+                          tmp_path=tmp_path)
+    (row,) = res["rows"]
+    assert row["ms"] > 0 and row["baseline_ms"] > 0 and row["ratio"] > 0 and row["light_selection"] == "uniform"

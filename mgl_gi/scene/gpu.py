@@ -265,10 +265,11 @@ def pack_scene(scene: m.Scene, frame: float = 0.0) -> PackedScene:
         elif isinstance(o, m.Mandelbulb):
             rec["a"] = (*(np.asarray(o.center) + shift), o.scale)
             rec["b"][:2] = (o.power, o.iterations)
+    lo, hi = scene_bounds(scene)
     lights, select, num_lights, num_suns, emitter_tris = _pack_lights(scene, frame, objects, materials, len(mats),
-                                                                       mesh_data)
+                                                                       mesh_data, 0.5 * float(np.linalg.norm(hi - lo)))
     return PackedScene(objects, materials, lights, len(scene.objects) + n_quad_lights, num_lights,
-                       1e-5 * scene_extent(scene), instances, mesh_data,
+                       1e-5 * float(max(np.max(hi - lo), 1e-6)), instances, mesh_data,
                        (bounds_lo, bounds_hi) if meshes else None, select, num_suns, emitter_tris)
 
 
@@ -318,16 +319,15 @@ def _mesh_emitter_table(mesh_data: PackedMeshes, mi: int) -> tuple[np.ndarray, f
     return out
 
 
-def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materials: int, mesh_data):
+def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materials: int, mesh_data,
+                 scene_radius: float):
     """The light list (light_order) as LIGHT_DTYPE and LIGHT_SELECT_DTYPE rows; makes the quad
     lights' quads (objects after the file's, materials after the file's) and points every emitting
-    object at its light (info.z)."""
+    object at its light (info.z). scene_radius: half the diagonal of scene_bounds (suns' power)."""
     order = light_order(scene)
     n = len(order)
     lights = np.zeros(max(1, n), LIGHT_DTYPE)
     select = np.zeros(max(1, n), LIGHT_SELECT_DTYPE)
-    lo, hi = scene_bounds(scene)
-    scene_radius = 0.5 * float(np.linalg.norm(hi - lo))
     quad_object = {}                                   # scene.lights index -> its quad's object index
     next_object = len(scene.objects)
     for li, l in enumerate(scene.lights):
