@@ -9,8 +9,9 @@ the reconstruction of Malipatil & Manvi (recursive non-local means, SSAO, SSDO).
 """
 from .errors import GLContextError, MglGiError, SceneError, SceneWarning, ShaderError
 from .scene import load_scene, scene_features
+from .camera import Camera
 from .pipeline import Renderer
 
 __version__ = "0.1.0"
-__all__ = ["load_scene", "scene_features", "Renderer", "MglGiError", "SceneError", "GLContextError",
+__all__ = ["load_scene", "scene_features", "Renderer", "Camera", "MglGiError", "SceneError", "GLContextError",
            "ShaderError", "SceneWarning", "__version__"]

@@ -245,6 +245,15 @@ class Pipeline:
         """Forgets the temporal state: the next frame starts the history afresh."""
         self._state.clear()
 
+    def allow_camera_motion(self) -> None:
+        """The caller drives the camera from now on (render_frame(camera=...)): select the
+        reprojecting variants, as `free_camera=True` does, and restart the history once if
+        they were not selected before."""
+        if not self.features.has_motion:
+            self.free_camera = True
+            self.features = replace(self.features, has_motion=True)
+            self.reset_history()
+
     def release(self):
         """Frees the buffers, the scene's storage buffers and (if this pipeline made them) the
         programs and the GL context. Releasing twice is harmless; rendering after it is an error."""
@@ -272,6 +281,8 @@ class Renderer:
         scene = mgl_gi.load_scene("scenes/cornell.toml")
         with mgl_gi.Renderer(scene, width=160, height=90, spp=16) as r:
             out = r.render(frame=0)  # dict: color (HxWx3 float32 linear), display (HxWx3 uint8), AOVs
+            out = r.render(1, camera=mgl_gi.Camera((0, 1, 3.5), (0, 1, 0)))   # a camera from code
+            r.reset()                # forget the history (a cut)
             r.stats                  # per-frame pass timings
 
     `scene` is a Scene (mgl_gi.load_scene) or the path of a scene file. Arguments left as
@@ -306,14 +317,33 @@ class Renderer:
         self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend)
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
+        self._last_frame: int | None = None
+        self._last_camera: m.CameraState | None = None
 
     @property
     def ctx(self):
         return self.pipeline.ctx
 
-    def render(self, frame: int = 0, aovs: tuple[str, ...] = AOV_BUFFERS) -> dict[str, np.ndarray]:
+    def render(self, frame: int | None = None, camera: m.CameraState | None = None,
+               aovs: tuple[str, ...] | str = AOV_BUFFERS) -> dict[str, np.ndarray]:
         """Renders one frame; returns `color`, `display` and the requested AOV buffers (those
-        the selected passes made; a name no pass can make is an error)."""
+        the selected passes made; a name no pass can make is an error).
+
+        `frame` numbers the frame: it picks the random numbers, the scene's moving objects
+        and, without `camera`, the point of the scene file's camera path. Left as None it is
+        the frame after the previous call's (0 for the first call and after `reset()`), so
+        `render()` in a loop renders a sequence. The temporal filters reuse their history
+        when `frame` is the previous call's frame + 1 (render frames in order); any other
+        frame starts the history afresh, as after `reset()`.
+
+        `camera` (an `mgl_gi.Camera`, or a camera state from `scene.camera.at(f)`) replaces
+        the file's camera for this frame. The previous call's camera (given or the file's)
+        feeds the motion vectors and the reprojection, so a camera moved from code between
+        calls is filtered like a camera path. The first frame, or one after a jump in
+        `frame`, has no camera motion (its own camera as the previous one). Giving a camera
+        to a renderer of a scene whose camera does not move switches the reconstruction to
+        its moving-camera variant (reprojection; the history restarts once).
+        """
         if isinstance(aovs, str):
             aovs = (aovs,)
         unknown = [a for a in aovs if a not in BUFFERS]
@@ -322,13 +352,46 @@ class Renderer:
                              f"(known: {', '.join(sorted(BUFFERS))})")
         if self.pipeline._released:
             raise MglGiError("this Renderer was released: make a new one to render again")
-        self.stats.append(self.pipeline.render_frame(frame, progress=self.on_sample))
+        if frame is None:
+            frame = 0 if self._last_frame is None else self._last_frame + 1
+        frame = check("frame", frame)
+        follows = self._last_frame is not None and frame == self._last_frame + 1
+        if camera is not None:
+            if not isinstance(camera, m.CameraState):
+                raise MglGiError(f"camera: expected an mgl_gi.Camera (or scene.camera.at(frame)), "
+                                 f"found {type(camera).__name__}")
+            self.pipeline.allow_camera_motion()
+            current = camera
+            previous = self._last_camera if follows else camera
+        else:
+            current = self.scene.camera.at(frame)
+            previous = self._last_camera if follows else self.scene.camera.at(frame - 1)
+        self.stats.append(self.pipeline.render_frame(frame, camera=current, previous_camera=previous,
+                                                     progress=self.on_sample))
+        self._last_frame, self._last_camera = frame, current
         out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
         for name in aovs:
             if name in self.pipeline.buffers:
                 arr = self.pipeline.read(name)
                 out[name] = arr[..., :3] if arr.shape[-1] == 4 else (arr[..., 0] if arr.shape[-1] == 1 else arr)
         return out
+
+    @property
+    def camera(self) -> m.CameraState | None:
+        """The camera of the frame rendered last (None before the first call and after reset())."""
+        return self._last_camera
+
+    @property
+    def frame(self) -> int | None:
+        """The frame rendered last (None before the first call and after reset())."""
+        return self._last_frame
+
+    def reset(self) -> None:
+        """Forgets the temporal history (the filters' state) and the previous camera: the next
+        frame is filtered as a first frame, with no camera motion. Use it at a cut, after
+        moving the camera far, or to render the same frames again."""
+        self.pipeline.reset_history()
+        self._last_frame = self._last_camera = None
 
     def release(self):
         """Frees the GPU resources (and the context, if the renderer made it). Idempotent."""
