@@ -250,19 +250,41 @@ def _torus(r: _Reader, mat: str) -> m.Torus:
 
 
 def _mesh(r: _Reader, mat: str, base: Path) -> m.Mesh:
-    file = r.string("file")
-    resolved = (base / file) if not Path(file).is_absolute() else Path(file)
-    problem = file_problem(resolved)
-    if problem is not None:
-        r.fail("file", "an existing mesh file (relative to the scene file's folder)",
-               str(resolved) if problem == "<no such file>" else f"<{resolved}: {problem[1:]}")
-    from .mesh import MeshError, load_mesh_file     # trimesh is imported only for scenes with meshes
-    try:
-        load_mesh_file(resolved)                     # read once here (cached): errors name the key
-    except MeshError as e:
-        r.fail("file", "a mesh file with triangles (OBJ, PLY, STL, GLB/glTF)", f"<{e}>")
+    data = None
+    if "mesh" in r.table:              # a mesh given in code (scene_from_dict): arrays or a trimesh object
+        r.used.add("mesh")
+        if "file" in r.table:
+            r.fail("file", "either file or mesh, not both", r.table["file"])
+        data = _mesh_value(r, r.table["mesh"])
+        resolved = ""
+    else:
+        file = r.string("file")
+        resolved = (base / file) if not Path(file).is_absolute() else Path(file)
+        problem = file_problem(resolved)
+        if problem is not None:
+            r.fail("file", "an existing mesh file (relative to the scene file's folder)",
+                   str(resolved) if problem == "<no such file>" else f"<{resolved}: {problem[1:]}")
+        from .mesh import MeshError, load_mesh_file     # trimesh is imported only for scenes with meshes
+        try:
+            load_mesh_file(resolved)                     # read once here (cached): errors name the key
+        except MeshError as e:
+            r.fail("file", "a mesh file with triangles (OBJ, PLY, STL, GLB/glTF)", f"<{e}>")
     return m.Mesh(mat, str(resolved), r.vec3("translate", (0.0, 0.0, 0.0)),
-                  r.number("scale", 1.0, positive=True), r.number("rotate_y", 0.0), _velocity(r))
+                  r.number("scale", 1.0, positive=True), r.number("rotate_y", 0.0), _velocity(r), data)
+
+
+def _mesh_value(r: _Reader, value):
+    """The MeshData of a `mesh` key: mgl_gi.mesh_from_arrays(...) as is, a trimesh object converted."""
+    from .mesh import MeshData, MeshError, mesh_data_from_trimesh
+    if isinstance(value, MeshData):
+        return value
+    expected = "a mesh from mgl_gi.mesh_from_arrays(...) or a trimesh.Trimesh / trimesh.Scene (in scene_from_dict)"
+    if type(value).__module__.startswith("trimesh"):
+        try:
+            return mesh_data_from_trimesh(value, f"{r.key('mesh')}")
+        except MeshError as e:
+            r.fail("mesh", expected, f"<{e}>")
+    r.fail("mesh", expected, f"<{type(value).__name__}>")
 
 
 _LIGHTS = ("quad", "point", "sun")
@@ -285,8 +307,9 @@ def _light(r: _Reader) -> m.Light:
     return out
 
 
-def parse_scene(data: dict, path: Path) -> m.Scene:
-    """Builds a Scene from already-parsed TOML data; `path` is used for messages and relative files."""
+def parse_scene(data: dict, path: Path, base: Path | None = None) -> m.Scene:
+    """Builds a Scene from already-parsed TOML data; `path` is used for messages, `base` (else
+    the folder of `path`) for relative mesh files."""
     top = _Reader(path, data, "")
     render = _render(top.sub("render"))
     camera = _camera(top.sub("camera"))
@@ -301,7 +324,8 @@ def parse_scene(data: dict, path: Path) -> m.Scene:
     options = top.sub("options")
     glossy_threshold = options.number("glossy_threshold", 0.5, minimum=0.0, maximum=1.0)
     options.done()
-    objects = tuple(_object(o, materials, path.parent, None) for o in top.table_list("objects"))
+    objects = tuple(_object(o, materials, base if base is not None else path.parent, None)
+                    for o in top.table_list("objects"))
     lights = tuple(_light(lr) for lr in top.table_list("lights"))
     top.done()
     return m.Scene(render, camera, environment, materials, objects, lights, glossy_threshold, path)
@@ -321,6 +345,46 @@ def load_scene(path) -> m.Scene:
     except (OSError, UnicodeDecodeError) as e:
         raise SceneError(path, "<file>", "a readable UTF-8 file", f"<{e}>") from None
     return parse_scene(data, path)
+
+
+DICT_LABEL = "<dict>"
+
+
+def scene_from_dict(data, base_dir=None) -> m.Scene:
+    """A Scene from a dict in the scene file's schema (docs/scene-format.md), checked exactly
+    as a file is, with the same one-line SceneError naming the key ("<dict>: objects[0].radius:
+    expected a number > 0, found -1"). Python's types are welcome where TOML has its own:
+    tuples and NumPy arrays for arrays, NumPy numbers for numbers. One key more than a file
+    can hold: a mesh object may give `mesh` (mgl_gi.mesh_from_arrays(...), a trimesh.Trimesh
+    or trimesh.Scene) instead of `file`. Relative mesh files are found from `base_dir`
+    (default: the current folder). The scene's `path` is None."""
+    from collections.abc import Mapping
+    if not isinstance(data, Mapping):
+        raise SceneError(DICT_LABEL, "<scene>", "a dict in the scene file's schema", f"<{type(data).__name__}>")
+    plain = _plain(data, "")
+    scene = parse_scene(plain, Path(DICT_LABEL), Path(base_dir) if base_dir is not None else Path.cwd())
+    from dataclasses import replace
+    return replace(scene, path=None)
+
+
+def _plain(value, where: str):
+    """TOML's types from Python's: dicts with str keys, lists for tuples and arrays, int/float/bool/str."""
+    from collections.abc import Mapping
+    import numpy as np
+    if isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise SceneError(DICT_LABEL, where or "<scene>", "string keys", repr(k))
+            out[k] = _plain(v, f"{where}.{k}" if where else k)
+        return out
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, np.ndarray):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(value.tolist())] if value.ndim else value.item()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def scene_warnings(scene: m.Scene) -> list[str]:

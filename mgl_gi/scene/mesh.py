@@ -46,6 +46,7 @@ class MeshData:
     faces: np.ndarray               # F x 3 int64
     normals: Optional[np.ndarray]   # V x 3 unit vertex normals from the file, or None
     base_color: Optional[tuple]     # linear RGB, or None
+    uvs: Optional[np.ndarray] = None  # V x 2 texture coordinates, or None
 
     @property
     def num_triangles(self) -> int:
@@ -119,7 +120,23 @@ def _read(path: str) -> MeshData:
     except Exception as e:       # trimesh raises many kinds; the user needs one line
         text = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise MeshError(f"{path}: cannot read the mesh file ({text})") from None
-    gltf = suffix in (".glb", ".gltf")
+    return mesh_data_from_trimesh(scene, path, linear_colors=suffix in (".glb", ".gltf"))
+
+
+def mesh_data_from_trimesh(obj, label: str = "<trimesh>", linear_colors: bool = False) -> MeshData:
+    """A trimesh.Trimesh or trimesh.Scene as MeshData: every Trimesh node of the scene graph with
+    its transform applied (other geometry, such as paths and point clouds, is skipped).
+    `linear_colors`: 8-bit vertex/face colours are linear (glTF's COLOR_0), else sRGB-decoded
+    (OBJ, PLY and trimesh's own colours). `label` names the mesh in messages. Raises MeshError."""
+    import trimesh
+    path = label
+    if isinstance(obj, trimesh.Trimesh):
+        scene = trimesh.Scene(obj)
+    elif isinstance(obj, trimesh.Scene):
+        scene = obj
+    else:
+        raise MeshError(f"{label}: expected a trimesh.Trimesh or trimesh.Scene, found {type(obj).__name__}")
+    gltf = linear_colors
     verts, faces, normals, colors, areas = [], [], [], [], []
     any_normals, base = False, 0
     for node in scene.graph.nodes_geometry:
@@ -152,7 +169,7 @@ def _read(path: str) -> MeshData:
             colors.append(col); areas.append(max(area, 1e-30))
         base += len(v)
     if not faces:
-        raise MeshError(f"{path}: the file holds no triangles (no faces)")
+        raise MeshError(f"{path}: {'the file holds' if label != '<trimesh>' else 'it holds'} no triangles (no faces)")
     n = np.concatenate(normals)
     if any_normals:
         length = np.linalg.norm(n, axis=1, keepdims=True)
@@ -162,6 +179,65 @@ def _read(path: str) -> MeshData:
     if colors:
         color = tuple(float(x) for x in np.clip(np.average(np.asarray(colors), axis=0, weights=areas), 0.0, 1.0))
     return MeshData(path, np.concatenate(verts), np.concatenate(faces), n if any_normals else None, color)
+
+
+def mesh_from_arrays(vertices, faces, normals=None, uvs=None, colors=None, name: str = "<arrays>") -> MeshData:
+    """A triangle mesh from NumPy arrays, for `scene_from_dict` (`{"shape": "mesh", "mesh": ...}`).
+
+    `vertices` V x 3 (metres, the scene's +Y-up frame), `faces` F x 3 vertex indices
+    (counter-clockwise seen from outside: the winding gives the geometric normal),
+    `normals` V x 3 vertex normals (smooth shading; left out: flat faces), `uvs` V x 2
+    texture coordinates (kept with the mesh), `colors` V x 3 or V x 4 vertex colours: floats
+    in [0, 1] are linear RGB, uint8 sRGB-encoded (alpha ignored). The vertex colours give the
+    mesh's base colour (their mean, weighted by the area around each vertex) when its object
+    names no material. Every array is checked: one MeshError line naming `name` and the array.
+    """
+    def arr(what, a, cols, dtype):
+        try:
+            out = np.asarray(a, dtype=dtype)
+        except (TypeError, ValueError):
+            raise MeshError(f"{name}: {what}: expected a numeric array, found {type(a).__name__}") from None
+        if out.ndim != 2 or out.shape[1] not in cols or len(out) == 0:
+            want = " or ".join(f"N x {c}" for c in cols)
+            raise MeshError(f"{name}: {what}: expected an {want} array, found shape {out.shape}")
+        return out
+    v = arr("vertices", vertices, (3,), np.float64)
+    if not np.all(np.isfinite(v)):
+        raise MeshError(f"{name}: vertices: {int(np.count_nonzero(~np.isfinite(v).all(axis=1)))} rows hold NaN or inf")
+    f_raw = np.asarray(faces)
+    if f_raw.dtype.kind not in "iu" and not (f_raw.dtype.kind == "f" and np.all(f_raw == np.round(f_raw))):
+        raise MeshError(f"{name}: faces: expected integer vertex indices, found dtype {f_raw.dtype}")
+    f = arr("faces", f_raw, (3,), np.int64)
+    if f.min() < 0 or f.max() >= len(v):
+        raise MeshError(f"{name}: faces: indices must lie in 0..{len(v) - 1}, found {int(f.min())}..{int(f.max())}")
+    n = None
+    if normals is not None:
+        n = arr("normals", normals, (3,), np.float64)
+        if len(n) != len(v):
+            raise MeshError(f"{name}: normals: expected one per vertex ({len(v)}), found {len(n)}")
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        ok = np.isfinite(length) & (length > 1e-12)
+        n = np.where(ok, n / np.where(ok, length, 1.0), 0.0)
+    uv = None
+    if uvs is not None:
+        uv = arr("uvs", uvs, (2,), np.float64)
+        if len(uv) != len(v) or not np.all(np.isfinite(uv)):
+            raise MeshError(f"{name}: uvs: expected one finite (u, v) per vertex ({len(v)}), found {len(uv)} rows")
+    color = None
+    if colors is not None:
+        c_raw = np.asarray(colors)
+        c = arr("colors", c_raw, (3, 4), np.float64)[:, :3]
+        if len(c) != len(v):
+            raise MeshError(f"{name}: colors: expected one per vertex ({len(v)}), found {len(c)}")
+        if c_raw.dtype == np.uint8:
+            c = srgb_to_linear(c / 255.0)
+        elif not (np.all(np.isfinite(c)) and c.min() >= 0.0 and c.max() <= 1.0):
+            raise MeshError(f"{name}: colors: expected linear values in [0, 1] (or uint8 sRGB), "
+                            f"found {np.nanmin(c):.3g}..{np.nanmax(c):.3g}")
+        tri_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+        weight = np.bincount(f.ravel(), weights=np.repeat(tri_area, 3), minlength=len(v))
+        color = tuple(float(x) for x in (np.average(c, axis=0, weights=weight) if weight.sum() > 0 else c.mean(axis=0)))
+    return MeshData(name, v, f, n, color, uv)
 
 
 def srgb_to_linear(c):
@@ -226,10 +302,16 @@ def drop_degenerate(tri: np.ndarray) -> np.ndarray:
     return np.isfinite(cross) & (cross > 1e-9 * longest) & (longest > 0)
 
 
+def mesh_data(obj: m.Mesh) -> MeshData:
+    """The mesh an object places: its in-memory arrays, else its file (read once, cached)."""
+    return obj.data if obj.data is not None else load_mesh_file(obj.file)
+
+
 def mesh_geometry(obj: m.Mesh) -> MeshGeometry:
-    """The scene mesh placed at frame 0, with its BVH (cached by file and placement)."""
-    data = load_mesh_file(obj.file)
-    key = (_file_key(obj.file), obj.translate, obj.scale, obj.rotate_y)
+    """The scene mesh placed at frame 0, with its BVH (cached by file, or arrays, and placement)."""
+    data = mesh_data(obj)
+    source = obj.data if obj.data is not None else _file_key(obj.file)   # MeshData hashes by identity
+    key = (source, obj.translate, obj.scale, obj.rotate_y)
     return _GEOMETRY.get(key, lambda: _place(data, obj))
 
 

@@ -153,11 +153,12 @@ class Mandelbulb(_Object):
 
 @dataclass(frozen=True)
 class Mesh(_Object):
-    file: str
+    file: str                        # the mesh file ("" for a mesh given as arrays)
     translate: Vec3 = (0.0, 0.0, 0.0)
     scale: float = 1.0
     rotate_y: float = 0.0
     velocity: Vec3 = (0.0, 0.0, 0.0)
+    data: object = None              # scene.mesh.MeshData given in code (compared by identity), else None
 
 
 SceneObject = Union[Sphere, Box, Plane, Quad, Torus, Mandelbulb, Mesh]
