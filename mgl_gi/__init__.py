@@ -7,13 +7,13 @@ the reconstruction of Malipatil & Manvi (recursive non-local means, SSAO, SSDO).
     scene = mgl_gi.load_scene("scenes/cornell.toml")
     image = mgl_gi.Renderer(scene, width=160, height=90).render()["color"]
 """
+from ._version import __version__
 from .errors import GLContextError, MglGiError, SceneError, SceneWarning, ShaderError
 from .scene import load_scene, scene_features, scene_from_dict, scene_from_trimesh
 from .scene.mesh import mesh_from_arrays
 from .camera import Camera
 from .pipeline import Renderer
 
-__version__ = "0.1.0"
 __all__ = ["load_scene", "scene_from_dict", "scene_from_trimesh", "mesh_from_arrays", "scene_features",
            "Renderer", "Camera", "MglGiError", "SceneError", "GLContextError",
            "ShaderError", "SceneWarning", "__version__"]

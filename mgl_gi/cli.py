@@ -50,7 +50,10 @@ def _add_render(sub):
                    help="with rnlm: add SSDO along the specular lobe of glossy surfaces (an option, like --ssao)")
     p.add_argument("--aov", action="store_true",
                    help="also write the reconstruction's intermediate buffers (" + ", ".join(EXTRA_AOVS or ("none yet",)) +
-                        ") into the EXR")
+                        ") into the EXR (docs/exr-layers.md lists every layer)")
+    p.add_argument("--half", action="store_true",
+                   help="EXR: store channels as half floats (16 bit; finite values clamped to 65504); "
+                        "position, depth and object_id stay float32 (default: every channel float32)")
     p.add_argument("--stats", metavar="PATH.json", help="write settings and per-pass GL timings as JSON")
     _add_backend(p)
     p.set_defaults(func=_render)
@@ -120,16 +123,15 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
     samples_bar = _progress(st.spp, "samples", args.quiet) if args.frames == 1 and st.spp >= 16 else None
     if samples_bar is not None:
         renderer.on_sample = lambda: samples_bar.update(1)
-    aovs = ("albedo", "normal", "depth", "motion", "diffuse", "specular") + (tuple(EXTRA_AOVS) if args.aov else ())
+    from .output import EXR_BUFFERS, write_frame
+    extra = tuple(EXTRA_AOVS) if args.aov else ()
     written: list[str] = []
     t0 = time.perf_counter()
     try:
         for frame, path in enumerate(paths):
-            out = renderer.render(frame, aovs=aovs)
-            if io._ext(path) == ".png":
-                io.write_png(path, out["display"])
-            else:
-                io.write_image(path, out["color"], layers=_exr_layers(out, aovs, pairs=EXTRA_AOVS))
+            exr = io._ext(path) == ".exr"
+            out = renderer.render(frame, aovs=(EXR_BUFFERS + extra) if exr else ())
+            write_frame(path, renderer, out, half=args.half, extra_aovs=extra)
             written.append(path)
             if frames_bar is not None:
                 frames_bar.update(1)
@@ -163,22 +165,6 @@ def _pass_params(args) -> dict:
     if args.ssdo:
         params["ssdo"] = Ssdo.Params(enabled=True)
     return params
-
-
-def _exr_layers(out: dict, aovs, pairs=()) -> dict:
-    """The AOVs as EXR layers. The reconstruction's two-channel buffers (confidence,
-    history_length, variance) hold a (diffuse, specular) pair: each becomes two one-channel
-    layers, `<name>_diffuse.Y` and `<name>_specular.Y`."""
-    layers = {}
-    for name in aovs:
-        if name not in out:
-            continue
-        v = out[name]
-        if name in pairs and v.ndim == 3 and v.shape[-1] == 2:
-            layers[f"{name}_diffuse"], layers[f"{name}_specular"] = v[..., 0], v[..., 1]
-        else:
-            layers[name] = v
-    return layers
 
 
 def _write_stats(path: str, renderer, scene) -> None:

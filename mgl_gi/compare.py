@@ -1,11 +1,15 @@
-"""`mgl-gi compare TEST REF [--json] [--hdr-flip]`: image-quality metrics of TEST against REF.
+"""`mgl-gi compare TEST REF [--json] [--hdr-flip] [--layer NAME]`: image-quality metrics of TEST against REF.
 
-EXR, PNG or NPY in (mgl_gi.io.read_image: linear values; PNG is sRGB-decoded). The numbers
+EXR, PNG or NPY in (mgl_gi.io.read_image: linear values; PNG is sRGB-decoded); of an EXR the
+beauty (R, G, B) or the layer `--layer` names on both sides (`--test-layer`, `--ref-layer` on
+one: e.g. `--ref-layer ViewLayer.Combined` for a Blender multilayer EXR). The numbers
 are those of mgl_gi.metrics.compare (relMSE, RMSE, SMAPE on linear values; PSNR, SSIM, FLIP
 on tone-mapped images) and, with --hdr-flip, mean HDR-FLIP. A file that cannot be read, or
 images of different shapes, or a side whose pixels are mostly NaN/Inf, give one line on
 stderr and exit code 2; a few NaN/Inf pixels are counted on both sides, scored as 0 and
-named in a warning line.
+named in a warning line. Without flip-evaluator (an optional package) FLIP is not
+computed: the table says so and a warning line names the package (JSON: null, with
+`flip_unavailable` giving the reason), instead of a NaN.
 
 The lead wires this into mgl_gi/cli.py with `compare.add_parser(subparsers)`; the parser's
 `func` default is `run`. It also runs alone: `python -m mgl_gi.compare TEST REF`.
@@ -25,6 +29,8 @@ _DOC = {"relmse": "mean (x-y)^2/(y^2+0.01), linear", "rmse": "linear", "psnr": "
         "nonfinite_test_pixels": "pixels of TEST with a NaN/Inf channel (set to 0)",
         "nonfinite_ref_pixels": "pixels of REF with a NaN/Inf channel (set to 0)"}
 
+FLIP_MISSING = "not computed: the optional package flip-evaluator is not installed (pip install flip-evaluator)"
+
 #: More than this fraction of a side's pixels non-finite: not an image to score (exit 2).
 MOSTLY_NONFINITE = 0.5
 
@@ -43,9 +49,15 @@ def _arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("ref", help="the reference image (EXR, PNG or NPY)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--hdr-flip", action="store_true", help="also compute mean HDR-FLIP on the linear images")
+    p.add_argument("--layer", metavar="NAME",
+                   help="compare this EXR layer of both files instead of the beauty R,G,B (e.g. noisy, albedo, "
+                        "ViewLayer.Combined); docs/exr-layers.md lists mgl_gi's layers")
+    p.add_argument("--test-layer", metavar="NAME", help="the layer of TEST only (overrides --layer for it)")
+    p.add_argument("--ref-layer", metavar="NAME", help="the layer of REF only (overrides --layer for it)")
 
 
-def compare_files(test: str, ref: str, hdr_flip: bool = False) -> dict:
+def compare_files(test: str, ref: str, hdr_flip: bool = False, test_layer: str | None = None,
+                  ref_layer: str | None = None) -> dict:
     """The metrics of two image files (raises MglGiError or ValueError on bad input).
 
     Non-finite pixels (a NaN or Inf in any channel) are counted on both sides
@@ -56,7 +68,7 @@ def compare_files(test: str, ref: str, hdr_flip: bool = False) -> dict:
     from . import metrics
     from .errors import MglGiError
     from .io import read_image
-    x, y = read_image(test), read_image(ref)
+    x, y = read_image(test, layer=test_layer), read_image(ref, layer=ref_layer)
     if x.ndim == 3 and x.shape[-1] == 4:
         x = x[..., :3]
     if y.ndim == 3 and y.shape[-1] == 4:
@@ -78,6 +90,11 @@ def compare_files(test: str, ref: str, hdr_flip: bool = False) -> dict:
     out = metrics.compare(x, y)
     if hdr_flip:
         out["hdr_flip"] = metrics.hdr_flip(x, y)
+    if not metrics.FLIP_AVAILABLE:         # not a NaN: the metric was not computed
+        for k in ("flip", "hdr_flip"):
+            if k in out:
+                out[k] = None
+        out["flip_unavailable"] = FLIP_MISSING
     out["nonfinite_test_pixels"], out["nonfinite_ref_pixels"] = bad["test"], bad["ref"]
     return out
 
@@ -89,6 +106,8 @@ def _shape(a) -> str:
 
 
 def _fmt(v) -> str:
+    if v is None:
+        return "n/a"
     if isinstance(v, int):
         return str(v)
     if v is None or (isinstance(v, float) and math.isnan(v)):
@@ -100,7 +119,9 @@ def _fmt(v) -> str:
 
 def format_table(values: dict) -> str:
     """A two-column text table, metrics in a fixed order."""
-    rows = [(k, _fmt(values[k]), _DOC[k]) for k in ORDER if k in values]
+    missing = values.get("flip_unavailable")
+    rows = [(k, _fmt(values[k]), missing if (values[k] is None and missing) else _DOC[k])
+            for k in ORDER if k in values]
     w0, w1 = max(len(r[0]) for r in rows), max(len(r[1]) for r in rows)
     return "\n".join(f"{k:<{w0}}  {v:>{w1}}  {d}" for k, v, d in rows)
 
@@ -120,7 +141,10 @@ def run(args) -> int:
     """Runs `compare` for parsed arguments; returns the exit code (0, or 2 on bad input)."""
     from .errors import MglGiError
     try:
-        values = compare_files(args.test, args.ref, hdr_flip=getattr(args, "hdr_flip", False))
+        layer = getattr(args, "layer", None)
+        values = compare_files(args.test, args.ref, hdr_flip=getattr(args, "hdr_flip", False),
+                               test_layer=getattr(args, "test_layer", None) or layer,
+                               ref_layer=getattr(args, "ref_layer", None) or layer)
     except (MglGiError, ValueError, OSError) as e:
         print(f"mgl-gi compare: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
@@ -129,6 +153,8 @@ def run(args) -> int:
         if n:
             print(f"mgl-gi compare: warning: {path}: {n} pixel{'s' * (n != 1)} with NaN or Inf (scored as 0)",
                   file=sys.stderr)
+    if values.get("flip_unavailable"):
+        print(f"mgl-gi compare: warning: FLIP {values['flip_unavailable']}", file=sys.stderr)
     if args.json:
         print(json.dumps({"test": args.test, "ref": args.ref, **_json_safe(values)}))
     else:

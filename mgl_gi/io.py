@@ -9,6 +9,8 @@ Conventions (see DESIGN.md, "Image conventions"):
   ``depth.Z``, ``motion.X``.  The suffixes of the known layers are in
   :data:`LAYER_CHANNELS`; any other layer uses ``R,G,B`` / ``R,G,B,A`` for
   3 / 4 channels and ``Y`` for one channel.
+* What a rendered frame's EXR holds (beauty, ``A``, ``noisy``, the AOVs, the header) is
+  decided in ``mgl_gi/output.py`` and documented in ``docs/exr-layers.md``.
 * Nothing is half-written: every writer goes through :func:`atomic_write`
   (write a temporary file in the same folder, then ``os.replace``).
 
@@ -38,6 +40,7 @@ __all__ = [
     "write_png",
     "write_exr",
     "read_exr",
+    "read_exr_header",
     "read_image",
     "write_image",
     "format_frame_path",
@@ -69,7 +72,16 @@ LAYER_CHANNELS: dict[str, str] = {
     "depth": "Z",
     "motion": "XY",
     "position": "XYZ",
+    "object_id": "X",        # one channel, as Blender's IndexOB.X
+    "noisy": "RGB",
 }
+
+#: Layers written as float32 even with ``half=True``: half floats hold integers exactly only
+#: up to 2048 and positions and depths to 3 significant digits.
+FULL_PRECISION_LAYERS = ("depth", "position", "object_id")
+
+#: The largest finite half float; ``half=True`` clamps finite values to +-HALF_MAX.
+HALF_MAX = 65504.0
 
 #: Suffixes for layers not in LAYER_CHANNELS, by channel count.
 _FALLBACK_CHANNELS: dict[int, str] = {1: "Y", 3: "RGB", 4: "RGBA"}
@@ -319,17 +331,45 @@ def _layer_suffixes(path: str, name: str, arr: np.ndarray) -> tuple[str, np.ndar
     return suffixes, arr3
 
 
-def write_exr(path, beauty, layers: Mapping[str, np.ndarray] | None = None) -> None:
-    """Write a single-part scanline EXR atomically: float32 pixels, ZIP compression.
+def _attribute(path: str, name: str, value):
+    """An EXR header value OpenEXR's binding writes: str, int, float, a 4x4 float32 matrix (m44f)."""
+    if not isinstance(name, str) or not name:
+        raise OutputError(f"{path}: bad header attribute name {name!r}")
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, (str, int, float)):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    a = np.asarray(value)
+    if a.shape == (4, 4) and np.issubdtype(a.dtype, np.floating):
+        return np.ascontiguousarray(a, dtype=np.float32)
+    raise OutputError(f"{path}: header attribute {name!r}: expected a string, a number or a 4x4 matrix, "
+                      f"found {type(value).__name__}")
 
-    *beauty* (H x W x 3) becomes channels ``R, G, B``.  Each entry of
-    *layers* maps a layer name to an H x W (one channel) or H x W x C array
-    written as ``<name>.<suffix>`` channels: suffixes from
-    :data:`LAYER_CHANNELS` (``albedo.R/G/B``, ``normal.X/Y/Z``,
-    ``depth.Z``, ``motion.X/Y``, ...), otherwise ``.R/.G/.B`` (3 channels),
-    ``.R/.G/.B/.A`` (4) or ``.Y`` (1).  A layer whose channel count does
-    not match its suffixes (e.g. a 2-D array for ``normal``), a size that
-    differs from the beauty, or a bad name raises :class:`OutputError`.
+
+def _store(a: np.ndarray, half: bool) -> np.ndarray:
+    if not half:
+        return np.ascontiguousarray(a, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        clamped = np.where(np.isfinite(a), np.clip(a, -HALF_MAX, HALF_MAX), a)
+    return np.ascontiguousarray(clamped, dtype=np.float16)
+
+
+def write_exr(path, beauty, layers: Mapping[str, np.ndarray] | None = None, *, alpha=None,
+              attributes: Mapping[str, object] | None = None, half: bool = False) -> None:
+    """Write a single-part scanline EXR atomically: float32 pixels (or half), ZIP compression.
+
+    *beauty* (H x W x 3) becomes channels ``R, G, B`` and *alpha* (H x W), if given, ``A``.
+    Each entry of *layers* maps a layer name to an H x W (one channel) or H x W x C array
+    written as ``<name>.<suffix>`` channels: suffixes from :data:`LAYER_CHANNELS`
+    (``albedo.R/G/B``, ``normal.X/Y/Z``, ``depth.Z``, ``motion.X/Y``, ...), otherwise
+    ``.R/.G/.B`` (3 channels), ``.R/.G/.B/.A`` (4) or ``.Y`` (1).  *attributes* are extra
+    header attributes: strings, ints, floats and 4x4 matrices (written as m44f, e.g. the
+    standard ``worldToCamera``).  ``half=True`` stores the channels as half floats (finite
+    values clamped to +-65504), except the layers of :data:`FULL_PRECISION_LAYERS`.  A layer
+    whose channel count does not match its suffixes (e.g. a 2-D array for ``normal``), a size
+    that differs from the beauty, a bad name or attribute raises :class:`OutputError`.
     Values are stored as given (non-finite values included).
     """
     import OpenEXR
@@ -343,7 +383,12 @@ def write_exr(path, beauty, layers: Mapping[str, np.ndarray] | None = None) -> N
         raise OutputError(f"{path}: the beauty image is empty (shape {b.shape})")
     channels: dict[str, np.ndarray] = {}
     for i, s in enumerate("RGB"):
-        channels[s] = np.ascontiguousarray(b[:, :, i], dtype=np.float32)
+        channels[s] = _store(b[:, :, i], half)
+    if alpha is not None:
+        a = np.asarray(alpha)
+        if a.shape != (h, w):
+            raise OutputError(f"{path}: alpha must be H x W ({h} x {w}), got shape {a.shape}")
+        channels["A"] = _store(a, half)
     for name, arr in (layers or {}).items():
         if not isinstance(name, str) or not name or "." in name or name == "beauty":
             raise OutputError(
@@ -354,9 +399,13 @@ def write_exr(path, beauty, layers: Mapping[str, np.ndarray] | None = None) -> N
             raise OutputError(
                 f"{path}: layer {name!r} is {a3.shape[1]}x{a3.shape[0]} but the beauty is {w}x{h}")
         for i, s in enumerate(suffixes):
-            channels[f"{name}.{s}"] = np.ascontiguousarray(a3[:, :, i], dtype=np.float32)
+            channels[f"{name}.{s}"] = _store(a3[:, :, i], half and name not in FULL_PRECISION_LAYERS)
 
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    for name, value in (attributes or {}).items():
+        if name in header or name in ("channels", "dataWindow", "displayWindow"):
+            raise OutputError(f"{path}: header attribute {name!r} is set by write_exr")
+        header[name] = _attribute(path, name, value)
 
     def _write(tmp: str) -> None:
         # OpenEXR.File(header, channels) replaces the dict's values by Channel
@@ -364,6 +413,20 @@ def write_exr(path, beauty, layers: Mapping[str, np.ndarray] | None = None) -> N
         OpenEXR.File(header, dict(channels)).write(tmp)
 
     _guarded_write(path, _write, "EXR")
+
+
+def read_exr_header(path) -> dict:
+    """The header attributes of an EXR file (OpenEXR's binding's types: m44f as 4x4 float32
+    arrays); OutputError for a missing or unreadable file."""
+    import OpenEXR
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise OutputError(f"{path}: no such file")
+    try:
+        return dict(OpenEXR.File(path, header_only=True).header())
+    except Exception as exc:
+        raise OutputError(f"{path}: could not read EXR: {_one_line(exc)}") from exc
 
 
 def _suffix_order(layer: str, suffixes: list[str]) -> list[str]:
@@ -428,14 +491,15 @@ def read_exr(path) -> dict[str, np.ndarray]:
 # generic read / write
 # --------------------------------------------------------------------------
 
-def read_image(path) -> np.ndarray:
+def read_image(path, layer: str | None = None) -> np.ndarray:
     """Read an image as a float32 *linear* array (H x W x 3, or H x W x C).
 
-    ``.exr``: the beauty (``R, G, B``).  ``.png`` / ``.jpg`` / ``.jpeg``:
-    8-bit sRGB converted to RGB (alpha dropped, grey replicated) and decoded
-    to linear; 16-bit grey PNGs are decoded from 0..65535.  ``.npy``:
-    ``np.load`` as float32, unchanged.  An unknown extension, a missing
-    file, or an unreadable file raises :class:`OutputError`.
+    ``.exr``: the beauty (``R, G, B``), or the layer *layer* (e.g. ``noisy``, ``albedo``, or
+    Blender's ``ViewLayer.Combined``: its ``<layer>.R/G/B[/A]`` channels).  ``.png`` /
+    ``.jpg`` / ``.jpeg``: 8-bit sRGB converted to RGB (alpha dropped, grey replicated) and
+    decoded to linear; 16-bit grey PNGs are decoded from 0..65535.  ``.npy``: ``np.load`` as
+    float32, unchanged.  An unknown extension, a missing file, an unreadable file or a layer
+    the file does not hold (the message lists those it has) raises :class:`OutputError`.
     """
     path = os.fspath(path)
     ext = _ext(path)
@@ -445,10 +509,19 @@ def read_image(path) -> np.ndarray:
             f"supported: {', '.join(SUPPORTED_READ_EXTENSIONS)}")
     if not os.path.isfile(path):
         raise OutputError(f"{path}: no such file")
+    if layer is not None and ext != ".exr":
+        raise OutputError(f"{path}: only EXR files have layers (asked for layer {layer!r})")
     if ext == ".exr":
         data = read_exr(path)
+        if layer is not None:
+            if layer not in data or layer == "beauty":
+                names = sorted(k for k in data if k != "beauty")
+                raise OutputError(f"{path}: no layer {layer!r} (layers: {', '.join(names) or 'none'}"
+                                  f"{'; R,G,B is the beauty, read without a layer' if 'beauty' in data else ''})")
+            return data[layer]
         if "beauty" not in data:
-            raise OutputError(f"{path}: EXR has no R,G,B channels (has {', '.join(sorted(data))})")
+            raise OutputError(f"{path}: EXR has no R,G,B channels (has {', '.join(sorted(data))}); "
+                              f"name a layer")
         return data["beauty"]
     if ext == ".npy":
         try:

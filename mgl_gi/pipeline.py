@@ -376,6 +376,26 @@ class Renderer:
                 out[name] = arr[..., :3] if arr.shape[-1] == 4 else (arr[..., 0] if arr.shape[-1] == 1 else arr)
         return out
 
+    def save(self, path, out: dict | None = None, half: bool = False, extra_aovs: tuple[str, ...] = ()) -> None:
+        """Writes the frame rendered last to `path` by its extension: .exr holds the beauty
+        (R, G, B), coverage alpha (A), the AOV layers (albedo, normal, depth, motion, position,
+        object_id, diffuse, specular, emission), `noisy` (the raw estimate) when a filter ran,
+        and a header with the settings and the camera (worldToCamera, worldToNDC), every layer
+        as docs/exr-layers.md lists it; `half` stores half floats (positions, depths and ids
+        stay float32); `extra_aovs` adds reconstruction buffers (EXTRA_AOVS). .png writes the
+        displayed sRGB image, .npy the linear beauty. `out` (what render() returned) saves
+        reading buffers back again. Atomic: nothing half-written; errors are one line."""
+        from .output import write_frame
+        unknown = [a for a in extra_aovs if a not in BUFFERS]
+        if unknown:
+            raise MglGiError(f"extra_aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
+                             f"(for example: {', '.join(EXTRA_AOVS)})")
+        if self._last_frame is None:
+            raise MglGiError("save: nothing rendered yet (call render() first)")
+        if self.pipeline._released:
+            raise MglGiError("this Renderer was released: make a new one to render again")
+        write_frame(path, self, out, half=half, extra_aovs=extra_aovs)
+
     @property
     def camera(self) -> m.CameraState | None:
         """The camera of the frame rendered last (None before the first call and after reset())."""
