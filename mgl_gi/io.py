@@ -424,7 +424,10 @@ def read_exr_header(path) -> dict:
     if not os.path.isfile(path):
         raise OutputError(f"{path}: no such file")
     try:
-        return dict(OpenEXR.File(path, header_only=True).header())
+        try:
+            return dict(OpenEXR.File(path, header_only=True).header())
+        except Exception:            # openexr 3.3.0-3.3.? fail header_only reads ("file has 0 parts")
+            return dict(OpenEXR.File(path).header())
     except Exception as exc:
         raise OutputError(f"{path}: could not read EXR: {_one_line(exc)}") from exc
 

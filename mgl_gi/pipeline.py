@@ -23,6 +23,7 @@ import os
 import time
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -300,10 +301,11 @@ class Renderer:
     released renderer refuses to render.
     """
 
-    def __init__(self, scene, width=None, height=None, spp=None, bounces=None, seed=None,
+    def __init__(self, scene: m.Scene | str | os.PathLike, width: int | None = None, height: int | None = None,
+                 spp: int | None = None, bounces: int | None = None, seed: int | None = None,
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
-                 tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None,
-                 backend: str | None = None):
+                 tonemap: str = "clamp", ctx: Any = None, precision: str = "full",
+                 pass_params: dict[str, Any] | None = None, backend: str | None = None) -> None:
         if ctx is not None and backend is not None:
             raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = _as_scene(scene)
@@ -321,7 +323,8 @@ class Renderer:
         self._last_camera: m.CameraState | None = None
 
     @property
-    def ctx(self):
+    def ctx(self) -> Any:
+        """The moderngl context the renderer draws with."""
         return self.pipeline.ctx
 
     def render(self, frame: int | None = None, camera: m.CameraState | None = None,
@@ -413,14 +416,14 @@ class Renderer:
         self.pipeline.reset_history()
         self._last_frame = self._last_camera = None
 
-    def release(self):
+    def release(self) -> None:
         """Frees the GPU resources (and the context, if the renderer made it). Idempotent."""
         self.pipeline.release()
 
-    def __enter__(self):
+    def __enter__(self) -> "Renderer":
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc) -> bool:
         self.release()
         return False
 

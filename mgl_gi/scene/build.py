@@ -7,9 +7,12 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
 
 from ..errors import MglGiError
 from . import model as m
@@ -20,7 +23,7 @@ FRAMING_DIRECTION = (0.45, 0.35, 1.0)   # from the bounds' centre towards the de
 FRAMING_MARGIN = 1.1              # the bounding sphere fills 1 / 1.1 of the smaller half field of view
 
 
-def framing_camera(lo, hi, fov_y: float = FRAMING_FOV, aspect: float = 16 / 9):
+def framing_camera(lo: "npt.ArrayLike", hi: "npt.ArrayLike", fov_y: float = FRAMING_FOV, aspect: float = 16 / 9):
     """A camera looking at the centre of the box (lo, hi) from the front, right and above, far
     enough that the box's bounding sphere fits the image (of `aspect` = width / height, or any
     wider one) with a margin."""
@@ -36,7 +39,8 @@ def framing_camera(lo, hi, fov_y: float = FRAMING_FOV, aspect: float = 16 / 9):
     return Camera(tuple(map(float, position)), tuple(map(float, centre)), (0.0, 1.0, 0.0), float(fov_y))
 
 
-def scene_from_trimesh(obj, camera=None, lights: Sequence[dict] | None = None, environment=None,
+def scene_from_trimesh(obj: Any, camera: "m.CameraState | npt.ArrayLike | None" = None,
+                       lights: Sequence[dict] | None = None, environment: "Sequence[float] | None" = None,
                        render: dict | None = None, materials: dict | None = None,
                        material: str | None = None) -> m.Scene:
     """A Scene of a `trimesh.Trimesh` or `trimesh.Scene`, ready for `mgl_gi.Renderer`.

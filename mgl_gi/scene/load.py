@@ -6,6 +6,8 @@ indices, e.g. `objects[2].radius`), what was expected and what was found.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Callable
 
@@ -331,7 +333,7 @@ def parse_scene(data: dict, path: Path, base: Path | None = None) -> m.Scene:
     return m.Scene(render, camera, environment, materials, objects, lights, glossy_threshold, path)
 
 
-def load_scene(path) -> m.Scene:
+def load_scene(path: "str | os.PathLike[str]") -> m.Scene:
     """Loads and validates a TOML scene file (DESIGN.md's format). Raises SceneError with one clear line."""
     path = Path(path)
     problem = file_problem(path)
@@ -350,7 +352,7 @@ def load_scene(path) -> m.Scene:
 DICT_LABEL = "<dict>"
 
 
-def scene_from_dict(data, base_dir=None) -> m.Scene:
+def scene_from_dict(data: "Mapping[str, Any]", base_dir: "str | os.PathLike[str] | None" = None) -> m.Scene:
     """A Scene from a dict in the scene file's schema (docs/scene-format.md), checked exactly
     as a file is, with the same one-line SceneError naming the key ("<dict>: objects[0].radius:
     expected a number > 0, found -1"). Python's types are welcome where TOML has its own:
@@ -358,7 +360,6 @@ def scene_from_dict(data, base_dir=None) -> m.Scene:
     can hold: a mesh object may give `mesh` (mgl_gi.mesh_from_arrays(...), a trimesh.Trimesh
     or trimesh.Scene) instead of `file`. Relative mesh files are found from `base_dir`
     (default: the current folder). The scene's `path` is None."""
-    from collections.abc import Mapping
     if not isinstance(data, Mapping):
         raise SceneError(DICT_LABEL, "<scene>", "a dict in the scene file's schema", f"<{type(data).__name__}>")
     plain = _plain(data, "")
@@ -369,7 +370,6 @@ def scene_from_dict(data, base_dir=None) -> m.Scene:
 
 def _plain(value, where: str):
     """TOML's types from Python's: dicts with str keys, lists for tuples and arrays, int/float/bool/str."""
-    from collections.abc import Mapping
     import numpy as np
     if isinstance(value, Mapping):
         out = {}

@@ -23,9 +23,12 @@ import os
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
 
 from ..errors import MglGiError
 from . import model as m
@@ -123,7 +126,7 @@ def _read(path: str) -> MeshData:
     return mesh_data_from_trimesh(scene, path, linear_colors=suffix in (".glb", ".gltf"))
 
 
-def mesh_data_from_trimesh(obj, label: str = "<trimesh>", linear_colors: bool = False) -> MeshData:
+def mesh_data_from_trimesh(obj: Any, label: str = "<trimesh>", linear_colors: bool = False) -> MeshData:
     """A trimesh.Trimesh or trimesh.Scene as MeshData: every Trimesh node of the scene graph with
     its transform applied (other geometry, such as paths and point clouds, is skipped).
     `linear_colors`: 8-bit vertex/face colours are linear (glTF's COLOR_0), else sRGB-decoded
@@ -181,7 +184,9 @@ def mesh_data_from_trimesh(obj, label: str = "<trimesh>", linear_colors: bool = 
     return MeshData(path, np.concatenate(verts), np.concatenate(faces), n if any_normals else None, color)
 
 
-def mesh_from_arrays(vertices, faces, normals=None, uvs=None, colors=None, name: str = "<arrays>") -> MeshData:
+def mesh_from_arrays(vertices: "npt.ArrayLike", faces: "npt.ArrayLike", normals: "npt.ArrayLike | None" = None,
+                     uvs: "npt.ArrayLike | None" = None, colors: "npt.ArrayLike | None" = None,
+                     name: str = "<arrays>") -> MeshData:
     """A triangle mesh from NumPy arrays, for `scene_from_dict` (`{"shape": "mesh", "mesh": ...}`).
 
     `vertices` V x 3 (metres, the scene's +Y-up frame), `faces` F x 3 vertex indices
