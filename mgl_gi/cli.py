@@ -24,7 +24,7 @@ def _add_backend(p):
 
 
 def _add_render(sub):
-    from .options import limit_help, limited, shared_options
+    from .options import frame_range, shared_options, warmup_arg
     from .pipeline import EXTRA_AOVS
     p = sub.add_parser(
         "render", help="render a scene to EXR/PNG/NPY", parents=[shared_options(DEFAULT_SCENE)],
@@ -41,8 +41,14 @@ def _add_render(sub):
                         "'{frame}' (Python format syntax, e.g. out_{frame:04d}.exr; '{{' for a literal brace) "
                         "numbers a sequence; several frames without '{frame}' get the automatic suffix _0000, "
                         "_0001, ... before the extension (default: render.png)")
-    p.add_argument("--frames", type=limited("frames"), default=1,
-                   help=limit_help("frames", "render frames 0..K-1 along the camera keys", "1"))
+    p.add_argument("--frames", type=frame_range, default=range(0, 1), metavar="K|START:STOP",
+                   help="render frames 0..K-1, or START..STOP-1 (Python's range: 40:60 is the 20 frames 40..59), "
+                        "along the camera keys; files are numbered by frame (default 1)")
+    p.add_argument("--warmup", type=warmup_arg, default="auto", metavar="auto|N",
+                   help="frames rendered, and not written, before START so that the denoiser's history at "
+                        "START is what a run from frame 0 gives it: auto (the filter's history reach: rnlm and "
+                        "svgf 32 frames under motion, every frame from 0 for rnlm in a still scene, none "
+                        "without a temporal filter), N frames, or 0 (start cold, as at a cut); default auto")
     p.add_argument("--ssao", action="store_true",
                    help="with rnlm: add SSAO on matte surfaces (an option: it lowered the paper scene's error "
                         "by under 1%% for its cost, so it is off by default)")
@@ -82,11 +88,11 @@ class Interrupted(KeyboardInterrupt):
     """Ctrl-C during a render: the message says which frames were written."""
 
 
-def _written(paths: list[str], total: int) -> str:
+def _written(paths: list[str], total: int, first: int = 0) -> str:
     if not paths:
         return f"no frame of {total} was written"
     shown = paths[0] if len(paths) == 1 else f"{paths[0]} .. {paths[-1]}"
-    frames = "frame 0" if len(paths) == 1 else f"frames 0..{len(paths) - 1}"
+    frames = f"frame {first}" if len(paths) == 1 else f"frames {first}..{first + len(paths) - 1}"
     return f"{frames} of {total} written ({shown})"
 
 
@@ -119,8 +125,11 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
     from . import io
     from .pipeline import EXTRA_AOVS
     st = renderer.settings
-    frames_bar = _progress(args.frames, "frames", args.quiet)
-    samples_bar = _progress(st.spp, "samples", args.quiet) if args.frames == 1 and st.spp >= 16 else None
+    frames = args.frames
+    warmup = renderer.warmup_frames(frames.start, args.warmup)
+    frames_bar = _progress(len(warmup) + len(frames), "frames", args.quiet)
+    samples_bar = _progress(st.spp, "samples", args.quiet) if len(frames) == 1 and not warmup and st.spp >= 16 \
+        else None
     if samples_bar is not None:
         renderer.on_sample = lambda: samples_bar.update(1)
     from .output import EXR_BUFFERS, write_frame
@@ -128,7 +137,11 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
     written: list[str] = []
     t0 = time.perf_counter()
     try:
-        for frame, path in enumerate(paths):
+        for frame in warmup:                     # the history's warm-up: rendered, not written
+            renderer.render(frame, aovs=())
+            if frames_bar is not None:
+                frames_bar.update(1)
+        for frame, path in zip(frames, paths):
             exr = io._ext(path) == ".exr"
             out = renderer.render(frame, aovs=(EXR_BUFFERS + extra) if exr else ())
             write_frame(path, renderer, out, half=args.half, extra_aovs=extra)
@@ -136,17 +149,17 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
             if frames_bar is not None:
                 frames_bar.update(1)
     except KeyboardInterrupt:
-        raise Interrupted(_written(written, len(paths))) from None
+        raise Interrupted(_written(written, len(paths), frames.start)) from None
     except MglGiError as e:
         if len(paths) > 1:
-            raise MglGiError(f"{e} ({_written(written, len(paths))})") from e
+            raise MglGiError(f"{e} ({_written(written, len(paths), frames.start)})") from e
         raise
     finally:
         for bar in (frames_bar, samples_bar):
             if bar is not None:
                 bar.close()
     if args.stats:
-        _write_stats(args.stats, renderer, scene)
+        _write_stats(args.stats, renderer, scene, set(warmup))
     elapsed = time.perf_counter() - t0
     if not args.quiet:
         shown = written[0] if len(written) == 1 else f"{written[0]} .. {written[-1]}"
@@ -167,7 +180,7 @@ def _pass_params(args) -> dict:
     return params
 
 
-def _write_stats(path: str, renderer, scene) -> None:
+def _write_stats(path: str, renderer, scene, warmup=frozenset()) -> None:
     from dataclasses import asdict
     from .io import write_json
     info = renderer.ctx.info
@@ -177,8 +190,10 @@ def _write_stats(path: str, renderer, scene) -> None:
         "backend": getattr(renderer.ctx, "mgl_gi_backend", "?"),
         "timing": renderer.pipeline.timer.method,
         "passes_run": renderer.pipeline.pass_names,
+        "warmup_frames": sorted(warmup),
         "frames": [{"frame": s.frame, "passes": {k: round(v, 4) for k, v in s.passes.items()},
-                    "total_ms": round(s.total_ms, 4)} for s in renderer.stats],
+                    "total_ms": round(s.total_ms, 4), **({"warmup": True} if s.frame in warmup else {})}
+                   for s in renderer.stats],
     }
     write_json(path, doc)
 

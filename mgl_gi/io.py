@@ -625,21 +625,23 @@ def format_frame_path(template: str, frame: int) -> str:
 AUTO_FRAME_SUFFIX = "_{frame:04d}"
 
 
-def sequence_paths(template: str, frames: int) -> list[str]:
-    """The file each of frames 0..frames-1 is written to.
+def sequence_paths(template: str, frames) -> list[str]:
+    """The file each frame is written to: *frames* is a count (frames 0..frames-1) or the
+    frame numbers themselves (a range such as ``range(40, 60)``).
 
-    A template with ``{frame...}`` is expanded per frame; without one, a single
-    frame goes to the path itself and several frames get the automatic suffix
-    before the extension (``seq.png`` -> ``seq_0000.png``, ``seq_0001.png``, ...).
+    A template with ``{frame...}`` is expanded with each frame's number; without one, a
+    single frame goes to the path itself and several frames get the automatic suffix
+    before the extension (``seq.png`` -> ``seq_0040.png``, ``seq_0041.png``, ...).
     Two frames that would land in one file raise :class:`OutputError`.
     """
     template = os.fspath(template)
-    if not _frame_field(template) and frames > 1:
+    numbers = list(range(frames)) if isinstance(frames, int) else list(frames)
+    if not _frame_field(template) and len(numbers) > 1:
         stem, ext = os.path.splitext(template)
         template = stem + AUTO_FRAME_SUFFIX + ext
-    paths = [template.format(frame=f) for f in range(frames)]
+    paths = [template.format(frame=f) for f in numbers]
     seen: dict[str, int] = {}
-    for f, p in enumerate(paths):
+    for f, p in zip(numbers, paths):
         if p in seen:
             raise OutputError(f"{template}: frames {seen[p]} and {f} would both be written to {p} "
                               "(the template must give each frame its own name)")

@@ -49,6 +49,61 @@ def limited(name: str):
     return parse
 
 
+def frame_range(text: str) -> range:
+    """An argparse `type` for --frames: "K" is frames 0..K-1, "A:B" frames A..B-1 (Python's
+    range: 40:60 is the 20 frames 40..59). Checked against the `frame` and `frames` limits."""
+    frame, count = LIMITS["frame"], LIMITS["frames"]
+    parts = text.split(":")
+    try:
+        if len(parts) == 1:
+            start, stop = 0, int(parts[0])
+        elif len(parts) == 2 and parts[0].strip() and parts[1].strip():
+            start, stop = int(parts[0]), int(parts[1])
+        else:
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected K (frames 0..K-1) or START:STOP (frames START..STOP-1), "
+                                         f"found {text!r}") from None
+    if len(parts) == 1:
+        expected = count.problem(stop)
+        if expected is not None:
+            raise argparse.ArgumentTypeError(f"expected {expected}, found {text}")
+        return range(0, stop)
+    for value in (start, stop - 1):
+        expected = frame.problem(value)
+        if expected is not None:
+            raise argparse.ArgumentTypeError(f"expected frames in {frame.range_text()}, found {text}")
+    if stop <= start:
+        raise argparse.ArgumentTypeError(f"expected START:STOP with STOP > START (frames START..STOP-1), found {text}")
+    expected = count.problem(stop - start)
+    if expected is not None:
+        raise argparse.ArgumentTypeError(f"expected at most {_num_text(count.maximum)} frames, found {text}")
+    return range(start, stop)
+
+
+frame_range.__name__ = "frames"
+
+
+def _num_text(x) -> str:
+    return str(int(x)) if float(x).is_integer() else str(x)
+
+
+def warmup_arg(text: str):
+    """An argparse `type` for --warmup: "auto" or a number of frames >= 0."""
+    if text == "auto":
+        return "auto"
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected auto or a number of frames >= 0, found {text!r}")
+    return value
+
+
+warmup_arg.__name__ = "warmup"
+
+
 def limit_help(name: str, text: str, default: str) -> str:
     """Help text that states the option's range and default."""
     return f"{text} ({LIMITS[name].range_text()}; default {default})"

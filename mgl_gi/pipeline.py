@@ -19,6 +19,7 @@ that run, and their GL-timed milliseconds, are reported per frame.
 """
 from __future__ import annotations
 
+import math
 import os
 import time
 import warnings
@@ -408,6 +409,38 @@ class Renderer:
     def frame(self) -> int | None:
         """The frame rendered last (None before the first call and after reset())."""
         return self._last_frame
+
+    def warmup_frames(self, start: int, warmup: int | str = "auto") -> range:
+        """The frames to render (and not keep) before frame `start`, so that the filters'
+        history at `start` is what a sequence from frame 0 would give it: the denoiser's
+        warm-up rule. "auto": none for a filter without history (denoise "none", "oidn");
+        for the temporal filters the frames their history reaches back under motion (rnlm's
+        `n_max`, svgf's `max_history`: 32 frames, after which older frames weigh little:
+        tools/bench_frame_range.py measures what is left), and every frame from 0 for rnlm
+        in a still scene, whose history is a progressive average of all frames with no cap.
+        An integer renders that many (at most `start`); 0 starts the history cold at `start`,
+        as a cut does."""
+        start = check("frame", start)
+        if warmup == "auto":
+            reach = self.history_reach()
+            count = start if reach is None else min(start, reach)
+        elif isinstance(warmup, int) and not isinstance(warmup, bool) and warmup >= 0:
+            count = min(start, warmup)
+        else:
+            raise MglGiError(f"warmup: expected 'auto' or a number of frames >= 0, found {warmup!r}")
+        return range(start - count, start)
+
+    def history_reach(self) -> int | None:
+        """How many frames back the filters' history reaches: 0 without a temporal filter, None
+        for no limit (rnlm's progressive average in a still scene)."""
+        for p in self.pipeline.passes:
+            if p.name == "rnlm_temporal":
+                if not p.params.reuse_history:
+                    return 0
+                return None if not self.pipeline.features.has_motion else int(math.ceil(p.params.n_max))
+            if p.name == "svgf_temporal":
+                return int(math.ceil(p.params.max_history))
+        return 0
 
     def reset(self) -> None:
         """Forgets the temporal history (the filters' state) and the previous camera: the next
