@@ -19,6 +19,10 @@ uniform sampler2D u_normal;
 uniform sampler2D u_object_id;
 #ifdef HAS_MESH
 uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric normal offsets rays
+uniform sampler2D u_material_id;   // a mesh part's material (the prepass's hit)
+#endif
+#ifdef HAS_TEXTURES
+uniform sampler2D u_albedo;        // the prepass's textured base colour
 #endif
 #endif
 
@@ -74,7 +78,18 @@ void shade(ivec2 pixel) {
         accumulate(img_radiance, pixel, sky);
         return;
     }
+#ifdef PRIMARY_FROM_GBUFFER
+#ifdef HAS_MESH
+    Surface s = surface_of_material(int(texelFetch(u_material_id, pixel, 0).r));
+#ifdef HAS_TEXTURES
+    s.albedo = texelFetch(u_albedo, pixel, 0).rgb;
+#endif
+#else
     Surface s = surface_of(obj);
+#endif
+#else
+    Surface s = surface_at(h);
+#endif
     vec3 wo = -rd;
     vec3 emission = front ? s.emission : vec3(0.0);
     vec3 kd, ks;
@@ -103,7 +118,7 @@ void shade(ivec2 pixel) {
             acc_g += beta_g * le;
             break;
         }
-        Surface s2 = surface_of(next.object);
+        Surface s2 = surface_at(next);
         bool front2 = dot(bs.wi, next.normal) < 0.0;
         if (front2 && max3(s2.emission) > 0.0) {
             float w = 1.0;

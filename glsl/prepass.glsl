@@ -19,6 +19,7 @@ layout(rg32f) uniform writeonly image2D img_motion;
 layout(r32f) uniform writeonly image2D img_object_id;
 #ifdef HAS_MESH
 layout(rgba16f) uniform writeonly image2D img_geo_normal;
+layout(r32f) uniform writeonly image2D img_material_id;   // the hit's material: a mesh part's, or the object's
 #endif
 #ifdef MESH_RASTER
 uniform isampler2D u_visibility;   // 1 + the triangle drawn at this pixel; 0: none
@@ -45,6 +46,7 @@ void shade(ivec2 pixel) {
         imageStore(img_object_id, pixel, vec4(-1.0));
 #ifdef HAS_MESH
         imageStore(img_geo_normal, pixel, vec4(0.0));
+        imageStore(img_material_id, pixel, vec4(-1.0));
 #endif
         return;
     }
@@ -55,12 +57,16 @@ void shade(ivec2 pixel) {
     imageStore(img_geo_normal, pixel, vec4(n, front ? 1.0 : -1.0));
     n = facing_shading_normal(h, n, -rd);
 #endif
-    Material m = materials[objects[h.object].info.y];
+    Material m = materials[h.material];
+    Surface sf = surface_at(h);           // the base colour with its texture
+#ifdef HAS_MESH
+    imageStore(img_material_id, pixel, vec4(float(h.material)));
+#endif
     vec3 previous = p - objects[h.object].velocity.xyz;
     imageStore(img_position, pixel, vec4(p, 1.0));
     imageStore(img_normal, pixel, vec4(n, front ? 1.0 : -1.0));
     imageStore(img_depth, pixel, vec4(dot(p - u_cam_pos, u_cam_forward)));
-    imageStore(img_albedo, pixel, vec4(m.albedo_roughness.rgb, 1.0));
+    imageStore(img_albedo, pixel, vec4(sf.albedo, 1.0));
     imageStore(img_material, pixel, vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy));
     imageStore(img_motion, pixel, vec4(centre - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
     imageStore(img_object_id, pixel, vec4(float(h.object)));

@@ -204,9 +204,31 @@ class Pipeline:
                 self._ssbos[binding] = buf
             else:
                 buf.write(data)
+        self._upload_textures(packed.textures)
         return {"u_num_objects": packed.num_objects, "u_num_lights": packed.num_lights,
                 "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
                 "u_scene_eps": float(packed.scene_eps), **packed.mesh_uniforms()}
+
+    def _upload_textures(self, images: list) -> None:
+        """The meshes' base-colour textures as one texture array (`u_mesh_textures`, half-float
+        linear RGBA, layers padded to the largest), made once per set of images."""
+        key = tuple(id(a) for a in images)
+        if getattr(self, "_texture_key", ()) == key:
+            return
+        old = getattr(self, "_texture_array", None)
+        if old is not None:
+            old.release()
+        self._texture_array, self._texture_key = None, key
+        if not images:
+            return
+        w, h = max(a.shape[1] for a in images), max(a.shape[0] for a in images)
+        data = np.zeros((len(images), h, w, 4), np.float16)
+        for i, a in enumerate(images):
+            data[i, :a.shape[0], :a.shape[1], :3] = a
+            data[i, :a.shape[0], :a.shape[1], 3] = 1.0
+        tex = self.ctx.texture_array((w, h, len(images)), 4, data.tobytes(), dtype="f2")
+        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)      # sampled by hand (texelFetch)
+        self._texture_array = tex
 
     def frame_context(self, frame: int, camera: m.CameraState | None = None,
                       previous_camera: m.CameraState | None = None, progress=None) -> FrameContext:
@@ -214,10 +236,11 @@ class Pipeline:
         if camera is None:
             camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
+        textures = {"u_mesh_textures": self._texture_array} if getattr(self, "_texture_array", None) else {}
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
                             {**self.features.defines(), **self.buffers.format_defines()}, self._state,
-                            progress)
+                            progress, textures)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
                      previous_camera: m.CameraState | None = None, progress=None) -> FrameStats:
@@ -268,6 +291,9 @@ class Pipeline:
             b.release()
         self._ssbos.clear()
         self._uploaded.clear()
+        if getattr(self, "_texture_array", None) is not None:
+            self._texture_array.release()
+            self._texture_array = None
         if self._owns_shaders:
             self.shaders.release()
         if self._owns_ctx:

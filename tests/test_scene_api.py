@@ -155,11 +155,12 @@ def _primitive_scene():
     +Y and moved by its node transform, with a glTF-style base colour."""
     floor = trimesh.Trimesh([[-1.0, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 0.0, -1.0]],
                             [[0, 1, 2], [0, 2, 3]], process=False)
-    floor.visual = trimesh.visual.TextureVisuals(
-        material=trimesh.visual.material.PBRMaterial(baseColorFactor=[0.7, 0.7, 0.7, 1.0]))
+    floor.visual = trimesh.visual.TextureVisuals(         # glTF's metallic default is 1: say 0
+        material=trimesh.visual.material.PBRMaterial(baseColorFactor=[0.7, 0.7, 0.7, 1.0], metallicFactor=0.0))
     box = trimesh.creation.box(extents=(0.6, 0.4, 0.5))
     box.visual = trimesh.visual.TextureVisuals(
-        material=trimesh.visual.material.PBRMaterial(baseColorFactor=[c / 255 for c in COLOR8] + [1.0]))
+        material=trimesh.visual.material.PBRMaterial(baseColorFactor=[c / 255 for c in COLOR8] + [1.0],
+                                                     metallicFactor=0.0))
     s = trimesh.Scene()
     s.add_geometry(floor, node_name="floor")
     pose = trimesh.transformations.rotation_matrix(np.radians(30.0), [0, 1, 0])
@@ -169,29 +170,29 @@ def _primitive_scene():
 
 
 def test_trimesh_primitive_scene_renders_like_the_equivalent_toml(gl_ctx):
-    """scene_from_trimesh of the primitive scene (the box placed by its node transform) with the
-    file's camera, sun and black sky against a TOML of an analytic box and quad: the image
-    agrees to 1e-4 relative per pixel (a delta sun, one bounce: no noise) on all but 3% of the
-    covered pixels (edges, where the box's slab test and the triangles' watertight test round
-    apart), coverage differing on at most 2% of the pixels. The mesh's parts share one
-    material (the default one with their colours averaged by area), so the TOML's two
-    materials are that one."""
-    albedo = [c / 255 for c in COLOR8]
-    toml = tomllib.loads(BASE.format(r=albedo[0], g=albedo[1], b=albedo[2]) + BOX)
+    """scene_from_trimesh of the primitive scene (the box placed by its node transform, each part
+    with its own glTF metallic-roughness material) with the file's camera, sun and black sky
+    against a TOML of an analytic box and quad with the same two materials: the albedo buffer
+    holds each part's colour (to 1e-6: the same 8-bit factors), and the image agrees to 1e-4
+    relative per pixel (a delta sun, one bounce: no noise) on all but 3% of the covered pixels
+    (edges, where the box's slab test and the triangles' watertight test round apart), coverage
+    differing on at most 2% of the pixels."""
+    floor8, box8 = 178 / 255, [c / 255 for c in COLOR8]
+    toml = tomllib.loads(BASE.replace("specular = 0.0\n", "").format(r=box8[0], g=box8[1], b=box8[2])
+                         .replace("albedo = [0.7, 0.7, 0.7]", f"albedo = [{floor8}, {floor8}, {floor8}]"))
     s = _primitive_scene()
     cam = toml["camera"]
     ours = mgl_gi.scene_from_trimesh(s, camera=mgl_gi.Camera(cam["position"], cam["look_at"], fov_y=cam["fov_y"]),
                                      lights=toml["lights"], environment=(0, 0, 0), render=toml["render"])
-    # one mesh, the parts' colours averaged by area (until item 3): compare against that colour
-    part = ours.objects[0]
-    mean = np.asarray(part.data.base_color)
-    toml_same = dict(toml, materials={"floor": {"albedo": list(mean)}, "part": {"albedo": list(mean)}})
     a = _render(ours, gl_ctx)
-    b = _render(mgl_gi.scene_from_dict(dict(toml_same, objects=[tomllib.loads(FLOOR_QUAD)["objects"][0],
-                                                                  tomllib.loads(BOX)["objects"][0]])), gl_ctx)
+    b = _render(mgl_gi.scene_from_dict(dict(toml, objects=[tomllib.loads(FLOOR_QUAD)["objects"][0],
+                                                          tomllib.loads(BOX)["objects"][0]])), gl_ctx)
     both, ok = _close_where_covered(a, b, 1e-4, 0.02)
     assert both.sum() > 0.3 * both.size
     assert ok[both].mean() >= 0.97, ok[both].mean()
+    same_albedo = np.all(np.abs(a["albedo"] - b["albedo"]) <= 1e-6, axis=-1)
+    assert same_albedo[both].mean() >= 0.97
+    assert len(np.unique(np.round(a["albedo"][both], 4), axis=0)) == 2      # two parts, two colours
 
 
 def test_trimesh_defaults_frame_the_bounds_under_a_sky(gl_ctx):

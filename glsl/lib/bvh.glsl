@@ -18,18 +18,26 @@ struct Triangle {
     vec3 v1;
     int has_normals;   // 1: triangle_normals[] holds its vertex normals
     vec3 v2;
-    int pad;
+    int part;          // index into its mesh's part materials (from MeshInstance.info.w)
 };
 
 struct MeshInstance {
     vec4 offset;       // translation since frame 0 (velocity * frame); vertices are stored at frame 0
-    ivec4 info;        // root node, object index, material index, 0
+    ivec4 info;        // root node, object index, material index (the object's), first part material
+                       // (-1: the object names a material, every triangle has it)
 };
 
 layout(std430, binding = 3) readonly buffer MeshBuffer { MeshInstance meshes[]; };
 layout(std430, binding = 4) readonly buffer BvhNodeBuffer { BvhNode bvh_nodes[]; };
 layout(std430, binding = 5) readonly buffer TriangleBuffer { Triangle triangles[]; };
 layout(std430, binding = 6) readonly buffer TriangleNormalBuffer { uvec4 triangle_normals[]; };  // 3 octahedral
+#ifdef HAS_TEXTURES
+struct TriangleUv {
+    vec4 uv01;         // texture coordinates of corners 0 (xy) and 1 (zw)
+    vec4 uv2;          // ... of corner 2 (xy)
+};
+layout(std430, binding = 9) readonly buffer TriangleUvBuffer { TriangleUv triangle_uvs[]; };
+#endif
 
 uniform int u_num_meshes;
 
@@ -94,11 +102,18 @@ vec3 oct_decode(uint code) {
     return normalize(n);
 }
 
-// Fills in a hit on triangle `tri` (already found at h.t): object, geometric normal (by the
-// winding, p0 p1 p2 counter-clockwise seen from outside) and the smooth shading normal.
+// Fills in a hit on triangle `tri` (already found at h.t): object, material (the part's, or
+// the object's), texture coordinates, geometric normal (by the winding, p0 p1 p2
+// counter-clockwise seen from outside) and the smooth shading normal.
 void mesh_hit_attributes(int tri, vec3 bary, inout Hit h) {
     Triangle tr = triangles[tri];
-    h.object = meshes[tr.mesh].info.y;
+    ivec4 info = meshes[tr.mesh].info;
+    h.object = info.y;
+    h.material = info.w >= 0 ? info.w + tr.part : info.z;
+#ifdef HAS_TEXTURES
+    TriangleUv uv = triangle_uvs[tri];
+    h.uv = bary.x * uv.uv01.xy + bary.y * uv.uv01.zw + bary.z * uv.uv2.xy;
+#endif
     h.normal = normalize(cross(tr.v1 - tr.v0, tr.v2 - tr.v0));
     h.shading_normal = h.normal;
     if (tr.has_normals != 0) {

@@ -11,6 +11,8 @@ struct Hit {
     int object;        // -1: nothing hit
     vec3 normal;       // unit, outward (for quads and planes: their stated normal); geometric
     vec3 shading_normal;  // the normal to shade with: a mesh's interpolated vertex normal, else = normal
+    int material;      // index into materials[]: the object's, or a mesh triangle's part material
+    vec2 uv;           // texture coordinates (meshes with textures), else 0
 };
 
 Hit no_hit(float tmax) {
@@ -19,7 +21,19 @@ Hit no_hit(float tmax) {
     h.object = -1;
     h.normal = vec3(0.0, 1.0, 0.0);
     h.shading_normal = h.normal;
+    h.material = 0;
+    h.uv = vec2(0.0);
     return h;
+}
+
+// The surface at a hit: its material, with the base-colour texture at its UVs (HAS_TEXTURES).
+Surface surface_at(Hit h) {
+    Surface s = surface_of_material(h.material);
+#ifdef HAS_TEXTURES
+    int layer = int(materials[h.material].specular_glossy.z) - 1;
+    if (layer >= 0) s.albedo *= sample_base_color(layer, h.uv);
+#endif
+    return s;
 }
 
 #ifdef HAS_MESH
@@ -126,6 +140,8 @@ void trace_objects(vec3 ro, vec3 rd, inout Hit h, bool any_hit) {
             h.object = i;
             h.normal = n;
             h.shading_normal = n;
+            h.material = o.info.y;
+            h.uv = vec2(0.0);
             if (any_hit) return;
         }
     }

@@ -26,7 +26,7 @@ struct Object {
 struct Material {
     vec4 albedo_roughness;
     vec4 emission_metallic;
-    vec4 specular_glossy;  // specular (F0 of dielectrics), glossy flag, 0, 0
+    vec4 specular_glossy;  // specular (F0 of dielectrics), glossy flag, 1 + base-colour texture layer (0: none), 0
 };
 
 struct Light {
@@ -54,11 +54,41 @@ struct Surface {
     vec3 emission;
 };
 
-Surface surface_of(int object_index) {
-    Material m = materials[objects[object_index].info.y];
+Surface surface_of_material(int material_index) {
+    Material m = materials[material_index];
     return Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a,
                    m.specular_glossy.x, m.emission_metallic.rgb);
 }
+
+// The surface of an object's own material (a mesh's parts and textures: surface_at(Hit)).
+Surface surface_of(int object_index) {
+    return surface_of_material(objects[object_index].info.y);
+}
+
+#ifdef HAS_TEXTURES
+// Base-colour textures of the meshes (mgl_gi/scene/mesh.py): one layer each, linear RGB,
+// padded to the largest; sampled by hand (texelFetch, so that the NumPy reference
+// mgl_gi/scene/mesh_reference.py reproduces it): bilinear between texel centres (+0.5),
+// repeating, v = 0 at the image's bottom row.
+uniform sampler2DArray u_mesh_textures;
+uniform ivec2 u_texture_sizes[NUM_TEXTURES];
+
+vec3 sample_base_color(int layer, vec2 uv) {
+    ivec2 size = u_texture_sizes[layer];
+    vec2 fsize = vec2(size);
+    vec2 p = mod(vec2(uv.x, 1.0 - uv.y) * fsize - 0.5, fsize);   // texel i's centre at i
+    p = mix(p, vec2(0.0), greaterThanEqual(p, fsize));              // mod of a tiny negative rounds to size
+    vec2 f = floor(p);
+    vec2 t = p - f;
+    ivec2 i0 = ivec2(f);
+    ivec2 i1 = ivec2(i0.x + 1 == size.x ? 0 : i0.x + 1, i0.y + 1 == size.y ? 0 : i0.y + 1);
+    vec3 c00 = texelFetch(u_mesh_textures, ivec3(i0.x, i0.y, layer), 0).rgb;
+    vec3 c10 = texelFetch(u_mesh_textures, ivec3(i1.x, i0.y, layer), 0).rgb;
+    vec3 c01 = texelFetch(u_mesh_textures, ivec3(i0.x, i1.y, layer), 0).rgb;
+    vec3 c11 = texelFetch(u_mesh_textures, ivec3(i1.x, i1.y, layer), 0).rgb;
+    return mix(mix(c00, c10, t.x), mix(c01, c11, t.x), t.y);
+}
+#endif
 
 // New rays start a little off the surface, on the side they leave from:
 // an absolute part for the scene's size and a relative part for float32 at |p|.

@@ -43,6 +43,7 @@ class FrameContext:
     defines: dict = field(default_factory=dict)   # the features' #defines, shared by all passes
     state: dict = field(default_factory=dict)     # per-pipeline state kept across frames (history)
     progress: Any = None                          # called after each path-traced sample, if set
+    scene_textures: dict = field(default_factory=dict)   # sampler uniform -> texture of the scene (mesh textures)
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,8 @@ class RenderPass:
         call = self.program(fc).call()
         for binding, buf in fc.scene_buffers.items():
             call.storage(binding, buf)
+        for uniform, texture in fc.scene_textures.items():
+            call.read_as(uniform, texture)
         return call.uniforms(**fc.scene_uniforms, **fc.camera_uniforms)
 
     def run(self, fc: FrameContext) -> None:

@@ -15,7 +15,8 @@ def seed_hash(seed: int) -> int:
 
 class Pathtrace(RenderPass):
     name = "pathtrace"
-    reads = ("position", "normal", "object_id", "geo_normal")   # geo_normal: meshes only
+    # geo_normal, material_id: meshes only; albedo: meshes with textures (the textured base colour)
+    reads = ("position", "normal", "object_id", "geo_normal", "material_id", "albedo")
     writes = ("diffuse", "specular", "emission", "radiance")
 
     @dataclass(frozen=True)

@@ -24,13 +24,18 @@ register_buffer(BufferSpec("geo_normal", 4, "f2", "rgba16f",
                            "geometric normal facing the camera (ray offsets); differs from `normal` "
                            "on smooth-shaded meshes; written only for scenes with meshes"))
 
+register_buffer(BufferSpec("material_id", 1, "f4", "r32f",
+                           "index of the hit's material (a mesh part's, or the object's); -1 on the sky; "
+                           "written only for scenes with meshes"))
+
 MESH_PRIMARY = ("auto", "raster", "ray")
+MESH_ONLY = ("geo_normal", "material_id")      # written only for scenes with meshes
 
 
 class Prepass(RenderPass):
     name = "prepass"
     reads = ()
-    writes = ("position", "normal", "depth", "albedo", "material", "motion", "object_id", "geo_normal")
+    writes = ("position", "normal", "depth", "albedo", "material", "motion", "object_id") + MESH_ONLY
 
     @dataclass(frozen=True)
     class Params(SdfParams):
@@ -58,7 +63,7 @@ class Prepass(RenderPass):
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
-        writes = self.writes if fc.features.has_mesh else tuple(w for w in self.writes if w != "geo_normal")
+        writes = self.writes if fc.features.has_mesh else tuple(w for w in self.writes if w not in MESH_ONLY)
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
         call = self.scene_call(fc)
         if self._rasterize:

@@ -13,7 +13,9 @@ so a traversal stack of MAX_DEPTH entries never overflows (the GLSL short stack)
 
 Reference: `intersect_watertight` is the same watertight ray-triangle test as the
 shader (Woop, Benthin, Wald 2013), in float64 over all triangles (brute force);
-`intersect_bvh` walks a built BVH with it. Tests compare the shader with both.
+`intersect_bvh` walks a built BVH with it. Tests compare the shader with both;
+scene/mesh_reference.py turns its hits into the surface the shader sees there (the
+triangle's part material, its base-colour texture at the hit's UVs).
 """
 from __future__ import annotations
 

@@ -21,6 +21,7 @@ class SceneFeatures:
     has_point_light: bool
     has_sun: bool
     has_environment: bool   # non-black sky
+    num_textures: int = 0   # base-colour textures of the meshes (a texture array): HAS_TEXTURES
 
     def defines(self) -> dict[str, int]:
         """The shader #defines that these features switch on."""
@@ -28,14 +29,28 @@ class SceneFeatures:
                  "HAS_MANDELBULB": self.has_mandelbulb, "HAS_TORUS": self.has_torus,
                  "HAS_MESH": self.has_mesh, "HAS_QUAD_LIGHT": self.has_quad_light,
                  "HAS_POINT_LIGHT": self.has_point_light, "HAS_SUN": self.has_sun}
-        return {k: 1 for k, v in names.items() if v}
+        out = {k: 1 for k, v in names.items() if v}
+        if self.num_textures:
+            out.update(HAS_TEXTURES=1, NUM_TEXTURES=self.num_textures)
+        return out
 
 
 def scene_features(scene: m.Scene) -> SceneFeatures:
     used = {o.material for o in scene.objects if o.material}
     mats = [scene.materials[n] for n in scene.materials if n in used]
-    if any(isinstance(o, m.Mesh) and not o.material for o in scene.objects):
-        mats.append(m.Material("<mesh default>"))
+    num_textures = 0
+    meshes = [o for o in scene.objects if isinstance(o, m.Mesh)]
+    if meshes:
+        from .gpu import pack_meshes         # the meshes' own part materials (files read once, cached)
+        from .mesh import mesh_geometry
+        for o in meshes:
+            g = mesh_geometry(o)
+            if not o.material:
+                mats.extend(p.material("<mesh part>") for p in (g.data.parts if g.data is not None else ()))
+        num_textures = len(pack_meshes(tuple(meshes)).textures)
+        if any(not o.material for o in meshes) and not any(isinstance(x, m.Material) and x.name == "<mesh part>"
+                                                           for x in mats):
+            mats.append(m.Material("<mesh default>"))
     th = scene.glossy_threshold
     return SceneFeatures(
         has_glossy=any(x.is_glossy(th) for x in mats),
@@ -51,4 +66,5 @@ def scene_features(scene: m.Scene) -> SceneFeatures:
         has_point_light=any(isinstance(l, m.PointLight) for l in scene.lights),
         has_sun=any(isinstance(l, m.SunLight) for l in scene.lights),
         has_environment=max(scene.environment.radiance) > 0.0,
+        num_textures=num_textures,
     )

@@ -19,15 +19,21 @@ LIGHT_DTYPE = np.dtype([("info", "<i4", 4), ("a", "<f4", 4), ("b", "<f4", 4), ("
 # Meshes (glsl/lib/bvh.glsl): an instance per scene mesh, the BVH nodes and triangles of all of
 # them (each mesh's nodes and triangles contiguous), 3 octahedral vertex normals per triangle.
 MESH_DTYPE = np.dtype([("offset", "<f4", 4), ("info", "<i4", 4)])
+# `part`: the triangle's index into its mesh's part materials (MeshInstance.info.w + part is the
+# material, when the scene object names none).
 TRIANGLE_DTYPE = np.dtype([("v0", "<f4", 3), ("mesh", "<i4"), ("v1", "<f4", 3), ("has_normals", "<i4"),
-                           ("v2", "<f4", 3), ("pad", "<i4")])
+                           ("v2", "<f4", 3), ("part", "<i4")])
 TRIANGLE_NORMALS_DTYPE = np.dtype([("n", "<u4", 3), ("pad", "<u4")])
+# Texture coordinates of the three corners (scenes with textures only: HAS_TEXTURES).
+TRIANGLE_UV_DTYPE = np.dtype([("uv01", "<f4", 4), ("uv2", "<f4", 4)])
 assert OBJECT_DTYPE.itemsize == 80 and MATERIAL_DTYPE.itemsize == 48 and LIGHT_DTYPE.itemsize == 80
 assert MESH_DTYPE.itemsize == 32 and TRIANGLE_DTYPE.itemsize == 48 and TRIANGLE_NORMALS_DTYPE.itemsize == 16
+assert TRIANGLE_UV_DTYPE.itemsize == 32
 
 # SSBO bindings, as glsl/lib/scene.glsl and glsl/lib/bvh.glsl declare them.
 BIND_OBJECTS, BIND_MATERIALS, BIND_LIGHTS = 0, 1, 2
 BIND_MESHES, BIND_BVH_NODES, BIND_TRIANGLES, BIND_TRIANGLE_NORMALS = 3, 4, 5, 6
+BIND_TRIANGLE_UVS = 9            # 7 and 8 are left to light selection (branch `lights`)
 
 
 @dataclass
@@ -39,6 +45,10 @@ class PackedMeshes:
     roots: list                 # root node of each mesh
     bounds: list                # (lo, hi) of each mesh at frame 0
     base_colors: list           # linear RGB from each file, or None
+    parts: list = None          # each mesh's PartMaterials
+    uvs: np.ndarray = None      # TRIANGLE_UV_DTYPE per triangle; None when no mesh has a texture
+    textures: list = None       # every mesh's base-colour images (H x W x 3 float32 linear), in order
+    texture_offsets: list = None   # each mesh's first texture in `textures`
 
 
 @dataclass
@@ -54,6 +64,13 @@ class PackedScene:
     mesh_bounds: tuple = None       # (lo, hi) of all meshes at this frame
 
     @property
+    def textures(self) -> list:
+        """The base-colour texture images of the scene's meshes (layer order), [] without."""
+        if self.mesh_data is None or not self.mesh_data.textures:
+            return []
+        return self.mesh_data.textures
+
+    @property
     def num_meshes(self) -> int:
         return 0 if self.meshes is None else len(self.meshes)
 
@@ -65,6 +82,8 @@ class PackedScene:
             out.update({BIND_MESHES: self.meshes, BIND_BVH_NODES: self.mesh_data.nodes,
                         BIND_TRIANGLES: self.mesh_data.triangles,
                         BIND_TRIANGLE_NORMALS: self.mesh_data.normals})
+            if self.mesh_data.uvs is not None:
+                out[BIND_TRIANGLE_UVS] = self.mesh_data.uvs
         return out
 
     def mesh_uniforms(self) -> dict:
@@ -72,8 +91,12 @@ class PackedScene:
         if self.meshes is None:
             return {}
         lo, hi = self.mesh_bounds
-        return {"u_num_meshes": self.num_meshes, "u_num_triangles": len(self.mesh_data.triangles),
-                "u_mesh_bounds_min": tuple(map(float, lo)), "u_mesh_bounds_max": tuple(map(float, hi))}
+        out = {"u_num_meshes": self.num_meshes, "u_num_triangles": len(self.mesh_data.triangles),
+               "u_mesh_bounds_min": tuple(map(float, lo)), "u_mesh_bounds_max": tuple(map(float, hi))}
+        if self.textures:
+            sizes = [(int(t.shape[1]), int(t.shape[0])) for t in self.textures]
+            out["u_texture_sizes"] = sizes if len(sizes) > 1 else sizes[0]   # moderngl: an array of 1 is one value
+        return out
 
 
 def _unit(v):
@@ -154,8 +177,18 @@ def pack_meshes(meshes: tuple) -> PackedMeshes:
     tris = np.zeros(n_tri, TRIANGLE_DTYPE)
     smooth = any(g.normals is not None for g in geoms)
     normals = np.zeros(n_tri if smooth else 1, TRIANGLE_NORMALS_DTYPE)
+    textured = any(g.data is not None and g.data.textures and g.uvs is not None for g in geoms)
+    uvs = np.zeros(n_tri, TRIANGLE_UV_DTYPE) if textured else None
+    textures, texture_offsets = [], []
     roots, node0, tri0 = [], 0, 0
     for mi, g in enumerate(geoms):
+        texture_offsets.append(len(textures))
+        if textured and g.data is not None:
+            textures.extend(g.data.textures)
+        if uvs is not None and g.uvs is not None:
+            uv = uvs[tri0:tri0 + len(g.triangles)]
+            uv["uv01"] = g.uvs[:, :2].reshape(-1, 4)
+            uv["uv2"][:, :2] = g.uvs[:, 2]
         nn, nt = len(g.bvh.nodes), len(g.triangles)
         block = g.bvh.nodes.copy()
         block["left_first"] += np.where(block["count"] > 0, tri0, node0)
@@ -163,6 +196,8 @@ def pack_meshes(meshes: tuple) -> PackedMeshes:
         t = tris[tri0:tri0 + nt]
         t["v0"], t["v1"], t["v2"] = g.triangles[:, 0], g.triangles[:, 1], g.triangles[:, 2]
         t["mesh"] = mi
+        if g.parts is not None:
+            t["part"] = g.parts
         if g.normals is not None:
             good = np.all(np.linalg.norm(g.normals, axis=2) > 0.5, axis=1)   # zero normals: flat
             t["has_normals"] = good
@@ -170,7 +205,8 @@ def pack_meshes(meshes: tuple) -> PackedMeshes:
         roots.append(node0)
         node0 += nn
         tri0 += nt
-    packed = PackedMeshes(nodes, tris, normals, roots, [g.bounds for g in geoms], [g.base_color for g in geoms])
+    packed = PackedMeshes(nodes, tris, normals, roots, [g.bounds for g in geoms], [g.base_color for g in geoms],
+                          [g.data.parts if g.data is not None else () for g in geoms], uvs, textures, texture_offsets)
     _PACKED_MESHES["last"] = (geoms, packed)
     return packed
 
@@ -180,13 +216,15 @@ def pack_scene(scene: m.Scene, frame: float = 0.0) -> PackedScene:
 
     Objects keep the scene file's order (their index is the G-buffer's object_id); the
     quad lights' emitting quads follow. Materials: the file's, then one per quad light,
-    then one per mesh without a `material` (the file's base colour on the defaults).
+    then, for each mesh without a `material`, one per part of it (mesh.PartMaterial; its
+    MeshInstance.info.w is the first, triangles add their `part`; the material's
+    specular_glossy.z is 1 + its texture's layer, 0 for none).
     """
     mats = list(scene.materials.values())
     n_quad_lights = sum(isinstance(l, m.QuadLight) for l in scene.lights)
     meshes = [o for o in scene.objects if isinstance(o, m.Mesh)]
     mesh_data = pack_meshes(tuple(meshes)) if meshes else None
-    n_mesh_mats = sum(not o.material for o in meshes)
+    n_mesh_mats = sum(len(mesh_data.parts[i]) or 1 for i, o in enumerate(meshes) if not o.material)
     materials = np.zeros(max(1, len(mats) + n_quad_lights + n_mesh_mats), MATERIAL_DTYPE)
     for i, mat in enumerate(mats):
         materials[i] = ((*mat.albedo, mat.roughness), (*mat.emission, mat.metallic),
@@ -201,19 +239,23 @@ def pack_scene(scene: m.Scene, frame: float = 0.0) -> PackedScene:
         rec["velocity"][:3] = o.velocity
         if isinstance(o, m.Mesh):
             mi = len([x for x in scene.objects[:i] if isinstance(x, m.Mesh)])
+            first_part = -1
             if o.material:
                 mat = scene.material_index(o.material)
             else:
-                mat = next_mesh_material
-                next_mesh_material += 1
-                d = m.Material("<mesh default>")
-                albedo = mesh_data.base_colors[mi] or d.albedo
-                materials[mat] = ((*albedo, d.roughness), (*d.emission, d.metallic),
-                                  (d.specular, float(d.is_glossy(scene.glossy_threshold)), 0, 0))
+                mat = first_part = next_mesh_material
+                parts = mesh_data.parts[mi] or (None,)
+                for pi, part in enumerate(parts):
+                    d = part.material("<mesh part>") if part is not None else m.Material("<mesh default>")
+                    layer = 0 if part is None or part.texture is None else \
+                        1 + mesh_data.texture_offsets[mi] + part.texture
+                    materials[mat + pi] = ((*d.albedo, d.roughness), (*d.emission, d.metallic),
+                                           (d.specular, float(d.is_glossy(scene.glossy_threshold)), layer, 0))
+                next_mesh_material += len(parts)
             rec["info"] = (SHAPE_IDS[m.Mesh], mat, -1, mi)
             lo, hi = mesh_data.bounds[mi]
             rec["a"][:3], rec["b"][:3] = lo + shift, hi + shift
-            instances[mi] = ((*shift, 0.0), (mesh_data.roots[mi], i, mat, 0))
+            instances[mi] = ((*shift, 0.0), (mesh_data.roots[mi], i, mat, first_part))
             bounds_lo, bounds_hi = np.minimum(bounds_lo, lo + shift), np.maximum(bounds_hi, hi + shift)
             continue
         rec["info"] = (SHAPE_IDS[type(o)], scene.material_index(o.material), -1, 0)

@@ -7,11 +7,19 @@ The scene object's `scale`, `rotate_y` (degrees, right-handed about +Y) and
 `translate` then place it: p_world = translate + R_y (scale p). Triangles of zero
 area (below float32 resolution) are dropped before the BVH is built.
 
-Base colour, as linear RGB: a glTF material's baseColorFactor, an OBJ material's Kd
-(both already linear), each times the mean of its texture (sRGB-decoded) if it has
-one; else 8-bit vertex or face colours, sRGB-decoded except in glTF files (COLOR_0
-is linear there). Parts with different colours are averaged, weighted by area.
-A file without any colour gives None (the default material's albedo).
+Materials survive import, one per part (a Trimesh node of the file's scene graph; a
+face-coloured part gets one per distinct face colour), carried per triangle to the GPU:
+a glTF metallic-roughness material maps onto the factored BRDF as albedo = baseColorFactor,
+metallic = metallicFactor, roughness = roughnessFactor (glTF's defaults, 1, where the file
+gives none), specular = 0.04 (glTF's dielectric F0), emission = emissiveFactor; its
+baseColorTexture (sRGB-decoded) is sampled at the triangle's UVs (bilinear, repeating,
+texel centres at +0.5, v = 0 at the image's bottom row as trimesh loads UVs). An OBJ
+material gives albedo = Kd, and map_Kd as the texture, on the default material (roughness
+1, metallic 0, specular 0.04). 8-bit vertex colours give their part their mean (sRGB-decoded
+except in glTF files, whose COLOR_0 is linear); face colours one material per colour. A part
+without any colour gets the default material's albedo (0.8). Left for later: emissive,
+metallic-roughness and normal textures, vertex colours interpolated across a triangle,
+KHR material extensions. A scene object that names a `material` replaces all of them.
 
 Vertex normals: used as shading normals where the file has them (OBJ `vn`, PLY
 nx/ny/nz, glTF NORMAL); otherwise faces are flat.
@@ -41,15 +49,48 @@ class MeshError(MglGiError):
     """A mesh file that cannot be used; the message names the file."""
 
 
+DEFAULT_ALBEDO = (0.8, 0.8, 0.8)     # = model.Material's default: a part without any colour
+MAX_FACE_COLOR_MATERIALS = 256       # a face-coloured part with more distinct colours: their mean
+MAX_TEXTURE_SIZE = 4096              # larger base-colour textures are downsampled (Lanczos) to this
+
+
+@dataclass(frozen=True)
+class PartMaterial:
+    """The surface of one part of a mesh, on the factored BRDF (model.Material's terms)."""
+    albedo: tuple = DEFAULT_ALBEDO    # linear RGB; times the texture where there is one
+    roughness: float = 1.0
+    metallic: float = 0.0
+    specular: float = 0.04
+    emission: tuple = (0.0, 0.0, 0.0)
+    texture: Optional[int] = None     # index into MeshData.textures
+
+    def __post_init__(self):
+        for name in ("albedo", "emission"):
+            object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
+        for name in ("roughness", "metallic", "specular"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+    def material(self, name: str):
+        """As a model.Material (the texture aside)."""
+        return m.Material(name, tuple(map(float, self.albedo)), float(self.roughness), float(self.metallic),
+                          float(self.specular), tuple(map(float, self.emission)))
+
+
 @dataclass(eq=False)
 class MeshData:
-    """A mesh file as read: all parts in the file's own coordinates."""
+    """A mesh file as read: all parts in the file's own coordinates, a material per part."""
     path: str
     vertices: np.ndarray            # V x 3 float64
     faces: np.ndarray               # F x 3 int64
     normals: Optional[np.ndarray]   # V x 3 unit vertex normals from the file, or None
-    base_color: Optional[tuple]     # linear RGB, or None
+    base_color: Optional[tuple]     # linear RGB, the parts' colours averaged by area, or None
     uvs: Optional[np.ndarray] = None  # V x 2 texture coordinates, or None
+    parts: tuple = (PartMaterial(),)  # the materials (PartMaterial) of the mesh
+    face_part: Optional[np.ndarray] = None   # F int32: each face's index into parts (None: all 0)
+    textures: tuple = ()            # base-colour images, H x W x 3 float32 linear (row 0 at the top)
+
+    def face_parts(self) -> np.ndarray:
+        return self.face_part if self.face_part is not None else np.zeros(len(self.faces), np.int32)
 
     @property
     def num_triangles(self) -> int:
@@ -60,8 +101,8 @@ class MeshData:
 class MeshGeometry:
     """One scene mesh placed in the world (frame 0), degenerate triangles dropped, with its BVH.
 
-    `triangles` (T x 3 x 3 float32) and `normals` (T x 3 x 3 float32 or None) are in
-    the BVH's leaf order.
+    `triangles` (T x 3 x 3 float32), `normals` (T x 3 x 3 float32 or None), `parts` (T int32,
+    index into `data.parts`) and `uvs` (T x 3 x 2 float32 or None) are in the BVH's leaf order.
     """
     triangles: np.ndarray
     normals: Optional[np.ndarray]
@@ -69,6 +110,9 @@ class MeshGeometry:
     base_color: Optional[tuple]
     num_dropped: int
     bounds: tuple[np.ndarray, np.ndarray]
+    parts: Optional[np.ndarray] = None
+    uvs: Optional[np.ndarray] = None
+    data: Optional[MeshData] = None
 
 
 class _Cache:
@@ -141,6 +185,9 @@ def mesh_data_from_trimesh(obj: Any, label: str = "<trimesh>", linear_colors: bo
         raise MeshError(f"{label}: expected a trimesh.Trimesh or trimesh.Scene, found {type(obj).__name__}")
     gltf = linear_colors
     verts, faces, normals, colors, areas = [], [], [], [], []
+    uvs, face_parts, parts, textures, any_uv = [], [], [], [], False
+    part_index: dict = {}
+    texture_index: dict = {}
     any_normals, base = False, 0
     for node in scene.graph.nodes_geometry:
         transform, name = scene.graph[node]
@@ -170,6 +217,17 @@ def mesh_data_from_trimesh(obj: Any, label: str = "<trimesh>", linear_colors: bo
         col = _base_color(g, gltf)
         if col is not None:
             colors.append(col); areas.append(max(area, 1e-30))
+        uv = _uvs(g, len(v))
+        any_uv |= uv is not None
+        uvs.append(uv if uv is not None else np.zeros((len(v), 2)))
+        local = _part_materials(g, gltf, uv is not None, textures, texture_index)   # (materials, face -> local)
+        ids = []
+        for pm in local[0]:
+            if pm not in part_index:
+                part_index[pm] = len(parts)
+                parts.append(pm)
+            ids.append(part_index[pm])
+        face_parts.append(np.asarray(ids, np.int32)[local[1]])
         base += len(v)
     if not faces:
         raise MeshError(f"{path}: {'the file holds' if label != '<trimesh>' else 'it holds'} no triangles (no faces)")
@@ -181,7 +239,93 @@ def mesh_data_from_trimesh(obj: Any, label: str = "<trimesh>", linear_colors: bo
     color = None
     if colors:
         color = tuple(float(x) for x in np.clip(np.average(np.asarray(colors), axis=0, weights=areas), 0.0, 1.0))
-    return MeshData(path, np.concatenate(verts), np.concatenate(faces), n if any_normals else None, color)
+    return MeshData(path, np.concatenate(verts), np.concatenate(faces), n if any_normals else None, color,
+                    np.concatenate(uvs) if any_uv else None, tuple(parts), np.concatenate(face_parts),
+                    tuple(textures))
+
+
+def _uvs(g, count: int) -> Optional[np.ndarray]:
+    uv = getattr(g.visual, "uv", None) if getattr(g.visual, "kind", None) == "texture" else None
+    if uv is None:
+        return None
+    uv = np.asarray(uv, np.float64)
+    if uv.shape != (count, 2) or not np.all(np.isfinite(uv)):
+        return None
+    return uv
+
+
+def _factor(value, default, n, colour: bool = True):
+    """A material factor as float64; trimesh stores colour factors as 8-bit (integers, or
+    floats above 1 for a colour, which glTF keeps in [0, 1])."""
+    if value is None:
+        return np.asarray(default, np.float64)
+    raw = np.asarray(value)
+    a = raw.astype(np.float64).ravel()[:n]
+    if raw.dtype.kind in "iu" or (colour and a.size and a.max() > 1.0):
+        a = a / 255.0
+    return a
+
+
+def _texture(image, textures: list, index: dict) -> Optional[int]:
+    """The index of a base-colour image in `textures` (sRGB-decoded, linear float32), added once."""
+    if image is None:
+        return None
+    key = id(image)
+    if key in index:
+        return index[key]
+    try:
+        from PIL import Image
+        rgb = image.convert("RGB")
+        if max(rgb.size) > MAX_TEXTURE_SIZE:
+            scale = MAX_TEXTURE_SIZE / max(rgb.size)
+            rgb = rgb.resize((max(1, round(rgb.size[0] * scale)), max(1, round(rgb.size[1] * scale))),
+                             Image.LANCZOS)
+        arr = srgb_to_linear(np.asarray(rgb, np.float64) / 255.0).astype(np.float32)
+    except Exception:
+        return None
+    index[key] = len(textures)
+    textures.append(arr)
+    return index[key]
+
+
+def _part_materials(g, gltf: bool, has_uv: bool, textures: list, tex_index: dict):
+    """(the PartMaterials of one Trimesh, each face's index into them)."""
+    visual = g.visual
+    kind = getattr(visual, "kind", None)
+    nf = len(g.faces)
+    one = np.zeros(nf, np.int64)
+    if kind == "texture":
+        mat = visual.material
+        if hasattr(mat, "baseColorFactor") or type(mat).__name__ == "PBRMaterial":
+            albedo = _factor(getattr(mat, "baseColorFactor", None), (1.0, 1.0, 1.0), 3)
+            image = getattr(mat, "baseColorTexture", None)
+            emission = _factor(getattr(mat, "emissiveFactor", None), (0.0, 0.0, 0.0), 3, colour=False)
+            metallic = getattr(mat, "metallicFactor", None)
+            rough = getattr(mat, "roughnessFactor", None)
+            pm = PartMaterial(tuple(np.clip(albedo, 0.0, 1.0)), float(np.clip(1.0 if rough is None else rough, 0, 1)),
+                              float(np.clip(1.0 if metallic is None else metallic, 0, 1)), 0.04,
+                              tuple(np.maximum(emission, 0.0)),
+                              _texture(image, textures, tex_index) if has_uv else None)
+            if pm.texture is None and image is not None:      # no UVs: the texture's mean colour
+                pm = PartMaterial(tuple(np.clip(albedo * _texture_mean(image), 0, 1)), pm.roughness, pm.metallic,
+                                  pm.specular, pm.emission)
+            return [pm], one
+        diffuse = getattr(mat, "diffuse", None)
+        image = getattr(mat, "image", None)
+        albedo = _factor(diffuse, (1.0, 1.0, 1.0), 3) if (diffuse is not None or image is not None) \
+            else np.asarray(DEFAULT_ALBEDO)
+        tex = _texture(image, textures, tex_index) if has_uv else None
+        if tex is None and image is not None:
+            albedo = albedo * _texture_mean(image)
+        return [PartMaterial(tuple(np.clip(albedo, 0.0, 1.0)), texture=tex)], one
+    if kind == "face":
+        c = np.asarray(visual.face_colors, np.float64)[:, :3] / 255.0
+        c = c if gltf else srgb_to_linear(c)
+        unique, inverse = np.unique(np.round(c, 9), axis=0, return_inverse=True)
+        if len(unique) <= MAX_FACE_COLOR_MATERIALS:
+            return [PartMaterial(tuple(map(float, u))) for u in unique], inverse.ravel()
+    col = _base_color(g, gltf)
+    return [PartMaterial(tuple(map(float, col)) if col is not None else DEFAULT_ALBEDO)], one
 
 
 def mesh_from_arrays(vertices: "npt.ArrayLike", faces: "npt.ArrayLike", normals: "npt.ArrayLike | None" = None,
@@ -242,7 +386,7 @@ def mesh_from_arrays(vertices: "npt.ArrayLike", faces: "npt.ArrayLike", normals:
         tri_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
         weight = np.bincount(f.ravel(), weights=np.repeat(tri_area, 3), minlength=len(v))
         color = tuple(float(x) for x in (np.average(c, axis=0, weights=weight) if weight.sum() > 0 else c.mean(axis=0)))
-    return MeshData(name, v, f, n, color, uv)
+    return MeshData(name, v, f, n, color, uv, (PartMaterial(color if color is not None else DEFAULT_ALBEDO),))
 
 
 def srgb_to_linear(c):
@@ -332,12 +476,15 @@ def _place(data: MeshData, obj: m.Mesh) -> MeshGeometry:
     bvh = build_bvh(lo, hi)
     tri = tri[bvh.order]
     normals = None
+    kept_faces = data.faces[keep][bvh.order]
     if data.normals is not None:
         rot = lin / obj.scale
         vn = (data.normals @ rot.T).astype(np.float32)
-        normals = vn[data.faces[keep][bvh.order]]
+        normals = vn[kept_faces]
+    parts = data.face_parts()[keep][bvh.order].astype(np.int32)
+    uvs = data.uvs.astype(np.float32)[kept_faces] if data.uvs is not None else None
     return MeshGeometry(tri, normals, bvh, data.base_color, int(np.count_nonzero(~keep)),
-                        (lo.min(axis=0), hi.max(axis=0)))
+                        (lo.min(axis=0), hi.max(axis=0)), parts, uvs, data)
 
 
 def clear_caches() -> None:
