@@ -1,0 +1,149 @@
+#!/usr/bin/env python
+"""Are two checkouts' images bit-identical? Renders the same cases with each and compares.
+
+    python tools/compare_trees.py --base /tmp/main_checkout [--tree .] [--cases quick|all]
+
+For a refactor that must not change behaviour: `git worktree add /tmp/base <commit>` of the
+code before it, then this. Each checkout renders in its own process (its own mgl_gi and
+glsl/ on the path, this interpreter's packages); every case renders its frames in order and
+keeps `color`, `display` and every buffer the pipeline holds after each frame. The report
+says, per case and buffer, whether the two are equal byte for byte (NaNs compared as bytes)
+and else the largest difference. Buffers only one side has (renamed or new) are listed.
+Exit code 0 when every buffer both sides have is identical, 1 otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# name -> (scene, Renderer kwargs, frames, pass params as {pass: {field: value}}, environment)
+CASES = {
+    "paper_rnlm": ("scenes/paper_room.toml", {"width": 64, "height": 36}, [0, 1, 2, 3], {}, {}),
+    "paper_rnlm_ao_do": ("scenes/paper_room.toml", {"width": 64, "height": 36}, [0, 1, 2],
+                         {"ssao": {"enabled": True}, "ssdo": {"enabled": True}}, {}),
+    "paper_rnlm_no_temporal": ("scenes/paper_room.toml", {"width": 48, "height": 27}, [0, 1, 2],
+                               {"rnlm_temporal": {"reuse_history": False}}, {}),
+    "paper_rnlm_no_spatial_jump": ("scenes/paper_room.toml", {"width": 48, "height": 27}, [0, 1, 5, 6],
+                                   {"rnlm_spatial": {"radius": 0}}, {}),
+    "paper_guides_weight": ("scenes/paper_room.toml", {"width": 48, "height": 27}, [0, 1],
+                            {"ssao": {"enabled": True}, "ssdo": {"enabled": True},
+                             "rnlm_spatial": {"guide_mode": "weight"}}, {}),
+    "cornell_static_rnlm_ao_do": ("scenes/cornell.toml", {"width": 48, "height": 48}, [0, 1, 2],
+                                  {"ssao": {"enabled": True}, "ssdo": {"enabled": True}}, {}),
+    "glossy_svgf": ("scenes/glossy.toml", {"width": 48, "height": 32}, [0, 1, 2, 3], {}, {}),
+    "paper_svgf_half": ("scenes/paper_room.toml", {"width": 48, "height": 27, "denoise": "svgf",
+                                                   "precision": "half"}, [0, 1, 2], {}, {}),
+    "cornell_ref_reinhard": ("scenes/cornell.toml", {"width": 40, "height": 40, "spp": 8, "exposure": 1.0,
+                                                     "tonemap": "reinhard"}, [0], {}, {}),
+    "glossy_aces_none": ("scenes/glossy.toml", {"width": 40, "height": 24, "denoise": "none",
+                                                "tonemap": "aces", "exposure": -0.5}, [0, 1], {}, {}),
+    "mesh_cornell_rnlm": ("scenes/mesh_cornell.toml", {"width": 40, "height": 40}, [0, 1], {}, {}),
+    "mesh_cornell_ray": ("scenes/mesh_cornell.toml", {"width": 32, "height": 32, "denoise": "none"}, [0],
+                         {"prepass": {"mesh_primary": "ray"}}, {}),
+    "mandelbulb_none": ("scenes/mandelbulb.toml", {"width": 40, "height": 40, "denoise": "none"}, [0], {}, {}),
+    "paper_rnlm_compute": ("scenes/paper_room.toml", {"width": 48, "height": 27}, [0, 1],
+                           {"ssao": {"enabled": True}, "ssdo": {"enabled": True}}, {"MGL_GI_ENTRY": "compute"}),
+    "glossy_svgf_compute": ("scenes/glossy.toml", {"width": 40, "height": 24, "denoise": "svgf"}, [0, 1], {},
+                            {"MGL_GI_ENTRY": "compute"}),
+    "cornell_oidn": ("scenes/cornell.toml", {"width": 32, "height": 32, "denoise": "oidn"}, [0], {}, {}),
+}
+QUICK = ("paper_rnlm", "paper_rnlm_ao_do", "glossy_svgf", "cornell_ref_reinhard", "mesh_cornell_rnlm")
+
+# Runs inside the checkout under test: argv = checkout, case name, case JSON, output .npz.
+_RENDER = r"""
+import json, sys
+import numpy as np
+tree, name, spec, out = sys.argv[1:5]
+sys.path.insert(0, tree)
+import mgl_gi
+from mgl_gi.pipeline import build_passes
+scene_path, kwargs, frames, params = json.loads(spec)
+classes = {p.name: type(p) for p in build_passes(kwargs.get("denoise") or "rnlm")}
+if kwargs.get("denoise") != "oidn":
+    classes.update({p.name: type(p) for p in build_passes("svgf")})
+pass_params = {k: classes[k].Params(**v) for k, v in params.items()}
+r = mgl_gi.Renderer(mgl_gi.load_scene(f"{tree}/{scene_path}"), pass_params=pass_params, **kwargs)
+arrays = {}
+for f in frames:
+    r.render(f)
+    pool = r.pipeline.buffers
+    for b in pool.names():
+        arrays[f"{f}/{b}"] = r.pipeline.read(b)
+np.savez(out, **arrays)
+r.release()
+"""
+
+
+def render_tree(tree: Path, names, out_dir: Path) -> dict[str, Path]:
+    paths = {}
+    for name in names:
+        scene, kwargs, frames, params, env = CASES[name]
+        out = out_dir / f"{name}.npz"
+        proc = subprocess.run([sys.executable, "-c", _RENDER, str(tree), name,
+                               json.dumps([scene, kwargs, frames, params]), str(out)],
+                              env={**os.environ, **env, "PYTHONPATH": str(tree)}, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"{tree}: case {name} failed:\n{proc.stderr[-3000:]}")
+        paths[name] = out
+    return paths
+
+
+def compare(a: Path, b: Path) -> tuple[list[str], list[str], list[str]]:
+    """(identical buffers, lines about differing ones, names only one side has)."""
+    za, zb = np.load(a), np.load(b)
+    same, diff = [], []
+    for key in sorted(set(za.files) & set(zb.files)):
+        x, y = za[key], zb[key]
+        if x.shape == y.shape and x.dtype == y.dtype and x.tobytes() == y.tobytes():
+            same.append(key)
+        else:
+            d = np.nanmax(np.abs(x.astype(np.float64) - y.astype(np.float64))) if x.shape == y.shape else None
+            diff.append(f"{key}: shapes {x.shape} {y.shape}, max |diff| {d}")
+    only = [f"base only: {k}" for k in sorted(set(za.files) - set(zb.files))] + \
+           [f"tree only: {k}" for k in sorted(set(zb.files) - set(za.files))]
+    return same, diff, only
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--base", type=Path, required=True, help="the checkout before the change")
+    ap.add_argument("--tree", type=Path, default=ROOT, help="the checkout after it (default: this one)")
+    ap.add_argument("--cases", default="all", help="quick, all, or a comma-separated list of case names")
+    ap.add_argument("--json", type=Path, help="also write the report as JSON")
+    args = ap.parse_args(argv)
+    names = list(CASES) if args.cases == "all" else list(QUICK) if args.cases == "quick" else args.cases.split(",")
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise SystemExit(f"unknown case(s) {', '.join(unknown)} (cases: {', '.join(CASES)})")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        (tmp / "base").mkdir()
+        (tmp / "tree").mkdir()
+        base = render_tree(args.base.resolve(), names, tmp / "base")
+        tree = render_tree(args.tree.resolve(), names, tmp / "tree")
+        report, ok = {}, True
+        for name in names:
+            same, diff, only = compare(base[name], tree[name])
+            ok &= not diff and bool(same)
+            report[name] = {"identical": len(same), "different": diff, "one_side": only}
+            status = "IDENTICAL" if not diff and same else "DIFFERENT"
+            print(f"{name:30s} {status}: {len(same)} buffer-frames equal byte for byte, {len(diff)} differ"
+                  + (f"; {len(only)} on one side only" if only else ""))
+            for line in diff[:10] + only[:12]:
+                print(f"    {line}")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=1))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
