@@ -1,12 +1,13 @@
 // Stage 7, reconstruction: remodulate the (filtered) demodulated radiance with the
 // factored BRDF's factors (eq. 7, 8), add emission, expose, tone map, encode sRGB.
 // Without REMODULATE the path tracer's full estimate `radiance` is shown as it is.
-// TONEMAP: 0 clamp, 1 Reinhard (x / (1 + x)), 2 ACES (Narkowicz's fit).
+// TONEMAP: the tone map's number (mgl_gi/tonemap.py; the curves are glsl/lib/tonemap.glsl).
 #include "lib/brdf.glsl"
 #include "lib/camera.glsl"
+#include "lib/tonemap.glsl"
 
 #ifndef TONEMAP
-#define TONEMAP 0
+#define TONEMAP TONEMAP_CLAMP
 #endif
 
 uniform float u_exposure;      // stops
@@ -21,21 +22,6 @@ uniform sampler2D u_material;
 
 layout(rgba32f) uniform writeonly image2D img_color;
 layout(rgba8) uniform writeonly image2D img_display;
-
-vec3 tonemap(vec3 x) {
-#if TONEMAP == 1
-    return x / (1.0 + x);
-#elif TONEMAP == 2
-    return clamp((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0);
-#else
-    return clamp(x, 0.0, 1.0);
-#endif
-}
-
-vec3 srgb_encode(vec3 c) {
-    c = clamp(c, 0.0, 1.0);
-    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
-}
 
 void shade(ivec2 pixel) {
 #ifdef REMODULATE
@@ -60,7 +46,7 @@ void shade(ivec2 pixel) {
     // Clamped as io.to_display_u8 does, so every tone map stays finite: ACES squares its
     // input (float32 overflows above ~1.8e19 and NaN showed black), Reinhard divides inf by inf.
     vec3 exposed = min(color * exp2(u_exposure), vec3(1e6));
-    imageStore(img_display, pixel, vec4(srgb_encode(tonemap(exposed)), 1.0));
+    imageStore(img_display, pixel, vec4(srgb_encode(tonemap(exposed, TONEMAP)), 1.0));
 }
 
 #include "lib/entry.glsl"

@@ -38,6 +38,7 @@ def _nonnegative_int(text: str) -> int:
 
 def _add_render(sub):
     from .pipeline import DEFAULT_DENOISER, DENOISERS, EXTRA_AOVS
+    from .tonemap import DEFAULT_TONEMAP, TONEMAP_NAMES
     p = sub.add_parser(
         "render", help="render a scene to EXR/PNG/NPY",
         description="Render SCENE (a TOML scene file; the built-in paper scene when omitted) headless. "
@@ -73,7 +74,7 @@ def _add_render(sub):
     p.add_argument("--jitter", action=argparse.BooleanOptionalAction, default=None,
                    help="random point in the pixel per sample, a box filter (default: on when spp > 1)")
     p.add_argument("--exposure", type=float, default=0.0, help="exposure in stops for PNG output (default 0)")
-    p.add_argument("--tonemap", choices=("clamp", "reinhard", "aces"), default="clamp",
+    p.add_argument("--tonemap", choices=TONEMAP_NAMES, default=DEFAULT_TONEMAP,
                    help="tone map for PNG output (default clamp)")
     p.add_argument("--stats", metavar="PATH.json", help="write settings and per-pass GL timings as JSON")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")

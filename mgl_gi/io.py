@@ -24,6 +24,8 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from .tonemap import TONEMAP_NAMES, TONEMAPS as _TONEMAP_TABLE
+
 __all__ = [
     "OutputError",
     "LAYER_CHANNELS",
@@ -77,7 +79,7 @@ _FALLBACK_READ_ORDER = "RGBAXYZWUV"
 
 SUPPORTED_READ_EXTENSIONS = (".exr", ".png", ".jpg", ".jpeg", ".npy")
 SUPPORTED_WRITE_EXTENSIONS = (".exr", ".png", ".npy")
-TONEMAPS = ("clamp", "reinhard", "aces")
+TONEMAPS = TONEMAP_NAMES     # mgl_gi/tonemap.py
 
 
 def _one_line(exc: BaseException) -> str:
@@ -182,24 +184,16 @@ def srgb_decode(x) -> np.ndarray:
 
 
 def apply_tonemap(x, tonemap: str = "clamp") -> np.ndarray:
-    """Tone map linear values (per channel) into [0, 1].
+    """Tone map linear values (per channel) into [0, 1] with a curve of the table
+    :data:`mgl_gi.tonemap.TONEMAPS` (clamp, reinhard x / (1 + x), aces: Narkowicz's fit).
 
-    ``"clamp"``: clip to [0, 1].  ``"reinhard"``: x / (1 + x).
-    ``"aces"``: Krzysztof Narkowicz's fit of the ACES filmic curve,
-    (x (2.51 x + 0.03)) / (x (2.43 x + 0.59) + 0.14), applied to x as given
-    (no 0.6 pre-exposure), then clipped to [0, 1].
-    Negative values become 0 first.  Unknown names raise ValueError.
+    Negative values become 0 first, the result is clipped to [0, 1].  Unknown names raise
+    ValueError.
     """
-    x = np.maximum(_float_array(x), 0.0)
-    if tonemap == "clamp":
-        y = x
-    elif tonemap == "reinhard":
-        y = x / (1.0 + x)
-    elif tonemap == "aces":
-        y = (x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14)
-    else:
+    entry = _TONEMAP_TABLE.get(tonemap) if isinstance(tonemap, str) else None
+    if entry is None:
         raise ValueError(f"unknown tone map {tonemap!r}; expected one of {', '.join(TONEMAPS)}")
-    return np.clip(y, 0.0, 1.0)
+    return np.clip(entry.curve(np.maximum(_float_array(x), 0.0)), 0.0, 1.0)
 
 
 def _as_rgb(a: np.ndarray, what: str = "image") -> np.ndarray:

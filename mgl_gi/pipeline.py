@@ -30,7 +30,7 @@ from .gl.context import create_context, make_current
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
 from .passes.base import FrameContext, FrameSettings, RenderPass
-from .passes.compose import TONEMAPS, Compose
+from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
 from .passes.prepass import Prepass
 from .passes.rnlm_spatial import RnlmSpatial
@@ -43,6 +43,7 @@ from .passes.svgf_variance import SvgfVariance
 from .scene import model as m
 from .scene.features import scene_features
 from .scene.gpu import camera_uniforms, pack_scene
+from .tonemap import tonemap
 
 DENOISERS = ("rnlm", "none", "svgf", "oidn")
 DEFAULT_DENOISER = "rnlm"
@@ -96,8 +97,7 @@ class Pipeline:
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
 
     def __post_init__(self):
-        if self.settings.tonemap not in TONEMAPS:
-            raise MglGiError(f"unknown tone map '{self.settings.tonemap}' (choose from {', '.join(TONEMAPS)})")
+        tonemap(self.settings.tonemap)          # MglGiError naming the choices
         if self.settings.precision not in PRECISIONS:
             raise MglGiError(f"unknown precision '{self.settings.precision}' (choose from {', '.join(PRECISIONS)})")
         self.ctx = self.ctx or create_context()

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MglGiError
+from .tonemap import DEFAULT_TONEMAP, TONEMAP_NAMES, tonemap
 
 REQUIRED_GL = (4, 3)
 XVFB_HINT = 'xvfb-run -s "-screen 0 1280x720x24" mgl-gi view ...'
@@ -175,63 +176,6 @@ def camera_key_toml(state, frame: int) -> str:
 # Drawing a buffer into the window
 # --------------------------------------------------------------------------------------------
 
-_BLIT_VS = """#version 430
-out vec2 v_uv;                 // 0..1 across the viewport, y up
-void main() {
-    vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
-    v_uv = p;
-    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
-}
-"""
-
-# Same tone maps and sRGB curve as glsl/compose.glsl, so a linear view looks like the beauty.
-_BLIT_FS = """#version 430
-uniform sampler2D u_image;
-uniform int u_mode;
-uniform int u_tonemap;         // 0 clamp, 1 Reinhard, 2 ACES (Narkowicz)
-uniform float u_gain;          // exp2(exposure) for exposed views, else 1
-uniform float u_scale;         // value shown as white (scalar views), metres of depth
-in vec2 v_uv;
-out vec4 frag;
-
-vec3 tonemap(vec3 x) {
-    if (u_tonemap == 1) return x / (1.0 + x);
-    if (u_tonemap == 2) return clamp((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0);
-    return clamp(x, 0.0, 1.0);
-}
-
-vec3 srgb_encode(vec3 c) {
-    c = clamp(c, 0.0, 1.0);
-    return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
-}
-
-bool finite(vec3 v) { return !any(isnan(v)) && !any(isinf(v)); }
-
-void main() {
-    ivec2 size = textureSize(u_image, 0);
-    // Buffers keep row 0 at the top; the viewport's y goes up. Not gl_FragCoord: Mesa (llvmpipe,
-    // GLX) keeps the window's flipped y for it after drawing to the window, in framebuffers too.
-    ivec2 texel = clamp(ivec2(floor(vec2(v_uv.x, 1.0 - v_uv.y) * vec2(size))), ivec2(0), size - 1);
-    vec4 t = texelFetch(u_image, texel, 0);
-    vec3 c;
-    if (u_mode == 0) {                       // already tone-mapped sRGB (the beauty)
-        c = t.rgb;
-    } else if (u_mode == 1) {                // linear radiance or colour
-        c = finite(t.rgb) ? srgb_encode(tonemap(max(t.rgb, vec3(0.0)) * u_gain)) : vec3(1.0, 0.0, 1.0);
-    } else if (u_mode == 2) {                // unit vectors
-        c = t.xyz * 0.5 + 0.5;
-    } else if (u_mode == 3) {                // view depth: near bright, far dark, sky black
-        c = vec3(t.r > 0.0 ? exp(-t.r / u_scale) : 0.0);
-    } else if (u_mode == 4) {                // 0..scale as black..white
-        c = vec3(clamp(t.r / u_scale, 0.0, 1.0));
-    } else {                                 // signed 2-vectors: red +x, green +y
-        c = vec3(clamp(0.5 + 0.5 * t.xy / u_scale, 0.0, 1.0), 0.5);
-    }
-    frag = vec4(c, 1.0);
-}
-"""
-
-TONEMAP_IDS = {"clamp": 0, "reinhard": 1, "aces": 2}
 
 
 class Blitter:
@@ -239,8 +183,10 @@ class Blitter:
 
     def __init__(self, ctx):
         import moderngl
+        from .gl.preprocess import preprocess
         self.ctx = ctx
-        self.program = ctx.program(vertex_shader=_BLIT_VS, fragment_shader=_BLIT_FS)
+        vs, fs = (preprocess("blit.glsl", {stage: 1})[0] for stage in ("VERTEX_STAGE", "FRAGMENT_STAGE"))
+        self.program = ctx.program(vertex_shader=vs, fragment_shader=fs)
         self.vao = ctx.vertex_array(self.program, [])
         self._triangles = moderngl.TRIANGLES
         self._offscreen = {}
@@ -258,7 +204,7 @@ class Blitter:
         p = self.program
         p["u_image"].value = 0
         p["u_mode"].value = view.mode
-        p["u_tonemap"].value = TONEMAP_IDS.get(settings.tonemap, 0) if view.exposed else 0
+        p["u_tonemap"].value = tonemap(settings.tonemap).id if view.exposed else 0
         p["u_gain"].value = float(2.0 ** settings.exposure) if view.exposed else 1.0
         p["u_scale"].value = float(depth_scale if view.mode == MODE_DEPTH else view.scale)
         self.vao.render(mode=self._triangles, vertices=3)
@@ -692,7 +638,7 @@ def _configure(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--denoise", default="rnlm" if "rnlm" in DENOISERS else DENOISERS[0],
                    help=f"denoiser ({', '.join(DENOISERS)}); N switches it in the window")
     p.add_argument("--exposure", type=float, default=0.0, help="stops")
-    p.add_argument("--tonemap", default="clamp", help="clamp, reinhard or aces")
+    p.add_argument("--tonemap", default=DEFAULT_TONEMAP, help=", ".join(TONEMAP_NAMES))
     p.add_argument("--show", default="beauty", metavar="VIEW",
                    help=f"buffer shown first ({', '.join(n.replace(' ', '_') for n in VIEW_NAMES)})")
     p.add_argument("--scale", type=float, help="window size / render size (default 2 up to 640 pixels wide, "
@@ -745,11 +691,9 @@ def run(args) -> int:
             raise MglGiError("--screenshot needs --frames N (interactively, press P)")
         if args.scale is not None and args.scale <= 0:
             raise MglGiError(f"--scale must be positive, got {args.scale}")
-        from .passes.compose import TONEMAPS
         from .pipeline import build_passes
         build_passes(args.denoise)           # bad names fail before a window opens
-        if args.tonemap not in TONEMAPS:
-            raise MglGiError(f"unknown tone map '{args.tonemap}' (choose from {', '.join(TONEMAPS)})")
+        tonemap(args.tonemap)
         view_by_name(args.show)
         scene = _load(args)
         if not has_display():                # the arguments are fine; the machine lacks a screen

@@ -13,6 +13,8 @@ from mgl_gi.oracle.compose import compose, remodulate, srgb_encode, tonemap
 from mgl_gi.oracle.pathtrace import pathtrace
 from mgl_gi.oracle.prepass import prepass
 from mgl_gi.passes.compose import Compose
+from mgl_gi.resources import glsl_dir
+from mgl_gi.tonemap import TONEMAP_NAMES, TONEMAPS
 
 from oracle_support import render_gl, scene, with_lights
 
@@ -83,6 +85,19 @@ def test_bad_and_huge_inputs(gl_ctx):
             assert np.abs(display.astype(int) - ref["display"].astype(int)).max() <= 1
 
 
+def test_every_tone_map_of_the_table_is_rendered_and_numbered_alike_in_glsl():
+    """The one table (mgl_gi/tonemap.py) against the one GLSL definition: each name has its
+    TONEMAP_<NAME> constant with the table's number, and the GL-vs-oracle cases above cover
+    every name (a tone map added to the table without a curve in GLSL or the oracle fails)."""
+    import re
+    text = (glsl_dir() / "lib" / "tonemap.glsl").read_text()
+    consts = {m.group(1).lower(): int(m.group(2)) for m in re.finditer(r"const int TONEMAP_(\w+) = (\d+);", text)}
+    assert consts == {name: t.id for name, t in TONEMAPS.items()}
+    assert {c[1] for c in CASES} == set(TONEMAP_NAMES)
+    for name in ("compose.glsl", "blit.glsl"):
+        assert '#include "lib/tonemap.glsl"' in (glsl_dir() / name).read_text(), name
+
+
 def test_srgb_and_tonemaps_known_values():
     """The oracle's curves at known points, and against mgl_gi.io's independent CPU versions
     (1e-12: the same formulas in float64)."""
@@ -91,7 +106,7 @@ def test_srgb_and_tonemaps_known_values():
     assert abs(srgb_encode(np.array([0.5]))[0] - 0.735357) < 1e-6
     assert srgb_encode(np.array([2.0]))[0] == pytest.approx(1.0)
     assert np.allclose(srgb_encode(x), gio.srgb_encode(x), atol=1e-12)
-    for tm in ("clamp", "reinhard", "aces"):
+    for tm in TONEMAP_NAMES:
         assert np.allclose(tonemap(x, tm), gio.apply_tonemap(x, tm), atol=1e-12), tm
     assert tonemap(np.array([1.0]), "reinhard")[0] == 0.5
     assert tonemap(np.array([7.3]), "aces")[0] == 1.0                  # ACES reaches 1 at x ~ 7.24

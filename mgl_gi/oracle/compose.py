@@ -18,19 +18,20 @@ import numpy as np
 
 from ..scene import model as m
 from ..scene.features import scene_features
+from ..tonemap import TONEMAP_NAMES as TONEMAPS    # the names; the curves are written below
 from .lib.brdf import Surfaces, demodulation_factors, normalize
-
-TONEMAPS = ("clamp", "reinhard", "aces")
 
 
 def tonemap(x: np.ndarray, name: str) -> np.ndarray:
+    if name not in TONEMAPS:
+        raise ValueError(f"unknown tone map '{name}' (choose from {', '.join(TONEMAPS)})")
     if name == "reinhard":
         return x / (1.0 + x)
     if name == "aces":
         return np.clip((x * (2.51 * x + 0.03)) / (x * (2.43 * x + 0.59) + 0.14), 0.0, 1.0)
     if name == "clamp":
         return np.clip(x, 0.0, 1.0)
-    raise ValueError(f"unknown tone map '{name}' (choose from {', '.join(TONEMAPS)})")
+    raise NotImplementedError(f"the oracle has no curve for the tone map '{name}'")
 
 
 def srgb_encode(c: np.ndarray) -> np.ndarray:

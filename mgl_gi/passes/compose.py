@@ -1,9 +1,10 @@
 """Stage 7: remodulate, add emission, expose, tone map (glsl/compose.glsl; oracle: oracle/compose.py)."""
 from __future__ import annotations
 
+from ..tonemap import TONEMAPS, tonemap
 from .base import FrameContext, RenderPass
 
-TONEMAPS = {"clamp": 0, "reinhard": 1, "aces": 2}
+__all__ = ["Compose", "TONEMAPS"]
 
 
 class Compose(RenderPass):
@@ -12,7 +13,7 @@ class Compose(RenderPass):
     writes = ("color", "display")
 
     def defines(self, features, settings) -> dict:
-        d = {"TONEMAP": TONEMAPS[settings.tonemap]}
+        d = {"TONEMAP": tonemap(settings.tonemap).id}
         if settings.denoise not in ("none", "oidn"):   # oidn denoises `radiance` itself
             d["REMODULATE"] = 1        # the filtered, demodulated buffers are multiplied back
         return d
