@@ -10,7 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from ..errors import MglGiError
 from ..scene.features import SceneFeatures
+from .params import PassParams, integer, param, positive
 
 
 @dataclass(frozen=True)
@@ -46,13 +48,10 @@ class FrameContext:
 
 
 @dataclass(frozen=True)
-class SdfParams:
+class SdfParams(PassParams):
     """Sphere tracing of SDF shapes (glsl/lib/sdf.glsl), for every pass that traces rays."""
-    sdf_max_steps: int = 256       # sphere-tracing step budget per object
-    sdf_rel_eps: float = 2e-4      # hit when the distance is below this fraction of t
-
-    def sdf_uniforms(self) -> dict:
-        return {"u_sdf_max_steps": int(self.sdf_max_steps), "u_sdf_rel_eps": float(self.sdf_rel_eps)}
+    sdf_max_steps: int = param(256, integer(1), uniform=True)     # sphere-tracing step budget per object
+    sdf_rel_eps: float = param(2e-4, positive, uniform=True)      # hit when the distance is below this fraction of t
 
 
 class RenderPass:
@@ -61,10 +60,17 @@ class RenderPass:
     writes: ClassVar[tuple[str, ...]] = ()
 
     @dataclass(frozen=True)
-    class Params:
+    class Params(PassParams):
         pass
 
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if "Params" in cls.__dict__:       # its own Params: errors name the pass
+            cls.Params.owner = cls.name
+
     def __init__(self, params: "RenderPass.Params | None" = None):
+        if params is not None and not isinstance(params, self.Params):
+            raise MglGiError(f"{self.name}: parameters must be {type(self).__name__}.Params, got {type(params).__name__}")
         self.params = params if params is not None else self.Params()
 
     @property

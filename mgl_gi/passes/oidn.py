@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import MglGiError
 from .base import FrameContext, RenderPass
+from .params import PassParams, one_of, param
 
 QUALITIES = ("high", "balanced", "fast")
 
@@ -56,13 +57,11 @@ class Oidn(RenderPass):
     cpu = True                         # timed on the CPU: GL timer queries cannot see it
 
     @dataclass(frozen=True)
-    class Params:
-        quality: str = "high"          # OIDN's quality preset: high, balanced, fast
+    class Params(PassParams):
+        quality: str = param("high", one_of(*QUALITIES))    # OIDN's quality preset
 
     def __init__(self, params: "Oidn.Params | None" = None):
         super().__init__(params)
-        if self.params.quality not in QUALITIES:
-            raise MglGiError(f"oidn: unknown quality '{self.params.quality}' (choose from {', '.join(QUALITIES)})")
         self._denoise = load_oidn()    # fail at construction, before any frame is rendered
 
     def run(self, fc: FrameContext) -> None:

@@ -31,7 +31,7 @@ class Pathtrace(RenderPass):
         for sample in range(s.spp):
             self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
-                u_seed_hash=seed_hash(s.seed), **self.params.sdf_uniforms()).dispatch(s.width, s.height)
+                u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch(s.width, s.height)
             if fc.progress is not None:
                 fc.ctx.finish()
                 fc.progress()

@@ -19,6 +19,7 @@ from ..buffers import BufferSpec, register_buffer
 from ..errors import ShaderError
 from ..gl.preprocess import preprocess
 from .base import FrameContext, RenderPass, SdfParams
+from .params import at_least, one_of, param
 
 register_buffer(BufferSpec("geo_normal", 4, "f2", "rgba16f",
                            "geometric normal facing the camera (ray offsets); differs from `normal` "
@@ -34,13 +35,13 @@ class Prepass(RenderPass):
 
     @dataclass(frozen=True)
     class Params(SdfParams):
-        mesh_primary: str = "auto"     # how primary rays find meshes: "raster", "ray" (BVH) or "auto"
-        raster_max_triangles_per_pixel: float = 0.7   # "auto" rasterizes up to this many (llvmpipe)
+        # how primary rays find meshes: "raster", "ray" (BVH) or "auto"
+        mesh_primary: str = param("auto", one_of(*MESH_PRIMARY))
+        # "auto" rasterizes up to this many triangles per pixel (llvmpipe's crossover, module doc)
+        raster_max_triangles_per_pixel: float = param(0.7, at_least(0.0))
 
     def __init__(self, params=None):
         super().__init__(params)
-        if self.params.mesh_primary not in MESH_PRIMARY:
-            raise ValueError(f"prepass: mesh_primary must be one of {MESH_PRIMARY}, not {self.params.mesh_primary!r}")
         self._raster = None
         self._rasterize = self.params.mesh_primary == "raster"
 
@@ -65,7 +66,7 @@ class Prepass(RenderPass):
             if self._raster is None or self._raster.ctx is not fc.ctx:
                 self._raster = MeshRasterizer(fc.ctx, fc.defines)
             call.read_as("u_visibility", self._raster.draw(fc))
-        call.write(fc.buffers, *writes).uniforms(**self.params.sdf_uniforms()).dispatch(s.width, s.height)
+        call.write(fc.buffers, *writes).uniforms(**self.params.uniforms()).dispatch(s.width, s.height)
 
 
 class MeshRasterizer:

@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..buffers import BufferSpec, register_buffer
-from ..errors import MglGiError
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, boolean, integer, one_of, param, positive
 
 register_buffer(BufferSpec("denoised_diffuse", 4, "f4", "rgba32f", "RNLM output, demodulated diffuse"))
 register_buffer(BufferSpec("denoised_specular", 4, "f4", "rgba32f", "RNLM output, demodulated specular"))
@@ -24,35 +24,22 @@ class RnlmSpatial(RenderPass):
     writes = ("denoised_diffuse", "denoised_specular")
 
     @dataclass(frozen=True)
-    class Params:
-        radius: int = 2               # search window (2r+1)^2 (3: -2% relMSE for 2x the cost, measured)
-        fade_frames: float = 32.0     # neighbour weights x fade / (fade + n), n = history length
-        k: float = 4.0                # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
-        plane_sigma: float = 1.0      # plane distance scale, pixel footprints
-        normal_power: float = 16.0    # normal weight exponent
-        rough_ref: float = 0.5        # roughness at which the specular footprint is the whole window
-        rough_sigma: float = 0.1      # roughness difference scale of the specular weights
-        ratio_max: float = 4.0        # clamp of the AO / DO guide ratios
-        guide_mode: str = "ratio"     # "ratio": rescale neighbours; "weight": AO/DO as edge-stopping features
-        guide_sigma: float = 0.1      # "weight": AO difference scale, DO relative difference scale
-        guide_history: float = 1.0    # "ratio": strength 1 / (1 + n / guide_history), n = history length
-        use_ao: bool = True           # rescale neighbours by the SSAO ratio (when the ssao pass runs)
-        use_do: bool = True           # rescale glossy neighbours by the SSDO ratio (when ssdo runs)
-
-        def __post_init__(self):
-            if not (isinstance(self.radius, int) and 0 <= self.radius <= 6):
-                raise MglGiError(f"rnlm_spatial.radius: expected an integer in 0..6, got {self.radius!r}")
-            for f in ("k", "fade_frames", "plane_sigma", "normal_power", "rough_ref", "rough_sigma"):
-                if not getattr(self, f) > 0:
-                    raise MglGiError(f"rnlm_spatial.{f}: expected a number > 0, got {getattr(self, f)!r}")
-            if self.guide_mode not in ("ratio", "weight"):
-                raise MglGiError(f"rnlm_spatial.guide_mode: expected 'ratio' or 'weight', got {self.guide_mode!r}")
-            if not self.guide_history > 0:
-                raise MglGiError(f"rnlm_spatial.guide_history: expected a number > 0, got {self.guide_history!r}")
-            if not self.guide_sigma > 0:
-                raise MglGiError(f"rnlm_spatial.guide_sigma: expected a number > 0, got {self.guide_sigma!r}")
-            if not self.ratio_max >= 1.0:
-                raise MglGiError(f"rnlm_spatial.ratio_max: expected a number >= 1, got {self.ratio_max!r}")
+    class Params(PassParams):
+        # search window (2r+1)^2 (3: lower error for twice the cost; tools/eval_paper_claim.py --ablation)
+        radius: int = param(2, integer(0, 6))
+        fade_frames: float = param(32.0, positive, uniform=True)  # neighbour weights x fade / (fade + n), n = history length
+        k: float = param(4.0, positive, uniform=True)             # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
+        plane_sigma: float = param(1.0, positive, uniform=True)   # plane distance scale, pixel footprints
+        normal_power: float = param(16.0, positive, uniform=True) # normal weight exponent
+        rough_ref: float = param(0.5, positive, uniform=True)     # roughness at which the specular footprint is the whole window
+        rough_sigma: float = param(0.1, positive, uniform=True)   # roughness difference scale of the specular weights
+        ratio_max: float = param(4.0, at_least(1.0), uniform=True)   # clamp of the AO / DO guide ratios
+        # "ratio": rescale neighbours; "weight": AO/DO as edge-stopping features
+        guide_mode: str = param("ratio", one_of("ratio", "weight"))
+        guide_sigma: float = param(0.1, positive, uniform=True)   # "weight": AO difference scale, DO relative difference scale
+        guide_history: float = param(1.0, positive, uniform=True) # "ratio": strength 1 / (1 + n / guide_history), n = history length
+        use_ao: bool = param(True, boolean)   # rescale neighbours by the SSAO ratio (when the ssao pass runs)
+        use_do: bool = param(True, boolean)   # rescale glossy neighbours by the SSDO ratio (when ssdo runs)
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
@@ -77,8 +64,5 @@ class RnlmSpatial(RenderPass):
         if p.guide_mode == "weight":
             d["GUIDE_WEIGHT"] = 1
         fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, *self.reads).write(fc.buffers, *self.writes) \
-            .uniforms(**fc.camera_uniforms, u_k=p.k, u_plane_sigma=p.plane_sigma, u_normal_power=p.normal_power,
-                      u_rough_ref=p.rough_ref, u_rough_sigma=p.rough_sigma, u_ratio_max=p.ratio_max,
-                      u_guide_sigma=p.guide_sigma, u_guide_history=p.guide_history,
-                      u_fade_frames=p.fade_frames) \
+            .uniforms(**fc.camera_uniforms, **p.uniforms()) \
             .dispatch(s.width, s.height)

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..buffers import BufferSpec, register_buffer
-from ..errors import MglGiError
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, boolean, in_range, integer, param, positive
 
 # (name, components, dtype, format, doc); each history buffer has a "<name>_next" twin (ping-pong).
 _HISTORY = [
@@ -41,40 +41,27 @@ class RnlmTemporal(RenderPass):
     writes = tuple(b + "_next" for b in HISTORY_BUFFERS) + ("confidence",)
 
     @dataclass(frozen=True)
-    class Params:
-        inframe_radius: int = 1       # eq. 2's in-frame window eps(i): (2r+1)^2
-        block_radius: int = 1         # NLM blocks (and the guide's): (2r+1)^2
-        search_radius: int = 1        # block matching window in the previous frame: (2r+1)^2
-        n_max: float = 32.0           # longest history under motion, frames
-        n_max_spec: float = 4.0       # ... for the specular of a mirror (grows to n_max at rough_ref)
-        rough_ref: float = 0.5        # roughness from which specular is reused/filtered like diffuse
-        lam: float = 2.0              # in-frame neighbour strength at history length 0
-        k_inframe: float = 1.0        # NLM bandwidth of the in-frame weights
-        plane_sigma: float = 1.0      # in-frame plane distance scale, pixel footprints
-        normal_power: float = 16.0    # in-frame normal weight exponent
-        plane_tol: float = 1.0        # reprojection plane distance tolerance, pixel footprints
-        normal_tol: float = 0.9       # reprojection: smallest cosine between normals
-        subpixel_weight: float = 1.0  # BMA cost per px^2 away from the reprojected point
-        radiance_weight: float = 0.1  # BMA cost per unit of noise-normalised block distance
-        reject_z2: float = 16.0       # block distance (squared z-score) above which history fades
-        k_ring: float = 8.0           # firefly cap without history: k x robust mean of the 3x3 block
-        k_hist: float = 4.0           # firefly cap with history: mean + k sigma sqrt(n + 1)
-        reuse_history: bool = True    # False: every frame restarts the history (the no-temporal
-                                      # ablation: eq. 2's in-frame NLM alone, then the spatial filter)
-
-        def __post_init__(self):
-            for f in ("inframe_radius", "block_radius", "search_radius"):
-                v = getattr(self, f)
-                if not (isinstance(v, int) and 0 <= v <= 3):
-                    raise MglGiError(f"rnlm_temporal.{f}: expected an integer in 0..3, got {v!r}")
-            for f in ("n_max", "n_max_spec", "rough_ref", "k_inframe", "plane_sigma", "normal_power",
-                      "plane_tol", "reject_z2", "k_ring", "k_hist"):
-                if not getattr(self, f) > 0:
-                    raise MglGiError(f"rnlm_temporal.{f}: expected a number > 0, got {getattr(self, f)!r}")
-            if not isinstance(self.reuse_history, bool):
-                raise MglGiError(f"rnlm_temporal.reuse_history: expected true or false, got {self.reuse_history!r}")
-            if not 0.0 <= self.normal_tol < 1.0:
-                raise MglGiError(f"rnlm_temporal.normal_tol: expected a number in [0, 1), got {self.normal_tol!r}")
+    class Params(PassParams):
+        inframe_radius: int = param(1, integer(0, 3))   # eq. 2's in-frame window eps(i): (2r+1)^2
+        block_radius: int = param(1, integer(0, 3))     # NLM blocks (and the guide's): (2r+1)^2
+        search_radius: int = param(1, integer(0, 3))    # block matching window in the previous frame: (2r+1)^2
+        n_max: float = param(32.0, positive, uniform=True)       # longest history under motion, frames
+        n_max_spec: float = param(4.0, positive, uniform=True)   # ... for the specular of a mirror (grows to n_max at rough_ref)
+        rough_ref: float = param(0.5, positive, uniform=True)    # roughness from which specular is reused/filtered like diffuse
+        lam: float = param(2.0, at_least(0.0), uniform="u_lambda")   # in-frame neighbour strength at history length 0
+        k_inframe: float = param(1.0, positive, uniform=True)    # NLM bandwidth of the in-frame weights
+        plane_sigma: float = param(1.0, positive, uniform=True)  # in-frame plane distance scale, pixel footprints
+        normal_power: float = param(16.0, positive, uniform=True)   # in-frame normal weight exponent
+        plane_tol: float = param(1.0, positive, uniform=True)    # reprojection plane distance tolerance, pixel footprints
+        normal_tol: float = param(0.9, in_range(0.0, 1.0, closed=False), uniform=True)   # reprojection: smallest cosine between normals
+        subpixel_weight: float = param(1.0, at_least(0.0), uniform=True)   # BMA cost per px^2 away from the reprojected point
+        radiance_weight: float = param(0.1, at_least(0.0), uniform=True)   # BMA cost per unit of noise-normalised block distance
+        reject_z2: float = param(16.0, positive, uniform=True)   # block distance (squared z-score) above which history fades
+        k_ring: float = param(8.0, positive, uniform=True)       # firefly cap without history: k x robust mean of the 3x3 block
+        k_hist: float = param(4.0, positive, uniform=True)       # firefly cap with history: mean + k sigma sqrt(n + 1)
+        # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM
+        # alone, then the spatial filter)
+        reuse_history: bool = param(True, boolean)
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
@@ -85,14 +72,6 @@ class RnlmTemporal(RenderPass):
         if not features.has_motion:
             d["STATIC"] = 1          # progressive accumulation, no reprojection search
         return d
-
-    def uniforms(self) -> dict:
-        p = self.params
-        return {"u_n_max": p.n_max, "u_n_max_spec": p.n_max_spec, "u_rough_ref": p.rough_ref, "u_lambda": p.lam,
-                "u_k_inframe": p.k_inframe, "u_plane_sigma": p.plane_sigma, "u_normal_power": p.normal_power,
-                "u_plane_tol": p.plane_tol, "u_normal_tol": p.normal_tol, "u_subpixel_weight": p.subpixel_weight,
-                "u_radiance_weight": p.radiance_weight, "u_reject_z2": p.reject_z2, "u_k_ring": p.k_ring,
-                "u_k_hist": p.k_hist}
 
     def history_valid(self, fc: FrameContext) -> bool:
         """Whether the buffers hold this camera's previous frame (else the history restarts).
@@ -113,7 +92,7 @@ class RnlmTemporal(RenderPass):
         reset = self.restarts(fc)
         fc.state["rnlm_temporal_frame"] = fc.frame
         self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
-            u_reset=int(reset), **self.uniforms()).dispatch(s.width, s.height)
+            u_reset=int(reset), **self.params.uniforms()).dispatch(s.width, s.height)
         for b in HISTORY_BUFFERS:
             fc.buffers.swap(b, b + "_next")
         # The block means of the new history: this frame's spatial filter and next frame's BMA.

@@ -17,8 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..buffers import BufferSpec, register_buffer
-from ..errors import MglGiError
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, boolean, integer, param, positive
 
 register_buffer(BufferSpec("ao_raw", 1, "f4", "r32f", "SSAO before its 3x3 filter"))
 register_buffer(BufferSpec("ao", 1, "f4", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces)"))
@@ -30,19 +30,12 @@ class Ssao(RenderPass):
     writes = ("ao",)
 
     @dataclass(frozen=True)
-    class Params:
-        enabled: bool = False     # an option: measured, it does not lower the error for its cost (module doc)
-        samples: int = 8          # hemisphere samples per pixel (x9 through the 3x3 interleave)
-        radius: float = 0.5       # metres
-        bias: float = 0.05        # depth bias, fraction of the radius
-
-        def __post_init__(self):
-            if not (isinstance(self.samples, int) and 1 <= self.samples <= 64):
-                raise MglGiError(f"ssao.samples: expected an integer in 1..64, got {self.samples!r}")
-            if not self.radius > 0:
-                raise MglGiError(f"ssao.radius: expected a number > 0, got {self.radius!r}")
-            if not self.bias >= 0:
-                raise MglGiError(f"ssao.bias: expected a number >= 0, got {self.bias!r}")
+    class Params(PassParams):
+        # an option: measured, it does not lower the error for its cost (module doc)
+        enabled: bool = param(False, boolean)
+        samples: int = param(8, integer(1, 64))                  # hemisphere samples per pixel (x9: 3x3 interleave)
+        radius: float = param(0.5, positive, uniform=True)       # metres
+        bias: float = param(0.05, at_least(0.0), uniform=True)   # depth bias, fraction of the radius
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.enabled and features.has_matte
@@ -54,7 +47,7 @@ class Ssao(RenderPass):
         s, p = fc.settings, self.params
         cam = fc.camera_uniforms
         self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, "ao_raw").uniforms(
-            **cam, u_radius=p.radius, u_bias=p.bias).dispatch(s.width, s.height)
+            **cam, **p.uniforms()).dispatch(s.width, s.height)
         d = dict(fc.defines)
         d.update(self.defines(fc.features, fc.settings))
         d["BLUR"] = 1

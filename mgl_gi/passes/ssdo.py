@@ -17,8 +17,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..buffers import BufferSpec, register_buffer
-from ..errors import MglGiError
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, boolean, integer, param, positive
 
 register_buffer(BufferSpec("do_raw", 4, "f4", "rgba32f", "SSDO before its 3x3 filter"))
 register_buffer(BufferSpec("do", 4, "f4", "rgba32f", "SSDO: mean incoming radiance along the specular lobe, unoccluded fraction"))
@@ -30,24 +30,14 @@ class Ssdo(RenderPass):
     writes = ("do",)
 
     @dataclass(frozen=True)
-    class Params:
-        enabled: bool = False     # an option: measured, it does not lower the error for its cost (module doc)
-        samples: int = 8          # lobe directions per pixel (x9 through the 3x3 interleave)
-        steps: int = 6            # screen-space march steps per direction
-        radius: float = 1.0       # metres
-        thickness: float = 0.3    # metres
-        bias: float = 0.02        # start offset along the normal, fraction of the radius
-
-        def __post_init__(self):
-            for f, hi in (("samples", 64), ("steps", 32)):
-                v = getattr(self, f)
-                if not (isinstance(v, int) and 1 <= v <= hi):
-                    raise MglGiError(f"ssdo.{f}: expected an integer in 1..{hi}, got {v!r}")
-            for f in ("radius", "thickness"):
-                if not getattr(self, f) > 0:
-                    raise MglGiError(f"ssdo.{f}: expected a number > 0, got {getattr(self, f)!r}")
-            if not self.bias >= 0:
-                raise MglGiError(f"ssdo.bias: expected a number >= 0, got {self.bias!r}")
+    class Params(PassParams):
+        # an option: measured, it does not lower the error for its cost (module doc)
+        enabled: bool = param(False, boolean)
+        samples: int = param(8, integer(1, 64))                  # lobe directions per pixel (x9: 3x3 interleave)
+        steps: int = param(6, integer(1, 32))                    # screen-space march steps per direction
+        radius: float = param(1.0, positive, uniform=True)       # metres
+        thickness: float = param(0.3, positive, uniform=True)    # metres
+        bias: float = param(0.02, at_least(0.0), uniform=True)   # start offset along the normal, fraction of the radius
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.enabled and features.has_glossy and features.has_specular
@@ -60,8 +50,7 @@ class Ssdo(RenderPass):
         have_prev = fc.state.get("compose_frame") == fc.frame - 1 or (
             not fc.features.has_motion and fc.state.get("compose_frame") is not None)
         self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, "do_raw").uniforms(
-            u_have_prev=int(have_prev), u_radius=p.radius, u_thickness=p.thickness,
-            u_bias=p.bias).dispatch(s.width, s.height)
+            u_have_prev=int(have_prev), **p.uniforms()).dispatch(s.width, s.height)
         d = dict(fc.defines)
         d.update(self.defines(fc.features, fc.settings))
         d["BLUR"] = 1

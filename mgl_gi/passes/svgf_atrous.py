@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..errors import MglGiError
 from .base import FrameContext, RenderPass
+from .params import PassParams, integer, param, positive
 from . import svgf_temporal  # noqa: F401  (registers the SVGF buffers)
 
 
@@ -22,12 +22,17 @@ class SvgfAtrous(RenderPass):
               "svgf_history_diffuse", "svgf_history_specular", "diffuse", "specular")
 
     @dataclass(frozen=True)
-    class Params:
-        iterations: int = 5
-        feedback_tap: int = 0          # the iteration whose output is the colour history (paper: the first)
-        sigma_z: float = 1.0
-        sigma_n: float = 128.0
-        sigma_l: float = 4.0
+    class Params(PassParams):
+        iterations: int = param(5, integer(1, 12))               # steps 1, 2, 4, ... 2^(iterations - 1)
+        # the iteration whose output is the colour history (paper: the first)
+        feedback_tap: int = param(0, integer(0))
+        sigma_z: float = param(1.0, positive, uniform=True)      # depth weight scale
+        sigma_n: float = param(128.0, positive, uniform=True)    # normal weight exponent
+        sigma_l: float = param(4.0, positive, uniform=True)      # luminance weight scale, in standard deviations
+
+        def check(self):
+            if self.feedback_tap >= self.iterations:
+                self.fail("feedback_tap", f"an iteration in [0, iterations) = [0, {self.iterations})")
 
     def schedule(self) -> list[tuple[int, str, str]]:
         """(step, source suffix, destination suffix) per iteration: 'b' / '' ping-pong, 'out' the last."""
@@ -40,9 +45,6 @@ class SvgfAtrous(RenderPass):
 
     def run(self, fc: FrameContext) -> None:
         s, p, b = fc.settings, self.params, fc.buffers
-        if not 0 <= p.feedback_tap < p.iterations:
-            raise MglGiError(f"svgf_atrous: feedback_tap must be in [0, iterations), got {p.feedback_tap} "
-                             f"with {p.iterations} iterations")
         prog = self.program(fc)
         names = {"b": ("svgf_diffuse_b", "svgf_specular_b"), "": ("svgf_diffuse", "svgf_specular"),
                  "out": ("diffuse", "specular")}
@@ -52,5 +54,4 @@ class SvgfAtrous(RenderPass):
                 .read(b, "svgf_depth_grad", "depth", "normal", "object_id") \
                 .write_as("img_dst_diffuse", b[dd]).write_as("img_dst_specular", b[ds]) \
                 .write(b, "svgf_history_diffuse", "svgf_history_specular") \
-                .uniforms(u_step=step, u_write_history=int(i == p.feedback_tap), u_sigma_z=float(p.sigma_z),
-                          u_sigma_n=float(p.sigma_n), u_sigma_l=float(p.sigma_l)).dispatch(s.width, s.height)
+                .uniforms(u_step=step, u_write_history=int(i == p.feedback_tap), **p.uniforms()).dispatch(s.width, s.height)

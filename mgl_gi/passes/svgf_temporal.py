@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec, register_buffer
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, in_range, param
 
 
 def _rgba(name: str, doc: str, half_ok: bool = True) -> BufferSpec:
@@ -52,12 +53,13 @@ class SvgfTemporal(RenderPass):
               "svgf_depth_grad")
 
     @dataclass(frozen=True)
-    class Params:
-        alpha: float = 0.2             # colour blend (the paper's alpha)
-        moments_alpha: float = 0.2     # moments blend
-        max_history: float = 32.0      # history length cap (Falcor)
-        depth_tolerance: float = 10.0  # |z_prev - z| <= tol (|dz/dx| + |dz/dy| + 0.01 z)
-        normal_tolerance: float = 0.9  # n_prev . n >= this (about 26 degrees)
+    class Params(PassParams):
+        alpha: float = param(0.2, in_range(0.0, 1.0), uniform=True)            # colour blend (the paper's alpha)
+        moments_alpha: float = param(0.2, in_range(0.0, 1.0), uniform=True)    # moments blend
+        max_history: float = param(32.0, at_least(1.0), uniform=True)          # history length cap (Falcor)
+        # |z_prev - z| <= tol (|dz/dx| + |dz/dy| + 0.01 z)
+        depth_tolerance: float = param(10.0, at_least(0.0), uniform=True)
+        normal_tolerance: float = param(0.9, in_range(-1.0, 1.0), uniform=True)   # n_prev . n >= this (about 26 degrees)
 
     def run(self, fc: FrameContext) -> None:
         s, p = fc.settings, self.params
@@ -68,7 +70,5 @@ class SvgfTemporal(RenderPass):
         # Reprojection needs the frame just before: a jump (or a repeat) starts a new history.
         has_history = last is not None and last == fc.frame - 1
         self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
-            u_has_history=int(has_history), u_alpha=float(p.alpha), u_moments_alpha=float(p.moments_alpha),
-            u_max_history=float(p.max_history), u_depth_tolerance=float(p.depth_tolerance),
-            u_normal_tolerance=float(p.normal_tolerance)).dispatch(s.width, s.height)
+            u_has_history=int(has_history), **p.uniforms()).dispatch(s.width, s.height)
         fc.state["svgf_last_frame"] = fc.frame

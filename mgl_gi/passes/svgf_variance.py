@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, integer, param, positive
 from . import svgf_temporal  # noqa: F401  (registers the SVGF buffers)
 
 
@@ -15,15 +16,15 @@ class SvgfVariance(RenderPass):
     writes = ("svgf_diffuse_b", "svgf_specular_b")
 
     @dataclass(frozen=True)
-    class Params:
-        min_history: float = 4.0       # below this many frames the variance is estimated spatially
-        radius: int = 3                # 7x7 neighbourhood
-        sigma_z: float = 1.0
-        sigma_n: float = 128.0
-        sigma_l: float = 4.0           # luminance phi here is sigma_l itself (no variance yet)
+    class Params(PassParams):
+        # below this many frames the variance is estimated spatially
+        min_history: float = param(4.0, at_least(0.0), uniform=True)
+        radius: int = param(3, integer(0, 16), uniform=True)     # 3: a 7x7 neighbourhood
+        sigma_z: float = param(1.0, positive, uniform=True)      # depth weight scale
+        sigma_n: float = param(128.0, positive, uniform=True)    # normal weight exponent
+        sigma_l: float = param(4.0, positive, uniform=True)      # luminance phi here is sigma_l itself (no variance yet)
 
     def run(self, fc: FrameContext) -> None:
         s, p = fc.settings, self.params
         self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
-            u_min_history=float(p.min_history), u_radius=int(p.radius), u_sigma_z=float(p.sigma_z),
-            u_sigma_n=float(p.sigma_n), u_sigma_l=float(p.sigma_l)).dispatch(s.width, s.height)
+            **p.uniforms()).dispatch(s.width, s.height)
