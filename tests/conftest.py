@@ -1,4 +1,7 @@
-"""Shared fixtures: one headless GL context for the whole session (llvmpipe in CI)."""
+"""Shared fixtures: one headless GL context for the whole session (llvmpipe in CI), and every
+Pipeline (so every Renderer) a test makes released when the test ends, passed or failed.
+
+Scenes the tests build are in tests/scenes.py."""
 from __future__ import annotations
 
 import os
@@ -28,3 +31,27 @@ def gl_ctx():
 @pytest.fixture
 def scenes_dir() -> Path:
     return SCENES
+
+
+@pytest.fixture(autouse=True)
+def release_pipelines(monkeypatch):
+    """Releases, after each test, the pipelines it made and did not release itself: a test that
+    fails half-way leaks no textures or buffers into the next ones on the shared context."""
+    from mgl_gi.pipeline import Pipeline
+    made, released = [], set()
+    create, release = Pipeline.__post_init__, Pipeline.release
+
+    def tracked_create(self):
+        create(self)
+        made.append(self)
+
+    def tracked_release(self, *a, **kw):
+        released.add(id(self))
+        return release(self, *a, **kw)
+
+    monkeypatch.setattr(Pipeline, "__post_init__", tracked_create)
+    monkeypatch.setattr(Pipeline, "release", tracked_release)
+    yield made
+    for p in made:
+        if id(p) not in released:
+            release(p)

@@ -20,45 +20,12 @@ from mgl_gi.scene.bvh import intersect_watertight
 from mgl_gi.scene.gpu import camera_basis, pack_scene
 from mgl_gi.scene.mesh import mesh_geometry
 
-SCENE = """
-[render]
-width = {w}
-height = {h}
-bounces = 1
-[camera]
-position = [0.3, 1.1, 2.6]
-look_at = [0.0, 0.45, 0.0]
-fov_y = 40.0
-[materials.white]
-albedo = [0.7, 0.7, 0.7]
-specular = 0.0
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "white"
-{objects}
-[[lights]]
-kind = "sun"
-direction = [0.4, 1.0, 0.6]
-irradiance = [3.0, 3.0, 3.0]
-"""
-
-MESH = """
-[[objects]]
-shape = "mesh"
-file = "{file}"
-translate = {translate}
-scale = {scale}
-rotate_y = {rotate_y}
-velocity = {velocity}
-material = "white"
-"""
+from scenes import mesh_object, mesh_scene_toml
 
 
 def _scene(tmp_path, objects, w=64, h=48, name="scene.toml"):
     p = tmp_path / name
-    p.write_text(SCENE.format(w=w, h=h, objects=objects))
+    p.write_text(mesh_scene_toml(objects, w, h))
     return mgl_gi.load_scene(p)
 
 
@@ -69,7 +36,7 @@ def _sphere_file(tmp_path, subdivisions, name="sphere.ply"):
 
 
 def _mesh(file, translate=(0.0, 0.5, 0.0), scale=0.5, rotate_y=0.0, velocity=(0.0, 0.0, 0.0)):
-    return MESH.format(file=file, translate=list(translate), scale=scale, rotate_y=rotate_y, velocity=list(velocity))
+    return mesh_object(file, translate, scale, rotate_y, velocity)
 
 
 def _render(scene, gl_ctx, mesh_primary="raster", frame=0):

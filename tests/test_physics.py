@@ -14,83 +14,11 @@ import pytest
 
 from mgl_gi.oracle.lib.brdf import Surfaces, brdf_eval, brdf_pdf, brdf_sample, glossy_lobe_probability
 from mgl_gi.oracle.pathtrace import pathtrace
-from mgl_gi.scene import model as m
 
 from oracle_support import render_gl, scene_from_toml
+from scenes import furnace, sky_plane
 
 W, H = 32, 18
-
-# A closed cube [-1, 1]^3 of six quads, each facing inward (edge1 x edge2 points into the
-# room, the side a quad emits to), with a sphere, a rotated box and a torus inside.
-BOX = """
-[camera]
-position = [0.1, 0.2, 0.7]
-look_at = [-0.2, -0.3, -1.0]
-fov_y = 70.0
-
-[materials.wall]
-albedo = [{a}, {a}, {a}]
-specular = 0.0
-emission = [{e}, {e}, {e}]
-
-[[objects]]
-shape = "quad"
-corner = [-1.0, -1.0, -1.0]
-edge1 = [0.0, 0.0, 2.0]
-edge2 = [2.0, 0.0, 0.0]
-material = "wall"
-[[objects]]
-shape = "quad"
-corner = [-1.0, 1.0, -1.0]
-edge1 = [2.0, 0.0, 0.0]
-edge2 = [0.0, 0.0, 2.0]
-material = "wall"
-[[objects]]
-shape = "quad"
-corner = [-1.0, -1.0, -1.0]
-edge1 = [2.0, 0.0, 0.0]
-edge2 = [0.0, 2.0, 0.0]
-material = "wall"
-[[objects]]
-shape = "quad"
-corner = [-1.0, -1.0, 1.0]
-edge1 = [0.0, 2.0, 0.0]
-edge2 = [2.0, 0.0, 0.0]
-material = "wall"
-[[objects]]
-shape = "quad"
-corner = [-1.0, -1.0, -1.0]
-edge1 = [0.0, 2.0, 0.0]
-edge2 = [0.0, 0.0, 2.0]
-material = "wall"
-[[objects]]
-shape = "quad"
-corner = [1.0, -1.0, -1.0]
-edge1 = [0.0, 0.0, 2.0]
-edge2 = [0.0, 2.0, 0.0]
-material = "wall"
-[[objects]]
-shape = "sphere"
-center = [-0.45, -0.55, -0.3]
-radius = 0.35
-material = "{inner}"
-[[objects]]
-shape = "box"
-center = [0.4, -0.65, -0.25]
-size = [0.5, 0.7, 0.4]
-rotate_y = 25.0
-material = "{inner}"
-[[objects]]
-shape = "torus"
-center = [0.0, 0.35, -0.45]
-major = 0.3
-minor = 0.1
-material = "{inner}"
-"""
-
-
-def furnace(a: float, e: float, inner: str = "wall", extra: str = "") -> m.Scene:
-    return scene_from_toml(BOX.format(a=a, e=e, inner=inner) + extra)
 
 
 def _render(impl, gl_ctx, s, bounces, seed=1, spp=1, jitter=False, w=W, h=H):
@@ -119,27 +47,6 @@ def test_furnace(gl_ctx, impl, case, bounces, jitter):
     assert err.max() <= 1e-5, f"{impl} {case}: {np.mean(err > 1e-5):.4f} of pixels off, worst {err.max():.3g}"
 
 
-PLANE = """
-[camera]
-position = [0.0, 1.0, 3.0]
-look_at = [0.0, 0.3, 0.0]
-fov_y = 50.0
-
-[environment]
-radiance = [0.8, 0.9, 1.0]
-
-[materials.ground]
-albedo = [0.7, 0.5, 0.3]
-specular = 0.0
-
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "ground"
-"""
-
-
 @pytest.mark.parametrize("impl", ["gl", "oracle"])
 @pytest.mark.parametrize("bounces,jitter", [(0, False), (1, False), (2, True), (4, False)])
 def test_lambert_plane_under_uniform_sky(gl_ctx, impl, bounces, jitter):
@@ -147,7 +54,7 @@ def test_lambert_plane_under_uniform_sky(gl_ctx, impl, bounces, jitter):
     shows rho L_sky for bounces >= 1 (the irradiance is pi L_sky from the whole upper
     hemisphere, times rho / pi) and black for bounces = 0; the sky shows L_sky. Every sample
     has this value (a cosine-sampled ray above a plane always escapes): 1e-6 relative."""
-    s = scene_from_toml(PLANE)
+    s = sky_plane()
     sky, rho = np.array(s.environment.radiance), np.array(s.materials["ground"].albedo)
     L = _render(impl, gl_ctx, s, bounces, jitter=jitter)
     ground = np.all(np.isclose(L, rho * sky if bounces else 0.0, rtol=1e-6, atol=1e-7), axis=-1)
@@ -159,7 +66,7 @@ def test_lambert_plane_under_uniform_sky(gl_ctx, impl, bounces, jitter):
 def test_seeds_give_reproducible_frames(gl_ctx):
     """The same seed and frame give the identical image (bit for bit, twice in one process);
     another seed or another frame gives another (most pixels differ: 1 spp of noise)."""
-    s = scene_from_toml(BOX.format(a=0.5, e=0.0, inner="wall") + """
+    s = furnace(0.5, 0.0, extra="""
 [[lights]]
 kind = "point"
 position = [0.0, 0.6, 0.0]

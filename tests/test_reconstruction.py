@@ -61,7 +61,6 @@ def test_pass_selection(gl_ctx, room, cornell, case, build, denoise, params, exp
     assert list(stats.passes) == pipe.pass_names            # --stats: what ran, ms each
     assert all(ms >= 0.0 for ms in stats.passes.values())
     assert np.all(np.isfinite(pipe.read("color")))
-    pipe.release()
 
 
 def test_static_scene_accumulates_without_search(room, cornell):
@@ -81,7 +80,6 @@ def test_no_specular_lobe_means_no_specular_filtering(gl_ctx, cornell):
     render(pipe, 1)
     np.testing.assert_array_equal(pipe.read("history_specular")[..., :3], 0.0)
     np.testing.assert_array_equal(pipe.read("denoised_specular")[..., :3], 0.0)
-    pipe.release()
 
 
 def test_denoisers_and_bad_names():
@@ -99,7 +97,6 @@ def test_renderer_defaults_to_rnlm_and_returns_the_aovs(gl_ctx, room):
     for name in EXTRA_AOVS:
         assert name in out and out[name].shape[:2] == (H, W) and np.all(np.isfinite(out[name])), name
     assert out["confidence"].shape == (H, W, 2) and out["ao"].shape == (H, W)
-    r.release()
 
 
 # ---------------------------------------------------------------- numerical stability
@@ -126,7 +123,6 @@ def run(scene, ctx, frames, inject_at=(), seed=3, params=ON):
         out.append({"color": pipe.read("color")[..., :3], "history": pipe.read("history_diffuse")[..., :3],
                     "spec": pipe.read("history_specular")[..., :3], "variance": pipe.read("variance"),
                     "moments": pipe.read("history_moments")})
-    pipe.release()
     return out
 
 
@@ -168,14 +164,12 @@ def test_all_nan_frame_keeps_the_history(gl_ctx, room):
     np.testing.assert_array_equal(pipe.read("history_diffuse"), before)
     np.testing.assert_array_equal(pipe.read("history_length"), length)
     assert np.all(np.isfinite(pipe.read("color")))
-    pipe.release()
     # Without history there is nothing to keep: the output is black, not NaN.
     pipe = make_pipeline(static_version(room), gl_ctx, W, H)
     render(pipe, 0, all_nan)
     hit = pipe.read("position")[..., 3] > 0
     np.testing.assert_array_equal(pipe.read("denoised_diffuse")[..., :3][hit], 0.0)
     assert np.all(np.isfinite(pipe.read("color")))
-    pipe.release()
 
 
 def test_mirror_and_grazing_geometry_stay_finite(gl_ctx):
@@ -195,7 +189,6 @@ def test_mirror_and_grazing_geometry_stay_finite(gl_ctx):
         for name in ("color", "history_diffuse", "history_specular", "variance", "confidence", "ao", "do",
                      "denoised_diffuse", "denoised_specular"):
             assert np.all(np.isfinite(pipe.read(name))), f"frame {f}: {name}"
-    pipe.release()
 
 
 # ---------------------------------------------------------------- reprojection
@@ -216,7 +209,6 @@ def test_disocclusion_restarts_the_history(gl_ctx, room):
     # Elsewhere most pixels found their history.
     inside = hit & ~off
     assert np.mean(pipe.read("history_length")[..., 0][inside] > 1.0) > 0.8
-    pipe.release()
 
 
 # ---------------------------------------------------------------- convergence
@@ -233,6 +225,5 @@ def test_static_view_keeps_converging(gl_ctx, room):
         render(pipe, f)
         if f + 1 in (4, 32):
             err[f + 1] = relmse(pipe.read("color")[..., :3], ref)
-    pipe.release()
     assert err[32] < 0.6 * err[4], err
     assert err[32] <= 2.0 * relmse(raw32, ref), (err, relmse(raw32, ref))

@@ -65,7 +65,6 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
             continue
         frac = close_fraction(pipe.read(name), want[name], RTOL, ATOL)
         assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
-    pipe.release()
 
 
 def test_radius_0_passes_the_temporal_output_through(gl_ctx, room):
@@ -76,7 +75,6 @@ def test_radius_0_passes_the_temporal_output_through(gl_ctx, room):
         render(pipe, f)
     for lobe in ("diffuse", "specular"):
         np.testing.assert_array_equal(pipe.read("denoised_" + lobe)[..., :3], pipe.read("history_" + lobe)[..., :3])
-    pipe.release()
 
 
 def test_mirror_specular_is_not_filtered(gl_ctx, room):
@@ -89,7 +87,6 @@ def test_mirror_specular_is_not_filtered(gl_ctx, room):
     got = pipe.read("denoised_specular")[..., :3][mirror]
     np.testing.assert_array_equal(got, pipe.read("history_specular")[..., :3][mirror])
     assert np.all(np.isfinite(pipe.read("color")))
-    pipe.release()
 
 
 def test_constant_input_stays_constant(gl_ctx, room):
@@ -108,4 +105,3 @@ def test_constant_input_stays_constant(gl_ctx, room):
     # (With the AO/DO ratio guides on, a flat field is not a fixed point: they rescale neighbours.)
     np.testing.assert_allclose(pipe.read("denoised_diffuse")[..., :3][hit], 0.7, rtol=1e-5)
     np.testing.assert_allclose(pipe.read("denoised_specular")[..., :3][hit], 0.3, rtol=1e-5)
-    pipe.release()

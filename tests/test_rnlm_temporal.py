@@ -74,7 +74,6 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     g = oracle.guide(pipe.read("history_diffuse"), pipe.read("history_specular"), pipe.read("variance"),
                      pipe.read("history_geometry"), pipe.read("history_normal"), rt.params.block_radius)
     np.testing.assert_allclose(pipe.read("rnlm_guide"), g, rtol=1e-4, atol=1e-7)
-    pipe.release()
 
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):
@@ -98,7 +97,6 @@ def test_static_recursion_is_the_running_mean(gl_ctx, room):
     # Each frame adds ~1e-7 relative rounding to the running mean; 6 frames stay below 1e-5.
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(pipe.read("history_length")[..., 0][hit], 6.0)
-    pipe.release()
 
 
 def test_history_cap_under_motion(gl_ctx, room):
@@ -108,7 +106,6 @@ def test_history_cap_under_motion(gl_ctx, room):
     for f in range(7):
         render(pipe, f)
     assert pipe.read("history_length")[..., 0].max() <= 4.0 + 1e-6
-    pipe.release()
 
 
 def test_without_reuse_the_history_never_grows(gl_ctx, room):
@@ -121,8 +118,6 @@ def test_without_reuse_the_history_never_grows(gl_ctx, room):
     render(fresh, 3)
     np.testing.assert_array_equal(pipe.read("history_length"), fresh.read("history_length"))
     assert pipe.read("history_length").max() <= 1.0          # one frame, not four
-    pipe.release()
-    fresh.release()
 
 
 def test_bad_params_are_one_line_errors():

@@ -45,7 +45,6 @@ def test_ssao_matches_oracle(gl_ctx, scene_file, frame):
     # The blur from the GL raw AO: only weights, 1e-5.
     blurred = oracle.blur(inp, pipe.read("ao_raw")[..., 0], fc.camera_uniforms)
     np.testing.assert_allclose(pipe.read("ao")[..., 0], blurred, rtol=1e-5, atol=1e-5)
-    pipe.release()
 
 
 def test_open_floor_is_unoccluded(gl_ctx):
@@ -55,7 +54,6 @@ def test_open_floor_is_unoccluded(gl_ctx):
     hit = pipe.read("position")[..., 3] > 0
     assert hit.sum() > 500
     np.testing.assert_allclose(pipe.read("ao")[..., 0][hit], 1.0, atol=1e-6)
-    pipe.release()
 
 
 def test_corner_is_occluded_and_fades_with_distance(gl_ctx):
@@ -69,7 +67,6 @@ def test_corner_is_occluded_and_fades_with_distance(gl_ctx):
     assert near.sum() >= 3 and far.sum() > 50
     assert ao[near].mean() < 0.95                 # part of the hemisphere is closed next to a corner
     np.testing.assert_allclose(ao[far], 1.0, atol=1e-6)   # beyond the 0.5 m radius: open
-    pipe.release()
 
 
 def test_glossy_pixels_get_no_ao(gl_ctx):
@@ -79,4 +76,3 @@ def test_glossy_pixels_get_no_ao(gl_ctx):
     glossy = pipe.read("material")[..., 3] > 0.5
     assert glossy.sum() > 20
     np.testing.assert_array_equal(pipe.read("ao")[..., 0][glossy], 1.0)
-    pipe.release()

@@ -40,7 +40,6 @@ def test_ssdo_matches_oracle(gl_ctx, frames):
     if not have_prev:                               # no previous colour: no estimate at all
         np.testing.assert_array_equal(got, 0.0)
         np.testing.assert_array_equal(raw, 0.0)
-        pipe.release()
         return
     assert np.abs(raw).max() > 0
     # March steps are depth comparisons at projected pixels; float32 may move one of them by a
@@ -50,7 +49,6 @@ def test_ssdo_matches_oracle(gl_ctx, frames):
     np.testing.assert_array_equal(got[~glossy_px], 0.0)
     blurred = oracle.blur(inp, got, fc.camera_uniforms)
     np.testing.assert_allclose(pipe.read("do"), blurred, rtol=1e-5, atol=1e-6)
-    pipe.release()
 
 
 @pytest.mark.parametrize("roughness", [0.0, 0.05, 0.3])
@@ -68,7 +66,6 @@ def test_open_glossy_floor_sees_the_sky(gl_ctx, roughness):
     assert np.all(np.isfinite(do))
     np.testing.assert_allclose(do[hit][:, :3], np.broadcast_to(SKY, (hit.sum(), 3)), rtol=1e-5)
     np.testing.assert_allclose(do[hit][:, 3], 1.0, atol=1e-6)
-    pipe.release()
 
 
 def test_wall_in_front_of_a_glossy_floor_is_reflected(gl_ctx):
@@ -91,4 +88,3 @@ def test_wall_in_front_of_a_glossy_floor_is_reflected(gl_ctx):
     # The reflected radiance is the red wall's, not the blue sky's.
     got = do[near][:, :3].mean(0)
     assert abs(got[2] / got[0] - wall_colour[2] / wall_colour[0]) < abs(got[2] / got[0] - SKY[2] / SKY[0])
-    pipe.release()

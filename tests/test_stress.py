@@ -15,75 +15,10 @@ import pytest
 import mgl_gi
 from mgl_gi.errors import MglGiError, SceneError
 
-CORNELL = """
-[camera]
-position = [0.0, 1.0, 3.9]
-look_at = [0.0, 1.0, 0.0]
-fov_y = 40.0
+from scenes import cornell_toml
 
-[materials.white]
-albedo = [0.73, 0.73, 0.73]
-specular = 0.0
-[materials.red]
-albedo = [0.63, 0.065, 0.05]
-specular = 0.0
-[materials.green]
-albedo = [0.14, 0.45, 0.091]
-specular = 0.0
-[materials.glossy]
-albedo = [0.9, 0.9, 0.9]
-roughness = 0.2
-specular = 0.5
+CORNELL = cornell_toml(glossy=True)     # tests/scenes.py; the cases below edit its text
 
-[[objects]]
-shape = "quad"
-corner = [-1.0, 0.0, -1.0]
-edge1 = [0.0, 0.0, 2.0]
-edge2 = [2.0, 0.0, 0.0]
-material = "white"
-[[objects]]
-shape = "quad"
-corner = [-1.0, 2.0, -1.0]
-edge1 = [2.0, 0.0, 0.0]
-edge2 = [0.0, 0.0, 2.0]
-material = "white"
-[[objects]]
-shape = "quad"
-corner = [-1.0, 0.0, -1.0]
-edge1 = [2.0, 0.0, 0.0]
-edge2 = [0.0, 2.0, 0.0]
-material = "white"
-[[objects]]
-shape = "quad"
-corner = [-1.0, 0.0, -1.0]
-edge1 = [0.0, 2.0, 0.0]
-edge2 = [0.0, 0.0, 2.0]
-material = "red"
-[[objects]]
-shape = "quad"
-corner = [1.0, 0.0, -1.0]
-edge1 = [0.0, 0.0, 2.0]
-edge2 = [0.0, 2.0, 0.0]
-material = "green"
-[[objects]]
-shape = "box"
-center = [-0.33, 0.6, -0.3]
-size = [0.6, 1.2, 0.6]
-rotate_y = 17.0
-material = "white"
-[[objects]]
-shape = "sphere"
-center = [0.35, 0.3, 0.3]
-radius = 0.3
-material = "glossy"
-
-[[lights]]
-kind = "quad"
-corner = [-0.25, 1.98, -0.2]
-edge1 = [0.5, 0.0, 0.0]
-edge2 = [0.0, 0.0, 0.4]
-radiance = [17.0, 12.0, 4.0]
-"""
 
 W, H = 32, 18
 DENOISERS = ("none", "svgf")

@@ -8,9 +8,7 @@ reprojection tests, plus real buffers from the path tracer for the chained passe
 """
 from __future__ import annotations
 
-import tomllib
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,47 +22,10 @@ from mgl_gi.passes.svgf_atrous import SvgfAtrous
 from mgl_gi.passes.svgf_temporal import SvgfTemporal
 from mgl_gi.passes.svgf_variance import SvgfVariance
 from mgl_gi.pipeline import Pipeline
-from mgl_gi.scene.load import parse_scene
+
+from scenes import glossy_sphere
 
 H, W = 24, 40
-
-GLOSSY_SCENE = """
-[camera]
-position = [0.0, 1.0, 3.0]
-look_at = [0.0, 0.6, 0.0]
-fov_y = 45.0
-[materials.floor]
-albedo = [0.6, 0.6, 0.6]
-[materials.shiny]
-albedo = [0.8, 0.3, 0.2]
-roughness = 0.3
-specular = 0.5
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "floor"
-[[objects]]
-shape = "sphere"
-center = [0.0, 0.6, 0.0]
-radius = 0.6
-material = "shiny"
-[[lights]]
-kind = "quad"
-corner = [-0.5, 2.5, -0.5]
-edge1 = [1.0, 0.0, 0.0]
-edge2 = [0.0, 0.0, 1.0]
-radiance = [10.0, 10.0, 10.0]
-"""
-
-
-def _scene(text: str):
-    return parse_scene(tomllib.loads(text), Path("test_svgf.toml"))
-
-
-def _matte_scene():
-    return _scene(GLOSSY_SCENE.replace("specular = 0.5", "specular = 0.0").replace("albedo = [0.6, 0.6, 0.6]",
-                                                                                     "albedo = [0.6, 0.6, 0.6]\nspecular = 0.0"))
 
 
 def _pipeline(gl_ctx, scene, width=W, height=H, denoise="svgf", precision="full"):
@@ -172,7 +133,7 @@ def test_temporal_matches_oracle(gl_ctx, case):
     g["specular"][9, 30] = 1e30                  # clamped to SVGF_MAX_VALUE
     hist = synthetic_history(g)
     motion = synthetic_motion()
-    pipe = _pipeline(gl_ctx, _scene(GLOSSY_SCENE))
+    pipe = _pipeline(gl_ctx, glossy_sphere())
     p = SvgfTemporal()
     inputs = {**g, "motion": motion}
     frame = 5
@@ -215,7 +176,7 @@ def test_temporal_matches_oracle(gl_ctx, case):
 def test_temporal_static_history_length_counts_frames(gl_ctx):
     """A static camera: the history grows by one per frame up to max_history."""
     g = synthetic_gbuffer()
-    pipe = _pipeline(gl_ctx, _scene(GLOSSY_SCENE))
+    pipe = _pipeline(gl_ctx, glossy_sphere())
     p = SvgfTemporal(SvgfTemporal.Params(max_history=3.0))
     inputs = {**g, "motion": np.zeros((H, W, 2), np.float32)}
     lengths = []
@@ -252,7 +213,7 @@ def _filter_inputs(seed=0):
 @pytest.mark.parametrize("glossy", [True, False], ids=["diffuse+specular", "diffuse only"])
 def test_variance_matches_oracle(gl_ctx, glossy):
     g, t = _filter_inputs()
-    pipe = _pipeline(gl_ctx, _scene(GLOSSY_SCENE) if glossy else _matte_scene())
+    pipe = _pipeline(gl_ctx, glossy_sphere() if glossy else glossy_sphere(matte=True))
     assert ("HAS_SPECULAR" in pipe.features.defines()) == glossy
     p = SvgfVariance()
     names = ("svgf_diffuse", "svgf_specular", "svgf_moments", "svgf_history_len", "svgf_depth_grad")
@@ -276,7 +237,7 @@ def test_atrous_iteration_matches_oracle(gl_ctx, step):
     g, t = _filter_inputs()
     d0, s0 = svgf_variance(t["svgf_diffuse"], t["svgf_specular"], t["svgf_moments"], t["svgf_history_len"],
                            t["svgf_depth_grad"], g["depth"], g["normal"], g["object_id"])
-    pipe = _pipeline(gl_ctx, _scene(GLOSSY_SCENE))
+    pipe = _pipeline(gl_ctx, glossy_sphere())
     p = SvgfAtrous()
     common = {"svgf_depth_grad": t["svgf_depth_grad"], **{k: g[k] for k in ("depth", "normal", "object_id")}}
     # One dispatch of the pass's shader at this step (the pass itself always starts at step 1).
@@ -303,7 +264,7 @@ def test_atrous_five_iterations_and_history_match_oracle(gl_ctx):
     g, t = _filter_inputs(seed=4)
     d0, s0 = svgf_variance(t["svgf_diffuse"], t["svgf_specular"], t["svgf_moments"], t["svgf_history_len"],
                            t["svgf_depth_grad"], g["depth"], g["normal"], g["object_id"])
-    pipe = _pipeline(gl_ctx, _scene(GLOSSY_SCENE))
+    pipe = _pipeline(gl_ctx, glossy_sphere())
     p = SvgfAtrous()
     _run(pipe, p, {"svgf_diffuse_b": d0, "svgf_specular_b": s0, "svgf_depth_grad": t["svgf_depth_grad"],
                    **{k: g[k] for k in ("depth", "normal", "object_id")}})
@@ -318,28 +279,17 @@ def test_atrous_five_iterations_and_history_match_oracle(gl_ctx):
 
 def test_atrous_bad_feedback_tap_is_a_clear_error(gl_ctx):
     from mgl_gi.errors import MglGiError
-    pipe = _pipeline(gl_ctx, _scene(GLOSSY_SCENE))
+    pipe = _pipeline(gl_ctx, glossy_sphere())
     with pytest.raises(MglGiError, match="feedback_tap"):
         SvgfAtrous(SvgfAtrous.Params(iterations=2, feedback_tap=2)).run(pipe.frame_context(0))
 
 
 # ---------------------------------------------------------- the chain, real data ------
 
-ORBIT = GLOSSY_SCENE.replace("fov_y = 45.0", """fov_y = 45.0
-[[camera.keys]]
-frame = 0
-position = [0.0, 1.0, 3.0]
-look_at = [0.0, 0.6, 0.0]
-[[camera.keys]]
-frame = 3
-position = [0.4, 1.1, 2.9]
-look_at = [0.0, 0.6, 0.0]""")
-
-
 def test_svgf_chain_on_path_traced_frames_matches_oracle(gl_ctx):
     """Three frames of a moving camera: the GL passes against the oracle chain fed with the
     same noisy path-traced buffers and the G-buffer (real motion vectors and silhouettes)."""
-    pipe = _pipeline(gl_ctx, _scene(ORBIT), width=48, height=32)
+    pipe = _pipeline(gl_ctx, glossy_sphere(orbit=True), width=48, height=32)
     names = [p.name for p in pipe.passes]
     assert names == ["prepass", "pathtrace", "svgf_temporal", "svgf_variance", "svgf_atrous", "compose"]
     passes = {p.name: p for p in pipe.passes}
@@ -378,7 +328,7 @@ def test_svgf_chain_on_path_traced_frames_matches_oracle(gl_ctx):
 def test_constant_input_stays_constant(gl_ctx):
     """A noise-free constant image has zero variance: every weight, whatever it is, averages equal values."""
     from mgl_gi import Renderer
-    r = Renderer(_scene(GLOSSY_SCENE), width=W, height=H, bounces=1, denoise="svgf", ctx=gl_ctx)
+    r = Renderer(glossy_sphere(), width=W, height=H, bounces=1, denoise="svgf", ctx=gl_ctx)
     pipe = r.pipeline
     passes = {p.name: p for p in pipe.passes}
     fc = pipe.frame_context(0)
@@ -399,7 +349,7 @@ def test_svgf_lowers_the_error_of_one_sample(gl_ctx):
     4x below raw 1 spp (measured here: about 10x on this scene)."""
     from mgl_gi import Renderer
     from mgl_gi.metrics import relmse
-    scene = _scene(GLOSSY_SCENE)
+    scene = glossy_sphere()
     ref = Renderer(scene, width=64, height=40, spp=256, jitter=False, denoise="none", ctx=gl_ctx).render(3)["color"]
     raw = Renderer(scene, width=64, height=40, denoise="none", ctx=gl_ctx).render(3)["color"]
     r = Renderer(scene, width=64, height=40, denoise="svgf", ctx=gl_ctx)
@@ -411,7 +361,7 @@ def test_svgf_lowers_the_error_of_one_sample(gl_ctx):
 def test_nan_frame_does_not_poison_the_history(gl_ctx):
     """A frame whose radiance is all NaN/Inf: the outputs stay finite and later frames recover."""
     from mgl_gi import Renderer
-    r = Renderer(_scene(GLOSSY_SCENE), width=W, height=H, denoise="svgf", ctx=gl_ctx)
+    r = Renderer(glossy_sphere(), width=W, height=H, denoise="svgf", ctx=gl_ctx)
     pipe = r.pipeline
     outs = []
     for frame in range(4):
