@@ -97,22 +97,22 @@ uniform sampler2D u_motion;
 uniform sampler2D u_object_id;
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
-uniform sampler2D u_history_diffuse;
-uniform sampler2D u_history_specular;
-uniform sampler2D u_history_moments;
-uniform sampler2D u_history_length;
-uniform sampler2D u_history_geometry;
-uniform sampler2D u_history_normal;
-uniform sampler2D u_variance;
-uniform sampler2D u_rnlm_guide;
+uniform sampler2D u_history_diffuse_prev;
+uniform sampler2D u_history_specular_prev;
+uniform sampler2D u_history_moments_prev;
+uniform sampler2D u_history_length_prev;
+uniform sampler2D u_history_geometry_prev;
+uniform sampler2D u_history_normal_prev;
+uniform sampler2D u_variance_prev;
+uniform sampler2D u_rnlm_guide_prev;
 
-layout(rgba32f) uniform writeonly image2D img_history_diffuse_next;
-layout(rgba32f) uniform writeonly image2D img_history_specular_next;
-layout(rgba32f) uniform writeonly image2D img_history_moments_next;
-layout(rg32f) uniform writeonly image2D img_history_length_next;
-layout(rgba32f) uniform writeonly image2D img_history_geometry_next;
-layout(rgba16f) uniform writeonly image2D img_history_normal_next;
-layout(rg32f) uniform writeonly image2D img_variance_next;
+layout(rgba32f) uniform writeonly image2D img_history_diffuse;
+layout(rgba32f) uniform writeonly image2D img_history_specular;
+layout(rgba32f) uniform writeonly image2D img_history_moments;
+layout(rg32f) uniform writeonly image2D img_history_length;
+layout(rgba32f) uniform writeonly image2D img_history_geometry;
+layout(rgba16f) uniform writeonly image2D img_history_normal;
+layout(rg32f) uniform writeonly image2D img_variance;
 layout(rg32f) uniform writeonly image2D img_confidence;
 
 uniform int u_reset;             // 1: the history is not this camera's previous frame
@@ -219,13 +219,13 @@ vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (c
 float var_ratio(float w, float w2) { return w2 > 0.0 ? clamp((w2 / w) / w, 0.0, 1.0) : 1.0; }
 
 void write_empty(ivec2 pixel) {
-    imageStore(img_history_diffuse_next, pixel, vec4(0.0));
-    imageStore(img_history_specular_next, pixel, vec4(0.0));
-    imageStore(img_history_moments_next, pixel, vec4(0.0));
-    imageStore(img_history_length_next, pixel, vec4(0.0));
-    imageStore(img_history_geometry_next, pixel, vec4(0.0, 0.0, 0.0, -1.0));
-    imageStore(img_history_normal_next, pixel, vec4(0.0));
-    imageStore(img_variance_next, pixel, vec4(0.0));
+    imageStore(img_history_diffuse, pixel, vec4(0.0));
+    imageStore(img_history_specular, pixel, vec4(0.0));
+    imageStore(img_history_moments, pixel, vec4(0.0));
+    imageStore(img_history_length, pixel, vec4(0.0));
+    imageStore(img_history_geometry, pixel, vec4(0.0, 0.0, 0.0, -1.0));
+    imageStore(img_history_normal, pixel, vec4(0.0));
+    imageStore(img_variance, pixel, vec4(0.0));
     imageStore(img_confidence, pixel, vec4(0.0));
 }
 
@@ -291,13 +291,13 @@ void shade(ivec2 pixel) {
             for (int dx = -SEARCH_RADIUS; dx <= SEARCH_RADIUS; ++dx) {
                 ivec2 q = base + ivec2(dx, dy);
                 if (!on_screen(q)) continue;
-                vec4 hg = texelFetch(u_history_geometry, q, 0);
+                vec4 hg = texelFetch(u_history_geometry_prev, q, 0);
                 if (abs(hg.w - id) > 0.5) continue;                  // another object, or the sky
-                float nd = dot(n, texelFetch(u_history_normal, q, 0).xyz);
+                float nd = dot(n, texelFetch(u_history_normal_prev, q, 0).xyz);
                 if (nd < u_normal_tol) continue;
                 float plane = abs(dot(n, hg.xyz - p_expected)) / (u_plane_tol * fp);
                 if (plane > 3.0) continue;
-                vec4 g = texelFetch(u_rnlm_guide, q, 0);
+                vec4 g = texelFetch(u_rnlm_guide_prev, q, 0);
                 // The noise of this frame's block mean: the 3x3 sample variance over the block
                 // size. (The history's variance is steadier but includes moving highlights, which
                 // the test must reject: measured, it made glossy reflections ghost.)
@@ -327,11 +327,11 @@ void shade(ivec2 pixel) {
     vec2 var_prev = vec2(0.0);
     float n_d = 0.0, n_s = 0.0;
     if (found) {
-        h_d = texelFetch(u_history_diffuse, best, 0).rgb;
-        h_s = texelFetch(u_history_specular, best, 0).rgb;
-        mom = texelFetch(u_history_moments, best, 0);
-        var_prev = texelFetch(u_variance, best, 0).xy;
-        vec2 len = texelFetch(u_history_length, best, 0).xy;
+        h_d = texelFetch(u_history_diffuse_prev, best, 0).rgb;
+        h_s = texelFetch(u_history_specular_prev, best, 0).rgb;
+        mom = texelFetch(u_history_moments_prev, best, 0);
+        var_prev = texelFetch(u_variance_prev, best, 0).xy;
+        vec2 len = texelFetch(u_history_length_prev, best, 0).xy;
         n_d = len.x * conf_d;
         n_s = len.y * conf_s;
 #ifndef STATIC
@@ -419,13 +419,13 @@ void shade(ivec2 pixel) {
         len_new.y = n_s + 1.0;
     }
 
-    imageStore(img_history_diffuse_next, pixel, vec4(e_d, 1.0));
-    imageStore(img_history_specular_next, pixel, vec4(e_s, 1.0));
-    imageStore(img_history_moments_next, pixel, mom_new);
-    imageStore(img_history_length_next, pixel, vec4(len_new, 0.0, 0.0));
-    imageStore(img_history_geometry_next, pixel, vec4(p, id));
-    imageStore(img_history_normal_next, pixel, vec4(n, rough));
-    imageStore(img_variance_next, pixel, vec4(var_new, 0.0, 0.0));
+    imageStore(img_history_diffuse, pixel, vec4(e_d, 1.0));
+    imageStore(img_history_specular, pixel, vec4(e_s, 1.0));
+    imageStore(img_history_moments, pixel, mom_new);
+    imageStore(img_history_length, pixel, vec4(len_new, 0.0, 0.0));
+    imageStore(img_history_geometry, pixel, vec4(p, id));
+    imageStore(img_history_normal, pixel, vec4(n, rough));
+    imageStore(img_variance, pixel, vec4(var_new, 0.0, 0.0));
     imageStore(img_confidence, pixel, vec4(found ? conf_d : 0.0, found ? conf_s : 0.0, 0.0, 0.0));
 }
 #endif

@@ -56,7 +56,7 @@ void shade(ivec2 pixel) {
 #else
 uniform sampler2D u_depth;
 uniform sampler2D u_object_id;
-uniform sampler2D u_color;      // the previous frame's final colour (compose has not run yet)
+uniform sampler2D u_color_prev; // the previous frame's final colour (compose has not run yet)
 uniform int u_have_prev;
 uniform float u_radius;         // metres
 uniform float u_thickness;      // metres: deeper than this behind the depth buffer is not a hit
@@ -68,7 +68,7 @@ vec3 occluder_radiance(ivec2 q) {
     int id = int(texelFetch(u_object_id, q, 0).r + 0.5);
     vec3 w = texelFetch(u_position, q, 0).xyz - objects[id].velocity.xyz;
     ivec2 pq = ivec2(floor(project_previous(w - u_prev_cam_pos)));
-    return on_screen(pq) ? texelFetch(u_color, pq, 0).rgb : vec3(0.0);
+    return on_screen(pq) ? texelFetch(u_color_prev, pq, 0).rgb : vec3(0.0);
 }
 
 void shade(ivec2 pixel) {

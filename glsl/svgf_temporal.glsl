@@ -18,8 +18,8 @@ uniform sampler2D u_motion;
 uniform sampler2D u_depth;
 uniform sampler2D u_normal;
 uniform sampler2D u_object_id;
-uniform sampler2D u_svgf_history_diffuse;
-uniform sampler2D u_svgf_history_specular;
+uniform sampler2D u_svgf_history_diffuse_prev;
+uniform sampler2D u_svgf_history_specular_prev;
 uniform sampler2D u_svgf_moments_prev;
 uniform sampler2D u_svgf_history_len_prev;
 uniform sampler2D u_svgf_gbuffer_prev;
@@ -103,8 +103,8 @@ void shade(ivec2 pixel) {
             for (int i = 0; i < 4; ++i) {
                 ivec2 q = base + offs[i];
                 if (!tap_valid(q, id, z, z_tol, n)) continue;
-                prev_d += w[i] * texelFetch(u_svgf_history_diffuse, q, 0).rgb;
-                prev_s += w[i] * texelFetch(u_svgf_history_specular, q, 0).rgb;
+                prev_d += w[i] * texelFetch(u_svgf_history_diffuse_prev, q, 0).rgb;
+                prev_s += w[i] * texelFetch(u_svgf_history_specular_prev, q, 0).rgb;
                 prev_m += w[i] * texelFetch(u_svgf_moments_prev, q, 0);
                 prev_len += w[i] * texelFetch(u_svgf_history_len_prev, q, 0).r;
                 sumw += w[i];
@@ -121,8 +121,8 @@ void shade(ivec2 pixel) {
                     for (int dx = -1; dx <= 1; ++dx) {
                         ivec2 q = centre + ivec2(dx, dy);
                         if (!tap_valid(q, id, z, z_tol, n)) continue;
-                        prev_d += texelFetch(u_svgf_history_diffuse, q, 0).rgb;
-                        prev_s += texelFetch(u_svgf_history_specular, q, 0).rgb;
+                        prev_d += texelFetch(u_svgf_history_diffuse_prev, q, 0).rgb;
+                        prev_s += texelFetch(u_svgf_history_specular_prev, q, 0).rgb;
                         prev_m += texelFetch(u_svgf_moments_prev, q, 0);
                         prev_len += texelFetch(u_svgf_history_len_prev, q, 0).r;
                         count += 1.0;

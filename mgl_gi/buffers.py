@@ -1,70 +1,103 @@
-"""The named image buffers that passes read and write (DESIGN.md's AOV names), and their formats."""
+"""Image buffers: how a pass declares one (`BufferSpec`) and the pool that holds a graph's.
+
+A buffer is declared once, by the pass that defines it (in its `reflect()`, see
+mgl_gi/graph.py): its name (DESIGN.md's AOV names for the G-buffer and radiance), its GLSL
+image format (which fixes the channels and the storage), what it holds, and two storage
+choices: `half_ok` (stored as rgba16f when the pipeline runs with precision="half") and
+`history` (a ping-pong pair: this frame's texture and the previous frame's, flipped by
+the owning pass's `History`). The pool is built from the specs of the passes a pipeline
+selected (`FrameGraph.specs`) and holds nothing else.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .errors import MglGiError
+
 PRECISIONS = ("full", "half")
+
+# GLSL image format -> (channels, moderngl dtype): the formats the passes use.
+FORMATS = {
+    "rgba32f": (4, "f4"), "rg32f": (2, "f4"), "r32f": (1, "f4"),
+    "rgba16f": (4, "f2"), "rg16f": (2, "f2"), "r16f": (1, "f2"),
+    "rgba8": (4, "f1"),
+}
+_BYTES = {"f4": 4, "f2": 2, "f1": 1}
 
 
 @dataclass(frozen=True)
 class BufferSpec:
+    """One buffer as its defining pass declares it."""
     name: str
-    components: int
-    dtype: str          # moderngl dtype: f4 (float32), f2 (half), f1 (unorm8)
-    glsl_format: str    # the image format qualifier the shaders use
-    doc: str
-    half_ok: bool = False  # may be stored as half floats (precision="half"); rgba only
+    format: str             # GLSL image format (FORMATS): channels and storage
+    doc: str                # what it holds, channel by channel
+    half_ok: bool = False   # may be stored as half floats (precision="half"); rgba32f only
+    history: bool = False   # a ping-pong pair kept across frames (the owning pass's History)
 
+    def __post_init__(self):
+        if self.format not in FORMATS:
+            raise MglGiError(f"buffer {self.name}: unknown format '{self.format}' (known: {', '.join(FORMATS)})")
+        if self.half_ok and self.format != "rgba32f":
+            raise MglGiError(f"buffer {self.name}: half_ok is for rgba32f buffers, not {self.format}")
 
-_SPECS = [
-    BufferSpec("position", 4, "f4", "rgba32f", "world position; w = 1 on a hit, 0 on the sky"),
-    BufferSpec("normal", 4, "f4", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
-    BufferSpec("depth", 1, "f4", "r32f", "view-space z, positive in front; 0 on the sky"),
-    BufferSpec("albedo", 4, "f4", "rgba32f", "base colour"),
-    BufferSpec("material", 4, "f4", "rgba32f", "roughness, metallic, specular, glossy flag"),
-    BufferSpec("motion", 2, "f4", "rg32f", "pixels, current minus previous position"),
-    BufferSpec("object_id", 1, "f4", "r32f", "object index; -1 on the sky"),
-    BufferSpec("diffuse", 4, "f4", "rgba32f", "demodulated matte radiance (eq. 7)", half_ok=True),
-    BufferSpec("specular", 4, "f4", "rgba32f", "demodulated glossy radiance (eq. 8)", half_ok=True),
-    BufferSpec("emission", 4, "f4", "rgba32f", "emitted radiance at the primary hit, or the sky", half_ok=True),
-    BufferSpec("radiance", 4, "f4", "rgba32f", "the path tracer's full estimate", half_ok=True),
-    BufferSpec("color", 4, "f4", "rgba32f", "final linear colour"),
-    BufferSpec("display", 4, "f1", "rgba8", "tone-mapped sRGB, 8 bit"),
-]
-BUFFERS: dict[str, BufferSpec] = {s.name: s for s in _SPECS}
+    @property
+    def channels(self) -> int:
+        return FORMATS[self.format][0]
 
+    @property
+    def dtype(self) -> str:
+        """moderngl's dtype: f4 (float32), f2 (half), f1 (unorm8)."""
+        return FORMATS[self.format][1]
 
-def register_buffer(spec: BufferSpec) -> None:
-    """Passes that add buffers (history, ao, ...) declare them here, once, at import time."""
-    if spec.name in BUFFERS and BUFFERS[spec.name] != spec:
-        raise ValueError(f"buffer {spec.name} already registered with another format")
-    BUFFERS[spec.name] = spec
+    @property
+    def bytes_per_pixel(self) -> int:
+        """Storage per pixel, both textures of a history pair counted."""
+        return self.channels * _BYTES[self.dtype] * (2 if self.history else 1)
 
 
 def half_spec(spec: BufferSpec) -> BufferSpec:
     """The half-float version of a buffer: rgba16f, NumPy float16 (about 3 significant digits, max 65504)."""
-    return replace(spec, dtype="f2", glsl_format=spec.glsl_format.replace("32f", "16f"))
+    return replace(spec, format=spec.format.replace("32f", "16f"), half_ok=False)
 
 
 class BufferPool:
-    """The textures of one image size, created on first use, addressed by buffer name.
+    """The textures of one frame graph at one image size, addressed by buffer name.
 
-    precision="half" stores the buffers marked `half_ok` (the radiance and filter
-    buffers) as rgba16f; the G-buffer, moments and everything else stay 32-bit.
-    Shaders learn the format from `format_defines()` (RADIANCE_FORMAT).
+    Every buffer of `specs` is allocated at construction (a history buffer twice: this
+    frame's and the previous frame's texture); names outside the graph are an error.
+    precision="half" stores the buffers marked `half_ok` (the radiance and filter buffers)
+    as rgba16f; shaders learn that format from `format_defines()` (RADIANCE_FORMAT).
+    The pool also records the frame each buffer was last written in (`written_frame`):
+    a pass that reads last frame's contents asks it whether they are last frame's.
     """
 
-    def __init__(self, ctx, width: int, height: int, precision: str = "full"):
+    def __init__(self, ctx, width: int, height: int, specs: dict[str, BufferSpec], precision: str = "full"):
         if precision not in PRECISIONS:
-            raise ValueError(f"unknown precision '{precision}' (choose from {', '.join(PRECISIONS)})")
+            raise MglGiError(f"unknown precision '{precision}' (choose from {', '.join(PRECISIONS)})")
         self.ctx, self.width, self.height, self.precision = ctx, width, height, precision
-        self._textures: dict = {}
+        self._specs = dict(specs)
+        self._textures: dict[str, list] = {}
+        self._written: dict[str, int] = {}
+        for name in self._specs:
+            self._textures[name] = [self._texture(name) for _ in range(2 if self._specs[name].history else 1)]
+
+    def _texture(self, name: str):
+        spec = self.spec(name)
+        tex = self.ctx.texture((self.width, self.height), spec.channels, dtype=spec.dtype)
+        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+        tex.repeat_x = tex.repeat_y = False
+        return tex
+
+    def _known(self, name: str) -> None:
+        if name not in self._specs:
+            raise MglGiError(f"no buffer '{name}' in this pipeline (its passes declare: {', '.join(self._specs)})")
 
     def spec(self, name: str) -> BufferSpec:
         """The buffer's format in this pool (half where precision="half" and the buffer allows it)."""
-        spec = BUFFERS[name]
+        self._known(name)
+        spec = self._specs[name]
         return half_spec(spec) if self.precision == "half" and spec.half_ok else spec
 
     def format_defines(self) -> dict:
@@ -72,48 +105,68 @@ class BufferPool:
         return {"RADIANCE_FORMAT": "rgba16f" if self.precision == "half" else "rgba32f"}
 
     def __getitem__(self, name: str):
-        if name not in self._textures:
-            spec = self.spec(name)
-            tex = self.ctx.texture((self.width, self.height), spec.components, dtype=spec.dtype)
-            tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST) if hasattr(self.ctx, "NEAREST") else tex.filter
-            tex.repeat_x = tex.repeat_y = False
-            self._textures[name] = tex
-        return self._textures[name]
+        """This frame's texture of the buffer."""
+        self._known(name)
+        return self._textures[name][0]
+
+    def previous(self, name: str):
+        """The texture holding last frame's contents: a history buffer's other half, any
+        other buffer's one texture (read before this frame's passes rewrite it)."""
+        self._known(name)
+        return self._textures[name][-1]
+
+    def flip(self, name: str) -> None:
+        """A history buffer's halves change roles: this frame's becomes the previous one."""
+        pair = self._textures[name]
+        if len(pair) != 2:
+            raise MglGiError(f"buffer '{name}' is not a history buffer: it has no previous half to flip")
+        pair.reverse()
 
     def __contains__(self, name: str) -> bool:
-        return name in self._textures
+        return name in self._specs
 
-    def names(self):
-        return list(self._textures)
+    def names(self) -> list[str]:
+        return list(self._specs)
 
-    def swap(self, a: str, b: str) -> None:
-        """Exchanges two buffers' textures (ping-pong of history buffers)."""
-        self._textures[a], self._textures[b] = self[b], self[a]
+    def mark_written(self, name: str, frame: int) -> None:
+        self._written[name] = frame
 
-    def read(self, name: str) -> np.ndarray:
+    def written_frame(self, name: str) -> int | None:
+        """The frame whose passes last wrote the buffer, None if none since the history was reset."""
+        return self._written.get(name)
+
+    def forget_writes(self) -> None:
+        self._written.clear()
+
+    def bytes_per_pixel(self) -> int:
+        """The pool's storage per pixel (history buffers twice), in this precision."""
+        return sum(self.spec(n).bytes_per_pixel for n in self._specs)
+
+    def read(self, name: str, previous: bool = False) -> np.ndarray:
         """The buffer as a NumPy array, H x W x C (row 0 at the top), float32 or uint8."""
         spec = self.spec(name)
-        raw = self[name].read()
+        raw = (self.previous(name) if previous else self[name]).read()
         dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
-        arr = np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.components)
+        arr = np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.channels)
         return arr.astype(np.float32) if dtype == np.float16 else arr.copy()
 
-    def write(self, name: str, data: np.ndarray) -> None:
-        """Uploads an H x W x C (or H x W) array into the buffer."""
+    def write(self, name: str, data: np.ndarray, previous: bool = False) -> None:
+        """Uploads an H x W x C (or H x W) array into the buffer (this frame's texture, or the previous one)."""
         spec = self.spec(name)
         data = np.asarray(data)
         if data.ndim == 2:
             data = data[..., None]
-        if data.shape[:2] != (self.height, self.width) or data.shape[2] > spec.components:
-            raise ValueError(f"buffer {name}: expected {self.height}x{self.width}x{spec.components}, got {data.shape}")
-        if data.shape[2] < spec.components:
-            pad = np.zeros((self.height, self.width, spec.components), dtype=data.dtype)
+        if data.shape[:2] != (self.height, self.width) or data.shape[2] > spec.channels:
+            raise ValueError(f"buffer {name}: expected {self.height}x{self.width}x{spec.channels}, got {data.shape}")
+        if data.shape[2] < spec.channels:
+            pad = np.zeros((self.height, self.width, spec.channels), dtype=data.dtype)
             pad[..., :data.shape[2]] = data
             data = pad
         dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
-        self[name].write(np.ascontiguousarray(data.astype(dtype)).tobytes())
+        (self.previous(name) if previous else self[name]).write(np.ascontiguousarray(data.astype(dtype)).tobytes())
 
     def release(self):
-        for t in self._textures.values():
-            t.release()
+        for pair in self._textures.values():
+            for t in pair:
+                t.release()
         self._textures.clear()

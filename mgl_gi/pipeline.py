@@ -29,6 +29,7 @@ from .errors import MglGiError
 from .gl.context import create_context, make_current
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
+from .graph import FrameGraph, History
 from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
@@ -101,18 +102,21 @@ class Pipeline:
         if self.settings.precision not in PRECISIONS:
             raise MglGiError(f"unknown precision '{self.settings.precision}' (choose from {', '.join(PRECISIONS)})")
         self.ctx = self.ctx or create_context()
+        make_current(self.ctx)                  # the pool's textures are made here
         self.features = scene_features(self.scene)
         if self.free_camera:        # select the reprojecting passes even if the file's camera is still
             self.features = replace(self.features, has_motion=True)
         self.shaders = ShaderCache(self.ctx)
-        self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.settings.precision)
         self.passes = [p for p in build_passes(self.settings.denoise, self.pass_params)
                        if p.needed(self.features, self.settings)]
+        self.graph = FrameGraph(self.passes, self.features, self.settings)    # refuses a broken graph
+        self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.graph.specs,
+                                  self.settings.precision)
+        self.histories = {name: History(name, self.buffers, names) for name, names in self.graph.histories().items()}
         self.timer = PassTimer(self.ctx)
         self._ssbos: dict[int, object] = {}
         self._uploaded: dict[int, object] = {}
         self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
-        self._state: dict = {}
 
     @property
     def pass_names(self) -> list[str]:
@@ -148,8 +152,8 @@ class Pipeline:
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
-                            {**self.features.defines(), **self.buffers.format_defines()}, self._state,
-                            progress)
+                            defines={**self.features.defines(), **self.buffers.format_defines()},
+                            histories=self.histories, progress=progress)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
                      previous_camera: m.CameraState | None = None, progress=None) -> FrameStats:
@@ -176,7 +180,9 @@ class Pipeline:
 
     def reset_history(self):
         """Forgets the temporal state: the next frame starts the history afresh."""
-        self._state.clear()
+        for h in self.histories.values():
+            h.reset()
+        self.buffers.forget_writes()
 
     def release(self):
         make_current(self.ctx)

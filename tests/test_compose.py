@@ -30,8 +30,8 @@ def _shapes():
 class RemodulatingCompose(Compose):
     """Compose as it runs behind a denoiser: the demodulated buffers multiplied back."""
 
-    def defines(self, features, settings) -> dict:
-        return {**super().defines(features, settings), "REMODULATE": 1}
+    def remodulates(self, settings) -> bool:
+        return True
 
 
 def _run_compose(renderer, pass_=None):

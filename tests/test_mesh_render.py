@@ -306,16 +306,12 @@ def test_auto_primary_rasterizes_only_small_meshes(gl_ctx, tmp_path, case, size,
 
 def test_every_gbuffer_sampler_of_a_mesh_scene_is_bound(gl_ctx, tmp_path):
     """Each pass binds every G-buffer image its compiled shader samples (a sampler left unbound
-    would silently read texture unit 0): geo_normal reaches the path tracer with meshes."""
-    from mgl_gi.buffers import BUFFERS
+    would silently read texture unit 0; the pass contract refuses to dispatch then, so the
+    render itself is the check): geo_normal reaches the path tracer with meshes, declared."""
     r = mgl_gi.Renderer(_blob_scene(tmp_path).with_render(width=16, height=16), ctx=gl_ctx)
     r.render()
-    for p in r.pipeline.passes:
-        d = dict(r.pipeline.features.defines())
-        d.update(p.defines(r.pipeline.features, r.pipeline.settings))
-        members = r.pipeline.shaders.get(p.glsl_file, d)._members
-        sampled = {name[2:] for name in members if name.startswith("u_") and name[2:] in BUFFERS}
-        assert sampled <= set(p.reads), (p.name, sampled - set(p.reads))
-    assert "geo_normal" in {n[2:] for n in r.pipeline.shaders.get("pathtrace.glsl", {
-        **r.pipeline.features.defines(), "PRIMARY_FROM_GBUFFER": 1})._members}
+    pathtrace = next(p for p in r.pipeline.passes if p.name == "pathtrace")
+    assert "geo_normal" in pathtrace.reflect(r.pipeline.features, r.pipeline.settings).reads
+    assert "u_geo_normal" in r.pipeline.shaders.get("pathtrace.glsl", {
+        **r.pipeline.features.defines(), "PRIMARY_FROM_GBUFFER": 1}).samplers
     r.release()

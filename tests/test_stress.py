@@ -106,9 +106,9 @@ def test_02_bad_radiance_before_svgf(gl_ctx, tmp_path, kind):
     colours, pipe = _render_injected(scene, gl_ctx, {"diffuse": bad, "specular": bad}, "svgf_temporal",
                                      denoise="svgf", frames=4)
     assert all(np.all(np.isfinite(c)) for c in colours)
-    for name in ("svgf_history_diffuse", "svgf_history_specular", "svgf_moments", "svgf_moments_prev",
-                 "svgf_diffuse", "svgf_specular"):
+    for name in ("svgf_history_diffuse", "svgf_history_specular", "svgf_moments", "svgf_diffuse", "svgf_specular"):
         assert np.all(np.isfinite(pipe.read(name))), name
+    assert np.all(np.isfinite(pipe.buffers.read("svgf_moments", previous=True)))
     # the clamp keeps even fireflies and 1e30 within SVGF_MAX_VALUE = 6e4
     assert pipe.read("svgf_history_diffuse").max() <= 6e4 * (1 + 1e-6)
     assert colours[3].mean() > 0.3 * colours[0].mean()

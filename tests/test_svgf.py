@@ -138,9 +138,10 @@ def test_temporal_matches_oracle(gl_ctx, case):
     inputs = {**g, "motion": motion}
     frame = 5
     if case != "first_frame":
-        # What the pass wrote last frame is swapped into the *_prev buffers at the start of this one.
+        # What the pass wrote last frame becomes the previous half of each history pair at the
+        # start of this one (the pass's History flips them).
         inputs.update({k: v for k, v in hist.items()})
-        pipe._state["svgf_last_frame"] = frame - 1 if case == "with_history" else frame - 3
+        pipe.histories["svgf_temporal"].last_frame = frame - 1 if case == "with_history" else frame - 3
     _run(pipe, p, inputs, frame)
     use = hist if case == "with_history" else None
     ref = svgf_temporal(g["diffuse"], g["specular"], motion, g["depth"], g["normal"], g["object_id"], use,

@@ -242,7 +242,7 @@ def test_every_view_can_be_shown(gl_ctx, xvfb_display, path_scene, tmp_path, vie
     history length before the reconstruction passes exist) says so and shows the beauty."""
     v = next(v for v in VIEWS if v.name.replace(" ", "_") == view)
     p = Renderer(load_scene(path_scene), width=W, height=H, bounces=1, denoise="none", ctx=gl_ctx).pipeline
-    made = {b for ps in p.passes for b in ps.writes}
+    made = set(p.buffers.names())          # the buffers its passes declare
     p.release()
     shot = tmp_path / "view.png"
     r = _viewer([path_scene, "--width", W, "--height", H, "--bounces", 1, "--denoise", "none", "--frames", 1,

@@ -6,7 +6,9 @@
 For a refactor that must not change behaviour: `git worktree add /tmp/base <commit>` of the
 code before it, then this. Each checkout renders in its own process (its own mgl_gi and
 glsl/ on the path, this interpreter's packages); every case renders its frames in order and
-keeps `color`, `display` and every buffer the pipeline holds after each frame. The report
+keeps `color`, `display` and every buffer the pipeline holds after each frame (both halves of
+a history pair: `<name>@previous` is the other half, an older checkout's `<name>_next` or
+`<name>_prev`). The report
 says, per case and buffer, whether the two are equal byte for byte (NaNs compared as bytes)
 and else the largest difference. Buffers only one side has (renamed or new) are listed.
 Exit code 0 when every buffer both sides have is identical, 1 otherwise.
@@ -76,8 +78,16 @@ arrays = {}
 for f in frames:
     r.render(f)
     pool = r.pipeline.buffers
-    for b in pool.names():
+    names = pool.names()
+    for b in names:
+        stem = b[:-5] if b.endswith(("_next", "_prev")) else None
+        if stem in names:           # an older checkout's other half of a history pair
+            arrays[f"{f}/{stem}@previous"] = r.pipeline.read(b)
+            continue
         arrays[f"{f}/{b}"] = r.pipeline.read(b)
+        spec = pool.spec(b)
+        if getattr(spec, "history", False):
+            arrays[f"{f}/{b}@previous"] = pool.read(b, previous=True)
 np.savez(out, **arrays)
 r.release()
 """

@@ -12,11 +12,14 @@ and needs no framebuffer. MGL_GI_ENTRY=compute|fragment overrides it.
     stage.call().read(gbuffer, "position", "normal").write(out, "diffuse") \
          .uniforms(frame=3).dispatch(width, height)
 
-reads bind `sampler2D u_<name>`, writes bind `image2D img_<name>`.
+reads bind `sampler2D u_<name>`, writes bind `image2D img_<name>`. A stage's
+`samplers`, `images` and `image_formats` (its active texture uniforms and their layout
+formats) are what mgl_gi/graph.py checks a pass's bindings against.
 """
 from __future__ import annotations
 
 import os
+import re
 
 import moderngl
 
@@ -25,6 +28,20 @@ from .preprocess import preprocess
 
 ENTRY_COMPUTE, ENTRY_FRAGMENT = "compute", "fragment"
 LOCAL_SIZE = 8
+
+# GL types of the texture uniforms a stage binds: 2D samplers (float, int, uint) and images.
+_SAMPLER_TYPES = {0x8B5E, 0x8DCA, 0x8DD2}
+_IMAGE_TYPES = {0x904D, 0x9058, 0x9063}
+_IMAGE_DECL = re.compile(r"layout\s*\(\s*(\w+)\s*\)\s*uniform\s+(?:\w+\s+)*image2D\s+(\w+)\s*;")
+_DEFINE = re.compile(r"^\s*#\s*define\s+(\w+)\s+(\w+)\s*$", re.M)
+
+
+def image_formats(source: str, defines: dict) -> dict[str, str]:
+    """{image uniform: its layout format} as declared in a preprocessed source, macros
+    (RADIANCE_FORMAT) resolved from `defines` or the source's own #defines."""
+    macros = {k: str(v) for k, v in _DEFINE.findall(source)}
+    macros.update({k: str(v) for k, v in defines.items()})
+    return {name: macros.get(fmt, fmt) for fmt, name in _IMAGE_DECL.findall(source)}
 
 _FULLSCREEN_VS = """#version 430
 void main() {
@@ -64,6 +81,10 @@ class StageProgram:
         except moderngl.Error as e:
             raise ShaderError(f"{stage_file}: GLSL compile/link failed:\n{self.source_map.explain(str(e))}") from None
         self._members = set(self.program)
+        types = {n: getattr(self.program[n], "gl_type", None) for n in self._members}
+        self.samplers = frozenset(n for n, t in types.items() if t in _SAMPLER_TYPES)   # active ones only
+        self.images = frozenset(n for n, t in types.items() if t in _IMAGE_TYPES)
+        self.image_formats = image_formats(self.source, defines)
 
     def call(self) -> "Dispatch":
         return Dispatch(self)
@@ -76,6 +97,11 @@ class Dispatch:
         self.stage = stage
         self._texture_unit = 0
         self._image_unit = 0
+        self.bound: set[str] = set()      # the texture uniforms bound so far
+
+    def active(self, uniform: str) -> bool:
+        """Whether the compiled program uses this uniform (one compiled out by #ifdef is not)."""
+        return uniform in self.stage._members
 
     def _set(self, name, value):
         if name in self.stage._members:   # uniforms compiled out by #ifdef are skipped
@@ -86,9 +112,7 @@ class Dispatch:
         for name in names:
             if f"u_{name}" not in self.stage._members:
                 continue
-            buffers[name].use(location=self._texture_unit)
-            self._set(f"u_{name}", self._texture_unit)
-            self._texture_unit += 1
+            self.read_as(f"u_{name}", buffers[name])
         return self
 
     def read_as(self, uniform: str, texture) -> "Dispatch":
@@ -97,6 +121,7 @@ class Dispatch:
             texture.use(location=self._texture_unit)
             self._set(uniform, self._texture_unit)
             self._texture_unit += 1
+            self.bound.add(uniform)
         return self
 
     def write(self, buffers, *names) -> "Dispatch":
@@ -110,6 +135,7 @@ class Dispatch:
             texture.bind_to_image(self._image_unit, read=True, write=True)
             self._set(uniform, self._image_unit)
             self._image_unit += 1
+            self.bound.add(uniform)
         return self
 
     def storage(self, binding: int, buffer) -> "Dispatch":

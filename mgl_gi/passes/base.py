@@ -1,9 +1,12 @@
 """The pass contract.
 
 A pass is a small object with a name (= its module, its GLSL file in glsl/ and its
-NumPy oracle in mgl_gi/oracle/), the buffers it reads and writes, its parameters
-as a dataclass, `needed(features, settings)` for pass selection and `defines(...)`
-for shader variants. The pipeline alone decides the order and calls `run`.
+NumPy oracle in mgl_gi/oracle/), its parameters (`Params`, validated at construction:
+passes/params.py), `needed(features, settings)` for pass selection, `defines(...)` for
+shader variants and `reflect(features, settings)`: the buffers it defines, reads and
+writes (mgl_gi/graph.py), which the pipeline checks as a graph and every dispatch checks
+against the shader's active uniforms. The pipeline alone decides the order and calls `run`.
+A pass binds buffers only through `call` / `scene_call` (GL) or `host_buffers` (CPU).
 """
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from ..errors import MglGiError
+from ..graph import HostBuffers, History, PassCall, Reflection
 from ..scene.features import SceneFeatures
 from .params import PassParams, integer, param, positive
 
@@ -43,8 +47,17 @@ class FrameContext:
     settings: FrameSettings
     features: SceneFeatures
     defines: dict = field(default_factory=dict)   # the features' #defines, shared by all passes
-    state: dict = field(default_factory=dict)     # per-pipeline state kept across frames (history)
+    histories: dict = field(default_factory=dict) # pass name -> graph.History (temporal passes)
     progress: Any = None                          # called after each path-traced sample, if set
+    ran: list = field(default_factory=list)       # the passes that have dispatched this frame, in order
+
+    def note_ran(self, pass_name: str) -> None:
+        if pass_name not in self.ran:
+            self.ran.append(pass_name)
+
+    def has_run(self, pass_name: str) -> bool:
+        """Whether the pass has run in this frame (its outputs are this frame's)."""
+        return pass_name in self.ran
 
 
 @dataclass(frozen=True)
@@ -56,8 +69,6 @@ class SdfParams(PassParams):
 
 class RenderPass:
     name: ClassVar[str] = ""
-    reads: ClassVar[tuple[str, ...]] = ()
-    writes: ClassVar[tuple[str, ...]] = ()
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -72,6 +83,7 @@ class RenderPass:
         if params is not None and not isinstance(params, self.Params):
             raise MglGiError(f"{self.name}: parameters must be {type(self).__name__}.Params, got {type(params).__name__}")
         self.params = params if params is not None else self.Params()
+        self._reflections: dict = {}
 
     @property
     def glsl_file(self) -> str:
@@ -83,17 +95,46 @@ class RenderPass:
     def defines(self, features: SceneFeatures, settings: FrameSettings) -> dict:
         return {}
 
-    def program(self, fc: FrameContext):
+    def reflect(self, features: SceneFeatures, settings: FrameSettings) -> Reflection:
+        """The buffers this pass defines, reads and writes for these features and settings."""
+        raise NotImplementedError
+
+    def reflection(self, fc: FrameContext) -> Reflection:
+        key = (fc.features, fc.settings)
+        if key not in self._reflections:
+            self._reflections[key] = self.reflect(fc.features, fc.settings)
+        return self._reflections[key]
+
+    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
+        """This pass's shader (or another file of its stage) with the features', the pass's
+        and `extra` #defines."""
         d = dict(fc.defines)
         d.update(self.defines(fc.features, fc.settings))
-        return fc.shaders.get(self.glsl_file, d)
+        d.update(extra or {})
+        return fc.shaders.get(glsl_file or self.glsl_file, d)
 
-    def scene_call(self, fc: FrameContext):
-        """A dispatch with the scene's buffers and the camera bound (for passes that trace rays)."""
-        call = self.program(fc).call()
+    def call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:
+        """A checked dispatch of `program(fc, glsl_file, extra)`: buffers bound by name, as declared."""
+        return PassCall(self.name, self.reflection(fc), self.program(fc, glsl_file, extra), fc)
+
+    def scene_call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:
+        """`call` with the scene's buffers and the camera bound (for passes that trace rays)."""
+        call = self.call(fc, glsl_file, extra)
         for binding, buf in fc.scene_buffers.items():
             call.storage(binding, buf)
         return call.uniforms(**fc.scene_uniforms, **fc.camera_uniforms)
+
+    def host_buffers(self, fc: FrameContext) -> HostBuffers:
+        """The pool for a pass that works on the CPU: its declared buffers only."""
+        return HostBuffers(self.name, self.reflection(fc), fc)
+
+    def history(self, fc: FrameContext) -> History:
+        """This pass's History (its reflect() declares history buffers)."""
+        try:
+            return fc.histories[self.name]
+        except KeyError:
+            raise MglGiError(f"{self.name}: no history in this pipeline (its reflect() declares no history "
+                             f"buffer, or the pass is not in the graph)") from None
 
     def run(self, fc: FrameContext) -> None:
         raise NotImplementedError

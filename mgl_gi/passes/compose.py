@@ -1,34 +1,51 @@
 """Stage 7: remodulate, add emission, expose, tone map (glsl/compose.glsl; oracle: oracle/compose.py)."""
 from __future__ import annotations
 
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from ..tonemap import TONEMAPS, tonemap
 from .base import FrameContext, RenderPass
 
-__all__ = ["Compose", "TONEMAPS"]
+__all__ = ["Compose", "TONEMAPS", "COLOR", "DISPLAY"]
+
+COLOR = BufferSpec("color", "rgba32f", "final linear colour")
+DISPLAY = BufferSpec("display", "rgba8", "tone-mapped sRGB, 8 bit")
+GBUFFER_INPUTS = ("position", "normal", "albedo", "material")   # the demodulation factors' inputs
 
 
 class Compose(RenderPass):
     name = "compose"
-    reads = ("radiance", "emission", "diffuse", "specular", "position", "normal", "albedo", "material")
-    writes = ("color", "display")
+
+    def remodulates(self, settings) -> bool:
+        """Whether the filtered, demodulated buffers are multiplied back (every denoiser but
+        OIDN, which denoises `radiance` itself); else `radiance` is shown as it is."""
+        return settings.denoise not in ("none", "oidn")
+
+    def sources(self, settings) -> tuple[str, str]:
+        """The (diffuse, specular) buffers remodulated: the reconstruction's output with rnlm
+        (AO and DO have already entered it as guides of the spatial filter), else the raw ones."""
+        return ("denoised_diffuse", "denoised_specular") if settings.denoise == "rnlm" else ("diffuse", "specular")
 
     def defines(self, features, settings) -> dict:
         d = {"TONEMAP": tonemap(settings.tonemap).id}
-        if settings.denoise not in ("none", "oidn"):   # oidn denoises `radiance` itself
-            d["REMODULATE"] = 1        # the filtered, demodulated buffers are multiplied back
+        if self.remodulates(settings):
+            d["REMODULATE"] = 1
         return d
+
+    def reflect(self, features, settings) -> Reflection:
+        r = Reflection(self.name)
+        if self.remodulates(settings):
+            r.read("emission", *self.sources(settings), *GBUFFER_INPUTS)
+        else:
+            r.read("radiance")
+        return r.write(COLOR, DISPLAY)
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
-        call = self.program(fc).call()
-        reads = self.reads
-        if s.denoise == "rnlm":
-            # The reconstruction's output stands in for the raw demodulated buffers (AO and DO
-            # have already entered it as guides of the spatial filter: nothing else changes here).
-            call.read_as("u_diffuse", fc.buffers["denoised_diffuse"])
-            if fc.features.has_specular:
-                call.read_as("u_specular", fc.buffers["denoised_specular"])
-            reads = tuple(r for r in reads if r not in ("diffuse", "specular"))
-        call.read(fc.buffers, *reads).write(fc.buffers, *self.writes).uniforms(
-            u_exposure=float(s.exposure), **fc.camera_uniforms).dispatch(s.width, s.height)
-        fc.state["compose_frame"] = fc.frame      # `color` now holds this frame (SSDO's bounce source)
+        call = self.call(fc)
+        if self.remodulates(s):
+            diffuse, specular = self.sources(s)
+            call.read_as("u_diffuse", diffuse).read_as("u_specular", specular).read("emission", *GBUFFER_INPUTS)
+        else:
+            call.read("radiance")
+        call.write("color", "display").uniforms(u_exposure=float(s.exposure), **fc.camera_uniforms).dispatch()

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import MglGiError
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, one_of, param
 
@@ -52,8 +53,6 @@ def guides(radiance: np.ndarray, albedo: np.ndarray, normal: np.ndarray):
 
 class Oidn(RenderPass):
     name = "oidn"
-    reads = ("radiance", "albedo", "normal")
-    writes = ("radiance",)
     cpu = True                         # timed on the CPU: GL timer queries cannot see it
 
     @dataclass(frozen=True)
@@ -64,8 +63,11 @@ class Oidn(RenderPass):
         super().__init__(params)
         self._denoise = load_oidn()    # fail at construction, before any frame is rendered
 
+    def reflect(self, features, settings) -> Reflection:
+        return Reflection(self.name).read("radiance", "albedo", "normal").write("radiance")
+
     def run(self, fc: FrameContext) -> None:
-        b = fc.buffers
+        b = self.host_buffers(fc)
         rad, alb, nrm = guides(b.read("radiance"), b.read("albedo"), b.read("normal"))
         try:
             out = self._denoise(rad, albedo=alb, normal=nrm, hdr=True, quality=self.params.quality)

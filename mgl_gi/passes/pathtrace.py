@@ -3,7 +3,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass, SdfParams
+
+# The path tracer's outputs, averaged over the frame's samples (DESIGN.md's AOV names).
+RADIANCE = (
+    BufferSpec("diffuse", "rgba32f", "demodulated matte radiance (eq. 7)", half_ok=True),
+    BufferSpec("specular", "rgba32f", "demodulated glossy radiance (eq. 8)", half_ok=True),
+    BufferSpec("emission", "rgba32f", "emitted radiance at the primary hit, or the sky", half_ok=True),
+    BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True),
+)
 
 GOLDEN = 0x9E3779B9
 
@@ -15,8 +25,6 @@ def seed_hash(seed: int) -> int:
 
 class Pathtrace(RenderPass):
     name = "pathtrace"
-    reads = ("position", "normal", "object_id", "geo_normal")   # geo_normal: meshes only
-    writes = ("diffuse", "specular", "emission", "radiance")
 
     @dataclass(frozen=True)
     class Params(SdfParams):
@@ -26,12 +34,19 @@ class Pathtrace(RenderPass):
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
         return {"JITTER": 1} if settings.jitter else {"PRIMARY_FROM_GBUFFER": 1}
 
+    def reflect(self, features, settings) -> Reflection:
+        r = Reflection(self.name)
+        if not settings.jitter:           # the G-buffer is the first hit (geo_normal: meshes only)
+            r.read("position", "normal", "object_id", *(("geo_normal",) if features.has_mesh else ()))
+        return r.write(*RADIANCE)         # read back and accumulated over the frame's samples
+
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
+        r = self.reflection(fc)
         for sample in range(s.spp):
-            self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
+            self.scene_call(fc).read(*r.reads).write(*r.writes).uniforms(
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
-                u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch(s.width, s.height)
+                u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             if fc.progress is not None:
                 fc.ctx.finish()
                 fc.progress()

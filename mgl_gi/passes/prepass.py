@@ -15,23 +15,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..buffers import BufferSpec, register_buffer
+from ..buffers import BufferSpec
 from ..errors import ShaderError
 from ..gl.preprocess import preprocess
+from ..graph import Reflection
 from .base import FrameContext, RenderPass, SdfParams
 from .params import at_least, one_of, param
 
-register_buffer(BufferSpec("geo_normal", 4, "f2", "rgba16f",
-                           "geometric normal facing the camera (ray offsets); differs from `normal` "
-                           "on smooth-shaded meshes; written only for scenes with meshes"))
+# The G-buffer (DESIGN.md's AOV names).
+GBUFFER = (
+    BufferSpec("position", "rgba32f", "world position; w = 1 on a hit, 0 on the sky"),
+    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
+    BufferSpec("depth", "r32f", "view-space z, positive in front; 0 on the sky"),
+    BufferSpec("albedo", "rgba32f", "base colour"),
+    BufferSpec("material", "rgba32f", "roughness, metallic, specular, glossy flag"),
+    BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
+    BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
+)
+GEO_NORMAL = BufferSpec("geo_normal", "rgba16f", "geometric normal facing the camera (ray offsets); differs "
+                        "from `normal` on smooth-shaded meshes; scenes with meshes only")
 
 MESH_PRIMARY = ("auto", "raster", "ray")
 
 
 class Prepass(RenderPass):
     name = "prepass"
-    reads = ()
-    writes = ("position", "normal", "depth", "albedo", "material", "motion", "object_id", "geo_normal")
 
     @dataclass(frozen=True)
     class Params(SdfParams):
@@ -57,16 +65,17 @@ class Prepass(RenderPass):
     def defines(self, features, settings) -> dict:
         return {"MESH_RASTER": 1} if features.has_mesh and self._rasterize else {}
 
+    def reflect(self, features, settings) -> Reflection:
+        return Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL,) if features.has_mesh else ()))
+
     def run(self, fc: FrameContext) -> None:
-        s = fc.settings
-        writes = self.writes if fc.features.has_mesh else tuple(w for w in self.writes if w != "geo_normal")
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
         call = self.scene_call(fc)
         if self._rasterize:
             if self._raster is None or self._raster.ctx is not fc.ctx:
                 self._raster = MeshRasterizer(fc.ctx, fc.defines)
-            call.read_as("u_visibility", self._raster.draw(fc))
-        call.write(fc.buffers, *writes).uniforms(**self.params.uniforms()).dispatch(s.width, s.height)
+            call.read_texture("u_visibility", self._raster.draw(fc))
+        call.write(*self.reflection(fc).writes).uniforms(**self.params.uniforms()).dispatch()
 
 
 class MeshRasterizer:

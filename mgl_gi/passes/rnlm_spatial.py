@@ -9,19 +9,20 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..buffers import BufferSpec, register_buffer
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, integer, one_of, param, positive
 
-register_buffer(BufferSpec("denoised_diffuse", 4, "f4", "rgba32f", "RNLM output, demodulated diffuse"))
-register_buffer(BufferSpec("denoised_specular", 4, "f4", "rgba32f", "RNLM output, demodulated specular"))
+DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
+            BufferSpec("denoised_specular", "rgba32f", "RNLM output, demodulated specular"))
+# The temporal RNLM's new history (this frame's, after its dispatch) and its block means.
+INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "history_geometry", "history_normal",
+          "history_length")
 
 
 class RnlmSpatial(RenderPass):
     name = "rnlm_spatial"
-    reads = ("history_diffuse", "history_specular", "rnlm_guide", "history_geometry", "history_normal",
-             "history_length", "ao", "do")
-    writes = ("denoised_diffuse", "denoised_specular")
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -44,25 +45,27 @@ class RnlmSpatial(RenderPass):
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
 
+    def reflect(self, features, settings) -> Reflection:
+        # The guides exist only with the SSAO / SSDO options.
+        return Reflection(self.name).read(*INPUTS).read_optional("ao", "do").write(*DENOISED)
+
     def guides(self, fc: FrameContext) -> tuple[bool, bool]:
         """Which screen-space guides this frame has (their passes ran before this one)."""
-        return (self.params.use_ao and fc.state.get("ssao_frame") == fc.frame,
-                self.params.use_do and fc.state.get("ssdo_frame") == fc.frame)
+        return self.params.use_ao and fc.has_run("ssao"), self.params.use_do and fc.has_run("ssdo")
 
     def defines(self, features, settings) -> dict:
         return {"RADIUS": self.params.radius}
 
     def run(self, fc: FrameContext) -> None:
-        s, p = fc.settings, self.params
-        d = dict(fc.defines)
-        d.update(self.defines(fc.features, fc.settings))
+        p = self.params
         use_ao, use_do = self.guides(fc)
+        d = {}
         if use_ao:
             d["USE_AO"] = 1
         if use_do:
             d["USE_DO"] = 1
         if p.guide_mode == "weight":
             d["GUIDE_WEIGHT"] = 1
-        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, *self.reads).write(fc.buffers, *self.writes) \
-            .uniforms(**fc.camera_uniforms, **p.uniforms()) \
-            .dispatch(s.width, s.height)
+        guides = ("ao",) * use_ao + ("do",) * use_do
+        self.call(fc, extra=d).read(*INPUTS, *guides).write("denoised_diffuse", "denoised_specular") \
+            .uniforms(**fc.camera_uniforms, **p.uniforms()).dispatch()

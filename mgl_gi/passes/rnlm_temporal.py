@@ -12,33 +12,36 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..buffers import BufferSpec, register_buffer
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, in_range, integer, param, positive
 
-# (name, components, dtype, format, doc); each history buffer has a "<name>_next" twin (ping-pong).
-_HISTORY = [
-    ("history_diffuse", 4, "f4", "rgba32f", "temporal RNLM output, demodulated diffuse (the recursion's state)"),
-    ("history_specular", 4, "f4", "rgba32f", "temporal RNLM output, demodulated specular"),
-    ("history_moments", 4, "f4", "rgba32f", "running luminance moments of the input: E[l_d], E[l_d^2], E[l_s], E[l_s^2]"),
-    ("history_length", 2, "f4", "rg32f", "frames in the history (diffuse, specular), after confidence"),
-    ("history_geometry", 4, "f4", "rgba32f", "world position and object id the history was made at (-1: sky)"),
-    ("history_normal", 4, "f2", "rgba16f", "normal and roughness the history was made at"),
-    ("variance", 2, "f4", "rg32f", "variance of the temporal estimate's luminance (diffuse, specular)"),
-]
-for _name, _c, _dt, _fmt, _doc in _HISTORY:
-    register_buffer(BufferSpec(_name, _c, _dt, _fmt, _doc))
-    register_buffer(BufferSpec(_name + "_next", _c, _dt, _fmt, _doc + " (being written)"))
-register_buffer(BufferSpec("confidence", 2, "f4", "rg32f", "how well the reprojection matched, 0..1 (diffuse, specular)"))
-register_buffer(BufferSpec("rnlm_guide", 4, "f4", "rgba32f", "3x3 block means of the history's luminance and their variance (d, var, s, var)"))
-
-HISTORY_BUFFERS = tuple(h[0] for h in _HISTORY)
+# The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev).
+HISTORY = (
+    BufferSpec("history_diffuse", "rgba32f", "temporal RNLM output, demodulated diffuse (the recursion's state)",
+               history=True),
+    BufferSpec("history_specular", "rgba32f", "temporal RNLM output, demodulated specular", history=True),
+    BufferSpec("history_moments", "rgba32f", "running luminance moments of the input: E[l_d], E[l_d^2], E[l_s], "
+               "E[l_s^2]", history=True),
+    BufferSpec("history_length", "rg32f", "frames in the history (diffuse, specular), after confidence", history=True),
+    BufferSpec("history_geometry", "rgba32f", "world position and object id the history was made at (-1: sky)",
+               history=True),
+    BufferSpec("history_normal", "rgba16f", "normal and roughness the history was made at", history=True),
+    BufferSpec("variance", "rg32f", "variance of the temporal estimate's luminance (diffuse, specular)", history=True),
+)
+HISTORY_BUFFERS = tuple(b.name for b in HISTORY)
+CONFIDENCE = BufferSpec("confidence", "rg32f", "how well the reprojection matched, 0..1 (diffuse, specular)")
+# Written by the second dispatch from the new history; read by rnlm_spatial this frame and,
+# as last frame's, by the block matching of the next frame.
+GUIDE = BufferSpec("rnlm_guide", "rgba32f", "3x3 block means of the history's luminance and their variance "
+                   "(d, var, s, var)")
+INPUTS = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular")
+GUIDE_INPUTS = ("history_diffuse", "history_specular", "variance", "history_geometry", "history_normal")
 
 
 class RnlmTemporal(RenderPass):
     name = "rnlm_temporal"
-    reads = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular") + HISTORY_BUFFERS + ("rnlm_guide",)
-    writes = tuple(b + "_next" for b in HISTORY_BUFFERS) + ("confidence",)
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -73,32 +76,32 @@ class RnlmTemporal(RenderPass):
             d["STATIC"] = 1          # progressive accumulation, no reprojection search
         return d
 
+    def reflect(self, features, settings) -> Reflection:
+        return (Reflection(self.name).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide")
+                .write(*HISTORY, CONFIDENCE)
+                .read(*GUIDE_INPUTS).write(GUIDE))          # the guide: a second dispatch
+
     def history_valid(self, fc: FrameContext) -> bool:
         """Whether the buffers hold this camera's previous frame (else the history restarts).
 
         A static scene accumulates whatever frames come; a moving one needs frame - 1.
         """
-        last = fc.state.get("rnlm_temporal_frame")
-        if last is None:
+        h = self.history(fc)
+        if h.last_frame is None:
             return False
-        return (not fc.features.has_motion) or fc.frame == last + 1
+        return (not fc.features.has_motion) or h.follows(fc.frame)
 
     def restarts(self, fc: FrameContext) -> bool:
         """Whether this frame starts the history afresh: no valid history, or reuse is off."""
         return not (self.params.reuse_history and self.history_valid(fc))
 
     def run(self, fc: FrameContext) -> None:
-        s = fc.settings
         reset = self.restarts(fc)
-        fc.state["rnlm_temporal_frame"] = fc.frame
-        self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
-            u_reset=int(reset), **self.params.uniforms()).dispatch(s.width, s.height)
-        for b in HISTORY_BUFFERS:
-            fc.buffers.swap(b, b + "_next")
+        h = self.history(fc)
+        h.begin(fc.frame)                 # last frame's history becomes the previous halves
+        if reset:
+            h.restart()
+        self.scene_call(fc).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
+            .write(*HISTORY_BUFFERS, "confidence").uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
         # The block means of the new history: this frame's spatial filter and next frame's BMA.
-        d = dict(fc.defines)
-        d.update(self.defines(fc.features, fc.settings))
-        d["GUIDE"] = 1
-        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "history_diffuse", "history_specular", "variance", "history_geometry",
-                                                      "history_normal") \
-            .write(fc.buffers, "rnlm_guide").dispatch(s.width, s.height)
+        self.call(fc, extra={"GUIDE": 1}).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()

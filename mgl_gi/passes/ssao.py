@@ -16,18 +16,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..buffers import BufferSpec, register_buffer
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, integer, param, positive
 
-register_buffer(BufferSpec("ao_raw", 1, "f4", "r32f", "SSAO before its 3x3 filter"))
-register_buffer(BufferSpec("ao", 1, "f4", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces)"))
+AO_RAW = BufferSpec("ao_raw", "r32f", "SSAO before its 3x3 filter")
+AO = BufferSpec("ao", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces)")
 
 
 class Ssao(RenderPass):
     name = "ssao"
-    reads = ("position", "normal", "material", "depth")
-    writes = ("ao",)
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -43,14 +42,13 @@ class Ssao(RenderPass):
     def defines(self, features, settings) -> dict:
         return {"SAMPLES": self.params.samples}
 
+    def reflect(self, features, settings) -> Reflection:
+        return (Reflection(self.name).read("position", "normal", "material", "depth").write(AO_RAW)
+                .read("ao_raw").write(AO))           # the 3x3 filter: a second dispatch
+
     def run(self, fc: FrameContext) -> None:
-        s, p = fc.settings, self.params
         cam = fc.camera_uniforms
-        self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, "ao_raw").uniforms(
-            **cam, **p.uniforms()).dispatch(s.width, s.height)
-        d = dict(fc.defines)
-        d.update(self.defines(fc.features, fc.settings))
-        d["BLUR"] = 1
-        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "position", "normal", "material", "ao_raw") \
-            .write(fc.buffers, "ao").uniforms(**cam).dispatch(s.width, s.height)
-        fc.state["ssao_frame"] = fc.frame
+        self.call(fc).read("position", "normal", "material", "depth").write("ao_raw") \
+            .uniforms(**cam, **self.params.uniforms()).dispatch()
+        self.call(fc, extra={"BLUR": 1}).read("position", "normal", "material", "ao_raw").write("ao") \
+            .uniforms(**cam).dispatch()

@@ -16,18 +16,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..buffers import BufferSpec, register_buffer
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, integer, param, positive
 
-register_buffer(BufferSpec("do_raw", 4, "f4", "rgba32f", "SSDO before its 3x3 filter"))
-register_buffer(BufferSpec("do", 4, "f4", "rgba32f", "SSDO: mean incoming radiance along the specular lobe, unoccluded fraction"))
+DO_RAW = BufferSpec("do_raw", "rgba32f", "SSDO before its 3x3 filter")
+DO = BufferSpec("do", "rgba32f", "SSDO: mean incoming radiance along the specular lobe, unoccluded fraction")
+INPUTS = ("position", "normal", "material", "depth", "object_id")
 
 
 class Ssdo(RenderPass):
     name = "ssdo"
-    reads = ("position", "normal", "material", "depth", "object_id", "color")
-    writes = ("do",)
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -45,15 +45,17 @@ class Ssdo(RenderPass):
     def defines(self, features, settings) -> dict:
         return {"SAMPLES": self.params.samples, "STEPS": self.params.steps}
 
+    def reflect(self, features, settings) -> Reflection:
+        return (Reflection(self.name).read(*INPUTS).read_previous("color").write(DO_RAW)
+                .read("do_raw").write(DO))           # the 3x3 filter: a second dispatch
+
+    def has_previous_color(self, fc: FrameContext) -> bool:
+        """Whether `color` holds the previous frame (a still scene: any earlier frame)."""
+        last = fc.buffers.written_frame("color")
+        return last == fc.frame - 1 or (not fc.features.has_motion and last is not None)
+
     def run(self, fc: FrameContext) -> None:
-        s, p = fc.settings, self.params
-        have_prev = fc.state.get("compose_frame") == fc.frame - 1 or (
-            not fc.features.has_motion and fc.state.get("compose_frame") is not None)
-        self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, "do_raw").uniforms(
-            u_have_prev=int(have_prev), **p.uniforms()).dispatch(s.width, s.height)
-        d = dict(fc.defines)
-        d.update(self.defines(fc.features, fc.settings))
-        d["BLUR"] = 1
-        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "position", "normal", "material", "do_raw") \
-            .write(fc.buffers, "do").uniforms(**fc.camera_uniforms).dispatch(s.width, s.height)
-        fc.state["ssdo_frame"] = fc.frame
+        self.scene_call(fc).read(*INPUTS).read_previous("color").write("do_raw").uniforms(
+            u_have_prev=int(self.has_previous_color(fc)), **self.params.uniforms()).dispatch()
+        self.call(fc, extra={"BLUR": 1}).read("position", "normal", "material", "do_raw").write("do") \
+            .uniforms(**fc.camera_uniforms).dispatch()

@@ -9,17 +9,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, integer, param, positive
-from . import svgf_temporal  # noqa: F401  (registers the SVGF buffers)
+
+# The colour history: written at the feedback tap, read by the next frame's svgf_temporal.
+COLOR_HISTORY = (
+    BufferSpec("svgf_history_diffuse", "rgba32f", "SVGF: colour history, the feedback tap's diffuse", half_ok=True),
+    BufferSpec("svgf_history_specular", "rgba32f", "SVGF: colour history, the feedback tap's specular", half_ok=True),
+)
+GUIDES = ("svgf_depth_grad", "depth", "normal", "object_id")
+# The ping-pong names: 'b' and '' alternate within the frame, 'out' is the last iteration's.
+PING_PONG = {"b": ("svgf_diffuse_b", "svgf_specular_b"), "": ("svgf_diffuse", "svgf_specular"),
+             "out": ("diffuse", "specular")}
 
 
 class SvgfAtrous(RenderPass):
     name = "svgf_atrous"
-    reads = ("svgf_diffuse_b", "svgf_specular_b", "svgf_diffuse", "svgf_specular", "svgf_depth_grad",
-             "depth", "normal", "object_id")
-    writes = ("svgf_diffuse", "svgf_specular", "svgf_diffuse_b", "svgf_specular_b",
-              "svgf_history_diffuse", "svgf_history_specular", "diffuse", "specular")
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -43,15 +50,15 @@ class SvgfAtrous(RenderPass):
             src = dst
         return out
 
+    def reflect(self, features, settings) -> Reflection:
+        return (Reflection(self.name).read(*PING_PONG["b"], *PING_PONG[""], *GUIDES)
+                .write(*PING_PONG[""], *PING_PONG["b"], *COLOR_HISTORY, *PING_PONG["out"]))
+
     def run(self, fc: FrameContext) -> None:
-        s, p, b = fc.settings, self.params, fc.buffers
-        prog = self.program(fc)
-        names = {"b": ("svgf_diffuse_b", "svgf_specular_b"), "": ("svgf_diffuse", "svgf_specular"),
-                 "out": ("diffuse", "specular")}
+        p = self.params
         for i, (step, src, dst) in enumerate(self.schedule()):
-            (sd, ss), (dd, ds) = names[src], names[dst]
-            prog.call().read_as("u_src_diffuse", b[sd]).read_as("u_src_specular", b[ss]) \
-                .read(b, "svgf_depth_grad", "depth", "normal", "object_id") \
-                .write_as("img_dst_diffuse", b[dd]).write_as("img_dst_specular", b[ds]) \
-                .write(b, "svgf_history_diffuse", "svgf_history_specular") \
-                .uniforms(u_step=step, u_write_history=int(i == p.feedback_tap), **p.uniforms()).dispatch(s.width, s.height)
+            (sd, ss), (dd, ds) = PING_PONG[src], PING_PONG[dst]
+            self.call(fc).read_as("u_src_diffuse", sd).read_as("u_src_specular", ss).read(*GUIDES) \
+                .write_as("img_dst_diffuse", dd).write_as("img_dst_specular", ds) \
+                .write("svgf_history_diffuse", "svgf_history_specular") \
+                .uniforms(u_step=step, u_write_history=int(i == p.feedback_tap), **p.uniforms()).dispatch()

@@ -4,16 +4,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, integer, param, positive
-from . import svgf_temporal  # noqa: F401  (registers the SVGF buffers)
+
+
+# The other half of the a-trous filter's ping-pong within a frame (svgf_atrous).
+SVGF_COLOR_B = (BufferSpec("svgf_diffuse_b", "rgba32f", "SVGF: the other half of the diffuse ping-pong pair",
+                           half_ok=True),
+                BufferSpec("svgf_specular_b", "rgba32f", "SVGF: the other half of the specular ping-pong pair",
+                           half_ok=True))
+INPUTS = ("svgf_diffuse", "svgf_specular", "svgf_moments", "svgf_history_len", "svgf_depth_grad",
+          "depth", "normal", "object_id")
 
 
 class SvgfVariance(RenderPass):
     name = "svgf_variance"
-    reads = ("svgf_diffuse", "svgf_specular", "svgf_moments", "svgf_history_len", "svgf_depth_grad",
-             "depth", "normal", "object_id")
-    writes = ("svgf_diffuse_b", "svgf_specular_b")
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -24,7 +31,9 @@ class SvgfVariance(RenderPass):
         sigma_n: float = param(128.0, positive, uniform=True)    # normal weight exponent
         sigma_l: float = param(4.0, positive, uniform=True)      # luminance phi here is sigma_l itself (no variance yet)
 
+    def reflect(self, features, settings) -> Reflection:
+        return Reflection(self.name).read(*INPUTS).write(*SVGF_COLOR_B)
+
     def run(self, fc: FrameContext) -> None:
-        s, p = fc.settings, self.params
-        self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
-            **p.uniforms()).dispatch(s.width, s.height)
+        self.call(fc).read(*INPUTS).write("svgf_diffuse_b", "svgf_specular_b").uniforms(
+            **self.params.uniforms()).dispatch()

@@ -1,0 +1,341 @@
+"""The pass contract: what each pass declares, and the frame graph that checks it.
+
+Each pass says in `reflect(features, settings)` which buffers it uses (Falcor's reflect()):
+
+    def reflect(self, features, settings):
+        return (Reflection(self.name)
+                .read("position", "normal", "material", "depth")   # this frame's, written before
+                .write(AO_RAW, AO)                                  # a BufferSpec: this pass defines it
+                .read("ao_raw"))                                    # its own first dispatch's output
+
+- `read(name)`: this frame's contents, which an earlier pass (or this one, in an earlier
+  dispatch) wrote; bound as `sampler2D u_<name>`.
+- `read_previous(name)`: last frame's contents, bound as `sampler2D u_<name>_prev`: a
+  history buffer's previous half (`BufferSpec(history=True)`, a ping-pong pair), or a plain
+  buffer that this frame's passes rewrite only later (SSDO's `color`, the guide of the
+  temporal RNLM). Such a buffer persists from frame to frame.
+- `write(spec_or_name)`: bound as `image2D img_<name>` (read-write: the path tracer
+  accumulates). A BufferSpec declares the buffer; exactly one pass of a graph does.
+- `read_optional(name)`: read if some pass of this graph writes it (the spatial filter's
+  AO and DO guides exist only with the SSAO / SSDO options).
+
+`FrameGraph` (built by the pipeline from the passes it selected, in order) refuses with
+MglGiError a graph where a buffer is read before any pass writes it (unless it is read as
+last frame's), a buffer no pass defines or two define, or a history buffer written by a
+pass that does not own it. It then gives the pool its specs (`specs`), the histories
+(`histories`) and each buffer's lifetime (`lifetimes`: transient within a frame from its
+first writer to its last reader, or persistent across frames) and bytes per pixel.
+
+At run time a pass binds buffers through `PassCall` (RenderPass.call / scene_call), which
+refuses a buffer the pass did not declare for that use, a written buffer whose texture
+format differs from the shader's layout qualifier, and, at dispatch, any active sampler or
+image uniform of the program left unbound (checked against the program's active uniforms).
+A dispatch records the facts later passes ask about: which passes ran this frame
+(`FrameContext.ran`) and the frame each buffer was last written in (`BufferPool.written_frame`).
+
+Room left for the throughput work: storage is chosen per buffer in its one BufferSpec
+(format, half_ok), and `lifetimes()` says which transient buffers never live at the same
+time (a pool may let those share one texture; the Renderer's outputs, `color`, `display`
+and the AOVs it reads back, must then count as read at the end of the frame).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+from .buffers import BufferPool, BufferSpec
+from .errors import MglGiError
+
+READ, WRITE, PREVIOUS, OPTIONAL = "read", "write", "previous", "optional"
+
+
+@dataclass(frozen=True)
+class Access:
+    buffer: str
+    mode: str        # READ, WRITE, PREVIOUS (last frame's contents) or OPTIONAL (a READ if written)
+
+
+class Reflection:
+    """The buffers one pass declares for one (features, settings): built with chained calls."""
+
+    def __init__(self, pass_name: str):
+        self.pass_name = pass_name
+        self.specs: dict[str, BufferSpec] = {}
+        self.accesses: list[Access] = []
+
+    def _add(self, mode: str, names: Iterable[str]) -> "Reflection":
+        for n in names:
+            if not isinstance(n, str):
+                raise TypeError(f"{self.pass_name}: a buffer name, not {n!r}")
+            if Access(n, mode) not in self.accesses:
+                self.accesses.append(Access(n, mode))
+        return self
+
+    def read(self, *names: str) -> "Reflection":
+        return self._add(READ, names)
+
+    def read_optional(self, *names: str) -> "Reflection":
+        return self._add(OPTIONAL, names)
+
+    def read_previous(self, *names: str) -> "Reflection":
+        return self._add(PREVIOUS, names)
+
+    def write(self, *buffers: "str | BufferSpec") -> "Reflection":
+        names = []
+        for b in buffers:
+            if isinstance(b, BufferSpec):
+                if b.name in self.specs and self.specs[b.name] != b:
+                    raise MglGiError(f"{self.pass_name}: buffer {b.name} declared twice, differently")
+                self.specs[b.name] = b
+                names.append(b.name)
+            else:
+                names.append(b)
+        return self._add(WRITE, names)
+
+    def names(self, *modes: str) -> tuple[str, ...]:
+        """The buffers declared with any of these modes, in declaration order."""
+        return tuple(dict.fromkeys(a.buffer for a in self.accesses if a.mode in modes))
+
+    @property
+    def reads(self) -> tuple[str, ...]:
+        return self.names(READ)
+
+    @property
+    def writes(self) -> tuple[str, ...]:
+        return self.names(WRITE)
+
+    @property
+    def previous_reads(self) -> tuple[str, ...]:
+        return self.names(PREVIOUS)
+
+    def allows(self, name: str, mode: str) -> bool:
+        """Whether the pass declared `name` for this use (an optional read counts as a read)."""
+        modes = (READ, OPTIONAL) if mode == READ else (mode,)
+        return any(a.buffer == name and a.mode in modes for a in self.accesses)
+
+
+@dataclass(frozen=True)
+class Lifetime:
+    buffer: str
+    kind: str            # "history" (ping-pong pair), "persistent" (kept for next frame) or "frame"
+    first: int           # index of the first pass that touches it this frame
+    last: int            # index of the last pass that touches it this frame
+
+
+class FrameGraph:
+    """The selected passes in frame order with their reflections, checked (module doc)."""
+
+    def __init__(self, passes, features, settings):
+        self.passes = list(passes)
+        self.reflections = [p.reflect(features, settings) for p in self.passes]
+        self.specs: dict[str, BufferSpec] = {}
+        self.owner: dict[str, str] = {}
+        for p, r in zip(self.passes, self.reflections):
+            for name, spec in r.specs.items():
+                if name in self.specs:
+                    raise MglGiError(f"frame graph: buffer '{name}' is defined by both {self.owner[name]} and {p.name}")
+                self.specs[name], self.owner[name] = spec, p.name
+        self._check()
+
+    def _writers(self, name: str) -> list[int]:
+        return [i for i, r in enumerate(self.reflections) if name in r.names(WRITE)]
+
+    def _check(self) -> None:
+        order = " -> ".join(p.name for p in self.passes)
+        for i, (p, r) in enumerate(zip(self.passes, self.reflections)):
+            for a in r.accesses:
+                if a.buffer not in self.specs:
+                    if a.mode == OPTIONAL:
+                        continue
+                    raise MglGiError(f"frame graph ({order}): {p.name} uses buffer '{a.buffer}', which no pass "
+                                     f"of this graph defines")
+                writers = self._writers(a.buffer)
+                if a.mode in (READ, OPTIONAL) and not any(w <= i for w in writers):
+                    raise MglGiError(f"frame graph ({order}): {p.name} reads '{a.buffer}' before any pass writes "
+                                     f"it (written by: {', '.join(self.passes[w].name for w in writers) or 'none'})")
+                if a.mode == PREVIOUS:            # (defined, so written by its definer)
+                    early = [w for w in writers if w < i]
+                    if early and not self.specs[a.buffer].history:
+                        raise MglGiError(f"frame graph ({order}): {p.name} reads last frame's '{a.buffer}', but "
+                                         f"{self.passes[early[0]].name} rewrites it earlier in the frame "
+                                         f"(declare it a history buffer)")
+                if a.mode == WRITE and self.specs[a.buffer].history and self.owner[a.buffer] != p.name:
+                    raise MglGiError(f"frame graph ({order}): {p.name} writes the history buffer '{a.buffer}' "
+                                     f"of {self.owner[a.buffer]} (only its owner flips and writes it)")
+
+    def histories(self) -> dict[str, tuple[str, ...]]:
+        """{pass name: the history buffers it owns}, for the passes that own any."""
+        out: dict[str, list[str]] = {}
+        for name, spec in self.specs.items():
+            if spec.history:
+                out.setdefault(self.owner[name], []).append(name)
+        return {k: tuple(v) for k, v in out.items()}
+
+    def lifetimes(self) -> dict[str, Lifetime]:
+        """Each buffer's kind and the first and last pass (indices) that touch it in a frame."""
+        out = {}
+        for name, spec in self.specs.items():
+            users = [i for i, r in enumerate(self.reflections) if name in r.names(READ, OPTIONAL, WRITE, PREVIOUS)]
+            previous = any(name in r.names(PREVIOUS) for r in self.reflections)
+            kind = "history" if spec.history else ("persistent" if previous else "frame")
+            out[name] = Lifetime(name, kind, min(users), max(users))
+        return out
+
+    def bytes_per_pixel(self, precision: str = "full") -> int:
+        from .buffers import half_spec
+        return sum((half_spec(s) if precision == "half" and s.half_ok else s).bytes_per_pixel
+                   for s in self.specs.values())
+
+
+class History:
+    """The frame-to-frame state of one temporal pass: its history buffers (ping-pong pairs in
+    the pool), the frame it last ran and for how many frames in a row its history has grown.
+
+    `begin(frame)` starts a frame: the halves flip, so the textures written last frame are
+    read as the previous ones (`u_<name>_prev`) while this frame's are written. The pass
+    decides whether last frame's contents may be used (`follows`, `last_frame`) and calls
+    `restart()` when they may not; `reset()` (Pipeline.reset_history) forgets everything.
+    """
+
+    def __init__(self, owner: str, pool: BufferPool, names: tuple[str, ...]):
+        self.owner, self.pool, self.names = owner, pool, tuple(names)
+        self.last_frame: int | None = None   # the frame the previous halves hold (before begin)
+        self.age = 0                         # frames accumulated, this one included (after begin)
+
+    def follows(self, frame: int) -> bool:
+        """Whether the previous halves hold the frame just before `frame`."""
+        return self.last_frame is not None and self.last_frame == frame - 1
+
+    def begin(self, frame: int) -> None:
+        if self.last_frame is not None:
+            for n in self.names:
+                self.pool.flip(n)
+        self.last_frame = frame
+        self.age += 1
+
+    def restart(self) -> None:
+        """This frame does not build on the previous ones: the history is one frame old."""
+        self.age = 1
+
+    def reset(self) -> None:
+        self.last_frame = None
+        self.age = 0
+
+
+class PassCall:
+    """A checked dispatch of one pass's shader: buffers by name, from the pool, as declared."""
+
+    def __init__(self, pass_name: str, reflection: Reflection, program, fc):
+        self.pass_name, self.reflection, self.fc = pass_name, reflection, fc
+        self.program = program
+        self.pool: BufferPool = fc.buffers
+        self.call = program.call()
+        self._written: list[str] = []
+
+    def _require(self, name: str, mode: str) -> None:
+        if not self.reflection.allows(name, mode):
+            what = {READ: "read", WRITE: "write", PREVIOUS: "read last frame's"}[mode]
+            raise MglGiError(f"{self.pass_name} ({self.program.stage_file}): binds '{name}' to {what} it, "
+                             f"which the pass does not declare in reflect()")
+
+    def read(self, *names: str) -> "PassCall":
+        """Binds this frame's buffer `name` as `sampler2D u_<name>`."""
+        for n in names:
+            self.read_as(f"u_{n}", n)
+        return self
+
+    def read_as(self, uniform: str, name: str) -> "PassCall":
+        """Binds this frame's buffer `name` to the sampler `uniform` (skipped where compiled out)."""
+        self._require(name, READ)
+        if self.call.active(uniform):
+            self.call.read_as(uniform, self.pool[name])
+        return self
+
+    def read_previous(self, *names: str) -> "PassCall":
+        """Binds last frame's contents of each buffer as `sampler2D u_<name>_prev`."""
+        for n in names:
+            self._require(n, PREVIOUS)
+            if self.call.active(f"u_{n}_prev"):
+                self.call.read_as(f"u_{n}_prev", self.pool.previous(n))
+        return self
+
+    def read_texture(self, uniform: str, texture) -> "PassCall":
+        """Binds a texture the pass owns itself, outside the pool (the prepass's visibility buffer)."""
+        self.call.read_as(uniform, texture)
+        return self
+
+    def write(self, *names: str) -> "PassCall":
+        """Binds this frame's buffer `name` as `image2D img_<name>`."""
+        for n in names:
+            self.write_as(f"img_{n}", n)
+        return self
+
+    def write_as(self, uniform: str, name: str) -> "PassCall":
+        """Binds this frame's buffer `name` to the image `uniform` (skipped where compiled out)."""
+        self._require(name, WRITE)
+        if self.call.active(uniform):
+            have, want = self.pool.spec(name).format, self.program.image_formats.get(uniform)
+            if want is not None and want != have:
+                raise MglGiError(f"{self.pass_name} ({self.program.stage_file}): {uniform} is declared "
+                                 f"layout({want}) but buffer '{name}' is {have}")
+            self.call.write_as(uniform, self.pool[name])
+            self._written.append(name)
+        return self
+
+    def storage(self, binding: int, buffer) -> "PassCall":
+        self.call.storage(binding, buffer)
+        return self
+
+    def uniforms(self, **values) -> "PassCall":
+        self.call.uniforms(**values)
+        return self
+
+    def dispatch(self, width: int | None = None, height: int | None = None) -> None:
+        unbound = sorted((self.program.samplers | self.program.images) - self.call.bound)
+        if unbound:
+            raise MglGiError(f"{self.pass_name} ({self.program.stage_file}): the shader uses {', '.join(unbound)} "
+                             f"but the pass bound nothing to it")
+        s = self.fc.settings
+        self.call.dispatch(s.width if width is None else width, s.height if height is None else height)
+        for n in self._written:
+            self.pool.mark_written(n, self.fc.frame)
+        self.fc.note_ran(self.pass_name)
+
+
+class HostBuffers:
+    """The pool as one CPU pass may use it: declared buffers only (the OIDN step)."""
+
+    def __init__(self, pass_name: str, reflection: Reflection, fc):
+        self.pass_name, self.reflection, self.fc = pass_name, reflection, fc
+
+    def read(self, name: str):
+        if not self.reflection.allows(name, READ):
+            raise MglGiError(f"{self.pass_name}: reads '{name}', which the pass does not declare in reflect()")
+        return self.fc.buffers.read(name)
+
+    def write(self, name: str, data) -> None:
+        if not self.reflection.allows(name, WRITE):
+            raise MglGiError(f"{self.pass_name}: writes '{name}', which the pass does not declare in reflect()")
+        self.fc.buffers.write(name, data)
+        self.fc.buffers.mark_written(name, self.fc.frame)
+        self.fc.note_ran(self.pass_name)
+
+
+def markdown_tables(graph: FrameGraph) -> str:
+    """The graph's stages and buffers as Markdown (docs/architecture.md quotes them)."""
+    life = graph.lifetimes()
+    lines = ["| # | pass | reads | reads last frame's | writes |", "|---|---|---|---|---|"]
+    for i, (p, r) in enumerate(zip(graph.passes, graph.reflections)):
+        reads = sorted(set(r.names(READ)) | {n for n in r.names(OPTIONAL) if n in graph.specs})
+        cell = lambda names: ", ".join(f"`{n}`" for n in names) or "-"
+        lines.append(f"| {i} | {p.name} | {cell(reads)} | {cell(sorted(r.names(PREVIOUS)))} | "
+                     f"{cell(sorted(r.names(WRITE)))} |")
+    lines += ["", "| buffer | format | defined by | lifetime (passes) | bytes/px | holds |", "|---|---|---|---|---|---|"]
+    for name, spec in graph.specs.items():
+        lt = life[name]
+        span = f"{lt.kind} ({graph.passes[lt.first].name} .. {graph.passes[lt.last].name})"
+        fmt = spec.format + (" (half: rgba16f)" if spec.half_ok else "") + (" x2" if spec.history else "")
+        lines.append(f"| `{name}` | {fmt} | {graph.owner[name]} | {span} | {spec.bytes_per_pixel} | {spec.doc} |")
+    lines.append(f"\n{graph.bytes_per_pixel()} bytes per pixel in all ({graph.bytes_per_pixel('half')} with "
+                 f"precision=\"half\").")
+    return "\n".join(lines)

@@ -1,0 +1,240 @@
+"""The pass contract (mgl_gi/graph.py): the frame graph refuses what cannot work before any
+GL work, a dispatch refuses a buffer its pass did not declare, an unbound sampler or image,
+or a format that differs from the shader's; history pairs flip; facts about a frame."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mgl_gi.buffers import BufferSpec
+from mgl_gi.errors import MglGiError
+from mgl_gi.graph import FrameGraph, Reflection
+from mgl_gi.passes.base import FrameSettings, RenderPass
+from mgl_gi.passes.compose import COLOR, DISPLAY, Compose
+from mgl_gi.passes.pathtrace import Pathtrace
+from mgl_gi.passes.prepass import GBUFFER, Prepass
+from mgl_gi.passes.rnlm_spatial import RnlmSpatial
+from mgl_gi.passes.rnlm_temporal import RnlmTemporal
+from mgl_gi.passes.ssao import Ssao
+from mgl_gi.passes.ssdo import Ssdo
+from mgl_gi.pipeline import DENOISERS, Pipeline, build_passes
+from mgl_gi.scene.features import scene_features
+
+from scenes import cornell, furnace, glossy_sphere, paper_room
+
+
+def _settings(denoise="none", width=32, height=18, **kw):
+    return FrameSettings(width, height, 1, 2, 0, False, denoise, **kw)
+
+
+class Fake(RenderPass):
+    """A pass made of a reflection alone (graph checks need no shader)."""
+
+    def __init__(self, name, build):
+        super().__init__()
+        self.name, self._build = name, build
+
+    def reflect(self, features, settings):
+        return self._build(Reflection(self.name))
+
+
+@pytest.fixture(scope="module")
+def features():
+    return scene_features(cornell())
+
+
+# ------------------------------------------------------------------ the graph ------
+
+def test_every_shipped_graph_is_accepted(features):
+    from mgl_gi.passes.oidn import Oidn
+    on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
+    for denoise in DENOISERS:
+        if denoise == "oidn":            # pyoidn is optional: the pass's reflection without constructing it
+            passes = [Prepass(), Pathtrace(), Oidn.__new__(Oidn), Compose()]
+            passes[2].params = Oidn.Params()
+        else:
+            passes = build_passes(denoise, on if denoise == "rnlm" else None)
+        FrameGraph(passes, features, _settings(denoise))
+
+
+def test_a_read_before_any_write_is_refused(features):
+    with pytest.raises(MglGiError, match=r"pathtrace reads 'position' before any pass writes it \(written by: prepass\)"):
+        FrameGraph([Pathtrace(), Prepass(), Compose()], features, _settings())
+
+
+def test_a_buffer_no_pass_defines_is_refused(features):
+    stray = Fake("stray", lambda r: r.read("no_such_buffer"))
+    with pytest.raises(MglGiError, match="stray uses buffer 'no_such_buffer', which no pass of this graph defines"):
+        FrameGraph([Prepass(), stray], features, _settings())
+
+
+def test_two_definitions_of_one_buffer_are_refused(features):
+    again = Fake("again", lambda r: r.write(BufferSpec("depth", "r32f", "a second depth")))
+    with pytest.raises(MglGiError, match="buffer 'depth' is defined by both prepass and again"):
+        FrameGraph([Prepass(), again], features, _settings())
+
+
+def test_last_frames_contents_must_survive_until_they_are_read(features):
+    late = Fake("late", lambda r: r.read_previous("color"))
+    with pytest.raises(MglGiError, match="late reads last frame's 'color', but compose rewrites it earlier"):
+        FrameGraph([Prepass(), Pathtrace(), Compose(), late], features, _settings())
+    FrameGraph([Prepass(), late, Pathtrace(), Compose()], features, _settings())     # read, then rewritten: fine
+
+
+def test_only_its_owner_writes_a_history_buffer(features):
+    owner = Fake("owner", lambda r: r.write(BufferSpec("h", "r32f", "a history", history=True)))
+    intruder = Fake("intruder", lambda r: r.write("h"))
+    with pytest.raises(MglGiError, match="intruder writes the history buffer 'h' of owner"):
+        FrameGraph([owner, intruder], features, _settings())
+
+
+def test_optional_reads_need_no_writer(features):
+    passes = [p for p in build_passes("rnlm") if p.needed(features, _settings("rnlm"))]   # SSAO, SSDO are off
+    g = FrameGraph(passes, features, _settings("rnlm"))                   # rnlm_spatial's guides are absent
+    assert "ao" not in g.specs and "do" not in g.specs
+
+
+def test_lifetimes_say_what_persists(features):
+    on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
+    glossy = scene_features(cornell(glossy=True))
+    passes = [p for p in build_passes("rnlm", on) if p.needed(glossy, _settings("rnlm"))]
+    g = FrameGraph(passes, glossy, _settings("rnlm"))
+    life = g.lifetimes()
+    names = [p.name for p in passes]
+    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "compose"]
+    assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
+    assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
+    assert life["rnlm_guide"].kind == "persistent"     # the next frame's block matching reads it
+    assert life["ao_raw"].kind == "frame" and life["ao_raw"].first == life["ao_raw"].last == names.index("ssao")
+    assert (life["ao"].first, life["ao"].last) == (names.index("ssao"), names.index("rnlm_spatial"))
+    assert g.histories() == {"rnlm_temporal": tuple(b for b in g.specs if g.specs[b].history)}
+    plain = FrameGraph([Prepass(), Pathtrace(), Compose()], features, _settings())
+    assert plain.lifetimes()["color"].kind == "frame"
+    # bytes per pixel: history pairs count twice, half precision halves the half_ok buffers
+    assert plain.bytes_per_pixel() == sum(s.bytes_per_pixel for s in plain.specs.values())
+    assert plain.bytes_per_pixel("half") == plain.bytes_per_pixel() - 4 * 8     # 4 radiance buffers x 8 bytes saved
+    assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 16
+
+
+# ------------------------------------------------------------------ dispatches ------
+
+class ComposeReadsUndeclared(Compose):
+    def reflect(self, features, settings):
+        return Reflection(self.name).write(COLOR, DISPLAY)         # forgets `radiance`
+
+
+class ComposeBindsNothing(Compose):
+    def run(self, fc):
+        self.call(fc).write("color", "display").uniforms(u_exposure=0.0).dispatch()
+
+
+class PrepassWrongFormat(Prepass):
+    def reflect(self, features, settings):
+        specs = [BufferSpec("depth", "rg32f", "depth declared with two channels") if s.name == "depth" else s
+                 for s in GBUFFER]
+        return Reflection(self.name).write(*specs)
+
+
+@pytest.mark.parametrize("replace,words", [
+    (ComposeReadsUndeclared, "compose (compose.glsl): binds 'radiance' to read it, which the pass does not declare"),
+    (ComposeBindsNothing, "compose (compose.glsl): the shader uses u_radiance but the pass bound nothing to it"),
+    (PrepassWrongFormat, "prepass (prepass.glsl): img_depth is declared layout(r32f) but buffer 'depth' is rg32f"),
+], ids=["undeclared", "unbound", "format"])
+def test_a_dispatch_checks_its_bindings(gl_ctx, replace, words):
+    pipe = _with_pass(Pipeline(cornell(), _settings(), gl_ctx), replace())
+    with pytest.raises(MglGiError) as e:
+        pipe.render_frame(0)
+    assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def _with_pass(pipe, new):
+    """The pipeline with the pass of new's base class replaced, its graph and pool rebuilt."""
+    from mgl_gi.buffers import BufferPool
+    i = next(i for i, p in enumerate(pipe.passes) if isinstance(new, type(p)) or type(new).__mro__[1] is type(p))
+    pipe.passes[i] = new
+    pipe.graph = FrameGraph(pipe.passes, pipe.features, pipe.settings)
+    pipe.buffers.release()
+    pipe.buffers = BufferPool(pipe.ctx, pipe.settings.width, pipe.settings.height, pipe.graph.specs)
+    return pipe
+
+
+def test_a_cpu_pass_touches_only_declared_buffers(gl_ctx):
+    class Peek(RenderPass):
+        name = "peek"
+
+        def reflect(self, features, settings):
+            return Reflection(self.name).read("radiance")
+
+        def run(self, fc):
+            b = self.host_buffers(fc)
+            b.read("radiance")
+            b.write("radiance", np.zeros((18, 32, 4), np.float32))
+
+    pipe = Pipeline(cornell(), _settings(), gl_ctx)
+    pipe.passes.insert(2, Peek())
+    with pytest.raises(MglGiError, match="peek: writes 'radiance', which the pass does not declare"):
+        pipe.render_frame(0)
+
+
+# ------------------------------------------------------------------ history and facts ------
+
+def test_history_pairs_flip_and_reset(gl_ctx):
+    pipe = Pipeline(paper_room(), _settings("rnlm"), gl_ctx)
+    h = pipe.histories["rnlm_temporal"]
+    assert h.names == ("history_diffuse", "history_specular", "history_moments", "history_length",
+                       "history_geometry", "history_normal", "variance")
+    pipe.render_frame(0)
+    first = pipe.read("history_diffuse")
+    assert (h.last_frame, h.age) == (0, 1)
+    pipe.render_frame(1)
+    # the previous half now holds frame 0's output, the current one frame 1's
+    np.testing.assert_array_equal(pipe.buffers.read("history_diffuse", previous=True), first)
+    assert not np.array_equal(pipe.read("history_diffuse"), first)
+    assert (h.last_frame, h.age) == (1, 2)
+    assert pipe.read("history_length")[..., 0].max() == 2.0
+    rt = next(p for p in pipe.passes if isinstance(p, RnlmTemporal))
+    pipe.reset_history()
+    assert h.last_frame is None and pipe.buffers.written_frame("color") is None
+    fc = pipe.frame_context(2)
+    assert rt.restarts(fc)
+    pipe.render_frame(2)
+    assert pipe.read("history_length")[..., 0].max() == 1.0 and h.age == 1
+
+
+def test_the_frame_context_says_which_passes_ran(gl_ctx):
+    on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
+    pipe = Pipeline(cornell(glossy=True), _settings("rnlm"), gl_ctx, on)
+    fc = pipe.frame_context(0)
+    for p in pipe.passes:
+        if p.name == "rnlm_spatial":
+            assert fc.ran == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal"]
+            assert p.guides(fc) == (True, True)
+        p.run(fc)
+    assert fc.ran == pipe.pass_names
+    assert pipe.buffers.written_frame("color") == 0 and pipe.buffers.written_frame("ao") == 0
+    ssdo = next(p for p in pipe.passes if isinstance(p, Ssdo))
+    assert ssdo.has_previous_color(pipe.frame_context(1))          # frame 0's colour
+    assert ssdo.has_previous_color(pipe.frame_context(7))          # a still scene: any earlier frame
+
+
+def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
+    """A uniform named from a Params field that no shader of the pass declares would be set
+    into nothing (Dispatch skips inactive uniforms): each one is used by some program of its pass."""
+    on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
+    weights = {**on, "rnlm_spatial": RnlmSpatial.Params(guide_mode="weight")}
+    members, uniforms = {}, {}
+    # every pass and variant: the options on, guides as weights, motion (search), SDF shapes
+    for denoise, scene, params in (("rnlm", cornell(glossy=True), on), ("rnlm", glossy_sphere(orbit=True), weights),
+                                   ("svgf", glossy_sphere(orbit=True), None), ("none", furnace(0.5, 0.5), None)):
+        pipe = Pipeline(scene, _settings(denoise), gl_ctx, params)
+        pipe.render_frame(0)
+        pipe.render_frame(1)
+        for p in pipe.passes:
+            uniforms.setdefault(p.name, set()).update(p.params.uniforms())
+            for (file, _), prog in pipe.shaders._programs.items():
+                if file.startswith(p.name):
+                    members.setdefault(p.name, set()).update(prog._members)
+        pipe.release()
+    assert len(uniforms) == 10             # every pass but OIDN (no shader)
+    for name, u in uniforms.items():
+        assert u <= members[name], (name, u - members[name])
