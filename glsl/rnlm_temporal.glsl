@@ -10,7 +10,7 @@
 // show the same object with a consistent plane and normal (the previous G-buffer is kept in
 // history_geometry / history_normal). Its cost adds the plane distance, the normal angle,
 // the distance to the reprojected point and the block distance: the block mean of e_{k-1}
-// there (rnlm_guide, written by the GUIDE variant last frame) against this frame's block
+// there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame) against this frame's block
 // mean of y_k, in units of their noise. Measured on paper_room: without the block distance
 // the reconstruction's relMSE doubles (moving highlights ghost, or get rejected).
 // Confidence (per buffer): 1 inside the geometric tolerances and while the block distance
@@ -38,8 +38,12 @@
 // the clamped input give the per-sample variance; `variance` is the variance of the
 // estimate itself, carried through the recursion. All-zero weights keep the history.
 //
-// Variant GUIDE: the block means of the new history over the pixel's own surface and their
-// variance -> rnlm_guide, read by rnlm_spatial this frame and by the BMA next frame.
+// The pass's second dispatch, glsl/rnlm_temporal_guide.glsl, writes the block means of the
+// new history (rnlm_guide), read by rnlm_spatial this frame and by the BMA next frame.
+//
+// Layout: shade() runs the steps in order; what differs between the diffuse and the
+// specular lobe lives in a Lobe each, and every per-lobe step is one function called for
+// both (fetch_history, raise_cap, inframe_weight, accumulate, recurse), as in the oracle.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
 
@@ -56,39 +60,6 @@
 const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on black regions
 const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 
-#ifdef GUIDE
-uniform sampler2D u_history_diffuse;
-uniform sampler2D u_history_specular;
-uniform sampler2D u_variance;
-uniform sampler2D u_history_geometry;   // this frame's (after the swap)
-uniform sampler2D u_history_normal;
-layout(rgba32f) uniform writeonly image2D img_rnlm_guide;
-
-// The block is the part of the 3x3 on the pixel's own surface (same object, normals within
-// ~37 degrees): a block mean across a silhouette would make an edge pixel unlike its own
-// surface and leave it unfiltered.
-void shade(ivec2 pixel) {
-    vec4 g0 = texelFetch(u_history_geometry, pixel, 0);
-    vec3 n0 = texelFetch(u_history_normal, pixel, 0).xyz;
-    float sd = 0.0, ss = 0.0, vd = 0.0, vs = 0.0, count = 0.0;
-    for (int dy = -BLOCK_RADIUS; dy <= BLOCK_RADIUS; ++dy)
-        for (int dx = -BLOCK_RADIUS; dx <= BLOCK_RADIUS; ++dx) {
-            ivec2 q = pixel + ivec2(dx, dy);
-            if (!on_screen(q)) continue;
-            if (abs(texelFetch(u_history_geometry, q, 0).w - g0.w) > 0.5) continue;
-            if ((dx != 0 || dy != 0) && dot(texelFetch(u_history_normal, q, 0).xyz, n0) < 0.8) continue;
-            sd += luminance(texelFetch(u_history_diffuse, q, 0).rgb);
-            ss += luminance(texelFetch(u_history_specular, q, 0).rgb);
-            vec2 v = texelFetch(u_variance, q, 0).xy;
-            vd += v.x;
-            vs += v.y;
-            count += 1.0;
-        }
-    // Block mean, and the variance of that mean (independent pixels).
-    imageStore(img_rnlm_guide, pixel, vec4(sd / count, vd / (count * count), ss / count, vs / (count * count)));
-}
-
-#else
 
 uniform sampler2D u_position;
 uniform sampler2D u_normal;
@@ -229,17 +200,36 @@ void write_empty(ivec2 pixel) {
     imageStore(img_confidence, pixel, vec4(0.0));
 }
 
-void shade(ivec2 pixel) {
-    vec4 pos = texelFetch(u_position, pixel, 0);
-    if (pos.w <= 0.0) { write_empty(pixel); return; }     // the sky: nothing to filter
-    vec3 p = pos.xyz;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
-    float rough = texelFetch(u_material, pixel, 0).x;
-    float id = texelFetch(u_object_id, pixel, 0).r;
-    float fp = pixel_footprint(view_depth(p));
-    float rough_t = clamp(rough / u_rough_ref, 0.0, 1.0);
+// One lobe (the demodulated diffuse or specular radiance) through shade(): what the two
+// lobes do not share. Made by new_lobe, filled step by step.
+struct Lobe {
+    float cap;       // firefly cap of this frame's luminance (step 1, raised in step 3)
+    float yb;        // block mean of this frame's capped luminance (the BMA's)
+    float conf;      // reprojection confidence, 0..1 (step 2)
+    vec3 h;          // the previous output at p_k(i)
+    vec2 mom;        // its input luminance moments E[l], E[l^2]
+    float var;       // the variance of its estimate
+    float n;         // its history length, after confidence and the motion cap
+    float sv;        // sample variance of the capped 3x3 (step 3)
+    vec3 sum;        // the in-frame sum of eq. 2 (step 4): sum w y, sum w, sum w^2
+    float w;
+    float w2;
+};
 
-    // 1. This frame's raw input around the pixel, sanitised.
+Lobe new_lobe(float cap) {
+    return Lobe(cap, 0.0, 0.0, vec3(0.0), vec2(0.0), 0.0, 0.0, 0.0, vec3(0.0), 0.0, 0.0);
+}
+
+// The lobe's values after the recursion (step 5).
+struct LobeOut {
+    vec3 e;          // e_k, the new history
+    vec2 mom;
+    float var;
+    float len;
+};
+
+// 1. This frame's raw input around the pixel, sanitised, and its luminance.
+void load_tile(ivec2 pixel) {
     for (int dy = -T; dy <= T; ++dy)
         for (int dx = -T; dx <= T; ++dx) {
             int k = tidx(dx, dy);
@@ -259,108 +249,127 @@ void shade(ivec2 pixel) {
             lum_d[k] = luminance(tile_d[k]);
             lum_s[k] = luminance(tile_s[k]);
         }
-    float cap_d = ring_cap(false), cap_s = ring_cap(true);
-    // Block means and noise for the block matching, with the ring cap alone.
+}
+
+// Block means of the luminance under the ring cap alone, for the block matching; returns the
+// number of samples in the block (at least 1).
+float bma_block_means(inout Lobe d, inout Lobe s) {
     float yb_d = 0.0, yb_s = 0.0, c = 0.0;
     for (int by = -BLOCK_RADIUS; by <= BLOCK_RADIUS; ++by)
         for (int bx = -BLOCK_RADIUS; bx <= BLOCK_RADIUS; ++bx) {
             int k = tidx(bx, by);
-            yb_d += tile_w[k] * min(lum_d[k], cap_d);
-            yb_s += tile_w[k] * min(lum_s[k], cap_s);
+            yb_d += tile_w[k] * min(lum_d[k], d.cap);
+            yb_s += tile_w[k] * min(lum_s[k], s.cap);
             c += tile_w[k];
         }
-    yb_d = c > 0.0 ? yb_d / c : 0.0;
-    yb_s = c > 0.0 ? yb_s / c : 0.0;
-    float nb = max(c, 1.0);
+    d.yb = c > 0.0 ? yb_d / c : 0.0;
+    s.yb = c > 0.0 ? yb_s / c : 0.0;
+    return max(c, 1.0);
+}
 
-    // 2. The previous output at p_k(i).
-    bool found = false;
-    ivec2 best = pixel;
-    float conf_d = 0.0, conf_s = 0.0;
-    if (u_reset == 0) {
-#ifdef STATIC
-        found = true;
-        conf_d = conf_s = 1.0;
-#else
-        vec2 prev = vec2(pixel) + 0.5 - texelFetch(u_motion, pixel, 0).xy;
-        ivec2 base = ivec2(floor(prev));
-        vec3 p_expected = p - objects[int(id + 0.5)].velocity.xyz;   // where this point was
-        float sv_yd = spatial_variance(false, INF), sv_ys = spatial_variance(true, INF);
-        float best_cost = INF;
-        for (int dy = -SEARCH_RADIUS; dy <= SEARCH_RADIUS; ++dy)
-            for (int dx = -SEARCH_RADIUS; dx <= SEARCH_RADIUS; ++dx) {
-                ivec2 q = base + ivec2(dx, dy);
-                if (!on_screen(q)) continue;
-                vec4 hg = texelFetch(u_history_geometry_prev, q, 0);
-                if (abs(hg.w - id) > 0.5) continue;                  // another object, or the sky
-                float nd = dot(n, texelFetch(u_history_normal_prev, q, 0).xyz);
-                if (nd < u_normal_tol) continue;
-                float plane = abs(dot(n, hg.xyz - p_expected)) / (u_plane_tol * fp);
-                if (plane > 3.0) continue;
-                vec4 g = texelFetch(u_rnlm_guide_prev, q, 0);
-                // The noise of this frame's block mean: the 3x3 sample variance over the block
-                // size. (The history's variance is steadier but includes moving highlights, which
-                // the test must reject: measured, it made glossy reflections ghost.)
-                float var_yd = sv_yd / nb, var_ys = sv_ys / nb;
-                float zd = (g.x - yb_d) * (g.x - yb_d) / (g.y + var_yd + EPS_VAR);
-                float zs = (g.z - yb_s) * (g.z - yb_s) / (g.w + var_ys + EPS_VAR);
-                vec2 off = vec2(q) + 0.5 - prev;
-                float cost = plane * plane + (1.0 - nd) / (1.0 - u_normal_tol)
-                           + u_subpixel_weight * dot(off, off) + u_radiance_weight * (zd + zs);
-                if (cost < best_cost) {
-                    best_cost = cost;
-                    best = q;
-                    // Full confidence inside the tolerances (plane <= 1, normals within half the
-                    // cone), fading to 0 at the limits: a confidence c < 1 every frame would
-                    // cap the history at c / (1 - c) frames.
-                    float cg = clamp(1.5 - 0.5 * plane, 0.0, 1.0)
-                             * smoothstep(u_normal_tol, 0.5 * (1.0 + u_normal_tol), nd);
-                    conf_d = cg * exp(-max(zd - u_reject_z2, 0.0) / u_reject_z2);
-                    conf_s = cg * exp(-max(zs - u_reject_z2, 0.0) / u_reject_z2);
-                    found = true;
-                }
-            }
-#endif
-    }
-    vec3 h_d = vec3(0.0), h_s = vec3(0.0);
-    vec4 mom = vec4(0.0);
-    vec2 var_prev = vec2(0.0);
-    float n_d = 0.0, n_s = 0.0;
-    if (found) {
-        h_d = texelFetch(u_history_diffuse_prev, best, 0).rgb;
-        h_s = texelFetch(u_history_specular_prev, best, 0).rgb;
-        mom = texelFetch(u_history_moments_prev, best, 0);
-        var_prev = texelFetch(u_variance_prev, best, 0).xy;
-        vec2 len = texelFetch(u_history_length_prev, best, 0).xy;
-        n_d = len.x * conf_d;
-        n_s = len.y * conf_s;
+// The block distance of one lobe as a squared z-score: the history's block mean and its
+// variance (rnlm_guide) against this frame's block mean and its noise.
+float block_z2(float guide_mean, float guide_var, float yb, float var_y) {
+    return (guide_mean - yb) * (guide_mean - yb) / (guide_var + var_y + EPS_VAR);
+}
+
+// Full confidence inside the tolerances (cg = 1), fading with the block distance beyond
+// u_reject_z2: a confidence c < 1 every frame would cap the history at c / (1 - c) frames.
+float reprojection_confidence(float cg, float z2) {
+    return cg * exp(-max(z2 - u_reject_z2, 0.0) / u_reject_z2);
+}
+
 #ifndef STATIC
-        n_d = min(n_d, u_n_max);
-        n_s = min(n_s, mix(u_n_max_spec, u_n_max, rough_t));
+// 2. Block matching: the candidate of least cost around the reverse-reprojected position, or
+// none (false: disocclusion, off screen). Sets `best` and each lobe's confidence.
+bool block_match(ivec2 pixel, vec3 p, vec3 n, float id, float fp, float nb, inout Lobe d, inout Lobe s,
+                 out ivec2 best) {
+    best = pixel;
+    bool found = false;
+    vec2 prev = vec2(pixel) + 0.5 - texelFetch(u_motion, pixel, 0).xy;
+    ivec2 base = ivec2(floor(prev));
+    vec3 p_expected = p - objects[int(id + 0.5)].velocity.xyz;   // where this point was
+    // The noise of this frame's block mean: the 3x3 sample variance over the block size. (The
+    // history's variance is steadier but includes moving highlights, which the test must
+    // reject: measured, it made glossy reflections ghost.)
+    float var_yd = spatial_variance(false, INF) / nb, var_ys = spatial_variance(true, INF) / nb;
+    float best_cost = INF;
+    for (int dy = -SEARCH_RADIUS; dy <= SEARCH_RADIUS; ++dy)
+        for (int dx = -SEARCH_RADIUS; dx <= SEARCH_RADIUS; ++dx) {
+            ivec2 q = base + ivec2(dx, dy);
+            if (!on_screen(q)) continue;
+            vec4 hg = texelFetch(u_history_geometry_prev, q, 0);
+            if (abs(hg.w - id) > 0.5) continue;                  // another object, or the sky
+            float nd = dot(n, texelFetch(u_history_normal_prev, q, 0).xyz);
+            if (nd < u_normal_tol) continue;
+            float plane = abs(dot(n, hg.xyz - p_expected)) / (u_plane_tol * fp);
+            if (plane > 3.0) continue;
+            vec4 g = texelFetch(u_rnlm_guide_prev, q, 0);
+            float zd = block_z2(g.x, g.y, d.yb, var_yd), zs = block_z2(g.z, g.w, s.yb, var_ys);
+            vec2 off = vec2(q) + 0.5 - prev;
+            float cost = plane * plane + (1.0 - nd) / (1.0 - u_normal_tol)
+                       + u_subpixel_weight * dot(off, off) + u_radiance_weight * (zd + zs);
+            if (cost < best_cost) {
+                best_cost = cost;
+                best = q;
+                // Inside the tolerances: plane <= 1, normals within half the cone.
+                float cg = clamp(1.5 - 0.5 * plane, 0.0, 1.0)
+                         * smoothstep(u_normal_tol, 0.5 * (1.0 + u_normal_tol), nd);
+                d.conf = reprojection_confidence(cg, zd);
+                s.conf = reprojection_confidence(cg, zs);
+                found = true;
+            }
+        }
+    return found;
+}
 #endif
-        // A poisoned history (it should never be) is dropped rather than propagated.
-        if (!all_finite(h_d) || !all_finite(vec3(mom.xy, var_prev.x))) {
-            n_d = 0.0; h_d = vec3(0.0); mom.xy = vec2(0.0); var_prev.x = 0.0;
-        }
-        if (!all_finite(h_s) || !all_finite(vec3(mom.zw, var_prev.y))) {
-            n_s = 0.0; h_s = vec3(0.0); mom.zw = vec2(0.0); var_prev.y = 0.0;
-        }
+
+// The previous output of one lobe at p_k(i): value, moments, variance, and the history
+// length times the confidence, capped at n_cap under motion. A poisoned history (it should
+// never be) is dropped rather than propagated.
+void fetch_history(inout Lobe l, bool spec, ivec2 best, float n_cap) {
+    l.h = spec ? texelFetch(u_history_specular_prev, best, 0).rgb : texelFetch(u_history_diffuse_prev, best, 0).rgb;
+    vec4 mom = texelFetch(u_history_moments_prev, best, 0);
+    vec2 var = texelFetch(u_variance_prev, best, 0).xy;
+    vec2 len = texelFetch(u_history_length_prev, best, 0).xy;
+    l.mom = spec ? mom.zw : mom.xy;
+    l.var = spec ? var.y : var.x;
+    l.n = (spec ? len.y : len.x) * l.conf;
+#ifndef STATIC
+    l.n = min(l.n, n_cap);
+#endif
+    if (!all_finite(l.h) || !all_finite(vec3(l.mom, l.var))) {
+        l.n = 0.0; l.h = vec3(0.0); l.mom = vec2(0.0); l.var = 0.0;
     }
+}
 
-    // 3. Firefly caps: the ring's, raised by what the history has seen.
-    if (n_d > 0.0) cap_d = max(cap_d, mom.x + u_k_hist * sqrt(max(mom.y - mom.x * mom.x, 0.0)) * sqrt(n_d + 1.0));
-    if (n_s > 0.0) cap_s = max(cap_s, mom.z + u_k_hist * sqrt(max(mom.w - mom.z * mom.z, 0.0)) * sqrt(n_s + 1.0));
-    float sv_d = spatial_variance(false, cap_d), sv_s = spatial_variance(true, cap_s);
-    float vb_d = sv_d / nb, vb_s = sv_s / nb;
-    block_means(cap_d, cap_s);
+// 3. The ring's firefly cap, raised by what the history has seen.
+void raise_cap(inout Lobe l) {
+    if (l.n > 0.0) l.cap = max(l.cap, l.mom.x + u_k_hist * sqrt(max(l.mom.y - l.mom.x * l.mom.x, 0.0)) * sqrt(l.n + 1.0));
+}
 
-    // 4. The in-frame sum of eq. 2: NLM weights on block means, guided by the G-buffer.
+// 4. One neighbour's NLM weight: the variance-cancelling block distance (Rousselle et al.)
+// over the noise of the block means (inv = 1 / (eps + 2 k^2 vb)), times the G-buffer weight g
+// and the lobe's strength lam.
+float inframe_weight(float lam, float g, float block_diff, float vb, float inv) {
+    float dist = (block_diff * block_diff - 2.0 * vb) * inv;
+    return lam * g * exp(-max(dist, 0.0));
+}
+
+void accumulate(inout Lobe l, float w, vec3 v) {
+    l.sum += w * v;
+    l.w += w;
+    l.w2 += w * w;
+}
+
+// 4. The in-frame sum of eq. 2 for both lobes: NLM weights on block means, guided by the
+// G-buffer (shared by the lobes); the centre has weight 1.
+void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t, inout Lobe d, inout Lobe s) {
     float yc_d = bm_d[INFRAME_RADIUS * WS + INFRAME_RADIUS], yc_s = bm_s[INFRAME_RADIUS * WS + INFRAME_RADIUS];
-    float lam_d = u_lambda / (1.0 + n_d), lam_s = u_lambda / (1.0 + n_s) * rough_t;
+    float lam_d = u_lambda / (1.0 + d.n), lam_s = u_lambda / (1.0 + s.n) * rough_t;
+    float vb_d = d.sv / nb, vb_s = s.sv / nb;
     float inv_d = 1.0 / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_d);
     float inv_s = 1.0 / (EPS_VAR + u_k_inframe * u_k_inframe * 2.0 * vb_s);
-    vec3 sum_d = vec3(0.0), sum_s = vec3(0.0);
-    float w_d = 0.0, w2_d = 0.0, w_s = 0.0, w2_s = 0.0;
     for (int dy = -INFRAME_RADIUS; dy <= INFRAME_RADIUS; ++dy)
         for (int dx = -INFRAME_RADIUS; dx <= INFRAME_RADIUS; ++dx) {
             int k = tidx(dx, dy);
@@ -375,59 +384,87 @@ void shade(ivec2 pixel) {
                 float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
                 float g = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), u_normal_power);
                 int b = (dy + INFRAME_RADIUS) * WS + dx + INFRAME_RADIUS;
-                float bd = bm_d[b] - yc_d, bs = bm_s[b] - yc_s;
-                float dd = (bd * bd - 2.0 * vb_d) * inv_d;
-                float ds = (bs * bs - 2.0 * vb_s) * inv_s;
-                wd = lam_d * g * exp(-max(dd, 0.0));
-                ws = lam_s * g * exp(-max(ds, 0.0));
+                wd = inframe_weight(lam_d, g, bm_d[b] - yc_d, vb_d, inv_d);
+                ws = inframe_weight(lam_s, g, bm_s[b] - yc_s, vb_s, inv_s);
             }
-            vec3 vd = clamp_luminance_known(tile_d[k], lum_d[k], cap_d);
-            vec3 vs = clamp_luminance_known(tile_s[k], lum_s[k], cap_s);
-            sum_d += wd * vd;
-            w_d += wd;
-            w2_d += wd * wd;
-            sum_s += ws * vs;
-            w_s += ws;
-            w2_s += ws * ws;
+            accumulate(d, wd, clamp_luminance_known(tile_d[k], lum_d[k], d.cap));
+            accumulate(s, ws, clamp_luminance_known(tile_s[k], lum_s[k], s.cap));
         }
+}
 
-    // 5. The recursion. All-zero weights (a NaN centre with no usable neighbour) keep the history.
-    // var_ratio: the in-frame estimate's variance over one sample's, sum w^2 / (sum w)^2, in a
-    // form that cannot overflow, and 1 where tiny weights underflow (w^2 flushed to 0).
+// 5. The recursion of one lobe, e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised
+// in-frame estimate, and the moments and variance that go with it. All-zero weights (a NaN
+// centre with no usable neighbour) keep the history. var_ratio: the in-frame estimate's
+// variance over one sample's, sum w^2 / (sum w)^2, in a form that cannot overflow, and 1
+// where tiny weights underflow (w^2 flushed to 0).
+LobeOut recurse(Lobe l, bool center_ok, float center_lum) {
+    LobeOut o = LobeOut(l.h, l.mom, l.var, l.n);
+    if (l.w > 0.0) {
+        vec3 S = l.sum / l.w;
+        float lum = center_ok ? min(center_lum, l.cap) : luminance(S);
+        o.e = (l.n * l.h + S) / (l.n + 1.0);
+        o.mom = (l.n * l.mom + vec2(lum, lum * lum)) / (l.n + 1.0);
+        float sigma2 = mix(l.sv, max(o.mom.y - o.mom.x * o.mom.x, 0.0), min(1.0, (l.n + 1.0) / 4.0));
+        o.var = (l.n * l.n * l.var + sigma2 * var_ratio(l.w, l.w2)) / ((l.n + 1.0) * (l.n + 1.0));
+        o.len = l.n + 1.0;
+    }
+    return o;
+}
+
+void shade(ivec2 pixel) {
+    vec4 pos = texelFetch(u_position, pixel, 0);
+    if (pos.w <= 0.0) { write_empty(pixel); return; }     // the sky: nothing to filter
+    vec3 p = pos.xyz;
+    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float rough = texelFetch(u_material, pixel, 0).x;
+    float id = texelFetch(u_object_id, pixel, 0).r;
+    float fp = pixel_footprint(view_depth(p));
+    float rough_t = clamp(rough / u_rough_ref, 0.0, 1.0);
+
+    // 1. The input, the ring caps and the block means for the block matching.
+    load_tile(pixel);
+    Lobe d = new_lobe(ring_cap(false)), s = new_lobe(ring_cap(true));
+    float nb = bma_block_means(d, s);
+
+    // 2. The previous output at p_k(i).
+    bool found = false;
+    ivec2 best = pixel;
+    if (u_reset == 0) {
+#ifdef STATIC
+        found = true;
+        d.conf = s.conf = 1.0;
+#else
+        found = block_match(pixel, p, n, id, fp, nb, d, s, best);
+#endif
+    }
+    if (found) {
+        fetch_history(d, false, best, u_n_max);
+        fetch_history(s, true, best, mix(u_n_max_spec, u_n_max, rough_t));   // mirrors: shorter
+    }
+
+    // 3. Firefly caps raised by the history, the capped spatial variance and block means.
+    raise_cap(d);
+    raise_cap(s);
+    d.sv = spatial_variance(false, d.cap);
+    s.sv = spatial_variance(true, s.cap);
+    block_means(d.cap, s.cap);
+
+    // 4. The in-frame sum of eq. 2.
+    inframe_sum(pixel, p, n, fp, nb, rough_t, d, s);
+
+    // 5. The recursion.
     int kc = tidx(0, 0);
     bool center_ok = tile_w[kc] > 0.0;
-    vec3 e_d = h_d, e_s = h_s;
-    vec4 mom_new = mom;
-    vec2 len_new = vec2(n_d, n_s);
-    vec2 var_new = var_prev;
-    if (w_d > 0.0) {
-        vec3 S = sum_d / w_d;
-        float l = center_ok ? min(lum_d[kc], cap_d) : luminance(S);
-        e_d = (n_d * h_d + S) / (n_d + 1.0);
-        mom_new.xy = (n_d * mom.xy + vec2(l, l * l)) / (n_d + 1.0);
-        float sigma2 = mix(sv_d, max(mom_new.y - mom_new.x * mom_new.x, 0.0), min(1.0, (n_d + 1.0) / 4.0));
-        var_new.x = (n_d * n_d * var_prev.x + sigma2 * var_ratio(w_d, w2_d)) / ((n_d + 1.0) * (n_d + 1.0));
-        len_new.x = n_d + 1.0;
-    }
-    if (w_s > 0.0) {
-        vec3 S = sum_s / w_s;
-        float l = center_ok ? min(lum_s[kc], cap_s) : luminance(S);
-        e_s = (n_s * h_s + S) / (n_s + 1.0);
-        mom_new.zw = (n_s * mom.zw + vec2(l, l * l)) / (n_s + 1.0);
-        float sigma2 = mix(sv_s, max(mom_new.w - mom_new.z * mom_new.z, 0.0), min(1.0, (n_s + 1.0) / 4.0));
-        var_new.y = (n_s * n_s * var_prev.y + sigma2 * var_ratio(w_s, w2_s)) / ((n_s + 1.0) * (n_s + 1.0));
-        len_new.y = n_s + 1.0;
-    }
+    LobeOut od = recurse(d, center_ok, lum_d[kc]), os = recurse(s, center_ok, lum_s[kc]);
 
-    imageStore(img_history_diffuse, pixel, vec4(e_d, 1.0));
-    imageStore(img_history_specular, pixel, vec4(e_s, 1.0));
-    imageStore(img_history_moments, pixel, mom_new);
-    imageStore(img_history_length, pixel, vec4(len_new, 0.0, 0.0));
+    imageStore(img_history_diffuse, pixel, vec4(od.e, 1.0));
+    imageStore(img_history_specular, pixel, vec4(os.e, 1.0));
+    imageStore(img_history_moments, pixel, vec4(od.mom, os.mom));
+    imageStore(img_history_length, pixel, vec4(od.len, os.len, 0.0, 0.0));
     imageStore(img_history_geometry, pixel, vec4(p, id));
     imageStore(img_history_normal, pixel, vec4(n, rough));
-    imageStore(img_variance, pixel, vec4(var_new, 0.0, 0.0));
-    imageStore(img_confidence, pixel, vec4(found ? conf_d : 0.0, found ? conf_s : 0.0, 0.0, 0.0));
+    imageStore(img_variance, pixel, vec4(od.var, os.var, 0.0, 0.0));
+    imageStore(img_confidence, pixel, vec4(found ? d.conf : 0.0, found ? s.conf : 0.0, 0.0, 0.0));
 }
-#endif
 
 #include "lib/entry.glsl"

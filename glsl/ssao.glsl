@@ -6,8 +6,8 @@
 // front of it by more than the bias, weighted by a range check so that distant geometry
 // in front does not count, and the sample must lie below the tangent plane of the surface
 // seen at its pixel. ao = 1 - occluded fraction (1: open, 0: closed).
-// Variant BLUR: the 3x3 geometry-aware box that removes the interleave pattern -> `ao`.
-// Glossy pixels (SSDO's) and the sky get ao = 1.
+// -> ao_raw; glossy pixels (SSDO's) and the sky get 1. The second dispatch, ssao_blur.glsl,
+// filters it into `ao`.
 #include "lib/screen.glsl"
 
 #ifndef SAMPLES
@@ -19,35 +19,6 @@ const float GOLDEN_ANGLE = 2.39996323;
 uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_material;
-
-#ifdef BLUR
-uniform sampler2D u_ao_raw;
-layout(r32f) uniform writeonly image2D img_ao;
-
-void shade(ivec2 pixel) {
-    vec4 pos = texelFetch(u_position, pixel, 0);
-    if (pos.w <= 0.0 || texelFetch(u_material, pixel, 0).w > 0.5) {
-        imageStore(img_ao, pixel, vec4(1.0));
-        return;
-    }
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
-    float fp = pixel_footprint(view_depth(pos.xyz));
-    float sum = texelFetch(u_ao_raw, pixel, 0).r, wsum = 1.0;
-    for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-            ivec2 q = pixel + ivec2(dx, dy);
-            if ((dx == 0 && dy == 0) || !on_screen(q)) continue;
-            vec4 pq = texelFetch(u_position, q, 0);
-            if (pq.w <= 0.0 || texelFetch(u_material, q, 0).w > 0.5) continue;
-            float plane = abs(dot(n, pq.xyz - pos.xyz)) / fp;
-            float w = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), 16.0);
-            sum += w * texelFetch(u_ao_raw, q, 0).r;
-            wsum += w;
-        }
-    imageStore(img_ao, pixel, vec4(sum / wsum));
-}
-
-#else
 uniform sampler2D u_depth;
 uniform float u_radius;        // metres
 uniform float u_bias;          // fraction of the radius
@@ -83,6 +54,5 @@ void shade(ivec2 pixel) {
     }
     imageStore(img_ao_raw, pixel, vec4(1.0 - occ / float(SAMPLES)));
 }
-#endif
 
 #include "lib/entry.glsl"

@@ -10,7 +10,7 @@
 // the screen or the radius unoccluded brings the sky (u_env_radiance).
 // do.rgb: the lobe's mean incoming radiance, an estimate of the demodulated specular;
 // do.a: the unoccluded fraction. Non-glossy pixels and the sky get 0.
-// Variant BLUR: the 3x3 geometry-aware box -> `do`.
+// -> do_raw. The second dispatch, ssdo_blur.glsl, filters it into `do`.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
 
@@ -24,36 +24,6 @@
 uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_material;
-
-#ifdef BLUR
-uniform sampler2D u_do_raw;
-layout(rgba32f) uniform writeonly image2D img_do;
-
-void shade(ivec2 pixel) {
-    vec4 pos = texelFetch(u_position, pixel, 0);
-    if (pos.w <= 0.0 || texelFetch(u_material, pixel, 0).w <= 0.5) {
-        imageStore(img_do, pixel, vec4(0.0));
-        return;
-    }
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
-    float fp = pixel_footprint(view_depth(pos.xyz));
-    vec4 sum = texelFetch(u_do_raw, pixel, 0);
-    float wsum = 1.0;
-    for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-            ivec2 q = pixel + ivec2(dx, dy);
-            if ((dx == 0 && dy == 0) || !on_screen(q)) continue;
-            vec4 pq = texelFetch(u_position, q, 0);
-            if (pq.w <= 0.0 || texelFetch(u_material, q, 0).w <= 0.5) continue;
-            float plane = abs(dot(n, pq.xyz - pos.xyz)) / fp;
-            float w = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), 16.0);
-            sum += w * texelFetch(u_do_raw, q, 0);
-            wsum += w;
-        }
-    imageStore(img_do, pixel, sum / wsum);
-}
-
-#else
 uniform sampler2D u_depth;
 uniform sampler2D u_object_id;
 uniform sampler2D u_color_prev; // the previous frame's final colour (compose has not run yet)
@@ -123,6 +93,5 @@ void shade(ivec2 pixel) {
     }
     imageStore(img_do_raw, pixel, count > 0.0 ? vec4(sum / count, open / count) : vec4(0.0));
 }
-#endif
 
 #include "lib/entry.glsl"

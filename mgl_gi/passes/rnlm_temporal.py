@@ -1,5 +1,9 @@
-"""Stage 4: temporal recursive non-local means, eq. 2 (glsl/rnlm_temporal.glsl; oracle:
-oracle/rnlm_temporal.py).
+"""Stage 4: temporal recursive non-local means, eq. 2 (oracle: oracle/rnlm_temporal.py).
+
+Two dispatches: glsl/rnlm_temporal.glsl fuses this frame's input with the previous output
+(block matching, the in-frame NLM sum, the recursion: oracle `fuse`) into the new history;
+glsl/rnlm_temporal_guide.glsl then writes that history's block means (`rnlm_guide`,
+oracle `guide`) for this frame's spatial filter and the next frame's block matching.
 
 Design (measured in tools/eval_paper_claim.py, written down in the shader's header):
 the recursion's state is e_k = (n e_{k-1}(p_k(i)) + S_k(i)) / (n + 1), the previous output at
@@ -37,6 +41,7 @@ CONFIDENCE = BufferSpec("confidence", "rg32f", "how well the reprojection matche
 GUIDE = BufferSpec("rnlm_guide", "rgba32f", "3x3 block means of the history's luminance and their variance "
                    "(d, var, s, var)")
 INPUTS = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular")
+GUIDE_FILE = "rnlm_temporal_guide.glsl"      # the second dispatch
 GUIDE_INPUTS = ("history_diffuse", "history_specular", "variance", "history_geometry", "history_normal")
 
 
@@ -104,4 +109,4 @@ class RnlmTemporal(RenderPass):
         self.scene_call(fc).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
             .write(*HISTORY_BUFFERS, "confidence").uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
         # The block means of the new history: this frame's spatial filter and next frame's BMA.
-        self.call(fc, extra={"GUIDE": 1}).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()
+        self.call(fc, GUIDE_FILE).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()

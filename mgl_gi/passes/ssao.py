@@ -1,4 +1,7 @@
-"""Stage 5: SSAO on matte surfaces, 3x3 filtered (glsl/ssao.glsl; oracle: oracle/ssao.py).
+"""Stage 5: SSAO on matte surfaces, 3x3 filtered (oracle: oracle/ssao.py).
+
+Two dispatches: glsl/ssao.glsl samples the hemisphere into `ao_raw` (oracle `raw`), and
+glsl/ssao_blur.glsl filters it with a 3x3 geometry-aware box into `ao` (oracle `blur`).
 
 How it enters the estimate: as a guide of the spatial RNLM (rnlm_spatial, use_ao), which
 averages a neighbour's diffuse radiance rescaled by (ao_i / ao_j)^s, s = 1 / (1 + n) for a
@@ -50,5 +53,5 @@ class Ssao(RenderPass):
         cam = fc.camera_uniforms
         self.call(fc).read("position", "normal", "material", "depth").write("ao_raw") \
             .uniforms(**cam, **self.params.uniforms()).dispatch()
-        self.call(fc, extra={"BLUR": 1}).read("position", "normal", "material", "ao_raw").write("ao") \
+        self.call(fc, "ssao_blur.glsl").read("position", "normal", "material", "ao_raw").write("ao") \
             .uniforms(**cam).dispatch()

@@ -1,4 +1,7 @@
-"""Stage 6: SSDO on glossy surfaces, along the specular lobe (glsl/ssdo.glsl; oracle: oracle/ssdo.py).
+"""Stage 6: SSDO on glossy surfaces, along the specular lobe (oracle: oracle/ssdo.py).
+
+Two dispatches: glsl/ssdo.glsl marches the lobe's directions into `do_raw` (oracle `raw`),
+and glsl/ssdo_blur.glsl filters it with a 3x3 geometry-aware box into `do` (oracle `blur`).
 
 How it enters the estimate: as a guide of the spatial RNLM's specular filter (rnlm_spatial,
 use_do): a glossy neighbour's specular is rescaled by (lum(do_i) / lum(do_j))^s,
@@ -57,5 +60,5 @@ class Ssdo(RenderPass):
     def run(self, fc: FrameContext) -> None:
         self.scene_call(fc).read(*INPUTS).read_previous("color").write("do_raw").uniforms(
             u_have_prev=int(self.has_previous_color(fc)), **self.params.uniforms()).dispatch()
-        self.call(fc, extra={"BLUR": 1}).read("position", "normal", "material", "do_raw").write("do") \
+        self.call(fc, "ssdo_blur.glsl").read("position", "normal", "material", "do_raw").write("do") \
             .uniforms(**fc.camera_uniforms).dispatch()
