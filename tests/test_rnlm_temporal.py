@@ -63,13 +63,13 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
                        static=not fc.features.has_motion, has_specular=fc.features.has_specular)
     for name in ("history_diffuse", "history_specular", "history_moments", "history_length", "variance"):
         got = pipe.read(name)
-        frac = close_fraction(got, want[name + "_next"], RTOL, ATOL)
+        frac = close_fraction(got, want[name], RTOL, ATOL)
         assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
     frac = close_fraction(pipe.read("confidence"), want["confidence"], RTOL, 1e-4)
     assert frac >= MIN_FRACTION, f"{case}: confidence agrees on {frac:.3%}"
-    np.testing.assert_allclose(pipe.read("history_geometry"), want["history_geometry_next"], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(pipe.read("history_geometry"), want["history_geometry"], rtol=1e-6, atol=1e-6)
     # history_normal is half precision: 2^-11 relative.
-    np.testing.assert_allclose(pipe.read("history_normal"), want["history_normal_next"], rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(pipe.read("history_normal"), want["history_normal"], rtol=1e-3, atol=1e-3)
     # The guide (second dispatch) from the new history.
     g = oracle.guide(pipe.read("history_diffuse"), pipe.read("history_specular"), pipe.read("variance"),
                      pipe.read("history_geometry"), pipe.read("history_normal"), rt.params.block_radius)
