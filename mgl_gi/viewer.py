@@ -24,283 +24,26 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import re
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from .errors import MglGiError
 from .tonemap import DEFAULT_TONEMAP, TONEMAP_NAMES, tonemap
-
-REQUIRED_GL = (4, 3)
-XVFB_HINT = 'xvfb-run -s "-screen 0 1280x720x24" mgl-gi view ...'
-NO_DISPLAY = ("mgl-gi view needs a display: run it on a desktop session, or on a server under Xvfb "
-              f"(apt-get install xvfb; {XVFB_HINT}); `mgl-gi render` needs no display")
-
-
-class DisplayError(MglGiError):
-    """No window can be opened (no display, no glfw, no OpenGL 4.3 for windows): one line, how to fix."""
-
-
-# --------------------------------------------------------------------------------------------
-# What can be shown: a view is a buffer of the pool and how to map it to the screen.
-# --------------------------------------------------------------------------------------------
-
-MODE_SRGB8, MODE_LINEAR, MODE_NORMAL, MODE_DEPTH, MODE_SCALAR, MODE_SIGNED = range(6)
-
-
-@dataclass(frozen=True)
-class View:
-    name: str                    # what the title and the messages call it
-    buffers: tuple[str, ...]     # BufferPool names, first present wins (names other passes may use)
-    mode: int                    # how the blit maps the texels to colours
-    key: str                     # the key that shows it
-    exposed: bool = False        # multiplied by the exposure and tone mapped like the beauty
-    scale: float = 1.0           # MODE_SCALAR / MODE_SIGNED: value that maps to white
-
-
-# Buffers the reconstruction adds (ao, do, confidence, history length) exist only when its
-# passes ran; a view whose buffers are all missing is skipped, not an error.
-VIEWS = (
-    View("beauty", ("display",), MODE_SRGB8, "1"),
-    View("raw", ("radiance",), MODE_LINEAR, "2", exposed=True),
-    View("albedo", ("albedo",), MODE_LINEAR, "3"),
-    View("normal", ("normal",), MODE_NORMAL, "4"),
-    View("depth", ("depth",), MODE_DEPTH, "5"),
-    View("diffuse", ("diffuse",), MODE_LINEAR, "6", exposed=True),
-    View("specular", ("specular",), MODE_LINEAR, "7", exposed=True),
-    View("ao", ("ao",), MODE_SCALAR, "8"),
-    View("do", ("do",), MODE_LINEAR, "9"),
-    View("confidence", ("confidence",), MODE_SCALAR, "0"),
-    View("history length", ("history_length", "history_len", "history_count", "history_frames"),
-         MODE_SCALAR, "L", scale=32.0),
-    View("motion", ("motion",), MODE_SIGNED, "M", scale=8.0),
-    View("emission", ("emission",), MODE_LINEAR, "I", exposed=True),
-)
-VIEW_NAMES = tuple(v.name for v in VIEWS)
-
-
-def view_by_name(name: str) -> View:
-    for v in VIEWS:
-        if v.name == name or v.name.replace(" ", "_") == name:
-            return v
-    raise MglGiError(f"unknown view '{name}' (choose from {', '.join(n.replace(' ', '_') for n in VIEW_NAMES)})")
-
-
-def view_buffer(view: View, pool) -> str | None:
-    """The pool buffer that holds `view`, or None when this pipeline has none of its buffers."""
-    return next((b for b in view.buffers if b in pool), None)
-
-
-# --------------------------------------------------------------------------------------------
-# The fly camera (pure Python: unit-tested without a window)
-# --------------------------------------------------------------------------------------------
-
-def _unit(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64)
-    n = np.linalg.norm(v)
-    return v / n if n > 0 else v
-
-
-class FlyCamera:
-    """Yaw about the scene's up axis and pitch towards it; moves in the view's own frame.
-
-    Starts at a `CameraState` (the scene's camera at frame 0) and gives one back per
-    frame. `look_at` stays at the start's distance in front, so saved keys read naturally.
-    """
-
-    MAX_PITCH = math.radians(89.0)
-
-    def __init__(self, state, speed: float):
-        self.fov_y = state.fov_y
-        self.up = _unit(state.up)
-        self.position = np.asarray(state.position, dtype=np.float64)
-        offset = np.asarray(state.look_at, dtype=np.float64) - self.position
-        self.distance = float(np.linalg.norm(offset)) or 1.0
-        forward = _unit(offset)
-        horizontal = forward - np.dot(forward, self.up) * self.up
-        if np.linalg.norm(horizontal) < 1e-9:          # looking straight along up: any horizontal axis
-            horizontal = np.cross(self.up, [1.0, 0.0, 0.0])
-            if np.linalg.norm(horizontal) < 1e-9:
-                horizontal = np.cross(self.up, [0.0, 0.0, 1.0])
-        self._e1 = _unit(horizontal)                     # yaw 0
-        self._e2 = np.cross(self.up, self._e1)           # yaw +90 degrees: turning left
-        self.yaw = 0.0
-        self.pitch = float(np.clip(math.asin(float(np.clip(np.dot(forward, self.up), -1, 1))),
-                                   -self.MAX_PITCH, self.MAX_PITCH))
-        self.speed = float(speed)                        # metres per second
-
-    @property
-    def forward(self) -> np.ndarray:
-        cp = math.cos(self.pitch)
-        return (cp * (math.cos(self.yaw) * self._e1 + math.sin(self.yaw) * self._e2)
-                + math.sin(self.pitch) * self.up)
-
-    @property
-    def right(self) -> np.ndarray:
-        return _unit(np.cross(self.forward, self.up))
-
-    def look(self, dx_radians: float, dy_radians: float) -> None:
-        """Turn right by dx and up by dy (a mouse drag: right and up are positive)."""
-        self.yaw -= dx_radians
-        self.pitch = float(np.clip(self.pitch + dy_radians, -self.MAX_PITCH, self.MAX_PITCH))
-
-    def move(self, forward: float, right: float, up: float, seconds: float) -> None:
-        """Move along the view direction, its right and the scene's up (each -1..1, times speed)."""
-        step = self.speed * seconds
-        self.position = self.position + step * (forward * self.forward + right * self.right + up * self.up)
-
-    def scale_speed(self, notches: float) -> None:
-        self.speed = float(np.clip(self.speed * 1.25 ** notches, 1e-4, 1e4))
-
-    def state(self):
-        from .scene.model import CameraState
-        look_at = self.position + self.distance * self.forward
-        return CameraState(tuple(map(float, self.position)), tuple(map(float, look_at)),
-                           tuple(map(float, self.up)), float(self.fov_y))
-
-
-def camera_key_toml(state, frame: int) -> str:
-    """The camera as a scene file's `[[camera.keys]]` table (DESIGN.md's format)."""
-    def vec(v):
-        return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
-    return (f"[[camera.keys]]\nframe = {int(frame)}\nposition = {vec(state.position)}\n"
-            f"look_at = {vec(state.look_at)}\n")
-
-
-# --------------------------------------------------------------------------------------------
-# Drawing a buffer into the window
-# --------------------------------------------------------------------------------------------
-
-
-
-class Blitter:
-    """Draws one buffer texture into the bound framebuffer, letterboxed to keep its aspect."""
-
-    def __init__(self, ctx):
-        import moderngl
-        from .gl.preprocess import preprocess
-        self.ctx = ctx
-        vs, fs = (preprocess("blit.glsl", {stage: 1})[0] for stage in ("VERTEX_STAGE", "FRAGMENT_STAGE"))
-        self.program = ctx.program(vertex_shader=vs, fragment_shader=fs)
-        self.vao = ctx.vertex_array(self.program, [])
-        self._triangles = moderngl.TRIANGLES
-        self._offscreen = {}
-
-    def draw(self, texture, view: View, target_size, settings, depth_scale: float):
-        w, h = target_size
-        tw, th = texture.size
-        s = min(w / tw, h / th)
-        vw, vh = max(1, round(tw * s)), max(1, round(th * s))
-        vx, vy = (w - vw) // 2, (h - vh) // 2
-        self.ctx.viewport = (0, 0, w, h)
-        self.ctx.clear(0.0, 0.0, 0.0, 1.0)
-        self.ctx.viewport = (vx, vy, vw, vh)
-        texture.use(location=0)
-        p = self.program
-        p["u_image"].value = 0
-        p["u_mode"].value = view.mode
-        p["u_tonemap"].value = tonemap(settings.tonemap).id if view.exposed else 0
-        p["u_gain"].value = float(2.0 ** settings.exposure) if view.exposed else 1.0
-        p["u_scale"].value = float(depth_scale if view.mode == MODE_DEPTH else view.scale)
-        self.vao.render(mode=self._triangles, vertices=3)
-
-    def capture(self, texture, view: View, settings, depth_scale: float) -> np.ndarray:
-        """The view at the buffer's own size as H x W x 3 uint8 (row 0 at the top): a screenshot
-        that does not depend on the window's size or its pixel density."""
-        size = texture.size
-        fbo = self._offscreen.get(size)
-        if fbo is None:
-            fbo = self.ctx.framebuffer(color_attachments=[self.ctx.texture(size, 4, dtype="f1")])
-            self._offscreen[size] = fbo
-        fbo.use()
-        self.draw(texture, view, size, settings, depth_scale)
-        rgb = np.frombuffer(fbo.read(components=3, alignment=1), dtype=np.uint8)
-        return rgb.reshape(size[1], size[0], 3)[::-1].copy()
-
-
-# --------------------------------------------------------------------------------------------
-# The window
-# --------------------------------------------------------------------------------------------
-
-def _import_glfw():
-    try:
-        import glfw
-    except ImportError as e:
-        raise DisplayError(f"mgl-gi view needs glfw ({e}): pip install 'mgl_gi[viewer]' (or pip install glfw)") from None
-    return glfw
-
-
-def _glfw_message(e) -> str:
-    """glfw's description without pyGLFW's wrapping: '(65550) b'X11: ...'' -> 'X11: ...'."""
-    text = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
-    m = re.match(r"^\(\d+\)\s*b?(['\"])(.*)\1$", text)
-    return m.group(2) if m else text
-
-
-def has_display() -> bool:
-    """Whether a window system is reachable (X11 or Wayland on Linux; always on macOS and Windows)."""
-    if not sys.platform.startswith("linux"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def open_window(width: int, height: int, title: str, visible: bool = True, vsync: bool = False):
-    """A glfw window with a current OpenGL 4.3 core context, and that context as moderngl's."""
-    if not has_display():
-        raise DisplayError(NO_DISPLAY)
-    glfw = _import_glfw()
-    glfw.ERROR_REPORTING = "raise"           # glfw's failures become exceptions we can word
-    try:
-        if not glfw.init():
-            raise DisplayError(f"{NO_DISPLAY} (glfw could not initialise)")
-        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, REQUIRED_GL[0])
-        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, REQUIRED_GL[1])
-        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-        glfw.window_hint(glfw.VISIBLE, bool(visible))
-        window = glfw.create_window(width, height, title, None, None)
-    except glfw.GLFWError as e:
-        text = _glfw_message(e)
-        glfw.terminate()
-        if "display" in text.lower():
-            raise DisplayError(f"{NO_DISPLAY} (glfw: {text})") from None
-        raise DisplayError(f"cannot open an OpenGL {REQUIRED_GL[0]}.{REQUIRED_GL[1]} core window ({text}); "
-                           f"install Mesa's GLX driver (apt-get install libgl1-mesa-dri libglx-mesa0) or a "
-                           f"GPU driver, or run under Xvfb: {XVFB_HINT}") from None
-    if not window:
-        glfw.terminate()
-        raise DisplayError(f"cannot open an OpenGL {REQUIRED_GL[0]}.{REQUIRED_GL[1]} core window; {NO_DISPLAY}")
-    glfw.make_context_current(window)
-    glfw.swap_interval(1 if vsync else 0)
-    import moderngl
-    try:
-        ctx = moderngl.create_context(require=REQUIRED_GL[0] * 100 + REQUIRED_GL[1] * 10)
-    except Exception as e:
-        glfw.terminate()
-        raise DisplayError(f"the window's OpenGL context is not usable ({str(e).strip().splitlines()[0]})") from None
-    return glfw, window, ctx
-
+from .window.blit import Blitter
+from .window.display import NO_DISPLAY, DisplayError, has_display, open_window
+from .window.fly_camera import FlyCamera, camera_key_toml  # noqa: F401  (camera_key_toml: the viewer's API)
+from .window.keys import FAST, FAST_KEYS, MOVE_KEYS, help_text, key_table
+from .window.views import VIEW_NAMES, VIEWS, View, view_buffer, view_by_name
 
 # --------------------------------------------------------------------------------------------
 # The viewer
 # --------------------------------------------------------------------------------------------
 
-HELP = """mgl-gi view keys
-  W A S D        move forward / left / back / right      Q E   down / up      Shift: 4x faster
-  mouse drag     look around (left button)               scroll: movement speed
-  1..9 0 L M I   show beauty, raw, albedo, normal, depth, diffuse, specular, ao, do, confidence,
-                 history length, motion, emission (buffers this pipeline lacks are skipped)
-  Tab            next buffer (Shift+Tab: previous)
-  N              next denoiser                           ] [   bounces + / -
-  = -            samples per pixel x2 / /2                . ,   exposure + / - (half a stop)
-  P or F12       screenshot (PNG of the view + EXR of the beauty and its buffers)
-  C              save the camera as [[camera.keys]]       R     back to the scene's camera
-  H              this help                               Esc   quit"""
+HELP = help_text()         # window/keys.py: the key table
 
 
 def _settings(scene, denoise: str, exposure: float, tonemap: str):
@@ -377,54 +120,65 @@ class Viewer:
     # -- input ---------------------------------------------------------------------------
     def _install_callbacks(self):
         g = self.glfw
+        self._keys = key_table(g)
+        self._view_keys = {getattr(g, f"KEY_{v.key}"): v for v in VIEWS}
         g.set_key_callback(self.window, self._on_key)
         g.set_mouse_button_callback(self.window, self._on_mouse_button)
         g.set_cursor_pos_callback(self.window, self._on_cursor)
         g.set_scroll_callback(self.window, self._on_scroll)
 
     def _on_key(self, window, key, scancode, action, mods):
+        """A press: the view of that key, or the key table's action (window/keys.py)."""
         g = self.glfw
         if action != g.PRESS:
             return
-        shift = bool(mods & g.MOD_SHIFT)
-        for v in VIEWS:
-            if key == getattr(g, f"KEY_{v.key}"):
-                self.show(v)
-                return
-        s = self.settings
+        view = self._view_keys.get(key)
+        if view is not None:
+            self.show(view)
+            return
+        b = self._keys.get(key)
+        if b is not None:
+            shift = bool(mods & g.MOD_SHIFT)
+            getattr(self, b.action)(*(b.shift_args if shift and b.shift_args is not None else b.args))
+
+    # -- the key table's actions ------------------------------------------------------------
+    def quit(self):
+        self.glfw.set_window_should_close(self.window, True)
+
+    def next_denoiser(self):
         from .pipeline import DENOISERS
-        if key == g.KEY_ESCAPE:
-            g.set_window_should_close(window, True)
-        elif key == g.KEY_TAB:
-            self.cycle_view(-1 if shift else 1)
-        elif key == g.KEY_N:
-            i = DENOISERS.index(s.denoise) if s.denoise in DENOISERS else -1
-            self.change_settings(denoise=DENOISERS[(i + 1) % len(DENOISERS)])
-        elif key == g.KEY_RIGHT_BRACKET:
-            self.change_settings(bounces=min(16, s.bounces + 1))
-        elif key == g.KEY_LEFT_BRACKET:
-            self.change_settings(bounces=max(0, s.bounces - 1))
-        elif key in (g.KEY_EQUAL, g.KEY_KP_ADD):
-            self.change_settings(spp=min(1024, s.spp * 2))
-        elif key in (g.KEY_MINUS, g.KEY_KP_SUBTRACT):
-            self.change_settings(spp=max(1, s.spp // 2))
-        elif key == g.KEY_PERIOD:
-            self.change_settings(exposure=s.exposure + 0.5)
-        elif key == g.KEY_COMMA:
-            self.change_settings(exposure=s.exposure - 0.5)
-        elif key in (g.KEY_P, g.KEY_F12, g.KEY_C):
-            try:                             # a file that cannot be written must not end the session
-                if key == g.KEY_C:
-                    self.save_camera()
-                else:
-                    name = Path(self.scene.path).stem if self.scene.path else "scene"
-                    self.screenshot(self.output_dir / f"{name}_{self.frame:05d}")
-            except (MglGiError, OSError) as e:
-                print(f"mgl-gi view: error: {e}", file=sys.stderr, flush=True)
-        elif key == g.KEY_R:
-            self.camera = FlyCamera(self.scene.camera.at(0), speed=self.camera.speed)
-        elif key == g.KEY_H:
-            print(HELP, flush=True)
+        d = self.settings.denoise
+        i = DENOISERS.index(d) if d in DENOISERS else -1
+        self.change_settings(denoise=DENOISERS[(i + 1) % len(DENOISERS)])
+
+    def step_bounces(self, step: int):
+        self.change_settings(bounces=min(16, max(0, self.settings.bounces + step)))
+
+    def scale_spp(self, factor: float):
+        spp = self.settings.spp
+        self.change_settings(spp=min(1024, spp * 2) if factor > 1 else max(1, spp // 2))
+
+    def step_exposure(self, stops: float):
+        self.change_settings(exposure=self.settings.exposure + stops)
+
+    def save_screenshot(self):
+        name = Path(self.scene.path).stem if self.scene.path else "scene"
+        self._file_action(lambda: self.screenshot(self.output_dir / f"{name}_{self.frame:05d}"))
+
+    def save_camera_key(self):
+        self._file_action(self.save_camera)
+
+    def _file_action(self, write):
+        try:                                 # a file that cannot be written must not end the session
+            write()
+        except (MglGiError, OSError) as e:
+            print(f"mgl-gi view: error: {e}", file=sys.stderr, flush=True)
+
+    def reset_camera(self):
+        self.camera = FlyCamera(self.scene.camera.at(0), speed=self.camera.speed)
+
+    def print_help(self):
+        print(HELP, flush=True)
 
     def _on_mouse_button(self, window, button, action, mods):
         g = self.glfw
@@ -446,12 +200,13 @@ class Viewer:
 
     def _move_camera(self, seconds: float):
         g, w = self.glfw, self.window
-        down = lambda k: g.get_key(w, k) == g.PRESS
-        f = down(g.KEY_W) - down(g.KEY_S)
-        r = down(g.KEY_D) - down(g.KEY_A)
-        u = down(g.KEY_E) - down(g.KEY_Q)
+        down = lambda name: g.get_key(w, getattr(g, f"KEY_{name}")) == g.PRESS
+        f = r = u = 0
+        for name, (df, dr, du) in MOVE_KEYS.items():
+            if down(name):
+                f, r, u = f + df, r + dr, u + du
         if f or r or u:
-            fast = 4.0 if (down(g.KEY_LEFT_SHIFT) or down(g.KEY_RIGHT_SHIFT)) else 1.0
+            fast = FAST if any(down(k) for k in FAST_KEYS) else 1.0
             self.camera.move(f, r, u, seconds * fast)
 
     # -- views ---------------------------------------------------------------------------

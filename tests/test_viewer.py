@@ -366,3 +366,17 @@ def test_add_parser_wires_the_view_subcommand():
     args = parser.parse_args(["view", "cornell", "--frames", "2", "--screenshot", "s.png", "--show", "history_length"])
     assert args.func is viewer.run and args.frames == 2 and args.screenshot == Path("s.png")
     assert args.scene == "cornell" and args.show == "history_length"
+
+
+def test_the_key_table_is_the_one_definition_of_the_keys():
+    """window/keys.py: each binding calls a Viewer method, no key does two things (bindings,
+    view keys, held movement keys), and the help is made from the same table."""
+    from mgl_gi import viewer
+    from mgl_gi.window.keys import BINDINGS, FAST_KEYS, MOVE_KEYS
+    names = [k for b in BINDINGS for k in b.keys] + [v.key for v in VIEWS] + list(MOVE_KEYS) + list(FAST_KEYS)
+    assert len(names) == len(set(names)), sorted(n for n in names if names.count(n) > 1)
+    for b in BINDINGS:
+        assert callable(getattr(viewer.Viewer, b.action, None)), b.action
+        assert f"{b.label:<14} {b.help}" in viewer.HELP
+    flat = " ".join(viewer.HELP.split())
+    assert all(f"{v.key} {v.name}" in flat for v in VIEWS)
