@@ -14,7 +14,8 @@
 // of the *estimate*, the filter is strong where the history is short or was rejected (the
 // first frame, disocclusions: low confidence). The explicit fade is needed because this
 // distance's bias scales like k^2 times the variance, i.e. like the history's own error:
-// measured on a static view, without it the filter *added* error after ~100 frames.
+// on a long static view the filter without it *added* error (tools/eval_paper_claim.py: its
+// static-view claim, with the ablation variant no_fade).
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
 // rough_ref pixels; a mirror is not filtered) and neighbours must have similar roughness.
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or

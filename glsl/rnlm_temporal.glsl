@@ -11,8 +11,9 @@
 // history_geometry / history_normal). Its cost adds the plane distance, the normal angle,
 // the distance to the reprojected point and the block distance: the block mean of e_{k-1}
 // there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame) against this frame's block
-// mean of y_k, in units of their noise. Measured on paper_room: without the block distance
-// the reconstruction's relMSE doubles (moving highlights ghost, or get rejected).
+// mean of y_k, in units of their noise. Without the block distance the reconstruction's
+// error is far higher on paper_room (moving highlights ghost, or get rejected; measured by
+// tools/eval_paper_claim.py --ablation, variant no_radiance_bma).
 // Confidence (per buffer): 1 inside the geometric tolerances and while the block distance
 // (a squared z-score) stays below u_reject_z2, fading beyond; 0 without a candidate
 // (disocclusion, off screen): the pixel restarts from the in-frame estimate.

@@ -5,9 +5,9 @@ A stage shader defines `void shade(ivec2 pixel)` and ends with
 `main` (a full-screen triangle whose fragments write through imageStore).
 Which of the two runs is decided here and nowhere else (`default_entry`): the
 fragment entry on software renderers, where `tools/bench_bounces.py --entries`
-measured it ~20% faster than compute on llvmpipe (its fragment path runs whole
-tiles per thread), and compute on GPUs, where compute is usually the faster
-and needs no framebuffer. MGL_GI_ENTRY=compute|fragment overrides it.
+measured it faster than compute on llvmpipe (its fragment path runs whole tiles
+per thread; the tool prints the ratio per pass), and compute on GPUs, where compute
+is usually the faster and needs no framebuffer. MGL_GI_ENTRY=compute|fragment overrides it.
 
     stage.call().read(gbuffer, "position", "normal").write(out, "diffuse") \
          .uniforms(frame=3).dispatch(width, height)

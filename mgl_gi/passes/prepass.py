@@ -3,10 +3,11 @@
 Triangle meshes are either rasterized (`mesh_primary = "raster"`, the paper's hybrid:
 glsl/prepass_raster.glsl draws a visibility buffer, prepass.glsl resolves it and merges it
 by depth with the ray-traced shapes) or traced through their BVH like every other shape
-(`"ray"`). The default, `"auto"`, keeps whichever is faster: tools/bench_bvh.py measured
-the rasterizer's cost growing with the triangle count and the BVH's with the pixel count
-(barely with triangles), crossing near 0.7 triangles per pixel on llvmpipe (320x180:
-16k triangles raster 0.91x the time of rays, 64k 1.16x, 1M 7x; 160x90: 1k 0.37x).
+(`"ray"`). The default, `"auto"`, keeps whichever is faster: the rasterizer's cost grows
+with the triangle count and the BVH's with the pixel count (barely with triangles), so
+"auto" rasterizes up to `raster_max_triangles_per_pixel` triangles per pixel, where
+tools/bench_bvh.py found the two crossing on llvmpipe (it prints the ratios per size and
+triangle count; rerun it to move the default on another machine).
 """
 from __future__ import annotations
 

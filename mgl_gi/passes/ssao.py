@@ -8,12 +8,13 @@ averages a neighbour's diffuse radiance rescaled by (ao_i / ao_j)^s, s = 1 / (1 
 history of n frames: the occlusion estimate shapes the result only where the temporal
 confidence is low (the paper's suggestion), so contact shadows are not blurred away there.
 
-It is an option, off by default, because it does not earn its cost (tools/eval_paper_claim.py
---ablation, paper_room at 160x90 against 4096 spp): relMSE -0.07% along the camera path
-(1 spp after 10 frames of history), -1.0% on a frame without history; it costs ~13 ms at
-320x180 on llvmpipe plus ~8 ms more in rnlm_spatial, against ~60 ms for the whole filter.
-Applied at full strength (no confidence weighting) it raised the path's relMSE by 3.7%;
-as an edge-stopping feature instead of a ratio (guide_mode="weight"), by 1.3%.
+It is an option, off by default, because it does not earn its cost: along paper_room's
+camera path it lowers the error by a fraction of a percent (most on a frame without history)
+for a sizeable share of the filter's time; the README's results (the sweep's rnlm+ao/do row)
+give both, `tools/eval_paper_claim.py --ablation` the error and `tools/bench_reconstruction.py`
+the cost. Applied at full strength (no confidence weighting), or as an edge-stopping
+feature instead of a ratio (guide_mode="weight"), it raised the error (the same ablation
+tool, variant guides_as_weights): hence the confidence-weighted ratio.
 """
 from __future__ import annotations
 

@@ -8,12 +8,13 @@ use_do): a glossy neighbour's specular is rescaled by (lum(do_i) / lum(do_j))^s,
 s = 1 / (1 + n), so where the history is short the filter averages reflected radiance
 relative to what the screen says is reflected there. Its one-bounce radiance comes from the
 previous frame's `color`, so it runs before compose; without a previous frame it gives no
-estimate (sky visibility alone raised the first frame's relMSE by 1.6%).
+estimate (sky visibility alone, measured, raised the first frame's error).
 
-It is an option, off by default, because it does not earn its cost (tools/eval_paper_claim.py
---ablation, paper_room at 160x90 against 4096 spp): relMSE -0.05% along the camera path,
--0.11% together with SSAO; it costs ~12 ms at 320x180 on llvmpipe plus the guide's share of
-rnlm_spatial's extra ~17 ms.
+It is an option, off by default, because it does not earn its cost: along paper_room's
+camera path it changes the error by well under a percent, alone or with SSAO, for its own
+dispatches and the guide's share of rnlm_spatial; the README's results (the sweep's
+rnlm+ao/do row) give both, `tools/eval_paper_claim.py --ablation` (with_ssdo,
+with_ssao_ssdo) the error and `tools/bench_reconstruction.py` the cost.
 """
 from __future__ import annotations
 
