@@ -69,3 +69,28 @@ def test_bad_scene_is_one_line_exit_2(tmp_path, tool, extra):
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert len(proc.stderr.strip().splitlines()) == 1 and "expected valid TOML" in proc.stderr, proc.stderr
     assert not (tmp_path / "o").exists()                     # nothing written
+
+
+def test_the_architecture_page_has_the_current_frame_graphs():
+    """docs/architecture.md quotes the stage and buffer tables that the passes' reflect()
+    declares (tools/frame_graph.py): a pass that changes its buffers must change the page."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "frame_graph.py"), "--check",
+                           str(ROOT / "docs" / "architecture.md")], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_every_stage_shader_is_named_after_its_pass():
+    """One stage = one pass module, its GLSL files (its own and any named <stage>_<part>.glsl)
+    and one oracle of the same name; the only other shaders are the viewer's blit and the
+    test raycaster."""
+    from mgl_gi.passes.oidn import Oidn
+    from mgl_gi.pipeline import build_passes
+    passes = {type(p) for d in ("rnlm", "svgf") for p in build_passes(d)}
+    files = {f for cls in passes for f in cls.__new__(cls).glsl_files}
+    assert all(f == f"{cls.name}.glsl" or f.startswith(f"{cls.name}_") for cls in passes
+               for f in cls.__new__(cls).glsl_files)
+    shipped = {p.name for p in (ROOT / "glsl").glob("*.glsl")}
+    assert shipped - files == {"blit.glsl", "raycast.glsl"}, shipped - files
+    oracles = {p.stem for p in (ROOT / "mgl_gi" / "oracle").glob("*.py")}
+    assert {cls.name for cls in passes} <= oracles and Oidn.name not in oracles

@@ -69,6 +69,8 @@ class SdfParams(PassParams):
 
 class RenderPass:
     name: ClassVar[str] = ""
+    # The stage's other GLSL files (a second dispatch, a raster half), each named after the stage.
+    more_glsl: ClassVar[tuple[str, ...]] = ()
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -88,6 +90,11 @@ class RenderPass:
     @property
     def glsl_file(self) -> str:
         return f"{self.name}.glsl"
+
+    @property
+    def glsl_files(self) -> tuple[str, ...]:
+        """Every GLSL file of the stage: its own, then `more_glsl`."""
+        return (self.glsl_file,) + self.more_glsl
 
     def needed(self, features: SceneFeatures, settings: FrameSettings) -> bool:
         return True

@@ -41,6 +41,7 @@ MESH_PRIMARY = ("auto", "raster", "ray")
 
 class Prepass(RenderPass):
     name = "prepass"
+    more_glsl = ("prepass_raster.glsl",)           # MeshRasterizer's vertex and fragment shaders
 
     @dataclass(frozen=True)
     class Params(SdfParams):
@@ -89,7 +90,7 @@ class MeshRasterizer:
         for stage in ("VERTEX_STAGE", "FRAGMENT_STAGE"):
             d = dict(defines)
             d[stage] = 1
-            sources[stage] = preprocess("prepass_raster.glsl", d)
+            sources[stage] = preprocess(Prepass.more_glsl[0], d)
         try:
             self.program = ctx.program(vertex_shader=sources["VERTEX_STAGE"][0],
                                        fragment_shader=sources["FRAGMENT_STAGE"][0])

@@ -41,12 +41,12 @@ CONFIDENCE = BufferSpec("confidence", "rg32f", "how well the reprojection matche
 GUIDE = BufferSpec("rnlm_guide", "rgba32f", "3x3 block means of the history's luminance and their variance "
                    "(d, var, s, var)")
 INPUTS = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular")
-GUIDE_FILE = "rnlm_temporal_guide.glsl"      # the second dispatch
 GUIDE_INPUTS = ("history_diffuse", "history_specular", "variance", "history_geometry", "history_normal")
 
 
 class RnlmTemporal(RenderPass):
     name = "rnlm_temporal"
+    more_glsl = ("rnlm_temporal_guide.glsl",)      # the second dispatch
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -109,4 +109,4 @@ class RnlmTemporal(RenderPass):
         self.scene_call(fc).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
             .write(*HISTORY_BUFFERS, "confidence").uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
         # The block means of the new history: this frame's spatial filter and next frame's BMA.
-        self.call(fc, GUIDE_FILE).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()
+        self.call(fc, self.more_glsl[0]).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()

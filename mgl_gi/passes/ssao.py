@@ -31,6 +31,7 @@ AO = BufferSpec("ao", "r32f", "screen-space ambient occlusion, 1 open .. 0 close
 
 class Ssao(RenderPass):
     name = "ssao"
+    more_glsl = ("ssao_blur.glsl",)
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -54,5 +55,5 @@ class Ssao(RenderPass):
         cam = fc.camera_uniforms
         self.call(fc).read("position", "normal", "material", "depth").write("ao_raw") \
             .uniforms(**cam, **self.params.uniforms()).dispatch()
-        self.call(fc, "ssao_blur.glsl").read("position", "normal", "material", "ao_raw").write("ao") \
+        self.call(fc, self.more_glsl[0]).read("position", "normal", "material", "ao_raw").write("ao") \
             .uniforms(**cam).dispatch()

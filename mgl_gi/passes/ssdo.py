@@ -32,6 +32,7 @@ INPUTS = ("position", "normal", "material", "depth", "object_id")
 
 class Ssdo(RenderPass):
     name = "ssdo"
+    more_glsl = ("ssdo_blur.glsl",)
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -61,5 +62,5 @@ class Ssdo(RenderPass):
     def run(self, fc: FrameContext) -> None:
         self.scene_call(fc).read(*INPUTS).read_previous("color").write("do_raw").uniforms(
             u_have_prev=int(self.has_previous_color(fc)), **self.params.uniforms()).dispatch()
-        self.call(fc, "ssdo_blur.glsl").read("position", "normal", "material", "do_raw").write("do") \
+        self.call(fc, self.more_glsl[0]).read("position", "normal", "material", "do_raw").write("do") \
             .uniforms(**fc.camera_uniforms).dispatch()
