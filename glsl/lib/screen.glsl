@@ -36,13 +36,6 @@ vec3 clamp_luminance(vec3 v, float cap) {
     return l > cap ? v * (cap / l) : v;
 }
 
-// The neighbour weight of the SSAO and SSDO 3x3 blurs: on the pixel's own surface (its
-// distance from the pixel's tangent plane, in pixel footprints fp) and facing the same way.
-float surface_weight(vec3 n, vec3 p, float fp, vec3 nq, vec3 pq) {
-    float plane = abs(dot(n, pq - p)) / fp;
-    return exp(-plane * plane) * pow(max(dot(n, nq), 0.0), 16.0);
-}
-
 // The 3x3 interleave: nine rotations of one sample pattern, so that a 3x3 box over the
 // result sees all nine (Keller & Heidrich's interleaved sampling). Angle in radians.
 float interleave_angle(ivec2 pixel) {
