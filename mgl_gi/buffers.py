@@ -78,6 +78,7 @@ class BufferPool:
             raise MglGiError(f"unknown precision '{precision}' (choose from {', '.join(PRECISIONS)})")
         self.ctx, self.width, self.height, self.precision = ctx, width, height, precision
         self._specs = dict(specs)
+        self._stored = {n: half_spec(s) if precision == "half" and s.half_ok else s for n, s in self._specs.items()}
         self._textures: dict[str, list] = {}
         self._written: dict[str, int] = {}
         for name in self._specs:
@@ -97,8 +98,7 @@ class BufferPool:
     def spec(self, name: str) -> BufferSpec:
         """The buffer's format in this pool (half where precision="half" and the buffer allows it)."""
         self._known(name)
-        spec = self._specs[name]
-        return half_spec(spec) if self.precision == "half" and spec.half_ok else spec
+        return self._stored[name]
 
     def format_defines(self) -> dict:
         """The #define that tells shaders the image format of the `half_ok` buffers."""
@@ -140,7 +140,7 @@ class BufferPool:
 
     def bytes_per_pixel(self) -> int:
         """The pool's storage per pixel (history buffers twice), in this precision."""
-        return sum(self.spec(n).bytes_per_pixel for n in self._specs)
+        return sum(s.bytes_per_pixel for s in self._stored.values())
 
     def read(self, name: str, previous: bool = False) -> np.ndarray:
         """The buffer as a NumPy array, H x W x C (row 0 at the top), float32 or uint8."""

@@ -62,6 +62,7 @@ class Reflection:
         self.pass_name = pass_name
         self.specs: dict[str, BufferSpec] = {}
         self.accesses: list[Access] = []
+        self._modes: dict[str, set[str]] = {}     # name -> its declared modes (every dispatch asks)
 
     def _add(self, mode: str, names: Iterable[str]) -> "Reflection":
         for n in names:
@@ -69,6 +70,7 @@ class Reflection:
                 raise TypeError(f"{self.pass_name}: a buffer name, not {n!r}")
             if Access(n, mode) not in self.accesses:
                 self.accesses.append(Access(n, mode))
+                self._modes.setdefault(n, set()).add(mode)
         return self
 
     def read(self, *names: str) -> "Reflection":
@@ -110,8 +112,8 @@ class Reflection:
 
     def allows(self, name: str, mode: str) -> bool:
         """Whether the pass declared `name` for this use (an optional read counts as a read)."""
-        modes = (READ, OPTIONAL) if mode == READ else (mode,)
-        return any(a.buffer == name and a.mode in modes for a in self.accesses)
+        declared = self._modes.get(name, ())
+        return mode in declared or (mode == READ and OPTIONAL in declared)
 
 
 @dataclass(frozen=True)

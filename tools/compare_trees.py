@@ -12,6 +12,13 @@ a history pair: `<name>@previous` is the other half, an older checkout's `<name>
 says, per case and buffer, whether the two are equal byte for byte (NaNs compared as bytes)
 and else the largest difference. Buffers only one side has (renamed or new) are listed.
 Exit code 0 when every buffer both sides have is identical, 1 otherwise.
+
+    python tools/compare_trees.py --base /tmp/main_checkout --time [--rounds 5] [--cases ...]
+
+times the cases instead: the two checkouts run alternately, round after round, the first
+of each pair alternating too (so the machine's load hits both alike), each run rendering the case's frames and then --frames
+more (frame 0 compiles and is left out); per case the median over every timed frame of the
+GL-timed pass sum, per side, and their ratio.
 """
 from __future__ import annotations
 
@@ -93,6 +100,48 @@ r.release()
 """
 
 
+# Runs inside the checkout under test: argv = checkout, case JSON, frames to time; prints JSON ms.
+_TIME = r"""
+import json, sys
+tree, spec, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
+sys.path.insert(0, tree)
+import mgl_gi
+from mgl_gi.pipeline import build_passes
+scene_path, kwargs, frames, params = json.loads(spec)
+classes = {p.name: type(p) for p in build_passes(kwargs.get("denoise") or "rnlm")}
+pass_params = {k: classes[k].Params(**v) for k, v in params.items()}
+r = mgl_gi.Renderer(mgl_gi.load_scene(f"{tree}/{scene_path}"), pass_params=pass_params, **kwargs)
+for f in range(n + 1):
+    r.render(f)
+print(json.dumps([s.total_ms for s in r.stats[1:]]))
+r.release()
+"""
+
+
+def time_trees(base: Path, tree: Path, names, rounds: int, frames: int, size=None) -> dict:
+    """{case: {"base": ms, "tree": ms, "ratio": tree / base}}, medians of interleaved runs."""
+    import statistics
+    samples = {n: {"base": [], "tree": []} for n in names}
+    for i in range(rounds):
+        for name in names:
+            scene, kwargs, _frames, params, env = CASES[name]
+            if size:
+                kwargs = {**kwargs, "width": size[0], "height": size[1]}
+            order = (("base", base), ("tree", tree))
+            for side, root in (order if i % 2 == 0 else order[::-1]):     # who goes first alternates
+                proc = subprocess.run([sys.executable, "-c", _TIME, str(root), json.dumps([scene, kwargs, [], params]),
+                                       str(frames)], env={**os.environ, **env, "PYTHONPATH": str(root)},
+                                      capture_output=True, text=True)
+                if proc.returncode != 0:
+                    raise SystemExit(f"{root}: timing {name} failed:\n{proc.stderr[-3000:]}")
+                samples[name][side] += json.loads(proc.stdout.strip().splitlines()[-1])
+    out = {}
+    for name, s in samples.items():
+        b, t = statistics.median(s["base"]), statistics.median(s["tree"])
+        out[name] = {"base_ms": b, "tree_ms": t, "ratio": t / b, "frames_each": len(s["base"])}
+    return out
+
+
 def render_tree(tree: Path, names, out_dir: Path) -> dict[str, Path]:
     paths = {}
     for name in names:
@@ -129,11 +178,25 @@ def main(argv=None) -> int:
     ap.add_argument("--tree", type=Path, default=ROOT, help="the checkout after it (default: this one)")
     ap.add_argument("--cases", default="all", help="quick, all, or a comma-separated list of case names")
     ap.add_argument("--json", type=Path, help="also write the report as JSON")
+    ap.add_argument("--time", action="store_true", help="time the cases (interleaved) instead of comparing images")
+    ap.add_argument("--rounds", type=int, default=5, help="--time: alternations of the two checkouts (default 5)")
+    ap.add_argument("--frames", type=int, default=8, help="--time: timed frames per run (default 8)")
+    ap.add_argument("--size", help="--time: render at WxH instead of the cases' own sizes")
     args = ap.parse_args(argv)
     names = list(CASES) if args.cases == "all" else list(QUICK) if args.cases == "quick" else args.cases.split(",")
     unknown = [n for n in names if n not in CASES]
     if unknown:
         raise SystemExit(f"unknown case(s) {', '.join(unknown)} (cases: {', '.join(CASES)})")
+    if args.time:
+        size = tuple(int(v) for v in args.size.lower().split("x")) if args.size else None
+        report = time_trees(args.base.resolve(), args.tree.resolve(), names, args.rounds, args.frames, size)
+        print(f"{'case':30s} {'base ms':>9s} {'tree ms':>9s} {'tree/base':>9s}  (median GL ms per frame, "
+              f"{args.rounds} interleaved rounds x {args.frames} frames)")
+        for name, r in report.items():
+            print(f"{name:30s} {r['base_ms']:9.2f} {r['tree_ms']:9.2f} {r['ratio']:9.3f}")
+        if args.json:
+            args.json.write_text(json.dumps(report, indent=1))
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         (tmp / "base").mkdir()

@@ -86,6 +86,7 @@ class RenderPass:
             raise MglGiError(f"{self.name}: parameters must be {type(self).__name__}.Params, got {type(params).__name__}")
         self.params = params if params is not None else self.Params()
         self._reflections: dict = {}
+        self._last_reflection = None
 
     @property
     def glsl_file(self) -> str:
@@ -107,9 +108,14 @@ class RenderPass:
         raise NotImplementedError
 
     def reflection(self, fc: FrameContext) -> Reflection:
+        """reflect() for this frame's features and settings (cached: every dispatch asks)."""
+        last = self._last_reflection
+        if last is not None and last[0] is fc.features and last[1] is fc.settings:
+            return last[2]
         key = (fc.features, fc.settings)
         if key not in self._reflections:
             self._reflections[key] = self.reflect(fc.features, fc.settings)
+        self._last_reflection = (fc.features, fc.settings, self._reflections[key])
         return self._reflections[key]
 
     def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):

@@ -108,6 +108,9 @@ class PassParams:
 
     def uniforms(self) -> dict:
         """{uniform name: value} for the fields marked `uniform`, as the field's type (int/float)."""
+        cached = self.__dict__.get("_uniforms")
+        if cached is not None:              # frozen: computed once (every dispatch asks)
+            return dict(cached)
         out = {}
         for f in fields(self):
             u = f.metadata.get("uniform")
@@ -116,4 +119,5 @@ class PassParams:
             v = getattr(self, f.name)
             kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
             out[u if isinstance(u, str) else f"u_{f.name}"] = int(v) if kind in ("int", "bool") else float(v)
-        return out
+        object.__setattr__(self, "_uniforms", out)
+        return dict(out)
