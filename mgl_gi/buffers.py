@@ -97,8 +97,11 @@ class BufferPool:
 
     def spec(self, name: str) -> BufferSpec:
         """The buffer's format in this pool (half where precision="half" and the buffer allows it)."""
-        self._known(name)
-        return self._stored[name]
+        try:
+            return self._stored[name]
+        except KeyError:
+            self._known(name)
+            raise
 
     def format_defines(self) -> dict:
         """The #define that tells shaders the image format of the `half_ok` buffers."""
@@ -106,8 +109,11 @@ class BufferPool:
 
     def __getitem__(self, name: str):
         """This frame's texture of the buffer."""
-        self._known(name)
-        return self._textures[name][0]
+        try:
+            return self._textures[name][0]
+        except KeyError:
+            self._known(name)
+            raise
 
     def previous(self, name: str):
         """The texture holding last frame's contents: a history buffer's other half, any
