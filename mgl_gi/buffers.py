@@ -56,6 +56,11 @@ class BufferSpec:
         """Storage per pixel, both textures of a history pair counted."""
         return self.channels * _BYTES[self.dtype] * (2 if self.history else 1)
 
+    @property
+    def readback_bytes_per_pixel(self) -> int:
+        """Bytes per pixel of reading it back once (BufferPool.read: float32, or uint8 for 8 bit)."""
+        return self.channels * (1 if self.dtype == "f1" else 4)
+
 
 def half_spec(spec: BufferSpec) -> BufferSpec:
     """The half-float version of a buffer: rgba16f, NumPy float16 (about 3 significant digits, max 65504)."""
@@ -144,9 +149,12 @@ class BufferPool:
     def forget_writes(self) -> None:
         self._written.clear()
 
-    def bytes_per_pixel(self) -> int:
-        """The pool's storage per pixel (history buffers twice), in this precision."""
-        return sum(s.bytes_per_pixel for s in self._stored.values())
+    def bytes_per_pixel(self, names=None) -> tuple[int, int]:
+        """(bytes per pixel of these buffers on the GL side, history pairs twice, bytes per pixel
+        of reading each back once as `read` returns it: float32, or uint8 for 8-bit buffers).
+        `names` left as None: the whole pool; names outside it are skipped."""
+        specs = [self._stored[n] for n in (self._stored if names is None else set(names)) if n in self._stored]
+        return sum(s.bytes_per_pixel for s in specs), sum(s.readback_bytes_per_pixel for s in specs)
 
     def read(self, name: str, previous: bool = False) -> np.ndarray:
         """The buffer as a NumPy array, H x W x C (row 0 at the top), float32 or uint8."""

@@ -184,9 +184,14 @@ class FrameGraph:
         return out
 
     def bytes_per_pixel(self, precision: str = "full") -> int:
+        """Storage per pixel of every buffer of the graph (history pairs twice) in this precision."""
         from .buffers import half_spec
         return sum((half_spec(s) if precision == "half" and s.half_ok else s).bytes_per_pixel
                    for s in self.specs.values())
+
+    def readback_bytes_per_pixel(self) -> int:
+        """Bytes per pixel of reading every buffer back once (float32, or uint8 for 8-bit ones)."""
+        return sum(s.readback_bytes_per_pixel for s in self.specs.values())
 
 
 class History:

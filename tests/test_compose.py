@@ -16,6 +16,7 @@ from mgl_gi.passes.compose import Compose
 from mgl_gi.resources import glsl_dir
 from mgl_gi.tonemap import TONEMAP_NAMES, TONEMAPS
 
+from gl_backends import on_both_backends
 from oracle_support import render_gl, scene, with_lights
 
 W, H = 32, 18
@@ -45,6 +46,7 @@ CASES = [("01-clamp-ev0", "clamp", 0.0), ("02-clamp-ev+1.5", "clamp", 1.5), ("03
          ("04-reinhard-ev-1", "reinhard", -1.0), ("05-aces-ev0", "aces", 0.0), ("06-aces-ev+2", "aces", 2.0)]
 
 
+@on_both_backends
 @pytest.mark.parametrize("case,tm,ev", CASES, ids=[c[0] for c in CASES])
 def test_tonemap_exposure_srgb_match_oracle(gl_ctx, case, tm, ev):
     """color equals the path tracer's radiance (no denoiser: nothing to remodulate), to float32

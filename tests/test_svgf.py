@@ -25,6 +25,8 @@ from mgl_gi.pipeline import Pipeline
 
 from scenes import glossy_sphere
 
+from gl_backends import on_both_backends
+
 H, W = 24, 40
 
 
@@ -287,6 +289,7 @@ def test_atrous_bad_feedback_tap_is_a_clear_error(gl_ctx):
 
 # ---------------------------------------------------------- the chain, real data ------
 
+@on_both_backends
 def test_svgf_chain_on_path_traced_frames_matches_oracle(gl_ctx):
     """Three frames of a moving camera: the GL passes against the oracle chain fed with the
     same noisy path-traced buffers and the G-buffer (real motion vectors and silhouettes)."""
