@@ -200,9 +200,9 @@ def test_gpu_memory_query_reaches_the_driver(gl_ctx):
 
 @pytest.mark.parametrize("denoise", ["rnlm", "svgf", "none"])
 def test_memory_estimate_covers_the_buffers_made(gl_ctx, denoise):
-    """The estimate counts the buffers the selected passes declare. Measured: 1.02-1.08x the
-    pool actually made (it counts ssao/ssdo buffers declared but, switched off, never made);
-    1.25x bounds that, and below 1x would let a render pass the check and fail later."""
+    """The estimate counts the buffers the selected passes declare, which is the pool they
+    make (the frame graph's specs) plus the fragment entry's framebuffer byte; 1.25x bounds
+    it, and below 1x would let a render pass the check and fail later."""
     r = mgl_gi.Renderer(str(CORNELL), width=32, height=18, denoise=denoise, ctx=gl_ctx)
     device, _, _ = r.pipeline.memory_needed()
     r.render(0)
