@@ -119,8 +119,8 @@ def builtin_scene_names() -> list[str]:
 
 def shared_options(default_scene: str) -> argparse.ArgumentParser:
     """The parent parser of `render` and `view` (argparse `parents=[...]`)."""
-    from .passes.compose import TONEMAPS
     from .scene.model import RenderSettings
+    from .tonemap import DEFAULT_TONEMAP, TONEMAP_NAMES
     d = RenderSettings()
     p = argparse.ArgumentParser(add_help=False)
     p.add_argument("scene", nargs="?", default=None,
@@ -150,8 +150,8 @@ def shared_options(default_scene: str) -> argparse.ArgumentParser:
                    help="random point in the pixel per sample, a box filter (default: on when spp > 1)")
     g.add_argument("--exposure", type=limited("exposure"), default=0.0,
                    help=limit_help("exposure", "exposure in stops of the displayed image", "0"))
-    g.add_argument("--tonemap", choices=tuple(TONEMAPS), default="clamp",
-                   help="tone map of the displayed image (default clamp)")
+    g.add_argument("--tonemap", choices=TONEMAP_NAMES, default=DEFAULT_TONEMAP,
+                   help=f"tone map of the displayed image (default {DEFAULT_TONEMAP})")
     p.add_argument("--quiet", "-q", action="store_true",
                    help="print only errors and warnings (no progress bar, no summary)")
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,

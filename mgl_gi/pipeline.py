@@ -19,6 +19,7 @@ that run, and their GL-timed milliseconds, are reported per frame.
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -29,11 +30,12 @@ from typing import Any
 import numpy as np
 
 from . import capacity
-from .buffers import BUFFERS, BufferPool
+from .buffers import BufferPool
 from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
+from .graph import FrameGraph, History
 from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
@@ -134,8 +136,12 @@ class Pipeline:
             if self.free_camera:    # select the reprojecting passes even if the file's camera is still
                 self.features = replace(self.features, has_motion=True)
             self.passes = [p for p in passes if p.needed(self.features, self.settings)]
-            self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.settings.precision)
-            self._check_capacity()
+            self.graph = FrameGraph(self.passes, self.features, self.settings)    # refuses a broken graph
+            self._check_capacity()                # before the pool allocates the graph's buffers
+            self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.graph.specs,
+                                      self.settings.precision)
+            self.histories = {name: History(name, self.buffers, names)
+                              for name, names in self.graph.histories().items()}
             self.shaders = self.shaders or ShaderCache(self.ctx)
             self.timer = PassTimer(self.ctx)
         except BaseException:
@@ -145,20 +151,15 @@ class Pipeline:
         self._ssbos: dict[int, object] = {}
         self._uploaded: dict[int, object] = {}
         self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
-        self._state: dict = {}
-
-    def buffer_names(self) -> set[str]:
-        """The buffers the selected passes declare (they are created on first use)."""
-        return {"color", "display"} | {n for p in self.passes for n in tuple(p.reads) + tuple(p.writes)}
 
     def memory_needed(self) -> tuple[int, int, str]:
-        """(bytes of the image buffers, bytes of reading each back once, a description): an
-        estimate from the buffers the selected passes declare, plus the fragment entry's
-        8-bit framebuffer."""
-        names = self.buffer_names()
-        stored, readback = self.buffers.bytes_per_pixel(names)
+        """(bytes of the image buffers, bytes of reading each back once, a description): the
+        buffers the frame graph declares (history pairs twice), plus the fragment entry's 8-bit
+        framebuffer."""
+        g = self.graph
+        stored, readback = g.bytes_per_pixel(self.settings.precision), g.readback_bytes_per_pixel()
         pixels = self.settings.width * self.settings.height
-        return pixels * (stored + 1), pixels * readback, f"{len(names)} buffers, {stored + 1} bytes a pixel"
+        return pixels * (stored + 1), pixels * readback, f"{len(g.specs)} buffers, {stored + 1} bytes a pixel"
 
     def _check_capacity(self):
         from .gl.memory import gpu_memory_free
@@ -239,8 +240,8 @@ class Pipeline:
         textures = {"u_mesh_textures": self._texture_array} if getattr(self, "_texture_array", None) else {}
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
-                            {**self.features.defines(), **self.buffers.format_defines()}, self._state,
-                            progress, textures)
+                            defines={**self.features.defines(), **self.buffers.format_defines()},
+                            histories=self.histories, progress=progress, scene_textures=textures)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
                      previous_camera: m.CameraState | None = None, progress=None) -> FrameStats:
@@ -268,7 +269,9 @@ class Pipeline:
 
     def reset_history(self):
         """Forgets the temporal state: the next frame starts the history afresh."""
-        self._state.clear()
+        for h in self.histories.values():
+            h.reset()
+        self.buffers.forget_writes()
 
     def allow_camera_motion(self) -> None:
         """The caller drives the camera from now on (render_frame(camera=...)): select the
@@ -277,6 +280,11 @@ class Pipeline:
         if not self.features.has_motion:
             self.free_camera = True
             self.features = replace(self.features, has_motion=True)
+            graph = FrameGraph(self.passes, self.features, self.settings)
+            if graph.specs != self.graph.specs or graph.histories() != self.graph.histories():
+                raise MglGiError("a camera from code needs the moving-camera frame graph, which declares other "
+                                 "buffers than this scene's still one: make the Pipeline with free_camera=True")
+            self.graph = graph
             self.reset_history()
 
     def release(self):
@@ -376,10 +384,11 @@ class Renderer:
         """
         if isinstance(aovs, str):
             aovs = (aovs,)
-        unknown = [a for a in aovs if a not in BUFFERS]
+        known = known_buffers()
+        unknown = [a for a in aovs if a not in known]
         if unknown:
             raise MglGiError(f"aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
-                             f"(known: {', '.join(sorted(BUFFERS))})")
+                             f"(known: {', '.join(sorted(known))})")
         if self.pipeline._released:
             raise MglGiError("this Renderer was released: make a new one to render again")
         if frame is None:
@@ -416,7 +425,7 @@ class Renderer:
         displayed sRGB image, .npy the linear beauty. `out` (what render() returned) saves
         reading buffers back again. Atomic: nothing half-written; errors are one line."""
         from .output import write_frame
-        unknown = [a for a in extra_aovs if a not in BUFFERS]
+        unknown = [a for a in extra_aovs if a not in known_buffers()]
         if unknown:
             raise MglGiError(f"extra_aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
                              f"(for example: {', '.join(EXTRA_AOVS)})")
@@ -485,6 +494,23 @@ class Renderer:
     def __exit__(self, *exc) -> bool:
         self.release()
         return False
+
+
+@functools.lru_cache(maxsize=1)
+def known_buffers() -> frozenset[str]:
+    """Every buffer some pass of some frame graph declares (the names an AOV may have)."""
+    from dataclasses import fields as dc_fields
+    from .scene.features import SceneFeatures
+    everything = SceneFeatures(**{f.name: True for f in dc_fields(SceneFeatures)})
+    names = set()
+    for denoise in DENOISERS:
+        if denoise == "oidn":                 # defines no buffer (and needs pyoidn to be built)
+            continue
+        settings = FrameSettings(1, 1, 1, 1, 0, False, denoise)
+        on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)} if denoise == "rnlm" else None
+        for p in build_passes(denoise, on):
+            names |= set(p.reflect(everything, settings).specs)
+    return frozenset(names)
 
 
 def _as_scene(scene) -> m.Scene:

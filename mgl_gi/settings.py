@@ -127,13 +127,13 @@ def check_render_settings(render) -> None:
 def check_frame_settings(fs) -> None:
     """Checks every field of a FrameSettings (made by `frame_settings` or by hand)."""
     from .buffers import PRECISIONS
-    from .passes.compose import TONEMAPS
+    from .tonemap import TONEMAP_NAMES
     check_render_settings(fs)
     check("exposure", fs.exposure)
     if not (isinstance(fs.jitter, bool) or type(fs.jitter).__name__ == "bool_"):
         raise MglGiError(f"jitter: expected True, False or None (the rule: on when spp > 1), found {fs.jitter!r}")
     _choice("denoiser", fs.denoise, DENOISERS)
-    _choice("tone map", fs.tonemap, tuple(TONEMAPS))
+    _choice("tone map", fs.tonemap, TONEMAP_NAMES)
     _choice("precision", fs.precision, PRECISIONS)
 
 
