@@ -49,6 +49,7 @@ class FrameContext:
     defines: dict = field(default_factory=dict)   # the features' #defines, shared by all passes
     histories: dict = field(default_factory=dict) # pass name -> graph.History (temporal passes)
     progress: Any = None                          # called after each path-traced sample, if set
+    scene_textures: dict = field(default_factory=dict)   # sampler uniform -> texture of the scene (mesh textures)
     ran: list = field(default_factory=list)       # the passes that have dispatched this frame, in order
 
     def note_ran(self, pass_name: str) -> None:
@@ -135,6 +136,8 @@ class RenderPass:
         call = self.call(fc, glsl_file, extra)
         for binding, buf in fc.scene_buffers.items():
             call.storage(binding, buf)
+        for uniform, texture in fc.scene_textures.items():
+            call.read_texture(uniform, texture)
         return call.uniforms(**fc.scene_uniforms, **fc.camera_uniforms)
 
     def host_buffers(self, fc: FrameContext) -> HostBuffers:

@@ -36,8 +36,9 @@ class Pathtrace(RenderPass):
 
     def reflect(self, features, settings) -> Reflection:
         r = Reflection(self.name)
-        if not settings.jitter:           # the G-buffer is the first hit (geo_normal: meshes only)
-            r.read("position", "normal", "object_id", *(("geo_normal",) if features.has_mesh else ()))
+        if not settings.jitter:           # the G-buffer is the first hit (geo_normal, material_id: meshes only;
+            mesh = ("geo_normal", "material_id") if features.has_mesh else ()      # albedo: the textured one)
+            r.read("position", "normal", "object_id", *mesh, *(("albedo",) if features.num_textures else ()))
         return r.write(*RADIANCE)         # read back and accumulated over the frame's samples
 
     def run(self, fc: FrameContext) -> None:

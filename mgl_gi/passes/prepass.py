@@ -36,6 +36,9 @@ GBUFFER = (
 GEO_NORMAL = BufferSpec("geo_normal", "rgba16f", "geometric normal facing the camera (ray offsets); differs "
                         "from `normal` on smooth-shaded meshes; scenes with meshes only")
 
+MATERIAL_ID = BufferSpec("material_id", "r32f", "index of the hit's material (a mesh part's, or the object's); "
+                         "-1 on the sky; scenes with meshes only")
+
 MESH_PRIMARY = ("auto", "raster", "ray")
 
 
@@ -68,7 +71,7 @@ class Prepass(RenderPass):
         return {"MESH_RASTER": 1} if features.has_mesh and self._rasterize else {}
 
     def reflect(self, features, settings) -> Reflection:
-        return Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL,) if features.has_mesh else ()))
+        return Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL, MATERIAL_ID) if features.has_mesh else ()))
 
     def run(self, fc: FrameContext) -> None:
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
