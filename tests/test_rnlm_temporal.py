@@ -65,18 +65,17 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
                        static=not fc.features.has_motion, has_specular=fc.features.has_specular)
     for name in ("history_diffuse", "history_specular", "history_moments", "history_length", "variance"):
         got = pipe.read(name)
-        frac = close_fraction(got, want[name + "_next"], RTOL, ATOL)
+        frac = close_fraction(got, want[name], RTOL, ATOL)
         assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
     frac = close_fraction(pipe.read("confidence"), want["confidence"], RTOL, 1e-4)
     assert frac >= MIN_FRACTION, f"{case}: confidence agrees on {frac:.3%}"
-    np.testing.assert_allclose(pipe.read("history_geometry"), want["history_geometry_next"], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(pipe.read("history_geometry"), want["history_geometry"], rtol=1e-6, atol=1e-6)
     # history_normal is half precision: 2^-11 relative.
-    np.testing.assert_allclose(pipe.read("history_normal"), want["history_normal_next"], rtol=1e-3, atol=1e-3)
+    np.testing.assert_allclose(pipe.read("history_normal"), want["history_normal"], rtol=1e-3, atol=1e-3)
     # The guide (second dispatch) from the new history.
     g = oracle.guide(pipe.read("history_diffuse"), pipe.read("history_specular"), pipe.read("variance"),
                      pipe.read("history_geometry"), pipe.read("history_normal"), rt.params.block_radius)
     np.testing.assert_allclose(pipe.read("rnlm_guide"), g, rtol=1e-4, atol=1e-7)
-    pipe.release()
 
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):
@@ -100,7 +99,6 @@ def test_static_recursion_is_the_running_mean(gl_ctx, room):
     # Each frame adds ~1e-7 relative rounding to the running mean; 6 frames stay below 1e-5.
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
     np.testing.assert_array_equal(pipe.read("history_length")[..., 0][hit], 6.0)
-    pipe.release()
 
 
 def test_history_cap_under_motion(gl_ctx, room):
@@ -110,7 +108,6 @@ def test_history_cap_under_motion(gl_ctx, room):
     for f in range(7):
         render(pipe, f)
     assert pipe.read("history_length")[..., 0].max() <= 4.0 + 1e-6
-    pipe.release()
 
 
 def test_without_reuse_the_history_never_grows(gl_ctx, room):
@@ -123,8 +120,6 @@ def test_without_reuse_the_history_never_grows(gl_ctx, room):
     render(fresh, 3)
     np.testing.assert_array_equal(pipe.read("history_length"), fresh.read("history_length"))
     assert pipe.read("history_length").max() <= 1.0          # one frame, not four
-    pipe.release()
-    fresh.release()
 
 
 def test_bad_params_are_one_line_errors():

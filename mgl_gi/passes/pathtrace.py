@@ -3,8 +3,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..scene.light_selection import resolve_light_selection
+from ..buffers import BufferSpec
+from ..graph import Reflection
+from ..scene.light_selection import LIGHT_SELECTIONS, resolve_light_selection
 from .base import FrameContext, RenderPass, SdfParams
+from .params import one_of, param
+
+# The path tracer's outputs, averaged over the frame's samples (DESIGN.md's AOV names).
+RADIANCE = (
+    BufferSpec("diffuse", "rgba32f", "demodulated matte radiance (eq. 7)", half_ok=True),
+    BufferSpec("specular", "rgba32f", "demodulated glossy radiance (eq. 8)", half_ok=True),
+    BufferSpec("emission", "rgba32f", "emitted radiance at the primary hit, or the sky", half_ok=True),
+    BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True),
+)
 
 GOLDEN = 0x9E3779B9
 
@@ -16,16 +27,11 @@ def seed_hash(seed: int) -> int:
 
 class Pathtrace(RenderPass):
     name = "pathtrace"
-    reads = ("position", "normal", "object_id", "geo_normal")   # geo_normal: meshes only
-    writes = ("diffuse", "specular", "emission", "radiance")
 
     @dataclass(frozen=True)
     class Params(SdfParams):
-        # How NEE picks a light (mgl_gi/scene/light_selection.py): auto, uniform, power, importance.
-        light_selection: str = "auto"
-
-        def __post_init__(self):
-            resolve_light_selection(self.light_selection, 0)      # an unknown name fails here
+        # How NEE picks a light (mgl_gi/scene/light_selection.py): a #define, not a uniform.
+        light_selection: str = param("auto", one_of(*LIGHT_SELECTIONS))
 
     def defines(self, features, settings) -> dict:
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
@@ -36,12 +42,20 @@ class Pathtrace(RenderPass):
             d["LIGHT_COUNT"] = features.num_lights      # the selection loop's bound, as a constant
         return d
 
+    def reflect(self, features, settings) -> Reflection:
+        r = Reflection(self.name)
+        if not settings.jitter:           # the G-buffer is the first hit (geo_normal, material_id: meshes only;
+            mesh = ("geo_normal", "material_id") if features.has_mesh else ()      # albedo: the textured one)
+            r.read("position", "normal", "object_id", *mesh, *(("albedo",) if features.num_textures else ()))
+        return r.write(*RADIANCE)         # read back and accumulated over the frame's samples
+
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
+        r = self.reflection(fc)
         for sample in range(s.spp):
-            self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, *self.writes).uniforms(
+            self.scene_call(fc).read(*r.reads).write(*r.writes).uniforms(
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
-                u_seed_hash=seed_hash(s.seed), **self.params.sdf_uniforms()).dispatch(s.width, s.height)
+                u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             if fc.progress is not None:
                 fc.ctx.finish()
                 fc.progress()

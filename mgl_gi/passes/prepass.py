@@ -3,10 +3,11 @@
 Triangle meshes are either rasterized (`mesh_primary = "raster"`, the paper's hybrid:
 glsl/prepass_raster.glsl draws a visibility buffer, prepass.glsl resolves it and merges it
 by depth with the ray-traced shapes) or traced through their BVH like every other shape
-(`"ray"`). The default, `"auto"`, keeps whichever is faster: tools/bench_bvh.py measured
-the rasterizer's cost growing with the triangle count and the BVH's with the pixel count
-(barely with triangles), crossing near 0.7 triangles per pixel on llvmpipe (320x180:
-16k triangles raster 0.91x the time of rays, 64k 1.16x, 1M 7x; 160x90: 1k 0.37x).
+(`"ray"`). The default, `"auto"`, keeps whichever is faster: the rasterizer's cost grows
+with the triangle count and the BVH's with the pixel count (barely with triangles), so
+"auto" rasterizes up to `raster_max_triangles_per_pixel` triangles per pixel, where
+tools/bench_bvh.py found the two crossing on llvmpipe (it prints the ratios per size and
+triangle count; rerun it to move the default on another machine).
 """
 from __future__ import annotations
 
@@ -15,32 +16,45 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..buffers import BufferSpec, register_buffer
+from ..buffers import BufferSpec
 from ..errors import ShaderError
 from ..gl.preprocess import preprocess
+from ..graph import Reflection
 from .base import FrameContext, RenderPass, SdfParams
+from .params import at_least, one_of, param
 
-register_buffer(BufferSpec("geo_normal", 4, "f2", "rgba16f",
-                           "geometric normal facing the camera (ray offsets); differs from `normal` "
-                           "on smooth-shaded meshes; written only for scenes with meshes"))
+# The G-buffer (DESIGN.md's AOV names).
+GBUFFER = (
+    BufferSpec("position", "rgba32f", "world position; w = 1 on a hit, 0 on the sky"),
+    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
+    BufferSpec("depth", "r32f", "view-space z, positive in front; 0 on the sky"),
+    BufferSpec("albedo", "rgba32f", "base colour"),
+    BufferSpec("material", "rgba32f", "roughness, metallic, specular, glossy flag"),
+    BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
+    BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
+)
+GEO_NORMAL = BufferSpec("geo_normal", "rgba16f", "geometric normal facing the camera (ray offsets); differs "
+                        "from `normal` on smooth-shaded meshes; scenes with meshes only")
+
+MATERIAL_ID = BufferSpec("material_id", "r32f", "index of the hit's material (a mesh part's, or the object's); "
+                         "-1 on the sky; scenes with meshes only")
 
 MESH_PRIMARY = ("auto", "raster", "ray")
 
 
 class Prepass(RenderPass):
     name = "prepass"
-    reads = ()
-    writes = ("position", "normal", "depth", "albedo", "material", "motion", "object_id", "geo_normal")
+    more_glsl = ("prepass_raster.glsl",)           # MeshRasterizer's vertex and fragment shaders
 
     @dataclass(frozen=True)
     class Params(SdfParams):
-        mesh_primary: str = "auto"     # how primary rays find meshes: "raster", "ray" (BVH) or "auto"
-        raster_max_triangles_per_pixel: float = 0.7   # "auto" rasterizes up to this many (llvmpipe)
+        # how primary rays find meshes: "raster", "ray" (BVH) or "auto"
+        mesh_primary: str = param("auto", one_of(*MESH_PRIMARY))
+        # "auto" rasterizes up to this many triangles per pixel (llvmpipe's crossover, module doc)
+        raster_max_triangles_per_pixel: float = param(0.7, at_least(0.0))
 
     def __init__(self, params=None):
         super().__init__(params)
-        if self.params.mesh_primary not in MESH_PRIMARY:
-            raise ValueError(f"prepass: mesh_primary must be one of {MESH_PRIMARY}, not {self.params.mesh_primary!r}")
         self._raster = None
         self._rasterize = self.params.mesh_primary == "raster"
 
@@ -56,16 +70,17 @@ class Prepass(RenderPass):
     def defines(self, features, settings) -> dict:
         return {"MESH_RASTER": 1} if features.has_mesh and self._rasterize else {}
 
+    def reflect(self, features, settings) -> Reflection:
+        return Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL, MATERIAL_ID) if features.has_mesh else ()))
+
     def run(self, fc: FrameContext) -> None:
-        s = fc.settings
-        writes = self.writes if fc.features.has_mesh else tuple(w for w in self.writes if w != "geo_normal")
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
         call = self.scene_call(fc)
         if self._rasterize:
             if self._raster is None or self._raster.ctx is not fc.ctx:
                 self._raster = MeshRasterizer(fc.ctx, fc.defines)
-            call.read_as("u_visibility", self._raster.draw(fc))
-        call.write(fc.buffers, *writes).uniforms(**self.params.sdf_uniforms()).dispatch(s.width, s.height)
+            call.read_texture("u_visibility", self._raster.draw(fc))
+        call.write(*self.reflection(fc).writes).uniforms(**self.params.uniforms()).dispatch()
 
 
 class MeshRasterizer:
@@ -78,7 +93,7 @@ class MeshRasterizer:
         for stage in ("VERTEX_STAGE", "FRAGMENT_STAGE"):
             d = dict(defines)
             d[stage] = 1
-            sources[stage] = preprocess("prepass_raster.glsl", d)
+            sources[stage] = preprocess(Prepass.more_glsl[0], d)
         try:
             self.program = ctx.program(vertex_shader=sources["VERTEX_STAGE"][0],
                                        fragment_shader=sources["FRAGMENT_STAGE"][0])

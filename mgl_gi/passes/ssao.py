@@ -1,48 +1,45 @@
-"""Stage 5: SSAO on matte surfaces, 3x3 filtered (glsl/ssao.glsl; oracle: oracle/ssao.py).
+"""Stage 5: SSAO on matte surfaces, 3x3 filtered (oracle: oracle/ssao.py).
+
+Two dispatches: glsl/ssao.glsl samples the hemisphere into `ao_raw` (oracle `raw`), and
+glsl/ssao_blur.glsl filters it with a 3x3 geometry-aware box into `ao` (oracle `blur`).
 
 How it enters the estimate: as a guide of the spatial RNLM (rnlm_spatial, use_ao), which
 averages a neighbour's diffuse radiance rescaled by (ao_i / ao_j)^s, s = 1 / (1 + n) for a
 history of n frames: the occlusion estimate shapes the result only where the temporal
 confidence is low (the paper's suggestion), so contact shadows are not blurred away there.
 
-It is an option, off by default, because it does not earn its cost (tools/eval_paper_claim.py
---ablation, paper_room at 160x90 against 4096 spp): relMSE -0.07% along the camera path
-(1 spp after 10 frames of history), -1.0% on a frame without history; it costs ~13 ms at
-320x180 on llvmpipe plus ~8 ms more in rnlm_spatial, against ~60 ms for the whole filter.
-Applied at full strength (no confidence weighting) it raised the path's relMSE by 3.7%;
-as an edge-stopping feature instead of a ratio (guide_mode="weight"), by 1.3%.
+It is an option, off by default, because it does not earn its cost: along paper_room's
+camera path it lowers the error by a fraction of a percent (most on a frame without history)
+for a sizeable share of the filter's time; the README's results (the sweep's rnlm+ao/do row)
+give both, `tools/eval_paper_claim.py --ablation` the error and `tools/bench_reconstruction.py`
+the cost. Applied at full strength (no confidence weighting), or as an edge-stopping
+feature instead of a ratio (guide_mode="weight"), it raised the error (the same ablation
+tool, variant guides_as_weights): hence the confidence-weighted ratio.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..buffers import BufferSpec, register_buffer
-from ..errors import MglGiError
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, boolean, integer, param, positive
 
-register_buffer(BufferSpec("ao_raw", 1, "f4", "r32f", "SSAO before its 3x3 filter"))
-register_buffer(BufferSpec("ao", 1, "f4", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces)"))
+AO_RAW = BufferSpec("ao_raw", "r32f", "SSAO before its 3x3 filter")
+AO = BufferSpec("ao", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces)")
 
 
 class Ssao(RenderPass):
     name = "ssao"
-    reads = ("position", "normal", "material", "depth")
-    writes = ("ao",)
+    more_glsl = ("ssao_blur.glsl",)
 
     @dataclass(frozen=True)
-    class Params:
-        enabled: bool = False     # an option: measured, it does not lower the error for its cost (module doc)
-        samples: int = 8          # hemisphere samples per pixel (x9 through the 3x3 interleave)
-        radius: float = 0.5       # metres
-        bias: float = 0.05        # depth bias, fraction of the radius
-
-        def __post_init__(self):
-            if not (isinstance(self.samples, int) and 1 <= self.samples <= 64):
-                raise MglGiError(f"ssao.samples: expected an integer in 1..64, got {self.samples!r}")
-            if not self.radius > 0:
-                raise MglGiError(f"ssao.radius: expected a number > 0, got {self.radius!r}")
-            if not self.bias >= 0:
-                raise MglGiError(f"ssao.bias: expected a number >= 0, got {self.bias!r}")
+    class Params(PassParams):
+        # an option: measured, it does not lower the error for its cost (module doc)
+        enabled: bool = param(False, boolean)
+        samples: int = param(8, integer(1, 64))                  # hemisphere samples per pixel (x9: 3x3 interleave)
+        radius: float = param(0.5, positive, uniform=True)       # metres
+        bias: float = param(0.05, at_least(0.0), uniform=True)   # depth bias, fraction of the radius
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.enabled and features.has_matte
@@ -50,14 +47,13 @@ class Ssao(RenderPass):
     def defines(self, features, settings) -> dict:
         return {"SAMPLES": self.params.samples}
 
+    def reflect(self, features, settings) -> Reflection:
+        return (Reflection(self.name).read("position", "normal", "material", "depth").write(AO_RAW)
+                .read("ao_raw").write(AO))           # the 3x3 filter: a second dispatch
+
     def run(self, fc: FrameContext) -> None:
-        s, p = fc.settings, self.params
         cam = fc.camera_uniforms
-        self.program(fc).call().read(fc.buffers, *self.reads).write(fc.buffers, "ao_raw").uniforms(
-            **cam, u_radius=p.radius, u_bias=p.bias).dispatch(s.width, s.height)
-        d = dict(fc.defines)
-        d.update(self.defines(fc.features, fc.settings))
-        d["BLUR"] = 1
-        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "position", "normal", "material", "ao_raw") \
-            .write(fc.buffers, "ao").uniforms(**cam).dispatch(s.width, s.height)
-        fc.state["ssao_frame"] = fc.frame
+        self.call(fc).read("position", "normal", "material", "depth").write("ao_raw") \
+            .uniforms(**cam, **self.params.uniforms()).dispatch()
+        self.call(fc, self.more_glsl[0]).read("position", "normal", "material", "ao_raw").write("ao") \
+            .uniforms(**cam).dispatch()

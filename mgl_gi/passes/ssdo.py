@@ -1,53 +1,48 @@
-"""Stage 6: SSDO on glossy surfaces, along the specular lobe (glsl/ssdo.glsl; oracle: oracle/ssdo.py).
+"""Stage 6: SSDO on glossy surfaces, along the specular lobe (oracle: oracle/ssdo.py).
+
+Two dispatches: glsl/ssdo.glsl marches the lobe's directions into `do_raw` (oracle `raw`),
+and glsl/ssdo_blur.glsl filters it with a 3x3 geometry-aware box into `do` (oracle `blur`).
 
 How it enters the estimate: as a guide of the spatial RNLM's specular filter (rnlm_spatial,
 use_do): a glossy neighbour's specular is rescaled by (lum(do_i) / lum(do_j))^s,
 s = 1 / (1 + n), so where the history is short the filter averages reflected radiance
 relative to what the screen says is reflected there. Its one-bounce radiance comes from the
 previous frame's `color`, so it runs before compose; without a previous frame it gives no
-estimate (sky visibility alone raised the first frame's relMSE by 1.6%).
+estimate (sky visibility alone, measured, raised the first frame's error).
 
-It is an option, off by default, because it does not earn its cost (tools/eval_paper_claim.py
---ablation, paper_room at 160x90 against 4096 spp): relMSE -0.05% along the camera path,
--0.11% together with SSAO; it costs ~12 ms at 320x180 on llvmpipe plus the guide's share of
-rnlm_spatial's extra ~17 ms.
+It is an option, off by default, because it does not earn its cost: along paper_room's
+camera path it changes the error by well under a percent, alone or with SSAO, for its own
+dispatches and the guide's share of rnlm_spatial; the README's results (the sweep's
+rnlm+ao/do row) give both, `tools/eval_paper_claim.py --ablation` (with_ssdo,
+with_ssao_ssdo) the error and `tools/bench_reconstruction.py` the cost.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..buffers import BufferSpec, register_buffer
-from ..errors import MglGiError
+from ..buffers import BufferSpec
+from ..graph import Reflection
 from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, boolean, integer, param, positive
 
-register_buffer(BufferSpec("do_raw", 4, "f4", "rgba32f", "SSDO before its 3x3 filter"))
-register_buffer(BufferSpec("do", 4, "f4", "rgba32f", "SSDO: mean incoming radiance along the specular lobe, unoccluded fraction"))
+DO_RAW = BufferSpec("do_raw", "rgba32f", "SSDO before its 3x3 filter")
+DO = BufferSpec("do", "rgba32f", "SSDO: mean incoming radiance along the specular lobe, unoccluded fraction")
+INPUTS = ("position", "normal", "material", "depth", "object_id")
 
 
 class Ssdo(RenderPass):
     name = "ssdo"
-    reads = ("position", "normal", "material", "depth", "object_id", "color")
-    writes = ("do",)
+    more_glsl = ("ssdo_blur.glsl",)
 
     @dataclass(frozen=True)
-    class Params:
-        enabled: bool = False     # an option: measured, it does not lower the error for its cost (module doc)
-        samples: int = 8          # lobe directions per pixel (x9 through the 3x3 interleave)
-        steps: int = 6            # screen-space march steps per direction
-        radius: float = 1.0       # metres
-        thickness: float = 0.3    # metres
-        bias: float = 0.02        # start offset along the normal, fraction of the radius
-
-        def __post_init__(self):
-            for f, hi in (("samples", 64), ("steps", 32)):
-                v = getattr(self, f)
-                if not (isinstance(v, int) and 1 <= v <= hi):
-                    raise MglGiError(f"ssdo.{f}: expected an integer in 1..{hi}, got {v!r}")
-            for f in ("radius", "thickness"):
-                if not getattr(self, f) > 0:
-                    raise MglGiError(f"ssdo.{f}: expected a number > 0, got {getattr(self, f)!r}")
-            if not self.bias >= 0:
-                raise MglGiError(f"ssdo.bias: expected a number >= 0, got {self.bias!r}")
+    class Params(PassParams):
+        # an option: measured, it does not lower the error for its cost (module doc)
+        enabled: bool = param(False, boolean)
+        samples: int = param(8, integer(1, 64))                  # lobe directions per pixel (x9: 3x3 interleave)
+        steps: int = param(6, integer(1, 32))                    # screen-space march steps per direction
+        radius: float = param(1.0, positive, uniform=True)       # metres
+        thickness: float = param(0.3, positive, uniform=True)    # metres
+        bias: float = param(0.02, at_least(0.0), uniform=True)   # start offset along the normal, fraction of the radius
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.enabled and features.has_glossy and features.has_specular
@@ -55,16 +50,17 @@ class Ssdo(RenderPass):
     def defines(self, features, settings) -> dict:
         return {"SAMPLES": self.params.samples, "STEPS": self.params.steps}
 
+    def reflect(self, features, settings) -> Reflection:
+        return (Reflection(self.name).read(*INPUTS).read_previous("color").write(DO_RAW)
+                .read("do_raw").write(DO))           # the 3x3 filter: a second dispatch
+
+    def has_previous_color(self, fc: FrameContext) -> bool:
+        """Whether `color` holds the previous frame (a still scene: any earlier frame)."""
+        last = fc.buffers.written_frame("color")
+        return last == fc.frame - 1 or (not fc.features.has_motion and last is not None)
+
     def run(self, fc: FrameContext) -> None:
-        s, p = fc.settings, self.params
-        have_prev = fc.state.get("compose_frame") == fc.frame - 1 or (
-            not fc.features.has_motion and fc.state.get("compose_frame") is not None)
-        self.scene_call(fc).read(fc.buffers, *self.reads).write(fc.buffers, "do_raw").uniforms(
-            u_have_prev=int(have_prev), u_radius=p.radius, u_thickness=p.thickness,
-            u_bias=p.bias).dispatch(s.width, s.height)
-        d = dict(fc.defines)
-        d.update(self.defines(fc.features, fc.settings))
-        d["BLUR"] = 1
-        fc.shaders.get(self.glsl_file, d).call().read(fc.buffers, "position", "normal", "material", "do_raw") \
-            .write(fc.buffers, "do").uniforms(**fc.camera_uniforms).dispatch(s.width, s.height)
-        fc.state["ssdo_frame"] = fc.frame
+        self.scene_call(fc).read(*INPUTS).read_previous("color").write("do_raw").uniforms(
+            u_have_prev=int(self.has_previous_color(fc)), **self.params.uniforms()).dispatch()
+        self.call(fc, self.more_glsl[0]).read("position", "normal", "material", "do_raw").write("do") \
+            .uniforms(**fc.camera_uniforms).dispatch()

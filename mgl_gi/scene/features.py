@@ -21,6 +21,7 @@ class SceneFeatures:
     has_point_light: bool
     has_sun: bool
     has_environment: bool   # non-black sky
+    num_textures: int = 0   # base-colour textures of the meshes (a texture array): HAS_TEXTURES
     # Emissive objects that next-event estimation samples (glsl/lib/lights.glsl): emissive quads
     # are quad lights (has_quad_light), spheres by their cone, boxes by their faces, meshes by area.
     has_sphere_light: bool = False
@@ -36,7 +37,10 @@ class SceneFeatures:
                  "HAS_POINT_LIGHT": self.has_point_light, "HAS_SUN": self.has_sun,
                  "HAS_SPHERE_LIGHT": self.has_sphere_light, "HAS_BOX_LIGHT": self.has_box_light,
                  "HAS_MESH_LIGHT": self.has_mesh_light}
-        return {k: 1 for k, v in names.items() if v}
+        out = {k: 1 for k, v in names.items() if v}
+        if self.num_textures:
+            out.update(HAS_TEXTURES=1, NUM_TEXTURES=self.num_textures)
+        return out
 
 
 SAMPLED_EMITTER_SHAPES = (m.Sphere, m.Box, m.Quad, m.Mesh)
@@ -44,8 +48,9 @@ SAMPLED_EMITTER_SHAPES = (m.Sphere, m.Box, m.Quad, m.Mesh)
 
 def emitter_objects(scene: m.Scene) -> list[int]:
     """Indices of the objects that are lights for next-event estimation: spheres, boxes, quads
-    and meshes whose material emits. Emissive planes (infinite) and SDF shapes (no closed-form
-    sampling) are found by BSDF sampling alone."""
+    and meshes whose material (the scene's `material`) emits. Emissive planes (infinite), SDF
+    shapes (no closed-form sampling) and meshes that emit through their file's own part materials
+    (no scene material) are found by BSDF sampling alone."""
     out = []
     for i, o in enumerate(scene.objects):
         if isinstance(o, SAMPLED_EMITTER_SHAPES) and o.material and scene.materials[o.material].is_emissive:
@@ -56,8 +61,19 @@ def emitter_objects(scene: m.Scene) -> list[int]:
 def scene_features(scene: m.Scene) -> SceneFeatures:
     used = {o.material for o in scene.objects if o.material}
     mats = [scene.materials[n] for n in scene.materials if n in used]
-    if any(isinstance(o, m.Mesh) and not o.material for o in scene.objects):
-        mats.append(m.Material("<mesh default>"))
+    num_textures = 0
+    meshes = [o for o in scene.objects if isinstance(o, m.Mesh)]
+    if meshes:
+        from .gpu import pack_meshes         # the meshes' own part materials (files read once, cached)
+        from .mesh import mesh_geometry
+        for o in meshes:
+            g = mesh_geometry(o)
+            if not o.material:
+                mats.extend(p.material("<mesh part>") for p in (g.data.parts if g.data is not None else ()))
+        num_textures = len(pack_meshes(tuple(meshes)).textures)
+        if any(not o.material for o in meshes) and not any(isinstance(x, m.Material) and x.name == "<mesh part>"
+                                                           for x in mats):
+            mats.append(m.Material("<mesh default>"))
     th = scene.glossy_threshold
     emitters = [scene.objects[i] for i in emitter_objects(scene)]
     return SceneFeatures(
@@ -75,6 +91,7 @@ def scene_features(scene: m.Scene) -> SceneFeatures:
         has_point_light=any(isinstance(l, m.PointLight) for l in scene.lights),
         has_sun=any(isinstance(l, m.SunLight) for l in scene.lights),
         has_environment=max(scene.environment.radiance) > 0.0,
+        num_textures=num_textures,
         has_sphere_light=any(isinstance(o, m.Sphere) for o in emitters),
         has_box_light=any(isinstance(o, m.Box) for o in emitters),
         has_mesh_light=any(isinstance(o, m.Mesh) for o in emitters),
