@@ -208,7 +208,7 @@ class Pipeline:
         self._upload_textures(packed.textures)
         return {"u_num_objects": packed.num_objects, "u_num_lights": packed.num_lights,
                 "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
-                "u_scene_eps": float(packed.scene_eps), **packed.mesh_uniforms()}
+                "u_scene_eps": float(packed.scene_eps), **packed.light_uniforms(), **packed.mesh_uniforms()}
 
     def _upload_textures(self, images: list) -> None:
         """The meshes' base-colour textures as one texture array (`u_mesh_textures`, half-float
