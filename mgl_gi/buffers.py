@@ -180,7 +180,9 @@ class BufferPool:
         (self.previous(name) if previous else self[name]).write(np.ascontiguousarray(data.astype(dtype)).tobytes())
 
     def release(self):
-        for pair in self._textures.values():
-            for t in pair:
-                t.release()
+        from .gl.dispatch import forget_framebuffers
+        textures = [t for pair in self._textures.values() for t in pair]
+        forget_framebuffers(self.ctx, textures)      # the fragment entry's cached framebuffers of them
+        for t in textures:
+            t.release()
         self._textures.clear()

@@ -272,7 +272,8 @@ class PassCall:
         return self
 
     def write(self, *names: str) -> "PassCall":
-        """Binds this frame's buffer `name` as `image2D img_<name>`."""
+        """Binds this frame's buffer `name` as `image2D img_<name>`, or (the fragment entry)
+        as the colour attachment of the shader's `OUTPUT(format, name)`."""
         for n in names:
             self.write_as(f"img_{n}", n)
         return self
@@ -298,7 +299,8 @@ class PassCall:
         return self
 
     def dispatch(self, width: int | None = None, height: int | None = None) -> None:
-        unbound = sorted((self.program.samplers | self.program.images) - self.call.bound)
+        unbound = sorted((self.program.samplers | self.program.images | self.program.attachments)
+                         - self.call.bound)
         if unbound:
             raise MglGiError(f"{self.pass_name} ({self.program.stage_file}): the shader uses {', '.join(unbound)} "
                              f"but the pass bound nothing to it")

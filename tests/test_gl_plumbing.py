@@ -99,3 +99,121 @@ def test_a_released_context_does_not_stop_the_others(gl_ctx, scenes_dir):
         create_context(require=990)
     after = mgl_gi.Renderer(scene, width=24, height=16, denoise="none", ctx=gl_ctx).render(0)["color"]
     assert np.array_equal(after, before)
+
+
+# ---------------------------------------------------------------- outputs (lib/outputs.glsl) ----
+
+from mgl_gi.errors import MglGiError  # noqa: E402
+from mgl_gi.gl.preprocess import active_lines  # noqa: E402
+
+
+def test_active_lines_follow_the_conditional_directives():
+    src = "\n".join(["#version 430", "#define A 1", "#define B 0", "#ifdef A", "a", "#else", "not_a", "#endif",
+                     "#if B || defined(C)", "b_or_c", "#elif A && !defined(C)", "elif", "#else", "else", "#endif",
+                     "#ifndef A", "#ifdef A", "nested", "#endif", "#else", "#undef A", "#endif",
+                     "#ifdef A", "a_after_undef", "#endif", "#if (A + 1) == 1", "arith", "#endif"])
+    assert active_lines(src) == ["a", "elif", "arith"]
+
+
+def test_active_lines_refuse_what_they_cannot_evaluate():
+    with pytest.raises(ShaderError, match="cannot evaluate"):
+        active_lines("#if A ? 1 : 0\nx\n#endif\n")
+
+
+_OUT_STAGE = """#include "lib/common.glsl"
+#include "lib/outputs.glsl"
+uniform sampler2D u_src;
+OUTPUT(rgba32f, a)
+OUTPUT(rgba8, b)
+#ifdef WITH_C
+OUTPUT(r32f, c)
+#endif
+void shade(ivec2 pixel) {
+    vec4 v = texelFetch(u_src, pixel, 0);
+    STORE(a, pixel, v * 2.0 + vec4(pixel, 0.0, 0.0));
+    STORE(b, pixel, v);
+#ifdef WITH_C
+    STORE(c, pixel, vec4(-v.x));
+#endif
+}
+#include "lib/entry.glsl"
+"""
+
+
+@pytest.fixture
+def out_stage(tmp_path, monkeypatch):
+    from mgl_gi.resources import glsl_dir
+    (tmp_path / "lib").symlink_to(glsl_dir() / "lib")
+    (tmp_path / "out_stage.glsl").write_text(_OUT_STAGE)
+    import mgl_gi.gl.preprocess as pre
+    monkeypatch.setattr(pre, "glsl_dir", lambda: tmp_path)
+    return "out_stage.glsl"
+
+
+def _tex(ctx, comps, dtype, data=None):
+    t = ctx.texture((7, 5), comps, dtype=dtype)
+    if data is not None:
+        t.write(data.tobytes())
+    return t
+
+
+@pytest.mark.parametrize("with_c", [False, True])
+def test_outputs_are_attachments_on_the_fragment_entry_and_images_on_compute(gl_ctx, out_stage, with_c):
+    """The same OUTPUT()/STORE() source writes the same bytes on both entries; on the fragment
+    entry the outputs are colour attachments (no image uniform), a compiled-out one is none."""
+    rng = np.random.default_rng(1)
+    src = rng.uniform(-0.2, 1.2, (5, 7, 4)).astype(np.float32)
+    defines = {"WITH_C": 1} if with_c else {}
+    results = {}
+    for entry in ("compute", "fragment"):
+        prog = ShaderCache(gl_ctx, entry=entry).get(out_stage, defines)
+        outs = {"a": _tex(gl_ctx, 4, "f4"), "b": _tex(gl_ctx, 4, "f1"), "c": _tex(gl_ctx, 1, "f4")}
+        call = prog.call().read_as("u_src", _tex(gl_ctx, 4, "f4", src))
+        for name in ("a", "b") + (("c",) if with_c else ()):
+            call.write_as(f"img_{name}", outs[name])
+        call.dispatch(7, 5)
+        results[entry] = {n: t.read() for n, t in outs.items()}
+        expected = {"img_a", "img_b"} | ({"img_c"} if with_c else set())
+        if entry == "fragment":
+            assert prog.attachments == expected and not prog.images
+        else:
+            assert prog.images == expected and not prog.attachments
+        assert prog.image_formats["img_b"] == "rgba8"
+    assert results["compute"] == results["fragment"]
+    a = np.frombuffer(results["fragment"]["a"], np.float32).reshape(5, 7, 4)
+    assert np.allclose(a[2, 3], src[2, 3] * 2 + [3, 2, 0, 0])        # texel (x=3, y=2): really this shader's value
+
+
+def test_an_unattached_output_and_a_feedback_loop_are_refused(gl_ctx, out_stage):
+    prog = ShaderCache(gl_ctx, entry="fragment").get(out_stage)
+    a, b = _tex(gl_ctx, 4, "f4"), _tex(gl_ctx, 4, "f1")
+    with pytest.raises(MglGiError, match="img_b have no texture attached"):
+        prog.call().read_as("u_src", _tex(gl_ctx, 4, "f4")).write_as("img_a", a).dispatch(7, 5)
+    with pytest.raises(MglGiError, match="feedback loop"):
+        prog.call().read_as("u_src", a).write_as("img_a", a).write_as("img_b", b).dispatch(7, 5)
+
+
+def test_more_outputs_than_draw_buffers_is_a_clear_error(gl_ctx, tmp_path, monkeypatch):
+    from mgl_gi.resources import glsl_dir
+    (tmp_path / "lib").symlink_to(glsl_dir() / "lib")
+    decls = "".join(f"OUTPUT(r32f, o{i})\n" for i in range(9))
+    stores = "".join(f"STORE(o{i}, pixel, vec4(1.0));\n" for i in range(9))
+    (tmp_path / "nine.glsl").write_text(f'#include "lib/common.glsl"\n#include "lib/outputs.glsl"\n{decls}'
+                                        f'void shade(ivec2 pixel) {{\n{stores}}}\n#include "lib/entry.glsl"\n')
+    import mgl_gi.gl.preprocess as pre
+    monkeypatch.setattr(pre, "glsl_dir", lambda: tmp_path)
+    with pytest.raises(ShaderError, match="9 OUTPUTs.*at most 8"):
+        ShaderCache(gl_ctx, entry="fragment").get("nine.glsl")
+    assert ShaderCache(gl_ctx, entry="compute").get("nine.glsl").images == {f"img_o{i}" for i in range(9)}
+
+
+def test_attachment_framebuffers_are_cached_and_freed_with_their_textures(gl_ctx):
+    from mgl_gi.gl.dispatch import attachment_framebuffer, forget_framebuffers
+    a, b = _tex(gl_ctx, 4, "f4"), _tex(gl_ctx, 1, "f4")
+    fbo = attachment_framebuffer(gl_ctx, [a, b])
+    assert attachment_framebuffer(gl_ctx, [a, b]) is fbo and attachment_framebuffer(gl_ctx, [b, a]) is not fbo
+    forget_framebuffers(gl_ctx, [a])
+    assert not any(a in held for _, held in gl_ctx._mgl_gi_attachment_fbos.values())
+    b.release()
+    attachment_framebuffer(gl_ctx, [_tex(gl_ctx, 4, "f4")])                # a miss drops released ones
+    assert not any(b in held for _, held in gl_ctx._mgl_gi_attachment_fbos.values())

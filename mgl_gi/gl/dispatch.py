@@ -2,7 +2,13 @@
 
 A stage shader defines `void shade(ivec2 pixel)` and ends with
 `#include "lib/entry.glsl"`, which wraps it in a compute `main` or a fragment
-`main` (a full-screen triangle whose fragments write through imageStore).
+`main` (a full-screen triangle).
+Outputs: a buffer declared `OUTPUT(format, name)` (glsl/lib/outputs.glsl) and written with
+`STORE(name, pixel, value)` is an image (`img_<name>`, imageStore) on the compute entry and
+a colour attachment of the draw's framebuffer on the fragment entry (locations in the
+order of the active declarations; the framebuffer of a set of textures is made once and
+cached); `write` binds either the same way. A plain `image2D img_<name>` stays an image on
+both entries (scatter, read-modify-write, a store on some paths only).
 Which of the two runs is decided here and nowhere else (`default_entry`): the
 fragment entry on software renderers, where `tools/bench_bounces.py --entries`
 measured it faster than compute on llvmpipe (its fragment path runs whole tiles
@@ -12,9 +18,10 @@ is usually the faster and needs no framebuffer. MGL_GI_ENTRY=compute|fragment ov
     stage.call().read(gbuffer, "position", "normal").write(out, "diffuse") \
          .uniforms(frame=3).dispatch(width, height)
 
-reads bind `sampler2D u_<name>`, writes bind `image2D img_<name>`. A stage's
-`samplers`, `images` and `image_formats` (its active texture uniforms and their layout
-formats) are what mgl_gi/graph.py checks a pass's bindings against.
+reads bind `sampler2D u_<name>`, writes bind `image2D img_<name>` or the output `<name>`.
+A stage's `samplers`, `images`, `attachments` and `image_formats` (its active texture
+uniforms, its fragment outputs as `img_<name>`, and their formats) are what
+mgl_gi/graph.py checks a pass's bindings against.
 """
 from __future__ import annotations
 
@@ -23,8 +30,8 @@ import re
 
 import moderngl
 
-from ..errors import ShaderError
-from .preprocess import preprocess
+from ..errors import MglGiError, ShaderError
+from .preprocess import active_lines, preprocess
 
 ENTRY_COMPUTE, ENTRY_FRAGMENT = "compute", "fragment"
 LOCAL_SIZE = 8
@@ -33,15 +40,30 @@ LOCAL_SIZE = 8
 _SAMPLER_TYPES = {0x8B5E, 0x8DCA, 0x8DD2}
 _IMAGE_TYPES = {0x904D, 0x9058, 0x9063}
 _IMAGE_DECL = re.compile(r"layout\s*\(\s*(\w+)\s*\)\s*uniform\s+(?:\w+\s+)*image2D\s+(\w+)\s*;")
+_OUTPUT_DECL = re.compile(r"^\s*OUTPUT\s*\(\s*(\w+)\s*,\s*(\w+)\s*\)", re.M)
 _DEFINE = re.compile(r"^\s*#\s*define\s+(\w+)\s+(\w+)\s*$", re.M)
+MAX_ATTACHMENTS = 8        # GL_MAX_DRAW_BUFFERS on llvmpipe (and the GL 4.3 minimum)
 
 
 def image_formats(source: str, defines: dict) -> dict[str, str]:
-    """{image uniform: its layout format} as declared in a preprocessed source, macros
-    (RADIANCE_FORMAT) resolved from `defines` or the source's own #defines."""
+    """{image uniform: its layout format} as declared in a preprocessed source (an
+    `OUTPUT(format, name)` counts as `img_<name>`), macros (RADIANCE_FORMAT) resolved from
+    `defines` or the source's own #defines."""
     macros = {k: str(v) for k, v in _DEFINE.findall(source)}
     macros.update({k: str(v) for k, v in defines.items()})
-    return {name: macros.get(fmt, fmt) for fmt, name in _IMAGE_DECL.findall(source)}
+    out = {name: macros.get(fmt, fmt) for fmt, name in _IMAGE_DECL.findall(source)}
+    out.update({f"img_{name}": macros.get(fmt, fmt) for fmt, name in _OUTPUT_DECL.findall(source)})
+    return out
+
+
+def declared_outputs(source: str) -> list[str]:
+    """The buffer names of the `OUTPUT(format, name)` declarations the driver compiles in
+    this source (conditional directives evaluated), in declaration order."""
+    text = "\n".join(active_lines(source))
+    names = [name for _, name in _OUTPUT_DECL.findall(text)]
+    if len(set(names)) != len(names):
+        raise ShaderError(f"an OUTPUT is declared twice: {', '.join(sorted(n for n in set(names) if names.count(n) > 1))}")
+    return names
 
 _FULLSCREEN_VS = """#version 430
 void main() {
@@ -72,11 +94,19 @@ class StageProgram:
         defines["ENTRY_COMPUTE" if entry == ENTRY_COMPUTE else "ENTRY_FRAGMENT"] = 1
         defines["LOCAL_SIZE"] = LOCAL_SIZE
         self.source, self.source_map = preprocess(stage_file, defines)
+        # The fragment entry's colour attachments: `img_<name>` -> location, as declared.
+        outputs = declared_outputs(self.source) if entry == ENTRY_FRAGMENT else []
+        if len(outputs) > MAX_ATTACHMENTS:
+            raise ShaderError(f"{stage_file}: {len(outputs)} OUTPUTs, but a draw has at most {MAX_ATTACHMENTS} "
+                              f"colour attachments: split the stage or pack its outputs")
+        self.attachment_location = {f"img_{n}": i for i, n in enumerate(outputs)}
+        self.attachments = frozenset(self.attachment_location)
         try:
             if entry == ENTRY_COMPUTE:
                 self.program = ctx.compute_shader(self.source)
             else:
-                self.program = ctx.program(vertex_shader=_FULLSCREEN_VS, fragment_shader=self.source)
+                self.program = ctx.program(vertex_shader=_FULLSCREEN_VS, fragment_shader=self.source,
+                                           fragment_outputs={f"out_{n}": i for i, n in enumerate(outputs)})
                 self.vao = ctx.vertex_array(self.program, [])
         except moderngl.Error as e:
             raise ShaderError(f"{stage_file}: GLSL compile/link failed:\n{self.source_map.explain(str(e))}") from None
@@ -105,10 +135,12 @@ class Dispatch:
         self._texture_unit = 0
         self._image_unit = 0
         self.bound: set[str] = set()      # the texture uniforms bound so far
+        self._attached: dict[int, object] = {}   # location -> texture (the fragment entry's outputs)
+        self._sampled: list = []                 # textures bound to samplers
 
     def active(self, uniform: str) -> bool:
-        """Whether the compiled program uses this uniform (one compiled out by #ifdef is not)."""
-        return uniform in self.stage._members
+        """Whether the compiled program uses this uniform or output (one compiled out by #ifdef is not)."""
+        return uniform in self.stage._members or uniform in self.stage.attachment_location
 
     def _set(self, name, value):
         if name in self.stage._members:   # uniforms compiled out by #ifdef are skipped
@@ -129,16 +161,24 @@ class Dispatch:
             self._set(uniform, self._texture_unit)
             self._texture_unit += 1
             self.bound.add(uniform)
+            self._sampled.append(texture)
         return self
 
     def write(self, buffers, *names) -> "Dispatch":
-        """Binds each named buffer as `image2D img_<name>` (read-write image unit)."""
+        """Binds each named buffer as `image2D img_<name>` (read-write image unit), or as the
+        colour attachment of the output `<name>` on the fragment entry."""
         for name in names:
             self.write_as(f"img_{name}", buffers[name])
         return self
 
     def write_as(self, uniform: str, texture) -> "Dispatch":
-        if uniform in self.stage._members:
+        """Binds a texture to the image `uniform`, or on the fragment entry to the output of
+        that name (`img_<name>` -> OUTPUT `<name>`)."""
+        location = self.stage.attachment_location.get(uniform)
+        if location is not None:
+            self._attached[location] = texture
+            self.bound.add(uniform)
+        elif uniform in self.stage._members:
             texture.bind_to_image(self._image_unit, read=True, write=True)
             self._set(uniform, self._image_unit)
             self._image_unit += 1
@@ -160,7 +200,17 @@ class Dispatch:
         if st.entry == ENTRY_COMPUTE:
             st.program.run((width + LOCAL_SIZE - 1) // LOCAL_SIZE, (height + LOCAL_SIZE - 1) // LOCAL_SIZE, 1)
         else:
-            fbo = _empty_framebuffer(ctx, width, height)
+            if len(self._attached) != len(st.attachment_location):
+                missing = sorted(u for u, i in st.attachment_location.items() if i not in self._attached)
+                raise MglGiError(f"{st.stage_file}: outputs {', '.join(missing)} have no texture attached")
+            if self._attached:
+                textures = [self._attached[i] for i in range(len(self._attached))]
+                if any(t is s for t in textures for s in self._sampled):
+                    raise MglGiError(f"{st.stage_file}: a texture is both read and written by one draw "
+                                     f"(a feedback loop): write it as an image, or to another buffer")
+                fbo = attachment_framebuffer(ctx, textures)
+            else:
+                fbo = _empty_framebuffer(ctx, width, height)
             fbo.use()
             ctx.viewport = (0, 0, width, height)
             st.vao.render(mode=moderngl.TRIANGLES, vertices=3)
@@ -178,6 +228,35 @@ def _empty_framebuffer(ctx, width, height):
         rb = ctx.renderbuffer((width, height), components=1, dtype="f1")
         fbos[(width, height)] = ctx.framebuffer(color_attachments=[rb])
     return fbos[(width, height)]
+
+
+def attachment_framebuffer(ctx, textures: list):
+    """The framebuffer with these textures as colour attachments 0..n-1, made once per set
+    and cached on the context; an entry whose textures were released is dropped (and its
+    framebuffer freed) the next time one is made (`forget_framebuffers` does it at once)."""
+    cache = getattr(ctx, "_mgl_gi_attachment_fbos", None)
+    if cache is None:
+        cache = ctx._mgl_gi_attachment_fbos = {}
+    key = tuple(id(t) for t in textures)
+    entry = cache.get(key)
+    if entry is not None and all(a is b for a, b in zip(entry[1], textures)):
+        return entry[0]
+    forget_framebuffers(ctx)
+    fbo = ctx.framebuffer(color_attachments=list(textures))
+    cache[key] = (fbo, tuple(textures))     # the textures are held: their ids stay theirs
+    return fbo
+
+
+def forget_framebuffers(ctx, textures=()) -> None:
+    """Frees the cached attachment framebuffers that use one of `textures` or a released texture."""
+    cache = getattr(ctx, "_mgl_gi_attachment_fbos", None)
+    if not cache:
+        return
+    doomed = {id(t) for t in textures}
+    for key, (fbo, held) in list(cache.items()):
+        if any(id(t) in doomed or type(t.mglo).__name__ == "InvalidObject" for t in held):
+            fbo.release()
+            del cache[key]
 
 
 class ShaderCache:

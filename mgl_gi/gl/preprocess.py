@@ -87,3 +87,97 @@ def _expand(root: Path, path: Path, shown: str, out: list[str], smap: SourceMap,
             out.append(f"#line {i + 1} {number}")
         else:
             out.append(line)
+
+
+# ------------------------------------------------------------- conditional compilation ----
+# Which lines of a preprocessed source the driver compiles: enough of the C preprocessor's
+# #if/#ifdef/#ifndef/#elif/#else/#endif, #define and #undef to say which declarations a
+# variant holds (StageProgram asks which OUTPUT()s are active: the fragment entry attaches
+# exactly those). An #if it cannot evaluate is a ShaderError, never a guess.
+
+_DIRECTIVE = re.compile(r"^\s*#\s*(\w+)\s*(.*?)\s*$")
+_TOKEN = re.compile(r"\s*(defined|\d+[uU]?|[A-Za-z_]\w*|&&|\|\||==|!=|<=|>=|[()!<>+\-*/%])")
+
+
+def _object_macro(text: str):
+    """(name, value) of `#define NAME value` (value '' when none), None for a function-like macro."""
+    mo = re.match(r"(\w+)(\(?)\s*(.*)$", text)
+    if not mo or mo.group(2):
+        return None
+    return mo.group(1), mo.group(3).split("//")[0].strip()
+
+
+def _evaluate(expr: str, macros: dict[str, str], depth: int = 0) -> int:
+    expr = expr.split("//")[0].strip()
+    pos, out = 0, []
+    while pos < len(expr):
+        mo = _TOKEN.match(expr, pos)
+        if not mo:
+            raise ShaderError(f"#if {expr}: cannot evaluate this expression")
+        tok, pos = mo.group(1), mo.end()
+        if tok == "defined":
+            m2 = re.compile(r"\s*\(\s*(\w+)\s*\)|\s+(\w+)").match(expr, pos)
+            if not m2:
+                raise ShaderError(f"#if {expr}: cannot evaluate this expression")
+            out.append("1" if (m2.group(1) or m2.group(2)) in macros else "0")
+            pos = m2.end()
+        elif tok[0].isdigit():
+            out.append(tok.rstrip("uU"))
+        elif tok[0].isalpha() or tok[0] == "_":
+            value = macros.get(tok)
+            if value is None or value == "":
+                out.append("0")
+            elif depth > 16:
+                raise ShaderError(f"#if {expr}: macro {tok} expands too deep")
+            else:
+                out.append(str(_evaluate(value, macros, depth + 1)))
+        else:
+            out.append({"&&": " and ", "||": " or ", "!": " not ", "/": "//"}.get(tok, tok))
+    try:
+        return int(eval("".join(out) or "0", {"__builtins__": {}}, {}))
+    except Exception:
+        raise ShaderError(f"#if {expr}: cannot evaluate this expression") from None
+
+
+def active_lines(source: str) -> list[str]:
+    """The lines of `source` (as `preprocess` returns it, defines injected) that are not
+    excluded by a conditional directive; directives themselves are left out."""
+    macros: dict[str, str] = {}
+    stack: list[list[bool]] = []     # [this branch taken, some branch of the group taken, parent active]
+    active, out = True, []
+    for line in source.splitlines():
+        mo = _DIRECTIVE.match(line)
+        if not mo:
+            if active:
+                out.append(line)
+            continue
+        word, rest = mo.group(1), mo.group(2)
+        if word in ("if", "ifdef", "ifndef"):
+            if not active:
+                taken = False
+            elif word == "if":
+                taken = bool(_evaluate(rest, macros))
+            else:
+                taken = (rest.split()[0] in macros) == (word == "ifdef")
+            stack.append([taken, taken, active])
+        elif word in ("elif", "else"):
+            if not stack:
+                raise ShaderError(f"#{word} without #if")
+            group = stack[-1]
+            parent = group[2]
+            taken = parent and not group[1] and (word == "else" or bool(_evaluate(rest, macros)))
+            group[0], group[1] = taken, group[1] or taken
+        elif word == "endif":
+            if not stack:
+                raise ShaderError("#endif without #if")
+            stack.pop()
+        elif active and word == "define":
+            macro = _object_macro(rest)
+            if macro:
+                macros[macro[0]] = macro[1]
+            else:
+                macros[re.match(r"\w+", rest).group(0)] = ""
+        elif active and word == "undef":
+            macros.pop(rest.split()[0], None)
+        active = all(g[0] for g in stack)
+    return out
