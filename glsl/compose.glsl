@@ -5,6 +5,7 @@
 #include "lib/brdf.glsl"
 #include "lib/camera.glsl"
 #include "lib/tonemap.glsl"
+#include "lib/outputs.glsl"
 
 #ifndef TONEMAP
 #define TONEMAP TONEMAP_CLAMP
@@ -20,8 +21,8 @@ uniform sampler2D u_normal;
 uniform sampler2D u_albedo;
 uniform sampler2D u_material;
 
-layout(rgba32f) uniform writeonly image2D img_color;
-layout(rgba8) uniform writeonly image2D img_display;
+OUTPUT(rgba32f, color)
+OUTPUT(rgba8, display)
 
 void shade(ivec2 pixel) {
 #ifdef REMODULATE
@@ -42,11 +43,11 @@ void shade(ivec2 pixel) {
 #endif
     if (!all_finite(color)) color = vec3(0.0);
     color = max(color, vec3(0.0));
-    imageStore(img_color, pixel, vec4(color, 1.0));
+    STORE(color, pixel, vec4(color, 1.0));
     // Clamped as io.to_display_u8 does, so every tone map stays finite: ACES squares its
     // input (float32 overflows above ~1.8e19 and NaN showed black), Reinhard divides inf by inf.
     vec3 exposed = min(color * exp2(u_exposure), vec3(1e6));
-    imageStore(img_display, pixel, vec4(srgb_encode(tonemap(exposed, TONEMAP)), 1.0));
+    STORE(display, pixel, vec4(srgb_encode(tonemap(exposed, TONEMAP)), 1.0));
 }
 
 #include "lib/entry.glsl"

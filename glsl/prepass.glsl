@@ -9,16 +9,17 @@
 // the other shapes (the hybrid). Without it, primary rays trace the meshes' BVH too.
 #include "lib/intersect.glsl"
 #include "lib/camera.glsl"
+#include "lib/outputs.glsl"
 
-layout(rgba32f) uniform writeonly image2D img_position;
-layout(rgba32f) uniform writeonly image2D img_normal;
-layout(r32f) uniform writeonly image2D img_depth;
-layout(rgba32f) uniform writeonly image2D img_albedo;
-layout(rgba32f) uniform writeonly image2D img_material;
-layout(rg32f) uniform writeonly image2D img_motion;
-layout(r32f) uniform writeonly image2D img_object_id;
+OUTPUT(rgba32f, position)
+OUTPUT(rgba32f, normal)
+OUTPUT(r32f, depth)
+OUTPUT(rgba32f, albedo)
+OUTPUT(rgba32f, material)
+OUTPUT(rg32f, motion)
+OUTPUT(r32f, object_id)
 #ifdef HAS_MESH
-layout(rgba16f) uniform writeonly image2D img_geo_normal;
+OUTPUT(rgba16f, geo_normal)
 #endif
 #ifdef MESH_RASTER
 uniform isampler2D u_visibility;   // 1 + the triangle drawn at this pixel; 0: none
@@ -36,15 +37,15 @@ void shade(ivec2 pixel) {
     Hit h = trace_scene(u_cam_pos, rd, INF, false);
 #endif
     if (h.object < 0) {
-        imageStore(img_position, pixel, vec4(0.0));
-        imageStore(img_normal, pixel, vec4(0.0));
-        imageStore(img_depth, pixel, vec4(0.0));
-        imageStore(img_albedo, pixel, vec4(0.0));
-        imageStore(img_material, pixel, vec4(0.0));
-        imageStore(img_motion, pixel, vec4(centre - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
-        imageStore(img_object_id, pixel, vec4(-1.0));
+        STORE(position, pixel, vec4(0.0));
+        STORE(normal, pixel, vec4(0.0));
+        STORE(depth, pixel, vec4(0.0));
+        STORE(albedo, pixel, vec4(0.0));
+        STORE(material, pixel, vec4(0.0));
+        STORE(motion, pixel, vec4(centre - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
+        STORE(object_id, pixel, vec4(-1.0));
 #ifdef HAS_MESH
-        imageStore(img_geo_normal, pixel, vec4(0.0));
+        STORE(geo_normal, pixel, vec4(0.0));
 #endif
         return;
     }
@@ -52,18 +53,18 @@ void shade(ivec2 pixel) {
     bool front = dot(rd, h.normal) < 0.0;
     vec3 n = front ? h.normal : -h.normal;
 #ifdef HAS_MESH
-    imageStore(img_geo_normal, pixel, vec4(n, front ? 1.0 : -1.0));
+    STORE(geo_normal, pixel, vec4(n, front ? 1.0 : -1.0));
     n = facing_shading_normal(h, n, -rd);
 #endif
     Material m = materials[objects[h.object].info.y];
     vec3 previous = p - objects[h.object].velocity.xyz;
-    imageStore(img_position, pixel, vec4(p, 1.0));
-    imageStore(img_normal, pixel, vec4(n, front ? 1.0 : -1.0));
-    imageStore(img_depth, pixel, vec4(dot(p - u_cam_pos, u_cam_forward)));
-    imageStore(img_albedo, pixel, vec4(m.albedo_roughness.rgb, 1.0));
-    imageStore(img_material, pixel, vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy));
-    imageStore(img_motion, pixel, vec4(centre - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
-    imageStore(img_object_id, pixel, vec4(float(h.object)));
+    STORE(position, pixel, vec4(p, 1.0));
+    STORE(normal, pixel, vec4(n, front ? 1.0 : -1.0));
+    STORE(depth, pixel, vec4(dot(p - u_cam_pos, u_cam_forward)));
+    STORE(albedo, pixel, vec4(m.albedo_roughness.rgb, 1.0));
+    STORE(material, pixel, vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy));
+    STORE(motion, pixel, vec4(centre - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
+    STORE(object_id, pixel, vec4(float(h.object)));
 }
 
 #include "lib/entry.glsl"
