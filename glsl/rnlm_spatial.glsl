@@ -26,6 +26,7 @@
 // are not blurred away (SSAO / SSDO as guides). GUIDE_WEIGHT instead uses them as
 // edge-stopping features of the weights.
 #include "lib/screen.glsl"
+#include "lib/outputs.glsl"
 
 #ifndef RADIUS
 #define RADIUS 2
@@ -46,8 +47,8 @@ uniform sampler2D u_ao;
 uniform sampler2D u_do;
 #endif
 
-layout(rgba32f) uniform writeonly image2D img_denoised_diffuse;
-layout(rgba32f) uniform writeonly image2D img_denoised_specular;
+OUTPUT(rgba32f, denoised_diffuse)
+OUTPUT(rgba32f, denoised_specular)
 
 uniform float u_k;
 uniform float u_plane_sigma;
@@ -95,8 +96,8 @@ void shade(ivec2 pixel) {
     vec3 yd = texelFetch(u_history_diffuse, pixel, 0).rgb;
     vec3 ys = texelFetch(u_history_specular, pixel, 0).rgb;
     if (geo.w < 0.0) {                   // the sky
-        imageStore(img_denoised_diffuse, pixel, vec4(yd, 1.0));
-        imageStore(img_denoised_specular, pixel, vec4(ys, 1.0));
+        STORE(denoised_diffuse, pixel, vec4(yd, 1.0));
+        STORE(denoised_specular, pixel, vec4(ys, 1.0));
         return;
     }
     vec3 p = geo.xyz;
@@ -163,8 +164,8 @@ void shade(ivec2 pixel) {
     vec3 out_d = sum_d / w_d, out_s = sum_s / w_s;
     if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
     if (!all_finite(out_s)) out_s = ys;
-    imageStore(img_denoised_diffuse, pixel, vec4(out_d, 1.0));
-    imageStore(img_denoised_specular, pixel, vec4(out_s, 1.0));
+    STORE(denoised_diffuse, pixel, vec4(out_d, 1.0));
+    STORE(denoised_specular, pixel, vec4(out_s, 1.0));
 }
 
 #include "lib/entry.glsl"

@@ -47,6 +47,7 @@
 // both (fetch_history, raise_cap, inframe_weight, accumulate, recurse), as in the oracle.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
+#include "lib/outputs.glsl"
 
 #ifndef INFRAME_RADIUS
 #define INFRAME_RADIUS 1
@@ -78,14 +79,14 @@ uniform sampler2D u_history_normal_prev;
 uniform sampler2D u_variance_prev;
 uniform sampler2D u_rnlm_guide_prev;
 
-layout(rgba32f) uniform writeonly image2D img_history_diffuse;
-layout(rgba32f) uniform writeonly image2D img_history_specular;
-layout(rgba32f) uniform writeonly image2D img_history_moments;
-layout(rg32f) uniform writeonly image2D img_history_length;
-layout(rgba32f) uniform writeonly image2D img_history_geometry;
-layout(rgba16f) uniform writeonly image2D img_history_normal;
-layout(rg32f) uniform writeonly image2D img_variance;
-layout(rg32f) uniform writeonly image2D img_confidence;
+OUTPUT(rgba32f, history_diffuse)
+OUTPUT(rgba32f, history_specular)
+OUTPUT(rgba32f, history_moments)
+OUTPUT(rg32f, history_length)
+OUTPUT(rgba32f, history_geometry)
+OUTPUT(rgba16f, history_normal)
+OUTPUT(rg32f, variance)
+OUTPUT(rg32f, confidence)
 
 uniform int u_reset;             // 1: the history is not this camera's previous frame
 uniform float u_n_max;           // longest history under motion, frames
@@ -191,14 +192,14 @@ vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (c
 float var_ratio(float w, float w2) { return w2 > 0.0 ? clamp((w2 / w) / w, 0.0, 1.0) : 1.0; }
 
 void write_empty(ivec2 pixel) {
-    imageStore(img_history_diffuse, pixel, vec4(0.0));
-    imageStore(img_history_specular, pixel, vec4(0.0));
-    imageStore(img_history_moments, pixel, vec4(0.0));
-    imageStore(img_history_length, pixel, vec4(0.0));
-    imageStore(img_history_geometry, pixel, vec4(0.0, 0.0, 0.0, -1.0));
-    imageStore(img_history_normal, pixel, vec4(0.0));
-    imageStore(img_variance, pixel, vec4(0.0));
-    imageStore(img_confidence, pixel, vec4(0.0));
+    STORE(history_diffuse, pixel, vec4(0.0));
+    STORE(history_specular, pixel, vec4(0.0));
+    STORE(history_moments, pixel, vec4(0.0));
+    STORE(history_length, pixel, vec4(0.0));
+    STORE(history_geometry, pixel, vec4(0.0, 0.0, 0.0, -1.0));
+    STORE(history_normal, pixel, vec4(0.0));
+    STORE(variance, pixel, vec4(0.0));
+    STORE(confidence, pixel, vec4(0.0));
 }
 
 // One lobe (the demodulated diffuse or specular radiance) through shade(): what the two
@@ -458,14 +459,14 @@ void shade(ivec2 pixel) {
     bool center_ok = tile_w[kc] > 0.0;
     LobeOut od = recurse(d, center_ok, lum_d[kc]), os = recurse(s, center_ok, lum_s[kc]);
 
-    imageStore(img_history_diffuse, pixel, vec4(od.e, 1.0));
-    imageStore(img_history_specular, pixel, vec4(os.e, 1.0));
-    imageStore(img_history_moments, pixel, vec4(od.mom, os.mom));
-    imageStore(img_history_length, pixel, vec4(od.len, os.len, 0.0, 0.0));
-    imageStore(img_history_geometry, pixel, vec4(p, id));
-    imageStore(img_history_normal, pixel, vec4(n, rough));
-    imageStore(img_variance, pixel, vec4(od.var, os.var, 0.0, 0.0));
-    imageStore(img_confidence, pixel, vec4(found ? d.conf : 0.0, found ? s.conf : 0.0, 0.0, 0.0));
+    STORE(history_diffuse, pixel, vec4(od.e, 1.0));
+    STORE(history_specular, pixel, vec4(os.e, 1.0));
+    STORE(history_moments, pixel, vec4(od.mom, os.mom));
+    STORE(history_length, pixel, vec4(od.len, os.len, 0.0, 0.0));
+    STORE(history_geometry, pixel, vec4(p, id));
+    STORE(history_normal, pixel, vec4(n, rough));
+    STORE(variance, pixel, vec4(od.var, os.var, 0.0, 0.0));
+    STORE(confidence, pixel, vec4(found ? d.conf : 0.0, found ? s.conf : 0.0, 0.0, 0.0));
 }
 
 #include "lib/entry.glsl"

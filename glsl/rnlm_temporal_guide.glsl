@@ -4,6 +4,7 @@
 // -> rnlm_guide (d, var, s, var). rnlm_spatial reads it this frame; the block matching of
 // rnlm_temporal.glsl reads it next frame as u_rnlm_guide_prev.
 #include "lib/screen.glsl"
+#include "lib/outputs.glsl"
 
 #ifndef BLOCK_RADIUS
 #define BLOCK_RADIUS 1
@@ -14,7 +15,7 @@ uniform sampler2D u_history_specular;
 uniform sampler2D u_variance;
 uniform sampler2D u_history_geometry;   // this frame's, just written by rnlm_temporal.glsl
 uniform sampler2D u_history_normal;
-layout(rgba32f) uniform writeonly image2D img_rnlm_guide;
+OUTPUT(rgba32f, rnlm_guide)
 
 // The block is the part of the 3x3 on the pixel's own surface (same object, normals within
 // ~37 degrees): a block mean across a silhouette would make an edge pixel unlike its own
@@ -37,7 +38,7 @@ void shade(ivec2 pixel) {
             count += 1.0;
         }
     // Block mean, and the variance of that mean (independent pixels).
-    imageStore(img_rnlm_guide, pixel, vec4(sd / count, vd / (count * count), ss / count, vs / (count * count)));
+    STORE(rnlm_guide, pixel, vec4(sd / count, vd / (count * count), ss / count, vs / (count * count)));
 }
 
 #include "lib/entry.glsl"
