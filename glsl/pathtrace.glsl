@@ -5,10 +5,11 @@
 // `radiance` is the full estimate, remodulated per sample (used when nothing is filtered).
 // Variants: PRIMARY_FROM_GBUFFER starts from the prepass (pixel centres); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).
-// Sample s > 0 of a frame is averaged into the buffers (running mean).
+// Sample s > 0 of a frame is averaged into the buffers (running mean; ACCUMULATE).
 #include "lib/lights.glsl"
 #include "lib/camera.glsl"
 #include "lib/rng.glsl"
+#include "lib/outputs.glsl"
 
 uniform int u_bounces;
 uniform uint u_sample;
@@ -22,18 +23,27 @@ uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric n
 #endif
 #endif
 
+vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
+
+#ifdef ACCUMULATE
+// Samples 1, 2, ... of a frame: read-modify-write images (the running mean).
 layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
 layout(RADIANCE_FORMAT) uniform image2D img_specular;
 layout(RADIANCE_FORMAT) uniform image2D img_emission;
 layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 
-vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
-
 // A macro, as images cannot be passed to functions with their format qualifier.
-#define accumulate(img, pixel, value) { \
-        vec3 v_ = finite_or_zero(value); \
-        if (u_sample > 0u) v_ = mix(imageLoad(img, pixel).rgb, v_, 1.0 / float(u_sample + 1u)); \
-        imageStore(img, pixel, vec4(v_, 1.0)); }
+#define accumulate(name, pixel, value) { \
+        vec3 v_ = mix(imageLoad(img_##name, pixel).rgb, finite_or_zero(value), 1.0 / float(u_sample + 1u)); \
+        imageStore(img_##name, pixel, vec4(v_, 1.0)); }
+#else
+// Sample 0: plain outputs (lib/outputs.glsl: colour attachments on the fragment entry).
+OUTPUT(RADIANCE_FORMAT, diffuse)
+OUTPUT(RADIANCE_FORMAT, specular)
+OUTPUT(RADIANCE_FORMAT, emission)
+OUTPUT(RADIANCE_FORMAT, radiance)
+#define accumulate(name, pixel, value) STORE(name, pixel, vec4(finite_or_zero(value), 1.0))
+#endif
 
 vec3 demodulate(vec3 v, vec3 factor) {
     return vec3(factor.r > 1e-8 ? v.r / factor.r : 0.0, factor.g > 1e-8 ? v.g / factor.g : 0.0,
@@ -68,10 +78,10 @@ void shade(ivec2 pixel) {
 #endif
     if (obj < 0) {
         vec3 sky = escaped_radiance(rd, 0.0);
-        accumulate(img_diffuse, pixel, vec3(0.0));
-        accumulate(img_specular, pixel, vec3(0.0));
-        accumulate(img_emission, pixel, sky);
-        accumulate(img_radiance, pixel, sky);
+        accumulate(diffuse, pixel, vec3(0.0));
+        accumulate(specular, pixel, vec3(0.0));
+        accumulate(emission, pixel, sky);
+        accumulate(radiance, pixel, sky);
         return;
     }
     Surface s = surface_of(obj);
@@ -121,10 +131,10 @@ void shade(ivec2 pixel) {
         wo = -bs.wi;
         s = s2;
     }
-    accumulate(img_diffuse, pixel, demodulate(acc_d, kd));
-    accumulate(img_specular, pixel, demodulate(acc_g, ks));
-    accumulate(img_emission, pixel, emission);
-    accumulate(img_radiance, pixel, emission + acc_d + acc_g);
+    accumulate(diffuse, pixel, demodulate(acc_d, kd));
+    accumulate(specular, pixel, demodulate(acc_g, ks));
+    accumulate(emission, pixel, emission);
+    accumulate(radiance, pixel, emission + acc_d + acc_g);
 }
 
 #include "lib/entry.glsl"

@@ -43,8 +43,8 @@ class Pathtrace(RenderPass):
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
         r = self.reflection(fc)
-        for sample in range(s.spp):
-            self.scene_call(fc).read(*r.reads).write(*r.writes).uniforms(
+        for sample in range(s.spp):           # sample 0 writes, the others accumulate (read back)
+            self.scene_call(fc, extra={"ACCUMULATE": 1} if sample else None).read(*r.reads).write(*r.writes).uniforms(
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             if fc.progress is not None:
