@@ -9,6 +9,7 @@
 // -> ao_raw; glossy pixels (SSDO's) and the sky get 1. The second dispatch, ssao_blur.glsl,
 // filters it into `ao`.
 #include "lib/screen.glsl"
+#include "lib/outputs.glsl"
 
 #ifndef SAMPLES
 #define SAMPLES 8
@@ -22,12 +23,12 @@ uniform sampler2D u_material;
 uniform sampler2D u_depth;
 uniform float u_radius;        // metres
 uniform float u_bias;          // fraction of the radius
-layout(r32f) uniform writeonly image2D img_ao_raw;
+OUTPUT(r32f, ao_raw)
 
 void shade(ivec2 pixel) {
     vec4 pos = texelFetch(u_position, pixel, 0);
     if (pos.w <= 0.0 || texelFetch(u_material, pixel, 0).w > 0.5) {
-        imageStore(img_ao_raw, pixel, vec4(1.0));
+        STORE(ao_raw, pixel, vec4(1.0));
         return;
     }
     vec3 p = pos.xyz;
@@ -52,7 +53,7 @@ void shade(ivec2 pixel) {
             dot(texelFetch(u_normal, q, 0).xyz, s - texelFetch(u_position, q, 0).xyz) < 0.0)
             occ += smoothstep(0.0, 1.0, u_radius / max(abs(zp - dq), 1e-6));
     }
-    imageStore(img_ao_raw, pixel, vec4(1.0 - occ / float(SAMPLES)));
+    STORE(ao_raw, pixel, vec4(1.0 - occ / float(SAMPLES)));
 }
 
 #include "lib/entry.glsl"

@@ -5,13 +5,14 @@ uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_material;
 uniform sampler2D u_ao_raw;
-layout(r32f) uniform writeonly image2D img_ao;
+#include "lib/outputs.glsl"
+OUTPUT(r32f, ao)
 
 #include "lib/blur3x3.glsl"
 
 void shade(ivec2 pixel) {
     float ao = blur_side(pixel, false) ? blur3x3(u_ao_raw, pixel, false).r : 1.0;
-    imageStore(img_ao, pixel, vec4(ao));
+    STORE(ao, pixel, vec4(ao));
 }
 
 #include "lib/entry.glsl"

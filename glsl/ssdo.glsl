@@ -13,6 +13,7 @@
 // -> do_raw. The second dispatch, ssdo_blur.glsl, filters it into `do`.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
+#include "lib/outputs.glsl"
 
 #ifndef SAMPLES
 #define SAMPLES 8
@@ -31,7 +32,7 @@ uniform int u_have_prev;
 uniform float u_radius;         // metres
 uniform float u_thickness;      // metres: deeper than this behind the depth buffer is not a hit
 uniform float u_bias;           // fraction of the radius
-layout(rgba32f) uniform writeonly image2D img_do_raw;
+OUTPUT(rgba32f, do_raw)
 
 // Radiance leaving the occluder seen at pixel q, from last frame's output.
 vec3 occluder_radiance(ivec2 q) {
@@ -47,7 +48,7 @@ void shade(ivec2 pixel) {
     // No previous frame: the bounce is unknown, and sky visibility alone is a poor guide
     // (measured: it raised the first frame's error), so there is no estimate (0: not used).
     if (pos.w <= 0.0 || mat.w <= 0.5 || u_have_prev == 0) {
-        imageStore(img_do_raw, pixel, vec4(0.0));
+        STORE(do_raw, pixel, vec4(0.0));
         return;
     }
     vec3 p = pos.xyz;
@@ -91,7 +92,7 @@ void shade(ivec2 pixel) {
         count += 1.0;
         open += hit ? 0.0 : 1.0;
     }
-    imageStore(img_do_raw, pixel, count > 0.0 ? vec4(sum / count, open / count) : vec4(0.0));
+    STORE(do_raw, pixel, count > 0.0 ? vec4(sum / count, open / count) : vec4(0.0));
 }
 
 #include "lib/entry.glsl"

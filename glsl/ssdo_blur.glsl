@@ -5,12 +5,13 @@ uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_material;
 uniform sampler2D u_do_raw;
-layout(rgba32f) uniform writeonly image2D img_do;
+#include "lib/outputs.glsl"
+OUTPUT(rgba32f, do)
 
 #include "lib/blur3x3.glsl"
 
 void shade(ivec2 pixel) {
-    imageStore(img_do, pixel, blur_side(pixel, true) ? blur3x3(u_do_raw, pixel, true) : vec4(0.0));
+    STORE(do, pixel, blur_side(pixel, true) ? blur3x3(u_do_raw, pixel, true) : vec4(0.0));
 }
 
 #include "lib/entry.glsl"

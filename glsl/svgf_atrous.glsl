@@ -5,9 +5,10 @@
 //   w_n = max(0, n_p . n_q)^sigma_n
 //   w_l = exp(-|l_p - l_q| / (sigma_l sqrt(g3x3(Var(l_p))) + eps))
 // (Var prefiltered by a 3x3 Gaussian); colour is normalised by sum w, variance by (sum w)^2.
-// The output of iteration `feedback_tap` is also written to the colour history.
+// The output of iteration `feedback_tap` is also written to the colour history (WRITE_HISTORY).
 // Oracle: mgl_gi/oracle/svgf_atrous.py.
 #include "lib/svgf.glsl"
+#include "lib/outputs.glsl"
 
 uniform sampler2D u_src_diffuse;      // rgb colour, a variance (a ping-pong buffer)
 uniform sampler2D u_src_specular;
@@ -17,16 +18,19 @@ uniform sampler2D u_normal;
 uniform sampler2D u_object_id;
 
 uniform int u_step;                   // 1, 2, 4, 8, 16
-uniform int u_write_history;          // 1: also store into the colour history
 uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
 
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_dst_diffuse;
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_history_diffuse;
+OUTPUT(RADIANCE_FORMAT, dst_diffuse)
+#ifdef WRITE_HISTORY
+OUTPUT(RADIANCE_FORMAT, svgf_history_diffuse)
+#endif
 #ifdef HAS_SPECULAR
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_dst_specular;
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_history_specular;
+OUTPUT(RADIANCE_FORMAT, dst_specular)
+#ifdef WRITE_HISTORY
+OUTPUT(RADIANCE_FORMAT, svgf_history_specular)
+#endif
 #endif
 
 bool usable(ivec2 q) {
@@ -52,11 +56,15 @@ vec2 centre_variance(ivec2 pixel) {
 }
 
 void store(ivec2 pixel, vec4 d, vec4 s) {
-    imageStore(img_dst_diffuse, pixel, d);
-    if (u_write_history != 0) imageStore(img_svgf_history_diffuse, pixel, d);
+    STORE(dst_diffuse, pixel, d);
+#ifdef WRITE_HISTORY
+    STORE(svgf_history_diffuse, pixel, d);
+#endif
 #ifdef HAS_SPECULAR
-    imageStore(img_dst_specular, pixel, s);
-    if (u_write_history != 0) imageStore(img_svgf_history_specular, pixel, s);
+    STORE(dst_specular, pixel, s);
+#ifdef WRITE_HISTORY
+    STORE(svgf_history_specular, pixel, s);
+#endif
 #endif
 }
 

@@ -11,6 +11,7 @@
 // screen-space depth gradient the edge-stopping functions use.
 // Oracle: mgl_gi/oracle/svgf_temporal.py.
 #include "lib/svgf.glsl"
+#include "lib/outputs.glsl"
 
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
@@ -31,14 +32,14 @@ uniform float u_max_history;       // history length cap (32 in Falcor)
 uniform float u_depth_tolerance;   // |z_prev - z| <= tol (|dz/dx| + |dz/dy| + 0.01 z)
 uniform float u_normal_tolerance;  // n_prev . n >= this
 
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_diffuse;
+OUTPUT(RADIANCE_FORMAT, svgf_diffuse)
 #ifdef HAS_SPECULAR
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_specular;
+OUTPUT(RADIANCE_FORMAT, svgf_specular)
 #endif
-layout(rgba32f) uniform writeonly image2D img_svgf_moments;
-layout(r32f) uniform writeonly image2D img_svgf_history_len;
-layout(rgba32f) uniform writeonly image2D img_svgf_gbuffer;
-layout(rg32f) uniform writeonly image2D img_svgf_depth_grad;
+OUTPUT(rgba32f, svgf_moments)
+OUTPUT(r32f, svgf_history_len)
+OUTPUT(rgba32f, svgf_gbuffer)
+OUTPUT(rg32f, svgf_depth_grad)
 
 bool inside(ivec2 q) { return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, u_size)); }
 
@@ -65,14 +66,14 @@ bool tap_valid(ivec2 q, float id, float z, float z_tol, vec3 n) {
 void shade(ivec2 pixel) {
     float id = texelFetch(u_object_id, pixel, 0).r;
     if (id < 0.0) {                    // the sky: nothing to filter, no history
-        imageStore(img_svgf_diffuse, pixel, vec4(0.0));
+        STORE(svgf_diffuse, pixel, vec4(0.0));
 #ifdef HAS_SPECULAR
-        imageStore(img_svgf_specular, pixel, vec4(0.0));
+        STORE(svgf_specular, pixel, vec4(0.0));
 #endif
-        imageStore(img_svgf_moments, pixel, vec4(0.0));
-        imageStore(img_svgf_history_len, pixel, vec4(0.0));
-        imageStore(img_svgf_gbuffer, pixel, vec4(0.0, 0.0, 0.0, -1.0));
-        imageStore(img_svgf_depth_grad, pixel, vec4(0.0));
+        STORE(svgf_moments, pixel, vec4(0.0));
+        STORE(svgf_history_len, pixel, vec4(0.0));
+        STORE(svgf_gbuffer, pixel, vec4(0.0, 0.0, 0.0, -1.0));
+        STORE(svgf_depth_grad, pixel, vec4(0.0));
         return;
     }
     float z = texelFetch(u_depth, pixel, 0).r;
@@ -140,14 +141,14 @@ void shade(ivec2 pixel) {
     vec3 od = mix(prev_d, cd, a);
     vec3 os = mix(prev_s, cs, a);
 
-    imageStore(img_svgf_diffuse, pixel, vec4(od, svgf_sanitize(m.y - m.x * m.x)));
+    STORE(svgf_diffuse, pixel, vec4(od, svgf_sanitize(m.y - m.x * m.x)));
 #ifdef HAS_SPECULAR
-    imageStore(img_svgf_specular, pixel, vec4(os, svgf_sanitize(m.w - m.z * m.z)));
+    STORE(svgf_specular, pixel, vec4(os, svgf_sanitize(m.w - m.z * m.z)));
 #endif
-    imageStore(img_svgf_moments, pixel, m);
-    imageStore(img_svgf_history_len, pixel, vec4(len));
-    imageStore(img_svgf_gbuffer, pixel, vec4(oct_encode(n), z, id));
-    imageStore(img_svgf_depth_grad, pixel, vec4(grad, 0.0, 0.0));
+    STORE(svgf_moments, pixel, m);
+    STORE(svgf_history_len, pixel, vec4(len));
+    STORE(svgf_gbuffer, pixel, vec4(oct_encode(n), z, id));
+    STORE(svgf_depth_grad, pixel, vec4(grad, 0.0, 0.0));
 }
 
 #include "lib/entry.glsl"

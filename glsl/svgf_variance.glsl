@@ -6,6 +6,7 @@
 // Elsewhere the temporal estimate passes through.
 // Oracle: mgl_gi/oracle/svgf_variance.py.
 #include "lib/svgf.glsl"
+#include "lib/outputs.glsl"
 
 uniform sampler2D u_svgf_diffuse;
 uniform sampler2D u_svgf_specular;
@@ -22,9 +23,9 @@ uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
 
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_diffuse_b;
+OUTPUT(RADIANCE_FORMAT, svgf_diffuse_b)
 #ifdef HAS_SPECULAR
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_specular_b;
+OUTPUT(RADIANCE_FORMAT, svgf_specular_b)
 #endif
 
 void shade(ivec2 pixel) {
@@ -34,9 +35,9 @@ void shade(ivec2 pixel) {
 #endif
     float len = texelFetch(u_svgf_history_len, pixel, 0).r;
     if (texelFetch(u_object_id, pixel, 0).r < 0.0 || len >= u_min_history) {
-        imageStore(img_svgf_diffuse_b, pixel, cd);
+        STORE(svgf_diffuse_b, pixel, cd);
 #ifdef HAS_SPECULAR
-        imageStore(img_svgf_specular_b, pixel, cs);
+        STORE(svgf_specular_b, pixel, cs);
 #endif
         return;
     }
@@ -74,11 +75,11 @@ void shade(ivec2 pixel) {
     float boost = u_min_history / max(len, 1.0);
     wsum_d = max(wsum_d, 1e-6);
     sum_d /= wsum_d; mom_d /= wsum_d;
-    imageStore(img_svgf_diffuse_b, pixel, vec4(sum_d, svgf_sanitize((mom_d.y - mom_d.x * mom_d.x) * boost)));
+    STORE(svgf_diffuse_b, pixel, vec4(sum_d, svgf_sanitize((mom_d.y - mom_d.x * mom_d.x) * boost)));
 #ifdef HAS_SPECULAR
     wsum_s = max(wsum_s, 1e-6);
     sum_s /= wsum_s; mom_s /= wsum_s;
-    imageStore(img_svgf_specular_b, pixel, vec4(sum_s, svgf_sanitize((mom_s.y - mom_s.x * mom_s.x) * boost)));
+    STORE(svgf_specular_b, pixel, vec4(sum_s, svgf_sanitize((mom_s.y - mom_s.x * mom_s.x) * boost)));
 #endif
 }
 

@@ -253,7 +253,7 @@ def test_atrous_iteration_matches_oracle(gl_ctx, step):
         .read(b, "svgf_depth_grad", "depth", "normal", "object_id") \
         .write_as("img_dst_diffuse", b["diffuse"]).write_as("img_dst_specular", b["specular"]) \
         .write(b, "svgf_history_diffuse", "svgf_history_specular") \
-        .uniforms(u_step=step, u_write_history=0, u_sigma_z=1.0, u_sigma_n=128.0, u_sigma_l=4.0).dispatch(W, H)
+        .uniforms(u_step=step, u_sigma_z=1.0, u_sigma_n=128.0, u_sigma_l=4.0).dispatch(W, H)
     rd, rs = atrous_iteration(d0, s0, step, t["svgf_depth_grad"], g["depth"], g["normal"], g["object_id"])
     # 24 weights exp(-x) * (n.n)^128 in float32 (GPU exp/pow: a few ulp, pow's error times
     # 128): 1e-4 relative; the variance is divided by (sum w)^2: 2e-4 relative.

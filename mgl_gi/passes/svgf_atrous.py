@@ -58,7 +58,9 @@ class SvgfAtrous(RenderPass):
         p = self.params
         for i, (step, src, dst) in enumerate(self.schedule()):
             (sd, ss), (dd, ds) = PING_PONG[src], PING_PONG[dst]
-            self.call(fc).read_as("u_src_diffuse", sd).read_as("u_src_specular", ss).read(*GUIDES) \
+            tap = i == p.feedback_tap         # this iteration also writes the colour history
+            self.call(fc, extra={"WRITE_HISTORY": 1} if tap else None) \
+                .read_as("u_src_diffuse", sd).read_as("u_src_specular", ss).read(*GUIDES) \
                 .write_as("img_dst_diffuse", dd).write_as("img_dst_specular", ds) \
                 .write("svgf_history_diffuse", "svgf_history_specular") \
-                .uniforms(u_step=step, u_write_history=int(i == p.feedback_tap), **p.uniforms()).dispatch()
+                .uniforms(u_step=step, **p.uniforms()).dispatch()
