@@ -46,6 +46,7 @@ from .passes.svgf_atrous import SvgfAtrous
 from .passes.svgf_temporal import SvgfTemporal
 from .passes.svgf_variance import SvgfVariance
 from .scene import model as m
+from .scene.codegen import scene_code
 from .scene.features import scene_features
 from .scene.load import scene_warnings
 from .scene.gpu import camera_uniforms, pack_scene
@@ -146,6 +147,7 @@ class Pipeline:
             if self._owns_ctx:
                 release_context(self.ctx)
             raise
+        self.scene_code = scene_code(self.scene)      # the scene's generated GLSL (static for a pipeline)
         self._ssbos: dict[int, object] = {}
         self._uploaded: dict[int, object] = {}
         self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
@@ -216,7 +218,7 @@ class Pipeline:
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
                             defines={**self.features.defines(), **self.buffers.format_defines()},
-                            histories=self.histories, progress=progress)
+                            histories=self.histories, progress=progress, scene_code=self.scene_code)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
                      previous_camera: m.CameraState | None = None, progress=None) -> FrameStats:

@@ -231,7 +231,7 @@ def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
         pipe.render_frame(1)
         for p in pipe.passes:
             uniforms.setdefault(p.name, set()).update(p.params.uniforms())
-            for (file, _), prog in pipe.shaders._programs.items():
+            for (file, *_), prog in pipe.shaders._programs.items():
                 if file.startswith(p.name):
                     members.setdefault(p.name, set()).update(prog._members)
         pipe.release()

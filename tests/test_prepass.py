@@ -12,6 +12,7 @@ from mgl_gi.oracle.lib.camera import make_view
 from mgl_gi.oracle.lib.shapes import sdf_normal, sdf_value
 from mgl_gi.oracle.lib.world import build_world
 from mgl_gi.oracle.prepass import prepass
+from mgl_gi.passes.prepass import Prepass
 
 from gl_backends import on_both_backends
 from oracle_support import render_gl, scene
@@ -32,9 +33,10 @@ SDF = [
 ]
 
 
-def _both(gl_ctx, name, frame):
+def _both(gl_ctx, name, frame, scene_code=True):
     s = scene(name)
-    _, gl = render_gl(gl_ctx, s, W, H, bounces=0, frame=frame)
+    _, gl = render_gl(gl_ctx, s, W, H, bounces=0, frame=frame,
+                      pass_params={"prepass": Prepass.Params(scene_code=scene_code)})
     return s, gl, prepass(s, W, H, frame)
 
 
@@ -57,8 +59,9 @@ def test_object_ids_agree(gl_ctx, case, name, frame):
 
 
 @on_both_backends
+@pytest.mark.parametrize("scene_code", [True, False], ids=["scene_code", "generic"])
 @pytest.mark.parametrize("case,name,frame", ANALYTIC, ids=[c[0] for c in ANALYTIC])
-def test_gbuffer_matches_oracle(gl_ctx, case, name, frame):
+def test_gbuffer_matches_oracle(gl_ctx, case, name, frame, scene_code):
     """Every G-buffer channel agrees on pixels that see the same object.
 
     Tolerances (float32 on the GL side):
@@ -69,8 +72,10 @@ def test_gbuffer_matches_oracle(gl_ctx, case, name, frame):
       down to 0.15 m here; quad, plane and box normals agree to 1e-7 (measured 1.5e-4 max).
     - albedo and material 1e-6: the same numbers, stored as float32.
     - motion 2e-3 pixels: two float32 projections over a 64 px frame (measured 2e-5).
+    Both the scene's generated intersection code (the default) and the generic loop are held
+    to these: constant folding moves a result by a float32 ulp at most.
     """
-    s, gl, ref = _both(gl_ctx, name, frame)
+    s, gl, ref = _both(gl_ctx, name, frame, scene_code)
     same = gl["object_id"] == ref["object_id"]
     scale = np.maximum(1.0, ref["depth"])
     tol = {"position": 2e-5 * scale, "depth": 2e-5 * scale, "normal": 5e-4, "albedo": 1e-6, "material": 1e-6,

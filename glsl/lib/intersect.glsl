@@ -93,6 +93,10 @@ bool hit_quad(vec3 ro, vec3 rd, vec3 corner, vec3 e1, vec3 e2, float tmax, out f
     return alpha >= 0.0 && alpha <= 1.0 && beta >= 0.0 && beta <= 1.0;
 }
 
+#ifdef SCENE_CODE
+// This scene's objects as straight code (mgl_gi/scene/codegen.py): the same tests, no loop.
+#include "generated/scene_objects.glsl"
+#else
 // The analytic and SDF objects nearer than h.t; updates h.
 void trace_objects(vec3 ro, vec3 rd, inout Hit h, bool any_hit) {
     for (int i = 0; i < u_num_objects; ++i) {
@@ -130,6 +134,7 @@ void trace_objects(vec3 ro, vec3 rd, inout Hit h, bool any_hit) {
         }
     }
 }
+#endif
 
 Hit trace_scene(vec3 ro, vec3 rd, float tmax, bool any_hit) {
     Hit h = no_hit(tmax);

@@ -88,12 +88,13 @@ def default_entry(ctx) -> str:
 class StageProgram:
     """One compiled stage shader (one GLSL file with one set of #defines)."""
 
-    def __init__(self, ctx, stage_file: str, defines: dict, entry: str):
+    def __init__(self, ctx, stage_file: str, defines: dict, entry: str, files: dict | None = None,
+                 source=None):
         self.ctx, self.stage_file, self.entry = ctx, stage_file, entry
         defines = dict(defines)
         defines["ENTRY_COMPUTE" if entry == ENTRY_COMPUTE else "ENTRY_FRAGMENT"] = 1
         defines["LOCAL_SIZE"] = LOCAL_SIZE
-        self.source, self.source_map = preprocess(stage_file, defines)
+        self.source, self.source_map = source or preprocess(stage_file, defines, files=files)
         # The fragment entry's colour attachments: `img_<name>` -> location, as declared.
         outputs = declared_outputs(self.source) if entry == ENTRY_FRAGMENT else []
         if len(outputs) > MAX_ATTACHMENTS:
@@ -260,21 +261,37 @@ def forget_framebuffers(ctx, textures=()) -> None:
 
 
 class ShaderCache:
-    """Compiles each (stage file, defines, entry) once per context."""
+    """Compiles each program once per context: looked up by (stage file, defines, generated
+    files), and compiled once per distinct preprocessed source (two scenes whose generated
+    code is the same share their programs)."""
 
     def __init__(self, ctx, entry: str | None = None):
         self.ctx = ctx
         self.entry = entry or default_entry(ctx)
         self._programs: dict = {}
+        self._by_source: dict[str, StageProgram] = {}
+        self.compiled = 0                  # programs compiled so far (tests: a second render compiles none)
 
-    def get(self, stage_file: str, defines: dict | None = None) -> StageProgram:
-        key = (stage_file, tuple(sorted((defines or {}).items())))
-        if key not in self._programs:
-            self._programs[key] = StageProgram(self.ctx, stage_file, defines or {}, self.entry)
-        return self._programs[key]
+    def get(self, stage_file: str, defines: dict | None = None, files: dict | None = None) -> StageProgram:
+        """The program of a stage file with these #defines and generated include files."""
+        key = (stage_file, tuple(sorted((defines or {}).items())), tuple(sorted((files or {}).items())))
+        program = self._programs.get(key)
+        if program is None:
+            d = dict(defines or {})
+            d["ENTRY_COMPUTE" if self.entry == ENTRY_COMPUTE else "ENTRY_FRAGMENT"] = 1
+            d["LOCAL_SIZE"] = LOCAL_SIZE
+            source = preprocess(stage_file, d, files=files)
+            program = self._by_source.get(source[0])
+            if program is None:
+                program = StageProgram(self.ctx, stage_file, defines or {}, self.entry, source=source)
+                self._by_source[source[0]] = program
+                self.compiled += 1
+            self._programs[key] = program
+        return program
 
     def release(self) -> None:
         """Frees every compiled program (a context shared by many pipelines would keep them all)."""
-        for program in self._programs.values():
+        for program in self._by_source.values():
             program.release()
         self._programs.clear()
+        self._by_source.clear()

@@ -47,34 +47,45 @@ def _format_define(name: str, value) -> str:
     return f"#define {name} {value}"
 
 
+GENERATED = "generated/"    # includes under this name come from `files` (mgl_gi/scene/codegen.py)
+
+
 def preprocess(stage_file: str, defines: dict | None = None, version: int = 430,
-               root: Path | None = None) -> tuple[str, SourceMap]:
+               root: Path | None = None, files: dict[str, str] | None = None) -> tuple[str, SourceMap]:
     """Expands a stage shader into one GLSL source string.
 
-    `stage_file` is relative to glsl/ (e.g. "pathtrace.glsl"). Returns the
-    source and the SourceMap that names its files.
+    `stage_file` is relative to glsl/ (e.g. "pathtrace.glsl"). `files` gives generated
+    sources by include name (`#include "generated/x.glsl"`); such an include that `files`
+    does not name expands to nothing (the including code guards it by a define). Returns
+    the source and the SourceMap that names its files.
     """
     root = Path(root) if root else glsl_dir()
     smap = SourceMap()
     out = [f"#version {version}"]
     for name, value in sorted((defines or {}).items()):
         out.append(_format_define(name, value))
-    seen: set[Path] = set()
-    _expand(root, root / stage_file, stage_file, out, smap, seen, stack=[])
+    seen: set = set()
+    _expand(root, root / stage_file, stage_file, out, smap, seen, stack=[], files=files or {})
     return "\n".join(out) + "\n", smap
 
 
 def _expand(root: Path, path: Path, shown: str, out: list[str], smap: SourceMap,
-            seen: set[Path], stack: list[str]):
-    path = path.resolve()
-    if path in seen:                       # include guard: every file once
-        return
-    if not path.is_file():
-        where = f" (included from {stack[-1]})" if stack else ""
-        raise ShaderError(f"GLSL file not found: {shown}{where}")
-    seen.add(path)
+            seen: set, stack: list[str], files: dict[str, str]):
+    if shown.startswith(GENERATED):
+        if shown in seen:
+            return
+        seen.add(shown)
+        lines = files.get(shown, "").splitlines()
+    else:
+        path = path.resolve()
+        if path in seen:                       # include guard: every file once
+            return
+        if not path.is_file():
+            where = f" (included from {stack[-1]})" if stack else ""
+            raise ShaderError(f"GLSL file not found: {shown}{where}")
+        seen.add(path)
+        lines = path.read_text().splitlines()
     number = smap.number(shown)
-    lines = path.read_text().splitlines()
     out.append(f"#line 1 {number}")
     for i, line in enumerate(lines, start=1):
         if _VERSION.match(line):
@@ -83,7 +94,7 @@ def _expand(root: Path, path: Path, shown: str, out: list[str], smap: SourceMap,
         mo = _INCLUDE.match(line)
         if mo:
             target = mo.group(1)
-            _expand(root, root / target, target, out, smap, seen, stack + [f"{shown}:{i}"])
+            _expand(root, root / target, target, out, smap, seen, stack + [f"{shown}:{i}"], files)
             out.append(f"#line {i + 1} {number}")
         else:
             out.append(line)

@@ -50,6 +50,7 @@ class FrameContext:
     histories: dict = field(default_factory=dict) # pass name -> graph.History (temporal passes)
     progress: Any = None                          # called after each path-traced sample, if set
     ran: list = field(default_factory=list)       # the passes that have dispatched this frame, in order
+    scene_code: dict = field(default_factory=dict)  # generated GLSL of the scene (scene/codegen.py), if any
 
     def note_ran(self, pass_name: str) -> None:
         if pass_name not in self.ran:
@@ -71,6 +72,9 @@ class RenderPass:
     name: ClassVar[str] = ""
     # The stage's other GLSL files (a second dispatch, a raster half), each named after the stage.
     more_glsl: ClassVar[tuple[str, ...]] = ()
+    # Trace rays through the scene's generated code (mgl_gi/scene/codegen.py) where the scene has
+    # one: SCENE_CODE defined and the generated files given to the preprocessor.
+    scene_code: ClassVar[bool] = False
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -124,7 +128,11 @@ class RenderPass:
         d = dict(fc.defines)
         d.update(self.defines(fc.features, fc.settings))
         d.update(extra or {})
-        return fc.shaders.get(glsl_file or self.glsl_file, d)
+        files = None
+        if self.scene_code and fc.scene_code:
+            d["SCENE_CODE"] = 1
+            files = fc.scene_code
+        return fc.shaders.get(glsl_file or self.glsl_file, d, files)
 
     def call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:
         """A checked dispatch of `program(fc, glsl_file, extra)`: buffers bound by name, as declared."""

@@ -8,6 +8,14 @@ with the triangle count and the BVH's with the pixel count (barely with triangle
 "auto" rasterizes up to `raster_max_triangles_per_pixel` triangles per pixel, where
 tools/bench_bvh.py found the two crossing on llvmpipe (it prints the ratios per size and
 triangle count; rerun it to move the default on another machine).
+
+The other shapes' primary rays go through the scene's generated `trace_objects`
+(`scene_code`, mgl_gi/scene/codegen.py: each object's test as straight code with its
+parameters as constants) instead of the generic loop with a shape switch: the same tests,
+the same order; constant folding rounds the folded parts (a quad's normal, a box's
+rotation) exactly where the generic shader rounds them at run time, so the G-buffer may
+differ from the generic one by a float32 ulp (tests/test_prepass.py checks both against
+the oracle). tools/bench_frame.py --prepass-variants times both.
 """
 from __future__ import annotations
 
@@ -21,7 +29,7 @@ from ..errors import ShaderError
 from ..gl.preprocess import preprocess
 from ..graph import Reflection
 from .base import FrameContext, RenderPass, SdfParams
-from .params import at_least, one_of, param
+from .params import at_least, boolean, one_of, param
 
 # The G-buffer (DESIGN.md's AOV names).
 GBUFFER = (
@@ -49,9 +57,13 @@ class Prepass(RenderPass):
         mesh_primary: str = param("auto", one_of(*MESH_PRIMARY))
         # "auto" rasterizes up to this many triangles per pixel (llvmpipe's crossover, module doc)
         raster_max_triangles_per_pixel: float = param(0.7, at_least(0.0))
+        # primary rays through the scene's generated code (mgl_gi/scene/codegen.py) rather than
+        # the generic loop over the object buffer (the same tests; see the module doc)
+        scene_code: bool = param(True, boolean)
 
     def __init__(self, params=None):
         super().__init__(params)
+        self.scene_code = self.params.scene_code
         self._raster = None
         self._rasterize = self.params.mesh_primary == "raster"
 
