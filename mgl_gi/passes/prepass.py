@@ -15,7 +15,7 @@ parameters as constants) instead of the generic loop with a shape switch: the sa
 the same order; constant folding rounds the folded parts (a quad's normal, a box's
 rotation) exactly where the generic shader rounds them at run time, so the G-buffer may
 differ from the generic one by a float32 ulp (tests/test_prepass.py checks both against
-the oracle). tools/bench_frame.py --prepass-variants times both.
+the oracle). tools/bench_frame.py --variants times both.
 """
 from __future__ import annotations
 
