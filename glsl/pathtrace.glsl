@@ -2,7 +2,7 @@
 // next-event estimation with MIS, the factored BRDF (eq. 3) sampled per lobe (eq. 5, GGX).
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
 // chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl).
-// `radiance` is the full estimate, remodulated per sample (used when nothing is filtered).
+// `radiance` is the full estimate, remodulated per sample (WRITE_RADIANCE: where it is read).
 // Variants: PRIMARY_FROM_GBUFFER starts from the prepass (pixel centres); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).
 // Sample s > 0 of a frame is averaged into the buffers (running mean; ACCUMULATE).
@@ -30,7 +30,9 @@ vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an ove
 layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
 layout(RADIANCE_FORMAT) uniform image2D img_specular;
 layout(RADIANCE_FORMAT) uniform image2D img_emission;
+#ifdef WRITE_RADIANCE
 layout(RADIANCE_FORMAT) uniform image2D img_radiance;
+#endif
 
 // A macro, as images cannot be passed to functions with their format qualifier.
 #define accumulate(name, pixel, value) { \
@@ -41,7 +43,9 @@ layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 OUTPUT(RADIANCE_FORMAT, diffuse)
 OUTPUT(RADIANCE_FORMAT, specular)
 OUTPUT(RADIANCE_FORMAT, emission)
+#ifdef WRITE_RADIANCE
 OUTPUT(RADIANCE_FORMAT, radiance)
+#endif
 #define accumulate(name, pixel, value) STORE(name, pixel, vec4(finite_or_zero(value), 1.0))
 #endif
 
@@ -81,7 +85,9 @@ void shade(ivec2 pixel) {
         accumulate(diffuse, pixel, vec3(0.0));
         accumulate(specular, pixel, vec3(0.0));
         accumulate(emission, pixel, sky);
+#ifdef WRITE_RADIANCE
         accumulate(radiance, pixel, sky);
+#endif
         return;
     }
     Surface s = surface_of(obj);
@@ -134,7 +140,9 @@ void shade(ivec2 pixel) {
     accumulate(diffuse, pixel, demodulate(acc_d, kd));
     accumulate(specular, pixel, demodulate(acc_g, ks));
     accumulate(emission, pixel, emission);
+#ifdef WRITE_RADIANCE
     accumulate(radiance, pixel, emission + acc_d + acc_g);
+#endif
 }
 
 #include "lib/entry.glsl"

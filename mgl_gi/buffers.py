@@ -76,18 +76,36 @@ class BufferPool:
     as rgba16f; shaders learn that format from `format_defines()` (RADIANCE_FORMAT).
     The pool also records the frame each buffer was last written in (`written_frame`):
     a pass that reads last frame's contents asks it whether they are last frame's.
+
+    `shared` ({buffer: the buffer whose texture it uses}, FrameGraph.shared_storage) lets
+    transient buffers of one format share a texture; the pool then knows which buffer a
+    shared texture holds (the last one written), and reading back one whose contents
+    another has overwritten is an error naming the two.
     """
 
-    def __init__(self, ctx, width: int, height: int, specs: dict[str, BufferSpec], precision: str = "full"):
+    def __init__(self, ctx, width: int, height: int, specs: dict[str, BufferSpec], precision: str = "full",
+                 shared: dict[str, str] | None = None):
         if precision not in PRECISIONS:
             raise MglGiError(f"unknown precision '{precision}' (choose from {', '.join(PRECISIONS)})")
         self.ctx, self.width, self.height, self.precision = ctx, width, height, precision
         self._specs = dict(specs)
         self._stored = {n: half_spec(s) if precision == "half" and s.half_ok else s for n, s in self._specs.items()}
+        self._holder_of = {n: n for n in self._specs}          # buffer -> the buffer owning its texture
+        for n, h in (shared or {}).items():
+            if n in self._specs and h != n:
+                a, b = self._stored[n], self._stored[h]
+                if a.format != b.format or a.history or b.history or self._holder_of[h] != h:
+                    raise MglGiError(f"buffers {n} and {h} cannot share a texture ({a.format} / {b.format})")
+                self._holder_of[n] = h
         self._textures: dict[str, list] = {}
         self._written: dict[str, int] = {}
+        self._holds: dict[str, str] = {}                       # texture owner -> the buffer written in it last
         for name in self._specs:
-            self._textures[name] = [self._texture(name) for _ in range(2 if self._specs[name].history else 1)]
+            if self._holder_of[name] == name:
+                self._textures[name] = [self._texture(name) for _ in range(2 if self._specs[name].history else 1)]
+        for name, h in self._holder_of.items():
+            if h != name:
+                self._textures[name] = self._textures[h]
 
     def _texture(self, name: str):
         spec = self.spec(name)
@@ -141,6 +159,17 @@ class BufferPool:
 
     def mark_written(self, name: str, frame: int) -> None:
         self._written[name] = frame
+        self._holds[self._holder_of[name]] = name
+
+    def holds(self, name: str) -> bool:
+        """Whether the buffer's texture holds its contents (not a buffer that shares it and was written since)."""
+        self._known(name)
+        return self._holds.get(self._holder_of[name], name) == name
+
+    def shares_with(self, name: str) -> tuple[str, ...]:
+        """The other buffers stored in this buffer's texture."""
+        h = self._holder_of[name]
+        return tuple(n for n, o in self._holder_of.items() if o == h and n != name)
 
     def written_frame(self, name: str) -> int | None:
         """The frame whose passes last wrote the buffer, None if none since the history was reset."""
@@ -148,17 +177,23 @@ class BufferPool:
 
     def forget_writes(self) -> None:
         self._written.clear()
+        self._holds.clear()
 
     def bytes_per_pixel(self, names=None) -> tuple[int, int]:
         """(bytes per pixel of these buffers on the GL side, history pairs twice, bytes per pixel
         of reading each back once as `read` returns it: float32, or uint8 for 8-bit buffers).
         `names` left as None: the whole pool; names outside it are skipped."""
-        specs = [self._stored[n] for n in (self._stored if names is None else set(names)) if n in self._stored]
-        return sum(s.bytes_per_pixel for s in specs), sum(s.readback_bytes_per_pixel for s in specs)
+        chosen = [n for n in (self._stored if names is None else set(names)) if n in self._stored]
+        owners = {self._holder_of[n] for n in chosen}
+        return (sum(self._stored[n].bytes_per_pixel for n in owners),
+                sum(self._stored[n].readback_bytes_per_pixel for n in chosen))
 
     def read(self, name: str, previous: bool = False) -> np.ndarray:
         """The buffer as a NumPy array, H x W x C (row 0 at the top), float32 or uint8."""
         spec = self.spec(name)
+        if not previous and not self.holds(name):
+            raise MglGiError(f"buffer '{name}' shares its storage with '{self._holds[self._holder_of[name]]}', "
+                             f"which overwrote it this frame: keep it (Renderer(aovs=...), Pipeline(keep=...))")
         raw = (self.previous(name) if previous else self[name]).read()
         dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
         arr = np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.channels)
@@ -178,10 +213,12 @@ class BufferPool:
             data = pad
         dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
         (self.previous(name) if previous else self[name]).write(np.ascontiguousarray(data.astype(dtype)).tobytes())
+        if not previous:
+            self._holds[self._holder_of[name]] = name
 
     def release(self):
         from .gl.dispatch import forget_framebuffers
-        textures = [t for pair in self._textures.values() for t in pair]
+        textures = [t for n, pair in self._textures.items() if self._holder_of[n] == n for t in pair]
         forget_framebuffers(self.ctx, textures)      # the fragment entry's cached framebuffers of them
         for t in textures:
             t.release()

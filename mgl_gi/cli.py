@@ -105,11 +105,21 @@ def _render(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SceneWarning)  # printed above, as one line each
         renderer = Renderer(scene, denoise=args.denoise, jitter=args.jitter, pass_params=_pass_params(args),
-                            exposure=args.exposure, tonemap=args.tonemap, backend=args.backend)
+                            exposure=args.exposure, tonemap=args.tonemap, backend=args.backend,
+                            aovs=_aovs(args, paths))
     try:
         return _render_frames(args, renderer, scene, paths)
     finally:
         renderer.release()
+
+
+def _aovs(args, paths: list[str]) -> tuple[str, ...]:
+    """The AOVs the outputs hold: EXR layers (PNG holds the beauty alone)."""
+    from . import io
+    from .pipeline import EXTRA_AOVS
+    if all(io._ext(p) == ".png" for p in paths):
+        return ()
+    return ("albedo", "normal", "depth", "motion", "diffuse", "specular") + (tuple(EXTRA_AOVS) if args.aov else ())
 
 
 def _render_frames(args, renderer, scene, paths: list[str]) -> int:
@@ -120,7 +130,7 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
     samples_bar = _progress(st.spp, "samples", args.quiet) if args.frames == 1 and st.spp >= 16 else None
     if samples_bar is not None:
         renderer.on_sample = lambda: samples_bar.update(1)
-    aovs = ("albedo", "normal", "depth", "motion", "diffuse", "specular") + (tuple(EXTRA_AOVS) if args.aov else ())
+    aovs = _aovs(args, paths)
     written: list[str] = []
     t0 = time.perf_counter()
     try:

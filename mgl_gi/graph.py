@@ -82,6 +82,14 @@ class Reflection:
     def read_previous(self, *names: str) -> "Reflection":
         return self._add(PREVIOUS, names)
 
+    def write_if_read(self, *specs: BufferSpec) -> "Reflection":
+        """Declares buffers this pass writes only when something reads them: a later pass of
+        the graph, or the caller after the frame (Pipeline.keep). The graph leaves the others
+        out (`FrameGraph.unread`) and the pass skips them (`name in fc.buffers`)."""
+        self.write(*specs)
+        self.if_read = getattr(self, "if_read", set()) | {s.name for s in specs}
+        return self
+
     def write(self, *buffers: "str | BufferSpec") -> "Reflection":
         names = []
         for b in buffers:
@@ -127,7 +135,7 @@ class Lifetime:
 class FrameGraph:
     """The selected passes in frame order with their reflections, checked (module doc)."""
 
-    def __init__(self, passes, features, settings):
+    def __init__(self, passes, features, settings, keep: Iterable[str] | None = None):
         self.passes = list(passes)
         self.reflections = [p.reflect(features, settings) for p in self.passes]
         self.specs: dict[str, BufferSpec] = {}
@@ -137,6 +145,13 @@ class FrameGraph:
                 if name in self.specs:
                     raise MglGiError(f"frame graph: buffer '{name}' is defined by both {self.owner[name]} and {p.name}")
                 self.specs[name], self.owner[name] = spec, p.name
+        # Buffers declared write_if_read that no pass reads and the caller does not keep
+        # (keep=None: the caller may read anything).
+        read = {a.buffer for r in self.reflections for a in r.accesses if a.mode != WRITE}
+        self.unread = frozenset() if keep is None else frozenset(
+            n for r in self.reflections for n in getattr(r, "if_read", ()) if n not in read and n not in set(keep))
+        for n in self.unread:
+            del self.specs[n], self.owner[n]
         self._check()
 
     def _writers(self, name: str) -> list[int]:
@@ -147,7 +162,7 @@ class FrameGraph:
         for i, (p, r) in enumerate(zip(self.passes, self.reflections)):
             for a in r.accesses:
                 if a.buffer not in self.specs:
-                    if a.mode == OPTIONAL:
+                    if a.mode == OPTIONAL or a.buffer in self.unread:
                         continue
                     raise MglGiError(f"frame graph ({order}): {p.name} uses buffer '{a.buffer}', which no pass "
                                      f"of this graph defines")
@@ -183,11 +198,44 @@ class FrameGraph:
             out[name] = Lifetime(name, kind, min(users), max(users))
         return out
 
-    def bytes_per_pixel(self, precision: str = "full") -> int:
-        """Storage per pixel of every buffer of the graph (history pairs twice) in this precision."""
+    def stored_spec(self, name: str, precision: str = "full") -> BufferSpec:
+        """The buffer's spec as the pool stores it in this precision."""
         from .buffers import half_spec
-        return sum((half_spec(s) if precision == "half" and s.half_ok else s).bytes_per_pixel
-                   for s in self.specs.values())
+        spec = self.specs[name]
+        return half_spec(spec) if precision == "half" and spec.half_ok else spec
+
+    def shared_storage(self, precision: str = "full", keep: Iterable[str] = ()) -> dict[str, str]:
+        """{buffer: the buffer whose texture it is stored in} (itself, or an earlier one).
+
+        Transient buffers (lifetime "frame") of one stored format share a texture when their
+        lifetimes do not overlap: a buffer may take the texture of one whose last pass comes
+        strictly before its first (a pass never reads and writes one texture). Greedy in
+        order of first use, which for intervals needs the fewest textures. Buffers in `keep`
+        (read after the frame: `color`, `display`, the AOVs a Renderer returns), persistent
+        and history buffers keep their own."""
+        life = self.lifetimes()
+        keep = set(keep)
+        order = list(self.specs)
+        transient = sorted((n for n in order if life[n].kind == "frame" and n not in keep),
+                           key=lambda n: (life[n].first, order.index(n)))
+        out = {n: n for n in order}
+        slots: list[list] = []                  # [format, holder buffer, last pass of its latest user]
+        for n in transient:
+            fmt = self.stored_spec(n, precision).format
+            for slot in slots:
+                if slot[0] == fmt and slot[2] < life[n].first:
+                    out[n], slot[2] = slot[1], life[n].last
+                    break
+            else:
+                slots.append([fmt, n, life[n].last])
+        return out
+
+    def bytes_per_pixel(self, precision: str = "full", keep: Iterable[str] | None = None) -> int:
+        """Storage per pixel of the graph's buffers (history pairs twice) in this precision:
+        with `keep` given, as the pool allocates it (shared storage, `shared_storage(precision,
+        keep)`), else one texture per buffer."""
+        shared = self.shared_storage(precision, keep) if keep is not None else {n: n for n in self.specs}
+        return sum(self.stored_spec(n, precision).bytes_per_pixel for n, holder in shared.items() if holder == n)
 
     def readback_bytes_per_pixel(self) -> int:
         """Bytes per pixel of reading every buffer back once (float32, or uint8 for 8-bit ones)."""
@@ -338,13 +386,21 @@ def markdown_tables(graph: FrameGraph) -> str:
         reads = sorted(set(r.names(READ)) | {n for n in r.names(OPTIONAL) if n in graph.specs})
         cell = lambda names: ", ".join(f"`{n}`" for n in names) or "-"
         lines.append(f"| {i} | {p.name} | {cell(reads)} | {cell(sorted(r.names(PREVIOUS)))} | "
-                     f"{cell(sorted(r.names(WRITE)))} |")
+                     f"{cell(sorted(n for n in r.names(WRITE) if n in graph.specs))} |")
     lines += ["", "| buffer | format | defined by | lifetime (passes) | bytes/px | holds |", "|---|---|---|---|---|---|"]
     for name, spec in graph.specs.items():
         lt = life[name]
         span = f"{lt.kind} ({graph.passes[lt.first].name} .. {graph.passes[lt.last].name})"
         fmt = spec.format + (" (half: rgba16f)" if spec.half_ok else "") + (" x2" if spec.history else "")
         lines.append(f"| `{name}` | {fmt} | {graph.owner[name]} | {span} | {spec.bytes_per_pixel} | {spec.doc} |")
-    lines.append(f"\n{graph.bytes_per_pixel()} bytes per pixel in all ({graph.bytes_per_pixel('half')} with "
-                 f"precision=\"half\").")
+    shared = graph.shared_storage("full", FRAME_OUTPUTS)
+    aliases = ", ".join(f"`{n}` in `{h}`'s" for n, h in shared.items() if h != n)
+    lines.append(f"\n{graph.bytes_per_pixel(keep=FRAME_OUTPUTS)} bytes per pixel allocated "
+                 f"({graph.bytes_per_pixel('half', keep=FRAME_OUTPUTS)} with precision=\"half\"; "
+                 f"{graph.bytes_per_pixel()} without shared storage). "
+                 + (f"Shared storage: {aliases}." if aliases else "No storage is shared."))
     return "\n".join(lines)
+
+
+# What every frame's caller reads after it (kept out of shared storage): the beauty.
+FRAME_OUTPUTS = ("color", "display")

@@ -33,7 +33,7 @@ from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
-from .graph import FrameGraph, History
+from .graph import FRAME_OUTPUTS, FrameGraph, History
 from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
@@ -114,6 +114,11 @@ class Pipeline:
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
     shaders: ShaderCache | None = None
     backend: str | None = None  # of the context made when ctx is None (gl.context.BACKENDS)
+    # Buffers read after a frame besides `color` and `display` (AOVs): they keep their own
+    # storage, other transient buffers may share textures (FrameGraph.shared_storage), and
+    # a buffer no pass reads may be left out (Reflection.write_if_read). None: every buffer
+    # keeps its own and is made (the viewer shows any of them; tests read them all).
+    keep: tuple | None = None
 
     def __post_init__(self):
         if not isinstance(self.scene, m.Scene):
@@ -135,10 +140,10 @@ class Pipeline:
             if self.free_camera:    # select the reprojecting passes even if the file's camera is still
                 self.features = replace(self.features, has_motion=True)
             self.passes = [p for p in passes if p.needed(self.features, self.settings)]
-            self.graph = FrameGraph(self.passes, self.features, self.settings)    # refuses a broken graph
+            self.graph = FrameGraph(self.passes, self.features, self.settings, self._kept())  # refuses a broken one
             self._check_capacity()                # before the pool allocates the graph's buffers
             self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.graph.specs,
-                                      self.settings.precision)
+                                      self.settings.precision, self._shared_storage())
             self.histories = {name: History(name, self.buffers, names)
                               for name, names in self.graph.histories().items()}
             self.shaders = self.shaders or ShaderCache(self.ctx)
@@ -152,12 +157,19 @@ class Pipeline:
         self._uploaded: dict[int, object] = {}
         self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
 
+    def _kept(self):
+        return None if self.keep is None else FRAME_OUTPUTS + tuple(self.keep)
+
+    def _shared_storage(self) -> dict[str, str] | None:
+        kept = self._kept()
+        return None if kept is None else self.graph.shared_storage(self.settings.precision, kept)
+
     def memory_needed(self) -> tuple[int, int, str]:
         """(bytes of the image buffers, bytes of reading each back once, a description): the
-        buffers the frame graph declares (history pairs twice), plus the fragment entry's 8-bit
-        framebuffer."""
+        textures of the buffers the frame graph declares (history pairs twice, shared storage
+        once), plus the fragment entry's 8-bit framebuffer."""
         g = self.graph
-        stored, readback = g.bytes_per_pixel(self.settings.precision), g.readback_bytes_per_pixel()
+        stored, readback = g.bytes_per_pixel(self.settings.precision, self._kept()), g.readback_bytes_per_pixel()
         pixels = self.settings.width * self.settings.height
         return pixels * (stored + 1), pixels * readback, f"{len(g.specs)} buffers, {stored + 1} bytes a pixel"
 
@@ -241,6 +253,7 @@ class Pipeline:
         return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3)
 
     def read(self, name: str) -> np.ndarray:
+        """A buffer after the frame, H x W x C (a shared one only while it holds its own contents)."""
         self._alive()
         return self.buffers.read(name)
 
@@ -292,12 +305,18 @@ class Renderer:
     the caller's. `backend` picks the headless context made when `ctx` is None: "auto"
     (EGL, else OSMesa), "egl", "osmesa" or "default"; None reads MGL_GI_BACKEND. A
     released renderer refuses to render.
+
+    `aovs`: the buffers you will read after a frame besides `color` and `display`. Left as
+    None, every buffer of the frame keeps its own texture and stays readable (as the tests
+    and the viewer need); a tuple (`aovs=()` for the beauty alone, as the CLI's PNG output)
+    lets buffers that never live at the same time share storage and leaves out what no
+    pass reads (tools/frame_graph.py prints the bytes per pixel of both; docs/architecture.md).
     """
 
     def __init__(self, scene, width=None, height=None, spp=None, bounces=None, seed=None,
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
                  tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None,
-                 backend: str | None = None):
+                 backend: str | None = None, aovs: tuple[str, ...] | None = None):
         if ctx is not None and backend is not None:
             raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = _as_scene(scene)
@@ -308,7 +327,10 @@ class Renderer:
                                        tonemap=tonemap, precision=precision)
         for text in scene_warnings(scene):
             warnings.warn(text, SceneWarning, stacklevel=2)
-        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend)
+        if isinstance(aovs, str):
+            aovs = (aovs,)
+        self.aovs = None if aovs is None else _check_aovs(aovs)
+        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend, keep=self.aovs)
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
 
@@ -316,16 +338,17 @@ class Renderer:
     def ctx(self):
         return self.pipeline.ctx
 
-    def render(self, frame: int = 0, aovs: tuple[str, ...] = AOV_BUFFERS) -> dict[str, np.ndarray]:
+    def render(self, frame: int = 0, aovs: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
         """Renders one frame; returns `color`, `display` and the requested AOV buffers (those
-        the selected passes made; a name no pass can make is an error)."""
+        the selected passes made; a name no pass can make is an error). `aovs` left as None:
+        the ones the Renderer keeps (its `aovs` argument), or AOV_BUFFERS when it keeps all;
+        a buffer a lean Renderer does not keep may share its storage with one written later
+        in the frame, and asking for it then is an error."""
+        if aovs is None:
+            aovs = self.aovs if self.aovs is not None else AOV_BUFFERS
         if isinstance(aovs, str):
             aovs = (aovs,)
-        known = known_buffers()
-        unknown = [a for a in aovs if a not in known]
-        if unknown:
-            raise MglGiError(f"aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
-                             f"(known: {', '.join(sorted(known))})")
+        _check_aovs(aovs)
         if self.pipeline._released:
             raise MglGiError("this Renderer was released: make a new one to render again")
         self.stats.append(self.pipeline.render_frame(frame, progress=self.on_sample))
@@ -346,6 +369,15 @@ class Renderer:
     def __exit__(self, *exc):
         self.release()
         return False
+
+
+def _check_aovs(aovs) -> tuple[str, ...]:
+    known = known_buffers()
+    unknown = [a for a in aovs if a not in known]
+    if unknown:
+        raise MglGiError(f"aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
+                         f"(known: {', '.join(sorted(known))})")
+    return tuple(aovs)
 
 
 @functools.lru_cache(maxsize=1)

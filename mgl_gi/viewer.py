@@ -94,6 +94,7 @@ class Viewer:
         from .pipeline import Pipeline
         old = self.pipeline
         # same context: the compiled programs are kept (the viewer's ShaderCache)
+        # keep=None (the default): every buffer its own, as any of them may be shown
         new = Pipeline(self.scene, self.settings, self.ctx, free_camera=self.free_camera, shaders=self.shaders)
         if old is not None:
             old.release()

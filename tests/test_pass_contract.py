@@ -116,6 +116,55 @@ def test_lifetimes_say_what_persists(features):
     assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 16
 
 
+def test_transient_buffers_of_one_format_share_storage_when_their_lifetimes_do_not_overlap(features):
+    spec = lambda n, fmt="rgba32f", **kw: BufferSpec(n, fmt, n, **kw)
+    passes = [Fake("p0", lambda r: r.write(spec("a"), spec("b"), spec("h", history=True))),
+              Fake("p1", lambda r: r.read("a").write(spec("c"), spec("r", "r32f"))),
+              Fake("p2", lambda r: r.read("b", "c").write(spec("d"), spec("e"))),
+              Fake("p3", lambda r: r.read("d", "e", "r", "h").write(spec("f"), spec("kept")))]
+    g = FrameGraph(passes, features, _settings())
+    shared = g.shared_storage(keep=("kept",))
+    # a (p0..p1) is free for d (p2..p3); b (p0..p2) for f (p3); e (p2..) finds a taken by d
+    # and b, c still in use; r is another format; h a history; kept is read after the frame
+    assert shared["d"] == "a" and shared["f"] == "b" and shared["e"] == "e"
+    assert {shared[n] for n in ("a", "b", "c", "r", "h", "kept")} == {"a", "b", "c", "r", "h", "kept"}
+    assert g.bytes_per_pixel(keep=("kept",)) == g.bytes_per_pixel() - 2 * 16
+    assert g.shared_storage(keep=("kept", "f"))["f"] == "f"
+    # without a keep list nothing is shared (every buffer stays readable after the frame)
+    assert g.bytes_per_pixel() == sum(s.bytes_per_pixel for s in g.specs.values())
+
+
+def test_a_buffer_written_only_if_read_is_left_out_when_nothing_reads_it(features):
+    full = FrameGraph([Prepass(), Pathtrace(), Compose()], features, _settings("none"), keep=())
+    rnlm = [p for p in build_passes("rnlm") if p.needed(features, _settings("rnlm"))]
+    lean = FrameGraph(rnlm, features, _settings("rnlm"), keep=())
+    assert "radiance" in full.specs                        # compose shows it as it is
+    assert "radiance" not in lean.specs and lean.unread == {"radiance"}
+    assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm"), keep=("radiance",)).specs
+    assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm")).specs      # keep=None: everything
+
+
+def test_a_lean_renderer_renders_the_same_images_and_refuses_an_overwritten_buffer(gl_ctx):
+    import mgl_gi
+    for denoise in ("rnlm", "svgf", "none"):
+        images = {}
+        for aovs in (None, ()):
+            with mgl_gi.Renderer(paper_room(), width=48, height=27, denoise=denoise, ctx=gl_ctx, aovs=aovs) as r:
+                images[aovs] = [r.render(f) for f in range(3)]
+                if aovs == () and denoise == "rnlm":
+                    assert r.pipeline.buffers.shares_with("diffuse") == ("denoised_diffuse",)
+                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'denoised_diffuse'"):
+                        r.pipeline.read("diffuse")
+                    lean = r.pipeline.buffers.bytes_per_pixel()[0]
+                if aovs is None and denoise == "rnlm":
+                    full = r.pipeline.buffers.bytes_per_pixel()[0]
+        for a, b in zip(images[None], images[()]):
+            assert np.array_equal(a["color"], b["color"]) and np.array_equal(a["display"], b["display"]), denoise
+    assert lean < full
+    with mgl_gi.Renderer(paper_room(), width=16, height=9, ctx=gl_ctx, aovs=("diffuse",)) as r:
+        assert r.render(0)["diffuse"].shape == (9, 16, 3)          # kept: its own storage
+
+
 # ------------------------------------------------------------------ dispatches ------
 
 class ComposeReadsUndeclared(Compose):

@@ -6,7 +6,8 @@
         [--baseline /tmp/base_checkout] [--variants] [--json out/bench_frame.json]
 
 For each --denoise and size, one Renderer per checkout (1 spp, the scene's bounces, the
-default precision) renders frames warmup .. warmup + frames - 1 of the scene's camera path,
+default precision, `aovs=()`: the beauty alone, as the CLI's PNG output) renders frames
+warmup .. warmup + frames - 1 of the scene's camera path,
 and the table gives the median over those frames of each pass's ms (the pipeline's own
 timings: CPU time between two glFinish calls on llvmpipe, GL timer queries on a GPU), of
 their sum (`frame`), and the pool's bytes per pixel. Then, per pass, the cost ratio of the
@@ -52,9 +53,12 @@ for line in sys.stdin:
             from mgl_gi.pipeline import build_passes
             classes = {p.name: type(p) for p in build_passes(cmd["denoise"])}
             params = {k: classes[k].Params(**v) for k, v in cmd["pass_params"].items()}
-        t0 = time.perf_counter()
-        r = mgl_gi.Renderer(mgl_gi.load_scene(cmd["scene"]), width=cmd["size"][0], height=cmd["size"][1], spp=1,
-                            denoise=cmd["denoise"], pass_params=params)
+        kw = dict(width=cmd["size"][0], height=cmd["size"][1], spp=1, denoise=cmd["denoise"], pass_params=params)
+        scene = mgl_gi.load_scene(cmd["scene"])
+        try:            # the beauty alone: shared storage (a checkout from before Renderer(aovs=) has none)
+            r = mgl_gi.Renderer(scene, aovs=(), **kw)
+        except TypeError:
+            r = mgl_gi.Renderer(scene, **kw)
         renderers[key] = r
     st = r.pipeline.render_frame(cmd["frame"])
     bpp = r.pipeline.buffers.bytes_per_pixel()[0]

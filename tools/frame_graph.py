@@ -27,7 +27,7 @@ BEGIN, END = "<!-- frame-graph:begin -->", "<!-- frame-graph:end -->"
 def graphs():
     """[(title, FrameGraph)] for every denoiser on paper_room."""
     import mgl_gi
-    from mgl_gi.graph import FrameGraph
+    from mgl_gi.graph import FRAME_OUTPUTS, FrameGraph
     from mgl_gi.passes.base import FrameSettings, RenderPass
     from mgl_gi.passes.compose import Compose
     from mgl_gi.passes.oidn import Oidn
@@ -42,21 +42,22 @@ def graphs():
     scene = mgl_gi.load_scene(builtin_scene("paper_room"))
     features = scene_features(scene)
     out = []
-    for denoise in DENOISERS:
-        settings = FrameSettings(160, 90, 1, scene.render.bounces, 0, False, denoise)
+    for denoise in DENOISERS + ("rnlm+ao/do",):
+        settings = FrameSettings(160, 90, 1, scene.render.bounces, 0, False, denoise.split("+")[0])
         if denoise == "oidn":               # its reflection needs no pyoidn (an optional dependency)
             oidn = Oidn.__new__(Oidn)
             RenderPass.__init__(oidn)
             passes = [Prepass(), Pathtrace(), oidn, Compose()]
             title = "denoise=\"oidn\""
-        elif denoise == "rnlm":
+        elif denoise == "rnlm+ao/do":
             on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
-            passes = [p for p in build_passes(denoise, on) if p.needed(features, settings)]
-            title = "denoise=\"rnlm\" (the default), with the SSAO and SSDO options on"
+            passes = [p for p in build_passes("rnlm", on) if p.needed(features, settings)]
+            title = "denoise=\"rnlm\" with the SSAO and SSDO options on"
         else:
             passes = [p for p in build_passes(denoise) if p.needed(features, settings)]
-            title = f"denoise=\"{denoise}\""
-        out.append((title, FrameGraph(passes, features, settings)))
+            title = f"denoise=\"{denoise}\"" + (" (the default)" if denoise == "rnlm" else "")
+        # the frame as a caller that reads only the beauty sees it (Renderer(aovs=()), the CLI's PNGs)
+        out.append((title, FrameGraph(passes, features, settings, keep=FRAME_OUTPUTS)))
     return out
 
 

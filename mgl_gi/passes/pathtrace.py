@@ -12,8 +12,9 @@ RADIANCE = (
     BufferSpec("diffuse", "rgba32f", "demodulated matte radiance (eq. 7)", half_ok=True),
     BufferSpec("specular", "rgba32f", "demodulated glossy radiance (eq. 8)", half_ok=True),
     BufferSpec("emission", "rgba32f", "emitted radiance at the primary hit, or the sky", half_ok=True),
-    BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True),
 )
+# Written only where something reads it (compose without remodulation, OIDN, an AOV, the viewer).
+FULL_ESTIMATE = BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True)
 
 GOLDEN = 0x9E3779B9
 
@@ -38,13 +39,17 @@ class Pathtrace(RenderPass):
         r = Reflection(self.name)
         if not settings.jitter:           # the G-buffer is the first hit (geo_normal: meshes only)
             r.read("position", "normal", "object_id", *(("geo_normal",) if features.has_mesh else ()))
-        return r.write(*RADIANCE)         # read back and accumulated over the frame's samples
+        return r.write(*RADIANCE).write_if_read(FULL_ESTIMATE)   # accumulated over the frame's samples
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
         r = self.reflection(fc)
+        writes = [n for n in r.writes if n in fc.buffers]
         for sample in range(s.spp):           # sample 0 writes, the others accumulate (read back)
-            self.scene_call(fc, extra={"ACCUMULATE": 1} if sample else None).read(*r.reads).write(*r.writes).uniforms(
+            extra = {"ACCUMULATE": 1} if sample else {}
+            if FULL_ESTIMATE.name in writes:
+                extra["WRITE_RADIANCE"] = 1
+            self.scene_call(fc, extra=extra).read(*r.reads).write(*writes).uniforms(
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             if fc.progress is not None:
