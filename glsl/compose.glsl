@@ -5,6 +5,7 @@
 #include "lib/brdf.glsl"
 #include "lib/camera.glsl"
 #include "lib/tonemap.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 #ifndef TONEMAP
@@ -16,10 +17,6 @@ uniform sampler2D u_radiance;
 uniform sampler2D u_emission;
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_albedo;
-uniform sampler2D u_material;
 
 OUTPUT(rgba32f, color)
 OUTPUT(rgba8, display)
@@ -27,12 +24,12 @@ OUTPUT(rgba8, display)
 void shade(ivec2 pixel) {
 #ifdef REMODULATE
     vec3 color = texelFetch(u_emission, pixel, 0).rgb;
-    vec4 pos = texelFetch(u_position, pixel, 0);
+    vec4 pos = gbuffer_position4(pixel);
     if (pos.w > 0.0) {
-        vec4 mat = texelFetch(u_material, pixel, 0);
-        Surface s = Surface(texelFetch(u_albedo, pixel, 0).rgb, mat.x, mat.y, mat.z, vec3(0.0));
+        vec4 mat = gbuffer_material(pixel);
+        Surface s = Surface(gbuffer_albedo(pixel), mat.x, mat.y, mat.z, vec3(0.0));
         vec3 kd, ks;
-        demodulation_factors(s, texelFetch(u_normal, pixel, 0).xyz, normalize(u_cam_pos - pos.xyz), kd, ks);
+        demodulation_factors(s, gbuffer_normal4(pixel).xyz, normalize(u_cam_pos - pos.xyz), kd, ks);
         color += kd * texelFetch(u_diffuse, pixel, 0).rgb;
 #ifdef HAS_SPECULAR
         color += ks * texelFetch(u_specular, pixel, 0).rgb;

@@ -9,6 +9,7 @@
 // -> ao_raw; glossy pixels (SSDO's) and the sky get 1. The second dispatch, ssao_blur.glsl,
 // filters it into `ao`.
 #include "lib/screen.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 #ifndef SAMPLES
@@ -17,22 +18,18 @@
 
 const float GOLDEN_ANGLE = 2.39996323;
 
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_material;
-uniform sampler2D u_depth;
 uniform float u_radius;        // metres
 uniform float u_bias;          // fraction of the radius
 OUTPUT(r32f, ao_raw)
 
 void shade(ivec2 pixel) {
-    vec4 pos = texelFetch(u_position, pixel, 0);
-    if (pos.w <= 0.0 || texelFetch(u_material, pixel, 0).w > 0.5) {
+    vec4 pos = gbuffer_position4(pixel);
+    if (pos.w <= 0.0 || gbuffer_material(pixel).w > 0.5) {
         STORE(ao_raw, pixel, vec4(1.0));
         return;
     }
     vec3 p = pos.xyz;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    vec3 n = gbuffer_normal4(pixel).xyz;
     vec3 t, b;
     make_basis(n, t, b);
     float zp = view_depth(p);
@@ -45,12 +42,12 @@ void shade(ivec2 pixel) {
         vec3 s = p + u_radius * mix(0.2, 1.0, u) * (t * dir.x + b * dir.y + n * dir.z);
         ivec2 q = ivec2(floor(project_current(s)));
         if (!on_screen(q)) continue;
-        float dq = texelFetch(u_depth, q, 0).r;
+        float dq = gbuffer_depth(q);
         if (dq <= 0.0) continue;                    // the sky occludes nothing
         // In front of the sample, and the sample below the tangent plane of what is seen there
         // (a depth test alone finds false occluders at grazing angles, see ssdo.glsl).
         if (dq < view_depth(s) - u_bias * u_radius &&
-            dot(texelFetch(u_normal, q, 0).xyz, s - texelFetch(u_position, q, 0).xyz) < 0.0)
+            dot(gbuffer_normal4(q).xyz, s - gbuffer_position4(q).xyz) < 0.0)
             occ += smoothstep(0.0, 1.0, u_radius / max(abs(zp - dq), 1e-6));
     }
     STORE(ao_raw, pixel, vec4(1.0 - occ / float(SAMPLES)));

@@ -1,10 +1,8 @@
 // Stage 5, SSAO, second dispatch (mgl_gi/passes/ssao.py runs it after ssao.glsl; oracle:
 // mgl_gi/oracle/ssao.py, blur): the 3x3 geometry-aware box (lib/blur3x3.glsl) that removes
 // the interleave pattern of ao_raw -> `ao`. Glossy pixels (SSDO's) and the sky get ao = 1.
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_material;
 uniform sampler2D u_ao_raw;
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 OUTPUT(r32f, ao)
 

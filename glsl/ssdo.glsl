@@ -13,6 +13,7 @@
 // -> do_raw. The second dispatch, ssdo_blur.glsl, filters it into `do`.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 #ifndef SAMPLES
@@ -22,11 +23,6 @@
 #define STEPS 6
 #endif
 
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_material;
-uniform sampler2D u_depth;
-uniform sampler2D u_object_id;
 uniform sampler2D u_color_prev; // the previous frame's final colour (compose has not run yet)
 uniform int u_have_prev;
 uniform float u_radius;         // metres
@@ -36,15 +32,15 @@ OUTPUT(rgba32f, do_raw)
 
 // Radiance leaving the occluder seen at pixel q, from last frame's output.
 vec3 occluder_radiance(ivec2 q) {
-    int id = int(texelFetch(u_object_id, q, 0).r + 0.5);
-    vec3 w = texelFetch(u_position, q, 0).xyz - objects[id].velocity.xyz;
+    int id = int(gbuffer_object_id(q) + 0.5);
+    vec3 w = gbuffer_position4(q).xyz - objects[id].velocity.xyz;
     ivec2 pq = ivec2(floor(project_previous(w - u_prev_cam_pos)));
     return on_screen(pq) ? texelFetch(u_color_prev, pq, 0).rgb : vec3(0.0);
 }
 
 void shade(ivec2 pixel) {
-    vec4 pos = texelFetch(u_position, pixel, 0);
-    vec4 mat = texelFetch(u_material, pixel, 0);
+    vec4 pos = gbuffer_position4(pixel);
+    vec4 mat = gbuffer_material(pixel);
     // No previous frame: the bounce is unknown, and sky visibility alone is a poor guide
     // (measured: it raised the first frame's error), so there is no estimate (0: not used).
     if (pos.w <= 0.0 || mat.w <= 0.5 || u_have_prev == 0) {
@@ -52,7 +48,7 @@ void shade(ivec2 pixel) {
         return;
     }
     vec3 p = pos.xyz;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    vec3 n = gbuffer_normal4(pixel).xyz;
     vec3 wo = normalize(u_cam_pos - p);
     vec3 t, b;
     make_basis(n, t, b);
@@ -76,13 +72,13 @@ void shade(ivec2 pixel) {
             vec3 x = origin + wi * (u_radius * f * f);
             ivec2 q = ivec2(floor(project_current(x)));
             if (!on_screen(q)) break;
-            float dq = texelFetch(u_depth, q, 0).r;
+            float dq = gbuffer_depth(q);
             float zx = view_depth(x);
             // Behind the depth buffer, not too far behind, and below the tangent plane of the
             // surface seen there: at grazing angles one pixel spans a long depth range, and a
             // depth test alone would find the surface itself in front of the ray.
             if (dq > 0.0 && zx > dq && zx - dq < u_thickness &&
-                dot(texelFetch(u_normal, q, 0).xyz, x - texelFetch(u_position, q, 0).xyz) < 0.0) {
+                dot(gbuffer_normal4(q).xyz, x - gbuffer_position4(q).xyz) < 0.0) {
                 L = occluder_radiance(q);
                 hit = true;
                 break;

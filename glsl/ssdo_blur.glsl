@@ -1,10 +1,8 @@
 // Stage 6, SSDO, second dispatch (mgl_gi/passes/ssdo.py runs it after ssdo.glsl; oracle:
 // mgl_gi/oracle/ssdo.py, blur): the 3x3 geometry-aware box (lib/blur3x3.glsl) over do_raw
 // -> `do`. Matte pixels and the sky get 0.
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_material;
 uniform sampler2D u_do_raw;
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 OUTPUT(rgba32f, do)
 

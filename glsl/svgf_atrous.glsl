@@ -8,14 +8,12 @@
 // The output of iteration `feedback_tap` is also written to the colour history (WRITE_HISTORY).
 // Oracle: mgl_gi/oracle/svgf_atrous.py.
 #include "lib/svgf.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 uniform sampler2D u_src_diffuse;      // rgb colour, a variance (a ping-pong buffer)
 uniform sampler2D u_src_specular;
 uniform sampler2D u_svgf_depth_grad;
-uniform sampler2D u_depth;
-uniform sampler2D u_normal;
-uniform sampler2D u_object_id;
 
 uniform int u_step;                   // 1, 2, 4, 8, 16
 uniform float u_sigma_z;
@@ -34,7 +32,7 @@ OUTPUT(RADIANCE_FORMAT, svgf_history_specular)
 #endif
 
 bool usable(ivec2 q) {
-    return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, u_size)) && texelFetch(u_object_id, q, 0).r >= 0.0;
+    return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, u_size)) && gbuffer_object_id(q) >= 0.0;
 }
 
 // The variance of the centre, blurred by a 3x3 Gaussian (1/4, 1/8, 1/16) over usable pixels.
@@ -75,13 +73,13 @@ void shade(ivec2 pixel) {
 #else
     vec4 cs = vec4(0.0);
 #endif
-    if (texelFetch(u_object_id, pixel, 0).r < 0.0) {   // the sky is not filtered
+    if (gbuffer_object_id(pixel) < 0.0) {   // the sky is not filtered
         store(pixel, cd, cs);
         return;
     }
     const float kernel[3] = float[3](1.0, 2.0 / 3.0, 1.0 / 6.0);
-    float z = texelFetch(u_depth, pixel, 0).r;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float z = gbuffer_depth(pixel);
+    vec3 n = gbuffer_normal4(pixel).xyz;
     vec2 grad = texelFetch(u_svgf_depth_grad, pixel, 0).xy;
     vec2 var = centre_variance(pixel);
     vec2 phi_l = u_sigma_l * sqrt(max(var, vec2(0.0)) + SVGF_VARIANCE_EPS);
@@ -94,8 +92,8 @@ void shade(ivec2 pixel) {
             ivec2 q = pixel + u_step * ivec2(dx, dy);
             if (!usable(q)) continue;
             float h = kernel[abs(dx)] * kernel[abs(dy)];
-            float zq = texelFetch(u_depth, q, 0).r;
-            vec3 nq = texelFetch(u_normal, q, 0).xyz;
+            float zq = gbuffer_depth(q);
+            vec3 nq = gbuffer_normal4(q).xyz;
             float phi_z = svgf_phi_depth(u_sigma_z, grad, vec2(u_step * ivec2(dx, dy)), z);
             vec4 dq = texelFetch(u_src_diffuse, q, 0);
             float wd = h * svgf_weight(z, zq, phi_z, n, nq, u_sigma_n, ld, luminance(dq.rgb), phi_l.x);

@@ -11,14 +11,11 @@
 // screen-space depth gradient the edge-stopping functions use.
 // Oracle: mgl_gi/oracle/svgf_temporal.py.
 #include "lib/svgf.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
-uniform sampler2D u_motion;
-uniform sampler2D u_depth;
-uniform sampler2D u_normal;
-uniform sampler2D u_object_id;
 uniform sampler2D u_svgf_history_diffuse_prev;
 uniform sampler2D u_svgf_history_specular_prev;
 uniform sampler2D u_svgf_moments_prev;
@@ -50,8 +47,8 @@ float depth_slope(ivec2 pixel, ivec2 axis, float z) {
     bool found = false;
     for (int s = 1; s >= -1; s -= 2) {
         ivec2 q = pixel + s * axis;
-        if (!inside(q) || texelFetch(u_object_id, q, 0).r < 0.0) continue;
-        float d = float(s) * (texelFetch(u_depth, q, 0).r - z);
+        if (!inside(q) || gbuffer_object_id(q) < 0.0) continue;
+        float d = float(s) * (gbuffer_depth(q) - z);
         if (!found || abs(d) < abs(best)) { best = d; found = true; }
     }
     return best;
@@ -64,7 +61,7 @@ bool tap_valid(ivec2 q, float id, float z, float z_tol, vec3 n) {
 }
 
 void shade(ivec2 pixel) {
-    float id = texelFetch(u_object_id, pixel, 0).r;
+    float id = gbuffer_object_id(pixel);
     if (id < 0.0) {                    // the sky: nothing to filter, no history
         STORE(svgf_diffuse, pixel, vec4(0.0));
 #ifdef HAS_SPECULAR
@@ -76,8 +73,8 @@ void shade(ivec2 pixel) {
         STORE(svgf_depth_grad, pixel, vec4(0.0));
         return;
     }
-    float z = texelFetch(u_depth, pixel, 0).r;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float z = gbuffer_depth(pixel);
+    vec3 n = gbuffer_normal4(pixel).xyz;
     vec2 grad = vec2(depth_slope(pixel, ivec2(1, 0), z), depth_slope(pixel, ivec2(0, 1), z));
     vec3 cd = svgf_sanitize(texelFetch(u_diffuse, pixel, 0).rgb);
 #ifdef HAS_SPECULAR
@@ -91,7 +88,7 @@ void shade(ivec2 pixel) {
     float prev_len = 0.0;
     bool success = false;
     if (u_has_history != 0) {
-        vec2 motion = texelFetch(u_motion, pixel, 0).xy;
+        vec2 motion = gbuffer_motion(pixel);
         float z_tol = u_depth_tolerance * (abs(grad.x) + abs(grad.y) + 0.01 * z);
         // Previous position of the pixel centre, in pixels; -0.5: texel centres for bilinear taps.
         vec2 pos = vec2(pixel) - motion;

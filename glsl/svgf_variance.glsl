@@ -6,6 +6,7 @@
 // Elsewhere the temporal estimate passes through.
 // Oracle: mgl_gi/oracle/svgf_variance.py.
 #include "lib/svgf.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 uniform sampler2D u_svgf_diffuse;
@@ -13,9 +14,6 @@ uniform sampler2D u_svgf_specular;
 uniform sampler2D u_svgf_moments;
 uniform sampler2D u_svgf_history_len;
 uniform sampler2D u_svgf_depth_grad;
-uniform sampler2D u_depth;
-uniform sampler2D u_normal;
-uniform sampler2D u_object_id;
 
 uniform float u_min_history;       // 4 in the paper
 uniform int u_radius;              // 3: a 7x7 neighbourhood
@@ -34,15 +32,15 @@ void shade(ivec2 pixel) {
     vec4 cs = texelFetch(u_svgf_specular, pixel, 0);
 #endif
     float len = texelFetch(u_svgf_history_len, pixel, 0).r;
-    if (texelFetch(u_object_id, pixel, 0).r < 0.0 || len >= u_min_history) {
+    if (gbuffer_object_id(pixel) < 0.0 || len >= u_min_history) {
         STORE(svgf_diffuse_b, pixel, cd);
 #ifdef HAS_SPECULAR
         STORE(svgf_specular_b, pixel, cs);
 #endif
         return;
     }
-    float z = texelFetch(u_depth, pixel, 0).r;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float z = gbuffer_depth(pixel);
+    vec3 n = gbuffer_normal4(pixel).xyz;
     vec2 grad = texelFetch(u_svgf_depth_grad, pixel, 0).xy;
     float ld = luminance(cd.rgb);
     vec3 sum_d = vec3(0.0);
@@ -58,9 +56,9 @@ void shade(ivec2 pixel) {
         for (int dx = -u_radius; dx <= u_radius; ++dx) {
             ivec2 q = pixel + ivec2(dx, dy);
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, u_size))) continue;
-            if (texelFetch(u_object_id, q, 0).r < 0.0) continue;
-            float zq = texelFetch(u_depth, q, 0).r;
-            vec3 nq = texelFetch(u_normal, q, 0).xyz;
+            if (gbuffer_object_id(q) < 0.0) continue;
+            float zq = gbuffer_depth(q);
+            vec3 nq = gbuffer_normal4(q).xyz;
             float phi_z = svgf_phi_depth(u_sigma_z, grad, vec2(dx, dy), z);
             vec4 mq = texelFetch(u_svgf_moments, q, 0);
             vec3 dq = texelFetch(u_svgf_diffuse, q, 0).rgb;
