@@ -9,15 +9,13 @@
 #include "lib/lights.glsl"
 #include "lib/camera.glsl"
 #include "lib/rng.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 uniform int u_bounces;
 uniform uint u_sample;
 
 #ifdef PRIMARY_FROM_GBUFFER
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_object_id;
 #ifdef HAS_MESH
 uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric normal offsets rays
 #endif
@@ -62,9 +60,9 @@ void shade(ivec2 pixel) {
 #endif
     vec3 rd = camera_ray(film);
 #ifdef PRIMARY_FROM_GBUFFER
-    int obj = int(texelFetch(u_object_id, pixel, 0).r);
-    vec3 p = texelFetch(u_position, pixel, 0).xyz;
-    vec4 nf = texelFetch(u_normal, pixel, 0);
+    int obj = int(gbuffer_object_id(pixel));
+    vec3 p = gbuffer_position4(pixel).xyz;
+    vec4 nf = gbuffer_normal4(pixel);
     vec3 n = nf.xyz, ng = nf.xyz;
     bool front = nf.w > 0.0;
 #ifdef HAS_MESH
