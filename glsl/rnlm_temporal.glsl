@@ -47,6 +47,7 @@
 // both (fetch_history, raise_cap, inframe_weight, accumulate, recurse), as in the oracle.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 #ifndef INFRAME_RADIUS
@@ -63,11 +64,6 @@ const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on
 const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 
 
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_material;
-uniform sampler2D u_motion;
-uniform sampler2D u_object_id;
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
 uniform sampler2D u_history_diffuse_prev;
@@ -288,7 +284,7 @@ bool block_match(ivec2 pixel, vec3 p, vec3 n, float id, float fp, float nb, inou
                  out ivec2 best) {
     best = pixel;
     bool found = false;
-    vec2 prev = vec2(pixel) + 0.5 - texelFetch(u_motion, pixel, 0).xy;
+    vec2 prev = vec2(pixel) + 0.5 - gbuffer_motion(pixel);
     ivec2 base = ivec2(floor(prev));
     vec3 p_expected = p - objects[int(id + 0.5)].velocity.xyz;   // where this point was
     // The noise of this frame's block mean: the 3x3 sample variance over the block size. (The
@@ -381,10 +377,10 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
                 wd = ws = 1.0;
             } else {
                 ivec2 q = pixel + ivec2(dx, dy);
-                vec4 pq = texelFetch(u_position, q, 0);
+                vec4 pq = gbuffer_position4(q);
                 if (pq.w <= 0.0) continue;
                 float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
-                float g = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), u_normal_power);
+                float g = exp(-plane * plane) * pow(max(dot(n, gbuffer_normal4(q).xyz), 0.0), u_normal_power);
                 int b = (dy + INFRAME_RADIUS) * WS + dx + INFRAME_RADIUS;
                 wd = inframe_weight(lam_d, g, bm_d[b] - yc_d, vb_d, inv_d);
                 ws = inframe_weight(lam_s, g, bm_s[b] - yc_s, vb_s, inv_s);
@@ -414,12 +410,12 @@ LobeOut recurse(Lobe l, bool center_ok, float center_lum) {
 }
 
 void shade(ivec2 pixel) {
-    vec4 pos = texelFetch(u_position, pixel, 0);
+    vec4 pos = gbuffer_position4(pixel);
     if (pos.w <= 0.0) { write_empty(pixel); return; }     // the sky: nothing to filter
     vec3 p = pos.xyz;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
-    float rough = texelFetch(u_material, pixel, 0).x;
-    float id = texelFetch(u_object_id, pixel, 0).r;
+    vec3 n = gbuffer_normal4(pixel).xyz;
+    float rough = gbuffer_material(pixel).x;
+    float id = gbuffer_object_id(pixel);
     float fp = pixel_footprint(view_depth(p));
     float rough_t = clamp(rough / u_rough_ref, 0.0, 1.0);
 
