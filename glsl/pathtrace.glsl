@@ -3,42 +3,51 @@
 // sampled per lobe (eq. 5, GGX).
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
 // chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl).
-// `radiance` is the full estimate, remodulated per sample (used when nothing is filtered).
+// `radiance` is the full estimate, remodulated per sample (WRITE_RADIANCE: where it is read).
 // Variants: PRIMARY_FROM_GBUFFER starts from the prepass (pixel centres); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).
-// Sample s > 0 of a frame is averaged into the buffers (running mean).
+// Sample s > 0 of a frame is averaged into the buffers (running mean; ACCUMULATE).
 #include "lib/lights.glsl"
 #include "lib/camera.glsl"
 #include "lib/rng.glsl"
+#include "lib/gbuffer.glsl"
+#include "lib/outputs.glsl"
 
 uniform int u_bounces;
 uniform uint u_sample;
 
 #ifdef PRIMARY_FROM_GBUFFER
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_object_id;
 #ifdef HAS_MESH
 uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric normal offsets rays
 uniform sampler2D u_material_id;   // a mesh part's material (the prepass's hit)
 #endif
-#ifdef HAS_TEXTURES
-uniform sampler2D u_albedo;        // the prepass's textured base colour
 #endif
-#endif
-
-layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
-layout(RADIANCE_FORMAT) uniform image2D img_specular;
-layout(RADIANCE_FORMAT) uniform image2D img_emission;
-layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 
 vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
 
+#ifdef ACCUMULATE
+// Samples 1, 2, ... of a frame: read-modify-write images (the running mean).
+layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
+layout(RADIANCE_FORMAT) uniform image2D img_specular;
+layout(RADIANCE_FORMAT) uniform image2D img_emission;
+#ifdef WRITE_RADIANCE
+layout(RADIANCE_FORMAT) uniform image2D img_radiance;
+#endif
+
 // A macro, as images cannot be passed to functions with their format qualifier.
-#define accumulate(img, pixel, value) { \
-        vec3 v_ = finite_or_zero(value); \
-        if (u_sample > 0u) v_ = mix(imageLoad(img, pixel).rgb, v_, 1.0 / float(u_sample + 1u)); \
-        imageStore(img, pixel, vec4(v_, 1.0)); }
+#define accumulate(name, pixel, value) { \
+        vec3 v_ = mix(imageLoad(img_##name, pixel).rgb, finite_or_zero(value), 1.0 / float(u_sample + 1u)); \
+        imageStore(img_##name, pixel, vec4(v_, 1.0)); }
+#else
+// Sample 0: plain outputs (lib/outputs.glsl: colour attachments on the fragment entry).
+OUTPUT(RADIANCE_FORMAT, diffuse)
+OUTPUT(RADIANCE_FORMAT, specular)
+OUTPUT(RADIANCE_FORMAT, emission)
+#ifdef WRITE_RADIANCE
+OUTPUT(RADIANCE_FORMAT, radiance)
+#endif
+#define accumulate(name, pixel, value) STORE(name, pixel, vec4(finite_or_zero(value), 1.0))
+#endif
 
 vec3 demodulate(vec3 v, vec3 factor) {
     return vec3(factor.r > 1e-8 ? v.r / factor.r : 0.0, factor.g > 1e-8 ? v.g / factor.g : 0.0,
@@ -53,9 +62,9 @@ void shade(ivec2 pixel) {
 #endif
     vec3 rd = camera_ray(film);
 #ifdef PRIMARY_FROM_GBUFFER
-    int obj = int(texelFetch(u_object_id, pixel, 0).r);
-    vec3 p = texelFetch(u_position, pixel, 0).xyz;
-    vec4 nf = texelFetch(u_normal, pixel, 0);
+    int obj = int(gbuffer_object_id(pixel));
+    vec3 p = gbuffer_position4(pixel).xyz;
+    vec4 nf = gbuffer_normal4(pixel);
     vec3 n = nf.xyz, ng = nf.xyz;
     bool front = nf.w > 0.0;
 #ifdef HAS_MESH
@@ -73,17 +82,19 @@ void shade(ivec2 pixel) {
 #endif
     if (obj < 0) {
         vec3 sky = escaped_radiance(rd, 0.0, u_cam_pos, -rd, 0.0);
-        accumulate(img_diffuse, pixel, vec3(0.0));
-        accumulate(img_specular, pixel, vec3(0.0));
-        accumulate(img_emission, pixel, sky);
-        accumulate(img_radiance, pixel, sky);
+        accumulate(diffuse, pixel, vec3(0.0));
+        accumulate(specular, pixel, vec3(0.0));
+        accumulate(emission, pixel, sky);
+#ifdef WRITE_RADIANCE
+        accumulate(radiance, pixel, sky);
+#endif
         return;
     }
 #ifdef PRIMARY_FROM_GBUFFER
 #ifdef HAS_MESH
     Surface s = surface_of_material(int(texelFetch(u_material_id, pixel, 0).r));
 #ifdef HAS_TEXTURES
-    s.albedo = texelFetch(u_albedo, pixel, 0).rgb;
+    s.albedo = gbuffer_albedo(pixel);     // the prepass's textured base colour
 #endif
 #else
     Surface s = surface_of(obj);
@@ -145,10 +156,12 @@ void shade(ivec2 pixel) {
         wo = -bs.wi;
         s = s2;
     }
-    accumulate(img_diffuse, pixel, demodulate(acc_d, kd));
-    accumulate(img_specular, pixel, demodulate(acc_g, ks));
-    accumulate(img_emission, pixel, emission);
-    accumulate(img_radiance, pixel, emission + acc_d + acc_g);
+    accumulate(diffuse, pixel, demodulate(acc_d, kd));
+    accumulate(specular, pixel, demodulate(acc_g, ks));
+    accumulate(emission, pixel, emission);
+#ifdef WRITE_RADIANCE
+    accumulate(radiance, pixel, emission + acc_d + acc_g);
+#endif
 }
 
 #include "lib/entry.glsl"

@@ -47,6 +47,8 @@
 // both (fetch_history, raise_cap, inframe_weight, accumulate, recurse), as in the oracle.
 #include "lib/screen.glsl"
 #include "lib/scene.glsl"
+#include "lib/gbuffer.glsl"
+#include "lib/outputs.glsl"
 
 #ifndef INFRAME_RADIUS
 #define INFRAME_RADIUS 1
@@ -62,11 +64,6 @@ const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on
 const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 
 
-uniform sampler2D u_position;
-uniform sampler2D u_normal;
-uniform sampler2D u_material;
-uniform sampler2D u_motion;
-uniform sampler2D u_object_id;
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
 uniform sampler2D u_history_diffuse_prev;
@@ -78,14 +75,14 @@ uniform sampler2D u_history_normal_prev;
 uniform sampler2D u_variance_prev;
 uniform sampler2D u_rnlm_guide_prev;
 
-layout(rgba32f) uniform writeonly image2D img_history_diffuse;
-layout(rgba32f) uniform writeonly image2D img_history_specular;
-layout(rgba32f) uniform writeonly image2D img_history_moments;
-layout(rg32f) uniform writeonly image2D img_history_length;
-layout(rgba32f) uniform writeonly image2D img_history_geometry;
-layout(rgba16f) uniform writeonly image2D img_history_normal;
-layout(rg32f) uniform writeonly image2D img_variance;
-layout(rg32f) uniform writeonly image2D img_confidence;
+OUTPUT(rgba32f, history_diffuse)
+OUTPUT(rgba32f, history_specular)
+OUTPUT(rgba32f, history_moments)
+OUTPUT(rg32f, history_length)
+OUTPUT(rgba32f, history_geometry)
+OUTPUT(rgba16f, history_normal)
+OUTPUT(rg32f, variance)
+OUTPUT(rg32f, confidence)
 
 uniform int u_reset;             // 1: the history is not this camera's previous frame
 uniform float u_n_max;           // longest history under motion, frames
@@ -191,14 +188,14 @@ vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (c
 float var_ratio(float w, float w2) { return w2 > 0.0 ? clamp((w2 / w) / w, 0.0, 1.0) : 1.0; }
 
 void write_empty(ivec2 pixel) {
-    imageStore(img_history_diffuse, pixel, vec4(0.0));
-    imageStore(img_history_specular, pixel, vec4(0.0));
-    imageStore(img_history_moments, pixel, vec4(0.0));
-    imageStore(img_history_length, pixel, vec4(0.0));
-    imageStore(img_history_geometry, pixel, vec4(0.0, 0.0, 0.0, -1.0));
-    imageStore(img_history_normal, pixel, vec4(0.0));
-    imageStore(img_variance, pixel, vec4(0.0));
-    imageStore(img_confidence, pixel, vec4(0.0));
+    STORE(history_diffuse, pixel, vec4(0.0));
+    STORE(history_specular, pixel, vec4(0.0));
+    STORE(history_moments, pixel, vec4(0.0));
+    STORE(history_length, pixel, vec4(0.0));
+    STORE(history_geometry, pixel, vec4(0.0, 0.0, 0.0, -1.0));
+    STORE(history_normal, pixel, vec4(0.0));
+    STORE(variance, pixel, vec4(0.0));
+    STORE(confidence, pixel, vec4(0.0));
 }
 
 // One lobe (the demodulated diffuse or specular radiance) through shade(): what the two
@@ -287,7 +284,7 @@ bool block_match(ivec2 pixel, vec3 p, vec3 n, float id, float fp, float nb, inou
                  out ivec2 best) {
     best = pixel;
     bool found = false;
-    vec2 prev = vec2(pixel) + 0.5 - texelFetch(u_motion, pixel, 0).xy;
+    vec2 prev = vec2(pixel) + 0.5 - gbuffer_motion(pixel);
     ivec2 base = ivec2(floor(prev));
     vec3 p_expected = p - objects[int(id + 0.5)].velocity.xyz;   // where this point was
     // The noise of this frame's block mean: the 3x3 sample variance over the block size. (The
@@ -380,10 +377,10 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
                 wd = ws = 1.0;
             } else {
                 ivec2 q = pixel + ivec2(dx, dy);
-                vec4 pq = texelFetch(u_position, q, 0);
+                vec4 pq = gbuffer_position4(q);
                 if (pq.w <= 0.0) continue;
                 float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
-                float g = exp(-plane * plane) * pow(max(dot(n, texelFetch(u_normal, q, 0).xyz), 0.0), u_normal_power);
+                float g = exp(-plane * plane) * pow(max(dot(n, gbuffer_normal4(q).xyz), 0.0), u_normal_power);
                 int b = (dy + INFRAME_RADIUS) * WS + dx + INFRAME_RADIUS;
                 wd = inframe_weight(lam_d, g, bm_d[b] - yc_d, vb_d, inv_d);
                 ws = inframe_weight(lam_s, g, bm_s[b] - yc_s, vb_s, inv_s);
@@ -413,12 +410,12 @@ LobeOut recurse(Lobe l, bool center_ok, float center_lum) {
 }
 
 void shade(ivec2 pixel) {
-    vec4 pos = texelFetch(u_position, pixel, 0);
+    vec4 pos = gbuffer_position4(pixel);
     if (pos.w <= 0.0) { write_empty(pixel); return; }     // the sky: nothing to filter
     vec3 p = pos.xyz;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
-    float rough = texelFetch(u_material, pixel, 0).x;
-    float id = texelFetch(u_object_id, pixel, 0).r;
+    vec3 n = gbuffer_normal4(pixel).xyz;
+    float rough = gbuffer_material(pixel).x;
+    float id = gbuffer_object_id(pixel);
     float fp = pixel_footprint(view_depth(p));
     float rough_t = clamp(rough / u_rough_ref, 0.0, 1.0);
 
@@ -458,14 +455,14 @@ void shade(ivec2 pixel) {
     bool center_ok = tile_w[kc] > 0.0;
     LobeOut od = recurse(d, center_ok, lum_d[kc]), os = recurse(s, center_ok, lum_s[kc]);
 
-    imageStore(img_history_diffuse, pixel, vec4(od.e, 1.0));
-    imageStore(img_history_specular, pixel, vec4(os.e, 1.0));
-    imageStore(img_history_moments, pixel, vec4(od.mom, os.mom));
-    imageStore(img_history_length, pixel, vec4(od.len, os.len, 0.0, 0.0));
-    imageStore(img_history_geometry, pixel, vec4(p, id));
-    imageStore(img_history_normal, pixel, vec4(n, rough));
-    imageStore(img_variance, pixel, vec4(od.var, os.var, 0.0, 0.0));
-    imageStore(img_confidence, pixel, vec4(found ? d.conf : 0.0, found ? s.conf : 0.0, 0.0, 0.0));
+    STORE(history_diffuse, pixel, vec4(od.e, 1.0));
+    STORE(history_specular, pixel, vec4(os.e, 1.0));
+    STORE(history_moments, pixel, vec4(od.mom, os.mom));
+    STORE(history_length, pixel, vec4(od.len, os.len, 0.0, 0.0));
+    STORE(history_geometry, pixel, vec4(p, id));
+    STORE(history_normal, pixel, vec4(n, rough));
+    STORE(variance, pixel, vec4(od.var, os.var, 0.0, 0.0));
+    STORE(confidence, pixel, vec4(found ? d.conf : 0.0, found ? s.conf : 0.0, 0.0, 0.0));
 }
 
 #include "lib/entry.glsl"

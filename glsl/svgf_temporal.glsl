@@ -11,13 +11,11 @@
 // screen-space depth gradient the edge-stopping functions use.
 // Oracle: mgl_gi/oracle/svgf_temporal.py.
 #include "lib/svgf.glsl"
+#include "lib/gbuffer.glsl"
+#include "lib/outputs.glsl"
 
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
-uniform sampler2D u_motion;
-uniform sampler2D u_depth;
-uniform sampler2D u_normal;
-uniform sampler2D u_object_id;
 uniform sampler2D u_svgf_history_diffuse_prev;
 uniform sampler2D u_svgf_history_specular_prev;
 uniform sampler2D u_svgf_moments_prev;
@@ -31,14 +29,14 @@ uniform float u_max_history;       // history length cap (32 in Falcor)
 uniform float u_depth_tolerance;   // |z_prev - z| <= tol (|dz/dx| + |dz/dy| + 0.01 z)
 uniform float u_normal_tolerance;  // n_prev . n >= this
 
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_diffuse;
+OUTPUT(RADIANCE_FORMAT, svgf_diffuse)
 #ifdef HAS_SPECULAR
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_specular;
+OUTPUT(RADIANCE_FORMAT, svgf_specular)
 #endif
-layout(rgba32f) uniform writeonly image2D img_svgf_moments;
-layout(r32f) uniform writeonly image2D img_svgf_history_len;
-layout(rgba32f) uniform writeonly image2D img_svgf_gbuffer;
-layout(rg32f) uniform writeonly image2D img_svgf_depth_grad;
+OUTPUT(rgba32f, svgf_moments)
+OUTPUT(r32f, svgf_history_len)
+OUTPUT(rgba32f, svgf_gbuffer)
+OUTPUT(rg32f, svgf_depth_grad)
 
 bool inside(ivec2 q) { return all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, u_size)); }
 
@@ -49,8 +47,8 @@ float depth_slope(ivec2 pixel, ivec2 axis, float z) {
     bool found = false;
     for (int s = 1; s >= -1; s -= 2) {
         ivec2 q = pixel + s * axis;
-        if (!inside(q) || texelFetch(u_object_id, q, 0).r < 0.0) continue;
-        float d = float(s) * (texelFetch(u_depth, q, 0).r - z);
+        if (!inside(q) || gbuffer_object_id(q) < 0.0) continue;
+        float d = float(s) * (gbuffer_depth(q) - z);
         if (!found || abs(d) < abs(best)) { best = d; found = true; }
     }
     return best;
@@ -63,20 +61,20 @@ bool tap_valid(ivec2 q, float id, float z, float z_tol, vec3 n) {
 }
 
 void shade(ivec2 pixel) {
-    float id = texelFetch(u_object_id, pixel, 0).r;
+    float id = gbuffer_object_id(pixel);
     if (id < 0.0) {                    // the sky: nothing to filter, no history
-        imageStore(img_svgf_diffuse, pixel, vec4(0.0));
+        STORE(svgf_diffuse, pixel, vec4(0.0));
 #ifdef HAS_SPECULAR
-        imageStore(img_svgf_specular, pixel, vec4(0.0));
+        STORE(svgf_specular, pixel, vec4(0.0));
 #endif
-        imageStore(img_svgf_moments, pixel, vec4(0.0));
-        imageStore(img_svgf_history_len, pixel, vec4(0.0));
-        imageStore(img_svgf_gbuffer, pixel, vec4(0.0, 0.0, 0.0, -1.0));
-        imageStore(img_svgf_depth_grad, pixel, vec4(0.0));
+        STORE(svgf_moments, pixel, vec4(0.0));
+        STORE(svgf_history_len, pixel, vec4(0.0));
+        STORE(svgf_gbuffer, pixel, vec4(0.0, 0.0, 0.0, -1.0));
+        STORE(svgf_depth_grad, pixel, vec4(0.0));
         return;
     }
-    float z = texelFetch(u_depth, pixel, 0).r;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float z = gbuffer_depth(pixel);
+    vec3 n = gbuffer_normal4(pixel).xyz;
     vec2 grad = vec2(depth_slope(pixel, ivec2(1, 0), z), depth_slope(pixel, ivec2(0, 1), z));
     vec3 cd = svgf_sanitize(texelFetch(u_diffuse, pixel, 0).rgb);
 #ifdef HAS_SPECULAR
@@ -90,7 +88,7 @@ void shade(ivec2 pixel) {
     float prev_len = 0.0;
     bool success = false;
     if (u_has_history != 0) {
-        vec2 motion = texelFetch(u_motion, pixel, 0).xy;
+        vec2 motion = gbuffer_motion(pixel);
         float z_tol = u_depth_tolerance * (abs(grad.x) + abs(grad.y) + 0.01 * z);
         // Previous position of the pixel centre, in pixels; -0.5: texel centres for bilinear taps.
         vec2 pos = vec2(pixel) - motion;
@@ -140,14 +138,14 @@ void shade(ivec2 pixel) {
     vec3 od = mix(prev_d, cd, a);
     vec3 os = mix(prev_s, cs, a);
 
-    imageStore(img_svgf_diffuse, pixel, vec4(od, svgf_sanitize(m.y - m.x * m.x)));
+    STORE(svgf_diffuse, pixel, vec4(od, svgf_sanitize(m.y - m.x * m.x)));
 #ifdef HAS_SPECULAR
-    imageStore(img_svgf_specular, pixel, vec4(os, svgf_sanitize(m.w - m.z * m.z)));
+    STORE(svgf_specular, pixel, vec4(os, svgf_sanitize(m.w - m.z * m.z)));
 #endif
-    imageStore(img_svgf_moments, pixel, m);
-    imageStore(img_svgf_history_len, pixel, vec4(len));
-    imageStore(img_svgf_gbuffer, pixel, vec4(oct_encode(n), z, id));
-    imageStore(img_svgf_depth_grad, pixel, vec4(grad, 0.0, 0.0));
+    STORE(svgf_moments, pixel, m);
+    STORE(svgf_history_len, pixel, vec4(len));
+    STORE(svgf_gbuffer, pixel, vec4(oct_encode(n), z, id));
+    STORE(svgf_depth_grad, pixel, vec4(grad, 0.0, 0.0));
 }
 
 #include "lib/entry.glsl"

@@ -6,15 +6,14 @@
 // Elsewhere the temporal estimate passes through.
 // Oracle: mgl_gi/oracle/svgf_variance.py.
 #include "lib/svgf.glsl"
+#include "lib/gbuffer.glsl"
+#include "lib/outputs.glsl"
 
 uniform sampler2D u_svgf_diffuse;
 uniform sampler2D u_svgf_specular;
 uniform sampler2D u_svgf_moments;
 uniform sampler2D u_svgf_history_len;
 uniform sampler2D u_svgf_depth_grad;
-uniform sampler2D u_depth;
-uniform sampler2D u_normal;
-uniform sampler2D u_object_id;
 
 uniform float u_min_history;       // 4 in the paper
 uniform int u_radius;              // 3: a 7x7 neighbourhood
@@ -22,9 +21,9 @@ uniform float u_sigma_z;
 uniform float u_sigma_n;
 uniform float u_sigma_l;
 
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_diffuse_b;
+OUTPUT(RADIANCE_FORMAT, svgf_diffuse_b)
 #ifdef HAS_SPECULAR
-layout(RADIANCE_FORMAT) uniform writeonly image2D img_svgf_specular_b;
+OUTPUT(RADIANCE_FORMAT, svgf_specular_b)
 #endif
 
 void shade(ivec2 pixel) {
@@ -33,15 +32,15 @@ void shade(ivec2 pixel) {
     vec4 cs = texelFetch(u_svgf_specular, pixel, 0);
 #endif
     float len = texelFetch(u_svgf_history_len, pixel, 0).r;
-    if (texelFetch(u_object_id, pixel, 0).r < 0.0 || len >= u_min_history) {
-        imageStore(img_svgf_diffuse_b, pixel, cd);
+    if (gbuffer_object_id(pixel) < 0.0 || len >= u_min_history) {
+        STORE(svgf_diffuse_b, pixel, cd);
 #ifdef HAS_SPECULAR
-        imageStore(img_svgf_specular_b, pixel, cs);
+        STORE(svgf_specular_b, pixel, cs);
 #endif
         return;
     }
-    float z = texelFetch(u_depth, pixel, 0).r;
-    vec3 n = texelFetch(u_normal, pixel, 0).xyz;
+    float z = gbuffer_depth(pixel);
+    vec3 n = gbuffer_normal4(pixel).xyz;
     vec2 grad = texelFetch(u_svgf_depth_grad, pixel, 0).xy;
     float ld = luminance(cd.rgb);
     vec3 sum_d = vec3(0.0);
@@ -57,9 +56,9 @@ void shade(ivec2 pixel) {
         for (int dx = -u_radius; dx <= u_radius; ++dx) {
             ivec2 q = pixel + ivec2(dx, dy);
             if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, u_size))) continue;
-            if (texelFetch(u_object_id, q, 0).r < 0.0) continue;
-            float zq = texelFetch(u_depth, q, 0).r;
-            vec3 nq = texelFetch(u_normal, q, 0).xyz;
+            if (gbuffer_object_id(q) < 0.0) continue;
+            float zq = gbuffer_depth(q);
+            vec3 nq = gbuffer_normal4(q).xyz;
             float phi_z = svgf_phi_depth(u_sigma_z, grad, vec2(dx, dy), z);
             vec4 mq = texelFetch(u_svgf_moments, q, 0);
             vec3 dq = texelFetch(u_svgf_diffuse, q, 0).rgb;
@@ -74,11 +73,11 @@ void shade(ivec2 pixel) {
     float boost = u_min_history / max(len, 1.0);
     wsum_d = max(wsum_d, 1e-6);
     sum_d /= wsum_d; mom_d /= wsum_d;
-    imageStore(img_svgf_diffuse_b, pixel, vec4(sum_d, svgf_sanitize((mom_d.y - mom_d.x * mom_d.x) * boost)));
+    STORE(svgf_diffuse_b, pixel, vec4(sum_d, svgf_sanitize((mom_d.y - mom_d.x * mom_d.x) * boost)));
 #ifdef HAS_SPECULAR
     wsum_s = max(wsum_s, 1e-6);
     sum_s /= wsum_s; mom_s /= wsum_s;
-    imageStore(img_svgf_specular_b, pixel, vec4(sum_s, svgf_sanitize((mom_s.y - mom_s.x * mom_s.x) * boost)));
+    STORE(svgf_specular_b, pixel, vec4(sum_s, svgf_sanitize((mom_s.y - mom_s.x * mom_s.x) * boost)));
 #endif
 }
 

@@ -114,11 +114,22 @@ def _render(args) -> int:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SceneWarning)  # printed above, as one line each
         renderer = Renderer(scene, denoise=args.denoise, jitter=args.jitter, pass_params=_pass_params(args),
-                            exposure=args.exposure, tonemap=args.tonemap, backend=args.backend)
+                            exposure=args.exposure, tonemap=args.tonemap, backend=args.backend,
+                            aovs=_aovs(args, paths))
     try:
         return _render_frames(args, renderer, scene, paths)
     finally:
         renderer.release()
+
+
+def _aovs(args, paths: list[str]) -> tuple[str, ...]:
+    """The buffers the outputs hold besides the beauty: EXR layers (PNG and NPY hold the beauty alone)."""
+    from . import io
+    from .output import EXR_BUFFERS
+    from .pipeline import EXTRA_AOVS
+    if not any(io._ext(p) == ".exr" for p in paths):
+        return ()
+    return EXR_BUFFERS + (tuple(EXTRA_AOVS) if args.aov else ())
 
 
 def _render_frames(args, renderer, scene, paths: list[str]) -> int:

@@ -35,7 +35,7 @@ from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
-from .graph import FrameGraph, History
+from .graph import FRAME_OUTPUTS, FrameGraph, History
 from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
@@ -48,6 +48,7 @@ from .passes.svgf_atrous import SvgfAtrous
 from .passes.svgf_temporal import SvgfTemporal
 from .passes.svgf_variance import SvgfVariance
 from .scene import model as m
+from .scene.codegen import scene_code
 from .scene.features import scene_features
 from .scene.load import scene_warnings
 from .scene.gpu import camera_uniforms, pack_scene
@@ -115,6 +116,11 @@ class Pipeline:
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
     shaders: ShaderCache | None = None
     backend: str | None = None  # of the context made when ctx is None (gl.context.BACKENDS)
+    # Buffers read after a frame besides `color` and `display` (AOVs): they keep their own
+    # storage, other transient buffers may share textures (FrameGraph.shared_storage), and
+    # a buffer no pass reads may be left out (Reflection.write_if_read). None: every buffer
+    # keeps its own and is made (the viewer shows any of them; tests read them all).
+    keep: tuple | None = None
 
     def __post_init__(self):
         if not isinstance(self.scene, m.Scene):
@@ -136,10 +142,10 @@ class Pipeline:
             if self.free_camera:    # select the reprojecting passes even if the file's camera is still
                 self.features = replace(self.features, has_motion=True)
             self.passes = [p for p in passes if p.needed(self.features, self.settings)]
-            self.graph = FrameGraph(self.passes, self.features, self.settings)    # refuses a broken graph
+            self.graph = FrameGraph(self.passes, self.features, self.settings, self._kept())  # refuses a broken one
             self._check_capacity()                # before the pool allocates the graph's buffers
             self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.graph.specs,
-                                      self.settings.precision)
+                                      self.settings.precision, self._shared_storage())
             self.histories = {name: History(name, self.buffers, names)
                               for name, names in self.graph.histories().items()}
             self.shaders = self.shaders or ShaderCache(self.ctx)
@@ -148,16 +154,24 @@ class Pipeline:
             if self._owns_ctx:
                 release_context(self.ctx)
             raise
+        self.scene_code = scene_code(self.scene)      # the scene's generated GLSL (static for a pipeline)
         self._ssbos: dict[int, object] = {}
         self._uploaded: dict[int, object] = {}
         self._max_ssbo = int(self.ctx.info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE", 1 << 27))
 
+    def _kept(self):
+        return None if self.keep is None else FRAME_OUTPUTS + tuple(self.keep)
+
+    def _shared_storage(self) -> dict[str, str] | None:
+        kept = self._kept()
+        return None if kept is None else self.graph.shared_storage(self.settings.precision, kept)
+
     def memory_needed(self) -> tuple[int, int, str]:
         """(bytes of the image buffers, bytes of reading each back once, a description): the
-        buffers the frame graph declares (history pairs twice), plus the fragment entry's 8-bit
-        framebuffer."""
+        textures of the buffers the frame graph declares (history pairs twice, shared storage
+        once), plus the fragment entry's 8-bit framebuffer."""
         g = self.graph
-        stored, readback = g.bytes_per_pixel(self.settings.precision), g.readback_bytes_per_pixel()
+        stored, readback = g.bytes_per_pixel(self.settings.precision, self._kept()), g.readback_bytes_per_pixel()
         pixels = self.settings.width * self.settings.height
         return pixels * (stored + 1), pixels * readback, f"{len(g.specs)} buffers, {stored + 1} bytes a pixel"
 
@@ -241,7 +255,8 @@ class Pipeline:
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
                             defines={**self.features.defines(), **self.buffers.format_defines()},
-                            histories=self.histories, progress=progress, scene_textures=textures)
+                            histories=self.histories, progress=progress, scene_textures=textures,
+                            scene_code=self.scene_code)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
                      previous_camera: m.CameraState | None = None, progress=None) -> FrameStats:
@@ -264,6 +279,7 @@ class Pipeline:
         return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3)
 
     def read(self, name: str) -> np.ndarray:
+        """A buffer after the frame, H x W x C (a shared one only while it holds its own contents)."""
         self._alive()
         return self.buffers.read(name)
 
@@ -334,13 +350,20 @@ class Renderer:
     the caller's. `backend` picks the headless context made when `ctx` is None: "auto"
     (EGL, else OSMesa), "egl", "osmesa" or "default"; None reads MGL_GI_BACKEND. A
     released renderer refuses to render.
+
+    `aovs`: the buffers you will read after a frame besides `color` and `display`. Left as
+    None, every buffer of the frame keeps its own texture and stays readable (as the tests
+    and the viewer need); a tuple (`aovs=()` for the beauty alone, as the CLI's PNG output)
+    lets buffers that never live at the same time share storage and leaves out what no
+    pass reads (tools/frame_graph.py prints the bytes per pixel of both; docs/architecture.md).
     """
 
     def __init__(self, scene: m.Scene | str | os.PathLike, width: int | None = None, height: int | None = None,
                  spp: int | None = None, bounces: int | None = None, seed: int | None = None,
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
                  tonemap: str = "clamp", ctx: Any = None, precision: str = "full",
-                 pass_params: dict[str, Any] | None = None, backend: str | None = None) -> None:
+                 pass_params: dict[str, Any] | None = None, backend: str | None = None,
+                 aovs: tuple[str, ...] | None = None) -> None:
         if ctx is not None and backend is not None:
             raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = _as_scene(scene)
@@ -351,7 +374,10 @@ class Renderer:
                                        tonemap=tonemap, precision=precision)
         for text in scene_warnings(scene):
             warnings.warn(text, SceneWarning, stacklevel=2)
-        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend)
+        if isinstance(aovs, str):
+            aovs = (aovs,)
+        self.aovs = None if aovs is None else _check_aovs(aovs)
+        self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend, keep=self.aovs)
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
         self._last_frame: int | None = None
@@ -363,7 +389,7 @@ class Renderer:
         return self.pipeline.ctx
 
     def render(self, frame: int | None = None, camera: m.CameraState | None = None,
-               aovs: tuple[str, ...] | str = AOV_BUFFERS) -> dict[str, np.ndarray]:
+               aovs: tuple[str, ...] | str | None = None) -> dict[str, np.ndarray]:
         """Renders one frame; returns `color`, `display` and the requested AOV buffers (those
         the selected passes made; a name no pass can make is an error).
 
@@ -381,14 +407,16 @@ class Renderer:
         `frame`, has no camera motion (its own camera as the previous one). Giving a camera
         to a renderer of a scene whose camera does not move switches the reconstruction to
         its moving-camera variant (reprojection; the history restarts once).
+
+        `aovs` left as None: the ones the Renderer keeps (its `aovs` argument), or AOV_BUFFERS
+        when it keeps all; a buffer a lean Renderer does not keep may share its storage with
+        one written later in the frame, and asking for it then is an error.
         """
+        if aovs is None:
+            aovs = self.aovs if self.aovs is not None else AOV_BUFFERS
         if isinstance(aovs, str):
             aovs = (aovs,)
-        known = known_buffers()
-        unknown = [a for a in aovs if a not in known]
-        if unknown:
-            raise MglGiError(f"aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
-                             f"(known: {', '.join(sorted(known))})")
+        _check_aovs(aovs)
         if self.pipeline._released:
             raise MglGiError("this Renderer was released: make a new one to render again")
         if frame is None:
@@ -494,6 +522,15 @@ class Renderer:
     def __exit__(self, *exc) -> bool:
         self.release()
         return False
+
+
+def _check_aovs(aovs) -> tuple[str, ...]:
+    known = known_buffers()
+    unknown = [a for a in aovs if a not in known]
+    if unknown:
+        raise MglGiError(f"aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
+                         f"(known: {', '.join(sorted(known))})")
+    return tuple(aovs)
 
 
 @functools.lru_cache(maxsize=1)

@@ -14,8 +14,9 @@ RADIANCE = (
     BufferSpec("diffuse", "rgba32f", "demodulated matte radiance (eq. 7)", half_ok=True),
     BufferSpec("specular", "rgba32f", "demodulated glossy radiance (eq. 8)", half_ok=True),
     BufferSpec("emission", "rgba32f", "emitted radiance at the primary hit, or the sky", half_ok=True),
-    BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True),
 )
+# Written only where something reads it (compose without remodulation, OIDN, an AOV, the viewer).
+FULL_ESTIMATE = BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True)
 
 GOLDEN = 0x9E3779B9
 
@@ -47,13 +48,17 @@ class Pathtrace(RenderPass):
         if not settings.jitter:           # the G-buffer is the first hit (geo_normal, material_id: meshes only;
             mesh = ("geo_normal", "material_id") if features.has_mesh else ()      # albedo: the textured one)
             r.read("position", "normal", "object_id", *mesh, *(("albedo",) if features.num_textures else ()))
-        return r.write(*RADIANCE)         # read back and accumulated over the frame's samples
+        return r.write(*RADIANCE).write_if_read(FULL_ESTIMATE)   # accumulated over the frame's samples
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
         r = self.reflection(fc)
-        for sample in range(s.spp):
-            self.scene_call(fc).read(*r.reads).write(*r.writes).uniforms(
+        writes = [n for n in r.writes if n in fc.buffers]
+        for sample in range(s.spp):           # sample 0 writes, the others accumulate (read back)
+            extra = {"ACCUMULATE": 1} if sample else {}
+            if FULL_ESTIMATE.name in writes:
+                extra["WRITE_RADIANCE"] = 1
+            self.scene_call(fc, extra=extra).read(*r.reads).write(*writes).uniforms(
                 u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             if fc.progress is not None:
