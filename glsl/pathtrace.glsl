@@ -4,7 +4,7 @@
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
 // chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl).
 // `radiance` is the full estimate, remodulated per sample (WRITE_RADIANCE: where it is read).
-// Variants: PRIMARY_FROM_GBUFFER starts from the prepass (pixel centres); JITTER traces its
+// Variants: PRIMARY_FROM_GBUFFER starts from the prepass (its film points); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).
 // Sample s > 0 of a frame is averaged into the buffers (running mean; ACCUMULATE).
 #include "lib/lights.glsl"
@@ -58,7 +58,7 @@ void shade(ivec2 pixel) {
 #ifdef JITTER
     vec2 film = vec2(pixel) + rand4(pixel, u_sample, 0u).xy;
 #else
-    vec2 film = vec2(pixel) + 0.5;
+    vec2 film = film_point(pixel);      // the G-buffer's (the frame's subpixel jitter)
 #endif
     vec3 rd = camera_ray(film);
 #ifdef PRIMARY_FROM_GBUFFER

@@ -1,4 +1,5 @@
-// Stage 1, prepass: primary visibility into the G-buffer, one ray through each pixel centre.
+// Stage 1, prepass: primary visibility into the G-buffer, one ray through each pixel's film point
+// (its centre, or the frame's subpixel jitter: lib/camera.glsl film_point).
 // Writes: position (xyz, w = 1 on a hit), normal (world, facing the camera; w = +1 if the
 // front face was hit, -1 the back), depth (view-space z, 0 where nothing is hit), albedo,
 // material (roughness, metallic, specular, glossy flag), motion (pixels, current minus
@@ -29,8 +30,8 @@ uniform isampler2D u_visibility;   // 1 + the triangle drawn at this pixel; 0: n
 #endif
 
 void shade(ivec2 pixel) {
-    vec2 centre = vec2(pixel) + 0.5;
-    vec3 rd = camera_ray(centre);
+    vec2 film = film_point(pixel);
+    vec3 rd = camera_ray(film);
 #ifdef MESH_RASTER
     Hit h = no_hit(INF);
     int tri = texelFetch(u_visibility, pixel, 0).r - 1;
@@ -45,7 +46,7 @@ void shade(ivec2 pixel) {
         STORE(depth, pixel, vec4(0.0));
         STORE(albedo, pixel, vec4(0.0));
         STORE(material, pixel, vec4(0.0));
-        STORE(motion, pixel, vec4(centre - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
+        STORE(motion, pixel, vec4(film - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
         STORE(object_id, pixel, vec4(-1.0));
 #ifdef HAS_MESH
         STORE(geo_normal, pixel, vec4(0.0));
@@ -71,7 +72,7 @@ void shade(ivec2 pixel) {
     STORE(depth, pixel, vec4(dot(p - u_cam_pos, u_cam_forward)));
     STORE(albedo, pixel, vec4(sf.albedo, 1.0));
     STORE(material, pixel, vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy));
-    STORE(motion, pixel, vec4(centre - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
+    STORE(motion, pixel, vec4(film - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
     STORE(object_id, pixel, vec4(float(h.object)));
 }
 

@@ -113,7 +113,8 @@ def _render(args) -> int:
     print_scene_warnings(scene, "mgl-gi")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SceneWarning)  # printed above, as one line each
-        renderer = Renderer(scene, denoise=args.denoise, jitter=args.jitter, pass_params=_pass_params(args),
+        renderer = Renderer(scene, denoise=args.denoise, jitter=args.jitter, frame_jitter=args.frame_jitter,
+                            pass_params=_pass_params(args),
                             exposure=args.exposure, tonemap=args.tonemap, backend=args.backend,
                             aovs=_aovs(args, paths))
     try:

@@ -2,7 +2,7 @@
 
 `shared_options(default_scene)` is the parent parser of both commands: the scene (a file
 or a built-in scene's name), the size and sampling options checked against the limits the
-scene file uses (mgl_gi.settings.LIMITS), the denoiser, jitter, exposure and tone map.
+scene file uses (mgl_gi.settings.LIMITS), the denoiser, jitters, exposure and tone map.
 `load_scene_arg` and `frame_settings_arg` turn the parsed options into a Scene and its
 FrameSettings through the same functions the Python API uses. `run_guarded` runs a
 command: an error a user can fix is one line (exit 2), an unexpected one is one line too
@@ -148,6 +148,10 @@ def shared_options(default_scene: str) -> argparse.ArgumentParser:
                         "Denoise, needs pyoidn); default rnlm at 1 spp, none when spp > 1")
     g.add_argument("--jitter", action=argparse.BooleanOptionalAction, default=None,
                    help="random point in the pixel per sample, a box filter (default: on when spp > 1)")
+    g.add_argument("--frame-jitter", action=argparse.BooleanOptionalAction, default=None,
+                   help="the frame's Halton(2,3) subpixel offset for the G-buffer and its 1 spp sample, which the "
+                        "temporal filters accumulate into a box-filtered, antialiased image (default: "
+                        "mgl_gi.settings.default_frame_jitter)")
     g.add_argument("--exposure", type=limited("exposure"), default=0.0,
                    help=limit_help("exposure", "exposure in stops of the displayed image", "0"))
     g.add_argument("--tonemap", choices=TONEMAP_NAMES, default=DEFAULT_TONEMAP,
@@ -189,8 +193,8 @@ def load_scene_arg(args, default_scene: str):
 def frame_settings_arg(scene, args):
     """FrameSettings from the options, by the rules the Python API uses (settings.frame_settings)."""
     from .settings import frame_settings
-    return frame_settings(scene.render, denoise=args.denoise, jitter=args.jitter, exposure=args.exposure,
-                          tonemap=args.tonemap)
+    return frame_settings(scene.render, denoise=args.denoise, jitter=args.jitter, frame_jitter=args.frame_jitter,
+                          exposure=args.exposure, tonemap=args.tonemap)
 
 
 def scene_inputs(scene) -> list[tuple[str, str]]:

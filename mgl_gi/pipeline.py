@@ -36,6 +36,7 @@ from .gl.context import create_context, is_software_renderer, make_current, rele
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
 from .graph import FRAME_OUTPUTS, FrameGraph, History
+from .jitter import jitter_uniforms
 from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
@@ -251,6 +252,7 @@ class Pipeline:
         if camera is None:
             camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
+        cams.update(jitter_uniforms(frame, self.settings.frame_jitter))
         textures = {"u_mesh_textures": self._texture_array} if getattr(self, "_texture_array", None) else {}
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
@@ -344,7 +346,9 @@ class Renderer:
     frames in order for temporal reuse), "none" (the raw path tracer's estimate), "svgf",
     "oidn"; left as None it follows `settings.default_denoiser` (rnlm at 1 spp, none for
     more: a reference is not filtered). `jitter` left as None follows
-    `settings.default_jitter` (on when spp > 1, a box filter). `pass_params` maps pass
+    `settings.default_jitter` (on when spp > 1, a box filter), `frame_jitter` (the frame's
+    Halton subpixel offset for the G-buffer, mgl_gi/jitter.py) `settings.default_frame_jitter`.
+    `pass_params` maps pass
     names to their Params. With `ctx` left as None the renderer makes its own GL context
     and `release()` (or leaving the `with` block) destroys it; a context passed in stays
     the caller's. `backend` picks the headless context made when `ctx` is None: "auto"
@@ -363,7 +367,7 @@ class Renderer:
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
                  tonemap: str = "clamp", ctx: Any = None, precision: str = "full",
                  pass_params: dict[str, Any] | None = None, backend: str | None = None,
-                 aovs: tuple[str, ...] | None = None) -> None:
+                 aovs: tuple[str, ...] | None = None, frame_jitter: bool | None = None) -> None:
         if ctx is not None and backend is not None:
             raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = _as_scene(scene)
@@ -371,7 +375,7 @@ class Renderer:
         scene = scene.with_render(**{k: check(k, v) for k, v in overrides.items() if v is not None})
         self.scene = scene
         self.settings = frame_settings(scene.render, denoise=denoise, jitter=jitter, exposure=exposure,
-                                       tonemap=tonemap, precision=precision)
+                                       tonemap=tonemap, precision=precision, frame_jitter=frame_jitter)
         for text in scene_warnings(scene):
             warnings.warn(text, SceneWarning, stacklevel=2)
         if isinstance(aovs, str):

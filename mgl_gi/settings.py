@@ -2,9 +2,9 @@
 
 Every numeric setting a user can give (a `[render]` key, a command-line option, a
 `Renderer` argument) is checked against its `Limit` here, so the three say the same
-thing in the same words ("expected an integer <= 16384, found 16385"). The two rules
-that fill in what was left out are written once, in `default_jitter` and
-`default_denoiser`, and `frame_settings` applies them; `Renderer`, `Pipeline` and the
+thing in the same words ("expected an integer <= 16384, found 16385"). The rules
+that fill in what was left out are written once, in `default_jitter`, `default_frame_jitter`
+and `default_denoiser`, and `frame_settings` applies them; `Renderer`, `Pipeline` and the
 viewer all get their `FrameSettings` through it or check them with `check_frame_settings`.
 
 This module imports nothing heavy (the scene loader uses it).
@@ -97,23 +97,38 @@ def default_jitter(spp: int) -> bool:
     return spp > 1
 
 
+# The denoisers whose default is the frame jitter (none yet: it is an option until the
+# reconstruction accumulates it measurably better than pixel centres).
+FRAME_JITTER_DENOISERS: tuple[str, ...] = ()
+
+
+def default_frame_jitter(spp: int, denoise: str) -> bool:
+    """The frame's subpixel jitter (Halton(2, 3), mgl_gi/jitter.py) for the denoisers of
+    FRAME_JITTER_DENOISERS at 1 spp. Off otherwise: without a history each frame would show
+    one random point of its pixels, and with spp > 1 `jitter` already spreads the samples."""
+    return spp == 1 and denoise in FRAME_JITTER_DENOISERS
+
+
 def default_denoiser(spp: int) -> str:
     """The paper's reconstruction (rnlm) at 1 spp; 'none' for more (a reference is not filtered)."""
     return DEFAULT_DENOISER if spp == 1 else "none"
 
 
 def frame_settings(render, *, denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
-                   tonemap: str = "clamp", precision: str = "full"):
+                   tonemap: str = "clamp", precision: str = "full", frame_jitter: bool | None = None):
     """The FrameSettings for a scene's `RenderSettings` (after overrides): the rules fill in
-    `denoise` and `jitter` left as None, and every value is checked (MglGiError, one line)."""
+    `denoise`, `jitter` and `frame_jitter` left as None, and every value is checked (MglGiError,
+    one line)."""
     from .passes.base import FrameSettings
     check_render_settings(render)
     if jitter is None:
         jitter = default_jitter(render.spp)
     if denoise is None:
         denoise = default_denoiser(render.spp)
+    if frame_jitter is None:
+        frame_jitter = default_frame_jitter(render.spp, denoise)
     fs = FrameSettings(render.width, render.height, render.spp, render.bounces, render.seed, jitter, denoise,
-                       exposure, tonemap, precision)
+                       exposure, tonemap, precision, frame_jitter)
     check_frame_settings(fs)
     return fs
 
@@ -132,6 +147,9 @@ def check_frame_settings(fs) -> None:
     check("exposure", fs.exposure)
     if not (isinstance(fs.jitter, bool) or type(fs.jitter).__name__ == "bool_"):
         raise MglGiError(f"jitter: expected True, False or None (the rule: on when spp > 1), found {fs.jitter!r}")
+    if not (isinstance(fs.frame_jitter, bool) or type(fs.frame_jitter).__name__ == "bool_"):
+        raise MglGiError(f"frame_jitter: expected True, False or None (the rule: settings.default_frame_jitter), "
+                         f"found {fs.frame_jitter!r}")
     _choice("denoiser", fs.denoise, DENOISERS)
     _choice("tone map", fs.tonemap, TONEMAP_NAMES)
     _choice("precision", fs.precision, PRECISIONS)

@@ -101,16 +101,20 @@ class Viewer:
         self.pipeline = new
 
     def change_settings(self, **changes):
-        from .settings import check_frame_settings, default_jitter
+        from .settings import check_frame_settings, default_frame_jitter, default_jitter
         if "spp" in changes and self.jitter_choice is None:
             changes["jitter"] = default_jitter(changes["spp"])
+        if "spp" in changes or "denoise" in changes:      # the frame jitter follows its rule
+            changes["frame_jitter"] = default_frame_jitter(changes.get("spp", self.settings.spp),
+                                                           changes.get("denoise", self.settings.denoise))
         new = replace(self.settings, **changes)
         try:
             check_frame_settings(new)        # the limits every other way in uses
         except MglGiError as e:
             self._say(f"{e}; settings unchanged")
             return
-        rebuild = any(getattr(new, k) != getattr(self.settings, k) for k in ("spp", "bounces", "denoise", "jitter"))
+        rebuild = any(getattr(new, k) != getattr(self.settings, k) for k in ("spp", "bounces", "denoise", "jitter",
+                                                                             "frame_jitter"))
         self.settings = new
         if rebuild:
             self._build_pipeline()           # passes are chosen per settings; history restarts

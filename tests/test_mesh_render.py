@@ -40,7 +40,8 @@ def _mesh(file, translate=(0.0, 0.5, 0.0), scale=0.5, rotate_y=0.0, velocity=(0.
 
 
 def _render(scene, gl_ctx, mesh_primary="raster", frame=0):
-    r = mgl_gi.Renderer(scene, ctx=gl_ctx)
+    # pixel centres (no frame jitter): the jittered hybrid is tests/test_jitter.py's
+    r = mgl_gi.Renderer(scene, ctx=gl_ctx, frame_jitter=False)
     r.pipeline.passes[0] = Prepass(Prepass.Params(mesh_primary=mesh_primary))
     out = r.render(frame=frame, aovs=("depth", "normal", "object_id", "motion", "position", "albedo"))
     out["geo_normal"] = r.pipeline.read("geo_normal")[..., :3] if "geo_normal" in r.pipeline.buffers else None

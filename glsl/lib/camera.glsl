@@ -11,12 +11,28 @@ uniform vec3 u_prev_cam_up;
 uniform vec3 u_prev_cam_forward;
 uniform float u_prev_tan_half_fov;
 
+// The frame's subpixel jitter in pixels (mgl_gi/jitter.py: Halton(2, 3); (0, 0) when off):
+// the G-buffer and its 1 spp sample are taken through film_point, not the pixel centre.
+uniform vec2 u_jitter;
+uniform vec2 u_prev_jitter;    // the previous frame's (to rebuild its rays)
+
+// The point of the image the pixel's primary ray goes through, in pixels.
+vec2 film_point(ivec2 pixel) { return vec2(pixel) + 0.5 + u_jitter; }
+
 // Direction through a point of the image given in pixels (x right, y down).
 vec3 camera_ray(vec2 pixel_pos) {
     float aspect = float(u_size.x) / float(u_size.y);
     float sx = (2.0 * pixel_pos.x / float(u_size.x) - 1.0) * u_tan_half_fov * aspect;
     float sy = (1.0 - 2.0 * pixel_pos.y / float(u_size.y)) * u_tan_half_fov;
     return normalize(u_cam_forward + sx * u_cam_right + sy * u_cam_up);
+}
+
+// Direction through a point of the previous frame's image (pixels), in its camera.
+vec3 previous_camera_ray(vec2 pixel_pos) {
+    float aspect = float(u_size.x) / float(u_size.y);
+    float sx = (2.0 * pixel_pos.x / float(u_size.x) - 1.0) * u_prev_tan_half_fov * aspect;
+    float sy = (1.0 - 2.0 * pixel_pos.y / float(u_size.y)) * u_prev_tan_half_fov;
+    return normalize(u_prev_cam_forward + sx * u_prev_cam_right + sy * u_prev_cam_up);
 }
 
 // Where a camera-relative offset `d` lands in the previous frame's image, in pixels.

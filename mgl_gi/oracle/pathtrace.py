@@ -60,7 +60,7 @@ def _finite_or_zero(v: np.ndarray) -> np.ndarray:
     return np.where(np.all(np.isfinite(v), axis=1, keepdims=True), v, 0.0)
 
 
-def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer):
+def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer, frame_jitter=(0.0, 0.0)):
     N = len(px)
     out = {k: np.zeros((N, 3)) for k in BUFFERS}
     if jitter:
@@ -72,7 +72,7 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
         ng = nrm
         n = np.where(front[:, None], nrm, -nrm)
     else:
-        rd = ray_directions(view, np.stack([px + 0.5, py + 0.5], axis=1))
+        rd = ray_directions(view, np.stack([px + 0.5 + frame_jitter[0], py + 0.5 + frame_jitter[1]], axis=1))
         obj = np.rint(gbuffer["object_id"].reshape(-1)).astype(np.int64)
         p = gbuffer["position"].reshape(N, -1)[:, :3].astype(np.float64)
         nf = gbuffer["normal"].reshape(N, -1).astype(np.float64)
@@ -151,22 +151,24 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
 
 def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, frame: int = 0, spp: int = 1,
               jitter: bool = False, gbuffer: dict | None = None, sdf_max_steps: int = 256,
-              sdf_rel_eps: float = 2e-4, light_selection: str = "auto") -> dict[str, np.ndarray]:
+              sdf_rel_eps: float = 2e-4, light_selection: str = "auto",
+              frame_jitter: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
     """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples.
 
     Without jitter the primary vertices come from `gbuffer` (a dict with position,
     normal, object_id, e.g. the GL prepass read back), or from oracle.prepass when
-    it is None. `light_selection` as the GL pass's parameter of that name (auto, uniform,
-    power, importance).
+    it is None, whose rays go through the pixel centres moved by `frame_jitter` (pixels:
+    mgl_gi/jitter.py). `light_selection` as the GL pass's parameter of that name (auto,
+    uniform, power, importance).
     """
     world = build_world(scene, frame, sdf_max_steps, sdf_rel_eps, light_selection)
     view = make_view(scene.camera.at(frame), width, height)
     px, py = pixel_grid(width, height)
     if not jitter and gbuffer is None:
-        gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps)
+        gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps, frame_jitter)
     sums = {k: np.zeros((width * height, 3)) for k in BUFFERS}
     for s in range(spp):
-        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer)
+        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter)
         for k in BUFFERS:
             sums[k] += _finite_or_zero(one[k])
     return {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}

@@ -1,6 +1,7 @@
 """Oracle of stage 1 (glsl/prepass.glsl): primary visibility into the G-buffer, in NumPy.
 
-One ray through each pixel centre (x + 0.5, y + 0.5) of the frame's camera,
+One ray through each pixel centre (x + 0.5, y + 0.5) of the frame's camera (plus the
+frame jitter, when given: mgl_gi/jitter.py),
 closest hit over all objects (oracle/lib/shapes.py). Buffers, as the GL pass
 writes them (H x W x C, row 0 at the top; C as in mgl_gi.buffers):
 
@@ -11,7 +12,8 @@ writes them (H x W x C, row 0 at the top; C as in mgl_gi.buffers):
 - albedo (4): rgb, w = 1; material (4): roughness, metallic, specular, glossy flag
   (roughness < glossy_threshold and a specular lobe); both 0 on the sky. Quad
   lights are black, roughness 1, metallic 0, specular 0.
-- motion (2): pixel centre minus where the point was in the previous frame's image:
+- motion (2): film point (the pixel centre, or jittered) minus where the point was in the
+  previous frame's image:
   the point moved back by its object's velocity (metres per frame), projected by
   the camera at frame - 1 (oracle/lib/camera.project); on the sky the direction
   itself is projected (a point at infinity). Behind the previous camera the
@@ -30,13 +32,14 @@ from .lib.world import build_world
 
 
 def prepass(scene: m.Scene, width: int, height: int, frame: int = 0, sdf_max_steps: int = 256,
-            sdf_rel_eps: float = 2e-4) -> dict[str, np.ndarray]:
-    """The G-buffer of `scene` at `frame`, float64, as a dict of arrays named like the buffers."""
+            sdf_rel_eps: float = 2e-4, jitter: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
+    """The G-buffer of `scene` at `frame`, float64, as a dict of arrays named like the buffers;
+    `jitter` (pixels) moves every ray's film point off the pixel centre (the frame jitter)."""
     world = build_world(scene, frame, sdf_max_steps, sdf_rel_eps)
     view = make_view(scene.camera.at(frame), width, height)
     prev = make_view(scene.camera.at(frame - 1), width, height)
     px, py = pixel_grid(width, height)
-    centre = np.stack([px + 0.5, py + 0.5], axis=1).astype(np.float64)
+    centre = np.stack([px + 0.5 + jitter[0], py + 0.5 + jitter[1]], axis=1).astype(np.float64)
     rd = ray_directions(view, centre)
     ro = np.tile(view.position, (len(rd), 1))
     t, obj, nrm = trace(world, ro, rd)

@@ -32,6 +32,9 @@ class FrameSettings:
     exposure: float = 0.0
     tonemap: str = "clamp"
     precision: str = "full"        # "half": radiance and filter buffers as rgba16f (buffers.BufferPool)
+    # The frame's Halton(2, 3) subpixel offset (mgl_gi/jitter.py) for the G-buffer and, without
+    # `jitter`, its sample: the temporal filters then accumulate a box-filtered image
+    frame_jitter: bool = False
 
 
 @dataclass

@@ -134,7 +134,7 @@ class MeshRasterizer:
         vis.write(np.zeros((s.height, s.width), np.int32).tobytes())
         u = fc.scene_uniforms
         view_proj = view_projection(fc.camera_uniforms, s.width / s.height,
-                                    u["u_mesh_bounds_min"], u["u_mesh_bounds_max"])
+                                    u["u_mesh_bounds_min"], u["u_mesh_bounds_max"], (s.width, s.height))
         if view_proj is None:                     # every mesh behind the camera
             return vis
         for binding, buf in fc.scene_buffers.items():
@@ -151,9 +151,10 @@ class MeshRasterizer:
         return vis
 
 
-def view_projection(cam: dict, aspect: float, lo, hi):
-    """The matrix from camera-relative positions to clip space for the pixel-centre rays of
-    lib/camera.glsl, or None when the meshes' bounds lie behind the camera.
+def view_projection(cam: dict, aspect: float, lo, hi, size: tuple[int, int] | None = None):
+    """The matrix from camera-relative positions to clip space for the rays of lib/camera.glsl
+    through the pixels' film points (their centres shifted by the frame's `u_jitter` in `cam`,
+    when `size` (width, height) is given), or None when the meshes' bounds lie behind the camera.
 
     Near and far planes enclose the meshes' bounds: far just past the farthest corner, near
     at the nearest one, but no nearer than 1e-4 of far (24-bit depth keeps ~1e-3 relative
@@ -177,4 +178,8 @@ def view_projection(cam: dict, aspect: float, lo, hi):
     m[1, :3] = -up / t                # image row 0 (the top) at texture row 0: flip y
     m[2, :3], m[2, 3] = a * f, b
     m[3, :3] = f
+    if size is not None:              # the pixel whose film point a ray goes through rasterizes it
+        jx, jy = cam.get("u_jitter", (0.0, 0.0))
+        m[0, :3] -= 2.0 * jx / size[0] * f
+        m[1, :3] -= 2.0 * jy / size[1] * f
     return m.T                        # GLSL mat4 uniforms are column-major
