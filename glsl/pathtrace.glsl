@@ -2,7 +2,8 @@
 // next-event estimation with MIS over every emitter (lib/lights.glsl), the factored BRDF (eq. 3)
 // sampled per lobe (eq. 5, GGX).
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
-// chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl).
+// chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl);
+// specular.w holds sample 0's reflection distance (see reflection_t).
 // `radiance` is the full estimate, remodulated per sample (WRITE_RADIANCE: where it is read).
 // Variants: PRIMARY_FROM_GBUFFER starts from the prepass (its film points); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).
@@ -15,6 +16,7 @@
 
 uniform int u_bounces;
 uniform uint u_sample;
+const float SKY_DISTANCE = 1e4;    // specular.w of a reflection that escaped (metres; half floats hold it)
 
 #ifdef PRIMARY_FROM_GBUFFER
 #ifdef HAS_MESH
@@ -34,10 +36,14 @@ layout(RADIANCE_FORMAT) uniform image2D img_emission;
 layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 #endif
 
-// A macro, as images cannot be passed to functions with their format qualifier.
+// A macro, as images cannot be passed to functions with their format qualifier. `.w` keeps
+// sample 0's (accumulate_w: the specular buffer's reflection distance).
 #define accumulate(name, pixel, value) { \
         vec3 v_ = mix(imageLoad(img_##name, pixel).rgb, finite_or_zero(value), 1.0 / float(u_sample + 1u)); \
         imageStore(img_##name, pixel, vec4(v_, 1.0)); }
+#define accumulate_w(name, pixel, value, w_) { \
+        vec4 o_ = imageLoad(img_##name, pixel); \
+        imageStore(img_##name, pixel, vec4(mix(o_.rgb, finite_or_zero(value), 1.0 / float(u_sample + 1u)), o_.w)); }
 #else
 // Sample 0: plain outputs (lib/outputs.glsl: colour attachments on the fragment entry).
 OUTPUT(RADIANCE_FORMAT, diffuse)
@@ -47,6 +53,7 @@ OUTPUT(RADIANCE_FORMAT, emission)
 OUTPUT(RADIANCE_FORMAT, radiance)
 #endif
 #define accumulate(name, pixel, value) STORE(name, pixel, vec4(finite_or_zero(value), 1.0))
+#define accumulate_w(name, pixel, value, w_) STORE(name, pixel, vec4(finite_or_zero(value), w_))
 #endif
 
 vec3 demodulate(vec3 v, vec3 factor) {
@@ -83,7 +90,7 @@ void shade(ivec2 pixel) {
     if (obj < 0) {
         vec3 sky = escaped_radiance(rd, 0.0, u_cam_pos, -rd, 0.0);
         accumulate(diffuse, pixel, vec3(0.0));
-        accumulate(specular, pixel, vec3(0.0));
+        accumulate_w(specular, pixel, vec3(0.0), 0.0);
         accumulate(emission, pixel, sky);
 #ifdef WRITE_RADIANCE
         accumulate(radiance, pixel, sky);
@@ -109,6 +116,10 @@ void shade(ivec2 pixel) {
 
     vec3 acc_d = vec3(0.0), acc_g = vec3(0.0);
     vec3 beta_d = vec3(1.0), beta_g = vec3(1.0);
+    // The distance to what the first glossy bounce hit (SKY_DISTANCE when it escaped; 0 when
+    // the first scattering picked the matte lobe or ended): specular.w, the temporal RNLM's
+    // virtual motion of reflections.
+    float reflection_t = 0.0;
     for (int k = 0; k < u_bounces; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
@@ -123,13 +134,15 @@ void shade(ivec2 pixel) {
         if (k == 0) { acc_d += lm; acc_g += lg; }
         else { acc_d += beta_d * (lm + lg); acc_g += beta_g * (lm + lg); }
 
-        BrdfSample bs = brdf_sample(s, n, wo, rand4(pixel, u_sample, 2u + 2u * uint(k)), pg);
+        vec4 u_bsdf = rand4(pixel, u_sample, 2u + 2u * uint(k));
+        BrdfSample bs = brdf_sample(s, n, wo, u_bsdf, pg);
         if (k == 0) { beta_d = bs.weight_matte; beta_g = bs.weight_glossy; }
         else { vec3 w = bs.weight_matte + bs.weight_glossy; beta_d *= w; beta_g *= w; }
         if (max3(beta_d + beta_g) <= 0.0) break;
 
         vec3 ro = offset_ray(p, ng, bs.wi);
         Hit next = trace_scene(ro, bs.wi, INF, false);
+        if (k == 0 && u_bsdf.x < pg) reflection_t = next.object < 0 ? SKY_DISTANCE : next.t;
         float pdf_b = bs.delta ? 0.0 : bs.pdf;
         if (next.object < 0) {
             vec3 le = escaped_radiance(bs.wi, pdf_b, p, n, select_total);
@@ -157,7 +170,7 @@ void shade(ivec2 pixel) {
         s = s2;
     }
     accumulate(diffuse, pixel, demodulate(acc_d, kd));
-    accumulate(specular, pixel, demodulate(acc_g, ks));
+    accumulate_w(specular, pixel, demodulate(acc_g, ks), reflection_t);
     accumulate(emission, pixel, emission);
 #ifdef WRITE_RADIANCE
     accumulate(radiance, pixel, emission + acc_d + acc_g);

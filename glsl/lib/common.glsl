@@ -8,6 +8,21 @@ float luminance(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
 float max3(vec3 v) { return max(v.x, max(v.y, v.z)); }
 bool all_finite(vec3 v) { return !any(isnan(v)) && !any(isinf(v)); }
 
+// Octahedral normal encoding (Cigolle et al. 2014): a unit vector in two floats (SVGF's and
+// the temporal RNLM's stored normals; oracles: svgf_common.oct_encode / oct_decode).
+vec2 oct_wrap(vec2 v) {
+    return (1.0 - abs(v.yx)) * vec2(v.x >= 0.0 ? 1.0 : -1.0, v.y >= 0.0 ? 1.0 : -1.0);
+}
+vec2 oct_encode(vec3 n) {
+    n /= max(abs(n.x) + abs(n.y) + abs(n.z), 1e-20);
+    return n.z >= 0.0 ? n.xy : oct_wrap(n.xy);
+}
+vec3 oct_decode(vec2 e) {
+    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+    if (n.z < 0.0) n.xy = oct_wrap(n.xy);
+    return normalize(n);
+}
+
 // Orthonormal basis around a unit vector (Duff et al. 2017, "Building an
 // Orthonormal Basis, Revisited"). The oracle uses the very same formula: the
 // sampled directions, and so the per-pixel comparison, depend on it.

@@ -14,20 +14,6 @@ const float SVGF_VARIANCE_EPS = 1e-10;
 vec3 svgf_sanitize(vec3 c) { return all_finite(c) ? clamp(c, vec3(0.0), vec3(SVGF_MAX_VALUE)) : vec3(0.0); }
 float svgf_sanitize(float v) { return (isnan(v) || isinf(v)) ? 0.0 : clamp(v, 0.0, SVGF_MAX_VALUE); }
 
-// Octahedral normal encoding (Cigolle et al. 2014): a unit vector in two floats.
-vec2 oct_wrap(vec2 v) {
-    return (1.0 - abs(v.yx)) * vec2(v.x >= 0.0 ? 1.0 : -1.0, v.y >= 0.0 ? 1.0 : -1.0);
-}
-vec2 oct_encode(vec3 n) {
-    n /= max(abs(n.x) + abs(n.y) + abs(n.z), 1e-20);
-    return n.z >= 0.0 ? n.xy : oct_wrap(n.xy);
-}
-vec3 oct_decode(vec2 e) {
-    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-    if (n.z < 0.0) n.xy = oct_wrap(n.xy);
-    return normalize(n);
-}
-
 // The edge-stopping weight of eq. (3)-(5) of the paper, in Falcor's combined form:
 // w = exp(-|l_p - l_q| / phi_l - |z_p - z_q| / phi_z) * max(0, n_p . n_q)^sigma_n.
 float svgf_weight(float z_p, float z_q, float phi_z, vec3 n_p, vec3 n_q, float sigma_n,

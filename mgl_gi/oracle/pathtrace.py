@@ -34,6 +34,9 @@ docstring gives the details of its part):
   `radiance` = emission + both sums (not demodulated).
 - A sample whose value is not finite is replaced by 0 (per buffer); spp samples are
   averaged.
+- `reflection_t` (the GL side's specular.w, sample 0's): the distance to what the first
+  BSDF ray hit when that first sample picked the glossy lobe (SKY_DISTANCE when it
+  escaped), 0 otherwise (matte lobe, or the path ended before the ray).
 """
 from __future__ import annotations
 
@@ -49,6 +52,7 @@ from .lib.world import World, build_world, offset_ray
 from .prepass import prepass
 
 BUFFERS = ("diffuse", "specular", "emission", "radiance")
+SKY_DISTANCE = 1e4      # reflection_t of a first glossy bounce that escaped
 
 
 def _demodulate(v: np.ndarray, factor: np.ndarray) -> np.ndarray:
@@ -63,6 +67,7 @@ def _finite_or_zero(v: np.ndarray) -> np.ndarray:
 def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer, frame_jitter=(0.0, 0.0)):
     N = len(px)
     out = {k: np.zeros((N, 3)) for k in BUFFERS}
+    out["reflection_t"] = np.zeros((N, 1))
     if jitter:
         film = np.stack([px, py], axis=1) + rand4(px, py, sample, STREAM_JITTER, frame, seed)[:, :2]
         rd = ray_directions(view, film)
@@ -106,7 +111,9 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
         else:
             acc_d[alive] += bd * (lm + lg)
             acc_g[alive] += bg * (lm + lg)
-        bs = brdf_sample(S, Nn, WO, rand4(qx, qy, sample, stream_bsdf(k), frame, seed), pg, world.has_specular)
+        u_bsdf = rand4(qx, qy, sample, stream_bsdf(k), frame, seed)
+        bs = brdf_sample(S, Nn, WO, u_bsdf, pg, world.has_specular)
+        glossy_pick = u_bsdf[:, 0] < pg
         if k == 0:
             bd, bg = bs.weight_matte, bs.weight_glossy
         else:
@@ -118,6 +125,9 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
         ro = offset_ray(world, P, NG, wi)
         t, o2, nrm2 = trace(world, ro, wi)
         esc = o2 < 0
+        if k == 0:            # the first glossy bounce's distance (the shader's reflection_t)
+            g = glossy_pick[keep]
+            out["reflection_t"][pix[alive[g]], 0] = np.where(esc[g], SKY_DISTANCE, t[g])
         if esc.any():
             le = escaped_radiance(world, wi[esc], pdf_b[esc], P[esc], Nn[esc])
             acc_d[alive[esc]] += bd[esc] * le
@@ -153,7 +163,8 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
               jitter: bool = False, gbuffer: dict | None = None, sdf_max_steps: int = 256,
               sdf_rel_eps: float = 2e-4, light_selection: str = "auto",
               frame_jitter: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
-    """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples.
+    """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples, and
+    reflection_t (H x W: sample 0's, the specular buffer's .w).
 
     Without jitter the primary vertices come from `gbuffer` (a dict with position,
     normal, object_id, e.g. the GL prepass read back), or from oracle.prepass when
@@ -171,4 +182,8 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
         one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter)
         for k in BUFFERS:
             sums[k] += _finite_or_zero(one[k])
-    return {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}
+        if s == 0:
+            reflection_t = one["reflection_t"].reshape(height, width)
+    out = {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}
+    out["reflection_t"] = reflection_t
+    return out
