@@ -26,6 +26,7 @@
 // are not blurred away (SSAO / SSDO as guides). GUIDE_WEIGHT instead uses them as
 // edge-stopping features of the weights.
 #include "lib/screen.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
 #ifndef RADIUS
@@ -34,12 +35,9 @@
 
 const float EPS_VAR = 1e-6;
 
-uniform sampler2D u_history_diffuse;
+uniform sampler2D u_history_diffuse;    // this frame's (after the swap); a: history length
 uniform sampler2D u_history_specular;
 uniform sampler2D u_rnlm_guide;
-uniform sampler2D u_history_geometry;   // this frame's position and object id (after the swap)
-uniform sampler2D u_history_normal;     // this frame's normal and roughness
-uniform sampler2D u_history_length;
 #ifdef USE_AO
 uniform sampler2D u_ao;
 #endif
@@ -92,18 +90,17 @@ float guide_weight(float ai, float aj, bool relative) {
 }
 
 void shade(ivec2 pixel) {
-    vec4 geo = texelFetch(u_history_geometry, pixel, 0);
-    vec3 yd = texelFetch(u_history_diffuse, pixel, 0).rgb;
-    vec3 ys = texelFetch(u_history_specular, pixel, 0).rgb;
-    if (geo.w < 0.0) {                   // the sky
+    vec4 geo = gbuffer_position4(pixel);
+    vec4 hd = texelFetch(u_history_diffuse, pixel, 0), hs = texelFetch(u_history_specular, pixel, 0);
+    vec3 yd = hd.rgb, ys = hs.rgb;
+    if (geo.w <= 0.0) {                  // the sky
         STORE(denoised_diffuse, pixel, vec4(yd, 1.0));
         STORE(denoised_specular, pixel, vec4(ys, 1.0));
         return;
     }
     vec3 p = geo.xyz;
-    vec4 nr = texelFetch(u_history_normal, pixel, 0);
-    vec3 n = nr.xyz;
-    float rough = nr.w;
+    vec3 n = gbuffer_normal4(pixel).xyz;
+    float rough = gbuffer_material(pixel).x;
     float fp = pixel_footprint(view_depth(p));
     vec4 gi = texelFetch(u_rnlm_guide, pixel, 0);
 #ifdef USE_AO
@@ -113,7 +110,7 @@ void shade(ivec2 pixel) {
     float do_i = luminance(texelFetch(u_do, pixel, 0).rgb);
 #endif
     float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
-    vec2 len = texelFetch(u_history_length, pixel, 0).xy;
+    vec2 len = vec2(hd.a, hs.a);
     vec2 strength = 1.0 / (1.0 + len / u_guide_history);
     vec2 fade = u_fade_frames / (u_fade_frames + len);
     vec3 sum_d = yd, sum_s = ys;
@@ -123,11 +120,10 @@ void shade(ivec2 pixel) {
             if (dx == 0 && dy == 0) continue;
             ivec2 q = pixel + ivec2(dx, dy);
             if (!on_screen(q)) continue;
-            vec4 gq = texelFetch(u_history_geometry, q, 0);
-            if (gq.w < 0.0) continue;
-            vec4 nq = texelFetch(u_history_normal, q, 0);
+            vec4 gq = gbuffer_position4(q);
+            if (gq.w <= 0.0) continue;
             float plane = abs(dot(n, gq.xyz - p)) / (u_plane_sigma * fp);
-            float gn = normal_weight(dot(n, nq.xyz));
+            float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz));
             if (gn <= 0.0) continue;
             vec4 gj = texelFetch(u_rnlm_guide, q, 0);
             float plane2 = plane * plane;
@@ -144,7 +140,7 @@ void shade(ivec2 pixel) {
             w_d += wd;
 #ifdef HAS_SPECULAR
             if (sig_s > 0.0) {
-                float dr = (nq.w - rough) / u_rough_sigma;
+                float dr = (gbuffer_material(q).x - rough) / u_rough_sigma;
                 float ws = fade.y * gn * exp(-plane2 - nlm_distance(gi.z, gi.w, gj.z, gj.w)
                                              - float(dx * dx + dy * dy) / (2.0 * sig_s * sig_s) - dr * dr);
                 vec3 vs = texelFetch(u_history_specular, q, 0).rgb;

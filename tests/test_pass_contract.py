@@ -104,7 +104,7 @@ def test_lifetimes_say_what_persists(features):
     assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "compose"]
     assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
-    assert life["rnlm_guide"].kind == "persistent"     # the next frame's block matching reads it
+    assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance test reads it
     assert life["ao_raw"].kind == "frame" and life["ao_raw"].first == life["ao_raw"].last == names.index("ssao")
     assert (life["ao"].first, life["ao"].last) == (names.index("ssao"), names.index("rnlm_spatial"))
     assert g.histories() == {"rnlm_temporal": tuple(b for b in g.specs if g.specs[b].history)}
@@ -113,7 +113,7 @@ def test_lifetimes_say_what_persists(features):
     # bytes per pixel: history pairs count twice, half precision halves the half_ok buffers
     assert plain.bytes_per_pixel() == sum(s.bytes_per_pixel for s in plain.specs.values())
     assert plain.bytes_per_pixel("half") == plain.bytes_per_pixel() - 4 * 8     # 4 radiance buffers x 8 bytes saved
-    assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 16
+    assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 8          # a pair of rgba16f
 
 
 def test_transient_buffers_of_one_format_share_storage_when_their_lifetimes_do_not_overlap(features):
@@ -139,7 +139,8 @@ def test_a_buffer_written_only_if_read_is_left_out_when_nothing_reads_it(feature
     rnlm = [p for p in build_passes("rnlm") if p.needed(features, _settings("rnlm"))]
     lean = FrameGraph(rnlm, features, _settings("rnlm"), keep=())
     assert "radiance" in full.specs                        # compose shows it as it is
-    assert "radiance" not in lean.specs and lean.unread == {"radiance"}
+    # the temporal RNLM's AOVs too (confidence, history length, variance: only where kept)
+    assert "radiance" not in lean.specs and lean.unread == {"radiance", "confidence", "history_length", "variance"}
     assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm"), keep=("radiance",)).specs
     assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm")).specs      # keep=None: everything
 
@@ -230,8 +231,7 @@ def test_a_cpu_pass_touches_only_declared_buffers(gl_ctx):
 def test_history_pairs_flip_and_reset(gl_ctx):
     pipe = Pipeline(paper_room(), _settings("rnlm"), gl_ctx)
     h = pipe.histories["rnlm_temporal"]
-    assert h.names == ("history_diffuse", "history_specular", "history_moments", "history_length",
-                       "history_geometry", "history_normal", "variance")
+    assert h.names == ("history_diffuse", "history_specular", "history_moments", "history_geometry")
     pipe.render_frame(0)
     first = pipe.read("history_diffuse")
     assert (h.last_frame, h.age) == (0, 1)

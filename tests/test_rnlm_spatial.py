@@ -28,8 +28,7 @@ def with_material(scene, name, **changes):
     return dataclasses.replace(scene, materials=mats)
 
 
-INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "history_geometry", "history_normal", "history_length",
-          "ao", "do")
+INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "position", "normal", "material", "ao", "do")
 
 # (id, scene file, pass params, frames before)
 GUIDES_ON = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
@@ -42,7 +41,7 @@ CASES = [
     ("no_specular_lobe", "cornell.toml", GUIDES_ON, [0]),
 ]
 
-# float32 against float64: sums of <= 49 weighted terms whose weights are exponentials of
+# float32 against float64: sums of <= 25 weighted terms whose weights are exponentials of
 # noise-normalised distances; measured agreement is ~1e-5 relative, 1e-4 leaves margin,
 # with 0.5% of pixels allowed beyond it (near-black pixels where the distance is huge).
 RTOL, ATOL, MIN_FRACTION = 1e-4, 1e-6, 0.995
@@ -102,8 +101,9 @@ def test_constant_input_stays_constant(gl_ctx, room):
     for f in range(3):
         render(pipe, f, inject)
     hit = pipe.read("position")[..., 3] > 0
-    np.testing.assert_allclose(pipe.read("history_diffuse")[..., :3][hit], 0.7, rtol=1e-5)
-    np.testing.assert_allclose(pipe.read("history_specular")[..., :3][hit], 0.3, rtol=1e-5)
+    # The history is stored in half floats: 0.7 and 0.3 to the nearest of them (2.5e-4 relative).
+    np.testing.assert_allclose(pipe.read("history_diffuse")[..., :3][hit], 0.7, rtol=3e-4)
+    np.testing.assert_allclose(pipe.read("history_specular")[..., :3][hit], 0.3, rtol=3e-4)
     # (With the AO/DO ratio guides on, a flat field is not a fixed point: they rescale neighbours.)
-    np.testing.assert_allclose(pipe.read("denoised_diffuse")[..., :3][hit], 0.7, rtol=1e-5)
-    np.testing.assert_allclose(pipe.read("denoised_specular")[..., :3][hit], 0.3, rtol=1e-5)
+    np.testing.assert_allclose(pipe.read("denoised_diffuse")[..., :3][hit], 0.7, rtol=3e-4)
+    np.testing.assert_allclose(pipe.read("denoised_specular")[..., :3][hit], 0.3, rtol=3e-4)

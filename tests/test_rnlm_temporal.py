@@ -40,12 +40,16 @@ CASES = [
 ]
 RESTARTS = ("first_frame", "jump", "no_reuse")
 
-# Tolerances: the shader runs in float32 and the oracle in float64. The NLM weights are
-# exponentials of noise-normalised distances, which amplify rounding on near-black pixels,
-# and the block matching's argmin can flip between two candidates of equal cost, so 0.5% of
-# the pixels may differ; the rest agree to 1e-3 relative (measured: 100% within 3e-3,
-# 99% within 2e-5: float32 exp/pow over ~50 terms).
+# Tolerances: the shader runs in float32 and the oracle in float64, and the history buffers
+# are half floats (2^-11 relative rounding, 4.9e-4). The NLM weights are exponentials of
+# noise-normalised distances, which amplify rounding on near-black pixels, and a texel's
+# confidence switches at its tolerances (object, normal cone, 3 plane footprints) where
+# float32 and float64 may fall on either side, so 0.5% of the pixels may differ; the rest
+# agree to 2e-3 relative on the half-float outputs (4 half ulps), 1e-3 on the float32 ones.
 RTOL, ATOL, MIN_FRACTION = 1e-3, 1e-5, 0.995
+RTOL_HALF = 2e-3
+HALF = ("history_diffuse", "history_specular", "history_moments")
+FLOAT = ("rnlm_lum", "history_length", "variance")
 
 
 @on_both_backends
@@ -63,19 +67,21 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     rt.run(fc)
     want = oracle.fuse(inp, rt.params, fc.camera_uniforms, velocities(scene, frame), reset,
                        static=not fc.features.has_motion, has_specular=fc.features.has_specular)
-    for name in ("history_diffuse", "history_specular", "history_moments", "history_length", "variance"):
-        got = pipe.read(name)
-        frac = close_fraction(got, want[name], RTOL, ATOL)
-        assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
+    for names_, rtol in ((HALF, RTOL_HALF), (FLOAT, RTOL)):
+        for name in names_:
+            got = pipe.read(name)
+            frac = close_fraction(got, want[name][..., :got.shape[-1]], rtol, ATOL)
+            assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
     frac = close_fraction(pipe.read("confidence"), want["confidence"], RTOL, 1e-4)
     assert frac >= MIN_FRACTION, f"{case}: confidence agrees on {frac:.3%}"
-    np.testing.assert_allclose(pipe.read("history_geometry"), want["history_geometry"], rtol=1e-6, atol=1e-6)
-    # history_normal is half precision: 2^-11 relative.
-    np.testing.assert_allclose(pipe.read("history_normal"), want["history_normal"], rtol=1e-3, atol=1e-3)
-    # The guide (second dispatch) from the new history.
-    g = oracle.guide(pipe.read("history_diffuse"), pipe.read("history_specular"), pipe.read("variance"),
-                     pipe.read("history_geometry"), pipe.read("history_normal"), rt.params.block_radius)
-    np.testing.assert_allclose(pipe.read("rnlm_guide"), g, rtol=1e-4, atol=1e-7)
+    # history_geometry: octahedral normal and depth to half-float precision, ids exactly.
+    geo, want_geo = pipe.read("history_geometry"), want["history_geometry"]
+    np.testing.assert_allclose(geo[..., :2], want_geo[..., :2], atol=1e-3)
+    np.testing.assert_allclose(geo[..., 2], want_geo[..., 2], rtol=1e-3)
+    np.testing.assert_array_equal(geo[..., 3], want_geo[..., 3])
+    # The guide (second dispatch) from the new history's luminance and variance (half floats).
+    g = oracle.guide(pipe.read("rnlm_lum"), pipe.read("object_id"), pipe.read("normal"), rt.params.block_radius)
+    assert close_fraction(pipe.read("rnlm_guide"), g, RTOL_HALF, 1e-6) >= 0.999
 
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):
@@ -96,9 +102,14 @@ def test_static_recursion_is_the_running_mean(gl_ctx, room):
     hit = pipe.read("position")[..., 3] > 0
     got = pipe.read("history_diffuse")[..., :3][hit]
     want = np.mean(inputs, axis=0)[hit]
-    # Each frame adds ~1e-7 relative rounding to the running mean; 6 frames stay below 1e-5.
-    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    # The history is half floats: each frame rounds the running mean to 2^-11 relative
+    # (4.9e-4); the rounding errors of 6 frames add up to at most 2e-3.
+    np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-5)
+    # ... to nearest, so without a bias: the mean relative error stays within 2e-4 (llvmpipe's
+    # own conversion truncates: -1.5e-3 after these 6 frames, measured, before half_round).
+    assert abs(np.mean((got - want) / want)) < 2e-4
     np.testing.assert_array_equal(pipe.read("history_length")[..., 0][hit], 6.0)
+    np.testing.assert_array_equal(pipe.read("history_diffuse")[..., 3][hit], 6.0)
 
 
 def test_history_cap_under_motion(gl_ctx, room):
@@ -125,7 +136,7 @@ def test_without_reuse_the_history_never_grows(gl_ctx, room):
 def test_bad_params_are_one_line_errors():
     with pytest.raises(mgl_gi.MglGiError, match="reuse_history"):
         RnlmTemporal.Params(reuse_history=1)
-    with pytest.raises(mgl_gi.MglGiError, match="search_radius"):
-        RnlmTemporal.Params(search_radius=9)
+    with pytest.raises(mgl_gi.MglGiError, match="block_radius"):
+        RnlmTemporal.Params(block_radius=9)
     with pytest.raises(mgl_gi.MglGiError, match="normal_tol"):
         RnlmTemporal.Params(normal_tol=1.0)

@@ -42,3 +42,18 @@ float interleave_angle(ivec2 pixel) {
     int k = (pixel.x % 3) + 3 * (pixel.y % 3);
     return 2.0 * PI * (float(k) + 0.5) / 9.0;
 }
+
+// v rounded to the nearest half float (ties to even), as float32 values that any conversion to
+// half floats keeps exactly: what a half-float history is written through. llvmpipe converts
+// by truncation toward zero (measured: 98% of values land below), which biased a running mean
+// stored in half floats by half an ulp every frame (a static view lost 3% of its light in 256
+// frames); a GPU rounds to nearest. Normal halves keep 11 significant bits; below 2^-14 the
+// step stays 2^-24 (subnormals); beyond 65504 the value is clamped.
+float half_round(float x) {
+    if (isnan(x) || isinf(x)) return x;
+    int e;
+    frexp(x, e);                                     // |x| = m 2^e, m in [0.5, 1)
+    float step_ = ldexp(1.0, max(e, -13) - 11);
+    return clamp(roundEven(x / step_) * step_, -65504.0, 65504.0);
+}
+vec4 half_round(vec4 v) { return vec4(half_round(v.x), half_round(v.y), half_round(v.z), half_round(v.w)); }

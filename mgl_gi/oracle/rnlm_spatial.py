@@ -24,14 +24,16 @@ def _guide_weight(ai, aj, sigma, relative):
 
 def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: bool = False,
            use_do: bool = False) -> dict:
-    """denoised_diffuse, denoised_specular (H x W x 4) from the temporal output and its guide."""
+    """denoised_diffuse, denoised_specular (H x W x 4) from the temporal output (its .a the history
+    length), its guide and this frame's G-buffer (position, normal, material)."""
     P = params
-    geo = inp["history_geometry"].astype(np.float64)
+    geo = inp["position"].astype(np.float64)
     h, w = geo.shape[:2]
-    sky = geo[..., 3] < 0.0
+    sky = geo[..., 3] <= 0.0
     p = geo[..., :3]
-    nr = inp["history_normal"].astype(np.float64)
-    n, rough = nr[..., :3], nr[..., 3]
+    n = inp["normal"][..., :3].astype(np.float64)
+    rough = inp["material"][..., 0].astype(np.float64)
+    nr = np.concatenate([n, rough[..., None]], -1)
     fp = pixel_footprint(view_depth(p, camera), camera, h)
     gi = inp["rnlm_guide"].astype(np.float64)
     yd = inp["history_diffuse"][..., :3].astype(np.float64)
@@ -39,7 +41,7 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     ao = inp["ao"][..., 0].astype(np.float64) if use_ao else None
     do = luminance(inp["do"].astype(np.float64)) if use_do else None
     sig_s = P.radius * np.clip(rough / P.rough_ref, 0.0, 1.0)
-    length = inp["history_length"][..., :2].astype(np.float64)
+    length = np.stack([inp["history_diffuse"][..., 3], inp["history_specular"][..., 3]], -1).astype(np.float64)
     strength = 1.0 / (1.0 + length / P.guide_history)
     fade = P.fade_frames / (P.fade_frames + length)
     sum_d, sum_s = yd.copy(), ys.copy()
@@ -50,7 +52,7 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
             if dx == 0 and dy == 0:
                 continue
             gq, m = shift(geo, dx, dy)
-            m = m & (gq[..., 3] >= 0.0)
+            m = m & (gq[..., 3] > 0.0)
             nq, _ = shift(nr, dx, dy)
             plane = np.abs(np.sum(n * (gq[..., :3] - p), -1)) / (P.plane_sigma * fp)
             g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power

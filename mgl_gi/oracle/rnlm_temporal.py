@@ -1,13 +1,15 @@
 """Oracle of stage 4, temporal recursive NLM (eq. 2, Ali & Hardie 2017).
 
-`fuse` is the main dispatch (glsl/rnlm_temporal.glsl: block matching against the previous
-output, the in-frame NLM sum, the recursion); `guide` the second one
+`fuse` is the main dispatch (glsl/rnlm_temporal.glsl: the history resampled over the
+reprojected footprint with per-texel confidence, a virtual motion for reflections, the
+radiance test, the in-frame NLM sum, the recursion); `guide` the second one
 (glsl/rnlm_temporal_guide.glsl: block means of the new history). `fuse` follows the
 shader's steps and its split: what the diffuse and specular lobes do not share is a
 `Lobe` each, and each per-lobe step is one function called for both. Inputs are dicts of
 buffer name -> H x W x C arrays as mgl_gi.buffers.BufferPool.read returns them (the
 history buffers: last frame's halves); `params` is the pass's Params, `camera` the camera
-uniforms, `velocities` the objects' velocities (N x 3) indexed by object id.
+uniforms (this frame's and the previous frame's camera and jitter), `velocities` the
+objects' velocities (N x 3) indexed by object id. Written from the maths, float64.
 """
 from __future__ import annotations
 
@@ -15,40 +17,55 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .screen import (clamp_luminance, gather, luminance, pixel_footprint, sanitize, shift, view_depth)
+from .screen import (camera_ray, clamp_luminance, gather, luminance, pixel_footprint, project, sanitize, shift,
+                     view_depth)
 
 EPS_VAR = 1e-6
 CAP_FLOOR = 1e-3
+MIN_FOOTPRINT = 0.01
+INF = 1e30
 
 
-def guide(history_diffuse, history_specular, variance, history_geometry, history_normal,
-          block_radius: int = 1) -> np.ndarray:
-    """H x W x 4: block mean of lum(diffuse), its variance, the same for specular; the block is
-    the part of the (2r+1)^2 on the pixel's surface (same object id, n.n' >= 0.8)."""
-    h, w = history_diffuse.shape[:2]
-    ld, ls = luminance(history_diffuse), luminance(history_specular)
-    oid = history_geometry[..., 3]
-    n = history_normal[..., :3]
+def oct_encode(n: np.ndarray) -> np.ndarray:
+    """Unit vectors (... x 3) -> octahedral coordinates (... x 2), Cigolle et al. 2014."""
+    n = n / np.maximum(np.abs(n).sum(-1, keepdims=True), 1e-20)
+    wrap = (1.0 - np.abs(n[..., 1::-1])) * np.where(n[..., :2] >= 0.0, 1.0, -1.0)
+    return np.where(n[..., 2:3] >= 0.0, n[..., :2], wrap)
+
+
+def oct_decode(e: np.ndarray) -> np.ndarray:
+    z = 1.0 - np.abs(e[..., 0]) - np.abs(e[..., 1])
+    wrap = (1.0 - np.abs(e[..., ::-1])) * np.where(e >= 0.0, 1.0, -1.0)
+    xy = np.where(z[..., None] < 0.0, wrap, e)
+    v = np.concatenate([xy, z[..., None]], -1)
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _smoothstep(e0, e1, x):
+    t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def guide(rnlm_lum, object_id, normal, block_radius: int = 1) -> np.ndarray:
+    """H x W x 4: block mean of lum(diffuse), its variance, the same for specular, from the
+    (lum, var) pairs of `rnlm_lum`; the block is the part of the (2r+1)^2 on the pixel's
+    surface (same object id, n.n' >= 0.8)."""
+    h, w = rnlm_lum.shape[:2]
+    oid = object_id[..., 0] if object_id.ndim == 3 else object_id
+    n = normal[..., :3]
     acc = np.zeros((h, w, 4))
     count = np.zeros((h, w))
     for dy in range(-block_radius, block_radius + 1):
         for dx in range(-block_radius, block_radius + 1):
-            sd, m = shift(ld, dx, dy)
-            ss, _ = shift(ls, dx, dy)
-            v, _ = shift(variance[..., :2], dx, dy)
+            v, m = shift(rnlm_lum[..., :4].astype(np.float64), dx, dy)
             oq, _ = shift(oid, dx, dy)
             nq, _ = shift(n, dx, dy)
             m = m & (np.abs(oq - oid) <= 0.5)
             if dx or dy:
                 m = m & (np.sum(nq * n, -1) >= 0.8)
-            acc += np.stack([sd, v[..., 0], ss, v[..., 1]], axis=-1) * m[..., None]
+            acc += v * m[..., None]
             count += m
-    out = acc.copy()
-    out[..., 0] /= count
-    out[..., 2] /= count
-    out[..., 1] /= count * count
-    out[..., 3] /= count * count
-    return out
+    return np.stack([acc[..., 0] / count, acc[..., 1] / count ** 2, acc[..., 2] / count, acc[..., 3] / count ** 2], -1)
 
 
 def _ring_cap(lum, ok, k_ring):
@@ -68,25 +85,18 @@ def _ring_cap(lum, ok, k_ring):
     return k_ring * robust + CAP_FLOOR
 
 
-def _box_stats(lum, ok, radius):
-    """Sum, sum of squares and count of valid values in a (2r+1)^2 box."""
-    s = np.zeros(lum.shape[:2])
-    s2 = np.zeros(lum.shape[:2])
-    c = np.zeros(lum.shape[:2])
-    for dy in range(-radius, radius + 1):
-        for dx in range(-radius, radius + 1):
-            l, m = shift(lum, dx, dy)
-            o, _ = shift(ok, dx, dy, False)
-            m = m & o
-            s += np.where(m, l, 0.0)
-            s2 += np.where(m, l * l, 0.0)
-            c += m
-    return s, s2, c
-
-
-def _spatial_variance(lum, ok):
-    s, s2, c = _box_stats(lum, ok, 1)
-    return np.where(c > 1.0, np.maximum(s2 - s * s / np.maximum(c, 1.0), 0.0) / np.maximum(c - 1.0, 1.0), 0.0)
+def _tile_stats(lum, masks, cap):
+    """Mean and sample variance of min(lum, the centre pixel's cap) over the valid 3x3."""
+    h, w = lum.shape
+    s, s2, c = np.zeros((h, w)), np.zeros((h, w)), np.zeros((h, w))
+    for (dx, dy), m in masks.items():
+        l = np.minimum(shift(lum, dx, dy)[0], cap)
+        s += np.where(m, l, 0.0)
+        s2 += np.where(m, l * l, 0.0)
+        c += m
+    mean = np.where(c > 0, s / np.maximum(c, 1.0), 0.0)
+    var = np.where(c > 1, np.maximum(s2 - s * s / np.maximum(c, 1.0), 0.0) / np.maximum(c - 1.0, 1.0), 0.0)
+    return mean, var
 
 
 @dataclass
@@ -95,103 +105,84 @@ class Lobe:
     y: np.ndarray                 # this frame's sanitized input, H x W x 3
     lum: np.ndarray               # its luminance
     cap: np.ndarray               # firefly cap (ring, then raised by the history)
-    yb: np.ndarray = None         # block mean of the capped luminance (the BMA's)
+    yb: np.ndarray = None         # 3x3 mean under the ring cap (the radiance test's)
+    var_yb: np.ndarray = None     # its noise
     conf: np.ndarray = None       # reprojection confidence
     h: np.ndarray = None          # the previous output at p_k(i), H x W x 3
-    mom: np.ndarray = None        # its luminance moments, H x W x 2
-    var: np.ndarray = None        # the variance of its estimate
+    mom: np.ndarray = None        # its luminance moments E[l], E[l^2], H x W x 2
     n: np.ndarray = None          # history length after confidence and the motion cap
-    tiles: dict = None            # (dx, dy) -> this frame's input there, capped with the centre's cap
-    sv: np.ndarray = None         # sample variance of the capped 3x3
+    yc: np.ndarray = None         # 3x3 mean under the final cap
+    sv: np.ndarray = None         # 3x3 sample variance under the final cap
     sum: np.ndarray = None        # the in-frame sum: sum w y (H x W x 3), sum w, sum w^2
     w: np.ndarray = None
     w2: np.ndarray = None
 
 
-def _bma_block_means(d: Lobe, s: Lobe, ok, b: int) -> np.ndarray:
-    """Each lobe's block mean under the ring cap (every value capped with the centre pixel's
-    cap); returns the block's sample count, at least 1."""
-    h, w = ok.shape
-    sb_d, sb_s, cb = np.zeros((h, w)), np.zeros((h, w)), np.zeros((h, w))
-    for dy in range(-b, b + 1):
-        for dx in range(-b, b + 1):
-            l1, m = shift(d.lum, dx, dy)
-            l2, _ = shift(s.lum, dx, dy)
-            o, _ = shift(ok, dx, dy, False)
-            m = m & o
-            sb_d += np.where(m, np.minimum(l1, d.cap), 0.0)
-            sb_s += np.where(m, np.minimum(l2, s.cap), 0.0)
-            cb += m
-    d.yb = np.where(cb > 0, sb_d / np.maximum(cb, 1.0), 0.0)
-    s.yb = np.where(cb > 0, sb_s / np.maximum(cb, 1.0), 0.0)
-    return np.maximum(cb, 1.0)
+def _block_z2(guide_mean, guide_var, l: Lobe):
+    return (guide_mean - l.yb) ** 2 / (guide_var + l.var_yb + EPS_VAR)
 
 
-def _block_z2(guide_mean, guide_var, yb, var_y):
-    """A lobe's block distance as a squared z-score (the guide against this frame's block mean)."""
-    return (guide_mean - yb) ** 2 / (guide_var + var_y + EPS_VAR)
+def _radiance_confidence(z2, reject_z2):
+    return np.exp(-np.maximum(z2 - reject_z2, 0.0) / reject_z2)
 
 
-def _reprojection_confidence(cg, z2, reject_z2):
-    return cg * np.exp(-np.maximum(z2 - reject_z2, 0.0) / reject_z2)
+def _previous_position(qx, qy, depth, camera, w, h):
+    """Last frame's sample point of history texel (qx, qy): its view depth along the ray through
+    its film point (the previous camera and jitter)."""
+    jx, jy = camera.get("u_prev_jitter", (0.0, 0.0))
+    d = camera_ray(np.stack([qx + 0.5 + jx, qy + 0.5 + jy], -1).astype(np.float64), camera, w, h, "u_prev_cam")
+    fwd = np.asarray(camera["u_prev_cam_forward"], np.float64)
+    return np.asarray(camera["u_prev_cam_pos"], np.float64) + d * (depth / (d @ fwd))[..., None]
 
 
-def _block_match(inp, P, geo, velocities, d: Lobe, s: Lobe, ok, nb):
-    """The least-cost candidate around the reverse-reprojected position: (found, bx, by); sets
-    each lobe's confidence."""
-    p, n, hit, oid, fp = geo["p"], geo["n"], geo["hit"], geo["oid"], geo["fp"]
-    h, w = hit.shape
-    found = np.zeros((h, w), bool)
-    bx, by = np.tile(np.arange(w), (h, 1)), np.tile(np.arange(h)[:, None], (1, w))
-    ix = np.tile(np.arange(w), (h, 1)) + 0.5
-    iy = np.tile(np.arange(h)[:, None], (1, w)) + 0.5
-    prev = np.stack([ix, iy], -1) - inp["motion"][..., :2].astype(np.float64)
-    base = np.floor(prev).astype(np.int64)
-    vel = np.asarray(velocities, dtype=np.float64)[np.clip((oid + 0.5).astype(np.int64), 0, len(velocities) - 1)]
-    p_exp = p - vel
-    # the noise of the block means: the spatial variance of the *uncapped* tile values over the block size
-    var_yd, var_ys = _spatial_variance(d.lum, ok) / nb, _spatial_variance(s.lum, ok) / nb
-    best_cost = np.full((h, w), np.inf)
-    R = P.search_radius
-    for dy in range(-R, R + 1):
-        for dx in range(-R, R + 1):
-            qx, qy = base[..., 0] + dx, base[..., 1] + dy
-            hg, on = gather(inp["history_geometry"].astype(np.float64), qx, qy)
-            hn, _ = gather(inp["history_normal"].astype(np.float64), qx, qy)
-            g, _ = gather(inp["rnlm_guide"].astype(np.float64), qx, qy)
-            nd = np.sum(n * hn[..., :3], -1)
-            plane = np.abs(np.sum(n * (hg[..., :3] - p_exp), -1)) / (P.plane_tol * fp)
-            valid = on & hit & (np.abs(hg[..., 3] - oid) <= 0.5) & (nd >= P.normal_tol) & (plane <= 3.0)
-            zd, zs = _block_z2(g[..., 0], g[..., 1], d.yb, var_yd), _block_z2(g[..., 2], g[..., 3], s.yb, var_ys)
-            ox, oy = qx + 0.5 - prev[..., 0], qy + 0.5 - prev[..., 1]
-            cost = (plane ** 2 + (1.0 - nd) / (1.0 - P.normal_tol) + P.subpixel_weight * (ox * ox + oy * oy)
-                    + P.radiance_weight * (zd + zs))
-            better = valid & (cost < best_cost)
-            best_cost = np.where(better, cost, best_cost)
-            bx, by = np.where(better, qx, bx), np.where(better, qy, by)
-            t = np.clip((nd - P.normal_tol) / (0.5 * (1.0 + P.normal_tol) - P.normal_tol), 0.0, 1.0)
-            cg = np.clip(1.5 - 0.5 * plane, 0.0, 1.0) * t * t * (3.0 - 2.0 * t)
-            d.conf = np.where(better, _reprojection_confidence(cg, zd, P.reject_z2), d.conf)
-            s.conf = np.where(better, _reprojection_confidence(cg, zs, P.reject_z2), s.conf)
-            found |= better
-    return found, bx, by
+def _footprint(P, p_before, n, oid, fp, hist_geo, normal_tol, plane_test, plane_tol, camera):
+    """The 2 x 2 texels around the points P (H x W x 2, pixels) of last frame's image: their
+    coordinates, bilinear weights times geometric confidence, the summed weight and the texel
+    of the largest weight (the first of equals; the corner texel when all are 0)."""
+    h, w = oid.shape
+    c = P - 0.5
+    base = np.floor(c).astype(np.int64)
+    t = c - base
+    texels, weights = [], []
+    best = base.copy()
+    top = np.zeros((h, w))
+    for k in range(4):
+        ox, oy = k & 1, k >> 1
+        qx, qy = base[..., 0] + ox, base[..., 1] + oy
+        b = (t[..., 0] if ox else 1.0 - t[..., 0]) * (t[..., 1] if oy else 1.0 - t[..., 1])
+        g, on = gather(hist_geo, qx, qy)
+        nd = np.sum(n * oct_decode(g[..., :2]), -1)
+        conf = _smoothstep(normal_tol, 0.5 * (1.0 + normal_tol), nd)
+        valid = on & (np.abs(g[..., 3] - oid) <= 0.5) & (nd >= normal_tol)
+        if plane_test:
+            pp = _previous_position(qx, qy, g[..., 2], camera, w, h)
+            plane = np.abs(np.sum(n * (pp - p_before), -1)) / (plane_tol * fp)
+            valid &= plane <= 3.0
+            conf = conf * np.clip(1.5 - 0.5 * plane, 0.0, 1.0)
+        wk = np.where(valid, b * conf, 0.0)
+        better = wk > top
+        top = np.where(better, wk, top)
+        best = np.where(better[..., None], np.stack([qx, qy], -1), best)
+        texels.append((np.clip(qx, 0, w - 1), np.clip(qy, 0, h - 1)))
+        weights.append(wk)
+    return texels, weights, sum(weights), best
 
 
-def _fetch_history(l: Lobe, inp, value: str, channel: int, found, bx, by, n_cap):
-    """The lobe's previous output at (bx, by): value, moments, variance, and history length
-    times confidence, capped at n_cap (None: no cap); a poisoned history is dropped."""
-    f = found[..., None]
-    hv, _ = gather(inp[value][..., :3].astype(np.float64), bx, by)
-    mom, _ = gather(inp["history_moments"][..., 2 * channel:2 * channel + 2].astype(np.float64), bx, by)
-    var, _ = gather(inp["variance"][..., channel].astype(np.float64), bx, by)
-    length, _ = gather(inp["history_length"][..., channel].astype(np.float64), bx, by)
-    l.h, l.mom, l.var = np.where(f, hv, 0.0), np.where(f, mom, 0.0), np.where(found, var, 0.0)
-    l.n = np.where(found, length * l.conf, 0.0)
-    if n_cap is not None:
-        l.n = np.minimum(l.n, n_cap)
-    bad = ~(np.all(np.isfinite(l.h), -1) & np.all(np.isfinite(l.mom), -1) & np.isfinite(l.var))
-    l.n, l.var = np.where(bad, 0.0, l.n), np.where(bad, 0.0, l.var)
-    l.h, l.mom = np.where(bad[..., None], 0.0, l.h), np.where(bad[..., None], 0.0, l.mom)
+def _resample(history, texels, weights, total):
+    out = sum(wk[..., None] * history[qy, qx] for (qx, qy), wk in zip(texels, weights))
+    return out / np.maximum(total, 1e-20)[..., None]
+
+
+def _take_history(l: Lobe, use, value, mean_sigma):
+    """Where `use`: the resampled previous output, its length, and moments from mean and sigma;
+    a poisoned history is dropped (confidence 0)."""
+    mom = np.stack([mean_sigma[..., 0], mean_sigma[..., 1] ** 2 + mean_sigma[..., 0] ** 2], -1)
+    bad = ~(np.all(np.isfinite(value), -1) & np.all(np.isfinite(mom), -1))
+    take = use & ~bad
+    l.h = np.where(take[..., None], value[..., :3], np.where(use[..., None], 0.0, l.h))
+    l.n = np.where(take, value[..., 3], np.where(use, 0.0, l.n))
+    l.mom = np.where(take[..., None], mom, np.where(use[..., None], 0.0, l.mom))
+    l.conf = np.where(use & bad, 0.0, l.conf)
 
 
 def _raise_cap(l: Lobe, k_hist: float):
@@ -200,98 +191,63 @@ def _raise_cap(l: Lobe, k_hist: float):
     l.cap = np.where(l.n > 0, np.maximum(l.cap, l.mom[..., 0] + k_hist * sig * np.sqrt(l.n + 1.0)), l.cap)
 
 
-def _capped_tiles(l: Lobe, T: int):
-    """The lobe's input at every tile offset, capped with the centre pixel's cap."""
-    l.tiles = {(dx, dy): clamp_luminance(shift(l.y, dx, dy)[0], l.cap)
-               for dy in range(-T, T + 1) for dx in range(-T, T + 1)}
-
-
-def _tile_block_mean(l: Lobe, masks, cx, cy, b):
-    h, w = l.cap.shape
-    s, c = np.zeros((h, w)), np.zeros((h, w))
-    for yy in range(-b, b + 1):
-        for xx in range(-b, b + 1):
-            m = masks[cx + xx, cy + yy]
-            s += np.where(m, luminance(l.tiles[cx + xx, cy + yy]), 0.0)
-            c += m
-    return np.where(c > 0, s / np.maximum(c, 1.0), 0.0)
-
-
-def _tile_spatial_variance(l: Lobe, masks):
-    h, w = l.cap.shape
-    s, s2, c = np.zeros((h, w)), np.zeros((h, w)), np.zeros((h, w))
-    for yy in (-1, 0, 1):
-        for xx in (-1, 0, 1):
-            m = masks[xx, yy]
-            v = luminance(l.tiles[xx, yy])
-            s += np.where(m, v, 0.0)
-            s2 += np.where(m, v * v, 0.0)
-            c += m
-    return np.where(c > 1.0, np.maximum(s2 - s * s / np.maximum(c, 1.0), 0.0) / np.maximum(c - 1.0, 1.0), 0.0)
-
-
-def _inframe_weight(lam, g, block_diff, vb, k2):
-    """One neighbour's NLM weight (variance-cancelling block distance over the block means' noise)."""
-    dist = (block_diff * block_diff - 2.0 * vb) / (EPS_VAR + k2 * 2.0 * vb)
+def _inframe_weight(lam, g, diff, v, k2):
+    """One neighbour's NLM weight: its sample's variance-cancelling distance from the centre's block mean."""
+    dist = (diff * diff - v) / (EPS_VAR + k2 * v)
     return lam * g * np.exp(-np.maximum(dist, 0.0))
-
-
-def _accumulate(l: Lobe, w, v):
-    l.sum += w[..., None] * v
-    l.w += w
-    l.w2 += w * w
 
 
 def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
     """The in-frame sum of eq. 2 for both lobes; the G-buffer weight is shared, the centre weighs 1."""
     pos, p, n, fp = geo["pos"], geo["p"], geo["n"], geo["fp"]
     h, w = fp.shape
-    b, r_in = P.block_radius, P.inframe_radius
-    vb_d, vb_s = d.sv / nb, s.sv / nb
-    yc_d, yc_s = _tile_block_mean(d, masks, 0, 0, b), _tile_block_mean(s, masks, 0, 0, b)
     lam_d, lam_s = P.lam / (1.0 + d.n), P.lam / (1.0 + s.n) * geo["rough_t"]
+    v_d, v_s = d.sv * (1.0 + 1.0 / nb), s.sv * (1.0 + 1.0 / nb)
     k2 = P.k_inframe ** 2
     for l in (d, s):
         l.sum, l.w, l.w2 = np.zeros((h, w, 3)), np.zeros((h, w)), np.zeros((h, w))
-    for dy in range(-r_in, r_in + 1):
-        for dx in range(-r_in, r_in + 1):
-            m = masks[dx, dy]
-            if dx == 0 and dy == 0:
-                wd = np.where(m, 1.0, 0.0)
-                ws = wd.copy()
-            else:
-                pq, _ = shift(pos, dx, dy)
-                nq, _ = shift(inp["normal"][..., :3].astype(np.float64), dx, dy)
-                m = m & (pq[..., 3] > 0.0)
-                plane = np.abs(np.sum(n * (pq[..., :3] - p), -1)) / (P.plane_sigma * fp)
-                g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq, -1), 0.0) ** P.normal_power
-                wd = np.where(m, _inframe_weight(lam_d, g, _tile_block_mean(d, masks, dx, dy, b) - yc_d, vb_d, k2), 0.0)
-                ws = np.where(m, _inframe_weight(lam_s, g, _tile_block_mean(s, masks, dx, dy, b) - yc_s, vb_s, k2), 0.0)
-            _accumulate(d, wd, d.tiles[dx, dy])
-            _accumulate(s, ws, s.tiles[dx, dy])
+    for (dx, dy), m in masks.items():
+        vd = clamp_luminance(shift(d.y, dx, dy)[0], d.cap)
+        vs = clamp_luminance(shift(s.y, dx, dy)[0], s.cap)
+        if dx == 0 and dy == 0:
+            wd = np.where(m, 1.0, 0.0)
+            ws = wd.copy()
+        else:
+            pq, _ = shift(pos, dx, dy)
+            nq, _ = shift(inp["normal"][..., :3].astype(np.float64), dx, dy)
+            m = m & (pq[..., 3] > 0.0)
+            plane = np.abs(np.sum(n * (pq[..., :3] - p), -1)) / (P.plane_sigma * fp)
+            g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq, -1), 0.0) ** P.normal_power
+            wd = np.where(m, _inframe_weight(lam_d, g, luminance(vd) - d.yc, v_d, k2), 0.0)
+            ws = np.where(m, _inframe_weight(lam_s, g, luminance(vs) - s.yc, v_s, k2), 0.0)
+        for l, wl, v in ((d, wd, vd), (s, ws, vs)):
+            l.sum += wl[..., None] * v
+            l.w += wl
+            l.w2 += wl * wl
 
 
 def _recurse(l: Lobe, center_ok):
-    """e_k = (n e_{k-1} + S_k) / (n + 1) and its moments, variance and length; all-zero weights
-    keep the history. Returns (e, moments, variance, length)."""
+    """e_k = (n e_{k-1} + S_k) / (n + 1), its moments, the variance of its estimate and its
+    length; all-zero weights keep the history. Returns (e, moments, variance, length)."""
     nn = l.n
     has = l.w > 0
     S = l.sum / np.where(has, l.w, 1.0)[..., None]
-    lum = luminance(np.where(center_ok[..., None], l.tiles[0, 0], S))
+    lum = np.where(center_ok, np.minimum(l.lum, l.cap), luminance(S))
     e = np.where(has[..., None], (nn[..., None] * l.h + S) / (nn[..., None] + 1.0), l.h)
     m_new = np.where(has[..., None], (nn[..., None] * l.mom + np.stack([lum, lum * lum], -1)) / (nn[..., None] + 1.0),
                      l.mom)
     sigma2 = l.sv + (np.maximum(m_new[..., 1] - m_new[..., 0] ** 2, 0.0) - l.sv) * np.minimum(1.0, (nn + 1.0) / 4.0)
     Ws = np.where(has, l.w, 1.0)
     ratio = np.where(l.w2 > 0, np.clip((l.w2 / Ws) / Ws, 0.0, 1.0), 1.0)
-    v_new = np.where(has, (nn * nn * l.var + sigma2 * ratio) / (nn + 1.0) ** 2, l.var)
+    v_keep = np.maximum(l.mom[..., 1] - l.mom[..., 0] ** 2, 0.0) / np.maximum(nn, 1.0)
+    v_new = np.where(has, sigma2 * (nn + ratio) / (nn + 1.0) ** 2, v_keep)
     return e, m_new, v_new, np.where(has, nn + 1.0, nn)
 
 
 def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, static: bool,
          has_specular: bool = True) -> dict:
-    """The outputs of the main dispatch, by buffer name: this frame's history_* and variance
-    (the halves it writes) and confidence.
+    """The outputs of the main dispatch, by buffer name: this frame's history_* (the halves it
+    writes), rnlm_lum, and the AOVs confidence, history_length and variance.
 
     `reset`: the history is not used (no valid previous frame, or params.reuse_history off:
     the pass then restarts every frame, which is all that flag does).
@@ -304,40 +260,81 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
            "oid": inp["object_id"][..., 0].astype(np.float64), "fp": pixel_footprint(view_depth(p, camera), camera, h)}
     rough = inp["material"][..., 0].astype(np.float64)
     geo["rough_t"] = np.clip(rough / P.rough_ref, 0.0, 1.0)
+    n, oid, fp = geo["n"], geo["oid"], geo["fp"]
 
-    # 1. The input, the ring caps and the block means for the block matching.
+    # 1. The input, the ring caps and the block means of the radiance test; the reflection distance.
+    spec_in = inp["specular"].astype(np.float64)
     yd, okd = sanitize(inp["diffuse"].astype(np.float64))
     if has_specular:
-        ys, oks = sanitize(inp["specular"].astype(np.float64))
+        ys, oks = sanitize(spec_in)
     else:
         ys, oks = np.zeros_like(yd), np.ones((h, w), bool)
     ok = okd & oks
+    masks = {(dx, dy): shift(ok, dx, dy, False)[0] & shift(ok, dx, dy)[1] for dy in (-1, 0, 1) for dx in (-1, 0, 1)}
+    inv_t, count_t = np.zeros((h, w)), np.zeros((h, w))
+    if has_specular:
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                t, on = shift(spec_in[..., 3], dx, dy)
+                use = on & (t > 0.0) & (t < INF)
+                inv_t += np.where(use, 1.0 / np.where(use, t, 1.0), 0.0)
+                count_t += use
+    reflection_t = np.where(inv_t > 0, count_t / np.where(inv_t > 0, inv_t, 1.0), 0.0)
     d, s = (Lobe(y, luminance(y), None) for y in (yd, ys))
-    d.cap, s.cap = _ring_cap(d.lum, ok, P.k_ring), _ring_cap(s.lum, ok, P.k_ring)
-    nb = _bma_block_means(d, s, ok, P.block_radius)
+    nb = np.maximum(sum(m.astype(np.float64) for m in masks.values()), 1.0)
+    for l in (d, s):
+        l.cap = _ring_cap(l.lum, ok, P.k_ring)
+        l.yb = _tile_stats(l.lum, masks, l.cap)[0]
+        l.var_yb = _tile_stats(l.lum, masks, INF)[1] / nb
+        l.conf, l.n = np.zeros((h, w)), np.zeros((h, w))
+        l.h, l.mom = np.zeros((h, w, 3)), np.zeros((h, w, 2))
 
-    # 2. The previous output at p_k(i).
-    d.conf, s.conf = np.zeros((h, w)), np.zeros((h, w))
-    found = np.zeros((h, w), bool)
-    bx, by = np.tile(np.arange(w), (h, 1)), np.tile(np.arange(h)[:, None], (1, w))
-    if not reset:
-        if static:
-            found[:] = True
-            d.conf[:] = s.conf[:] = 1.0
-        else:
-            found, bx, by = _block_match(inp, P, geo, velocities, d, s, ok, nb)
-    _fetch_history(d, inp, "history_diffuse", 0, found, bx, by, None if static else P.n_max)
-    _fetch_history(s, inp, "history_specular", 1, found, bx, by,
-                   None if static else P.n_max_spec + (P.n_max - P.n_max_spec) * geo["rough_t"])
+    # 2. The previous output at p_k(i): the surface motion's footprint ...
+    ys_, xs_ = np.mgrid[0:h, 0:w].astype(np.float64)
+    centre = np.stack([xs_ + 0.5, ys_ + 0.5], -1)
+    vel = np.asarray(velocities, dtype=np.float64)[np.clip((oid + 0.5).astype(np.int64), 0, len(velocities) - 1)]
+    if static:
+        Pk, p_before = centre, p
+    else:
+        Pk, p_before = centre - inp["motion"][..., :2].astype(np.float64), p - vel
+    hist_geo = inp["history_geometry"].astype(np.float64)
+    texels, weights, total, best = _footprint(Pk, p_before, n, oid, fp, hist_geo, P.normal_tol, True, P.plane_tol,
+                                              camera)
+    found = geo["hit"] & (not reset) & (total >= MIN_FOOTPRINT)
+    g, _ = gather(inp["rnlm_guide"].astype(np.float64), best[..., 0], best[..., 1])
+    mom = _resample(inp["history_moments"].astype(np.float64), texels, weights, total)
+    c = np.minimum(total, 1.0)
+    if static:
+        d.conf = np.where(found, c, 0.0)
+        s.conf = d.conf.copy()
+    else:
+        d.conf = np.where(found, c * _radiance_confidence(_block_z2(g[..., 0], g[..., 1], d), P.reject_z2), 0.0)
+        s.conf = np.where(found, c * _radiance_confidence(_block_z2(g[..., 2], g[..., 3], s), P.reject_z2), 0.0)
+    _take_history(d, found, _resample(inp["history_diffuse"].astype(np.float64), texels, weights, total), mom[..., :2])
+    _take_history(s, found, _resample(inp["history_specular"].astype(np.float64), texels, weights, total),
+                  mom[..., 2:])
+    if has_specular and not static:
+        # ... and for reflections the virtual motion's, where it is the more confident.
+        view = p - np.asarray(camera["u_cam_pos"], np.float64)
+        virtual = p + view / np.linalg.norm(view, axis=-1, keepdims=True) * reflection_t[..., None] - vel
+        Pv = project(virtual, camera, w, h, "u_prev_cam") - np.asarray(camera.get("u_jitter", (0.0, 0.0)))
+        tv, wv, total_v, best_v = _footprint(Pv, p_before, n, oid, fp, hist_geo, P.virtual_normal_tol, False,
+                                             P.plane_tol, camera)
+        gv, _ = gather(inp["rnlm_guide"].astype(np.float64), best_v[..., 0], best_v[..., 1])
+        conf_v = np.where(total_v >= MIN_FOOTPRINT, np.minimum(total_v, 1.0)
+                          * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), P.reject_z2), 0.0)
+        use = found & (geo["rough_t"] < 1.0) & (conf_v > s.conf)
+        s.conf = np.where(use, conf_v, s.conf)
+        _take_history(s, use, _resample(inp["history_specular"].astype(np.float64), tv, wv, total_v), mom[..., 2:])
+    for l, cap in ((d, P.n_max), (s, P.n_max_spec + (P.n_max - P.n_max_spec) * geo["rough_t"])):
+        l.n = l.n * l.conf
+        if not static:
+            l.n = np.minimum(l.n, cap)
 
-    # 3. Firefly caps raised by the history; the tile capped with them, its spatial variance.
-    T = P.inframe_radius + P.block_radius
-    masks = {(dx, dy): shift(ok, dx, dy, False)[0] & shift(ok, dx, dy)[1]
-             for dy in range(-T, T + 1) for dx in range(-T, T + 1)}
+    # 3. Firefly caps raised by the history; the 3x3 mean and variance under them.
     for l in (d, s):
         _raise_cap(l, P.k_hist)
-        _capped_tiles(l, T)
-        l.sv = _tile_spatial_variance(l, masks)
+        l.yc, l.sv = _tile_stats(l.lum, masks, l.cap)
 
     # 4. The in-frame sum of eq. 2.
     _inframe_sum(inp, P, geo, masks, nb, d, s)
@@ -346,16 +343,18 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     center_ok = masks[0, 0]
     (e_d, m_d, v_d, len_d), (e_s, m_s, v_s, len_s) = _recurse(d, center_ok), _recurse(s, center_ok)
 
-    hit3 = geo["hit"][..., None]
-    one = np.ones((h, w, 1))
-    zero = np.zeros((h, w))
+    hit = geo["hit"]
+    hit3 = hit[..., None]
+    sig = lambda m: np.sqrt(np.maximum(m[..., 1] - m[..., 0] ** 2, 0.0))      # noqa: E731
+    conf = np.stack([np.where(found, d.conf, 0.0), np.where(found, s.conf, 0.0)], -1)
     return {
-        "history_diffuse": np.where(hit3, np.concatenate([e_d, one], -1), 0.0),
-        "history_specular": np.where(hit3, np.concatenate([e_s, one], -1), 0.0),
-        "history_moments": np.where(hit3, np.concatenate([m_d, m_s], -1), 0.0),
+        "history_diffuse": np.where(hit3, np.concatenate([e_d, len_d[..., None]], -1), 0.0),
+        "history_specular": np.where(hit3, np.concatenate([e_s, len_s[..., None]], -1), 0.0),
+        "history_moments": np.where(hit3, np.stack([m_d[..., 0], sig(m_d), m_s[..., 0], sig(m_s)], -1), 0.0),
+        "history_geometry": np.where(hit3, np.concatenate([oct_encode(n), view_depth(p, camera)[..., None],
+                                                           oid[..., None]], -1), np.array([0.0, 0.0, 0.0, -1.0])),
+        "rnlm_lum": np.where(hit3, np.stack([luminance(e_d), v_d, luminance(e_s), v_s], -1), 0.0),
+        "confidence": np.where(hit3, conf, 0.0),
         "history_length": np.where(hit3, np.stack([len_d, len_s], -1), 0.0),
         "variance": np.where(hit3, np.stack([v_d, v_s], -1), 0.0),
-        "confidence": np.where(hit3, np.stack([np.where(found, d.conf, zero), np.where(found, s.conf, zero)], -1), 0.0),
-        "history_geometry": np.where(hit3, np.concatenate([p, geo["oid"][..., None]], -1), np.array([0.0, 0.0, 0.0, -1.0])),
-        "history_normal": np.where(hit3, np.concatenate([geo["n"], rough[..., None]], -1), 0.0),
     }

@@ -58,6 +58,17 @@ def project(world: np.ndarray, camera: dict, width: int, height: int, prefix: st
     return out
 
 
+def camera_ray(film: np.ndarray, camera: dict, width: int, height: int, prefix: str = "u_cam") -> np.ndarray:
+    """Unit directions (... x 3) through points of the image (... x 2, pixels) of the current
+    (or "u_prev_cam") camera (glsl: camera_ray / previous_camera_ray)."""
+    _, fwd, right, up, tan = camera_axes(camera, prefix)
+    aspect = width / height
+    sx = (2.0 * film[..., 0] / width - 1.0) * tan * aspect
+    sy = (1.0 - 2.0 * film[..., 1] / height) * tan
+    d = fwd + sx[..., None] * right + sy[..., None] * up
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
 def view_depth(world: np.ndarray, camera: dict) -> np.ndarray:
     pos, fwd, _, _, _ = camera_axes(camera)
     return (world - pos) @ fwd

@@ -16,9 +16,9 @@ from .params import PassParams, at_least, boolean, integer, one_of, param, posit
 
 DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
             BufferSpec("denoised_specular", "rgba32f", "RNLM output, demodulated specular"))
-# The temporal RNLM's new history (this frame's, after its dispatch) and its block means.
-INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "history_geometry", "history_normal",
-          "history_length")
+# The temporal RNLM's new history (this frame's, after its dispatch; a: its length), its block
+# means, and the G-buffer of the samples it was made at (this frame's).
+INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "position", "normal", "material")
 
 
 class RnlmSpatial(RenderPass):

@@ -1,16 +1,19 @@
 """Stage 4: temporal recursive non-local means, eq. 2 (oracle: oracle/rnlm_temporal.py).
 
 Two dispatches: glsl/rnlm_temporal.glsl fuses this frame's input with the previous output
-(block matching, the in-frame NLM sum, the recursion: oracle `fuse`) into the new history;
-glsl/rnlm_temporal_guide.glsl then writes that history's block means (`rnlm_guide`,
-oracle `guide`) for this frame's spatial filter and the next frame's block matching.
+(the history resampled over the reprojected footprint, each texel weighted by its geometric
+confidence; a virtual motion for reflections; a radiance test; the in-frame NLM sum; the
+recursion: oracle `fuse`) into the new history; glsl/rnlm_temporal_guide.glsl then writes
+that history's block means (`rnlm_guide`, oracle `guide`) for this frame's spatial filter
+and the next frame's radiance test.
 
-Design (measured in tools/eval_paper_claim.py, written down in the shader's header):
-the recursion's state is e_k = (n e_{k-1}(p_k(i)) + S_k(i)) / (n + 1), the previous output at
-the block-matched position fused with this frame's in-frame NLM estimate S_k. It runs
-*before* the spatial filter and its output is what is fed back, so no display-filter bias
-is baked into the history; a static scene (features.has_motion False) compiles the STATIC
-variant: no reprojection search, progressive accumulation.
+Design (measured with tools/sweep.py and tools/eval_paper_claim.py, written down in the
+shader's header): the recursion's state is e_k = (n e_{k-1}(p_k(i)) + S_k(i)) / (n + 1), the
+previous output resampled at the pixel's reprojected centre fused with this frame's in-frame
+NLM estimate S_k. It runs *before* the spatial filter and its output is what is fed back, so
+no display-filter bias is baked into the history; a static scene (features.has_motion False)
+compiles the STATIC variant: the pixel's own texel, progressive accumulation. The history is
+kept in half floats (72 bytes a pixel with the guide, both halves of each pair counted).
 """
 from __future__ import annotations
 
@@ -21,27 +24,34 @@ from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, in_range, integer, param, positive
 
-# The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev).
+# The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev),
+# half floats (the oracle tests hold the shader to float64 within half-float rounding).
 HISTORY = (
-    BufferSpec("history_diffuse", "rgba32f", "temporal RNLM output, demodulated diffuse (the recursion's state)",
+    BufferSpec("history_diffuse", "rgba16f", "temporal RNLM output, demodulated diffuse (the recursion's state); "
+               "a: history length", history=True),
+    BufferSpec("history_specular", "rgba16f", "temporal RNLM output, demodulated specular; a: history length",
                history=True),
-    BufferSpec("history_specular", "rgba32f", "temporal RNLM output, demodulated specular", history=True),
-    BufferSpec("history_moments", "rgba32f", "running luminance moments of the input: E[l_d], E[l_d^2], E[l_s], "
-               "E[l_s^2]", history=True),
-    BufferSpec("history_length", "rg32f", "frames in the history (diffuse, specular), after confidence", history=True),
-    BufferSpec("history_geometry", "rgba32f", "world position and object id the history was made at (-1: sky)",
-               history=True),
-    BufferSpec("history_normal", "rgba16f", "normal and roughness the history was made at", history=True),
-    BufferSpec("variance", "rg32f", "variance of the temporal estimate's luminance (diffuse, specular)", history=True),
+    BufferSpec("history_moments", "rgba16f", "mean and standard deviation of the input luminance: diffuse, then "
+               "specular", history=True),
+    BufferSpec("history_geometry", "rgba16f", "the sample the history was made at: octahedral normal (xy), view "
+               "depth, object id (-1: sky)", history=True),
 )
 HISTORY_BUFFERS = tuple(b.name for b in HISTORY)
-CONFIDENCE = BufferSpec("confidence", "rg32f", "how well the reprojection matched, 0..1 (diffuse, specular)")
+# Luminance and variance of the new history, for the guide (transient).
+LUMINANCE = BufferSpec("rnlm_lum", "rgba32f", "luminance of the new history and the variance of its estimate "
+                       "(d, var, s, var)")
+# AOVs, written only where kept (Renderer(aovs=...), --aov, the viewer).
+AOVS = (
+    BufferSpec("confidence", "rg32f", "how well the reprojection matched, 0..1 (diffuse, specular)"),
+    BufferSpec("history_length", "rg32f", "frames in the history (diffuse, specular), after confidence"),
+    BufferSpec("variance", "rg32f", "variance of the temporal estimate's luminance (diffuse, specular)"),
+)
 # Written by the second dispatch from the new history; read by rnlm_spatial this frame and,
-# as last frame's, by the block matching of the next frame.
-GUIDE = BufferSpec("rnlm_guide", "rgba32f", "3x3 block means of the history's luminance and their variance "
+# as last frame's, by the radiance test of the next frame.
+GUIDE = BufferSpec("rnlm_guide", "rgba16f", "3x3 block means of the history's luminance and their variance "
                    "(d, var, s, var)")
 INPUTS = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular")
-GUIDE_INPUTS = ("history_diffuse", "history_specular", "variance", "history_geometry", "history_normal")
+GUIDE_INPUTS = ("rnlm_lum", "normal", "object_id")
 
 
 class RnlmTemporal(RenderPass):
@@ -50,9 +60,6 @@ class RnlmTemporal(RenderPass):
 
     @dataclass(frozen=True)
     class Params(PassParams):
-        inframe_radius: int = param(1, integer(0, 3))   # eq. 2's in-frame window eps(i): (2r+1)^2
-        block_radius: int = param(1, integer(0, 3))     # NLM blocks (and the guide's): (2r+1)^2
-        search_radius: int = param(1, integer(0, 3))    # block matching window in the previous frame: (2r+1)^2
         n_max: float = param(32.0, positive, uniform=True)       # longest history under motion, frames
         n_max_spec: float = param(4.0, positive, uniform=True)   # ... for the specular of a mirror (grows to n_max at rough_ref)
         rough_ref: float = param(0.5, positive, uniform=True)    # roughness from which specular is reused/filtered like diffuse
@@ -62,8 +69,9 @@ class RnlmTemporal(RenderPass):
         normal_power: float = param(16.0, positive, uniform=True)   # in-frame normal weight exponent
         plane_tol: float = param(1.0, positive, uniform=True)    # reprojection plane distance tolerance, pixel footprints
         normal_tol: float = param(0.9, in_range(0.0, 1.0, closed=False), uniform=True)   # reprojection: smallest cosine between normals
-        subpixel_weight: float = param(1.0, at_least(0.0), uniform=True)   # BMA cost per px^2 away from the reprojected point
-        radiance_weight: float = param(0.1, at_least(0.0), uniform=True)   # BMA cost per unit of noise-normalised block distance
+        # ... of the virtual motion of reflections (a curved mirror shows them elsewhere on itself)
+        virtual_normal_tol: float = param(0.8, in_range(-1.0, 1.0, closed=False), uniform=True)
+        block_radius: int = param(1, integer(0, 3))     # the guide's blocks: (2r+1)^2
         reject_z2: float = param(16.0, positive, uniform=True)   # block distance (squared z-score) above which history fades
         k_ring: float = param(8.0, positive, uniform=True)       # firefly cap without history: k x robust mean of the 3x3 block
         k_hist: float = param(4.0, positive, uniform=True)       # firefly cap with history: mean + k sigma sqrt(n + 1)
@@ -75,15 +83,14 @@ class RnlmTemporal(RenderPass):
         return settings.denoise == "rnlm"
 
     def defines(self, features, settings) -> dict:
-        p = self.params
-        d = {"INFRAME_RADIUS": p.inframe_radius, "BLOCK_RADIUS": p.block_radius, "SEARCH_RADIUS": p.search_radius}
+        d = {"BLOCK_RADIUS": self.params.block_radius}
         if not features.has_motion:
-            d["STATIC"] = 1          # progressive accumulation, no reprojection search
+            d["STATIC"] = 1          # progressive accumulation, no resampling
         return d
 
     def reflect(self, features, settings) -> Reflection:
         return (Reflection(self.name).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide")
-                .write(*HISTORY, CONFIDENCE)
+                .write(*HISTORY, LUMINANCE).write_if_read(*AOVS)
                 .read(*GUIDE_INPUTS).write(GUIDE))          # the guide: a second dispatch
 
     def history_valid(self, fc: FrameContext) -> bool:
@@ -106,7 +113,10 @@ class RnlmTemporal(RenderPass):
         h.begin(fc.frame)                 # last frame's history becomes the previous halves
         if reset:
             h.restart()
-        self.scene_call(fc).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
-            .write(*HISTORY_BUFFERS, "confidence").uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
-        # The block means of the new history: this frame's spatial filter and next frame's BMA.
+        aovs = [b.name for b in AOVS if b.name in fc.buffers]
+        extra = {f"WRITE_{n.upper()}": 1 for n in aovs}
+        self.scene_call(fc, extra=extra).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
+            .write(*HISTORY_BUFFERS, LUMINANCE.name, *aovs) \
+            .uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
+        # The block means of the new history: this frame's spatial filter and next frame's radiance test.
         self.call(fc, self.more_glsl[0]).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()
