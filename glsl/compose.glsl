@@ -1,6 +1,8 @@
 // Stage 7, reconstruction: remodulate the (filtered) demodulated radiance with the
 // factored BRDF's factors (eq. 7, 8), add emission, expose, tone map, encode sRGB.
 // Without REMODULATE the path tracer's full estimate `radiance` is shown as it is.
+// TO_RESOLVE: the linear colour goes to `composed`, which the antialiasing resolves into
+// `color` and `display` (resolve.glsl).
 // TONEMAP: the tone map's number (mgl_gi/tonemap.py; the curves are glsl/lib/tonemap.glsl).
 #include "lib/brdf.glsl"
 #include "lib/camera.glsl"
@@ -18,8 +20,12 @@ uniform sampler2D u_emission;
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
 
+#ifdef TO_RESOLVE
+OUTPUT(rgba32f, composed)
+#else
 OUTPUT(rgba32f, color)
 OUTPUT(rgba8, display)
+#endif
 
 void shade(ivec2 pixel) {
 #ifdef REMODULATE
@@ -40,11 +46,12 @@ void shade(ivec2 pixel) {
 #endif
     if (!all_finite(color)) color = vec3(0.0);
     color = max(color, vec3(0.0));
+#ifdef TO_RESOLVE
+    STORE(composed, pixel, vec4(color, 1.0));       // the antialiasing (resolve.glsl) shows it
+#else
     STORE(color, pixel, vec4(color, 1.0));
-    // Clamped as io.to_display_u8 does, so every tone map stays finite: ACES squares its
-    // input (float32 overflows above ~1.8e19 and NaN showed black), Reinhard divides inf by inf.
-    vec3 exposed = min(color * exp2(u_exposure), vec3(1e6));
-    STORE(display, pixel, vec4(srgb_encode(tonemap(exposed, TONEMAP)), 1.0));
+    STORE(display, pixel, display_value(color, u_exposure, TONEMAP));
+#endif
 }
 
 #include "lib/entry.glsl"

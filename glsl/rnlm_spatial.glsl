@@ -2,7 +2,10 @@
 // fed back: the recursion's state stays the unfiltered running estimate, so a static view
 // keeps converging). Oracle: mgl_gi/oracle/rnlm_spatial.py.
 //
-// For every pixel i, a (2 RADIUS + 1)^2 search window; neighbour j gets
+// For every pixel i, a (2 RADIUS + 1)^2 search window (SPARSE: 16 of the 5 x 5's taps, the 3 x 3
+// ring and every other pixel of the outer ring), its taps 1 pixel apart, or 2 and 3 where the
+// history is shorter than u_wide_frames and half of it (the first frame, disocclusions: a
+// wider window where the history is short); neighbour j gets
 //   w(i,j) = G(i,j) exp(-max(0, d2(i,j))),
 //   G = exp(-(plane distance / (plane_sigma footprint))^2) max(n_i.n_j, 0)^normal_power,
 //   d2 = ((u_i - u_j)^2 - (v_i + min(v_i, v_j))) / (eps + k^2 (v_i + v_j))
@@ -17,7 +20,7 @@
 // on a long static view the filter without it *added* error (tools/eval_paper_claim.py: its
 // static-view claim, with the ablation variant no_fade).
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
-// rough_ref pixels; a mirror is not filtered) and neighbours must have similar roughness.
+// rough_ref pixels of the tap's offset; a mirror is not filtered) and neighbours must have similar roughness.
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
 // lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
 // 1 / (1 + n / guide_history) (n: the pixel's history length), so the screen-space estimate
@@ -77,6 +80,7 @@ float normal_weight(float c) {
 uniform float u_guide_sigma;     // GUIDE_WEIGHT: AO difference scale; DO relative difference scale
 uniform float u_guide_history;   // the guides' strength is 1 / (1 + n / u_guide_history), n the history length
 uniform float u_fade_frames;     // neighbour weights x fade / (fade + n): the filter hands over to the history
+uniform float u_wide_frames;     // histories shorter than this (half of it) take taps 2 (3) pixels apart
 
 // The ratio, raised to the strength: the guides act where the history is short (low confidence).
 float guide_ratio(float ai, float aj, float strength) {
@@ -115,10 +119,19 @@ void shade(ivec2 pixel) {
     vec2 fade = u_fade_frames / (u_fade_frames + len);
     vec3 sum_d = yd, sum_s = ys;
     float w_d = 1.0, w_s = 1.0;
+    int step_ = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
+#ifdef SPARSE
+    const ivec2 TAPS[16] = ivec2[16](ivec2(-1, -1), ivec2(0, -1), ivec2(1, -1), ivec2(-1, 0), ivec2(1, 0),
+                                     ivec2(-1, 1), ivec2(0, 1), ivec2(1, 1), ivec2(-2, -2), ivec2(0, -2),
+                                     ivec2(2, -2), ivec2(-2, 0), ivec2(2, 0), ivec2(-2, 2), ivec2(0, 2), ivec2(2, 2));
+    for (int t = 0; t < 16; ++t) {
+            int dx = TAPS[t].x, dy = TAPS[t].y;
+#else
     for (int dy = -RADIUS; dy <= RADIUS; ++dy)
         for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
             if (dx == 0 && dy == 0) continue;
-            ivec2 q = pixel + ivec2(dx, dy);
+#endif
+            ivec2 q = pixel + step_ * ivec2(dx, dy);
             if (!on_screen(q)) continue;
             vec4 gq = gbuffer_position4(q);
             if (gq.w <= 0.0) continue;
@@ -142,7 +155,7 @@ void shade(ivec2 pixel) {
             if (sig_s > 0.0) {
                 float dr = (gbuffer_material(q).x - rough) / u_rough_sigma;
                 float ws = fade.y * gn * exp(-plane2 - nlm_distance(gi.z, gi.w, gj.z, gj.w)
-                                             - float(dx * dx + dy * dy) / (2.0 * sig_s * sig_s) - dr * dr);
+                                             - float(step_ * step_ * (dx * dx + dy * dy)) / (2.0 * sig_s * sig_s) - dr * dr);
                 vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
 #ifdef USE_DO
                 float do_q = luminance(texelFetch(u_do, q, 0).rgb);

@@ -24,7 +24,9 @@
 // Confidence (per lobe) is then the footprint's, times a radiance test: the block mean of the
 // history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame) against
 // this frame's block mean of y_k, a squared z-score in units of their noise, fading above
-// u_reject_z2 (moving highlights, changed lighting). Without a history (disocclusion, off
+// u_reject_z2 (moving highlights, changed lighting; for the specular lobe of glossy surfaces
+// u_reject_z2_spec, growing to u_reject_z2 at u_rough_ref: highlights move over them).
+// Without a history (disocclusion, off
 // screen, u_reset) the pixel restarts from the in-frame estimate. The radiance test was the
 // block matching's cost term before (its search over candidates is replaced by the resampling).
 //
@@ -107,6 +109,7 @@ uniform float u_plane_tol;       // reprojection: plane distance tolerance, pixe
 uniform float u_normal_tol;      // reprojection: smallest cosine between normals
 uniform float u_virtual_normal_tol;   // ... for the virtual motion of reflections
 uniform float u_reject_z2;       // squared z-score of the block distance above which history fades
+uniform float u_reject_z2_spec;  // ... for the specular of a surface with roughness 0 (grows to u_reject_z2 at u_rough_ref)
 uniform float u_k_ring;          // firefly cap without history: k_n x robust 3x3 mean
 uniform float u_k_hist;          // firefly cap with history: mean + k_h sigma sqrt(n + 1)
 
@@ -242,10 +245,10 @@ float block_z2(float guide_mean, float guide_var, Lobe l) {
     return (guide_mean - l.yb) * (guide_mean - l.yb) / (guide_var + l.var_yb + EPS_VAR);
 }
 
-// The radiance test's factor: 1 up to u_reject_z2, fading beyond (a confidence c < 1 every
+// The radiance test's factor: 1 up to `reject`, fading beyond (a confidence c < 1 every
 // frame would cap the history at c / (1 - c) frames).
-float radiance_confidence(float z2) {
-    return exp(-max(z2 - u_reject_z2, 0.0) / u_reject_z2);
+float radiance_confidence(float z2, float reject) {
+    return exp(-max(z2 - reject, 0.0) / reject);
 }
 
 // Where last frame's sample of history texel q was: its stored view depth along the ray
@@ -426,6 +429,7 @@ void shade(ivec2 pixel) {
     vec3 p_before = p - velocity;          // where this point was
 #endif
     Footprint f = footprint(P, p_before, n, id, fp, u_normal_tol, true);
+    float reject_spec = mix(u_reject_z2_spec, u_reject_z2, rough_t);   // highlights move over glossy surfaces
     bool found = u_reset == 0 && f.total >= MIN_FOOTPRINT;
     if (found) {
         vec4 g = texelFetch(u_rnlm_guide_prev, f.best, 0);
@@ -434,8 +438,8 @@ void shade(ivec2 pixel) {
 #ifdef STATIC
         d.conf = s.conf = c;                // static lighting: no radiance test (exact accumulation)
 #else
-        d.conf = c * radiance_confidence(block_z2(g.x, g.y, d));
-        s.conf = c * radiance_confidence(block_z2(g.z, g.w, s));
+        d.conf = c * radiance_confidence(block_z2(g.x, g.y, d), u_reject_z2);
+        s.conf = c * radiance_confidence(block_z2(g.z, g.w, s), reject_spec);
 #endif
         take_history(d, resample(u_history_diffuse_prev, f), mom.xy);
         take_history(s, resample(u_history_specular_prev, f), mom.zw);
@@ -445,7 +449,8 @@ void shade(ivec2 pixel) {
         Footprint v = footprint(project_previous(virtual_point - u_prev_cam_pos) - u_jitter, p_before, n, id, fp,
                                 u_virtual_normal_tol, false);
         vec4 gv = texelFetch(u_rnlm_guide_prev, v.best, 0);
-        float conf_v = v.total >= MIN_FOOTPRINT ? min(v.total, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s)) : 0.0;
+        float conf_v = v.total >= MIN_FOOTPRINT ? min(v.total, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
+                                                : 0.0;
         if (rough_t < 1.0 && conf_v > s.conf) {
             s.conf = conf_v;
             take_history(s, resample(u_history_specular_prev, v), mom.zw);

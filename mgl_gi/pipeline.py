@@ -1,7 +1,7 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose   denoise="rnlm"
-    prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous]       -> compose   denoise="svgf"
+    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose -> resolve   denoise="rnlm"
+    prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous]       -> compose -> resolve   denoise="svgf"
     prepass -> pathtrace -> [oidn (CPU)]                                           -> compose   denoise="oidn"
     prepass -> pathtrace                                                           -> compose   denoise="none"
 
@@ -13,6 +13,10 @@ filter's bias then never enters the recursion, so a static view keeps converging
 measured, they do not lower the error for their cost) need only the G-buffer and, for
 SSDO, last frame's `color`, so both run before compose overwrites it; they enter as
 confidence-weighted guides of the spatial filter.
+
+The temporal filters are followed by the antialiasing (resolve): compose writes `composed`
+and resolve writes `color` and `display`, pixels filtered over their area (geometric, from
+subsample rays; or, with the frame jitter, temporal: FrameSettings.frame_jitter).
 
 Each pass is asked whether this scene and these settings need it; the passes
 that run, and their GL-timed milliseconds, are reported per frame.
@@ -48,6 +52,7 @@ from .passes.ssdo import Ssdo
 from .passes.svgf_atrous import SvgfAtrous
 from .passes.svgf_temporal import SvgfTemporal
 from .passes.svgf_variance import SvgfVariance
+from .passes.resolve import RESOLVING_DENOISERS, Resolve
 from .scene import model as m
 from .scene.codegen import scene_code
 from .scene.features import scene_features
@@ -78,7 +83,9 @@ def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
         from .passes.oidn import Oidn
         classes.append(Oidn)
     classes.append(Compose)
-    known = {c.name for c in (Prepass, Pathtrace, Compose) + RECONSTRUCTION_PASSES + SVGF_PASSES}
+    if denoise in RESOLVING_DENOISERS:  # antialiasing: geometric, or temporal with the frame jitter
+        classes.append(Resolve)
+    known = {c.name for c in (Prepass, Pathtrace, Compose, Resolve) + RECONSTRUCTION_PASSES + SVGF_PASSES}
     unknown = sorted(set(params) - known)
     if unknown:
         raise MglGiError(f"parameters for unknown pass(es) {', '.join(unknown)} (passes: {', '.join(sorted(known))})")
@@ -87,6 +94,16 @@ def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
         if given is not None and not isinstance(given, c.Params):
             raise MglGiError(f"pass_params['{c.name}']: expected {c.__name__}.Params(...), found {given!r}")
     return [c(params.get(c.name)) for c in classes]
+
+
+def select_passes(passes: list[RenderPass], features, settings) -> list[RenderPass]:
+    """The passes this scene and these settings need (each pass's `needed`), in frame order,
+    linked: compose hands its colour to the antialiasing (resolve) when that runs."""
+    chosen = [p for p in passes if p.needed(features, settings)]
+    for p in chosen:
+        if isinstance(p, Compose):
+            p.to_resolve = any(isinstance(q, Resolve) for q in chosen)
+    return chosen
 
 
 @dataclass
@@ -142,7 +159,7 @@ class Pipeline:
             self.features = scene_features(self.scene)
             if self.free_camera:    # select the reprojecting passes even if the file's camera is still
                 self.features = replace(self.features, has_motion=True)
-            self.passes = [p for p in passes if p.needed(self.features, self.settings)]
+            self.passes = select_passes(passes, self.features, self.settings)
             self.graph = FrameGraph(self.passes, self.features, self.settings, self._kept())  # refuses a broken one
             self._check_capacity()                # before the pool allocates the graph's buffers
             self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.graph.specs,

@@ -17,7 +17,7 @@ from mgl_gi.passes.rnlm_spatial import RnlmSpatial
 from mgl_gi.passes.rnlm_temporal import RnlmTemporal
 from mgl_gi.passes.ssao import Ssao
 from mgl_gi.passes.ssdo import Ssdo
-from mgl_gi.pipeline import DENOISERS, Pipeline, build_passes
+from mgl_gi.pipeline import DENOISERS, Pipeline, build_passes, select_passes
 from mgl_gi.scene.features import scene_features
 
 from scenes import cornell, furnace, glossy_sphere, paper_room
@@ -53,8 +53,12 @@ def test_every_shipped_graph_is_accepted(features):
             passes = [Prepass(), Pathtrace(), Oidn.__new__(Oidn), Compose()]
             passes[2].params = Oidn.Params()
         else:
-            passes = build_passes(denoise, on if denoise == "rnlm" else None)
+            passes = select_passes(build_passes(denoise, on if denoise == "rnlm" else None), features,
+                                   _settings(denoise))
         FrameGraph(passes, features, _settings(denoise))
+        if denoise in ("rnlm", "svgf"):     # the frame jitter: the temporal antialiasing's graph
+            jittered = _settings(denoise, frame_jitter=True)
+            FrameGraph(select_passes(build_passes(denoise), features, jittered), features, jittered)
 
 
 def test_a_read_before_any_write_is_refused(features):
@@ -89,7 +93,7 @@ def test_only_its_owner_writes_a_history_buffer(features):
 
 
 def test_optional_reads_need_no_writer(features):
-    passes = [p for p in build_passes("rnlm") if p.needed(features, _settings("rnlm"))]   # SSAO, SSDO are off
+    passes = select_passes(build_passes("rnlm"), features, _settings("rnlm"))   # SSAO, SSDO are off
     g = FrameGraph(passes, features, _settings("rnlm"))                   # rnlm_spatial's guides are absent
     assert "ao" not in g.specs and "do" not in g.specs
 
@@ -97,11 +101,11 @@ def test_optional_reads_need_no_writer(features):
 def test_lifetimes_say_what_persists(features):
     on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
     glossy = scene_features(cornell(glossy=True))
-    passes = [p for p in build_passes("rnlm", on) if p.needed(glossy, _settings("rnlm"))]
+    passes = select_passes(build_passes("rnlm", on), glossy, _settings("rnlm"))
     g = FrameGraph(passes, glossy, _settings("rnlm"))
     life = g.lifetimes()
     names = [p.name for p in passes]
-    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "compose"]
+    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "compose", "resolve"]
     assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
     assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance test reads it
@@ -136,7 +140,7 @@ def test_transient_buffers_of_one_format_share_storage_when_their_lifetimes_do_n
 
 def test_a_buffer_written_only_if_read_is_left_out_when_nothing_reads_it(features):
     full = FrameGraph([Prepass(), Pathtrace(), Compose()], features, _settings("none"), keep=())
-    rnlm = [p for p in build_passes("rnlm") if p.needed(features, _settings("rnlm"))]
+    rnlm = select_passes(build_passes("rnlm"), features, _settings("rnlm"))
     lean = FrameGraph(rnlm, features, _settings("rnlm"), keep=())
     assert "radiance" in full.specs                        # compose shows it as it is
     # the temporal RNLM's AOVs too (confidence, history length, variance: only where kept)
@@ -273,9 +277,12 @@ def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
     weights = {**on, "rnlm_spatial": RnlmSpatial.Params(guide_mode="weight")}
     members, uniforms = {}, {}
     # every pass and variant: the options on, guides as weights, motion (search), SDF shapes
-    for denoise, scene, params in (("rnlm", cornell(glossy=True), on), ("rnlm", glossy_sphere(orbit=True), weights),
-                                   ("svgf", glossy_sphere(orbit=True), None), ("none", furnace(0.5, 0.5), None)):
-        pipe = Pipeline(scene, _settings(denoise), gl_ctx, params)
+    for denoise, scene, params, jitter in (("rnlm", cornell(glossy=True), on, False),
+                                           ("rnlm", glossy_sphere(orbit=True), weights, False),
+                                           ("svgf", glossy_sphere(orbit=True), None, True),   # temporal antialiasing
+                                           ("rnlm", cornell(), None, True),                   # ... of a still view
+                                           ("none", furnace(0.5, 0.5), None, False)):
+        pipe = Pipeline(scene, _settings(denoise, frame_jitter=jitter), gl_ctx, params)
         pipe.render_frame(0)
         pipe.render_frame(1)
         for p in pipe.passes:
@@ -284,6 +291,6 @@ def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
                 if file.startswith(p.name):
                     members.setdefault(p.name, set()).update(prog._members)
         pipe.release()
-    assert len(uniforms) == 10             # every pass but OIDN (no shader)
+    assert len(uniforms) == 11             # every pass but OIDN (no shader)
     for name, u in uniforms.items():
         assert u <= members[name], (name, u - members[name])

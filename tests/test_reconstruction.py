@@ -56,7 +56,8 @@ SELECTION = [
 @pytest.mark.parametrize("case,build,denoise,params,expected", SELECTION, ids=[c[0] for c in SELECTION])
 def test_pass_selection(gl_ctx, room, cornell, case, build, denoise, params, expected):
     pipe = make_pipeline(build(room, cornell), gl_ctx, W, H, params, denoise)
-    assert pipe.pass_names == ["prepass", "pathtrace"] + expected + ["compose"]
+    tail = ["compose", "resolve"] if denoise == "rnlm" else ["compose"]      # resolve: the antialiasing
+    assert pipe.pass_names == ["prepass", "pathtrace"] + expected + tail
     stats = pipe.render_frame(0)
     assert list(stats.passes) == pipe.pass_names            # --stats: what ran, ms each
     assert all(ms >= 0.0 for ms in stats.passes.values())
@@ -215,10 +216,11 @@ def test_disocclusion_restarts_the_history(gl_ctx, room):
 
 def test_static_view_keeps_converging(gl_ctx, room):
     """No filter bias stays: the error keeps falling with frames, and after 32 frames it is
-    within 2x of a raw 32 spp frame's (the issue's 256-frame check, small and short)."""
+    within 2x of a raw 32 spp frame's (the issue's 256-frame check, small and short). Against a
+    box-filtered (jittered) reference: the reconstruction antialiases its silhouettes (resolve)."""
     scene = static_version(room)
-    ref = mgl_gi.Renderer(scene, width=W, height=H, spp=512, jitter=False, denoise="none", ctx=gl_ctx).render(0)["color"]
-    raw32 = mgl_gi.Renderer(scene, width=W, height=H, spp=32, jitter=False, denoise="none", ctx=gl_ctx).render(0)["color"]
+    ref = mgl_gi.Renderer(scene, width=W, height=H, spp=512, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
+    raw32 = mgl_gi.Renderer(scene, width=W, height=H, spp=32, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
     pipe = make_pipeline(scene, gl_ctx, W, H)
     err = {}
     for f in range(32):

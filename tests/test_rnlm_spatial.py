@@ -37,6 +37,8 @@ CASES = [
     ("guides_as_weights", "paper_room.toml", {**GUIDES_ON, "rnlm_spatial": RnlmSpatial.Params(guide_mode="weight")},
      [0, 1, 2]),
     ("no_guides", "paper_room.toml", {}, [0, 1, 2]),       # the default: SSAO and SSDO are options
+    ("full_window", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(sparse=False, wide_frames=0.0)}, [0, 1, 2]),
+    ("wide_first_frame", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(sparse=False)}, []),   # taps 3 px apart
     ("first_frame", "paper_room.toml", GUIDES_ON, []),
     ("no_specular_lobe", "cornell.toml", GUIDES_ON, [0]),
 ]
@@ -56,8 +58,9 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
         render(pipe, f)
     fc, sp = run_until(pipe, len(before), "rnlm_spatial")
     use_ao, use_do = sp.guides(fc)
-    assert use_ao == (case != "no_guides")
-    assert use_do == (case not in ("no_guides", "no_specular_lobe"))     # cornell has no glossy surface
+    plain = ("no_guides", "full_window", "wide_first_frame")
+    assert use_ao == (case not in plain)
+    assert use_do == (case not in plain + ("no_specular_lobe",))     # cornell has no glossy surface
     inp = snapshot(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
     sp.run(fc)
     want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do)

@@ -295,7 +295,7 @@ def test_svgf_chain_on_path_traced_frames_matches_oracle(gl_ctx):
     same noisy path-traced buffers and the G-buffer (real motion vectors and silhouettes)."""
     pipe = _pipeline(gl_ctx, glossy_sphere(orbit=True), width=48, height=32)
     names = [p.name for p in pipe.passes]
-    assert names == ["prepass", "pathtrace", "svgf_temporal", "svgf_variance", "svgf_atrous", "compose"]
+    assert names == ["prepass", "pathtrace", "svgf_temporal", "svgf_variance", "svgf_atrous", "compose", "resolve"]
     passes = {p.name: p for p in pipe.passes}
     hist = None
     for frame in range(3):

@@ -35,7 +35,7 @@ def graphs():
     from mgl_gi.passes.prepass import Prepass
     from mgl_gi.passes.ssao import Ssao
     from mgl_gi.passes.ssdo import Ssdo
-    from mgl_gi.pipeline import DENOISERS, build_passes
+    from mgl_gi.pipeline import DENOISERS, build_passes, select_passes
     from mgl_gi.resources import builtin_scene
     from mgl_gi.scene.features import scene_features
 
@@ -51,10 +51,10 @@ def graphs():
             title = "denoise=\"oidn\""
         elif denoise == "rnlm+ao/do":
             on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
-            passes = [p for p in build_passes("rnlm", on) if p.needed(features, settings)]
+            passes = select_passes(build_passes("rnlm", on), features, settings)
             title = "denoise=\"rnlm\" with the SSAO and SSDO options on"
         else:
-            passes = [p for p in build_passes(denoise) if p.needed(features, settings)]
+            passes = select_passes(build_passes(denoise), features, settings)
             title = f"denoise=\"{denoise}\"" + (" (the default)" if denoise == "rnlm" else "")
         # the frame as a caller that reads only the beauty sees it (Renderer(aovs=()), the CLI's PNGs)
         out.append((title, FrameGraph(passes, features, settings, keep=FRAME_OUTPUTS)))

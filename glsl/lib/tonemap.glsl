@@ -1,4 +1,4 @@
-// The tone maps and the sRGB encoding, written once for compose.glsl and the viewer's
+// The tone maps and the sRGB encoding, written once for compose.glsl, resolve.glsl and the viewer's
 // blit.glsl. The numbers are mgl_gi/tonemap.py's table (TONEMAPS[name].id; tests check
 // that they agree and render each against the NumPy oracle).
 const int TONEMAP_CLAMP = 0;
@@ -14,4 +14,13 @@ vec3 tonemap(vec3 x, int op) {
 vec3 srgb_encode(vec3 c) {
     c = clamp(c, 0.0, 1.0);
     return mix(12.92 * c, 1.055 * pow(c, vec3(1.0 / 2.4)) - 0.055, step(vec3(0.0031308), c));
+}
+
+// The displayed value of a linear colour (>= 0, finite): exposed, clamped as
+// io.to_display_u8 does, so every tone map stays finite (ACES squares its input: float32
+// overflows above ~1.8e19 and NaN showed black; Reinhard divides inf by inf), tone mapped,
+// sRGB-encoded.
+vec4 display_value(vec3 color, float exposure, int op) {
+    vec3 exposed = min(color * exp2(exposure), vec3(1e6));
+    return vec4(srgb_encode(tonemap(exposed, op)), 1.0);
 }

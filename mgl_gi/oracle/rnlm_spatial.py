@@ -3,9 +3,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from .screen import luminance, pixel_footprint, shift, view_depth
+from .screen import gather, luminance, pixel_footprint, view_depth
 
 EPS_VAR = 1e-6
+# The sparse window: the 3x3 ring and every other pixel of the 5x5 ring (16 taps instead of 24).
+SPARSE_TAPS = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1),
+               (-2, -2), (0, -2), (2, -2), (-2, 0), (2, 0), (-2, 2), (0, 2), (2, 2)]
+
+
+def taps(radius: int, sparse: bool) -> list[tuple[int, int]]:
+    """The window's offsets in steps: every pixel of the (2r+1)^2 but the centre, or (radius 2,
+    sparse) SPARSE_TAPS."""
+    if sparse and radius == 2:
+        return SPARSE_TAPS
+    return [(dx, dy) for dy in range(-radius, radius + 1) for dx in range(-radius, radius + 1) if dx or dy]
 
 
 def _nlm(ui, vi, uj, vj, k):
@@ -46,44 +57,47 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     fade = P.fade_frames / (P.fade_frames + length)
     sum_d, sum_s = yd.copy(), ys.copy()
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
-    R = P.radius
-    for dy in range(-R, R + 1):
-        for dx in range(-R, R + 1):
-            if dx == 0 and dy == 0:
-                continue
-            gq, m = shift(geo, dx, dy)
-            m = m & (gq[..., 3] > 0.0)
-            nq, _ = shift(nr, dx, dy)
-            plane = np.abs(np.sum(n * (gq[..., :3] - p), -1)) / (P.plane_sigma * fp)
-            g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power
-            m = m & (np.maximum(np.sum(n * nq[..., :3], -1), 0.0) > 0.0)
-            gj, _ = shift(gi, dx, dy)
-            wd = np.where(m, fade[..., 0] * g * _nlm(gi[..., 0], gi[..., 1], gj[..., 0], gj[..., 1], P.k), 0.0)
-            vd, _ = shift(yd, dx, dy)
-            if use_ao:
-                aq, _ = shift(ao, dx, dy)
+    # The step between taps: 1, or 2 / 3 pixels for histories shorter than wide_frames / half of it.
+    step = 1 + (length[..., 0] < P.wide_frames) + (length[..., 0] < 0.5 * P.wide_frames)
+    ys_, xs_ = np.mgrid[0:h, 0:w]
+
+    def at(a, dx, dy):
+        return gather(a, xs_ + step * dx, ys_ + step * dy)
+
+    for dx, dy in taps(P.radius, P.sparse):
+        gq, m = at(geo, dx, dy)
+        m = m & (gq[..., 3] > 0.0)
+        nq, _ = at(nr, dx, dy)
+        plane = np.abs(np.sum(n * (gq[..., :3] - p), -1)) / (P.plane_sigma * fp)
+        g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power
+        m = m & (np.maximum(np.sum(n * nq[..., :3], -1), 0.0) > 0.0)
+        gj, _ = at(gi, dx, dy)
+        wd = np.where(m, fade[..., 0] * g * _nlm(gi[..., 0], gi[..., 1], gj[..., 0], gj[..., 1], P.k), 0.0)
+        vd, _ = at(yd, dx, dy)
+        if use_ao:
+            aq, _ = at(ao, dx, dy)
+            if P.guide_mode == "weight":
+                wd = wd * _guide_weight(ao, aq, P.guide_sigma, False)
+            else:
+                vd = vd * _ratio(ao, aq, P.ratio_max, strength[..., 0])[..., None]
+        sum_d += wd[..., None] * vd
+        w_d += wd
+        if has_specular:
+            spec = m & (sig_s > 0.0)
+            dr = (nq[..., 3] - rough) / P.rough_sigma
+            ss = np.where(sig_s > 0, sig_s, 1.0)
+            ws = np.where(spec, fade[..., 1] * g * _nlm(gi[..., 2], gi[..., 3], gj[..., 2], gj[..., 3], P.k)
+                          * np.exp(-(step * step * (dx * dx + dy * dy)) / (2.0 * ss * ss) - dr * dr), 0.0)
+            vs, _ = at(ys, dx, dy)
+            if use_do:
+                dq, _ = at(do, dx, dy)
+                both = (do > 0.0) & (dq > 0.0)
                 if P.guide_mode == "weight":
-                    wd = wd * _guide_weight(ao, aq, P.guide_sigma, False)
+                    ws = ws * np.where(both, _guide_weight(do, dq, P.guide_sigma, True), 1.0)
                 else:
-                    vd = vd * _ratio(ao, aq, P.ratio_max, strength[..., 0])[..., None]
-            sum_d += wd[..., None] * vd
-            w_d += wd
-            if has_specular:
-                spec = m & (sig_s > 0.0)
-                dr = (nq[..., 3] - rough) / P.rough_sigma
-                ss = np.where(sig_s > 0, sig_s, 1.0)
-                ws = np.where(spec, fade[..., 1] * g * _nlm(gi[..., 2], gi[..., 3], gj[..., 2], gj[..., 3], P.k)
-                              * np.exp(-(dx * dx + dy * dy) / (2.0 * ss * ss) - dr * dr), 0.0)
-                vs, _ = shift(ys, dx, dy)
-                if use_do:
-                    dq, _ = shift(do, dx, dy)
-                    both = (do > 0.0) & (dq > 0.0)
-                    if P.guide_mode == "weight":
-                        ws = ws * np.where(both, _guide_weight(do, dq, P.guide_sigma, True), 1.0)
-                    else:
-                        vs = vs * np.where(both, _ratio(do, dq, P.ratio_max, strength[..., 1]), 1.0)[..., None]
-                sum_s += ws[..., None] * vs
-                w_s += ws
+                    vs = vs * np.where(both, _ratio(do, dq, P.ratio_max, strength[..., 1]), 1.0)[..., None]
+            sum_s += ws[..., None] * vs
+            w_s += ws
     out_d = sum_d / w_d[..., None]
     out_s = sum_s / w_s[..., None]
     out_d = np.where(sky[..., None], yd, out_d)

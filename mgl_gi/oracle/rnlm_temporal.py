@@ -304,12 +304,13 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     g, _ = gather(inp["rnlm_guide"].astype(np.float64), best[..., 0], best[..., 1])
     mom = _resample(inp["history_moments"].astype(np.float64), texels, weights, total)
     c = np.minimum(total, 1.0)
+    reject_spec = P.reject_z2_spec + (P.reject_z2 - P.reject_z2_spec) * geo["rough_t"]
     if static:
         d.conf = np.where(found, c, 0.0)
         s.conf = d.conf.copy()
     else:
         d.conf = np.where(found, c * _radiance_confidence(_block_z2(g[..., 0], g[..., 1], d), P.reject_z2), 0.0)
-        s.conf = np.where(found, c * _radiance_confidence(_block_z2(g[..., 2], g[..., 3], s), P.reject_z2), 0.0)
+        s.conf = np.where(found, c * _radiance_confidence(_block_z2(g[..., 2], g[..., 3], s), reject_spec), 0.0)
     _take_history(d, found, _resample(inp["history_diffuse"].astype(np.float64), texels, weights, total), mom[..., :2])
     _take_history(s, found, _resample(inp["history_specular"].astype(np.float64), texels, weights, total),
                   mom[..., 2:])
@@ -322,7 +323,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
                                              P.plane_tol, camera)
         gv, _ = gather(inp["rnlm_guide"].astype(np.float64), best_v[..., 0], best_v[..., 1])
         conf_v = np.where(total_v >= MIN_FOOTPRINT, np.minimum(total_v, 1.0)
-                          * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), P.reject_z2), 0.0)
+                          * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), reject_spec), 0.0)
         use = found & (geo["rough_t"] < 1.0) & (conf_v > s.conf)
         s.conf = np.where(use, conf_v, s.conf)
         _take_history(s, use, _resample(inp["history_specular"].astype(np.float64), tv, wv, total_v), mom[..., 2:])

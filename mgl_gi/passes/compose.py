@@ -16,6 +16,12 @@ GBUFFER_INPUTS = ("position", "normal", "albedo", "material")   # the demodulati
 class Compose(RenderPass):
     name = "compose"
 
+    def __init__(self, params=None):
+        super().__init__(params)
+        # Set by the pipeline when the antialiasing (passes/resolve.py) follows: the colour
+        # then goes to `composed`, and that pass writes `color` and `display`.
+        self.to_resolve = False
+
     def remodulates(self, settings) -> bool:
         """Whether the filtered, demodulated buffers are multiplied back (every denoiser but
         OIDN, which denoises `radiance` itself); else `radiance` is shown as it is."""
@@ -30,6 +36,8 @@ class Compose(RenderPass):
         d = {"TONEMAP": tonemap(settings.tonemap).id}
         if self.remodulates(settings):
             d["REMODULATE"] = 1
+        if self.to_resolve:
+            d["TO_RESOLVE"] = 1
         return d
 
     def reflect(self, features, settings) -> Reflection:
@@ -38,6 +46,9 @@ class Compose(RenderPass):
             r.read("emission", *self.sources(settings), *GBUFFER_INPUTS)
         else:
             r.read("radiance")
+        if self.to_resolve:
+            from .resolve import COMPOSED
+            return r.write(COMPOSED)
         return r.write(COLOR, DISPLAY)
 
     def run(self, fc: FrameContext) -> None:
@@ -48,4 +59,5 @@ class Compose(RenderPass):
             call.read_as("u_diffuse", diffuse).read_as("u_specular", specular).read("emission", *GBUFFER_INPUTS)
         else:
             call.read("radiance")
-        call.write("color", "display").uniforms(u_exposure=float(s.exposure), **fc.camera_uniforms).dispatch()
+        call.write(*(("composed",) if self.to_resolve else ("color", "display"))) \
+            .uniforms(u_exposure=float(s.exposure), **fc.camera_uniforms).dispatch()

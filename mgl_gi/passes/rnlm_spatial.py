@@ -28,6 +28,13 @@ class RnlmSpatial(RenderPass):
     class Params(PassParams):
         # search window (2r+1)^2 (3: lower error for twice the cost; tools/eval_paper_claim.py --ablation)
         radius: int = param(2, integer(0, 6))
+        # histories shorter than this (1.5x it) take their taps 2 (3) pixels apart: a wider window
+        # where the history is short (the first frame, disocclusions; paper_room path: frame 0's
+        # relMSE 0.0194 -> 0.0159, the mean over 16 frames -2.5%, tools/sweep.py)
+        wide_frames: float = param(3.0, at_least(0.0), uniform=True)
+        # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
+        # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
+        sparse: bool = param(True, boolean)
         fade_frames: float = param(32.0, positive, uniform=True)  # neighbour weights x fade / (fade + n), n = history length
         k: float = param(4.0, positive, uniform=True)             # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
         plane_sigma: float = param(1.0, positive, uniform=True)   # plane distance scale, pixel footprints
@@ -54,7 +61,10 @@ class RnlmSpatial(RenderPass):
         return self.params.use_ao and fc.has_run("ssao"), self.params.use_do and fc.has_run("ssdo")
 
     def defines(self, features, settings) -> dict:
-        return {"RADIUS": self.params.radius}
+        d = {"RADIUS": self.params.radius}
+        if self.params.sparse and self.params.radius == 2:
+            d["SPARSE"] = 1
+        return d
 
     def run(self, fc: FrameContext) -> None:
         p = self.params

@@ -73,6 +73,7 @@ class RnlmTemporal(RenderPass):
         virtual_normal_tol: float = param(0.8, in_range(-1.0, 1.0, closed=False), uniform=True)
         block_radius: int = param(1, integer(0, 3))     # the guide's blocks: (2r+1)^2
         reject_z2: float = param(16.0, positive, uniform=True)   # block distance (squared z-score) above which history fades
+        reject_z2_spec: float = param(2.0, positive, uniform=True)   # ... for the specular of a mirror (grows to reject_z2)
         k_ring: float = param(8.0, positive, uniform=True)       # firefly cap without history: k x robust mean of the 3x3 block
         k_hist: float = param(4.0, positive, uniform=True)       # firefly cap with history: mean + k sigma sqrt(n + 1)
         # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM

@@ -1,0 +1,205 @@
+// The reconstruction's last stage, after compose: antialiasing, so that a pixel shows what
+// covers its area (a box filter, what a many-spp jittered reference and other renderers
+// show) rather than the one surface its centre sees. Oracle: mgl_gi/oracle/resolve.py.
+// The denoisers filter each surface on its own (their histories follow the surface a pixel's
+// sample hit, and the demodulated radiance is remodulated with that sample's albedo), so only
+// the colour, after compose, can be mixed across a silhouette. Two variants:
+//
+// COVERAGE (without the frame jitter): geometric antialiasing. Four primary rays through the
+// pixel's rotated-grid subsample points (RGSS) find which surfaces cover its area; a subsample
+// on the pixel's own surface (its object) takes the pixel's colour, one on another surface
+// takes the colour of the nearest of the 8 neighbours whose sample is on that surface (none:
+// the pixel's own); the pixel is their mean. Shading stays one sample per pixel, as with MSAA;
+// where no silhouette crosses the pixel it is unchanged.
+//
+// TEMPORAL (the frame jitter, mgl_gi/jitter.py): temporal antialiasing (Karis 2014; Salvi
+// 2016's variance clipping; the survey of Yang, Liu & Salvi 2020), which accumulates the
+// jittered samples into the box-filtered image:
+//   - the previous resolved colour at the pixel centre minus the motion (the surface's, as
+//     the prepass measured it at the sample), from the texels whose sample lay within the
+//     depth range of this pixel's 3 x 3 (where those points were last frame, widened by
+//     u_depth_tol, relative; the sky as the farthest depth): Catmull-Rom over the 4 x 4
+//     texels where the 2 x 2 nearest all did, else bilinear over those of the 2 x 2 that
+//     did, renormalised; none: no history. Colour clipping alone does not stop a
+//     disocclusion (a silhouette's neighbourhood holds both colours, so the occluder's
+//     would trail behind it: measured), and a test against the pixel's own sample would
+//     reject the silhouettes the jitter alternates between their sides (measured: no
+//     antialiasing there); the neighbourhood's range keeps both sides of a silhouette and
+//     drops an occluder a pixel or more away;
+//   - the history is clipped towards the 3 x 3 neighbourhood's mean, to the box
+//     mean +- gamma sigma in YCoCg (variance clipping);
+//   - blend: c = mix(history, this frame, alpha), alpha = max(1 / u_frames, u_alpha) with
+//     u_frames the frames since the history restarted (1: no history);
+//   - STATIC (nothing moves): no resampling, no tests and no clipping (the lighting is
+//     static), alpha at least u_alpha_static, so the image keeps following the denoiser's
+//     progressive estimate while a silhouette averages its sides.
+//   The history (taa_history, half floats): the colour and this frame's view depth
+//   (SKY_DEPTH on the sky).
+// Writes the resolved colour (`color`) and its tone-mapped `display`.
+#include "lib/screen.glsl"
+#include "lib/intersect.glsl"
+#include "lib/gbuffer.glsl"
+#include "lib/tonemap.glsl"
+#include "lib/outputs.glsl"
+
+#ifndef TONEMAP
+#define TONEMAP TONEMAP_CLAMP
+#endif
+
+uniform sampler2D u_composed;
+uniform float u_exposure;        // stops (display)
+
+OUTPUT(rgba32f, color)
+OUTPUT(rgba8, display)
+
+#ifdef TEMPORAL
+uniform sampler2D u_taa_history_prev;
+uniform float u_frames;          // frames since the history restarted, this one included (1: none)
+uniform float u_alpha;           // least weight of this frame under motion
+uniform float u_alpha_static;    // ... in a static scene
+uniform float u_gamma;           // variance clipping: the box is mean +- gamma sigma
+uniform float u_depth_tol;       // widening of the 3x3's depth range a history texel must lie in
+OUTPUT(rgba16f, taa_history)
+
+const float SKY_DEPTH = 65504.0;   // the sky's view depth in the history (the largest half float)
+
+vec3 rgb_to_ycocg(vec3 c) {
+    return vec3(0.25 * c.r + 0.5 * c.g + 0.25 * c.b, 0.5 * c.r - 0.5 * c.b, -0.25 * c.r + 0.5 * c.g - 0.25 * c.b);
+}
+vec3 ycocg_to_rgb(vec3 c) { return vec3(c.x + c.y - c.z, c.x + c.z, c.x - c.y - c.z); }
+
+// Catmull-Rom weights of the 4 texels around a point at fraction t past the second one.
+vec4 catmull_rom(float t) {
+    float t2 = t * t, t3 = t2 * t;
+    return vec4(-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2);
+}
+
+// The history at a point of last frame's image (pixels), from the texels whose sample lay in
+// the depth range `z_range` (module header); `found`: any of the 2 x 2 nearest did.
+vec3 history_at(vec2 P, vec2 z_range, out bool found) {
+    vec2 c = P - 0.5;
+    ivec2 base = ivec2(floor(c));
+    vec2 t = c - vec2(base);
+    vec4 wx = catmull_rom(t.x), wy = catmull_rom(t.y);
+    vec3 cubic = vec3(0.0), linear = vec3(0.0);
+    float w_linear = 0.0, matched = 0.0;
+    for (int j = 0; j < 4; ++j)
+        for (int i = 0; i < 4; ++i) {
+            ivec2 q = clamp(base + ivec2(i - 1, j - 1), ivec2(0), u_size - 1);
+            vec4 h = texelFetch(u_taa_history_prev, q, 0);
+            cubic += wx[i] * wy[j] * h.rgb;
+            if (i >= 1 && i <= 2 && j >= 1 && j <= 2) {
+                float m = (h.a >= z_range.x && h.a <= z_range.y) ? 1.0 : 0.0;
+                float b = (i == 2 ? t.x : 1.0 - t.x) * (j == 2 ? t.y : 1.0 - t.y) * m;
+                linear += b * h.rgb;
+                w_linear += b;
+                matched += m;
+            }
+        }
+    found = w_linear > 1e-4;
+    return max(matched == 4.0 ? cubic : linear / max(w_linear, 1e-20), vec3(0.0));
+}
+
+// The history clipped towards the box's centre onto the box (Karis 2014's clip, in YCoCg).
+vec3 clip_to_box(vec3 history, vec3 mean, vec3 extent) {
+    vec3 d = history - mean;
+    vec3 r = abs(d) / max(extent, vec3(1e-7));
+    float m = max(r.x, max(r.y, r.z));
+    return m > 1.0 ? mean + d / m : history;
+}
+
+vec3 temporal_resolve(ivec2 pixel, vec3 current, vec4 pos) {
+#ifdef STATIC
+    vec3 history = texelFetch(u_taa_history_prev, pixel, 0).rgb;
+    bool found = u_frames > 1.0;
+    float alpha_min = u_alpha_static;
+#else
+    // The 3 x 3 neighbourhood: mean and standard deviation of its colour in YCoCg, and the
+    // range of its samples' view depths where those points were last frame (moved back by
+    // their objects' velocity, seen from last frame's camera).
+    vec3 m1 = vec3(0.0), m2 = vec3(0.0);
+    float count = 0.0;
+    vec2 z_range = vec2(INF, 0.0);
+    for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+            ivec2 q = pixel + ivec2(dx, dy);
+            if (!on_screen(q)) continue;
+            vec3 y = rgb_to_ycocg(texelFetch(u_composed, q, 0).rgb);
+            m1 += y;
+            m2 += y * y;
+            count += 1.0;
+            vec4 pq = gbuffer_position4(q);
+            float z = SKY_DEPTH;
+            if (pq.w > 0.0) {
+                vec3 before = pq.xyz - objects[int(gbuffer_object_id(q) + 0.5)].velocity.xyz;
+                z = dot(before - u_prev_cam_pos, u_prev_cam_forward);
+            }
+            z_range = vec2(min(z_range.x, z), max(z_range.y, z));
+        }
+    m1 /= count;
+    vec3 sigma = sqrt(max(m2 / count - m1 * m1, vec3(0.0)));
+    z_range *= vec2(1.0 - u_depth_tol, 1.0 + u_depth_tol);
+    vec2 P = vec2(pixel) + 0.5 - gbuffer_motion(pixel);
+    bool matches;
+    vec3 history = history_at(P, z_range, matches);
+    bool found = u_frames > 1.0 && matches && all(greaterThanEqual(P, vec2(0.0))) && all(lessThan(P, vec2(u_size)));
+    float alpha_min = u_alpha;
+    history = max(ycocg_to_rgb(clip_to_box(rgb_to_ycocg(history), m1, u_gamma * sigma)), vec3(0.0));
+#endif
+    float alpha = found && all_finite(history) ? max(1.0 / u_frames, alpha_min) : 1.0;
+    vec3 resolved = mix(history, current, alpha);
+    float depth = pos.w > 0.0 ? view_depth(pos.xyz) : SKY_DEPTH;
+    STORE(taa_history, pixel, half_round(vec4(resolved, depth)));
+    return resolved;
+}
+#endif
+
+#ifdef COVERAGE
+// The rotated-grid subsample points (offsets from the pixel centre, x right, y down), and for
+// each the 8 neighbours (index (dy + 1) * 3 + dx + 1) by distance from it (the oracle sorts).
+const vec2 SUBSAMPLES[4] = vec2[4](vec2(-0.125, -0.375), vec2(0.375, -0.125), vec2(0.125, 0.375), vec2(-0.375, 0.125));
+const int NEAREST[32] = int[32](1, 3, 0, 5, 2, 7, 6, 8,
+                                5, 1, 2, 7, 8, 3, 0, 6,
+                                7, 5, 8, 3, 6, 1, 2, 0,
+                                3, 7, 6, 1, 0, 5, 8, 2);
+
+vec3 coverage_resolve(ivec2 pixel, vec3 current) {
+    float ids[9];
+    vec3 colours[9];
+    for (int k = 0; k < 9; ++k) {
+        ivec2 q = clamp(pixel + ivec2(k % 3 - 1, k / 3 - 1), ivec2(0), u_size - 1);
+        ids[k] = gbuffer_object_id(q);
+        colours[k] = texelFetch(u_composed, q, 0).rgb;
+    }
+    vec3 sum = vec3(0.0);
+    for (int s = 0; s < 4; ++s) {
+        Hit h = trace_scene(u_cam_pos, camera_ray(vec2(pixel) + 0.5 + SUBSAMPLES[s]), INF, false);
+        float id = float(h.object);
+        vec3 c = current;
+        if (abs(id - ids[4]) > 0.5) {          // another surface: its nearest sample's colour
+            bool taken = false;
+            for (int k = 0; k < 8; ++k) {
+                int q = NEAREST[s * 8 + k];
+                if (!taken && abs(ids[q] - id) <= 0.5) { c = colours[q]; taken = true; }
+            }
+        }
+        sum += c;
+    }
+    return 0.25 * sum;
+}
+#endif
+
+void shade(ivec2 pixel) {
+    vec3 current = texelFetch(u_composed, pixel, 0).rgb;
+    vec3 resolved = current;
+#ifdef TEMPORAL
+    resolved = temporal_resolve(pixel, current, gbuffer_position4(pixel));
+#endif
+#ifdef COVERAGE
+    resolved = coverage_resolve(pixel, current);
+#endif
+    STORE(color, pixel, vec4(resolved, 1.0));
+    STORE(display, pixel, display_value(resolved, u_exposure, TONEMAP));
+}
+
+#include "lib/entry.glsl"

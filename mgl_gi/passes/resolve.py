@@ -1,0 +1,84 @@
+"""The reconstruction's antialiasing, after compose (glsl/resolve.glsl; oracle: oracle/resolve.py).
+
+Compose writes `composed` for it, and this pass writes the frame's `color` and `display`: a
+box-filtered pixel (what covers its area) instead of its centre's surface. Without the frame
+jitter (the default under motion) it is geometric: four rotated-grid subsample rays per
+pixel find the surfaces covering it, and the colour of a neighbour's sample stands in for
+each surface that is not the pixel's own (COVERAGE). With the frame jitter
+(FrameSettings.frame_jitter, mgl_gi/jitter.py: the default in a still scene) it is temporal:
+the jittered samples accumulate into the box-filtered image (TEMPORAL: Karis 2014, Salvi's
+variance clipping under motion; one rgba16f history pair, 16 bytes a pixel). Why both, and
+which where: measured on the paper_room path and a still view (README, Results): under
+motion the temporal history lags behind the parallax of silhouettes (the lamp's edge ghosts
+on the floor), in a still view it converges to the box-filtered image.
+
+It follows the temporal denoisers rnlm and svgf (their histories keep each surface apart,
+so only the colour can be mixed across a silhouette; SVGF's paper ends with TAA too).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..buffers import BufferSpec
+from ..graph import Reflection
+from ..tonemap import tonemap
+from .base import FrameContext, RenderPass
+from .compose import COLOR, DISPLAY
+from .params import PassParams, boolean, in_range, param, positive
+
+TAA_HISTORY = BufferSpec("taa_history", "rgba16f", "temporal antialiasing: the resolved colour (rgb) and the "
+                         "view depth of its sample (a; 65504 on the sky)", history=True)
+COMPOSED = BufferSpec("composed", "rgba32f", "compose's linear colour, before the antialiasing")
+RESOLVING_DENOISERS = ("rnlm", "svgf")
+TEMPORAL_INPUTS = ("composed", "motion", "position", "object_id")
+COVERAGE_INPUTS = ("composed", "object_id")
+
+
+class Resolve(RenderPass):
+    name = "resolve"
+    scene_code = True          # the subsample rays go through the scene's generated intersection code
+
+    @dataclass(frozen=True)
+    class Params(PassParams):
+        # False: each frame is shown as compose made it (the ablation)
+        enabled: bool = param(True, boolean)
+        alpha: float = param(0.1, in_range(0.0, 1.0, closed=False), uniform=True)   # least weight of a frame, motion
+        alpha_static: float = param(1.0 / 16.0, in_range(0.0, 1.0, closed=False), uniform=True)   # ... still scene
+        gamma: float = param(1.0, positive, uniform=True)   # variance clipping box: mean +- gamma sigma
+        depth_tol: float = param(0.05, positive, uniform=True)  # widening of the 3x3's depth range (temporal)
+
+    def needed(self, features, settings) -> bool:
+        return self.params.enabled and settings.denoise in RESOLVING_DENOISERS
+
+    def temporal(self, settings) -> bool:
+        """Temporal antialiasing (the frame jitter), else geometric (coverage)."""
+        return settings.frame_jitter
+
+    def defines(self, features, settings) -> dict:
+        d = {"TONEMAP": tonemap(settings.tonemap).id}
+        d["TEMPORAL" if self.temporal(settings) else "COVERAGE"] = 1
+        if not features.has_motion:
+            d["STATIC"] = 1
+        return d
+
+    def reflect(self, features, settings) -> Reflection:
+        if self.temporal(settings):
+            return (Reflection(self.name).read(*TEMPORAL_INPUTS).read_previous(TAA_HISTORY.name)
+                    .write(TAA_HISTORY, COLOR, DISPLAY))
+        return Reflection(self.name).read(*COVERAGE_INPUTS).write(COLOR, DISPLAY)
+
+    def run(self, fc: FrameContext) -> None:
+        uniforms = {"u_exposure": float(fc.settings.exposure)}
+        if self.temporal(fc.settings):
+            h = self.history(fc)
+            # A moving view needs the frame just before; a still one accumulates any frames.
+            if h.last_frame is None or (fc.features.has_motion and not h.follows(fc.frame)):
+                h.begin(fc.frame)
+                h.restart()
+            else:
+                h.begin(fc.frame)
+            self.scene_call(fc).read(*TEMPORAL_INPUTS).read_previous(TAA_HISTORY.name) \
+                .write(TAA_HISTORY.name, COLOR.name, DISPLAY.name) \
+                .uniforms(u_frames=float(h.age), **uniforms, **self.params.uniforms()).dispatch()
+        else:
+            self.scene_call(fc).read(*COVERAGE_INPUTS).write(COLOR.name, DISPLAY.name).uniforms(**uniforms).dispatch()

@@ -1,0 +1,111 @@
+"""The antialiasing after compose (resolve): GL against its oracle, and what it must do."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import mgl_gi
+from mgl_gi.metrics import relmse
+from mgl_gi.oracle import resolve as oracle
+from mgl_gi.passes.resolve import Resolve
+
+from conftest import SCENES
+from gl_backends import on_both_backends
+from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
+from test_rnlm_temporal import static_version
+
+W, H = 64, 36
+
+
+@pytest.fixture(scope="module")
+def room():
+    return mgl_gi.load_scene(SCENES / "paper_room.toml")
+
+
+def jittered_pipeline(scene, ctx, params=None):
+    from mgl_gi.passes.base import FrameSettings
+    from mgl_gi.pipeline import Pipeline
+    settings = FrameSettings(W, H, 1, scene.render.bounces, 0, False, "rnlm", frame_jitter=True)
+    return Pipeline(scene, settings, ctx, params)
+
+
+@on_both_backends
+@pytest.mark.parametrize("frame", [0, 5])
+def test_coverage_matches_oracle(gl_ctx, room, frame):
+    """Geometric antialiasing: the oracle traces the four subsample rays itself. Tolerance: the
+    colours are the composed ones, averaged (float32: 1e-6 relative); a subsample ray that grazes
+    a silhouette may hit the other surface in float32 than in float64: 0.5% of the pixels."""
+    pipe = make_pipeline(room, gl_ctx)
+    for f in range(frame):
+        render(pipe, f)
+    fc, rs = run_until(pipe, frame, "resolve")
+    assert not rs.temporal(fc.settings)
+    inp = snapshot(pipe, ("composed", "object_id"))
+    rs.run(fc)
+    ids = oracle.subsample_ids(room, W, H, frame)
+    want = oracle.coverage(inp["composed"], inp["object_id"][..., 0], ids)
+    frac = close_fraction(pipe.read("color")[..., :3], want, 1e-6, 1e-7)
+    assert frac >= 0.995, f"colour agrees on {frac:.3%}"
+    # Silhouettes were mixed: some pixels changed, and only where a subsample saw another object.
+    changed = np.any(np.abs(pipe.read("color")[..., :3] - inp["composed"][..., :3]) > 1e-6, -1)
+    other = np.any(np.abs(ids - inp["object_id"][..., :1]) > 0.5, -1)
+    assert changed.sum() > 20 and not np.any(changed & ~other)
+    np.testing.assert_array_equal(pipe.read("display")[..., :3], oracle.display(pipe.read("color")[..., :3]))
+
+
+@on_both_backends
+@pytest.mark.parametrize("variant", ["moving", "static"])
+def test_temporal_matches_oracle(gl_ctx, room, variant):
+    """Temporal antialiasing of the jittered frames, frame 4 after 0..3. Tolerances: the history is
+    half floats (2^-11); Catmull-Rom and YCoCg in float32 against float64: 2e-3 relative on 99.5%
+    of the pixels (a texel's depth test can flip at its bound)."""
+    scene = room if variant == "moving" else static_version(room)
+    pipe = jittered_pipeline(scene, gl_ctx)
+    for f in range(4):
+        render(pipe, f)
+    fc, rs = run_until(pipe, 4, "resolve")
+    assert rs.temporal(fc.settings)
+    inp = snapshot(pipe, ("composed", "motion", "position", "object_id", "taa_history"))
+    rs.run(fc)
+    color, history = oracle.temporal(inp, rs.params, fc.camera_uniforms, velocities(scene, 4),
+                                     rs.history(fc).age, static=variant == "static")
+    assert close_fraction(pipe.read("color")[..., :3], color, 2e-3, 1e-5) >= 0.995
+    assert close_fraction(pipe.read("taa_history"), history, 2e-3, 1e-5) >= 0.995
+
+
+def test_temporal_static_view_converges_to_the_box_filtered_image(gl_ctx, room):
+    """A still view with the frame jitter: the resolved image keeps approaching a jittered (box
+    filtered) reference (measured at 64x36: 0.57x from 4 to 32 frames; on 160x90 it goes on to
+    256 frames and ends below the geometric antialiasing, README's Results)."""
+    scene = static_version(room)
+    ref = mgl_gi.Renderer(scene, width=W, height=H, spp=512, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
+    err = {}
+    r = mgl_gi.Renderer(scene, width=W, height=H, ctx=gl_ctx, frame_jitter=True)
+    for f in range(32):
+        img = r.render(f)["color"]
+        if f + 1 in (4, 16, 32):
+            err[f + 1] = relmse(img, ref)
+    assert err[32] < err[16] < 0.9 * err[4], err
+    assert err[32] < 0.7 * err[4], err
+
+
+def test_coverage_lowers_the_error_against_a_box_filtered_reference(gl_ctx, room):
+    """On pixel centres, the geometric antialiasing brings silhouettes nearer to a box-filtered
+    reference than showing each pixel's centre surface (the ablation enabled=False)."""
+    ref = mgl_gi.Renderer(room, width=W, height=H, spp=256, jitter=True, denoise="none", ctx=gl_ctx).render(6)["color"]
+    err = {}
+    for on in (True, False):
+        r = mgl_gi.Renderer(room, width=W, height=H, ctx=gl_ctx, pass_params={"resolve": Resolve.Params(enabled=on)})
+        for f in range(7):
+            img = r.render(f)["color"]
+        err[on] = relmse(img, ref)
+        assert ("resolve" in r.pipeline.pass_names) == on
+    assert err[True] < 0.9 * err[False], err
+
+
+def test_without_a_temporal_filter_there_is_nothing_to_resolve(gl_ctx, room):
+    for denoise in ("none", "oidn"):
+        passes = mgl_gi.pipeline.build_passes(denoise)
+        assert "resolve" not in [p.name for p in passes]
