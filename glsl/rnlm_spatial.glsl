@@ -20,7 +20,10 @@
 // on a long static view the filter without it *added* error (tools/eval_paper_claim.py: its
 // static-view claim, with the ablation variant no_fade).
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
-// rough_ref pixels of the tap's offset; a mirror is not filtered) and neighbours must have similar roughness.
+// rough_ref pixels of the tap's offset; a mirror is not filtered) and neighbours must be on the
+// same object (its material). A neighbour's geometry is one fetch: the temporal pass's
+// history_geometry of this frame (octahedral normal, view depth: its point rebuilt along its
+// film point's ray; object id).
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
 // lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
 // 1 / (1 + n / guide_history) (n: the pixel's history length), so the screen-space estimate
@@ -32,6 +35,10 @@
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
+#ifndef NORMAL_POWER
+#define NORMAL_POWER 16.0   // exponent of n_i.n_j in the NLM weights (the pass's normal_power)
+#endif
+
 #ifndef RADIUS
 #define RADIUS 2
 #endif
@@ -40,6 +47,7 @@ const float EPS_VAR = 1e-6;
 
 uniform sampler2D u_history_diffuse;    // this frame's (after the swap); a: history length
 uniform sampler2D u_history_specular;
+uniform sampler2D u_history_geometry;   // this frame's samples: octahedral normal, view depth, object id
 uniform sampler2D u_rnlm_guide;
 #ifdef USE_AO
 uniform sampler2D u_ao;
@@ -53,9 +61,7 @@ OUTPUT(rgba32f, denoised_specular)
 
 uniform float u_k;
 uniform float u_plane_sigma;
-uniform float u_normal_power;
 uniform float u_rough_ref;
-uniform float u_rough_sigma;     // roughness difference scale of the specular weights
 uniform float u_ratio_max;
 
 // The exponent of the NLM weight (exp(-nlm_distance) is the weight): exponents of one
@@ -63,18 +69,6 @@ uniform float u_ratio_max;
 float nlm_distance(float ui, float vi, float uj, float vj) {
     float d2 = ((ui - uj) * (ui - uj) - (vi + min(vi, vj))) / (EPS_VAR + u_k * u_k * (vi + vj));
     return max(d2, 0.0);
-}
-
-// max(c, 0)^u_normal_power; the default 16 as four squarings (pow is exp(log) on CPUs).
-float normal_weight(float c) {
-    c = max(c, 0.0);
-    if (u_normal_power == 16.0) {
-        c *= c;
-        c *= c;
-        c *= c;
-        return c * c;
-    }
-    return pow(c, u_normal_power);
 }
 
 uniform float u_guide_sigma;     // GUIDE_WEIGHT: AO difference scale; DO relative difference scale
@@ -103,7 +97,8 @@ void shade(ivec2 pixel) {
         return;
     }
     vec3 p = geo.xyz;
-    vec3 n = gbuffer_normal4(pixel).xyz;
+    vec4 g0 = texelFetch(u_history_geometry, pixel, 0);
+    vec3 n = oct_decode(g0.xy);
     float rough = gbuffer_material(pixel).x;
     float fp = pixel_footprint(view_depth(p));
     vec4 gi = texelFetch(u_rnlm_guide, pixel, 0);
@@ -133,10 +128,11 @@ void shade(ivec2 pixel) {
 #endif
             ivec2 q = pixel + step_ * ivec2(dx, dy);
             if (!on_screen(q)) continue;
-            vec4 gq = gbuffer_position4(q);
-            if (gq.w <= 0.0) continue;
-            float plane = abs(dot(n, gq.xyz - p)) / (u_plane_sigma * fp);
-            float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz));
+            vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
+            if (hq.w < 0.0) continue;
+            vec3 rq = camera_ray(film_point(q));
+            float plane = abs(dot(n, u_cam_pos + rq * (hq.z / dot(rq, u_cam_forward)) - p)) / (u_plane_sigma * fp);
+            float gn = normal_weight(dot(n, oct_decode(hq.xy)), NORMAL_POWER);
             if (gn <= 0.0) continue;
             vec4 gj = texelFetch(u_rnlm_guide, q, 0);
             float plane2 = plane * plane;
@@ -152,10 +148,9 @@ void shade(ivec2 pixel) {
             sum_d += wd * vd;
             w_d += wd;
 #ifdef HAS_SPECULAR
-            if (sig_s > 0.0) {
-                float dr = (gbuffer_material(q).x - rough) / u_rough_sigma;
+            if (sig_s > 0.0 && abs(hq.w - g0.w) <= 0.5) {      // specular: the same object (its material)
                 float ws = fade.y * gn * exp(-plane2 - nlm_distance(gi.z, gi.w, gj.z, gj.w)
-                                             - float(step_ * step_ * (dx * dx + dy * dy)) / (2.0 * sig_s * sig_s) - dr * dr);
+                                             - float(step_ * step_ * (dx * dx + dy * dy)) / (2.0 * sig_s * sig_s));
                 vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
 #ifdef USE_DO
                 float do_q = luminance(texelFetch(u_do, q, 0).rgb);

@@ -70,6 +70,10 @@
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
+#ifndef NORMAL_POWER
+#define NORMAL_POWER 16.0   // exponent of n_i.n_j in the NLM weights (the pass's normal_power)
+#endif
+
 const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on black regions
 const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 const float MIN_FOOTPRINT = 0.01;   // the least summed texel weight that counts as a history (SVGF's)
@@ -104,7 +108,6 @@ uniform float u_rough_ref;       // roughness at and above which specular gets t
 uniform float u_lambda;          // in-frame neighbour strength at history length 0
 uniform float u_k_inframe;       // NLM bandwidth k of the in-frame weights
 uniform float u_plane_sigma;     // plane distance scale of the in-frame weights, pixel footprints
-uniform float u_normal_power;    // exponent of n_i.n_j in the in-frame weights
 uniform float u_plane_tol;       // reprojection: plane distance tolerance, pixel footprints
 uniform float u_normal_tol;      // reprojection: smallest cosine between normals
 uniform float u_virtual_normal_tol;   // ... for the virtual motion of reflections
@@ -338,10 +341,11 @@ void raise_cap(inout Lobe l) {
 
 // 4. One neighbour's NLM weight: the variance-cancelling distance of its sample from the
 // centre's block mean (block_diff) over their noise v (one sample's plus the block mean's),
-// times the G-buffer weight g and the lobe's strength lam.
-float inframe_weight(float lam, float g, float block_diff, float v) {
+// times the G-buffer weight (its normal weight gn, exp(-plane2)) and the lobe's strength lam:
+// one exponential for both exponents.
+float inframe_weight(float lam, float gn, float plane2, float block_diff, float v) {
     float dist = (block_diff * block_diff - v) / (EPS_VAR + u_k_inframe * u_k_inframe * v);
-    return lam * g * exp(-max(dist, 0.0));
+    return lam * gn * exp(-plane2 - max(dist, 0.0));
 }
 
 void accumulate(inout Lobe l, float w, vec3 v) {
@@ -362,16 +366,20 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
             vec3 vd = clamp_luminance_known(tile_d[k], lum_d[k], d.cap);
             vec3 vs = clamp_luminance_known(tile_s[k], lum_s[k], s.cap);
             float wd, ws;
+#ifdef INFRAME_NEIGHBOURS
             if (dx == 0 && dy == 0) {
+#else
+            if (true) {                // the centre alone (lambda 0): no neighbour is fetched
+#endif
                 wd = ws = 1.0;
             } else {
                 ivec2 q = pixel + ivec2(dx, dy);
                 vec4 pq = gbuffer_position4(q);
                 if (pq.w <= 0.0) continue;
                 float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
-                float g = exp(-plane * plane) * pow(max(dot(n, gbuffer_normal4(q).xyz), 0.0), u_normal_power);
-                wd = inframe_weight(lam_d, g, luminance(vd) - d.yc, v_d);
-                ws = inframe_weight(lam_s, g, luminance(vs) - s.yc, v_s);
+                float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz), NORMAL_POWER);
+                wd = inframe_weight(lam_d, gn, plane * plane, luminance(vd) - d.yc, v_d);
+                ws = inframe_weight(lam_s, gn, plane * plane, luminance(vs) - s.yc, v_s);
             }
             accumulate(d, wd, vd);
             accumulate(s, ws, vs);

@@ -28,7 +28,7 @@ def with_material(scene, name, **changes):
     return dataclasses.replace(scene, materials=mats)
 
 
-INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "position", "normal", "material", "ao", "do")
+INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "position", "material", "ao", "do")
 
 # (id, scene file, pass params, frames before)
 GUIDES_ON = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}

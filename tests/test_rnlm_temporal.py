@@ -80,7 +80,7 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     np.testing.assert_allclose(geo[..., 2], want_geo[..., 2], rtol=1e-3)
     np.testing.assert_array_equal(geo[..., 3], want_geo[..., 3])
     # The guide (second dispatch) from the new history's luminance and variance (half floats).
-    g = oracle.guide(pipe.read("rnlm_lum"), pipe.read("object_id"), pipe.read("normal"), rt.params.block_radius)
+    g = oracle.guide(pipe.read("rnlm_lum"), pipe.read("history_geometry"), rt.params.block_radius)
     assert close_fraction(pipe.read("rnlm_guide"), g, RTOL_HALF, 1e-6) >= 0.999
 
 

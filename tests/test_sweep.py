@@ -38,7 +38,7 @@ def test_smoke_sweep_runs_through_dask(tmp_path):
     expected = {"raw1", "raw2"} | {m for m in sweep.METHODS if m != "oidn" or oidn_available()[0]}
     assert {r["method"] for r in result["rows"]} == expected
     assert result["meta"]["scheduler"].startswith("LocalCluster")
-    assert result["meta"]["references_rendered"] == 2          # 2 frames, none cached yet
+    assert result["meta"]["references_rendered"] == 4          # 2 scenes x 2 frames, none cached yet
     for r in result["rows"]:
         assert len(r["per_frame"]) == 2 and r["nonfinite"] == 0
         for k in ("relmse", "psnr", "ssim", "ms_per_frame"):
@@ -84,9 +84,11 @@ def test_every_denoiser_is_in_the_method_table():
     """Adding a denoiser to the pipeline without adding it to the sweep would hide it."""
     from mgl_gi.pipeline import DENOISERS
     sweep = _sweep_module()
-    assert {d for d, _ in sweep.METHODS.values()} == set(DENOISERS) - {"none"}
+    assert {d for d, _, _ in sweep.METHODS.values()} == set(DENOISERS) - {"none"}
     assert sweep.method_settings("raw8") == {"spp": 8, "denoise": "none"}
-    assert sweep.method_settings("rnlm-no-spatial")["pass_params"]["rnlm_spatial"].radius == 0
+    kw = sweep.renderer_arguments(sweep.method_settings("rnlm-no-spatial"))
+    assert kw["pass_params"]["rnlm_spatial"].radius == 0
+    assert sweep.method_settings("rnlm+jitter")["frame_jitter"] is True
     with pytest.raises(KeyError, match="unknown method"):
         sweep.method_settings("rnlm-typo")
 
@@ -101,3 +103,23 @@ def test_orbit_moves_the_camera_only_without_keys():
     # a quarter turn about +Y around look_at: same distance and height, perpendicular offsets
     assert np.linalg.norm(end - look) == pytest.approx(np.linalg.norm(start - look), rel=1e-9)
     assert end[1] == pytest.approx(start[1]) and np.dot(end - look, start - look) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_ghosting_measures(gl_ctx, monkeypatch):
+    """The moving-object scene's cut is found, the frames to recover count from it, and the
+    trailing edge is the pixels a moving object left: an image equal to the reference there has
+    a trail relMSE of 0, one off by 10% there has (0.1 y)^2 / (y^2 + 0.01)."""
+    sweep = _sweep_module()
+    monkeypatch.setattr(sweep, "_LOCAL_CTX", gl_ctx)
+    spec = {"scene": str(ROOT / "scenes" / "moving_object.toml"), "size": [32, 18], "frames": 12, "orbit": 0.0}
+    scene = sweep.load_path_scene(spec)
+    assert sweep.camera_cuts(scene, 12) == [8]
+    refs = [np.full((18, 32, 3), 0.5) for _ in range(12)]
+    errors = [0.01] * 8 + [0.5, 0.1, 0.011, 0.01]          # back within 1.2x of frame 7's at frame 10
+    m = sweep.motion_measures(spec, scene, refs, refs, errors)
+    assert m["cuts"] == [8] and m["recover_frames"] == [2]
+    assert m["trail_pixels"] > 0 and m["trail_relmse"] == 0.0
+    off = [r * 1.1 for r in refs]
+    m = sweep.motion_measures(spec, scene, off, refs, [0.01] * 8 + [0.5] * 4)
+    assert m["recover_frames"] == [None]
+    assert m["trail_relmse"] == pytest.approx(0.05 ** 2 / (0.25 + 0.01))

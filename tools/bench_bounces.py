@@ -40,7 +40,7 @@ import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
 from mgl_gi.gl.dispatch import ENTRY_COMPUTE, ENTRY_FRAGMENT  # noqa: E402
 from mgl_gi.pipeline import DENOISERS  # noqa: E402
-from sweep import METHODS  # noqa: E402  (the method table: name -> (denoiser, pass_params))
+from sweep import METHODS, method_settings, renderer_arguments  # noqa: E402  (the method table)
 
 
 def _size_list(texts: list[str]) -> list[tuple[int, int]]:
@@ -58,8 +58,9 @@ def _size_list(texts: list[str]) -> list[tuple[int, int]]:
 def method_kwargs(name: str) -> dict:
     """Renderer keyword arguments of a --denoise name (1 spp)."""
     if name in METHODS:
-        denoise, params = METHODS[name]
-        return {"denoise": denoise, "pass_params": dict(params)}
+        kw = renderer_arguments(method_settings(name))
+        kw.pop("spp", None)
+        return kw
     if name in DENOISERS:
         return {"denoise": name}
     raise SystemExit(f"bench_bounces: unknown --denoise '{name}' (choose from "

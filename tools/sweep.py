@@ -3,32 +3,39 @@
 
     PYTHONPATH=. python tools/sweep.py [--scene scenes/paper_room.toml ...] [--size 160x90]
         [--frames 16] [--orbit 20] [--spp 1 2 4 8 16 32 64] [--methods rnlm svgf oidn ...]
-        [--ref-spp 1024] [--timing-rounds 21] [--workers 1 | --scheduler ADDRESS]
-        [--out out/sweep] [--cache .cache/sweep]
+        [--ref-spp 1024] [--reference box|centre] [--timing-rounds 21]
+        [--workers 1 | --scheduler ADDRESS] [--out out/sweep] [--cache .cache/sweep]
     PYTHONPATH=. python tools/sweep.py --out docs/results          # the README's results
     PYTHONPATH=. python tools/sweep.py --smoke --out /tmp/sweep     # tiny; what CI runs
 
-For each scene, each frame of its camera path (frames 0 .. --frames - 1; an orbit for a
-scene without camera keys) gets a many-spp reference (jittered: the pixel's box-filtered
-integral; no denoiser), cached under --cache by scene content, size, bounces, frame and spp.
-Each method renders the whole path in order (temporal filters need their history) and
-every frame is compared with its reference: raw N spp for each --spp (the equal-time
-curve), and every method of METHODS: RNLM as shipped, its ablations, SVGF and OIDN (when
-pyoidn imports), each on the 1 spp pixel-centre frames. Reported per method: median ms
-per frame (the GL-timed sum of the passes, OIDN's CPU time included, timed apart from the quality
-run: all methods interleaved frame by frame on one context for --timing-rounds
-rounds, the compiling frame excluded; and the filter's share, without prepass,
-pathtrace and compose),
-mean relMSE, PSNR, SSIM, FLIP over the frames, and the temporal flicker
-(mgl_gi.metrics.temporal_flicker). Writes results.json, results.md, and per scene
-error_vs_time_<scene>.png and error_per_frame_<scene>.png.
+The default scenes are the paper's study case (scenes/paper_room.toml) and a ball rolling
+across a room with a camera cut (scenes/moving_object.toml). For each scene, each frame of its
+camera path (frames 0 .. --frames - 1; an orbit for a scene without camera keys) gets a
+many-spp reference: box-filtered (`--reference box`, the default: each sample through a
+random point of its pixel, what Mitsuba, Cycles or a jittered renderer shows) or through the
+pixel centres (`--reference centre`); no denoiser; cached under --cache by scene content,
+reference kind, size, bounces, frame and spp. Each method renders the whole path in order
+(temporal filters need their history) and every frame is compared with its reference: raw N
+spp for each --spp (the equal-time curve, jittered for N > 1), and every method of METHODS:
+RNLM as shipped, its ablations, SVGF and OIDN (when pyoidn imports), each on the same 1 spp
+frames (pixel centres unless the method's settings say otherwise). Reported per method: median
+ms per frame (the GL-timed sum of the passes, OIDN's CPU time included, timed apart from the
+quality run: all methods interleaved frame by frame on one context for --timing-rounds
+rounds, the compiling frame excluded; and the filter's share, without prepass, pathtrace and
+compose), mean relMSE, PSNR, SSIM, FLIP over the frames, the temporal flicker
+(mgl_gi.metrics.temporal_flicker) and, where the scene has them, the ghosting measures:
+`trail_relmse`, the relMSE over the pixels a moving object uncovered in the last 3 frames
+(their history is short or wrong), and `recover_frames`, the frames after a camera cut until
+the error is back within 1.2x of its level before the cut. Writes results.json,
+results.md, and per scene error_vs_time_<scene>.png and error_per_frame_<scene>.png.
 
 Jobs (references, then one per scene x method) are independent and run through Dask: a
 LocalCluster by default, or the cluster at --scheduler ADDRESS (its workers need this
 checkout on PYTHONPATH and --cache on a shared file system); each worker keeps its own
 EGL context. The default is one local worker: on a small machine two workers would share
 the cores and distort the times they measure. `--scheduler synchronous` runs the jobs in
-this process, without Dask.
+this process, without Dask. Methods name their pass parameters as plain values (converted
+in the job), so the sweep also runs on an older checkout that has some of them.
 """
 from __future__ import annotations
 
@@ -49,29 +56,31 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from mgl_gi.passes.rnlm_spatial import RnlmSpatial  # noqa: E402
-from mgl_gi.passes.rnlm_temporal import RnlmTemporal  # noqa: E402
-from mgl_gi.passes.ssao import Ssao  # noqa: E402
-from mgl_gi.passes.ssdo import Ssdo  # noqa: E402
-
 METRICS = ("relmse", "psnr", "ssim", "flip")
 
-# The filtered methods: name -> (denoiser, pass_params), all on 1 spp frames. Raw N spp
-# ("raw<N>", from --spp) is ("none", {}) at N spp. The RNLM ablations switch one stage off
-# and change nothing else: SSAO and SSDO are options (off by default), radius 0 makes the
-# spatial filter the identity, and reuse_history=False restarts the temporal recursion
-# every frame (eq. 2's in-frame NLM alone).
+# The filtered methods: name -> (denoiser, {pass: {parameter: value}}, Renderer keyword
+# arguments), all on 1 spp frames. Raw N spp ("raw<N>", from --spp) is ("none", {}) at N spp.
+# The RNLM ablations switch one stage off and change nothing else: SSAO and SSDO are options
+# (off by default), radius 0 makes the spatial filter the identity, reuse_history=False
+# restarts the temporal recursion every frame (eq. 2's in-frame NLM alone), resolve off shows
+# each pixel's centre surface (no antialiasing), and +jitter takes the frames through the
+# frame jitter (Halton subpixel offsets) with the temporal antialiasing.
 METHODS = {
-    "rnlm": ("rnlm", {}),
-    "rnlm+ao/do": ("rnlm", {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}),
-    "rnlm-no-spatial": ("rnlm", {"rnlm_spatial": RnlmSpatial.Params(radius=0)}),
-    "rnlm-no-temporal": ("rnlm", {"rnlm_temporal": RnlmTemporal.Params(reuse_history=False)}),
-    "svgf": ("svgf", {}),
-    "oidn": ("oidn", {}),
+    "rnlm": ("rnlm", {}, {}),
+    "rnlm+ao/do": ("rnlm", {"ssao": {"enabled": True}, "ssdo": {"enabled": True}}, {}),
+    "rnlm-no-spatial": ("rnlm", {"rnlm_spatial": {"radius": 0}}, {}),
+    "rnlm-no-temporal": ("rnlm", {"rnlm_temporal": {"reuse_history": False}}, {}),
+    "rnlm-no-aa": ("rnlm", {"resolve": {"enabled": False}}, {}),
+    "rnlm+jitter": ("rnlm", {}, {"frame_jitter": True}),
+    "svgf": ("svgf", {}, {}),
+    "oidn": ("oidn", {}, {}),
+    "oidn+jitter": ("oidn", {}, {"frame_jitter": True}),
 }
+DEFAULT_SCENES = ("paper_room.toml", "moving_object.toml")
 # Part of the reference cache's key: bump it when the way references are made changes
 # (2: references are the raw estimate, denoise="none"; before, the default denoiser ran).
 REFERENCE_VERSION = 2
+REFERENCES = ("box", "centre")
 
 
 # ------------------------------------------------------------------ scenes ------
@@ -98,10 +107,14 @@ def load_path_scene(spec: dict):
 
 
 def scene_key(spec: dict) -> str:
-    """Stem and a hash of what changes the images: file content, orbit, bounces, frames (orbit speed)."""
+    """Stem and a hash of what changes the images: file content, orbit, bounces, frames (orbit
+    speed), the reference kind (a box-filtered one keeps the key it always had)."""
     text = Path(spec["scene"]).read_bytes()
-    extra = json.dumps([spec.get("orbit") or 0.0, spec.get("bounces"), spec["frames"] if spec.get("orbit") else 0,
-                        REFERENCE_VERSION])
+    parts = [spec.get("orbit") or 0.0, spec.get("bounces"), spec["frames"] if spec.get("orbit") else 0,
+             REFERENCE_VERSION]
+    if spec.get("reference", "box") != "box":
+        parts.append(spec["reference"])
+    extra = json.dumps(parts)
     digest = hashlib.sha1(text + extra.encode()).hexdigest()[:10]
     return f"{Path(spec['scene']).stem}-{digest}"
 
@@ -139,8 +152,8 @@ def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
     if path.is_file():
         return {"frame": frame, "path": str(path), "cached": True, "seconds": 0.0}
     t0 = time.perf_counter()
-    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, spp=spp, jitter=True, denoise="none",
-                        ctx=worker_context())
+    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, spp=spp, jitter=spec.get("reference", "box") == "box",
+                        denoise="none", ctx=worker_context())
     img = r.render(frame, aovs=())["color"]
     r.release()
 
@@ -153,13 +166,25 @@ def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
 
 
 def method_settings(method: str) -> dict:
-    """Renderer keyword arguments of a method name: raw<N> (N spp, no denoiser) or a METHODS name."""
+    """Renderer keyword arguments of a method name: raw<N> (N spp, no denoiser) or a METHODS name
+    (pass parameters as plain values: `renderer_arguments` makes them Params)."""
     if method.startswith("raw") and method[3:].isdigit():
         return {"spp": int(method[3:]), "denoise": "none"}
     if method not in METHODS:
         raise KeyError(f"unknown method '{method}' (choose from raw<N>, {', '.join(METHODS)})")
-    denoise, params = METHODS[method]
-    return {"spp": 1, "denoise": denoise, "pass_params": dict(params)}
+    denoise, params, extra = METHODS[method]
+    return {"spp": 1, "denoise": denoise, "pass_params": {k: dict(v) for k, v in params.items()}, **extra}
+
+
+def renderer_arguments(settings: dict) -> dict:
+    """`settings` with its plain pass parameters made into each pass's Params (of this checkout)."""
+    kw = dict(settings)
+    plain = kw.pop("pass_params", None) or {}
+    if plain:
+        from mgl_gi.pipeline import build_passes
+        classes = {p.name: type(p) for p in build_passes(kw.get("denoise", "rnlm"))}
+        kw["pass_params"] = {name: classes[name].Params(**values) for name, values in plain.items()}
+    return kw
 
 
 def method_job(spec: dict, method: str, settings: dict, refs: list[str]) -> dict:
@@ -169,7 +194,8 @@ def method_job(spec: dict, method: str, settings: dict, refs: list[str]) -> dict
     from mgl_gi import metrics
     w, h = spec["size"]
     frames = spec["frames"]
-    r = mgl_gi.Renderer(load_path_scene(spec), width=w, height=h, ctx=worker_context(), **settings)
+    scene = load_path_scene(spec)
+    r = mgl_gi.Renderer(scene, width=w, height=h, ctx=worker_context(), **renderer_arguments(settings))
     pass_names = r.pipeline.pass_names
     images = [r.render(frame, aovs=())["color"] for frame in range(frames)]
     r.release()
@@ -179,9 +205,63 @@ def method_job(spec: dict, method: str, settings: dict, refs: list[str]) -> dict
         vals = metrics.compare(img, ref)
         per_frame.append({"frame": frame, **{k: vals[k] for k in METRICS}, "nonfinite": vals["nonfinite"]})
     flicker = metrics.temporal_flicker(images, refs_img) if frames > 1 else math.nan
+    motion = motion_measures(spec, scene, images, refs_img, [f["relmse"] for f in per_frame])
     return {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames, "passes": pass_names,
             **{k: _mean([f[k] for f in per_frame]) for k in METRICS},
-            "flicker": flicker, "nonfinite": sum(f["nonfinite"] for f in per_frame), "per_frame": per_frame}
+            "flicker": flicker, "nonfinite": sum(f["nonfinite"] for f in per_frame), **motion,
+            "per_frame": per_frame}
+
+
+def camera_cuts(scene, frames: int, jump: float = 0.5, turn_deg: float = 20.0) -> list[int]:
+    """The frames whose camera jumped from the frame before: moved more than `jump` metres or
+    turned more than `turn_deg` degrees (a cut: no history is valid anywhere)."""
+    cuts = []
+    for f in range(1, frames):
+        a, b = scene.camera.at(f - 1), scene.camera.at(f)
+        da = np.subtract(a.look_at, a.position)
+        db = np.subtract(b.look_at, b.position)
+        cos = float(np.dot(da, db) / (np.linalg.norm(da) * np.linalg.norm(db)))
+        if np.linalg.norm(np.subtract(a.position, b.position)) > jump or cos < math.cos(math.radians(turn_deg)):
+            cuts.append(f)
+    return cuts
+
+
+def motion_measures(spec: dict, scene, images: list, refs: list, per_frame_relmse: list, window: int = 3) -> dict:
+    """Ghosting and lag: `trail_relmse`, the mean relMSE over the pixels that show a static object
+    but showed a moving one (velocity != 0) in one of the `window` frames before, over the frames
+    with no cut among those (None without a moving object); `recover_frames` (per cut): frames
+    after the cut until the frame's relMSE is within 1.2x of the frame's before the cut (None:
+    not within the path)."""
+    import mgl_gi
+    moving = {i for i, o in enumerate(scene.objects) if any(getattr(o, "velocity", (0, 0, 0)))}
+    cuts = camera_cuts(scene, len(images))
+    out = {"cuts": cuts, "trail_relmse": None, "trail_pixels": 0,
+           "recover_frames": [None] * len(cuts)}
+    for k, c in enumerate(cuts):
+        before = per_frame_relmse[c - 1]
+        after = [f for f in range(c, len(images)) if per_frame_relmse[f] <= 1.2 * before]
+        out["recover_frames"][k] = after[0] - c if after else None
+    if not moving:
+        return out
+    w, h = spec["size"]
+    r = mgl_gi.Renderer(scene, width=w, height=h, denoise="none", ctx=worker_context())
+    ids = [r.render(f, aovs=("object_id",))["object_id"] for f in range(len(images))]
+    r.release()
+    num, count = 0.0, 0
+    for f in range(window, len(images)):
+        if any(f - window < c <= f for c in cuts):
+            continue
+        was = np.zeros(ids[f].shape, bool)
+        for g in range(f - window, f):
+            was |= np.isin(ids[g], list(moving))
+        trail = was & ~np.isin(ids[f], list(moving))
+        if trail.any():
+            e = ((images[f].astype(np.float64) - refs[f]) ** 2 / (refs[f].astype(np.float64) ** 2 + 0.01)).mean(-1)
+            num += float(e[trail].sum())
+            count += int(trail.sum())
+    out["trail_relmse"] = num / count if count else None
+    out["trail_pixels"] = count
+    return out
 
 
 # Passes that every method runs (the frame's G-buffer, samples and display); the rest is the filter.
@@ -198,7 +278,8 @@ def timing_job(spec: dict, settings: dict[str, dict], rounds: int) -> dict:
     w, h = spec["size"]
     frames = spec["frames"]
     scene = load_path_scene(spec)
-    renderers = {m: mgl_gi.Renderer(scene, width=w, height=h, ctx=worker_context(), **kw) for m, kw in settings.items()}
+    renderers = {m: mgl_gi.Renderer(scene, width=w, height=h, ctx=worker_context(), **renderer_arguments(kw))
+                 for m, kw in settings.items()}
     for r in renderers.values():
         r.render(0, aovs=())
     for k in range(rounds):
@@ -290,7 +371,7 @@ def methods_for(args) -> tuple[list[str], dict]:
 def run_sweep(args) -> dict:
     methods, skipped = methods_for(args)
     specs = [{"scene": str(Path(s).resolve()), "size": list(args.size), "frames": args.frames, "orbit": args.orbit,
-              "bounces": args.bounces} for s in args.scene]
+              "bounces": args.bounces, "reference": args.reference} for s in args.scene]
     for spec in specs:                  # fail here, with one line, before any job starts
         load_path_scene(spec)
     client, cluster = make_client(args)
@@ -316,7 +397,7 @@ def run_sweep(args) -> dict:
     from mgl_gi.gl.context import context_info
     info = context_info(worker_context())
     return {"meta": {"size": f"{args.size[0]}x{args.size[1]}", "frames": args.frames, "orbit": args.orbit,
-                     "ref_spp": args.ref_spp, "timing_rounds": args.timing_rounds,
+                     "ref_spp": args.ref_spp, "reference": args.reference, "timing_rounds": args.timing_rounds,
                      "renderer": info.get("GL_RENDERER", "?"),
                      "scheduler": args.scheduler or f"LocalCluster({args.workers} worker)",
                      "seconds": time.perf_counter() - t0,
@@ -335,15 +416,17 @@ def _fmt(v, spec=".4g"):
 
 def markdown(result: dict) -> str:
     meta, rows = result["meta"], result["rows"]
-    lines = [f"Sweep: {meta['size']}, {meta['frames']} frames, orbit {meta['orbit']} deg, reference {meta['ref_spp']} spp, "
+    lines = [f"Sweep: {meta['size']}, {meta['frames']} frames, orbit {meta['orbit']} deg, reference {meta['ref_spp']} spp "
+             f"({meta.get('reference', 'box')}), "
              f"{meta['renderer']}. ms per frame: median of the GL-timed pass sums over {meta['timing_rounds']} "
              f"interleaved rounds; filter ms: its passes alone (no prepass, pathtrace, compose); errors: means over "
              f"the frames.", ""]
     for scene in sorted({r["scene"] for r in rows}):
         sub = [r for r in rows if r["scene"] == scene]
         oidn = next((r["ms_per_frame"] for r in sub if r["method"] == "oidn"), None)
+        ghosts = any(r.get("trail_relmse") is not None or r.get("cuts") for r in sub)
         head = ("| method | ms/frame | filter ms | relMSE | PSNR (dB) | SSIM | FLIP | flicker |" +
-                (" ms / OIDN ms |" if oidn else ""))
+                (" ms / OIDN ms |" if oidn else "") + (" trail relMSE | frames to recover |" if ghosts else ""))
         lines += [f"### {scene}", "", head, "|---" * (head.count("|") - 1) + "|"]
         for r in sub:
             cells = [r["method"], _fmt(r["ms_per_frame"], ".2f"), _fmt(r["filter_ms"], ".2f"), _fmt(r["relmse"]),
@@ -351,6 +434,10 @@ def markdown(result: dict) -> str:
                      _fmt(r["ssim"], ".4f"), _fmt(r["flip"], ".4f"), _fmt(r["flicker"])]
             if oidn:
                 cells.append(_fmt(r["ms_per_frame"] / oidn, ".3f"))
+            if ghosts:
+                rec = r.get("recover_frames") or []
+                cells += [_fmt(r.get("trail_relmse")),
+                          ", ".join("> path" if x is None else str(x) for x in rec) or "n/a"]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
         lines += aims(sub)
@@ -370,20 +457,30 @@ def raw_at(rows: list[dict], ms: float, key: str = "relmse") -> float:
 
 
 def aims(rows: list[dict]) -> list[str]:
-    """The issue's aims, stated from the rows: RNLM >= 10x cheaper than OIDN; better than SVGF
-    at equal cost (here: its relMSE against SVGF's, each at its own measured cost, and the raw
-    N spp curve's relMSE at each one's cost)."""
+    """The aims, stated from the rows: the default reconstruction's relMSE and FLIP below OIDN's
+    (the better of OIDN on pixel centres and on the jittered frames), its filter at most the
+    path trace's time and a third of OIDN's; against SVGF at equal cost; the raw N spp curve's
+    relMSE at each one's cost."""
     by = {r["method"]: r for r in rows}
     rnlm = by.get("rnlm")
     if rnlm is None:
         return []
     out = []
-    if "oidn" in by:
-        ratio = rnlm["ms_per_frame"] / by["oidn"]["ms_per_frame"]
-        fratio = rnlm["filter_ms"] / by["oidn"]["filter_ms"]
-        out.append(f"- RNLM / OIDN ms per frame: {ratio:.3f}, filters alone {fratio:.3f} (aim <= 0.1: "
-                   f"{'holds' if ratio <= 0.1 else 'does not hold'}); relMSE {_fmt(rnlm['relmse'])} against "
-                   f"OIDN's {_fmt(by['oidn']['relmse'])}.")
+    peers = [by[m] for m in ("oidn", "oidn+jitter") if m in by]
+    if peers:
+        best = min(peers, key=lambda r: r["relmse"])
+        oidn = by.get("oidn", best)
+        below = rnlm["relmse"] < best["relmse"] and rnlm["flip"] < min(p["flip"] for p in peers)
+        out.append(f"- RNLM against OIDN ({best['method']}, the lower relMSE of its runs): relMSE "
+                   f"{_fmt(rnlm['relmse'])} vs {_fmt(best['relmse'])}, FLIP {_fmt(rnlm['flip'], '.4f')} vs "
+                   f"{_fmt(min(p['flip'] for p in peers), '.4f')} (both below: {'holds' if below else 'does not hold'}).")
+        trace = rnlm.get("pass_ms", {}).get("pathtrace")
+        third = rnlm["filter_ms"] <= oidn["filter_ms"] / 3.0
+        cheap = trace is not None and rnlm["filter_ms"] <= trace
+        out.append(f"- RNLM's filter {rnlm['filter_ms']:.2f} ms: {rnlm['filter_ms'] / oidn['filter_ms']:.3f} of OIDN's "
+                   f"{oidn['filter_ms']:.2f} ms (aim <= 1/3: {'holds' if third else 'does not hold'}), "
+                   + (f"{rnlm['filter_ms'] / trace:.3f} of the path trace's {trace:.2f} ms (aim <= 1: "
+                      f"{'holds' if cheap else 'does not hold'})." if trace else "path trace not timed."))
     if "svgf" in by:
         sv = by["svgf"]
         better = rnlm["relmse"] < sv["relmse"]
@@ -470,7 +567,7 @@ def _size(text: str) -> tuple[int, int]:
 
 def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scene", nargs="+", default=[str(ROOT / "scenes" / "paper_room.toml")])
+    ap.add_argument("--scene", nargs="+", default=[str(ROOT / "scenes" / name) for name in DEFAULT_SCENES])
     ap.add_argument("--size", type=_size, default=(160, 90))
     ap.add_argument("--frames", type=int, default=16)
     ap.add_argument("--orbit", type=float, default=20.0,
@@ -479,6 +576,9 @@ def parse_args(argv=None):
     ap.add_argument("--spp", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64], help="raw N spp methods")
     ap.add_argument("--methods", nargs="*", default=None, help=f"default: all of {', '.join(METHODS)}")
     ap.add_argument("--ref-spp", type=int, default=1024)
+    ap.add_argument("--reference", choices=REFERENCES, default="box",
+                    help="box: each reference sample through a random point of its pixel (a box filter, "
+                         "the default); centre: through the pixel centres")
     ap.add_argument("--timing-rounds", type=int, default=21, help="timed frames per method (interleaved)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--scheduler", default=None, help="a Dask scheduler ADDRESS, or 'synchronous'")

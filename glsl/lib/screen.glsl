@@ -23,6 +23,20 @@ float pixel_footprint(float z) { return 2.0 * z * u_tan_half_fov / float(u_size.
 
 bool on_screen(ivec2 q) { return q.x >= 0 && q.y >= 0 && q.x < u_size.x && q.y < u_size.y; }
 
+// max(c, 0)^power, the NLM filters' normal weight (power: the pass's NORMAL_POWER constant):
+// four squarings where it is 16 (NORMAL_POWER_16, the default; pow is exp(log) on CPUs).
+float normal_weight(float c, float power) {
+    c = max(c, 0.0);
+#ifdef NORMAL_POWER_16
+    c *= c;
+    c *= c;
+    c *= c;
+    return c * c;
+#else
+    return pow(c, power);
+#endif
+}
+
 // Radiance as the filters accept it: NaN/Inf samples are dropped (ok = false), negative
 // channels are clamped to 0 (a radiance estimate is never negative).
 vec3 sanitize(vec3 v, out bool ok) {

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .screen import gather, luminance, pixel_footprint, view_depth
+from .rnlm_temporal import oct_decode
+from .screen import camera_ray, gather, luminance, pixel_footprint, view_depth
 
 EPS_VAR = 1e-6
 # The sparse window: the 3x3 ring and every other pixel of the 5x5 ring (16 taps instead of 24).
@@ -36,15 +37,23 @@ def _guide_weight(ai, aj, sigma, relative):
 def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: bool = False,
            use_do: bool = False) -> dict:
     """denoised_diffuse, denoised_specular (H x W x 4) from the temporal output (its .a the history
-    length), its guide and this frame's G-buffer (position, normal, material)."""
+    length), the geometry of its samples (history_geometry: octahedral normal, view depth, object
+    id), its guide and the G-buffer's position and material (the centre's)."""
     P = params
-    geo = inp["position"].astype(np.float64)
-    h, w = geo.shape[:2]
-    sky = geo[..., 3] <= 0.0
-    p = geo[..., :3]
-    n = inp["normal"][..., :3].astype(np.float64)
+    pos = inp["position"].astype(np.float64)
+    h, w = pos.shape[:2]
+    sky = pos[..., 3] <= 0.0
+    p = pos[..., :3]
+    hg = inp["history_geometry"].astype(np.float64)
+    n = oct_decode(hg[..., :2])
     rough = inp["material"][..., 0].astype(np.float64)
-    nr = np.concatenate([n, rough[..., None]], -1)
+    # Each sample's point rebuilt from its view depth along its film point's ray (the jitter's).
+    ys_, xs_ = np.mgrid[0:h, 0:w]
+    jx, jy = camera.get("u_jitter", (0.0, 0.0))
+    ray = camera_ray(np.stack([xs_ + 0.5 + jx, ys_ + 0.5 + jy], -1).astype(np.float64), camera, w, h)
+    rebuilt = np.asarray(camera["u_cam_pos"]) + ray * (hg[..., 2] / (ray @ np.asarray(camera["u_cam_forward"])))[..., None]
+    geo = np.concatenate([rebuilt, hg[..., 3:4]], -1)        # point, object id (-1: the sky)
+    nr = np.concatenate([oct_decode(hg[..., :2]), hg[..., 3:4]], -1)
     fp = pixel_footprint(view_depth(p, camera), camera, h)
     gi = inp["rnlm_guide"].astype(np.float64)
     yd = inp["history_diffuse"][..., :3].astype(np.float64)
@@ -59,14 +68,13 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
     # The step between taps: 1, or 2 / 3 pixels for histories shorter than wide_frames / half of it.
     step = 1 + (length[..., 0] < P.wide_frames) + (length[..., 0] < 0.5 * P.wide_frames)
-    ys_, xs_ = np.mgrid[0:h, 0:w]
 
     def at(a, dx, dy):
         return gather(a, xs_ + step * dx, ys_ + step * dy)
 
     for dx, dy in taps(P.radius, P.sparse):
         gq, m = at(geo, dx, dy)
-        m = m & (gq[..., 3] > 0.0)
+        m = m & (gq[..., 3] >= 0.0)
         nq, _ = at(nr, dx, dy)
         plane = np.abs(np.sum(n * (gq[..., :3] - p), -1)) / (P.plane_sigma * fp)
         g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power
@@ -83,11 +91,10 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
         sum_d += wd[..., None] * vd
         w_d += wd
         if has_specular:
-            spec = m & (sig_s > 0.0)
-            dr = (nq[..., 3] - rough) / P.rough_sigma
+            spec = m & (sig_s > 0.0) & (np.abs(nq[..., 3] - hg[..., 3]) <= 0.5)     # the same object
             ss = np.where(sig_s > 0, sig_s, 1.0)
             ws = np.where(spec, fade[..., 1] * g * _nlm(gi[..., 2], gi[..., 3], gj[..., 2], gj[..., 3], P.k)
-                          * np.exp(-(step * step * (dx * dx + dy * dy)) / (2.0 * ss * ss) - dr * dr), 0.0)
+                          * np.exp(-(step * step * (dx * dx + dy * dy)) / (2.0 * ss * ss)), 0.0)
             vs, _ = at(ys, dx, dy)
             if use_do:
                 dq, _ = at(do, dx, dy)

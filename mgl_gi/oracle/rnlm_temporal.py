@@ -46,13 +46,13 @@ def _smoothstep(e0, e1, x):
     return t * t * (3.0 - 2.0 * t)
 
 
-def guide(rnlm_lum, object_id, normal, block_radius: int = 1) -> np.ndarray:
+def guide(rnlm_lum, history_geometry, block_radius: int = 1) -> np.ndarray:
     """H x W x 4: block mean of lum(diffuse), its variance, the same for specular, from the
     (lum, var) pairs of `rnlm_lum`; the block is the part of the (2r+1)^2 on the pixel's
-    surface (same object id, n.n' >= 0.8)."""
+    surface (same object id, n.n' >= 0.8, both from this frame's history_geometry)."""
     h, w = rnlm_lum.shape[:2]
-    oid = object_id[..., 0] if object_id.ndim == 3 else object_id
-    n = normal[..., :3]
+    oid = history_geometry[..., 3].astype(np.float64)
+    n = oct_decode(history_geometry[..., :2].astype(np.float64))
     acc = np.zeros((h, w, 4))
     count = np.zeros((h, w))
     for dy in range(-block_radius, block_radius + 1):

@@ -16,9 +16,10 @@ from .params import PassParams, at_least, boolean, integer, one_of, param, posit
 
 DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
             BufferSpec("denoised_specular", "rgba32f", "RNLM output, demodulated specular"))
-# The temporal RNLM's new history (this frame's, after its dispatch; a: its length), its block
-# means, and the G-buffer of the samples it was made at (this frame's).
-INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "position", "normal", "material")
+# The temporal RNLM's new history (this frame's, after its dispatch; a: its length), the geometry
+# of the samples it was made at (history_geometry: one fetch a neighbour), its block means, and
+# the centre's position and roughness from the G-buffer.
+INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "position", "material")
 
 
 class RnlmSpatial(RenderPass):
@@ -38,9 +39,8 @@ class RnlmSpatial(RenderPass):
         fade_frames: float = param(32.0, positive, uniform=True)  # neighbour weights x fade / (fade + n), n = history length
         k: float = param(4.0, positive, uniform=True)             # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
         plane_sigma: float = param(1.0, positive, uniform=True)   # plane distance scale, pixel footprints
-        normal_power: float = param(16.0, positive, uniform=True) # normal weight exponent
+        normal_power: float = param(16.0, positive) # normal weight exponent
         rough_ref: float = param(0.5, positive, uniform=True)     # roughness at which the specular footprint is the whole window
-        rough_sigma: float = param(0.1, positive, uniform=True)   # roughness difference scale of the specular weights
         ratio_max: float = param(4.0, at_least(1.0), uniform=True)   # clamp of the AO / DO guide ratios
         # "ratio": rescale neighbours; "weight": AO/DO as edge-stopping features
         guide_mode: str = param("ratio", one_of("ratio", "weight"))
@@ -62,6 +62,9 @@ class RnlmSpatial(RenderPass):
 
     def defines(self, features, settings) -> dict:
         d = {"RADIUS": self.params.radius}
+        d["NORMAL_POWER"] = repr(float(self.params.normal_power))   # a constant: 16 is four squarings
+        if self.params.normal_power == 16.0:
+            d["NORMAL_POWER_16"] = 1
         if self.params.sparse and self.params.radius == 2:
             d["SPARSE"] = 1
         return d

@@ -51,7 +51,7 @@ AOVS = (
 GUIDE = BufferSpec("rnlm_guide", "rgba16f", "3x3 block means of the history's luminance and their variance "
                    "(d, var, s, var)")
 INPUTS = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular")
-GUIDE_INPUTS = ("rnlm_lum", "normal", "object_id")
+GUIDE_INPUTS = ("rnlm_lum", "history_geometry")
 
 
 class RnlmTemporal(RenderPass):
@@ -66,7 +66,7 @@ class RnlmTemporal(RenderPass):
         lam: float = param(2.0, at_least(0.0), uniform="u_lambda")   # in-frame neighbour strength at history length 0
         k_inframe: float = param(1.0, positive, uniform=True)    # NLM bandwidth of the in-frame weights
         plane_sigma: float = param(1.0, positive, uniform=True)  # in-frame plane distance scale, pixel footprints
-        normal_power: float = param(16.0, positive, uniform=True)   # in-frame normal weight exponent
+        normal_power: float = param(16.0, positive)   # in-frame normal weight exponent
         plane_tol: float = param(1.0, positive, uniform=True)    # reprojection plane distance tolerance, pixel footprints
         normal_tol: float = param(0.9, in_range(0.0, 1.0, closed=False), uniform=True)   # reprojection: smallest cosine between normals
         # ... of the virtual motion of reflections (a curved mirror shows them elsewhere on itself)
@@ -85,6 +85,11 @@ class RnlmTemporal(RenderPass):
 
     def defines(self, features, settings) -> dict:
         d = {"BLOCK_RADIUS": self.params.block_radius}
+        d["NORMAL_POWER"] = repr(float(self.params.normal_power))   # a constant: 16 is four squarings
+        if self.params.normal_power == 16.0:
+            d["NORMAL_POWER_16"] = 1
+        if self.params.lam > 0.0:
+            d["INFRAME_NEIGHBOURS"] = 1   # lam 0: the in-frame sum is the centre alone, its neighbours not fetched
         if not features.has_motion:
             d["STATIC"] = 1          # progressive accumulation, no resampling
         return d
