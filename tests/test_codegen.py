@@ -32,7 +32,7 @@ def test_static_objects_are_constants_and_moving_ones_are_read_from_the_buffer()
     assert "for (" not in code and "switch" not in code and "info.x" not in code
     assert "hit_plane(ro, rd, vec3(0.0, 0.0, 0.0), vec3(0.0, 1.0, 0.0)" in code
     assert "hit_sphere(ro, rd, objects[1].a," in code and "hit_box(ro, rd, objects[2].a, objects[2].b.xyz" in code
-    order = [code.index(f"HIT_OBJECT({i})") for i in range(3)]
+    order = [code.index(f"HIT_OBJECT({i},") for i in range(3)]
     assert order == sorted(order)                            # the generic loop's order: the same ties
 
 
