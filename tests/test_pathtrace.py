@@ -33,6 +33,7 @@ from mgl_gi.gl.preprocess import preprocess
 from mgl_gi.resources import glsl_dir
 from mgl_gi.oracle.lib.rng import rand4
 from mgl_gi.oracle.pathtrace import pathtrace
+from mgl_gi.passes.pathtrace import Pathtrace
 from mgl_gi.scene import model as m
 
 from gl_backends import on_both_backends
@@ -111,18 +112,23 @@ CASES = [
 ]
 
 
-def _run(gl_ctx, c: Case):
+# The stage's two variants (Pathtrace.Params.scene_code): the scene's generated code (the
+# default: every ray, its materials and lights as constants; mgl_gi/scene/codegen.py) and the
+# generic loops over the scene's buffers. Both are held to the same oracle and tolerances.
+SPECIALIZED = {"pathtrace": Pathtrace.Params(scene_code=True)}
+GENERIC = {"pathtrace": Pathtrace.Params(scene_code=False)}
+
+
+def _run(gl_ctx, c: Case, pass_params=None):
     s = variant(c.scene)
-    _, gl = render_gl(gl_ctx, s, W, H, bounces=c.bounces, seed=c.seed, spp=c.spp, jitter=c.jitter, frame=c.frame)
+    _, gl = render_gl(gl_ctx, s, W, H, bounces=c.bounces, seed=c.seed, spp=c.spp, jitter=c.jitter, frame=c.frame,
+                      pass_params=pass_params or SPECIALIZED)
     gbuffer = None if (c.jitter or c.own_gbuffer) else gl
     ref = pathtrace(s, W, H, c.bounces, c.seed, frame=c.frame, spp=c.spp, jitter=c.jitter, gbuffer=gbuffer)
     return s, gl, ref
 
 
-@on_both_backends
-@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
-def test_radiance_matches_oracle(gl_ctx, c):
-    s, gl, ref = _run(gl_ctx, c)
+def _check(c: Case, gl, ref):
     for k in ("radiance", "diffuse", "specular", "emission"):
         a = gl[k][..., :3]
         frac = close_fraction(a, ref[k], REL, ABS)
@@ -132,6 +138,20 @@ def test_radiance_matches_oracle(gl_ctx, c):
             assert err <= c.mean, f"{c.id}: {k} means differ by {err:.2e} (tolerance {c.mean})"
     assert np.isfinite(gl["radiance"]).all()
 
+
+@on_both_backends
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_radiance_matches_oracle(gl_ctx, c):
+    """The specialized variant (the default) on both backends."""
+    s, gl, ref = _run(gl_ctx, c)
+    _check(c, gl, ref)
+
+
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_generic_variant_matches_oracle(gl_ctx, c):
+    """The generic variant (the scene's buffers, for what is not specialized) on the default backend."""
+    s, gl, ref = _run(gl_ctx, c, GENERIC)
+    _check(c, gl, ref)
 
 
 def test_every_material_agrees(gl_ctx):

@@ -7,7 +7,7 @@ from ..buffers import BufferSpec
 from ..graph import Reflection
 from ..scene.light_selection import LIGHT_SELECTIONS, resolve_light_selection
 from .base import FrameContext, RenderPass, SdfParams
-from .params import one_of, param
+from .params import boolean, one_of, param
 
 # The path tracer's outputs, averaged over the frame's samples (DESIGN.md's AOV names).
 RADIANCE = (
@@ -33,6 +33,13 @@ class Pathtrace(RenderPass):
     class Params(SdfParams):
         # How NEE picks a light (mgl_gi/scene/light_selection.py): a #define, not a uniform.
         light_selection: str = param("auto", one_of(*LIGHT_SELECTIONS))
+        # Every ray (primary, NEE, BSDF) through the scene's generated code (mgl_gi/scene/codegen.py)
+        # rather than the generic loop over the object buffer: the same tests, the same images.
+        scene_code: bool = param(True, boolean)
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        self.scene_code = self.params.scene_code
 
     def defines(self, features, settings) -> dict:
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
