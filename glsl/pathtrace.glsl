@@ -141,7 +141,7 @@ void shade(ivec2 pixel) {
         bool front2 = dot(bs.wi, next.normal) < 0.0;
         if (front2 && max3(s2.emission) > 0.0) {
             float w = 1.0;
-            int li = objects[next.object].info.z;
+            int li = object_light(next.object);
             if (li >= 0 && pdf_b > 0.0) w = power_heuristic(pdf_b, light_hit_pdf(li, p, n, select_total, bs.wi, next.t,
                                                                          next.normal));
             acc_d += beta_d * s2.emission * w;

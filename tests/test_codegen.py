@@ -3,6 +3,8 @@ and that the specialized prepass sees what the generic one sees (the oracle comp
 both are in test_prepass.py)."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,9 @@ import mgl_gi
 from mgl_gi.gl.dispatch import ShaderCache
 from mgl_gi.passes.prepass import Prepass
 from mgl_gi.pipeline import Pipeline
-from mgl_gi.scene.codegen import SCENE_CODE_FILE, _f, scene_code, trace_objects_glsl
+from mgl_gi.passes.pathtrace import Pathtrace
+from mgl_gi.scene.codegen import (SCENE_CODE_FILE, SCENE_TABLES_FILE, _f, _select, scene_code, scene_tables_glsl,
+                                  trace_objects_glsl)
 from mgl_gi.scene.gpu import pack_scene
 from mgl_gi.settings import frame_settings
 
@@ -79,3 +83,64 @@ def test_specialized_and_generic_prepass_see_the_same_objects(gl_ctx, name, fram
     for k, t in tol.items():
         err = np.abs(out[True][k] - out[False][k])[same[..., 0]].max()
         assert err <= t, f"{name}: {k} differs by {err:.3g}"
+
+
+def _eval_select(expr: str, i: int) -> str:
+    """Evaluates _select's output, `((i == a || i == b) ? value : rest)` nested, for index i."""
+    while expr.startswith("(("):
+        cond, rest = expr[2:].split(") ? ", 1)
+        value, rest = rest.split(" : ", 1)
+        if any(int(c.split("==")[1]) == i for c in cond.split("||")):
+            return value
+        expr = rest[:-1]                       # the chain's closing parenthesis
+    return expr
+
+
+def test_select_chain_picks_each_rows_value():
+    """_select's expression gives every row its own value; a repeated value is tested once (its
+    rows together) and one value alone needs no select."""
+    values = ["1.5", "2.0", "1.5", "7.0", "2.0", "2.0"]
+    expr = _select("i", values)
+    assert [_eval_select(expr, i) for i in range(len(values))] == values
+    assert expr.count("1.5") == 1 and expr.count("2.0") == 1
+    assert _select("i", ["3.0"] * 4) == "3.0"
+
+
+def test_tables_are_constants_and_moving_emitters_are_read_from_the_buffer():
+    s = scene("emitters")                      # emissive sphere, box, quad; a quad and a point light
+    objs = list(s.objects)
+    objs[4] = dataclasses.replace(objs[4], velocity=(0.1, 0.0, 0.0))          # the sphere moves
+    packed = pack_scene(dataclasses.replace(s, objects=tuple(objs)), 0.0)
+    code = scene_tables_glsl(packed)
+    assert f"#define NUM_LIGHTS {packed.num_lights}" in code and f"#define NUM_SUNS {packed.num_suns}" in code
+    sphere_light = int(packed.objects[4]["info"][2])
+    assert f"lights[{sphere_light}].a.x" in code and f"light_select[{sphere_light}].bound.x" in code
+    others = [k for k in range(packed.num_lights) if k != sphere_light]
+    assert not any(f"lights[{k}]" in code for k in others)                 # only the moving one is read
+    assert "materials[" not in code and "objects[" not in code
+    assert "object_light(int i)" in code and f"i == 4) ? {sphere_light}" in code
+    many = scene_tables_glsl(packed, max_rows=1)                           # every table over its limit
+    assert "return materials[i];" in many and "return lights[i];" in many
+
+
+def test_the_path_tracer_compiles_the_scene_tables_and_a_second_pipeline_compiles_nothing(gl_ctx):
+    s = cornell()
+    shaders = ShaderCache(gl_ctx)
+    settings = frame_settings(s.render.__class__(width=32, height=18), denoise="none")
+    first = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders)
+    first.render_frame(0)
+    pt = next(p for p in first.passes if p.name == "pathtrace")
+    source = pt.program(first.frame_context(0)).source
+    files = scene_code(s)
+    assert "#define SCENE_TABLES 1" in source and files[SCENE_TABLES_FILE] in source
+    assert "#define SCENE_CODE 1" in source and files[SCENE_CODE_FILE] in source
+    compiled = shaders.compiled
+    second = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders)
+    second.render_frame(1)
+    assert shaders.compiled == compiled
+    generic = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders,
+                       pass_params={"pathtrace": Pathtrace.Params(scene_code=False)})
+    g_source = next(p for p in generic.passes if p.name == "pathtrace").program(generic.frame_context(0)).source
+    assert "#define SCENE_TABLES" not in g_source and "#define SCENE_CODE" not in g_source
+    for p in (first, second, generic):
+        p.release()

@@ -54,8 +54,19 @@ def emitter_scene(emitters=(), lights=(), sky=None) -> m.Scene:
     return s
 
 
-def params(mode: str) -> dict:
-    return {"pathtrace": Pathtrace.Params(light_selection=mode)}
+def params(mode: str, scene_code: bool = True) -> dict:
+    """The pass's parameters: a selection strategy, the specialized (scene_code) or generic variant."""
+    return {"pathtrace": Pathtrace.Params(light_selection=mode, scene_code=scene_code)}
+
+
+def moving(s: m.Scene, *names) -> m.Scene:
+    """The scene with the named emitters moving (their light records change from frame to frame:
+    the specialized variant reads those from the buffer, tests/test_codegen.py)."""
+    objs = list(s.objects)
+    for k, name in enumerate(names):
+        i = EMITTERS[name]
+        objs[i] = dataclasses.replace(objs[i], velocity=(0.03 * (k + 1), 0.01, -0.02))
+    return dataclasses.replace(s, objects=tuple(objs))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +79,7 @@ class Case:
     jitter: bool = False
     frac: float = 0.99
     mean: float = 1e-3
+    moving: tuple = ()          # emitters that move (rendered at frame 6)
 
 
 CASES = [
@@ -82,19 +94,26 @@ CASES = [
     Case("09-all-uniform", tuple(EMITTERS), ("quad", "point", "sun0", "sun5"), "uniform", 3),
     Case("10-all-none", tuple(EMITTERS), ("quad", "point", "sun0", "sun5"), "none", 3),
     Case("11-all-importance-b4-jitter", tuple(EMITTERS), ("quad", "point", "sun5"), "importance", 4, True),
+    Case("12-moving-sphere-box-importance", ("sphere", "box", "quad"), ("point",), "importance", 3,
+         moving=("sphere", "box")),
+    Case("13-moving-box-uniform", ("box",), (), "uniform", 2, moving=("box",)),
 ]
 
 
+@pytest.mark.parametrize("variant", ["scene_code", "generic"])
 @pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
-def test_gl_matches_oracle_per_pixel(gl_ctx, c):
+def test_gl_matches_oracle_per_pixel(gl_ctx, c, variant):
     """The rule of tests/test_pathtrace.py: a pixel agrees when every channel is within
     1e-3 relative + 1e-4; 99% of the pixels must (measured >= 99.9%, 100% for radiance: paths
     part only where float32 and float64 disagree on a discrete event, e.g. which box face or
     which light a number picks right at a boundary), and the image means of radiance, diffuse and
-    specular within 1e-3 (measured <= 1e-5)."""
-    s = emitter_scene(c.emitters, c.lights)
-    _, gl = render_gl(gl_ctx, s, W, H, bounces=c.bounces, seed=5, jitter=c.jitter, pass_params=params(c.mode))
-    ref = pathtrace(s, W, H, c.bounces, 5, jitter=c.jitter, gbuffer=None if c.jitter else gl,
+    specular within 1e-3 (measured <= 1e-5). Both variants of the pass (the scene's generated
+    code and tables, the generic buffers); moving emitters at frame 6."""
+    s = moving(emitter_scene(c.emitters, c.lights), *c.moving)
+    frame = 6 if c.moving else 0
+    _, gl = render_gl(gl_ctx, s, W, H, bounces=c.bounces, seed=5, jitter=c.jitter, frame=frame,
+                      pass_params=params(c.mode, variant == "scene_code"))
+    ref = pathtrace(s, W, H, c.bounces, 5, jitter=c.jitter, frame=frame, gbuffer=None if c.jitter else gl,
                     light_selection=c.mode)
     for k in ("radiance", "diffuse", "specular"):
         frac = close_fraction(gl[k][..., :3], ref[k], REL, ABS)

@@ -30,7 +30,7 @@ Hit no_hit(float tmax) {
 Surface surface_at(Hit h) {
     Surface s = surface_of_material(h.material);
 #ifdef HAS_TEXTURES
-    int layer = int(materials[h.material].specular_glossy.z) - 1;
+    int layer = int(material_at(h.material).specular_glossy.z) - 1;
     if (layer >= 0) s.albedo *= sample_base_color(layer, h.uv);
 #endif
     return s;

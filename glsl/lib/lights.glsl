@@ -36,7 +36,7 @@ float power_heuristic(float a, float b) {
 // --- light selection ------------------------------------------------------------------------
 
 #ifdef LIGHT_SELECT_IMPORTANCE
-// LIGHT_COUNT = u_num_lights, as a constant: the selection loop unrolls (measured 4% of the pass).
+// LIGHT_COUNT = NUM_LIGHTS, as a constant: the selection loop unrolls (measured 4% of the pass).
 // A bound on the irradiance light i gives at p (normal n), relative to the other lights': its phi
 // over the squared distance to its bounding sphere's centre (at least the radius squared), times
 // the cosine at the emitter (the angle from its normal cone to p, less the angle theta_u that the
@@ -44,9 +44,9 @@ float power_heuristic(float a, float b) {
 // Suns: phi cos(theta_i less the disc's half angle). Angles are differences clamped at 0,
 // cos(max(0, a - b)), from their cosines and sines (2 or 3 square roots in all).
 float light_importance(int i, vec3 p, vec3 n) {
-    LightSelect ls = light_select[i];
+    LightSelect ls = light_select_at(i);
 #ifdef HAS_SUN
-    if (i < u_num_suns) {
+    if (i < NUM_SUNS) {
         float c = dot(n, ls.bound.xyz), sn = sqrt(max(0.0, 1.0 - c * c));
         return max(0.0, ls.phi * (c >= ls.bound.w ? 1.0 : c * ls.bound.w + sn * ls.sin_o));
     }
@@ -82,11 +82,11 @@ float light_select_pmf(int li, vec3 p, vec3 n, float total) {
 #if defined(LIGHT_SELECT_IMPORTANCE)
     return total > 0.0 ? selected_importance[li] / total : 0.0;
 #elif defined(LIGHT_SELECT_POWER)
-    return light_select[li].pmf;
+    return light_select_at(li).pmf;
 #elif defined(LIGHT_SELECT_NONE)
     return 0.0;
 #else
-    return 1.0 / float(u_num_lights);
+    return 1.0 / float(NUM_LIGHTS);
 #endif
 }
 
@@ -121,13 +121,14 @@ int select_light(float u, float coin, vec3 p, vec3 n, out float pmf, out float t
     pmf = 0.0;
     return -1;
 #elif defined(LIGHT_SELECT_POWER)
-    int j = min(int(u * float(u_num_lights)), u_num_lights - 1);
-    int i = coin < light_select[j].prob ? j : light_select[j].alias;
-    pmf = light_select[i].pmf;
+    int j = min(int(u * float(NUM_LIGHTS)), NUM_LIGHTS - 1);
+    LightSelect lj = light_select_at(j);
+    int i = coin < lj.prob ? j : lj.alias;
+    pmf = light_select_at(i).pmf;
     return i;
 #else
-    pmf = 1.0 / float(u_num_lights);
-    return min(int(u * float(u_num_lights)), u_num_lights - 1);
+    pmf = 1.0 / float(NUM_LIGHTS);
+    return NUM_LIGHTS == 1 ? 0 : min(int(u * float(NUM_LIGHTS)), NUM_LIGHTS - 1);   // u < 1: the same
 #endif
 }
 
@@ -166,7 +167,7 @@ vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
 // surface a ray from there met at distance t with outward normal n_light (BSDF hits, MIS).
 // `select_total`: what direct_light returned at (p, n).
 float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t, vec3 n_light) {
-    Light l = lights[li];
+    Light l = light_at(li);
     int kind = l.info.x;
     float pdf = 0.0;
     float cos_l = -dot(wi, n_light);
@@ -204,8 +205,8 @@ float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t
 vec3 escaped_radiance(vec3 rd, float pdf_brdf, vec3 p, vec3 n, float select_total) {
     vec3 L = u_env_radiance;
 #ifdef HAS_SUN
-    for (int i = 0; i < u_num_suns; ++i) {
-        Light l = lights[i];
+    for (int i = 0; i < NUM_SUNS; ++i) {
+        Light l = light_at(i);
         if (l.b.x >= 1.0) continue;                            // delta suns cannot be hit
         if (dot(rd, l.a.xyz) >= l.b.x) {
             float w = pdf_brdf > 0.0 ? power_heuristic(pdf_brdf, light_select_pmf(i, p, n, select_total) / l.b.y) : 1.0;
@@ -228,11 +229,11 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
 #ifdef LIGHT_SELECT_NONE
     return;
 #endif
-    if (u_num_lights == 0) return;
+    if (NUM_LIGHTS == 0) return;
     float select;
     int li = select_light(u.x, v.x, p, n, select, select_total);
     if (li < 0) return;
-    Light l = lights[li];
+    Light l = light_at(li);
     int kind = l.info.x;
     vec3 wi = n;
     float dist = INF;

@@ -66,6 +66,24 @@ uniform int u_num_suns;
 uniform vec3 u_env_radiance;
 uniform float u_scene_eps;     // absolute part of the ray offset, from the scene's extent
 
+// The scene's tables, read through these accessors: material_at(i), light_at(i),
+// light_select_at(i), object_material(object), object_light(object) (-1: not a light), and the
+// counts NUM_LIGHTS and NUM_SUNS. With SCENE_TABLES (the path tracer's specialized variant) they
+// are generated for the scene (mgl_gi/scene/codegen.py): constants, selected by the index, and
+// the counts literals, so that llvmpipe folds what does not vary (a varying-index buffer read is
+// a gather per lane); otherwise they read the buffers above.
+#ifdef SCENE_TABLES
+#include "generated/scene_tables.glsl"
+#else
+Material material_at(int i) { return materials[i]; }
+Light light_at(int i) { return lights[i]; }
+LightSelect light_select_at(int i) { return light_select[i]; }
+int object_material(int object_index) { return objects[object_index].info.y; }
+int object_light(int object_index) { return objects[object_index].info.z; }
+#define NUM_LIGHTS u_num_lights
+#define NUM_SUNS u_num_suns
+#endif
+
 struct Surface {
     vec3 albedo;
     float roughness;
@@ -75,14 +93,14 @@ struct Surface {
 };
 
 Surface surface_of_material(int material_index) {
-    Material m = materials[material_index];
+    Material m = material_at(material_index);
     return Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a,
                    m.specular_glossy.x, m.emission_metallic.rgb);
 }
 
 // The surface of an object's own material (a mesh's parts and textures: surface_at(Hit)).
 Surface surface_of(int object_index) {
-    return surface_of_material(objects[object_index].info.y);
+    return surface_of_material(object_material(object_index));
 }
 
 #ifdef HAS_TEXTURES
