@@ -35,7 +35,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # A worker: one JSON command per line in, one result line out. argv: kind (mgl_gi or mitsuba), checkout.
 _WORKER = r"""
-import json, sys, time
+import json, resource, sys, time
+def cpu_ms():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return (r.ru_utime + r.ru_stime) * 1e3
 kind, tree = sys.argv[1], sys.argv[2]
 sys.path.insert(0, tree)
 import mgl_gi
@@ -56,11 +59,11 @@ for line in sys.stdin:
                                                           cmd["bounces"], 0, 0))
         import drjit as dr
         import mitsuba as mi
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_ms()
         img = mi.render(ms, seed=cmd["round"], spp=cmd["spp"])
         dr.eval(img)
         dr.sync_thread()
-        out = {"ms": (time.perf_counter() - t0) * 1e3, "variant": mi.variant()}
+        out = {"ms": (time.perf_counter() - t0) * 1e3, "variant": mi.variant(), "frame_cpu_ms": cpu_ms() - c0}
     else:
         r = cache.get(key)
         if r is None:
@@ -77,8 +80,9 @@ for line in sys.stdin:
             st = r.pipeline.render_frame(0)
             r.first_frame_ms = (time.perf_counter() - t0) * 1e3
             cache[key] = r
+        c0 = cpu_ms()
         st = r.pipeline.render_frame(0)
-        out = {"ms": st.passes["pathtrace"], "first_frame_ms": r.first_frame_ms}
+        out = {"ms": st.passes["pathtrace"], "first_frame_ms": r.first_frame_ms, "frame_cpu_ms": cpu_ms() - c0}
     if cmd.get("last"):
         r = cache.pop(key)
         if kind != "mitsuba":
@@ -119,6 +123,7 @@ class Side:
 def measure(sides: list[Side], scene: str, size, spp: int, bounces: int, frames: int, warmup: int) -> dict:
     """{side: {"ms": median, "paths_per_s": ..., "runs": [...]}}, the sides interleaved frame by frame."""
     runs = {s.name: [] for s in sides}
+    cpu = {s.name: [] for s in sides}
     extra = {}
     total = warmup + frames
     for f in range(total):
@@ -127,19 +132,19 @@ def measure(sides: list[Side], scene: str, size, spp: int, bounces: int, frames:
                             "last": f == total - 1})
             if f >= warmup:
                 runs[s.name].append(out["ms"])
-            extra.setdefault(s.name, {k: v for k, v in out.items() if k != "ms"})
+                cpu[s.name].append(out["frame_cpu_ms"])
+            extra.setdefault(s.name, {k: v for k, v in out.items() if k not in ("ms", "frame_cpu_ms")})
     pixels = size[0] * size[1] * spp
     return {name: {"ms": statistics.median(ms), "paths_per_s": pixels / (statistics.median(ms) / 1e3), "runs": ms,
-                   **extra[name]} for name, ms in runs.items()}
+                   "frame_cpu_ms": statistics.median(cpu[name]), **extra[name]} for name, ms in runs.items()}
 
 
 def markdown(args, results: dict, names: list[str]) -> str:
     mgl = [n for n in names if n != "mitsuba"]
     lines = [f"Path-trace pass, {args.spp} spp, {args.bounces} bounces, medians of {args.frames} frames (after "
              f"{args.warmup}), sides interleaved frame by frame; M paths/s (ms)", "",
-             "| scene | size | " + " | ".join(names) + " | " +
-             " | ".join(f"{n} / mitsuba" for n in mgl if "mitsuba" in names) +
-             (" | this / baseline |" if "baseline" in names else " |"),
+             "| scene | size | " + " | ".join(names + [f"{n} / mitsuba" for n in mgl if "mitsuba" in names] +
+                                             (["this / baseline"] if "baseline" in names else [])) + " |",
              "|---|---|" + "---:|" * (len(names) + (len(mgl) if "mitsuba" in names else 0) +
                                       (1 if "baseline" in names else 0))]
     for scene, by_size in results.items():
@@ -158,6 +163,10 @@ def markdown(args, results: dict, names: list[str]) -> str:
         for scene, by_size in results.items():
             lines.append(f"| {scene} | " + " | ".join(f"{by_size[large][n]['ms'] / by_size[small][n]['ms']:.1f}"
                                                      for n in names) + " |")
+    lines += ["", "CPU time of the process per frame, ms (mgl_gi: the whole frame, prepass and compose included; "
+              "less sensitive than wall time to other loads on a shared machine): " +
+              ", ".join(f"{scene} {size} {n} {r[n]['frame_cpu_ms']:.0f}" for scene, by_size in results.items()
+                        for size, r in by_size.items() for n in names)]
     first = {n: results[s][sz][n].get("first_frame_ms") for s in results for sz in results[s] for n in mgl}
     if any(v is not None for v in first.values()):
         lines += ["", "First frame (compiles the programs), ms: " +

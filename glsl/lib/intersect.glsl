@@ -52,59 +52,72 @@ vec3 rotate_y(vec3 v, float angle) {
     return vec3(c * v.x + s * v.z, v.y, -s * v.x + c * v.z);
 }
 
+// The closed-form tests below compute their result on every path and combine the conditions at
+// the end, without early returns: on llvmpipe each return or branch becomes mask bookkeeping
+// around all that follows (measured: 15% of the path tracer's time at 720p, issue 10). The out
+// parameters are meaningful only where a test returns true.
 bool hit_sphere(vec3 ro, vec3 rd, vec4 sph, float tmax, out float t, out vec3 n) {
     vec3 oc = ro - sph.xyz;
     float b = dot(oc, rd);
     float c = dot(oc, oc) - sph.w * sph.w;
     float h = b * b - c;
-    if (h < 0.0) return false;
-    h = sqrt(h);
-    t = -b - h;
-    if (t <= 0.0) t = -b + h;
-    if (t <= 0.0 || t >= tmax) return false;
+    float sq = sqrt(h);                  // NaN for h < 0: no hit
+    t = -b - sq <= 0.0 ? -b + sq : -b - sq;   // the near root, else the far one (from inside)
     n = (ro + t * rd - sph.xyz) / sph.w;
-    return true;
+    return !(h < 0.0) && !(t <= 0.0 || t >= tmax);
 }
 
-bool hit_box(vec3 ro, vec3 rd, vec4 a, vec3 half_size, float tmax, out float t, out vec3 n) {
-    vec3 o = rotate_y(ro - a.xyz, -a.w);
-    vec3 d = rotate_y(rd, -a.w);
+// A box rotated about y: its centre, the cosine and sine of its angle, its half size.
+bool hit_box_cs(vec3 ro, vec3 rd, vec3 centre, float cos_a, float sin_a, vec3 half_size, float tmax, out float t,
+                out vec3 n) {
+    vec3 o = ro - centre;
+    o = vec3(cos_a * o.x - sin_a * o.z, o.y, sin_a * o.x + cos_a * o.z);      // rotate_y(o, -angle)
+    vec3 d = vec3(cos_a * rd.x - sin_a * rd.z, rd.y, sin_a * rd.x + cos_a * rd.z);
     vec3 inv = 1.0 / d;
     vec3 t1 = (-half_size - o) * inv;
     vec3 t2 = (half_size - o) * inv;
     vec3 tn = min(t1, t2), tf = max(t1, t2);
     float t_near = max(max(tn.x, tn.y), tn.z);
     float t_far = min(min(tf.x, tf.y), tf.z);
-    if (t_near > t_far || t_far <= 0.0) return false;
-    vec3 nl;
-    if (t_near > 0.0) {
-        t = t_near;
-        nl = t_near == tn.x ? vec3(-sign(d.x), 0, 0) : (t_near == tn.y ? vec3(0, -sign(d.y), 0) : vec3(0, 0, -sign(d.z)));
-    } else {
-        t = t_far;
-        nl = t_far == tf.x ? vec3(sign(d.x), 0, 0) : (t_far == tf.y ? vec3(0, sign(d.y), 0) : vec3(0, 0, sign(d.z)));
-    }
-    if (t >= tmax) return false;
-    n = rotate_y(nl, a.w);
-    return true;
+    bool inside = !(t_near > 0.0);      // the ray starts inside: it leaves through the far slab
+    t = inside ? t_far : t_near;
+    vec3 slabs = inside ? tf : tn;       // the face: the first axis whose slab gives t
+    vec3 sg = inside ? sign(d) : -sign(d);
+    vec3 nl = t == slabs.x ? vec3(sg.x, 0, 0) : (t == slabs.y ? vec3(0, sg.y, 0) : vec3(0, 0, sg.z));
+    n = vec3(cos_a * nl.x + sin_a * nl.z, nl.y, -sin_a * nl.x + cos_a * nl.z);  // rotate_y(nl, angle)
+    return !(t_near > t_far || t_far <= 0.0) && t < tmax;
+}
+
+bool hit_box(vec3 ro, vec3 rd, vec4 a, vec3 half_size, float tmax, out float t, out vec3 n) {
+    return hit_box_cs(ro, rd, a.xyz, cos(a.w), sin(a.w), half_size, tmax, t, n);
 }
 
 bool hit_plane(vec3 ro, vec3 rd, vec3 p0, vec3 pn, float tmax, out float t) {
     float denom = dot(pn, rd);
-    if (abs(denom) < 1e-12) return false;
     t = dot(p0 - ro, pn) / denom;
-    return t > 0.0 && t < tmax;
+    return !(abs(denom) < 1e-12) && t > 0.0 && t < tmax;
 }
 
 bool hit_quad(vec3 ro, vec3 rd, vec3 corner, vec3 e1, vec3 e2, float tmax, out float t, out vec3 n) {
     vec3 nr = cross(e1, e2);
     n = normalize(nr);
-    if (!hit_plane(ro, rd, corner, n, tmax, t)) return false;
+    bool ok = hit_plane(ro, rd, corner, n, tmax, t);
     vec3 w = nr / dot(nr, nr);
     vec3 q = ro + t * rd - corner;
     float alpha = dot(w, cross(q, e2));
     float beta = dot(w, cross(e1, q));
-    return alpha >= 0.0 && alpha <= 1.0 && beta >= 0.0 && beta <= 1.0;
+    return ok && alpha >= 0.0 && alpha <= 1.0 && beta >= 0.0 && beta <= 1.0;
+}
+
+// A quad as the generated code gives it (mgl_gi/scene/codegen.py): its corner, unit normal n and
+// the vectors pa = e2 x w, pb = w x e1 (w = e1 x e2 / |e1 x e2|^2), so that the barycentric
+// alpha = w.(q x e2) and beta = w.(e1 x q) of hit_quad are q.pa and q.pb (q = hit - corner): one
+// dot product each, folded further where the quad is axis-aligned.
+bool hit_quad_planes(vec3 ro, vec3 rd, vec3 corner, vec3 n, vec3 pa, vec3 pb, float tmax, out float t) {
+    bool ok = hit_plane(ro, rd, corner, n, tmax, t);
+    vec3 q = ro + t * rd - corner;
+    float alpha = dot(q, pa), beta = dot(q, pb);
+    return ok && alpha >= 0.0 && alpha <= 1.0 && beta >= 0.0 && beta <= 1.0;
 }
 
 #ifdef SCENE_CODE

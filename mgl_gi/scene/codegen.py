@@ -60,10 +60,20 @@ def _object_test(i: int, rec, moving: bool) -> str | None:
     c3 = f"{src}.c.xyz" if moving else _vec(rec["c"][:3])
     if shape == _SPHERE:
         test = f"hit_sphere(ro, rd, {a4}, h.t, t, n)"
+    elif shape == _BOX and not moving:          # the rotation's cosine and sine as constants
+        angle = float(rec["a"][3])
+        test = f"hit_box_cs(ro, rd, {a3}, {_f(np.cos(angle))}, {_f(np.sin(angle))}, {b3}, h.t, t, n)"
     elif shape == _BOX:
         test = f"hit_box(ro, rd, {a4}, {b3}, h.t, t, n)"
     elif shape == _PLANE:
         return f"    if (hit_plane(ro, rd, {a3}, {b3}, h.t, t)) {{ n = {b3}; HIT_OBJECT({i}, {mat}) }}"
+    elif shape == _QUAD and not moving:         # its normal and barycentric planes as constants
+        e1, e2 = rec["b"][:3].astype(np.float64), rec["c"][:3].astype(np.float64)
+        nr = np.cross(e1, e2)
+        w = nr / nr.dot(nr)
+        unit = nr / np.linalg.norm(nr)
+        return (f"    if (hit_quad_planes(ro, rd, {a3}, {_vec(unit)}, {_vec(np.cross(e2, w))}, {_vec(np.cross(w, e1))}, "
+                f"h.t, t)) {{ n = {_vec(unit)}; HIT_OBJECT({i}, {mat}) }}")
     elif shape == _QUAD:
         test = f"hit_quad(ro, rd, {a3}, {b3}, {c3}, h.t, t, n)"
     else:                                  # an SDF shape (torus, mandelbulb): sphere tracing
