@@ -120,12 +120,15 @@ void shade(ivec2 pixel) {
 #endif
         direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), v, lm, lg,
                      select_total);
-        if (k == 0) { acc_d += lm; acc_g += lg; }
-        else { acc_d += beta_d * (lm + lg); acc_g += beta_g * (lm + lg); }
+        // Selects rather than branches inside the loop (on llvmpipe a branch costs both sides).
+        bool first = k == 0;
+        acc_d += first ? lm : beta_d * (lm + lg);
+        acc_g += first ? lg : beta_g * (lm + lg);
 
         BrdfSample bs = brdf_sample(s, n, wo, rand4(pixel, u_sample, 2u + 2u * uint(k)), pg);
-        if (k == 0) { beta_d = bs.weight_matte; beta_g = bs.weight_glossy; }
-        else { vec3 w = bs.weight_matte + bs.weight_glossy; beta_d *= w; beta_g *= w; }
+        vec3 w_sum = bs.weight_matte + bs.weight_glossy;
+        beta_d = first ? bs.weight_matte : beta_d * w_sum;
+        beta_g = first ? bs.weight_glossy : beta_g * w_sum;
         if (max3(beta_d + beta_g) <= 0.0) break;
 
         vec3 ro = offset_ray(p, ng, bs.wi);
@@ -139,14 +142,12 @@ void shade(ivec2 pixel) {
         }
         Surface s2 = surface_at(next);
         bool front2 = dot(bs.wi, next.normal) < 0.0;
-        if (front2 && max3(s2.emission) > 0.0) {
-            float w = 1.0;
-            int li = object_light(next.object);
-            if (li >= 0 && pdf_b > 0.0) w = power_heuristic(pdf_b, light_hit_pdf(li, p, n, select_total, bs.wi, next.t,
-                                                                         next.normal));
-            acc_d += beta_d * s2.emission * w;
-            acc_g += beta_g * s2.emission * w;
-        }
+        bool lit = front2 && max3(s2.emission) > 0.0;
+        int li = object_light(next.object);
+        float w = li >= 0 && pdf_b > 0.0 ? power_heuristic(pdf_b, light_hit_pdf(li, p, n, select_total, bs.wi, next.t,
+                                                                                next.normal)) : 1.0;
+        acc_d = lit ? acc_d + beta_d * s2.emission * w : acc_d;
+        acc_g = lit ? acc_g + beta_g * s2.emission * w : acc_g;
         p = ro + next.t * bs.wi;
         ng = next.normal;
         n = front2 ? next.normal : -next.normal;

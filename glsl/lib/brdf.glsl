@@ -61,39 +61,38 @@ float glossy_lobe_probability(Surface s, vec3 n, vec3 wo) {
 }
 
 // Both lobes of f for a pair of directions (n faces wo). f_glossy is 0 for a delta lobe.
+// Here and below no early returns: the conditions select the results at the end (on llvmpipe each
+// return is mask bookkeeping around what follows; lib/intersect.glsl).
 void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f_glossy) {
-    f_matte = vec3(0.0);
-    f_glossy = vec3(0.0);
     float nol = dot(n, wi), nov = dot(n, wo);
-    if (nol <= 0.0 || nov <= 0.0) return;
-    vec3 h = normalize(wi + wo);
-    vec3 F = surface_fresnel(s, dot(wo, h));
+    bool ok = !(nol <= 0.0 || nov <= 0.0);
     // The (1 - F)^2 of eq. 3 is taken as (1 - F(n.wi)) (1 - F(n.wo)): equal to it at the
     // mirror direction ws, where eq. 7 factors it out (so demodulation is unchanged), and
     // reciprocal. With F(h.wo) in both places a smooth plastic reflected up to 1.24x the
     // light it received at grazing view (tests/test_physics.py's white furnace of the BRDF).
-    f_matte = (1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov)) * s.albedo * (1.0 - s.metallic) / PI;
+    vec3 fm = (1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov)) * s.albedo * (1.0 - s.metallic) / PI;
+    f_matte = ok ? fm : vec3(0.0);
+    f_glossy = vec3(0.0);
 #ifdef HAS_SPECULAR
-    if (!is_delta(s)) {
-        float a = ggx_alpha(s);
-        f_glossy = F * (ggx_d(dot(n, h), a) * smith_g1(nol, a) * smith_g1(nov, a) / (4.0 * nol * nov));
-    }
+    vec3 h = normalize(wi + wo);
+    vec3 F = surface_fresnel(s, dot(wo, h));
+    float a = ggx_alpha(s);
+    vec3 fg = F * (ggx_d(dot(n, h), a) * smith_g1(nol, a) * smith_g1(nov, a) / (4.0 * nol * nov));
+    f_glossy = ok && !is_delta(s) ? fg : vec3(0.0);
 #endif
 }
 
 // Solid-angle density of the one-sample mixture of the two lobes (the delta lobe excluded).
 float brdf_pdf(Surface s, vec3 n, vec3 wo, vec3 wi, float p_glossy) {
     float nol = dot(n, wi);
-    if (nol <= 0.0) return 0.0;
     float pdf = (1.0 - p_glossy) * nol / PI;                   // eq. 5
 #ifdef HAS_SPECULAR
-    if (!is_delta(s)) {
-        vec3 h = normalize(wi + wo);
-        float a = ggx_alpha(s);
-        pdf += p_glossy * ggx_d(dot(n, h), a) * dot(n, h) / (4.0 * max(dot(wo, h), 1e-8));
-    }
+    vec3 h = normalize(wi + wo);
+    float a = ggx_alpha(s);
+    float pg = p_glossy * ggx_d(dot(n, h), a) * dot(n, h) / (4.0 * max(dot(wo, h), 1e-8));
+    pdf = is_delta(s) ? pdf : pdf + pg;
 #endif
-    return pdf;
+    return nol <= 0.0 ? 0.0 : pdf;
 }
 
 struct BrdfSample {
@@ -104,39 +103,39 @@ struct BrdfSample {
     bool delta;
 };
 
-// u.x picks the lobe, (u.y, u.z) the direction.
+// u.x picks the lobe, (u.y, u.z) the direction. Both lobes' directions are computed and one is
+// selected (no branches); without HAS_SPECULAR (no material has a specular lobe: p_glossy = 0)
+// only the matte one exists.
 BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
     BrdfSample bs;
-    bs.delta = false;
-    bs.weight_matte = vec3(0.0);
-    bs.weight_glossy = vec3(0.0);
-    bs.pdf = 0.0;
     vec3 t, b;
     make_basis(n, t, b);
     float phi = 2.0 * PI * u.y;
-    if (u.x < p_glossy) {
-        if (is_delta(s)) {
-            bs.wi = reflect(-wo, n);
-            bs.delta = true;
-            bs.weight_glossy = surface_fresnel(s, dot(n, wo)) / p_glossy;
-            return bs;
-        }
-        float a = ggx_alpha(s);
-        float cos2 = (1.0 - u.z) / (1.0 + (a * a - 1.0) * u.z);
-        float cos_t = sqrt(cos2), sin_t = sqrt(max(0.0, 1.0 - cos2));
-        vec3 h = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + n * cos_t);
-        bs.wi = 2.0 * dot(wo, h) * h - wo;
-    } else {
-        float sin_t = sqrt(u.z), cos_t = sqrt(max(0.0, 1.0 - u.z));
-        bs.wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + n * cos_t);
-    }
-    float nol = dot(n, bs.wi);
-    if (nol <= 0.0) return bs;           // below the surface: the path ends
-    bs.pdf = brdf_pdf(s, n, wo, bs.wi, p_glossy);
-    if (bs.pdf <= 0.0) return bs;
+    float sin_t = sqrt(u.z), cos_t = sqrt(max(0.0, 1.0 - u.z));
+    vec3 wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + n * cos_t);
+    bool delta = false;
+#ifdef HAS_SPECULAR
+    bool glossy = u.x < p_glossy;
+    delta = glossy && is_delta(s);
+    float a = ggx_alpha(s);
+    float cos2 = (1.0 - u.z) / (1.0 + (a * a - 1.0) * u.z);
+    float gcos = sqrt(cos2), gsin = sqrt(max(0.0, 1.0 - cos2));
+    vec3 h = normalize(t * (gsin * cos(phi)) + b * (gsin * sin(phi)) + n * gcos);
+    wi = delta ? reflect(-wo, n) : (glossy ? 2.0 * dot(wo, h) * h - wo : wi);
+#endif
+    bs.wi = wi;
+    bs.delta = delta;
+    float nol = dot(n, wi);
+    bool up = !(nol <= 0.0);             // below the surface: the path ends
+    float pdf = brdf_pdf(s, n, wo, wi, p_glossy);
     vec3 fm, fg;
-    brdf_eval(s, n, wo, bs.wi, fm, fg);
-    bs.weight_matte = fm * nol / bs.pdf;
-    bs.weight_glossy = fg * nol / bs.pdf;
+    brdf_eval(s, n, wo, wi, fm, fg);
+    bool ok = up && !(pdf <= 0.0);
+    bs.pdf = delta || !up ? 0.0 : pdf;
+    bs.weight_matte = ok && !delta ? fm * nol / pdf : vec3(0.0);
+    bs.weight_glossy = ok && !delta ? fg * nol / pdf : vec3(0.0);
+#ifdef HAS_SPECULAR
+    if (delta) bs.weight_glossy = surface_fresnel(s, dot(n, wo)) / p_glossy;
+#endif
     return bs;
 }

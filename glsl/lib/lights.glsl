@@ -167,11 +167,10 @@ vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
 // surface a ray from there met at distance t with outward normal n_light (BSDF hits, MIS).
 // `select_total`: what direct_light returned at (p, n).
 float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t, vec3 n_light) {
-    Light l = light_at(li);
+    Light l = light_at(max(li, 0));    // no early returns (lib/intersect.glsl): -1 gives 0 at the end
     int kind = l.info.x;
     float pdf = 0.0;
     float cos_l = -dot(wi, n_light);
-    if (cos_l <= 0.0) return 0.0;
 #ifdef HAS_QUAD_LIGHT
     if (kind == LIGHT_QUAD) pdf = t * t / (l.c.w * cos_l);
 #endif
@@ -196,7 +195,7 @@ float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t
 #ifdef HAS_MESH_LIGHT
     if (kind == LIGHT_MESH) pdf = t * t / (l.c.w * cos_l);
 #endif
-    return pdf > 0.0 ? pdf * light_select_pmf(li, p, n, select_total) : 0.0;
+    return li >= 0 && !(cos_l <= 0.0) && pdf > 0.0 ? pdf * light_select_pmf(max(li, 0), p, n, select_total) : 0.0;
 }
 
 // Radiance arriving along an escaping ray from p (normal n; `select_total` from direct_light
@@ -229,11 +228,13 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
 #ifdef LIGHT_SELECT_NONE
     return;
 #endif
-    if (NUM_LIGHTS == 0) return;
+    if (NUM_LIGHTS == 0) return;       // uniform (a literal in the specialized variant)
+    // No early returns below: the sample's validity is `ok`, its contribution selected at the end
+    // (on llvmpipe each return is mask bookkeeping around all that follows; lib/intersect.glsl).
     float select;
     int li = select_light(u.x, v.x, p, n, select, select_total);
-    if (li < 0) return;
-    Light l = light_at(li);
+    bool ok = li >= 0;
+    Light l = light_at(max(li, 0));
     int kind = l.info.x;
     vec3 wi = n;
     float dist = INF;
@@ -256,7 +257,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         vec3 o;
         vec3 w = box_face_weights(l, p, o);
         float total = w.x + w.y + w.z;
-        if (!(total > 0.0)) return;                            // inside the box: nothing faces p
+        ok = ok && total > 0.0;                                // inside the box: nothing faces p
         float target = u.w * total, acc = 0.0;
         int a = -1, last = 0;
         for (int k = 0; k < 3; ++k) {
@@ -298,7 +299,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float d2 = dot(d, d);
         wi = d * inversesqrt(d2);
         float cos_l = -dot(wi, nl);
-        if (cos_l <= 0.0) return;                // one-sided emitter seen from behind
+        ok = ok && !(cos_l <= 0.0);              // one-sided emitter seen from behind
         pdf_light = select * pdf_area * d2 / cos_l;
         Li = l.radiance.rgb / pdf_light;
         // The shadow ray runs from the offset origin to just short of where it meets the
@@ -311,7 +312,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     if (kind == LIGHT_SPHERE) {                  // uniform in the cone the sphere subtends
         vec3 dc = l.a.xyz - p;
         float d2 = dot(dc, dc), r2 = l.a.w * l.a.w;
-        if (d2 <= r2) return;                    // inside: its one-sided surface faces away
+        ok = ok && !(d2 <= r2);                  // inside: its one-sided surface faces away
         float omc = sphere_cone_one_minus_cos(r2, d2);
         float k = u.y * omc;
         float cos_t = 1.0 - k, sin_t = sqrt(max(0.0, k * (2.0 - k)));
@@ -354,13 +355,11 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     }
 #endif
     float nol = dot(n, wi);
-    if (nol <= 0.0) return;
     vec3 fm, fg;
     brdf_eval(s, n, wo, wi, fm, fg);
-    if (max3(fm + fg) <= 0.0) return;
-    if (occluded(offset_ray(p, ng, wi), wi, dist)) return;
-    float w = 1.0;
-    if (pdf_light > 0.0) w = power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy));
-    L_matte = fm * nol * Li * w;
-    L_glossy = fg * nol * Li * w;
+    ok = ok && !(nol <= 0.0) && !(max3(fm + fg) <= 0.0);
+    bool visible = !occluded(offset_ray(p, ng, wi), wi, dist);
+    float w = pdf_light > 0.0 ? power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy)) : 1.0;
+    L_matte = ok && visible ? fm * nol * Li * w : vec3(0.0);
+    L_glossy = ok && visible ? fg * nol * Li * w : vec3(0.0);
 }
