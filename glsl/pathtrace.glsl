@@ -107,8 +107,14 @@ void shade(ivec2 pixel) {
     vec3 kd, ks;
     demodulation_factors(s, n, wo, kd, ks);
 
-    vec3 acc_d = vec3(0.0), acc_g = vec3(0.0);
-    vec3 beta_d = vec3(1.0), beta_g = vec3(1.0);
+    // Without HAS_SPECULAR (no material has a specular lobe) the glossy lobe is 0 everywhere: one
+    // throughput and one sum (beta_d = 1 at the first event, so the first-event split is a product).
+    vec3 acc_d = vec3(0.0), beta_d = vec3(1.0);
+#ifdef HAS_SPECULAR
+    vec3 acc_g = vec3(0.0), beta_g = vec3(1.0);
+#else
+    const vec3 acc_g = vec3(0.0);
+#endif
     for (int k = 0; k < u_bounces; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
@@ -121,15 +127,24 @@ void shade(ivec2 pixel) {
         direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), v, lm, lg,
                      select_total);
         // Selects rather than branches inside the loop (on llvmpipe a branch costs both sides).
+#ifdef HAS_SPECULAR
         bool first = k == 0;
         acc_d += first ? lm : beta_d * (lm + lg);
         acc_g += first ? lg : beta_g * (lm + lg);
+#else
+        acc_d += beta_d * lm;
+#endif
 
         BrdfSample bs = brdf_sample(s, n, wo, rand4(pixel, u_sample, 2u + 2u * uint(k)), pg);
+#ifdef HAS_SPECULAR
         vec3 w_sum = bs.weight_matte + bs.weight_glossy;
         beta_d = first ? bs.weight_matte : beta_d * w_sum;
         beta_g = first ? bs.weight_glossy : beta_g * w_sum;
         if (max3(beta_d + beta_g) <= 0.0) break;
+#else
+        beta_d *= bs.weight_matte;
+        if (max3(beta_d) <= 0.0) break;
+#endif
 
         vec3 ro = offset_ray(p, ng, bs.wi);
         Hit next = trace_scene(ro, bs.wi, INF, false);
@@ -137,7 +152,9 @@ void shade(ivec2 pixel) {
         if (next.object < 0) {
             vec3 le = escaped_radiance(bs.wi, pdf_b, p, n, select_total);
             acc_d += beta_d * le;
+#ifdef HAS_SPECULAR
             acc_g += beta_g * le;
+#endif
             break;
         }
         Surface s2 = surface_at(next);
@@ -147,7 +164,9 @@ void shade(ivec2 pixel) {
         float w = li >= 0 && pdf_b > 0.0 ? power_heuristic(pdf_b, light_hit_pdf(li, p, n, select_total, bs.wi, next.t,
                                                                                 next.normal)) : 1.0;
         acc_d = lit ? acc_d + beta_d * s2.emission * w : acc_d;
+#ifdef HAS_SPECULAR
         acc_g = lit ? acc_g + beta_g * s2.emission * w : acc_g;
+#endif
         p = ro + next.t * bs.wi;
         ng = next.normal;
         n = front2 ? next.normal : -next.normal;

@@ -19,7 +19,11 @@ vec3 fresnel_schlick(vec3 f0, float cos_theta) {
 // light of a white "Lambert" surface at grazing angles (and breaks the furnace test).
 bool has_specular_lobe(Surface s) { return s.specular > 0.0 || s.metallic > 0.0; }
 vec3 surface_fresnel(Surface s, float cos_theta) {
+#ifdef HAS_SPECULAR
     return has_specular_lobe(s) ? fresnel_schlick(surface_f0(s), cos_theta) : vec3(0.0);
+#else
+    return vec3(0.0);         // no material of the scene has a specular lobe
+#endif
 }
 float ggx_alpha(Surface s) { return s.roughness * s.roughness; }
 bool is_delta(Surface s) { return ggx_alpha(s) < DELTA_ALPHA; }
