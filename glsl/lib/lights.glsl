@@ -74,13 +74,21 @@ float light_importance(int i, vec3 p, vec3 n) {
 
 // Each light's importance at the last point select_light ran at (this invocation's own copy).
 float selected_importance[LIGHT_COUNT];
+
+// selected_importance[li], li varying: a select per light (constant indices: registers, where a
+// varying index into a local array is a gather from memory on llvmpipe).
+float selected_importance_of(int li) {
+    float w = 0.0;
+    for (int i = 0; i < LIGHT_COUNT; ++i) w = i == li ? selected_importance[i] : w;
+    return w;
+}
 #endif
 
 // The probability that NEE at p (normal n) picks light li. `total`: the sum of the importance
 // of all lights at (p, n), as select_light returned it there (importance selection only).
 float light_select_pmf(int li, vec3 p, vec3 n, float total) {
 #if defined(LIGHT_SELECT_IMPORTANCE)
-    return total > 0.0 ? selected_importance[li] / total : 0.0;
+    return total > 0.0 ? selected_importance_of(li) / total : 0.0;
 #elif defined(LIGHT_SELECT_POWER)
     return light_select_at(li).pmf;
 #elif defined(LIGHT_SELECT_NONE)
@@ -100,20 +108,17 @@ int select_light(float u, float coin, vec3 p, vec3 n, out float pmf, out float t
 #if defined(LIGHT_SELECT_IMPORTANCE)
     int chosen = -1;
     float w_chosen = 0.0;
-    for (int i = 0; i < LIGHT_COUNT; ++i) {
+    for (int i = 0; i < LIGHT_COUNT; ++i) {     // unrolled; selects, no branches
         float w = light_importance(i, p, n);
         selected_importance[i] = w;
-        if (w > 0.0) {
-            total += w;
-            float q = w / total;
-            if (u < q) {
-                chosen = i;
-                w_chosen = w;
-                u = u / q;
-            } else {
-                u = min((u - q) / (1.0 - q), 0.99999994);
-            }
-        }
+        bool counts = w > 0.0;
+        float running = total + w;
+        float q = w / running;
+        bool take = counts && u < q;
+        chosen = take ? i : chosen;
+        w_chosen = take ? w : w_chosen;
+        u = counts ? (take ? u / q : min((u - q) / (1.0 - q), 0.99999994)) : u;
+        total = counts ? running : total;
     }
     pmf = chosen >= 0 ? w_chosen / total : 0.0;
     return chosen;
@@ -188,8 +193,10 @@ float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t
         vec3 nl = abs(rotate_y(n_light, -l.a.w));
         int a = nl.x >= nl.y && nl.x >= nl.z ? 0 : (nl.y >= nl.z ? 1 : 2);
         float total = w.x + w.y + w.z;
-        float area = 4.0 * l.b[(a + 1) % 3] * l.b[(a + 2) % 3];
-        pdf = total > 0.0 ? w[a] / total * t * t / (area * cos_l) : 0.0;
+        vec3 h = l.b.xyz;            // selects on the axis (no varying index into a vector)
+        float area = a == 0 ? 4.0 * h.y * h.z : (a == 1 ? 4.0 * h.z * h.x : 4.0 * h.x * h.y);
+        float w_a = a == 0 ? w.x : (a == 1 ? w.y : w.z);
+        pdf = total > 0.0 ? w_a / total * t * t / (area * cos_l) : 0.0;
     }
 #endif
 #ifdef HAS_MESH_LIGHT
@@ -258,28 +265,25 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         vec3 w = box_face_weights(l, p, o);
         float total = w.x + w.y + w.z;
         ok = ok && total > 0.0;                                // inside the box: nothing faces p
-        float target = u.w * total, acc = 0.0;
-        int a = -1, last = 0;
-        for (int k = 0; k < 3; ++k) {
-            acc += w[k];
-            if (w[k] > 0.0) {
-                if (a < 0 && target < acc) a = k;
-                last = k;
-            }
-        }
-        if (a < 0) a = last;
-        int b = (a + 1) % 3, c = (a + 2) % 3;
+        // The face a: the first facing one whose running sum of weights exceeds u.w * total (else
+        // the last facing one); as selects on the three axes (a varying index into a vector is a
+        // gather on llvmpipe).
+        float target = u.w * total;
+        float acc1 = w.x + w.y, acc2 = acc1 + w.z;
+        int last = w.z > 0.0 ? 2 : (w.y > 0.0 ? 1 : 0);
+        int a = w.x > 0.0 && target < w.x ? 0 : (w.y > 0.0 && target < acc1 ? 1 : (w.z > 0.0 && target < acc2 ? 2 : last));
         vec3 h = l.b.xyz;
-        float side = o[a] > 0.0 ? 1.0 : -1.0;
-        vec3 local = vec3(0.0), axis = vec3(0.0);
-        local[a] = side * h[a];
-        local[b] = (2.0 * u.y - 1.0) * h[b];
-        local[c] = (2.0 * u.z - 1.0) * h[c];
-        axis[a] = side;
+        float side = (a == 0 ? o.x : (a == 1 ? o.y : o.z)) > 0.0 ? 1.0 : -1.0;
+        float ub = (2.0 * u.y - 1.0), uc = (2.0 * u.z - 1.0);    // along the axes a + 1 and a + 2 (mod 3)
+        vec3 local = a == 0 ? vec3(side * h.x, ub * h.y, uc * h.z)
+                            : (a == 1 ? vec3(uc * h.x, side * h.y, ub * h.z) : vec3(ub * h.x, uc * h.y, side * h.z));
+        vec3 axis = a == 0 ? vec3(side, 0.0, 0.0) : (a == 1 ? vec3(0.0, side, 0.0) : vec3(0.0, 0.0, side));
+        float face_area = a == 0 ? 4.0 * h.y * h.z : (a == 1 ? 4.0 * h.z * h.x : 4.0 * h.x * h.y);
+        float w_a = a == 0 ? w.x : (a == 1 ? w.y : w.z);
         on_area = true;
         y = l.a.xyz + rotate_y(local, l.a.w);
         nl = rotate_y(axis, l.a.w);
-        pdf_area = w[a] / total / (4.0 * h[b] * h[c]);
+        pdf_area = w_a / total / face_area;
     }
 #endif
 #ifdef HAS_MESH_LIGHT
