@@ -152,8 +152,12 @@ float sphere_cone_one_minus_cos(float r2, float d2) {
 // The faces of box light l turned towards p, weighted by their solid angle as a small face would
 // subtend it: area (|o_a| - h_a) / d^3, o = p in the box's frame, d the distance to the face's
 // centre; 0 for faces turned away. `o` returns p in the box's frame.
+// A box light's frame: its rotation about y by the cosine and sine in its record (no cos/sin here).
+vec3 box_light_to_local(Light l, vec3 v) { return vec3(l.c.x * v.x - l.c.y * v.z, v.y, l.c.y * v.x + l.c.x * v.z); }
+vec3 box_light_to_world(Light l, vec3 v) { return vec3(l.c.x * v.x + l.c.y * v.z, v.y, -l.c.y * v.x + l.c.x * v.z); }
+
 vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
-    o = rotate_y(p - l.a.xyz, -l.a.w);
+    o = box_light_to_local(l, p - l.a.xyz);
     vec3 h = l.b.xyz;
     vec3 w;
     for (int k = 0; k < 3; ++k) {
@@ -190,7 +194,7 @@ float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t
     if (kind == LIGHT_BOX) {
         vec3 o;
         vec3 w = box_face_weights(l, p, o);
-        vec3 nl = abs(rotate_y(n_light, -l.a.w));
+        vec3 nl = abs(box_light_to_local(l, n_light));
         int a = nl.x >= nl.y && nl.x >= nl.z ? 0 : (nl.y >= nl.z ? 1 : 2);
         float total = w.x + w.y + w.z;
         vec3 h = l.b.xyz;            // selects on the axis (no varying index into a vector)
@@ -281,8 +285,8 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float face_area = a == 0 ? 4.0 * h.y * h.z : (a == 1 ? 4.0 * h.z * h.x : 4.0 * h.x * h.y);
         float w_a = a == 0 ? w.x : (a == 1 ? w.y : w.z);
         on_area = true;
-        y = l.a.xyz + rotate_y(local, l.a.w);
-        nl = rotate_y(axis, l.a.w);
+        y = l.a.xyz + box_light_to_world(l, local);
+        nl = box_light_to_world(l, axis);
         pdf_area = w_a / total / face_area;
     }
 #endif

@@ -39,7 +39,7 @@ struct Light {
     vec4 a;            // quad: corner | point: position | sun: unit direction towards the light
                        // sphere: centre, radius | box: centre, rotate_y | mesh: translation at this frame
     vec4 b;            // quad: edge1 | sun: cos of the half angle (x), solid angle (y) | box: half size
-    vec4 c;            // quad: edge2, area (w) | mesh: area (w)
+    vec4 c;            // quad: edge2, area (w) | box: cos and sin of rotate_y (xy) | mesh: area (w)
     vec4 radiance;     // emitters: radiance | point: intensity | sun: irradiance (delta) or disc radiance
 };
 

@@ -431,6 +431,8 @@ def _pack_lights(scene: m.Scene, frame: float, objects, materials, n_file_materi
         elif isinstance(o, m.Box):
             rec["info"] = (LIGHT_BOX, idx, 0, 0)
             rec["a"], rec["b"] = a, objects[idx]["b"]
+            angle = float(a[3])
+            rec["c"][:2] = (math.cos(angle), math.sin(angle))      # the rotation as lib/lights.glsl applies it
             sx, sy, sz = o.size
             surface = 2.0 * (sx * sy + sy * sz + sz * sx)
             sel["bound"] = (*a[:3], 0.5 * math.sqrt(sx * sx + sy * sy + sz * sz))
