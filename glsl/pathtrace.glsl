@@ -1,4 +1,4 @@
-// Stage 2, path trace: one sample per pixel per dispatch, `u_bounces` scattering events,
+// Stage 2, path trace: u_samples samples per pixel per dispatch, `u_bounces` scattering events,
 // next-event estimation with MIS over every emitter (lib/lights.glsl), the factored BRDF (eq. 3)
 // sampled per lobe (eq. 5, GGX).
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
@@ -6,7 +6,8 @@
 // `radiance` is the full estimate, remodulated per sample (WRITE_RADIANCE: where it is read).
 // Variants: PRIMARY_FROM_GBUFFER starts from the prepass (pixel centres); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).
-// Sample s > 0 of a frame is averaged into the buffers (running mean; ACCUMULATE).
+// A dispatch adds samples u_sample .. u_sample + u_samples - 1 of the frame: the first writes their
+// mean, a later one (ACCUMULATE: more samples than one dispatch takes) blends its mean in.
 #include "lib/lights.glsl"
 #include "lib/camera.glsl"
 #include "lib/rng.glsl"
@@ -14,7 +15,8 @@
 #include "lib/outputs.glsl"
 
 uniform int u_bounces;
-uniform uint u_sample;
+uniform uint u_sample;         // the frame's first sample in this dispatch
+uniform int u_samples;         // how many this dispatch adds (the pass's SAMPLES_PER_DISPATCH at most)
 
 #ifdef PRIMARY_FROM_GBUFFER
 #ifdef HAS_MESH
@@ -26,7 +28,7 @@ uniform sampler2D u_material_id;   // a mesh part's material (the prepass's hit)
 vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
 
 #ifdef ACCUMULATE
-// Samples 1, 2, ... of a frame: read-modify-write images (the running mean).
+// A later dispatch of the frame's samples: read-modify-write images (the running mean).
 layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
 layout(RADIANCE_FORMAT) uniform image2D img_specular;
 layout(RADIANCE_FORMAT) uniform image2D img_emission;
@@ -36,17 +38,17 @@ layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 
 // A macro, as images cannot be passed to functions with their format qualifier.
 #define accumulate(name, pixel, value) { \
-        vec3 v_ = mix(imageLoad(img_##name, pixel).rgb, finite_or_zero(value), 1.0 / float(u_sample + 1u)); \
+        vec3 v_ = mix(imageLoad(img_##name, pixel).rgb, value, float(u_samples) / float(u_sample + uint(u_samples))); \
         imageStore(img_##name, pixel, vec4(v_, 1.0)); }
 #else
-// Sample 0: plain outputs (lib/outputs.glsl: colour attachments on the fragment entry).
+// The first dispatch: plain outputs (lib/outputs.glsl: colour attachments on the fragment entry).
 OUTPUT(RADIANCE_FORMAT, diffuse)
 OUTPUT(RADIANCE_FORMAT, specular)
 OUTPUT(RADIANCE_FORMAT, emission)
 #ifdef WRITE_RADIANCE
 OUTPUT(RADIANCE_FORMAT, radiance)
 #endif
-#define accumulate(name, pixel, value) STORE(name, pixel, vec4(finite_or_zero(value), 1.0))
+#define accumulate(name, pixel, value) STORE(name, pixel, vec4(value, 1.0))
 #endif
 
 vec3 demodulate(vec3 v, vec3 factor) {
@@ -54,9 +56,11 @@ vec3 demodulate(vec3 v, vec3 factor) {
                 factor.b > 1e-8 ? v.b / factor.b : 0.0);
 }
 
-void shade(ivec2 pixel) {
+// One sample of the pixel: its four estimates (not demodulated: radiance; demodulated: the rest).
+void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 out_specular, out vec3 out_emission,
+                 out vec3 out_radiance) {
 #ifdef JITTER
-    vec2 film = vec2(pixel) + rand4(pixel, u_sample, 0u).xy;
+    vec2 film = vec2(pixel) + rand4(pixel, sample_index, 0u).xy;
 #else
     vec2 film = vec2(pixel) + 0.5;
 #endif
@@ -82,12 +86,10 @@ void shade(ivec2 pixel) {
 #endif
     if (obj < 0) {
         vec3 sky = escaped_radiance(rd, 0.0, u_cam_pos, -rd, 0.0);
-        accumulate(diffuse, pixel, vec3(0.0));
-        accumulate(specular, pixel, vec3(0.0));
-        accumulate(emission, pixel, sky);
-#ifdef WRITE_RADIANCE
-        accumulate(radiance, pixel, sky);
-#endif
+        out_diffuse = vec3(0.0);
+        out_specular = vec3(0.0);
+        out_emission = sky;
+        out_radiance = sky;
         return;
     }
 #ifdef PRIMARY_FROM_GBUFFER
@@ -120,11 +122,11 @@ void shade(ivec2 pixel) {
         vec3 lm, lg;
         float select_total;    // light selection at (p, n), for the MIS weights of this vertex's BSDF ray
 #if defined(LIGHT_SELECT_POWER) || defined(HAS_MESH_LIGHT)
-        vec4 v = rand4(pixel, u_sample, 33u + uint(k));       // the extra light stream (lib/rng.glsl)
+        vec4 v = rand4(pixel, sample_index, 33u + uint(k));       // the extra light stream (lib/rng.glsl)
 #else
         vec4 v = vec4(0.0);
 #endif
-        direct_light(s, p, n, ng, wo, pg, rand4(pixel, u_sample, 1u + 2u * uint(k)), v, lm, lg,
+        direct_light(s, p, n, ng, wo, pg, rand4(pixel, sample_index, 1u + 2u * uint(k)), v, lm, lg,
                      select_total);
         // Selects rather than branches inside the loop (on llvmpipe a branch costs both sides).
 #ifdef HAS_SPECULAR
@@ -135,7 +137,7 @@ void shade(ivec2 pixel) {
         acc_d += beta_d * lm;
 #endif
 
-        BrdfSample bs = brdf_sample(s, n, wo, rand4(pixel, u_sample, 2u + 2u * uint(k)), pg);
+        BrdfSample bs = brdf_sample(s, n, wo, rand4(pixel, sample_index, 2u + 2u * uint(k)), pg);
 #ifdef HAS_SPECULAR
         vec3 w_sum = bs.weight_matte + bs.weight_glossy;
         beta_d = first ? bs.weight_matte : beta_d * w_sum;
@@ -176,11 +178,36 @@ void shade(ivec2 pixel) {
         wo = -bs.wi;
         s = s2;
     }
-    accumulate(diffuse, pixel, demodulate(acc_d, kd));
-    accumulate(specular, pixel, demodulate(acc_g, ks));
-    accumulate(emission, pixel, emission);
+    out_diffuse = demodulate(acc_d, kd);
+    out_specular = demodulate(acc_g, ks);
+    out_emission = emission;
+    out_radiance = emission + acc_d + acc_g;
+}
+
+// This dispatch's samples of the pixel, each estimate's non-finite samples taken as 0, averaged
+// and written once (the first dispatch) or blended into the frame's mean so far (ACCUMULATE).
+// SAMPLE_LOOP: more than one sample in this dispatch (one sample alone compiles without the loop:
+// on llvmpipe the loop around the path's own loop cost 20% at 1 spp).
+void shade(ivec2 pixel) {
+    vec3 sum_d = vec3(0.0), sum_s = vec3(0.0), sum_e = vec3(0.0), sum_r = vec3(0.0);
+#ifdef SAMPLE_LOOP
+    for (int i = 0; i < u_samples; ++i) {
+#else
+    { int i = 0;
+#endif
+        vec3 d, sp, e, r;
+        path_sample(pixel, u_sample + uint(i), d, sp, e, r);
+        sum_d += finite_or_zero(d);
+        sum_s += finite_or_zero(sp);
+        sum_e += finite_or_zero(e);
+        sum_r += finite_or_zero(r);
+    }
+    float n = float(u_samples);
+    accumulate(diffuse, pixel, sum_d / n);
+    accumulate(specular, pixel, sum_s / n);
+    accumulate(emission, pixel, sum_e / n);
 #ifdef WRITE_RADIANCE
-    accumulate(radiance, pixel, emission + acc_d + acc_g);
+    accumulate(radiance, pixel, sum_r / n);
 #endif
 }
 

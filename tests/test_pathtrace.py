@@ -109,6 +109,9 @@ CASES = [
     # corner edges (16 of 2304) pick the other wall on float rounding (test_prepass), and
     # their paths part: 98%.
     Case("23-cornell-b4-own-gbuffer", "cornell", 4, frac=0.98, own_gbuffer=True),
+    # More samples than one dispatch takes (passes/pathtrace.SAMPLES_PER_DISPATCH = 16): the second
+    # dispatch blends its 4 samples' mean into the first one's 16 (ACCUMULATE).
+    Case("24-cornell-b2-jitter-spp20", "cornell", 2, jitter=True, spp=20),
 ]
 
 

@@ -1,4 +1,5 @@
-"""Stage 2: 1 spp path tracing per dispatch (glsl/pathtrace.glsl; oracle: oracle/pathtrace.py)."""
+"""Stage 2: path tracing, up to SAMPLES_PER_DISPATCH samples per pixel per dispatch (glsl/pathtrace.glsl;
+oracle: oracle/pathtrace.py)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -20,6 +21,11 @@ RADIANCE = (
 FULL_ESTIMATE = BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True)
 
 GOLDEN = 0x9E3779B9
+# Samples one dispatch loops over (the shader averages them and writes once). More samples take
+# more dispatches, each blending its mean into the buffers: a read-modify-write per 16 samples
+# instead of per sample (an imageStore costs ~6x a colour attachment on llvmpipe), and short
+# enough dispatches for a GPU's watchdog and for the progress bar (called per dispatch).
+SAMPLES_PER_DISPATCH = 16
 
 
 def seed_hash(seed: int) -> int:
@@ -69,13 +75,19 @@ class Pathtrace(RenderPass):
         s = fc.settings
         r = self.reflection(fc)
         writes = [n for n in r.writes if n in fc.buffers]
-        for sample in range(s.spp):           # sample 0 writes, the others accumulate (read back)
-            extra = {"ACCUMULATE": 1} if sample else {}
+        done = 0
+        while done < s.spp:           # the first dispatch writes, a later one blends in (read back)
+            n = min(SAMPLES_PER_DISPATCH, s.spp - done)
+            extra = {"ACCUMULATE": 1} if done else {}
+            if n > 1:
+                extra["SAMPLE_LOOP"] = 1
             if FULL_ESTIMATE.name in writes:
                 extra["WRITE_RADIANCE"] = 1
             self.scene_call(fc, extra=extra).read(*r.reads).write(*writes).uniforms(
-                u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
+                u_bounces=s.bounces, u_sample=done, u_samples=n, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
+            done += n
             if fc.progress is not None:
                 fc.ctx.finish()
-                fc.progress()
+                for _ in range(n):
+                    fc.progress()
