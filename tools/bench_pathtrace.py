@@ -17,7 +17,8 @@ alternates), so the load of a shared machine hits them alike. Per frame, mgl_gi'
 the `pathtrace` pass's ms (the pipeline's own timing: glFinish-bracketed CPU time on
 llvmpipe, timer queries on a GPU; a Renderer at `spp`, denoise none, `aovs=()`: the beauty
 alone) and Mitsuba's the `mi.render` call alone (evaluated and synchronized), after --warmup
-frames (shader compilation, JIT). Every side renders frame 0's camera, every frame. Reported: medians over --frames,
+frames (shader compilation, JIT; Mesa's shader disk cache is off in the workers, so the first frame
+compiles for real). Every side renders frame 0's camera, every frame. Reported: medians over --frames,
 paths per second (pixels x spp / time), mgl_gi / Mitsuba, this / baseline, and the cost ratio
 of the largest size to the smallest beside the pixel ratio. Writes results.json and results.md.
 """
@@ -79,10 +80,12 @@ for line in sys.stdin:
                 r = mgl_gi.Renderer(scene, **kw)
             st = r.pipeline.render_frame(0)
             r.first_frame_ms = (time.perf_counter() - t0) * 1e3
+            r.first_pass_ms = st.passes["pathtrace"]       # its programs compiled (GLSL, then llvmpipe's JIT)
             cache[key] = r
         c0 = cpu_ms()
         st = r.pipeline.render_frame(0)
-        out = {"ms": st.passes["pathtrace"], "first_frame_ms": r.first_frame_ms, "frame_cpu_ms": cpu_ms() - c0}
+        out = {"ms": st.passes["pathtrace"], "first_frame_ms": r.first_frame_ms, "first_pass_ms": r.first_pass_ms,
+               "frame_cpu_ms": cpu_ms() - c0}
     if cmd.get("last"):
         r = cache.pop(key)
         if kind != "mitsuba":
@@ -100,6 +103,7 @@ class Side:
         self.name, self.kind, self.tree, self.pass_params = name, kind, tree, pass_params
         env = dict(os.environ)
         env.pop("PYTHONPATH", None)
+        env["MESA_SHADER_CACHE_DISABLE"] = "true"   # compile times without Mesa's disk cache of earlier runs
         self.proc = subprocess.Popen([sys.executable, "-c", _WORKER, kind, str(tree)], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, text=True, env=env, cwd=str(tree))
 
@@ -167,11 +171,12 @@ def markdown(args, results: dict, names: list[str]) -> str:
               "less sensitive than wall time to other loads on a shared machine): " +
               ", ".join(f"{scene} {size} {n} {r[n]['frame_cpu_ms']:.0f}" for scene, by_size in results.items()
                         for size, r in by_size.items() for n in names)]
-    first = {n: results[s][sz][n].get("first_frame_ms") for s in results for sz in results[s] for n in mgl}
-    if any(v is not None for v in first.values()):
-        lines += ["", "First frame (compiles the programs), ms: " +
-                  ", ".join(f"{scene} {size} {n} {r[n]['first_frame_ms']:.0f}" for scene, by_size in results.items()
-                            for size, r in by_size.items() for n in mgl if r[n].get("first_frame_ms"))]
+    if mgl:
+        lines += ["", "Compile time: the first frame's path-trace pass (its program compiled: GLSL, then "
+                  "llvmpipe's JIT at the first draw) less the median pass, ms; the whole first frame in brackets: " +
+                  ", ".join(f"{scene} {size} {n} {r[n]['first_pass_ms'] - r[n]['ms']:.0f} "
+                            f"({r[n]['first_frame_ms']:.0f})" for scene, by_size in results.items()
+                            for size, r in by_size.items() for n in mgl if r[n].get("first_pass_ms") is not None)]
     return "\n".join(lines) + "\n"
 
 

@@ -310,11 +310,6 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         ok = ok && !(cos_l <= 0.0);              // one-sided emitter seen from behind
         pdf_light = select * pdf_area * d2 / cos_l;
         Li = l.radiance.rgb / pdf_light;
-        // The shadow ray runs from the offset origin to just short of where it meets the
-        // light's plane from there: measured from p, the offset could carry it past a near or
-        // grazing light, which then shadowed itself.
-        vec3 ro = offset_ray(p, ng, wi);
-        dist = dot(y - ro, nl) / dot(wi, nl) * (1.0 - 1e-4);
     }
 #ifdef HAS_SPHERE_LIGHT
     if (kind == LIGHT_SPHERE) {                  // uniform in the cone the sphere subtends
@@ -330,9 +325,6 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + axis * cos_t);
         pdf_light = select / (2.0 * PI * omc);
         Li = l.radiance.rgb / pdf_light;
-        vec3 oc = offset_ray(p, ng, wi) - l.a.xyz;  // to just short of the sphere, from the offset origin
-        float bb = dot(oc, wi);
-        dist = (-bb - sqrt(max(0.0, bb * bb - (dot(oc, oc) - r2)))) * (1.0 - 1e-4);
     }
 #endif
 #ifdef HAS_POINT_LIGHT
@@ -362,11 +354,24 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         }
     }
 #endif
+    // The shadow ray, from the offset origin (computed once, here, for every kind): to an area
+    // light, up to just short of where it meets the light's plane from there (measured from p,
+    // the offset could carry it past a near or grazing light, which then shadowed itself); to a
+    // sphere, just short of the sphere.
+    vec3 ro = offset_ray(p, ng, wi);
+    if (on_area) dist = dot(y - ro, nl) / dot(wi, nl) * (1.0 - 1e-4);
+#ifdef HAS_SPHERE_LIGHT
+    if (kind == LIGHT_SPHERE) {
+        vec3 oc = ro - l.a.xyz;
+        float bb = dot(oc, wi);
+        dist = (-bb - sqrt(max(0.0, bb * bb - (dot(oc, oc) - l.a.w * l.a.w)))) * (1.0 - 1e-4);
+    }
+#endif
     float nol = dot(n, wi);
     vec3 fm, fg;
     brdf_eval(s, n, wo, wi, fm, fg);
     ok = ok && !(nol <= 0.0) && !(max3(fm + fg) <= 0.0);
-    bool visible = !occluded(offset_ray(p, ng, wi), wi, dist);
+    bool visible = !occluded(ro, wi, dist);
     float w = pdf_light > 0.0 ? power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy)) : 1.0;
     L_matte = ok && visible ? fm * nol * Li * w : vec3(0.0);
     L_glossy = ok && visible ? fg * nol * Li * w : vec3(0.0);
