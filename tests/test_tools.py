@@ -142,3 +142,38 @@ def test_bench_pathtrace_ab_runs(tmp_path):
                           tmp_path=tmp_path)
     (row,) = res["rows"]
     assert row["ms"] > 0 and row["baseline_ms"] > 0 and row["ratio"] > 0 and row["light_selection"] == "uniform"
+
+
+def test_bench_pathtrace_runs(tmp_path):
+    """Both scenes' rows, this checkout against itself as the baseline and its generic variant
+    (Mitsuba only where DRJIT_LIBLLVM_PATH is set: --no-mitsuba here), paths/s from the pass's ms."""
+    res = _run("bench_pathtrace.py", "--sizes", "16x9", "24x12", "--frames", "2", "--warmup", "1", "--no-mitsuba",
+               "--variants", "--baseline", str(ROOT), tmp_path=tmp_path)
+    assert res["sides"] == ["this", "generic", "baseline"] and res["spp"] == 1 and res["bounces"] == 4
+    assert set(res["results"]) == {"cornell", "paper_room"}
+    for scene in res["results"].values():
+        assert set(scene) == {"16x9", "24x12"}
+        for size, row in scene.items():
+            w, h = map(int, size.split("x"))
+            for side in res["sides"]:
+                r = row[side]
+                assert r["ms"] > 0 and abs(r["paths_per_s"] - w * h / (r["ms"] / 1e3)) <= 1e-6 * r["paths_per_s"]
+                assert r["first_pass_ms"] > 0 and r["frame_cpu_ms"] >= 0
+    md = (tmp_path / "results.md").read_text()
+    assert "this / baseline" in md and "Cost ratio 16x9 -> 24x12" in md and "Compile time" in md
+
+
+def test_probe_pathtrace_kernel_runs():
+    """The lean kernel's variants render the same image as the constants variant (its mean to the 4
+    decimals printed: the same estimator, the same random numbers), but rng3, which draws other
+    numbers (within 20% on these 576 pixels: 1.0015 at 1280x720), beside the pass."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_pathtrace_kernel.py"), "--size", "32x18",
+                           "--rounds", "1"], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = {line.split("|")[1].strip(): line.split("|")[2:] for line in proc.stdout.splitlines()
+            if line.startswith("| ") and not line.startswith("| kernel")}
+    assert set(rows) == {"lean", "lean3", "lean_compute", "lean_ssbo", "lean_rng3", "mgl_gi pathtrace"}
+    for name in ("lean3", "lean_compute", "lean_ssbo"):
+        assert float(rows[name][3]) == 1.0, name        # the same image as the constants variant
+    assert abs(float(rows["lean_rng3"][3]) - 1.0) < 0.2
