@@ -190,9 +190,11 @@ def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> st
     lines += _table("LightSelect", "light_select_at", "light_select", select,
                     [("bound", "f"), ("cone", "f"), ("sin_o", "f"), ("phi", "f"), ("pmf", "f"), ("prob", "f"),
                      ("alias", "i"), ("pad", "i*")], moving_light, max_rows)
-    info = packed.objects["info"][:n_obj]
-    lines.append("int object_material(int i) { return " + _select("i", [str(int(v[1])) for v in info]) + "; }")
-    lines.append("int object_light(int i) { return " + _select("i", [str(int(v[2])) for v in info]) + "; }")
+    info = packed.objects["info"][:n_obj]              # an empty scene: no object to ask about
+    lines.append("int object_material(int i) { return " + (_select("i", [str(int(v[1])) for v in info]) if n_obj else "0")
+                 + "; }")
+    lines.append("int object_light(int i) { return " + (_select("i", [str(int(v[2])) for v in info]) if n_obj else "-1")
+                 + "; }")
     return "\n".join(lines) + "\n"
 
 
