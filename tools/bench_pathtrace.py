@@ -12,9 +12,9 @@ Every side is its own process (one GL context or one Mitsuba each): this checkou
 (an earlier checkout), with --variants this checkout's generic variant (Pathtrace.Params
 scene_code=False), and Mitsuba 3 (`llvm_ad_rgb`; the scene converted by mgl_gi/reference.py:
 the same camera, materials and lights, `path` with max_depth = bounces + 1, i.e. the same
-scattering events, `spp` samples per pixel). They take turns frame by frame (who goes first
-alternates), so the load of a shared machine hits them alike. Per frame, mgl_gi's number is
-the `pathtrace` pass's ms (the pipeline's own timing: glFinish-bracketed CPU time on
+scattering events, `spp` samples per pixel). They and the sizes take turns frame by frame
+(who goes first alternates), so the load of a shared machine hits every cell alike. Per
+frame, mgl_gi's number is the `pathtrace` pass's ms (the pipeline's own timing: glFinish-bracketed CPU time on
 llvmpipe, timer queries on a GPU; a Renderer at `spp`, denoise none, `aovs=()`: the beauty
 alone) and Mitsuba's the `mi.render` call alone (evaluated and synchronized), after --warmup
 frames (shader compilation, JIT; Mesa's shader disk cache is off in the workers, so the first frame
@@ -124,23 +124,29 @@ class Side:
         self.proc.wait(timeout=120)
 
 
-def measure(sides: list[Side], scene: str, size, spp: int, bounces: int, frames: int, warmup: int) -> dict:
-    """{side: {"ms": median, "paths_per_s": ..., "runs": [...]}}, the sides interleaved frame by frame."""
-    runs = {s.name: [] for s in sides}
-    cpu = {s.name: [] for s in sides}
+def measure(sides: list[Side], scene: str, sizes, spp: int, bounces: int, frames: int, warmup: int) -> dict:
+    """{size: {side: {"ms": median, "paths_per_s": ..., "runs": [...]}}}: the sides and the sizes
+    interleaved frame by frame (so the load of the moment hits every cell of the table alike)."""
+    cells = [(size, s) for size in sizes for s in sides]
+    runs = {(size, s.name): [] for size, s in cells}
+    cpu = {(size, s.name): [] for size, s in cells}
     extra = {}
     total = warmup + frames
     for f in range(total):
-        for s in (sides if f % 2 == 0 else sides[::-1]):
+        for size, s in (cells if f % 2 == 0 else cells[::-1]):
             out = s.render({"scene": scene, "size": list(size), "spp": spp, "bounces": bounces, "round": f,
                             "last": f == total - 1})
             if f >= warmup:
-                runs[s.name].append(out["ms"])
-                cpu[s.name].append(out["frame_cpu_ms"])
-            extra.setdefault(s.name, {k: v for k, v in out.items() if k not in ("ms", "frame_cpu_ms")})
-    pixels = size[0] * size[1] * spp
-    return {name: {"ms": statistics.median(ms), "paths_per_s": pixels / (statistics.median(ms) / 1e3), "runs": ms,
-                   "frame_cpu_ms": statistics.median(cpu[name]), **extra[name]} for name, ms in runs.items()}
+                runs[size, s.name].append(out["ms"])
+                cpu[size, s.name].append(out["frame_cpu_ms"])
+            extra.setdefault((size, s.name), {k: v for k, v in out.items() if k not in ("ms", "frame_cpu_ms")})
+    result: dict = {}
+    for (size, name), ms in runs.items():
+        pixels = size[0] * size[1] * spp
+        result.setdefault(f"{size[0]}x{size[1]}", {})[name] = {
+            "ms": statistics.median(ms), "paths_per_s": pixels / (statistics.median(ms) / 1e3), "runs": ms,
+            "frame_cpu_ms": statistics.median(cpu[size, name]), **extra[size, name]}
+    return result
 
 
 def markdown(args, results: dict, names: list[str]) -> str:
@@ -218,11 +224,9 @@ def main(argv=None) -> int:
     try:
         for scene in args.scenes:
             name = Path(scene).stem
-            results[name] = {}
-            for size in args.sizes:
-                results[name][f"{size[0]}x{size[1]}"] = measure(sides, str(Path(scene).resolve()), size, args.spp,
-                                                                args.bounces, args.frames, args.warmup)
-                print(f"bench_pathtrace: {name} {size[0]}x{size[1]} done", file=sys.stderr)
+            results[name] = measure(sides, str(Path(scene).resolve()), args.sizes, args.spp, args.bounces,
+                                    args.frames, args.warmup)
+            print(f"bench_pathtrace: {name} done", file=sys.stderr)
     finally:
         for s in sides:
             s.close()
