@@ -10,17 +10,18 @@ backend, and against an earlier checkout, in one run.
 
 Every side is its own process (one GL context or one Mitsuba each): this checkout, --baseline
 (an earlier checkout), with --variants this checkout's generic variant (Pathtrace.Params
-scene_code=False), and Mitsuba 3 (`llvm_ad_rgb`; the scene converted by mgl_gi/reference.py:
-the same camera, materials and lights, `path` with max_depth = bounces + 1, i.e. the same
-scattering events, `spp` samples per pixel). They and the sizes take turns frame by frame
-(who goes first alternates), so the load of a shared machine hits every cell alike. Per
-frame, mgl_gi's number is the `pathtrace` pass's ms (the pipeline's own timing: glFinish-bracketed CPU time on
+scene_code=False), and Mitsuba 3 (`llvm_ad_rgb`; the scene converted by mgl_gi/reference.py: the
+same camera, materials and lights, `path` with max_depth = bounces + 1, i.e. the same scattering
+events, `spp` samples per pixel). They and the sizes take turns frame by frame (who goes first
+alternates), so the load of a shared machine hits every cell alike. Per frame, mgl_gi's number
+is the `pathtrace` pass's ms (the pipeline's own timing: glFinish-bracketed CPU time on
 llvmpipe, timer queries on a GPU; a Renderer at `spp`, denoise none, `aovs=()`: the beauty
 alone) and Mitsuba's the `mi.render` call alone (evaluated and synchronized), after --warmup
-frames (shader compilation, JIT; Mesa's shader disk cache is off in the workers, so the first frame
-compiles for real). Every side renders frame 0's camera, every frame. Reported: medians over --frames,
-paths per second (pixels x spp / time), mgl_gi / Mitsuba, this / baseline, and the cost ratio
-of the largest size to the smallest beside the pixel ratio. Writes results.json and results.md.
+frames (shader compilation, JIT; Mesa's shader disk cache is off in the workers, so the first
+frame compiles for real). Every side renders frame 0's camera, every frame. Reported: medians
+over --frames, paths per second (pixels x spp / time), mgl_gi / Mitsuba, this / baseline, and
+the cost ratio of the largest size to the smallest beside the pixel ratio. Writes results.json
+and results.md.
 """
 from __future__ import annotations
 
