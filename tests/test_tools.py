@@ -158,9 +158,10 @@ def test_bench_pathtrace_runs(tmp_path):
             for side in res["sides"]:
                 r = row[side]
                 assert r["ms"] > 0 and abs(r["paths_per_s"] - w * h / (r["ms"] / 1e3)) <= 1e-6 * r["paths_per_s"]
-                assert r["first_pass_ms"] > 0 and r["frame_cpu_ms"] >= 0
+                assert r["first_pass_ms"] > 0 and r["cpu_ms"] >= 0 and r["paths_per_cpu_s"] > 0
     md = (tmp_path / "results.md").read_text()
     assert "this / baseline" in md and "Cost ratio 16x9 -> 24x12" in md and "Compile time" in md
+    assert "per CPU second" in md
 
 
 def test_probe_pathtrace_kernel_runs():

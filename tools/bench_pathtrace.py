@@ -19,9 +19,11 @@ llvmpipe, timer queries on a GPU; a Renderer at `spp`, denoise none, `aovs=()`: 
 alone) and Mitsuba's the `mi.render` call alone (evaluated and synchronized), after --warmup
 frames (shader compilation, JIT; Mesa's shader disk cache is off in the workers, so the first
 frame compiles for real). Every side renders frame 0's camera, every frame. Reported: medians
-over --frames, paths per second (pixels x spp / time), mgl_gi / Mitsuba, this / baseline, and
-the cost ratio of the largest size to the smallest beside the pixel ratio. Writes results.json
-and results.md.
+over --frames, paths per second (pixels x spp / time), mgl_gi / Mitsuba, this / baseline, the
+same per CPU second (the process's CPU time over the pass or the render call: all their threads'
+work, steadier than wall time on a shared machine, where a side gets 1 or 2 cores as the others'
+jobs come and go), and the cost ratio of the largest size to the smallest beside the pixel
+ratio. Writes results.json and results.md.
 """
 from __future__ import annotations
 
@@ -44,6 +46,16 @@ def cpu_ms():
 kind, tree = sys.argv[1], sys.argv[2]
 sys.path.insert(0, tree)
 import mgl_gi
+if kind != "mitsuba":             # the pass's CPU time (every llvmpipe thread is in this process)
+    from mgl_gi.passes.pathtrace import Pathtrace
+    _run = Pathtrace.run
+    def _timed_run(self, fc):
+        fc.ctx.finish()
+        c0 = cpu_ms()
+        _run(self, fc)
+        fc.ctx.finish()
+        self.cpu_ms = cpu_ms() - c0
+    Pathtrace.run = _timed_run
 cache = {}
 for line in sys.stdin:
     cmd = json.loads(line)
@@ -65,7 +77,7 @@ for line in sys.stdin:
         img = mi.render(ms, seed=cmd["round"], spp=cmd["spp"])
         dr.eval(img)
         dr.sync_thread()
-        out = {"ms": (time.perf_counter() - t0) * 1e3, "variant": mi.variant(), "frame_cpu_ms": cpu_ms() - c0}
+        out = {"ms": (time.perf_counter() - t0) * 1e3, "variant": mi.variant(), "cpu_ms": cpu_ms() - c0}
     else:
         r = cache.get(key)
         if r is None:
@@ -83,10 +95,10 @@ for line in sys.stdin:
             r.first_frame_ms = (time.perf_counter() - t0) * 1e3
             r.first_pass_ms = st.passes["pathtrace"]       # its programs compiled (GLSL, then llvmpipe's JIT)
             cache[key] = r
-        c0 = cpu_ms()
         st = r.pipeline.render_frame(0)
+        pt = next(p for p in r.pipeline.passes if p.name == "pathtrace")
         out = {"ms": st.passes["pathtrace"], "first_frame_ms": r.first_frame_ms, "first_pass_ms": r.first_pass_ms,
-               "frame_cpu_ms": cpu_ms() - c0}
+               "cpu_ms": pt.cpu_ms}
     if cmd.get("last"):
         r = cache.pop(key)
         if kind != "mitsuba":
@@ -139,14 +151,15 @@ def measure(sides: list[Side], scene: str, sizes, spp: int, bounces: int, frames
                             "last": f == total - 1})
             if f >= warmup:
                 runs[size, s.name].append(out["ms"])
-                cpu[size, s.name].append(out["frame_cpu_ms"])
-            extra.setdefault((size, s.name), {k: v for k, v in out.items() if k not in ("ms", "frame_cpu_ms")})
+                cpu[size, s.name].append(out["cpu_ms"])
+            extra.setdefault((size, s.name), {k: v for k, v in out.items() if k not in ("ms", "cpu_ms")})
     result: dict = {}
     for (size, name), ms in runs.items():
         pixels = size[0] * size[1] * spp
         result.setdefault(f"{size[0]}x{size[1]}", {})[name] = {
             "ms": statistics.median(ms), "paths_per_s": pixels / (statistics.median(ms) / 1e3), "runs": ms,
-            "frame_cpu_ms": statistics.median(cpu[size, name]), **extra[size, name]}
+            "cpu_ms": statistics.median(cpu[size, name]),
+            "paths_per_cpu_s": pixels / (max(statistics.median(cpu[size, name]), 1e-3) / 1e3), **extra[size, name]}
     return result
 
 
@@ -174,10 +187,20 @@ def markdown(args, results: dict, names: list[str]) -> str:
         for scene, by_size in results.items():
             lines.append(f"| {scene} | " + " | ".join(f"{by_size[large][n]['ms'] / by_size[small][n]['ms']:.1f}"
                                                      for n in names) + " |")
-    lines += ["", "CPU time of the process per frame, ms (mgl_gi: the whole frame, prepass and compose included; "
-              "less sensitive than wall time to other loads on a shared machine): " +
-              ", ".join(f"{scene} {size} {n} {r[n]['frame_cpu_ms']:.0f}" for scene, by_size in results.items()
-                        for size, r in by_size.items() for n in names)]
+    lines += ["", "The same per CPU second (the pass's or the render call's CPU time, all threads: the work, "
+              "less sensitive than wall time to what else runs on a shared machine); M paths per CPU-s (CPU ms)", "",
+              "| scene | size | " + " | ".join(names + [f"{n} / mitsuba" for n in mgl if "mitsuba" in names] +
+                                             (["this / baseline"] if "baseline" in names else [])) + " |",
+              "|---|---|" + "---:|" * (len(names) + (len(mgl) if "mitsuba" in names else 0) +
+                                       (1 if "baseline" in names else 0))]
+    for scene, by_size in results.items():
+        for size, r in by_size.items():
+            cells = [f"{r[n]['paths_per_cpu_s'] / 1e6:.2f} ({r[n]['cpu_ms']:.0f})" for n in names]
+            if "mitsuba" in names:
+                cells += [f"{r[n]['paths_per_cpu_s'] / r['mitsuba']['paths_per_cpu_s']:.2f}x" for n in mgl]
+            if "baseline" in names:
+                cells.append(f"{r['this']['paths_per_cpu_s'] / r['baseline']['paths_per_cpu_s']:.2f}x")
+            lines.append(f"| {scene} | {size} | " + " | ".join(cells) + " |")
     if mgl:
         lines += ["", "Compile time: the first frame's path-trace pass (its program compiled: GLSL, then "
                   "llvmpipe's JIT at the first draw) less the median pass, ms; the whole first frame in brackets: " +
