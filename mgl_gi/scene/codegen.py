@@ -17,7 +17,22 @@ given to the preprocessor; glsl/lib/intersect.glsl includes it in place of the g
 loop. Programs are cached by their source (gl/dispatch.py), so a second pipeline of the
 same scene compiles nothing, and a moving camera or object changes no source. Every
 function of intersect.glsl that calls `trace_objects` (`trace_scene`, `occluded`) is then
-specialized too: the path tracer can opt in the same way.
+specialized too: the path tracer does, for every ray (Pathtrace.Params.scene_code).
+
+`scene_tables_glsl` writes the scene's tables (SCENE_TABLES_FILE) for the path tracer, which
+compiles with SCENE_TABLES (glsl/lib/scene.glsl's accessors): its materials, lights,
+light-selection records and each object's material and light index as functions of their
+index, each component a chain of selects over the distinct literals (one value: the literal
+alone), and the light counts as literals, so that NEE's selection folds for the scene (one
+light: no selection at all) and a material's unused lobes fold away. Only what moves is read
+from the buffers (the records of emitters whose object moves); a table over `MAX_TABLE_ROWS`
+rows stays in its buffer (a varying-index read: a gather per lane on llvmpipe, where the
+selects of 32 rows still measured faster). The line, measured on llvmpipe (1280x720 would be
+the same ratios; 320x180, 4 bounces, the Cornell box plus small spheres and boxes): with 8, 32
+and 63 objects the specialized path tracer compiles in 0.13, 0.33 and 0.8 s and traces 4.3x,
+6.6x and 10x faster than the generic loop; 127 objects would compile in 2.9 s and 255 in 14 s
+(hence MAX_UNROLLED = 64, quad lights' quads included). Triangle meshes always go through
+their BVH, whatever their size.
 """
 from __future__ import annotations
 
