@@ -27,9 +27,8 @@ alone), and the light counts as literals, so that NEE's selection folds for the 
 light: no selection at all) and a material's unused lobes fold away. Only what moves is read
 from the buffers (the records of emitters whose object moves); a table over `MAX_TABLE_ROWS`
 rows stays in its buffer (a varying-index read: a gather per lane on llvmpipe, where the
-selects of 32 rows still measured faster). The line, measured on llvmpipe (1280x720 would be
-the same ratios; 320x180, 4 bounces, the Cornell box plus small spheres and boxes): with 8, 32
-and 63 objects the specialized path tracer compiles in 0.13, 0.33 and 0.8 s and traces 4.3x,
+selects of 32 rows still measured faster). The line, measured on llvmpipe (320x180, 4
+bounces, the Cornell box plus small spheres and boxes, one run each): with 8, 32 and 63 objects the specialized path tracer compiles in 0.13, 0.33 and 0.8 s and traces 4.3x,
 6.6x and 10x faster than the generic loop; 127 objects would compile in 2.9 s and 255 in 14 s
 (hence MAX_UNROLLED = 64, quad lights' quads included). Triangle meshes always go through
 their BVH, whatever their size.
