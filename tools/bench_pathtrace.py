@@ -163,22 +163,28 @@ def measure(sides: list[Side], scene: str, sizes, spp: int, bounces: int, frames
     return result
 
 
+def _rate_table(results: dict, names: list[str], rate: str, ms: str, bold: bool) -> list[str]:
+    """Rows of M paths per second (`rate`) with their ms (`ms`) per side, and the ratios."""
+    mgl = [n for n in names if n != "mitsuba"]
+    ratios = [f"{n} / mitsuba" for n in mgl if "mitsuba" in names] + (["this / baseline"] if "baseline" in names else [])
+    mark = "**" if bold else ""
+    lines = ["| scene | size | " + " | ".join(names + ratios) + " |", "|---|---|" + "---:|" * (len(names) + len(ratios))]
+    for scene, by_size in results.items():
+        for size, r in by_size.items():
+            cells = [f"{r[n][rate] / 1e6:.2f} ({r[n][ms]:.0f})" for n in names]
+            if "mitsuba" in names:
+                cells += [f"{mark}{r[n][rate] / r['mitsuba'][rate]:.2f}x{mark}" for n in mgl]
+            if "baseline" in names:
+                cells.append(f"{r['this'][rate] / r['baseline'][rate]:.2f}x")
+            lines.append(f"| {scene} | {size} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown(args, results: dict, names: list[str]) -> str:
     mgl = [n for n in names if n != "mitsuba"]
     lines = [f"Path-trace pass, {args.spp} spp, {args.bounces} bounces, medians of {args.frames} frames (after "
-             f"{args.warmup}), sides interleaved frame by frame; M paths/s (ms)", "",
-             "| scene | size | " + " | ".join(names + [f"{n} / mitsuba" for n in mgl if "mitsuba" in names] +
-                                             (["this / baseline"] if "baseline" in names else [])) + " |",
-             "|---|---|" + "---:|" * (len(names) + (len(mgl) if "mitsuba" in names else 0) +
-                                      (1 if "baseline" in names else 0))]
-    for scene, by_size in results.items():
-        for size, r in by_size.items():
-            cells = [f"{r[n]['paths_per_s'] / 1e6:.2f} ({r[n]['ms']:.0f})" for n in names]
-            if "mitsuba" in names:
-                cells += [f"**{r[n]['paths_per_s'] / r['mitsuba']['paths_per_s']:.2f}x**" for n in mgl]
-            if "baseline" in names:
-                cells.append(f"{r['this']['paths_per_s'] / r['baseline']['paths_per_s']:.2f}x")
-            lines.append(f"| {scene} | {size} | " + " | ".join(cells) + " |")
+             f"{args.warmup}), sides interleaved frame by frame; M paths/s (ms)", ""]
+    lines += _rate_table(results, names, "paths_per_s", "ms", bold=True)
     if len(args.sizes) > 1:
         (w0, h0), (w1, h1) = args.sizes[0], args.sizes[-1]
         small, large = f"{w0}x{h0}", f"{w1}x{h1}"
@@ -188,19 +194,8 @@ def markdown(args, results: dict, names: list[str]) -> str:
             lines.append(f"| {scene} | " + " | ".join(f"{by_size[large][n]['ms'] / by_size[small][n]['ms']:.1f}"
                                                      for n in names) + " |")
     lines += ["", "The same per CPU second (the pass's or the render call's CPU time, all threads: the work, "
-              "less sensitive than wall time to what else runs on a shared machine); M paths per CPU-s (CPU ms)", "",
-              "| scene | size | " + " | ".join(names + [f"{n} / mitsuba" for n in mgl if "mitsuba" in names] +
-                                             (["this / baseline"] if "baseline" in names else [])) + " |",
-              "|---|---|" + "---:|" * (len(names) + (len(mgl) if "mitsuba" in names else 0) +
-                                       (1 if "baseline" in names else 0))]
-    for scene, by_size in results.items():
-        for size, r in by_size.items():
-            cells = [f"{r[n]['paths_per_cpu_s'] / 1e6:.2f} ({r[n]['cpu_ms']:.0f})" for n in names]
-            if "mitsuba" in names:
-                cells += [f"{r[n]['paths_per_cpu_s'] / r['mitsuba']['paths_per_cpu_s']:.2f}x" for n in mgl]
-            if "baseline" in names:
-                cells.append(f"{r['this']['paths_per_cpu_s'] / r['baseline']['paths_per_cpu_s']:.2f}x")
-            lines.append(f"| {scene} | {size} | " + " | ".join(cells) + " |")
+              "less sensitive than wall time to what else runs on a shared machine); M paths per CPU-s (CPU ms)", ""]
+    lines += _rate_table(results, names, "paths_per_cpu_s", "cpu_ms", bold=False)
     if mgl:
         lines += ["", "Compile time: the first frame's path-trace pass (its program compiled: GLSL, then "
                   "llvmpipe's JIT at the first draw) less the median pass, ms; the whole first frame in brackets: " +
