@@ -1,21 +1,21 @@
 // Stage 1, prepass: primary visibility into the G-buffer, one ray through each pixel centre.
-// Writes: position (xyz, w = 1 on a hit), normal (world, facing the camera; w = +1 if the
-// front face was hit, -1 the back), depth (view-space z, 0 where nothing is hit), albedo,
-// material (roughness, metallic, specular, glossy flag), motion (pixels, current minus
-// previous), object_id (-1 where nothing is hit); with meshes also geo_normal (the geometric
-// normal facing the camera, for ray offsets, where `normal` holds the smooth shading normal).
+// Writes (stored as lib/gbuffer.glsl says): normal (world, facing the camera, and whether the
+// front face was hit), depth (view-space z, 0 where nothing is hit), motion (pixels, current
+// minus previous), object_id (-1 where nothing is hit); with meshes also geo_normal (the
+// geometric normal facing the camera, for ray offsets, where `normal` holds the smooth
+// shading normal). Position, albedo and material are computed from these where read.
 // MESH_RASTER: the meshes were rasterized first (prepass_raster.glsl) into a visibility
 // buffer of triangle ids; here their hit is resolved and merged by depth with the rays of
 // the other shapes (the hybrid). Without it, primary rays trace the meshes' BVH too.
 #include "lib/intersect.glsl"
 #include "lib/camera.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
-OUTPUT(rgba32f, position)
-OUTPUT(rgba32f, normal)
+// The stored G-buffer (lib/gbuffer.glsl says how; position, albedo and material are computed
+// from these by its readers).
+OUTPUT(rg32f, normal)
 OUTPUT(r32f, depth)
-OUTPUT(rgba32f, albedo)
-OUTPUT(rgba32f, material)
 OUTPUT(rg32f, motion)
 OUTPUT(r32f, object_id)
 #ifdef HAS_MESH
@@ -37,11 +37,8 @@ void shade(ivec2 pixel) {
     Hit h = trace_scene(u_cam_pos, rd, INF, false);
 #endif
     if (h.object < 0) {
-        STORE(position, pixel, vec4(0.0));
-        STORE(normal, pixel, vec4(0.0));
+        STORE(normal, pixel, GBUFFER_SKY_NORMAL);
         STORE(depth, pixel, vec4(0.0));
-        STORE(albedo, pixel, vec4(0.0));
-        STORE(material, pixel, vec4(0.0));
         STORE(motion, pixel, vec4(centre - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
         STORE(object_id, pixel, vec4(-1.0));
 #ifdef HAS_MESH
@@ -56,13 +53,9 @@ void shade(ivec2 pixel) {
     STORE(geo_normal, pixel, vec4(n, front ? 1.0 : -1.0));
     n = facing_shading_normal(h, n, -rd);
 #endif
-    Material m = materials[objects[h.object].info.y];
     vec3 previous = p - objects[h.object].velocity.xyz;
-    STORE(position, pixel, vec4(p, 1.0));
-    STORE(normal, pixel, vec4(n, front ? 1.0 : -1.0));
+    STORE(normal, pixel, gbuffer_pack_normal(n, front));
     STORE(depth, pixel, vec4(dot(p - u_cam_pos, u_cam_forward)));
-    STORE(albedo, pixel, vec4(m.albedo_roughness.rgb, 1.0));
-    STORE(material, pixel, vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy));
     STORE(motion, pixel, vec4(centre - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
     STORE(object_id, pixel, vec4(float(h.object)));
 }

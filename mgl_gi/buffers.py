@@ -35,12 +35,15 @@ class BufferSpec:
     doc: str                # what it holds, channel by channel
     half_ok: bool = False   # may be stored as half floats (precision="half"); rgba32f only
     history: bool = False   # a ping-pong pair kept across frames (the owning pass's History)
+    packing: str | None = None   # stored packed (PACKINGS): read and write give the unpacked array
 
     def __post_init__(self):
         if self.format not in FORMATS:
             raise MglGiError(f"buffer {self.name}: unknown format '{self.format}' (known: {', '.join(FORMATS)})")
         if self.half_ok and self.format != "rgba32f":
             raise MglGiError(f"buffer {self.name}: half_ok is for rgba32f buffers, not {self.format}")
+        if self.packing is not None and self.packing not in PACKINGS:
+            raise MglGiError(f"buffer {self.name}: unknown packing '{self.packing}' (known: {', '.join(PACKINGS)})")
 
     @property
     def channels(self) -> int:
@@ -60,6 +63,113 @@ class BufferSpec:
     def readback_bytes_per_pixel(self) -> int:
         """Bytes per pixel of reading it back once (BufferPool.read: float32, or uint8 for 8 bit)."""
         return self.channels * (1 if self.dtype == "f1" else 4)
+
+
+@dataclass(frozen=True)
+class ViewSpec:
+    """A quantity of the G-buffer that is not stored but computed from stored buffers
+    (`sources`): the position from the depth and the camera ray, the albedo and material
+    from the object index and the scene's tables. Passes read it by name like a buffer (the
+    dispatch binds its sources; lib/gbuffer.glsl computes it); Python reads it through the
+    pool (`BufferPool.read`, with the function the pipeline gives it each frame)."""
+    name: str
+    sources: tuple[str, ...]
+    channels: int
+    doc: str
+
+
+# ----------------------------------------------------------------- G-buffer packing ----
+# The one NumPy twin of glsl/lib/gbuffer.glsl: how the packed G-buffer is stored and read.
+
+OCT_BACK_OFFSET = 3.0      # an octahedral normal's x is stored + 3 where the back face was hit
+OCT_NONE = 6.0             # x of "no normal" (the sky): read back as 0 0 0 0
+
+
+def oct_encode(n: np.ndarray) -> np.ndarray:
+    """Unit vectors (... x 3) as octahedral coordinates (... x 2) in [-1, 1] (Cigolle et al. 2014)."""
+    n = np.asarray(n, np.float64)
+    p = n[..., :2] / np.maximum(np.abs(n).sum(axis=-1, keepdims=True), 1e-20)
+    sign = np.where(p >= 0.0, 1.0, -1.0)
+    wrapped = (1.0 - np.abs(p[..., ::-1])) * sign
+    return np.where(n[..., 2:3] >= 0.0, p, wrapped)
+
+
+def oct_decode(e: np.ndarray) -> np.ndarray:
+    """Octahedral coordinates (... x 2) back to unit vectors (... x 3)."""
+    e = np.asarray(e, np.float64)
+    z = 1.0 - np.abs(e[..., 0]) - np.abs(e[..., 1])
+    sign = np.where(e >= 0.0, 1.0, -1.0)
+    xy = np.where(z[..., None] < 0.0, (1.0 - np.abs(e[..., ::-1])) * sign, e)
+    n = np.concatenate([xy, z[..., None]], axis=-1)
+    return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-30)
+
+
+def pack_normal(normal: np.ndarray) -> np.ndarray:
+    """The G-buffer's normal (H x W x 4: xyz, w = +1 front face, -1 back; 0 on the sky) as
+    stored (rg32f): octahedral (x, y), x + OCT_BACK_OFFSET on a back face, (OCT_NONE, 0) on
+    the sky (a zero vector)."""
+    normal = np.asarray(normal, np.float64)
+    e = oct_encode(normal[..., :3])
+    if normal.shape[-1] > 3:
+        e[..., 0] += np.where(normal[..., 3] < 0.0, OCT_BACK_OFFSET, 0.0)
+    sky = ~np.any(normal[..., :3] != 0.0, axis=-1)
+    e[sky] = (OCT_NONE, 0.0)
+    return e.astype(np.float32)
+
+
+def unpack_normal(stored: np.ndarray) -> np.ndarray:
+    """The stored normal (H x W x 2) as H x W x 4 (xyz, w = +1 / -1; 0 on the sky), float32."""
+    e = np.asarray(stored, np.float64)[..., :2].copy()
+    none = e[..., 0] > 0.5 * (OCT_BACK_OFFSET + 1.0 + OCT_NONE)
+    back = ~none & (e[..., 0] > 0.5 * (1.0 + OCT_BACK_OFFSET))
+    e[..., 0] -= np.where(back, OCT_BACK_OFFSET, 0.0)
+    e[none] = 0.0
+    out = np.concatenate([oct_decode(e), np.where(back, -1.0, 1.0)[..., None]], axis=-1)
+    out[none] = 0.0
+    return out.astype(np.float32)
+
+
+def camera_plane_rays(camera: dict, width: int, height: int) -> np.ndarray:
+    """H x W x 3 float32: per pixel centre, forward + sx right + sy up (lib/camera.glsl's ray
+    before normalising), so that a point at view depth z is camera + z * ray."""
+    f32 = np.float32
+    x = (np.arange(width, dtype=f32) + f32(0.5))[None, :]
+    y = (np.arange(height, dtype=f32) + f32(0.5))[:, None]
+    t, aspect = f32(camera["u_tan_half_fov"]), f32(width) / f32(height)
+    sx = (f32(2.0) * x / f32(width) - f32(1.0)) * t * aspect
+    sy = (f32(1.0) - f32(2.0) * y / f32(height)) * t
+    fwd, right, up = (np.asarray(camera[k], f32) for k in ("u_cam_forward", "u_cam_right", "u_cam_up"))
+    return (fwd + sx[..., None] * right + sy[..., None] * up).astype(f32)
+
+
+def unpack_position(depth: np.ndarray, camera: dict) -> np.ndarray:
+    """World positions (H x W x 4, w = 1 on a hit, 0 on the sky) from the view depth
+    (H x W or H x W x 1; 0 on the sky) and this frame's camera uniforms."""
+    z = np.asarray(depth, np.float32).reshape(depth.shape[0], depth.shape[1])
+    rays = camera_plane_rays(camera, z.shape[1], z.shape[0])
+    hit = z > 0.0
+    p = np.asarray(camera["u_cam_pos"], np.float32) + z[..., None] * rays
+    out = np.concatenate([p, np.ones_like(z)[..., None]], axis=-1)
+    out[~hit] = 0.0
+    return out.astype(np.float32)
+
+
+def unpack_surface(object_id: np.ndarray, objects: np.ndarray, materials: np.ndarray) -> tuple:
+    """(albedo, material), H x W x 4 each, from the object index (H x W, -1 on the sky) and
+    the packed scene's tables (scene/gpu.py): albedo (rgb, 1), material (roughness,
+    metallic, specular, glossy flag); 0 on the sky."""
+    oid = np.asarray(object_id).reshape(object_id.shape[0], object_id.shape[1])
+    hit = oid >= 0
+    idx = np.where(hit, oid, 0).astype(np.int64)
+    mat = materials[objects["info"][idx, 1]]
+    albedo = np.concatenate([mat["albedo_roughness"][..., :3], np.ones(oid.shape + (1,), np.float32)], axis=-1)
+    material = np.stack([mat["albedo_roughness"][..., 3], mat["emission_metallic"][..., 3],
+                         mat["specular_glossy"][..., 0], mat["specular_glossy"][..., 1]], axis=-1)
+    albedo[~hit], material[~hit] = 0.0, 0.0
+    return albedo.astype(np.float32), material.astype(np.float32)
+
+
+PACKINGS = ("octahedral_normal",)
 
 
 def half_spec(spec: BufferSpec) -> BufferSpec:
@@ -100,6 +210,7 @@ class BufferPool:
         self._textures: dict[str, list] = {}
         self._written: dict[str, int] = {}
         self._holds: dict[str, str] = {}                       # texture owner -> the buffer written in it last
+        self._views: dict[str, tuple] = {}                     # name -> (ViewSpec, read function)
         for name in self._specs:
             if self._holder_of[name] == name:
                 self._textures[name] = [self._texture(name) for _ in range(2 if self._specs[name].history else 1)]
@@ -116,7 +227,25 @@ class BufferPool:
 
     def _known(self, name: str) -> None:
         if name not in self._specs:
-            raise MglGiError(f"no buffer '{name}' in this pipeline (its passes declare: {', '.join(self._specs)})")
+            if name in self._views:
+                raise MglGiError(f"'{name}' is not stored: it is computed from {', '.join(self._views[name][0].sources)} "
+                                 f"(read it with read())")
+            raise MglGiError(f"no buffer '{name}' in this pipeline (its passes declare: {', '.join(self.names())})")
+
+    def set_view(self, view: ViewSpec, read) -> None:
+        """Makes `read()` of `view.name` return `read(self)` (an H x W x C float32 array): the
+        pipeline gives each frame's function (its camera, its scene tables)."""
+        self._views[view.name] = (view, read)
+
+    def is_view(self, name: str) -> bool:
+        return name in self._views and name not in self._specs
+
+    def view_sources(self, name: str) -> tuple[str, ...]:
+        return self._views[name][0].sources
+
+    def stored_as_read(self, name: str) -> bool:
+        """Whether the buffer's texture holds what `read` returns (no packing, not computed)."""
+        return name in self._specs and self._stored[name].packing is None
 
     def spec(self, name: str) -> BufferSpec:
         """The buffer's format in this pool (half where precision="half" and the buffer allows it)."""
@@ -152,10 +281,11 @@ class BufferPool:
         pair.reverse()
 
     def __contains__(self, name: str) -> bool:
-        return name in self._specs
+        return name in self._specs or name in self._views
 
     def names(self) -> list[str]:
-        return list(self._specs)
+        """Every buffer, stored or computed (ViewSpec), that `read` gives."""
+        return list(self._specs) + [n for n in self._views if n not in self._specs]
 
     def mark_written(self, name: str, frame: int) -> None:
         self._written[name] = frame
@@ -189,7 +319,10 @@ class BufferPool:
                 sum(self._stored[n].readback_bytes_per_pixel for n in chosen))
 
     def read(self, name: str, previous: bool = False) -> np.ndarray:
-        """The buffer as a NumPy array, H x W x C (row 0 at the top), float32 or uint8."""
+        """The buffer as a NumPy array, H x W x C (row 0 at the top), float32 or uint8: a
+        packed buffer unpacked, a computed one (ViewSpec) computed."""
+        if self.is_view(name) and not previous:
+            return self._views[name][1](self)
         spec = self.spec(name)
         if not previous and not self.holds(name):
             raise MglGiError(f"buffer '{name}' shares its storage with '{self._holds[self._holder_of[name]]}', "
@@ -197,14 +330,19 @@ class BufferPool:
         raw = (self.previous(name) if previous else self[name]).read()
         dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
         arr = np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.channels)
+        if spec.packing == "octahedral_normal":
+            return unpack_normal(arr)
         return arr.astype(np.float32) if dtype == np.float16 else arr.copy()
 
     def write(self, name: str, data: np.ndarray, previous: bool = False) -> None:
-        """Uploads an H x W x C (or H x W) array into the buffer (this frame's texture, or the previous one)."""
+        """Uploads an H x W x C (or H x W) array into the buffer (this frame's texture, or the
+        previous one), packed as the buffer is stored (the normal: give xyz and the face in w)."""
         spec = self.spec(name)
         data = np.asarray(data)
         if data.ndim == 2:
             data = data[..., None]
+        if spec.packing == "octahedral_normal" and data.shape[:2] == (self.height, self.width):
+            data = pack_normal(data)
         if data.shape[:2] != (self.height, self.width) or data.shape[2] > spec.channels:
             raise ValueError(f"buffer {name}: expected {self.height}x{self.width}x{spec.channels}, got {data.shape}")
         if data.shape[2] < spec.channels:

@@ -43,7 +43,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable
 
-from .buffers import BufferPool, BufferSpec
+from .buffers import BufferPool, BufferSpec, ViewSpec
 from .errors import MglGiError
 
 READ, WRITE, PREVIOUS, OPTIONAL = "read", "write", "previous", "optional"
@@ -61,6 +61,7 @@ class Reflection:
     def __init__(self, pass_name: str):
         self.pass_name = pass_name
         self.specs: dict[str, BufferSpec] = {}
+        self.views: dict[str, ViewSpec] = {}
         self.accesses: list[Access] = []
         self._modes: dict[str, set[str]] = {}     # name -> its declared modes (every dispatch asks)
 
@@ -81,6 +82,14 @@ class Reflection:
 
     def read_previous(self, *names: str) -> "Reflection":
         return self._add(PREVIOUS, names)
+
+    def view(self, *views: ViewSpec) -> "Reflection":
+        """Declares quantities computed from this pass's buffers where they are read (the
+        G-buffer's position from its depth): others read them by name like buffers; the
+        graph counts a read of one as a read of its sources, a dispatch binds the sources."""
+        for v in views:
+            self.views[v.name] = v
+        return self
 
     def write_if_read(self, *specs: BufferSpec) -> "Reflection":
         """Declares buffers this pass writes only when something reads them: a later pass of
@@ -139,12 +148,20 @@ class FrameGraph:
         self.passes = list(passes)
         self.reflections = [p.reflect(features, settings) for p in self.passes]
         self.specs: dict[str, BufferSpec] = {}
+        self.views: dict[str, ViewSpec] = {}
         self.owner: dict[str, str] = {}
         for p, r in zip(self.passes, self.reflections):
             for name, spec in r.specs.items():
                 if name in self.specs:
                     raise MglGiError(f"frame graph: buffer '{name}' is defined by both {self.owner[name]} and {p.name}")
                 self.specs[name], self.owner[name] = spec, p.name
+            self.views.update(r.views)
+        # A read of a view is a read of its sources (the G-buffer's position: its depth).
+        for r in self.reflections:
+            for a in list(r.accesses):
+                if a.buffer in self.views and a.mode in (READ, OPTIONAL):
+                    r._add(a.mode, self.views[a.buffer].sources)
+        keep = None if keep is None else self.expand_views(keep)
         # Buffers declared write_if_read that no pass reads and the caller does not keep
         # (keep=None: the caller may read anything).
         read = {a.buffer for r in self.reflections for a in r.accesses if a.mode != WRITE}
@@ -161,6 +178,17 @@ class FrameGraph:
         order = " -> ".join(p.name for p in self.passes)
         for i, (p, r) in enumerate(zip(self.passes, self.reflections)):
             for a in r.accesses:
+                if a.buffer in self.views and a.buffer not in self.specs:
+                    sources = self.views[a.buffer].sources
+                    if a.mode not in (READ, OPTIONAL):
+                        raise MglGiError(f"frame graph ({order}): {p.name} uses '{a.buffer}' as a buffer, but it "
+                                         f"is computed from {', '.join(sources)}")
+                    writers = sorted({w for s in sources for w in self._writers(s)})
+                    if not any(w <= i for w in writers):
+                        raise MglGiError(f"frame graph ({order}): {p.name} reads '{a.buffer}' before any pass writes "
+                                         f"it (computed from {', '.join(sources)}, written by: "
+                                         f"{', '.join(self.passes[w].name for w in writers) or 'none'})")
+                    continue
                 if a.buffer not in self.specs:
                     if a.mode == OPTIONAL or a.buffer in self.unread:
                         continue
@@ -198,6 +226,13 @@ class FrameGraph:
             out[name] = Lifetime(name, kind, min(users), max(users))
         return out
 
+    def expand_views(self, names: Iterable[str]) -> tuple[str, ...]:
+        """The names with each view replaced by its sources (what must be kept to read them)."""
+        out: list[str] = []
+        for n in names:
+            out += list(self.views[n].sources) if n in self.views and n not in self.specs else [n]
+        return tuple(dict.fromkeys(out))
+
     def stored_spec(self, name: str, precision: str = "full") -> BufferSpec:
         """The buffer's spec as the pool stores it in this precision."""
         from .buffers import half_spec
@@ -214,7 +249,7 @@ class FrameGraph:
         (read after the frame: `color`, `display`, the AOVs a Renderer returns), persistent
         and history buffers keep their own."""
         life = self.lifetimes()
-        keep = set(keep)
+        keep = set(self.expand_views(keep))
         order = list(self.specs)
         transient = sorted((n for n in order if life[n].kind == "frame" and n not in keep),
                            key=lambda n: (life[n].first, order.index(n)))
@@ -300,9 +335,15 @@ class PassCall:
         return self
 
     def read_as(self, uniform: str, name: str) -> "PassCall":
-        """Binds this frame's buffer `name` to the sampler `uniform` (skipped where compiled out)."""
+        """Binds this frame's buffer `name` to the sampler `uniform` (skipped where compiled out);
+        a computed one (ViewSpec, the G-buffer's position) binds its sources as `u_<source>`."""
         self._require(name, READ)
-        if self.call.active(uniform):
+        if self.pool.is_view(name):
+            for source in self.pool.view_sources(name):
+                if f"u_{source}" not in self.call.bound and self.call.active(f"u_{source}"):
+                    self.call.read_as(f"u_{source}", self.pool[source])
+            return self
+        if uniform not in self.call.bound and self.call.active(uniform):
             self.call.read_as(uniform, self.pool[name])
         return self
 

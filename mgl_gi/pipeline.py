@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import capacity
-from .buffers import BufferPool
+from .buffers import BufferPool, unpack_position, unpack_surface
 from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
@@ -146,6 +146,7 @@ class Pipeline:
                                       self.settings.precision, self._shared_storage())
             self.histories = {name: History(name, self.buffers, names)
                               for name, names in self.graph.histories().items()}
+            self._set_views()
             self.shaders = self.shaders or ShaderCache(self.ctx)
             self.timer = PassTimer(self.ctx)
         except BaseException:
@@ -199,8 +200,22 @@ class Pipeline:
     def pass_names(self) -> list[str]:
         return [p.name for p in self.passes]
 
+    def _set_views(self):
+        """The pool's computed G-buffer quantities (mgl_gi/buffers.py), from the last frame's
+        camera and scene tables."""
+        self._view_state = {}
+        readers = {
+            "position": lambda pool: unpack_position(pool.read("depth"), self._view_state["camera"]),
+            "albedo": lambda pool: unpack_surface(pool.read("object_id"), *self._view_state["tables"])[0],
+            "material": lambda pool: unpack_surface(pool.read("object_id"), *self._view_state["tables"])[1],
+        }
+        for view in self.graph.views.values():
+            if all(s in self.buffers for s in view.sources):
+                self.buffers.set_view(view, readers[view.name])
+
     def _upload_scene(self, frame: int):
         packed = pack_scene(self.scene, frame)
+        self._view_state["tables"] = (packed.objects, packed.materials)
         for binding, arr in packed.storage().items():
             if self._uploaded.get(binding) is arr:     # static mesh data: uploaded once
                 continue
@@ -227,6 +242,7 @@ class Pipeline:
         if camera is None:
             camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
+        self._view_state["camera"] = cams
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
                             defines={**self.features.defines(), **self.buffers.format_defines()},
@@ -393,7 +409,8 @@ def known_buffers() -> frozenset[str]:
         settings = FrameSettings(1, 1, 1, 1, 0, False, denoise)
         on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)} if denoise == "rnlm" else None
         for p in build_passes(denoise, on):
-            names |= set(p.reflect(everything, settings).specs)
+            r = p.reflect(everything, settings)
+            names |= set(r.specs) | set(r.views)
     return frozenset(names)
 
 

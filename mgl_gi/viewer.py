@@ -245,7 +245,20 @@ class Viewer:
                       f"{', '.join(self.pipeline.pass_names)}); showing beauty")
             self.view = VIEWS[0]
             name = "display"
-        return self.pipeline.buffers[name]
+        pool = self.pipeline.buffers
+        if pool.stored_as_read(name):
+            return pool[name]
+        # packed (the octahedral normal) or computed (albedo: the scene's tables): unpacked on the
+        # CPU and uploaded (a debugging view; the beauty and the plain buffers are drawn directly)
+        data = np.ascontiguousarray(pool.read(name), np.float32)
+        tex = getattr(self, "_unpacked", None)
+        if tex is None or tex.size != (data.shape[1], data.shape[0]) or tex.components != data.shape[2]:
+            if tex is not None:
+                tex.release()
+            tex = self._unpacked = self.ctx.texture((data.shape[1], data.shape[0]), data.shape[2], dtype="f4")
+            tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+        tex.write(data.tobytes())
+        return tex
 
     # -- one frame -----------------------------------------------------------------------
     def render(self, camera, previous) -> None:

@@ -12,7 +12,7 @@ from mgl_gi.graph import FrameGraph, Reflection
 from mgl_gi.passes.base import FrameSettings, RenderPass
 from mgl_gi.passes.compose import COLOR, DISPLAY, Compose
 from mgl_gi.passes.pathtrace import Pathtrace
-from mgl_gi.passes.prepass import GBUFFER, Prepass
+from mgl_gi.passes.prepass import GBUFFER, GBUFFER_VIEWS, Prepass
 from mgl_gi.passes.rnlm_spatial import RnlmSpatial
 from mgl_gi.passes.rnlm_temporal import RnlmTemporal
 from mgl_gi.passes.ssao import Ssao
@@ -58,7 +58,8 @@ def test_every_shipped_graph_is_accepted(features):
 
 
 def test_a_read_before_any_write_is_refused(features):
-    with pytest.raises(MglGiError, match=r"pathtrace reads 'position' before any pass writes it \(written by: prepass\)"):
+    with pytest.raises(MglGiError, match=r"pathtrace reads 'position' before any pass writes it \(computed from "
+                                         r"depth, written by: prepass\)"):
         FrameGraph([Pathtrace(), Prepass(), Compose()], features, _settings())
 
 
@@ -181,7 +182,7 @@ class PrepassWrongFormat(Prepass):
     def reflect(self, features, settings):
         specs = [BufferSpec("depth", "rg32f", "depth declared with two channels") if s.name == "depth" else s
                  for s in GBUFFER]
-        return Reflection(self.name).write(*specs)
+        return Reflection(self.name).write(*specs).view(*GBUFFER_VIEWS)
 
 
 @pytest.mark.parametrize("replace,words", [
@@ -204,6 +205,7 @@ def _with_pass(pipe, new):
     pipe.graph = FrameGraph(pipe.passes, pipe.features, pipe.settings)
     pipe.buffers.release()
     pipe.buffers = BufferPool(pipe.ctx, pipe.settings.width, pipe.settings.height, pipe.graph.specs)
+    pipe._set_views()
     return pipe
 
 

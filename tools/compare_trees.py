@@ -92,6 +92,8 @@ for f in frames:
             arrays[f"{f}/{stem}@previous"] = r.pipeline.read(b)
             continue
         arrays[f"{f}/{b}"] = r.pipeline.read(b)
+        if getattr(pool, "is_view", lambda n: False)(b):     # computed from other buffers: no storage
+            continue
         spec = pool.spec(b)
         if getattr(spec, "history", False):
             arrays[f"{f}/{b}@previous"] = pool.read(b, previous=True)

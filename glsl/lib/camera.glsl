@@ -11,13 +11,17 @@ uniform vec3 u_prev_cam_up;
 uniform vec3 u_prev_cam_forward;
 uniform float u_prev_tan_half_fov;
 
-// Direction through a point of the image given in pixels (x right, y down).
-vec3 camera_ray(vec2 pixel_pos) {
+// The ray through a point of the image given in pixels (x right, y down), scaled to unit
+// view depth: a point at view depth z on it is u_cam_pos + z * camera_plane_ray(...).
+vec3 camera_plane_ray(vec2 pixel_pos) {
     float aspect = float(u_size.x) / float(u_size.y);
     float sx = (2.0 * pixel_pos.x / float(u_size.x) - 1.0) * u_tan_half_fov * aspect;
     float sy = (1.0 - 2.0 * pixel_pos.y / float(u_size.y)) * u_tan_half_fov;
-    return normalize(u_cam_forward + sx * u_cam_right + sy * u_cam_up);
+    return u_cam_forward + sx * u_cam_right + sy * u_cam_up;
 }
+
+// Direction through a point of the image given in pixels (x right, y down).
+vec3 camera_ray(vec2 pixel_pos) { return normalize(camera_plane_ray(pixel_pos)); }
 
 // Where a camera-relative offset `d` lands in the previous frame's image, in pixels.
 vec2 project_previous(vec3 d) {

@@ -135,15 +135,18 @@ class RenderPass:
         return fc.shaders.get(glsl_file or self.glsl_file, d, files)
 
     def call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:
-        """A checked dispatch of `program(fc, glsl_file, extra)`: buffers bound by name, as declared."""
-        return PassCall(self.name, self.reflection(fc), self.program(fc, glsl_file, extra), fc)
-
-    def scene_call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:
-        """`call` with the scene's buffers and the camera bound (for passes that trace rays)."""
-        call = self.call(fc, glsl_file, extra)
+        """A checked dispatch of `program(fc, glsl_file, extra)`: buffers bound by name, as
+        declared, with the scene's buffers and uniforms and this frame's camera (every reader
+        of the G-buffer needs them: lib/gbuffer.glsl computes the position from the depth and
+        the camera, the albedo and material from the scene's tables)."""
+        call = PassCall(self.name, self.reflection(fc), self.program(fc, glsl_file, extra), fc)
         for binding, buf in fc.scene_buffers.items():
             call.storage(binding, buf)
         return call.uniforms(**fc.scene_uniforms, **fc.camera_uniforms)
+
+    def scene_call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:
+        """`call` (which binds the scene and the camera for every pass now)."""
+        return self.call(fc, glsl_file, extra)
 
     def host_buffers(self, fc: FrameContext) -> HostBuffers:
         """The pool for a pass that works on the CPU: its declared buffers only."""

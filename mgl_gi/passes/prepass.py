@@ -24,22 +24,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..buffers import BufferSpec
+from ..buffers import BufferSpec, ViewSpec
 from ..errors import ShaderError
 from ..gl.preprocess import preprocess
 from ..graph import Reflection
 from .base import FrameContext, RenderPass, SdfParams
 from .params import at_least, boolean, one_of, param
 
-# The G-buffer (DESIGN.md's AOV names).
+# The G-buffer (DESIGN.md's AOV names): what is stored (glsl/lib/gbuffer.glsl says how; the
+# pool's read() unpacks it) and what its readers compute from it (ViewSpec: no storage).
 GBUFFER = (
-    BufferSpec("position", "rgba32f", "world position; w = 1 on a hit, 0 on the sky"),
-    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
+    BufferSpec("normal", "rg32f", "world normal facing the camera, octahedral; x + 3 on a back face; "
+               "read as xyz and w = +1 front face, -1 back", packing="octahedral_normal"),
     BufferSpec("depth", "r32f", "view-space z, positive in front; 0 on the sky"),
-    BufferSpec("albedo", "rgba32f", "base colour"),
-    BufferSpec("material", "rgba32f", "roughness, metallic, specular, glossy flag"),
     BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
     BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
+)
+GBUFFER_VIEWS = (
+    ViewSpec("position", ("depth",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth and the "
+             "camera ray"),
+    ViewSpec("albedo", ("object_id",), 4, "base colour, from the object's material"),
+    ViewSpec("material", ("object_id",), 4, "roughness, metallic, specular, glossy flag, from the object's material"),
 )
 GEO_NORMAL = BufferSpec("geo_normal", "rgba16f", "geometric normal facing the camera (ray offsets); differs "
                         "from `normal` on smooth-shaded meshes; scenes with meshes only")
@@ -80,7 +85,8 @@ class Prepass(RenderPass):
         return {"MESH_RASTER": 1} if features.has_mesh and self._rasterize else {}
 
     def reflect(self, features, settings) -> Reflection:
-        return Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL,) if features.has_mesh else ()))
+        return (Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL,) if features.has_mesh else ()))
+                .view(*GBUFFER_VIEWS))
 
     def run(self, fc: FrameContext) -> None:
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
