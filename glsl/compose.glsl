@@ -24,12 +24,10 @@ OUTPUT(rgba8, display)
 void shade(ivec2 pixel) {
 #ifdef REMODULATE
     vec3 color = texelFetch(u_emission, pixel, 0).rgb;
-    vec4 pos = gbuffer_position4(pixel);
-    if (pos.w > 0.0) {
-        vec4 mat = gbuffer_material(pixel);
-        Surface s = Surface(gbuffer_albedo(pixel), mat.x, mat.y, mat.z, vec3(0.0));
+    if (gbuffer_object_id(pixel) >= 0.0) {
+        Surface s = gbuffer_surface(pixel);
         vec3 kd, ks;
-        demodulation_factors(s, gbuffer_normal4(pixel).xyz, normalize(u_cam_pos - pos.xyz), kd, ks);
+        demodulation_factors(s, gbuffer_normal4(pixel).xyz, gbuffer_view_direction(pixel), kd, ks);
         color += kd * texelFetch(u_diffuse, pixel, 0).rgb;
 #ifdef HAS_SPECULAR
         color += ks * texelFetch(u_specular, pixel, 0).rgb;

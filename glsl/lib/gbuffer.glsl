@@ -75,5 +75,18 @@ vec4 gbuffer_material(ivec2 pixel) {
     return vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy);
 }
 
+// The surface seen, as the shading code takes it (albedo, roughness, metallic, specular; no
+// emission): one lookup of the scene's tables where gbuffer_albedo and gbuffer_material
+// would make two. Only on a hit (gbuffer_object_id >= 0).
+Surface gbuffer_surface(ivec2 pixel) {
+    Material m = materials[objects[int(gbuffer_object_id(pixel))].info.y];
+    return Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.x,
+                   vec3(0.0));
+}
+
+// The direction from the surface seen at a pixel towards the camera (the primary ray's
+// reverse: no depth needed).
+vec3 gbuffer_view_direction(ivec2 pixel) { return -camera_ray(vec2(pixel) + 0.5); }
+
 // Pixels, current minus previous position of the surface seen.
 vec2 gbuffer_motion(ivec2 pixel) { return texelFetch(u_motion, pixel, 0).xy; }
