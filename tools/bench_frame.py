@@ -73,9 +73,9 @@ for line in sys.stdin:
 class Side:
     """One checkout's worker process."""
 
-    def __init__(self, name: str, tree: Path, pass_params: dict | None = None):
+    def __init__(self, name: str, tree: Path, pass_params: dict | None = None, env: dict | None = None):
         self.name, self.tree, self.pass_params = name, tree, pass_params
-        env = dict(os.environ)
+        env = {**os.environ, **(env or {})}
         env.pop("PYTHONPATH", None)
         self.proc = subprocess.Popen([sys.executable, "-c", _WORKER, str(tree)], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, text=True, env=env, cwd=str(tree))

@@ -34,7 +34,9 @@ from ..errors import MglGiError, ShaderError
 from .preprocess import active_lines, preprocess
 
 ENTRY_COMPUTE, ENTRY_FRAGMENT = "compute", "fragment"
-LOCAL_SIZE = 8
+# The compute entry's workgroup is LOCAL_SIZE x LOCAL_SIZE; MGL_GI_LOCAL_SIZE overrides it (read
+# once, at import: tools/bench_llvmpipe.py measures 4, 8 and 16 on llvmpipe).
+LOCAL_SIZE = int(os.environ.get("MGL_GI_LOCAL_SIZE", "8"))
 
 # GL types of the texture uniforms a stage binds: 2D samplers (float, int, uint) and images.
 _SAMPLER_TYPES = {0x8B5E, 0x8DCA, 0x8DD2}
