@@ -434,6 +434,10 @@ def markdown_tables(graph: FrameGraph) -> str:
         span = f"{lt.kind} ({graph.passes[lt.first].name} .. {graph.passes[lt.last].name})"
         fmt = spec.format + (" (half: rgba16f)" if spec.half_ok else "") + (" x2" if spec.history else "")
         lines.append(f"| `{name}` | {fmt} | {graph.owner[name]} | {span} | {spec.bytes_per_pixel} | {spec.doc} |")
+    for name, view in graph.views.items():
+        if name not in graph.specs:
+            lines.append(f"| `{name}` | computed from {', '.join(f'`{s}`' for s in view.sources)} | - | - | 0 | "
+                         f"{view.doc} |")
     shared = graph.shared_storage("full", FRAME_OUTPUTS)
     aliases = ", ".join(f"`{n}` in `{h}`'s" for n, h in shared.items() if h != n)
     lines.append(f"\n{graph.bytes_per_pixel(keep=FRAME_OUTPUTS)} bytes per pixel allocated "

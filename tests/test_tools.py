@@ -105,3 +105,44 @@ def test_every_stage_shader_is_named_after_its_pass():
     assert shipped - files == {"blit.glsl", "raycast.glsl"}, shipped - files
     oracles = {p.stem for p in (ROOT / "mgl_gi" / "oracle").glob("*.py")}
     assert {cls.name for cls in passes} <= oracles and Oidn.name not in oracles
+
+
+def test_bench_frame_runs_against_a_baseline(tmp_path):
+    """Two sides (this checkout as its own baseline) interleaved: every pass timed on both,
+    the speed-ups and the size ratio printed, bytes per pixel from the pool."""
+    out = tmp_path / "bench_frame.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_frame.py"), "--sizes", "16x9", "32x18",
+                           "--frames", "2", "--warmup", "0", "--denoise", "none", "--baseline", str(ROOT),
+                           "--variants", "--json", str(out)], env=env, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(out.read_text())
+    assert res["sides"] == ["this", "baseline", "generic prepass"]
+    for size in ("16x9", "32x18"):
+        for side in res["sides"]:
+            r = res["results"]["none"][size][side]
+            assert {"prepass", "pathtrace", "compose"} <= set(r["passes"]) and r["frame"] > 0
+            assert r["bytes_per_pixel"] == 108          # lean: the G-buffer, three path-tracer outputs, colour
+    assert "speed-up vs baseline" in proc.stdout and "16x9 -> 32x18 (pixels 4x)" in proc.stdout
+
+
+def test_bench_llvmpipe_runs(tmp_path):
+    out = tmp_path / "knobs.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_llvmpipe.py"), "--size", "16x9", "--frames", "1",
+                           "--warmup", "0", "--denoise", "none", "--configs", "default", "compute, local 4",
+                           "--json", str(out)], env=env, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(out.read_text())["results"]
+    assert set(res) == {"default", "compute, local 4"} and all(r["frame"] > 0 for r in res.values())
+
+
+def test_probe_writes_runs(tmp_path):
+    out = tmp_path / "probe.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_writes.py"), "--size", "32x18", "--outputs", "1",
+                           "2", "--format", "rgba32f", "--rounds", "1", "--json", str(out)],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    kinds = {(r["outputs"], r["kernel"]) for r in json.loads(out.read_text())}
+    assert {(2, "fragment_mrt"), (2, "fragment_image"), (2, "compute_image(local 8)")} <= kinds
