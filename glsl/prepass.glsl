@@ -14,7 +14,7 @@
 
 // The stored G-buffer (lib/gbuffer.glsl says how; position, albedo and material are computed
 // from these by its readers).
-OUTPUT(rg32f, normal)
+OUTPUT(rgba32f, normal)
 OUTPUT(r32f, depth)
 OUTPUT(rg32f, motion)
 OUTPUT(r32f, object_id)
@@ -37,7 +37,7 @@ void shade(ivec2 pixel) {
     Hit h = trace_scene(u_cam_pos, rd, INF, false);
 #endif
     if (h.object < 0) {
-        STORE(normal, pixel, GBUFFER_SKY_NORMAL);
+        STORE(normal, pixel, vec4(0.0));
         STORE(depth, pixel, vec4(0.0));
         STORE(motion, pixel, vec4(centre - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
         STORE(object_id, pixel, vec4(-1.0));
@@ -54,7 +54,7 @@ void shade(ivec2 pixel) {
     n = facing_shading_normal(h, n, -rd);
 #endif
     vec3 previous = p - objects[h.object].velocity.xyz;
-    STORE(normal, pixel, gbuffer_pack_normal(n, front));
+    STORE(normal, pixel, vec4(n, front ? 1.0 : -1.0));
     STORE(depth, pixel, vec4(dot(p - u_cam_pos, u_cam_forward)));
     STORE(motion, pixel, vec4(centre - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
     STORE(object_id, pixel, vec4(float(h.object)));

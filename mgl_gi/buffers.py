@@ -130,8 +130,9 @@ def unpack_normal(stored: np.ndarray) -> np.ndarray:
 
 
 def camera_plane_rays(camera: dict, width: int, height: int) -> np.ndarray:
-    """H x W x 3 float32: per pixel centre, forward + sx right + sy up (lib/camera.glsl's ray
-    before normalising), so that a point at view depth z is camera + z * ray."""
+    """H x W x 3 float32: per pixel centre, forward + sx right + sy up (lib/camera.glsl's
+    camera_plane_ray, the primary ray before it is normalised, in the same float32 steps),
+    so that a point at view depth z is camera + z * ray."""
     f32 = np.float32
     x = (np.arange(width, dtype=f32) + f32(0.5))[None, :]
     y = (np.arange(height, dtype=f32) + f32(0.5))[:, None]

@@ -248,7 +248,7 @@ class Viewer:
         pool = self.pipeline.buffers
         if pool.stored_as_read(name):
             return pool[name]
-        # packed (the octahedral normal) or computed (albedo: the scene's tables): unpacked on the
+        # packed (BufferSpec.packing) or computed (albedo: the scene's tables): unpacked on the
         # CPU and uploaded (a debugging view; the beauty and the plain buffers are drawn directly)
         data = np.ascontiguousarray(pool.read(name), np.float32)
         tex = getattr(self, "_unpacked", None)

@@ -15,14 +15,16 @@ from mgl_gi.settings import frame_settings
 from oracle_support import scene
 
 
-def test_the_stored_gbuffer_is_24_bytes_a_pixel():
-    assert sum(s.bytes_per_pixel for s in GBUFFER) == 24
+def test_the_stored_gbuffer_is_32_bytes_a_pixel():
+    assert sum(s.bytes_per_pixel for s in GBUFFER) == 32
     assert {v.name for v in GBUFFER_VIEWS} == {"position", "albedo", "material"}
 
 
 def test_normal_packing_round_trips_to_float32_precision():
-    """Octahedral in float32: 2.4e-7 measured, 5e-7 allowed (a few float32 ulps of a unit
-    vector); the face survives exactly, and the sky (a zero vector) reads back as zero."""
+    """The octahedral codec a buffer may be stored with (BufferSpec(packing="octahedral_normal"),
+    offered to the history buffers; the G-buffer's normal stays rgba32f: docs/architecture.md):
+    2.4e-7 measured, 5e-7 allowed (a few float32 ulps of a unit vector); the face survives
+    exactly, and the sky (a zero vector) reads back as zero."""
     rng = np.random.default_rng(0)
     n = rng.standard_normal((40, 50, 3))
     n /= np.linalg.norm(n, axis=-1, keepdims=True)
@@ -56,8 +58,8 @@ void shade(ivec2 pixel) {
 @pytest.mark.parametrize("entry", ["compute", "fragment"])
 @pytest.mark.parametrize("name,frame", [("shapes", 0), ("motion", 3)])
 def test_the_glsl_accessors_read_what_python_unpacks(gl_ctx, tmp_path, monkeypatch, entry, name, frame):
-    """Position within 1e-6 of the scene's size (the same float32 formula, FMA aside), normals
-    within 1e-6 (GLSL's normalize against NumPy's), albedo, material and depth exactly."""
+    """Position within 1e-6 of the scene's size (the same float32 formula, FMA aside); normal,
+    albedo, material and depth exactly."""
     s = scene(name)
     pipe = Pipeline(s, frame_settings(s.render.__class__(width=48, height=27), denoise="none"), ctx=gl_ctx)
     pipe.render_frame(frame)
@@ -82,7 +84,7 @@ def test_the_glsl_accessors_read_what_python_unpacks(gl_ctx, tmp_path, monkeypat
     py = {k: pipe.read(k) for k in ("position", "normal", "albedo", "material", "depth")}
     extent = float(np.abs(py["position"][..., :3]).max())
     assert np.abs(gl["p"] - py["position"]).max() <= 1e-6 * max(1.0, extent)
-    assert np.abs(gl["n"] - py["normal"]).max() <= 1e-6
+    assert np.array_equal(gl["n"], py["normal"])
     assert np.array_equal(gl["a"][..., :3], py["albedo"][..., :3])
     assert np.array_equal(gl["a"][..., 3], py["depth"][..., 0])
     assert np.array_equal(gl["m"], py["material"])
@@ -106,3 +108,17 @@ def test_albedo_and_material_are_the_scene_tables_at_the_object():
         assert np.all(albedo[seen, :3] == np.float32(mat.albedo)), o
         assert np.all(material[seen, 0] == np.float32(mat.roughness)) and np.all(material[seen, 1] == np.float32(mat.metallic))
     assert np.all(albedo[oid < 0] == 0.0) and names
+
+
+def test_a_packed_buffer_reads_and_writes_unpacked(gl_ctx):
+    """BufferSpec(packing=...) is stored packed and read back unpacked, one codec for both ways."""
+    from mgl_gi.buffers import BufferPool, BufferSpec
+    pool = BufferPool(gl_ctx, 8, 4, {"n": BufferSpec("n", "rg32f", "a packed normal", packing="octahedral_normal")})
+    n = np.zeros((4, 8, 4), np.float32)
+    n[..., 1], n[..., 3] = 1.0, -1.0
+    n[0, 0] = 0.0
+    pool.write("n", n)
+    assert np.abs(pool.read("n") - n).max() <= 5e-7
+    raw = np.frombuffer(pool["n"].read(), np.float32).reshape(4, 8, 2)
+    assert raw[0, 0, 0] == OCT_NONE and raw[1, 1, 0] > 2.0        # the sky; a back face (x + 3)
+    pool.release()

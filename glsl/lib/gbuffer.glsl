@@ -4,12 +4,13 @@
 // declares what it reads in reflect() by these names (position, normal, depth, albedo,
 // material, motion, object_id); the dispatcher binds what they are stored in.
 //
-// Stored (24 bytes a pixel, 8 more with meshes: geo_normal):
-//   depth      r32f   view-space z, positive in front; 0 on the sky
-//   normal     rg32f  octahedral world normal facing the camera; x + 3 where the back face
-//                     was hit; (6, 0) on the sky
-//   object_id  r32f   object index; -1 on the sky
-//   motion     rg32f  pixels, current minus previous position
+// Stored (32 bytes a pixel, 8 more with meshes: geo_normal):
+//   depth      r32f     view-space z, positive in front; 0 on the sky
+//   normal     rgba32f  world normal facing the camera, w = +1 front face, -1 back; 0 on the sky
+//                       (octahedral in rg32f would save 8 bytes but its decoding costs 9% of
+//                       SVGF's a-trous filter, whose taps read it: docs/architecture.md)
+//   object_id  r32f     object index; -1 on the sky
+//   motion     rg32f    pixels, current minus previous position
 // Computed (mgl_gi/buffers.py ViewSpec; no storage):
 //   position   the camera + depth * the pixel centre's ray scaled to unit view depth
 //              (lib/camera.glsl: camera_plane_ray); needs this frame's camera uniforms
@@ -23,40 +24,20 @@ uniform sampler2D u_depth;
 uniform sampler2D u_motion;
 uniform sampler2D u_object_id;
 
-const float GBUFFER_BACK_OFFSET = 3.0;   // keep in step with mgl_gi/buffers.py OCT_BACK_OFFSET
-const float GBUFFER_NO_NORMAL = 6.0;     // OCT_NONE
-
-vec2 gbuffer_oct_wrap(vec2 v) {
-    return (1.0 - abs(v.yx)) * vec2(v.x >= 0.0 ? 1.0 : -1.0, v.y >= 0.0 ? 1.0 : -1.0);
-}
-
-// The stored form of a unit normal facing the camera and its face (the prepass's).
-vec4 gbuffer_pack_normal(vec3 n, bool front) {
-    n /= abs(n.x) + abs(n.y) + abs(n.z);
-    vec2 e = n.z >= 0.0 ? n.xy : gbuffer_oct_wrap(n.xy);
-    return vec4(front ? e.x : e.x + GBUFFER_BACK_OFFSET, e.y, 0.0, 0.0);
-}
-const vec4 GBUFFER_SKY_NORMAL = vec4(GBUFFER_NO_NORMAL, 0.0, 0.0, 0.0);
-
 // View-space z, positive in front; 0 on the sky.
 float gbuffer_depth(ivec2 pixel) { return texelFetch(u_depth, pixel, 0).r; }
 
-// World position, w = 1 on a hit and 0 on the sky.
+// World position, w = 1 on a hit and 0 on the sky: on the pixel centre's primary ray (the
+// prepass's camera_ray before it is normalised), at the stored view depth. (A cheaper ray,
+// its per-pixel divisions taken out, put the points 1e-6 m off that ray and moved the path
+// tracer's oracle comparison by 3e-3: the points must lie on the rays that found them.)
 vec4 gbuffer_position4(ivec2 pixel) {
     float z = gbuffer_depth(pixel);
     return z > 0.0 ? vec4(u_cam_pos + z * camera_plane_ray(vec2(pixel) + 0.5), 1.0) : vec4(0.0);
 }
 
 // World normal facing the camera, w = +1 where the front face was hit, -1 the back; 0 on the sky.
-vec4 gbuffer_normal4(ivec2 pixel) {
-    vec2 e = texelFetch(u_normal, pixel, 0).xy;
-    if (e.x > 0.5 * (GBUFFER_BACK_OFFSET + 1.0 + GBUFFER_NO_NORMAL)) return vec4(0.0);
-    bool back = e.x > 0.5 * (1.0 + GBUFFER_BACK_OFFSET);
-    if (back) e.x -= GBUFFER_BACK_OFFSET;
-    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-    if (n.z < 0.0) n.xy = gbuffer_oct_wrap(n.xy);
-    return vec4(normalize(n), back ? -1.0 : 1.0);
-}
+vec4 gbuffer_normal4(ivec2 pixel) { return texelFetch(u_normal, pixel, 0); }
 
 // Object index (a float holding an integer); -1 on the sky.
 float gbuffer_object_id(ivec2 pixel) { return texelFetch(u_object_id, pixel, 0).r; }

@@ -34,8 +34,7 @@ from .params import at_least, boolean, one_of, param
 # The G-buffer (DESIGN.md's AOV names): what is stored (glsl/lib/gbuffer.glsl says how; the
 # pool's read() unpacks it) and what its readers compute from it (ViewSpec: no storage).
 GBUFFER = (
-    BufferSpec("normal", "rg32f", "world normal facing the camera, octahedral; x + 3 on a back face; "
-               "read as xyz and w = +1 front face, -1 back", packing="octahedral_normal"),
+    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
     BufferSpec("depth", "r32f", "view-space z, positive in front; 0 on the sky"),
     BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
     BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
