@@ -24,7 +24,7 @@ OUTPUT(rgba8, display)
 void shade(ivec2 pixel) {
 #ifdef REMODULATE
     vec3 color = texelFetch(u_emission, pixel, 0).rgb;
-    if (gbuffer_object_id(pixel) >= 0.0) {
+    if (gbuffer_depth(pixel) > 0.0) {               // a surface, not the sky
         Surface s = gbuffer_surface(pixel);
         vec3 kd, ks;
         demodulation_factors(s, gbuffer_normal4(pixel).xyz, gbuffer_view_direction(pixel), kd, ks);

@@ -3,7 +3,8 @@
 // front face was hit), depth (view-space z, 0 where nothing is hit), motion (pixels, current
 // minus previous), object_id (-1 where nothing is hit); with meshes also geo_normal (the
 // geometric normal facing the camera, for ray offsets, where `normal` holds the smooth
-// shading normal). Position, albedo and material are computed from these where read.
+// shading normal) and material_id (a mesh part's material); with textures the textured
+// albedo. Position, material and (untextured) albedo are computed from these where read.
 // MESH_RASTER: the meshes were rasterized first (prepass_raster.glsl) into a visibility
 // buffer of triangle ids; here their hit is resolved and merged by depth with the rays of
 // the other shapes (the hybrid). Without it, primary rays trace the meshes' BVH too.
@@ -20,6 +21,10 @@ OUTPUT(rg32f, motion)
 OUTPUT(r32f, object_id)
 #ifdef HAS_MESH
 OUTPUT(rgba16f, geo_normal)
+OUTPUT(r32f, material_id)     // the hit's material (a mesh part's, or the object's)
+#endif
+#ifdef HAS_TEXTURES
+OUTPUT(rgba32f, albedo)       // the base colour with its texture
 #endif
 #ifdef MESH_RASTER
 uniform isampler2D u_visibility;   // 1 + the triangle drawn at this pixel; 0: none
@@ -43,6 +48,10 @@ void shade(ivec2 pixel) {
         STORE(object_id, pixel, vec4(-1.0));
 #ifdef HAS_MESH
         STORE(geo_normal, pixel, vec4(0.0));
+        STORE(material_id, pixel, vec4(-1.0));
+#endif
+#ifdef HAS_TEXTURES
+        STORE(albedo, pixel, vec4(0.0));
 #endif
         return;
     }
@@ -52,6 +61,10 @@ void shade(ivec2 pixel) {
 #ifdef HAS_MESH
     STORE(geo_normal, pixel, vec4(n, front ? 1.0 : -1.0));
     n = facing_shading_normal(h, n, -rd);
+    STORE(material_id, pixel, vec4(float(h.material)));
+#endif
+#ifdef HAS_TEXTURES
+    STORE(albedo, pixel, vec4(surface_at(h).albedo, 1.0));
 #endif
     vec3 previous = p - objects[h.object].velocity.xyz;
     STORE(normal, pixel, vec4(n, front ? 1.0 : -1.0));

@@ -155,15 +155,22 @@ def unpack_position(depth: np.ndarray, camera: dict) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def unpack_surface(object_id: np.ndarray, objects: np.ndarray, materials: np.ndarray) -> tuple:
-    """(albedo, material), H x W x 4 each, from the object index (H x W, -1 on the sky) and
-    the packed scene's tables (scene/gpu.py): albedo (rgb, 1), material (roughness,
-    metallic, specular, glossy flag); 0 on the sky."""
+def material_indices(object_id: np.ndarray, objects: np.ndarray) -> np.ndarray:
+    """H x W material index of each pixel's object (the packed scene's objects[].info.y); -1 on the sky."""
     oid = np.asarray(object_id).reshape(object_id.shape[0], object_id.shape[1])
-    hit = oid >= 0
-    idx = np.where(hit, oid, 0).astype(np.int64)
-    mat = materials[objects["info"][idx, 1]]
-    albedo = np.concatenate([mat["albedo_roughness"][..., :3], np.ones(oid.shape + (1,), np.float32)], axis=-1)
+    idx = objects["info"][np.where(oid >= 0, oid, 0).astype(np.int64), 1]
+    return np.where(oid >= 0, idx, -1)
+
+
+def unpack_surface(material_index: np.ndarray, materials: np.ndarray) -> tuple:
+    """(albedo, material), H x W x 4 each, from the material index of each pixel (H x W, -1 on
+    the sky: `material_indices`, or the G-buffer's material_id) and the packed scene's
+    materials (scene/gpu.py): albedo (rgb, 1), material (roughness, metallic, specular,
+    glossy flag); 0 on the sky."""
+    mi = np.asarray(material_index).reshape(material_index.shape[0], material_index.shape[1])
+    hit = mi >= 0
+    mat = materials[np.where(hit, mi, 0).astype(np.int64)]
+    albedo = np.concatenate([mat["albedo_roughness"][..., :3], np.ones(mi.shape + (1,), np.float32)], axis=-1)
     material = np.stack([mat["albedo_roughness"][..., 3], mat["emission_metallic"][..., 3],
                          mat["specular_glossy"][..., 0], mat["specular_glossy"][..., 1]], axis=-1)
     albedo[~hit], material[~hit] = 0.0, 0.0

@@ -20,15 +20,17 @@ that run, and their GL-timed milliseconds, are reported per frame.
 from __future__ import annotations
 
 import functools
+import math
 import os
 import time
 import warnings
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
 from . import capacity
-from .buffers import BufferPool, unpack_position, unpack_surface
+from .buffers import BufferPool, material_indices, unpack_position, unpack_surface
 from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
@@ -204,10 +206,18 @@ class Pipeline:
         """The pool's computed G-buffer quantities (mgl_gi/buffers.py), from the last frame's
         camera and scene tables."""
         self._view_state = {}
+
+        def surface(pool):
+            objects, materials = self._view_state["tables"]
+            if "material_id" in pool:                       # meshes: a part's material per pixel
+                index = np.rint(pool.read("material_id")[..., 0]).astype(np.int64)
+            else:
+                index = material_indices(pool.read("object_id"), objects)
+            return unpack_surface(index, materials)
         readers = {
             "position": lambda pool: unpack_position(pool.read("depth"), self._view_state["camera"]),
-            "albedo": lambda pool: unpack_surface(pool.read("object_id"), *self._view_state["tables"])[0],
-            "material": lambda pool: unpack_surface(pool.read("object_id"), *self._view_state["tables"])[1],
+            "albedo": lambda pool: surface(pool)[0],
+            "material": lambda pool: surface(pool)[1],
         }
         for view in self.graph.views.values():
             if all(s in self.buffers for s in view.sources):
@@ -232,9 +242,31 @@ class Pipeline:
                 self._ssbos[binding] = buf
             else:
                 buf.write(data)
+        self._upload_textures(packed.textures)
         return {"u_num_objects": packed.num_objects, "u_num_lights": packed.num_lights,
                 "u_env_radiance": tuple(map(float, self.scene.environment.radiance)),
-                "u_scene_eps": float(packed.scene_eps), **packed.mesh_uniforms()}
+                "u_scene_eps": float(packed.scene_eps), **packed.light_uniforms(), **packed.mesh_uniforms()}
+
+    def _upload_textures(self, images: list) -> None:
+        """The meshes' base-colour textures as one texture array (`u_mesh_textures`, half-float
+        linear RGBA, layers padded to the largest), made once per set of images."""
+        key = tuple(id(a) for a in images)
+        if getattr(self, "_texture_key", ()) == key:
+            return
+        old = getattr(self, "_texture_array", None)
+        if old is not None:
+            old.release()
+        self._texture_array, self._texture_key = None, key
+        if not images:
+            return
+        w, h = max(a.shape[1] for a in images), max(a.shape[0] for a in images)
+        data = np.zeros((len(images), h, w, 4), np.float16)
+        for i, a in enumerate(images):
+            data[i, :a.shape[0], :a.shape[1], :3] = a
+            data[i, :a.shape[0], :a.shape[1], 3] = 1.0
+        tex = self.ctx.texture_array((w, h, len(images)), 4, data.tobytes(), dtype="f2")
+        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)      # sampled by hand (texelFetch)
+        self._texture_array = tex
 
     def frame_context(self, frame: int, camera: m.CameraState | None = None,
                       previous_camera: m.CameraState | None = None, progress=None) -> FrameContext:
@@ -243,10 +275,12 @@ class Pipeline:
             camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
         self._view_state["camera"] = cams
+        textures = {"u_mesh_textures": self._texture_array} if getattr(self, "_texture_array", None) else {}
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
                             frame, self.settings, self.features,
                             defines={**self.features.defines(), **self.buffers.format_defines()},
-                            histories=self.histories, progress=progress, scene_code=self.scene_code)
+                            histories=self.histories, progress=progress, scene_textures=textures,
+                            scene_code=self.scene_code)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
                      previous_camera: m.CameraState | None = None, progress=None) -> FrameStats:
@@ -279,6 +313,20 @@ class Pipeline:
             h.reset()
         self.buffers.forget_writes()
 
+    def allow_camera_motion(self) -> None:
+        """The caller drives the camera from now on (render_frame(camera=...)): select the
+        reprojecting variants, as `free_camera=True` does, and restart the history once if
+        they were not selected before."""
+        if not self.features.has_motion:
+            self.free_camera = True
+            self.features = replace(self.features, has_motion=True)
+            graph = FrameGraph(self.passes, self.features, self.settings)
+            if graph.specs != self.graph.specs or graph.histories() != self.graph.histories():
+                raise MglGiError("a camera from code needs the moving-camera frame graph, which declares other "
+                                 "buffers than this scene's still one: make the Pipeline with free_camera=True")
+            self.graph = graph
+            self.reset_history()
+
     def release(self):
         """Frees the buffers, the scene's storage buffers and (if this pipeline made them) the
         programs and the GL context. Releasing twice is harmless; rendering after it is an error."""
@@ -291,6 +339,9 @@ class Pipeline:
             b.release()
         self._ssbos.clear()
         self._uploaded.clear()
+        if getattr(self, "_texture_array", None) is not None:
+            self._texture_array.release()
+            self._texture_array = None
         if self._owns_shaders:
             self.shaders.release()
         if self._owns_ctx:
@@ -306,6 +357,8 @@ class Renderer:
         scene = mgl_gi.load_scene("scenes/cornell.toml")
         with mgl_gi.Renderer(scene, width=160, height=90, spp=16) as r:
             out = r.render(frame=0)  # dict: color (HxWx3 float32 linear), display (HxWx3 uint8), AOVs
+            out = r.render(1, camera=mgl_gi.Camera((0, 1, 3.5), (0, 1, 0)))   # a camera from code
+            r.reset()                # forget the history (a cut)
             r.stats                  # per-frame pass timings
 
     `scene` is a Scene (mgl_gi.load_scene) or the path of a scene file. Arguments left as
@@ -329,10 +382,12 @@ class Renderer:
     pass reads (tools/frame_graph.py prints the bytes per pixel of both; docs/architecture.md).
     """
 
-    def __init__(self, scene, width=None, height=None, spp=None, bounces=None, seed=None,
+    def __init__(self, scene: m.Scene | str | os.PathLike, width: int | None = None, height: int | None = None,
+                 spp: int | None = None, bounces: int | None = None, seed: int | None = None,
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
-                 tonemap: str = "clamp", ctx=None, precision: str = "full", pass_params: dict | None = None,
-                 backend: str | None = None, aovs: tuple[str, ...] | None = None):
+                 tonemap: str = "clamp", ctx: Any = None, precision: str = "full",
+                 pass_params: dict[str, Any] | None = None, backend: str | None = None,
+                 aovs: tuple[str, ...] | None = None) -> None:
         if ctx is not None and backend is not None:
             raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = _as_scene(scene)
@@ -349,17 +404,38 @@ class Renderer:
         self.pipeline = Pipeline(scene, self.settings, ctx, pass_params, backend=backend, keep=self.aovs)
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
+        self._last_frame: int | None = None
+        self._last_camera: m.CameraState | None = None
 
     @property
-    def ctx(self):
+    def ctx(self) -> Any:
+        """The moderngl context the renderer draws with."""
         return self.pipeline.ctx
 
-    def render(self, frame: int = 0, aovs: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    def render(self, frame: int | None = None, camera: m.CameraState | None = None,
+               aovs: tuple[str, ...] | str | None = None) -> dict[str, np.ndarray]:
         """Renders one frame; returns `color`, `display` and the requested AOV buffers (those
-        the selected passes made; a name no pass can make is an error). `aovs` left as None:
-        the ones the Renderer keeps (its `aovs` argument), or AOV_BUFFERS when it keeps all;
-        a buffer a lean Renderer does not keep may share its storage with one written later
-        in the frame, and asking for it then is an error."""
+        the selected passes made; a name no pass can make is an error).
+
+        `frame` numbers the frame: it picks the random numbers, the scene's moving objects
+        and, without `camera`, the point of the scene file's camera path. Left as None it is
+        the frame after the previous call's (0 for the first call and after `reset()`), so
+        `render()` in a loop renders a sequence. The temporal filters reuse their history
+        when `frame` is the previous call's frame + 1 (render frames in order); any other
+        frame starts the history afresh, as after `reset()`.
+
+        `camera` (an `mgl_gi.Camera`, or a camera state from `scene.camera.at(f)`) replaces
+        the file's camera for this frame. The previous call's camera (given or the file's)
+        feeds the motion vectors and the reprojection, so a camera moved from code between
+        calls is filtered like a camera path. The first frame, or one after a jump in
+        `frame`, has no camera motion (its own camera as the previous one). Giving a camera
+        to a renderer of a scene whose camera does not move switches the reconstruction to
+        its moving-camera variant (reprojection; the history restarts once).
+
+        `aovs` left as None: the ones the Renderer keeps (its `aovs` argument), or AOV_BUFFERS
+        when it keeps all; a buffer a lean Renderer does not keep may share its storage with
+        one written later in the frame, and asking for it then is an error.
+        """
         if aovs is None:
             aovs = self.aovs if self.aovs is not None else AOV_BUFFERS
         if isinstance(aovs, str):
@@ -367,7 +443,23 @@ class Renderer:
         _check_aovs(aovs)
         if self.pipeline._released:
             raise MglGiError("this Renderer was released: make a new one to render again")
-        self.stats.append(self.pipeline.render_frame(frame, progress=self.on_sample))
+        if frame is None:
+            frame = 0 if self._last_frame is None else self._last_frame + 1
+        frame = check("frame", frame)
+        follows = self._last_frame is not None and frame == self._last_frame + 1
+        if camera is not None:
+            if not isinstance(camera, m.CameraState):
+                raise MglGiError(f"camera: expected an mgl_gi.Camera (or scene.camera.at(frame)), "
+                                 f"found {type(camera).__name__}")
+            self.pipeline.allow_camera_motion()
+            current = camera
+            previous = self._last_camera if follows else camera
+        else:
+            current = self.scene.camera.at(frame)
+            previous = self._last_camera if follows else self.scene.camera.at(frame - 1)
+        self.stats.append(self.pipeline.render_frame(frame, camera=current, previous_camera=previous,
+                                                     progress=self.on_sample))
+        self._last_frame, self._last_camera = frame, current
         out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
         for name in aovs:
             if name in self.pipeline.buffers:
@@ -375,14 +467,83 @@ class Renderer:
                 out[name] = arr[..., :3] if arr.shape[-1] == 4 else (arr[..., 0] if arr.shape[-1] == 1 else arr)
         return out
 
-    def release(self):
+    def save(self, path, out: dict | None = None, half: bool = False, extra_aovs: tuple[str, ...] = ()) -> None:
+        """Writes the frame rendered last to `path` by its extension: .exr holds the beauty
+        (R, G, B), coverage alpha (A), the AOV layers (albedo, normal, depth, motion, position,
+        object_id, diffuse, specular, emission), `noisy` (the raw estimate) when a filter ran,
+        and a header with the settings and the camera (worldToCamera, worldToNDC), every layer
+        as docs/exr-layers.md lists it; `half` stores half floats (positions, depths and ids
+        stay float32); `extra_aovs` adds reconstruction buffers (EXTRA_AOVS). .png writes the
+        displayed sRGB image, .npy the linear beauty. `out` (what render() returned) saves
+        reading buffers back again. Atomic: nothing half-written; errors are one line."""
+        from .output import write_frame
+        unknown = [a for a in extra_aovs if a not in known_buffers()]
+        if unknown:
+            raise MglGiError(f"extra_aovs: unknown buffer(s) {', '.join(map(repr, unknown))} "
+                             f"(for example: {', '.join(EXTRA_AOVS)})")
+        if self._last_frame is None:
+            raise MglGiError("save: nothing rendered yet (call render() first)")
+        if self.pipeline._released:
+            raise MglGiError("this Renderer was released: make a new one to render again")
+        write_frame(path, self, out, half=half, extra_aovs=extra_aovs)
+
+    @property
+    def camera(self) -> m.CameraState | None:
+        """The camera of the frame rendered last (None before the first call and after reset())."""
+        return self._last_camera
+
+    @property
+    def frame(self) -> int | None:
+        """The frame rendered last (None before the first call and after reset())."""
+        return self._last_frame
+
+    def warmup_frames(self, start: int, warmup: int | str = "auto") -> range:
+        """The frames to render (and not keep) before frame `start`, so that the filters'
+        history at `start` is what a sequence from frame 0 would give it: the denoiser's
+        warm-up rule. "auto": none for a filter without history (denoise "none", "oidn");
+        for the temporal filters the frames their history reaches back under motion (rnlm's
+        `n_max`, svgf's `max_history`: 32 frames, after which older frames weigh little:
+        tools/bench_frame_range.py measures what is left), and every frame from 0 for rnlm
+        in a still scene, whose history is a progressive average of all frames with no cap.
+        An integer renders that many (at most `start`); 0 starts the history cold at `start`,
+        as a cut does."""
+        start = check("frame", start)
+        if warmup == "auto":
+            reach = self.history_reach()
+            count = start if reach is None else min(start, reach)
+        elif isinstance(warmup, int) and not isinstance(warmup, bool) and warmup >= 0:
+            count = min(start, warmup)
+        else:
+            raise MglGiError(f"warmup: expected 'auto' or a number of frames >= 0, found {warmup!r}")
+        return range(start - count, start)
+
+    def history_reach(self) -> int | None:
+        """How many frames back the filters' history reaches: 0 without a temporal filter, None
+        for no limit (rnlm's progressive average in a still scene)."""
+        for p in self.pipeline.passes:
+            if p.name == "rnlm_temporal":
+                if not p.params.reuse_history:
+                    return 0
+                return None if not self.pipeline.features.has_motion else int(math.ceil(p.params.n_max))
+            if p.name == "svgf_temporal":
+                return int(math.ceil(p.params.max_history))
+        return 0
+
+    def reset(self) -> None:
+        """Forgets the temporal history (the filters' state) and the previous camera: the next
+        frame is filtered as a first frame, with no camera motion. Use it at a cut, after
+        moving the camera far, or to render the same frames again."""
+        self.pipeline.reset_history()
+        self._last_frame = self._last_camera = None
+
+    def release(self) -> None:
         """Frees the GPU resources (and the context, if the renderer made it). Idempotent."""
         self.pipeline.release()
 
-    def __enter__(self):
+    def __enter__(self) -> "Renderer":
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc) -> bool:
         self.release()
         return False
 

@@ -8,7 +8,7 @@ import pytest
 import mgl_gi
 from mgl_gi.buffers import OCT_NONE, pack_normal, unpack_normal
 from mgl_gi.gl.dispatch import ShaderCache
-from mgl_gi.passes.prepass import GBUFFER, GBUFFER_VIEWS
+from mgl_gi.passes.prepass import GBUFFER, gbuffer_views
 from mgl_gi.pipeline import Pipeline
 from mgl_gi.settings import frame_settings
 
@@ -17,7 +17,8 @@ from oracle_support import scene
 
 def test_the_stored_gbuffer_is_32_bytes_a_pixel():
     assert sum(s.bytes_per_pixel for s in GBUFFER) == 32
-    assert {v.name for v in GBUFFER_VIEWS} == {"position", "albedo", "material"}
+    from mgl_gi.scene.features import scene_features
+    assert {v.name for v in gbuffer_views(scene_features(scene("shapes")))} == {"position", "albedo", "material"}
 
 
 def test_normal_packing_round_trips_to_float32_precision():

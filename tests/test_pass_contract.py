@@ -12,7 +12,7 @@ from mgl_gi.graph import FrameGraph, Reflection
 from mgl_gi.passes.base import FrameSettings, RenderPass
 from mgl_gi.passes.compose import COLOR, DISPLAY, Compose
 from mgl_gi.passes.pathtrace import Pathtrace
-from mgl_gi.passes.prepass import GBUFFER, GBUFFER_VIEWS, Prepass
+from mgl_gi.passes.prepass import GBUFFER, gbuffer_views, Prepass
 from mgl_gi.passes.rnlm_spatial import RnlmSpatial
 from mgl_gi.passes.rnlm_temporal import RnlmTemporal
 from mgl_gi.passes.ssao import Ssao
@@ -182,7 +182,7 @@ class PrepassWrongFormat(Prepass):
     def reflect(self, features, settings):
         specs = [BufferSpec("depth", "rg32f", "depth declared with two channels") if s.name == "depth" else s
                  for s in GBUFFER]
-        return Reflection(self.name).write(*specs).view(*GBUFFER_VIEWS)
+        return Reflection(self.name).write(*specs).view(*gbuffer_views(features))
 
 
 @pytest.mark.parametrize("replace,words", [

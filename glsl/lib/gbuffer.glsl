@@ -11,10 +11,16 @@
 //                       SVGF's a-trous filter, whose taps read it: docs/architecture.md)
 //   object_id  r32f     object index; -1 on the sky
 //   motion     rg32f    pixels, current minus previous position
+// With meshes (HAS_MESH):
+//   geo_normal   rgba16f  the geometric normal (read by the path tracer itself)
+//   material_id  r32f     the hit's material (a mesh part's, or the object's); -1 on the sky
+// With textures (HAS_TEXTURES):
+//   albedo       rgba32f  the base colour with its texture
 // Computed (mgl_gi/buffers.py ViewSpec; no storage):
 //   position   the camera + depth * the pixel centre's ray scaled to unit view depth
 //              (lib/camera.glsl: camera_plane_ray); needs this frame's camera uniforms
-//   albedo, material   the scene's tables (lib/scene.glsl) at the object's material
+//   material, and albedo without textures: the scene's tables (lib/scene.glsl) at the
+//              hit's material (material_id with meshes, else the object's)
 #include "lib/common.glsl"
 #include "lib/camera.glsl"
 #include "lib/scene.glsl"
@@ -23,6 +29,12 @@ uniform sampler2D u_normal;
 uniform sampler2D u_depth;
 uniform sampler2D u_motion;
 uniform sampler2D u_object_id;
+#ifdef HAS_MESH
+uniform sampler2D u_material_id;
+#endif
+#ifdef HAS_TEXTURES
+uniform sampler2D u_albedo;
+#endif
 
 // View-space z, positive in front; 0 on the sky.
 float gbuffer_depth(ivec2 pixel) { return texelFetch(u_depth, pixel, 0).r; }
@@ -42,17 +54,31 @@ vec4 gbuffer_normal4(ivec2 pixel) { return texelFetch(u_normal, pixel, 0); }
 // Object index (a float holding an integer); -1 on the sky.
 float gbuffer_object_id(ivec2 pixel) { return texelFetch(u_object_id, pixel, 0).r; }
 
-// Base colour of the surface seen (0 on the sky).
-vec3 gbuffer_albedo(ivec2 pixel) {
+// Index of the material seen (materials[] of lib/scene.glsl); -1 on the sky.
+int gbuffer_material_index(ivec2 pixel) {
+#ifdef HAS_MESH
+    return int(texelFetch(u_material_id, pixel, 0).r);
+#else
     float id = gbuffer_object_id(pixel);
-    return id >= 0.0 ? materials[objects[int(id)].info.y].albedo_roughness.rgb : vec3(0.0);
+    return id >= 0.0 ? objects[int(id)].info.y : -1;
+#endif
+}
+
+// Base colour of the surface seen, its texture applied (0 on the sky).
+vec3 gbuffer_albedo(ivec2 pixel) {
+#ifdef HAS_TEXTURES
+    return texelFetch(u_albedo, pixel, 0).rgb;
+#else
+    int m = gbuffer_material_index(pixel);
+    return m >= 0 ? materials[m].albedo_roughness.rgb : vec3(0.0);
+#endif
 }
 
 // roughness, metallic, specular (F0 of dielectrics), glossy flag (0 on the sky).
 vec4 gbuffer_material(ivec2 pixel) {
-    float id = gbuffer_object_id(pixel);
-    if (id < 0.0) return vec4(0.0);
-    Material m = materials[objects[int(id)].info.y];
+    int i = gbuffer_material_index(pixel);
+    if (i < 0) return vec4(0.0);
+    Material m = materials[i];
     return vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy);
 }
 
@@ -60,9 +86,13 @@ vec4 gbuffer_material(ivec2 pixel) {
 // emission): one lookup of the scene's tables where gbuffer_albedo and gbuffer_material
 // would make two. Only on a hit (gbuffer_object_id >= 0).
 Surface gbuffer_surface(ivec2 pixel) {
-    Material m = materials[objects[int(gbuffer_object_id(pixel))].info.y];
-    return Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.x,
-                   vec3(0.0));
+    Material m = materials[gbuffer_material_index(pixel)];
+    Surface s = Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.x,
+                        vec3(0.0));
+#ifdef HAS_TEXTURES
+    s.albedo = gbuffer_albedo(pixel);
+#endif
+    return s;
 }
 
 // The direction from the surface seen at a pixel towards the camera (the primary ray's

@@ -9,9 +9,12 @@
 #define SHAPE_MANDELBULB 5
 #define SHAPE_MESH 6
 
-#define LIGHT_QUAD 0
+#define LIGHT_QUAD 0          // quad lights and emissive quads
 #define LIGHT_POINT 1
 #define LIGHT_SUN 2
+#define LIGHT_SPHERE 3        // emissive spheres
+#define LIGHT_BOX 4           // emissive boxes
+#define LIGHT_MESH 5          // emissive triangle meshes
 
 struct Object {
     vec4 a;            // sphere: centre, radius | box: centre, rotate_y (rad) | plane: point | quad: corner
@@ -26,23 +29,40 @@ struct Object {
 struct Material {
     vec4 albedo_roughness;
     vec4 emission_metallic;
-    vec4 specular_glossy;  // specular (F0 of dielectrics), glossy flag, 0, 0
+    vec4 specular_glossy;  // specular (F0 of dielectrics), glossy flag, 1 + base-colour texture layer (0: none), 0
 };
 
+// The lights NEE picks from: suns first (u_num_suns of them), then the other [[lights]], then the
+// emissive objects (mgl_gi/scene/gpu.py: light_order). An emitting object's info.z is its light.
 struct Light {
-    ivec4 info;        // kind, object index (quad lights), 0, 0
+    ivec4 info;        // kind, object index (-1: none), mesh: first row in emitter_triangles[], rows
     vec4 a;            // quad: corner | point: position | sun: unit direction towards the light
-    vec4 b;            // quad: edge1 | sun: cos of the half angle (x), solid angle (y)
-    vec4 c;            // quad: edge2, area (w)
-    vec4 radiance;     // quad: radiance | point: intensity | sun: irradiance (delta) or disc radiance
+                       // sphere: centre, radius | box: centre, rotate_y | mesh: translation at this frame
+    vec4 b;            // quad: edge1 | sun: cos of the half angle (x), solid angle (y) | box: half size
+    vec4 c;            // quad: edge2, area (w) | mesh: area (w)
+    vec4 radiance;     // emitters: radiance | point: intensity | sun: irradiance (delta) or disc radiance
+};
+
+// What light selection knows of each light (lib/lights.glsl).
+struct LightSelect {
+    vec4 bound;        // bounding sphere: centre, radius | sun: unit direction, cos of the half angle
+    vec4 cone;         // emission axis, cos of the spread of the emitter's normals (-1: all directions)
+    float sin_o;       // sin of that spread | sun: sin of the half angle
+    float phi;         // importance numerator (irradiance at unit distance, relative to the largest)
+    float pmf;         // probability under power selection
+    float prob;        // alias table: probability of keeping this entry
+    int alias;         //              the entry taken otherwise
+    int pad0, pad1, pad2;
 };
 
 layout(std430, binding = 0) readonly buffer ObjectBuffer { Object objects[]; };
 layout(std430, binding = 1) readonly buffer MaterialBuffer { Material materials[]; };
 layout(std430, binding = 2) readonly buffer LightBuffer { Light lights[]; };
+layout(std430, binding = 7) readonly buffer LightSelectBuffer { LightSelect light_select[]; };
 
 uniform int u_num_objects;
 uniform int u_num_lights;
+uniform int u_num_suns;
 uniform vec3 u_env_radiance;
 uniform float u_scene_eps;     // absolute part of the ray offset, from the scene's extent
 
@@ -54,11 +74,41 @@ struct Surface {
     vec3 emission;
 };
 
-Surface surface_of(int object_index) {
-    Material m = materials[objects[object_index].info.y];
+Surface surface_of_material(int material_index) {
+    Material m = materials[material_index];
     return Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a,
                    m.specular_glossy.x, m.emission_metallic.rgb);
 }
+
+// The surface of an object's own material (a mesh's parts and textures: surface_at(Hit)).
+Surface surface_of(int object_index) {
+    return surface_of_material(objects[object_index].info.y);
+}
+
+#ifdef HAS_TEXTURES
+// Base-colour textures of the meshes (mgl_gi/scene/mesh.py): one layer each, linear RGB,
+// padded to the largest; sampled by hand (texelFetch, so that the NumPy reference
+// mgl_gi/scene/mesh_reference.py reproduces it): bilinear between texel centres (+0.5),
+// repeating, v = 0 at the image's bottom row.
+uniform sampler2DArray u_mesh_textures;
+uniform ivec2 u_texture_sizes[NUM_TEXTURES];
+
+vec3 sample_base_color(int layer, vec2 uv) {
+    ivec2 size = u_texture_sizes[layer];
+    vec2 fsize = vec2(size);
+    vec2 p = mod(vec2(uv.x, 1.0 - uv.y) * fsize - 0.5, fsize);   // texel i's centre at i
+    p = mix(p, vec2(0.0), greaterThanEqual(p, fsize));              // mod of a tiny negative rounds to size
+    vec2 f = floor(p);
+    vec2 t = p - f;
+    ivec2 i0 = ivec2(f);
+    ivec2 i1 = ivec2(i0.x + 1 == size.x ? 0 : i0.x + 1, i0.y + 1 == size.y ? 0 : i0.y + 1);
+    vec3 c00 = texelFetch(u_mesh_textures, ivec3(i0.x, i0.y, layer), 0).rgb;
+    vec3 c10 = texelFetch(u_mesh_textures, ivec3(i1.x, i0.y, layer), 0).rgb;
+    vec3 c01 = texelFetch(u_mesh_textures, ivec3(i0.x, i1.y, layer), 0).rgb;
+    vec3 c11 = texelFetch(u_mesh_textures, ivec3(i1.x, i1.y, layer), 0).rgb;
+    return mix(mix(c00, c10, t.x), mix(c01, c11, t.x), t.y);
+}
+#endif
 
 // New rays start a little off the surface, on the side they leave from:
 // an absolute part for the scene's size and a relative part for float32 at |p|.

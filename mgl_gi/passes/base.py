@@ -49,6 +49,7 @@ class FrameContext:
     defines: dict = field(default_factory=dict)   # the features' #defines, shared by all passes
     histories: dict = field(default_factory=dict) # pass name -> graph.History (temporal passes)
     progress: Any = None                          # called after each path-traced sample, if set
+    scene_textures: dict = field(default_factory=dict)   # sampler uniform -> texture of the scene (mesh textures)
     ran: list = field(default_factory=list)       # the passes that have dispatched this frame, in order
     scene_code: dict = field(default_factory=dict)  # generated GLSL of the scene (scene/codegen.py), if any
 
@@ -142,6 +143,8 @@ class RenderPass:
         call = PassCall(self.name, self.reflection(fc), self.program(fc, glsl_file, extra), fc)
         for binding, buf in fc.scene_buffers.items():
             call.storage(binding, buf)
+        for uniform, texture in fc.scene_textures.items():
+            call.read_texture(uniform, texture)
         return call.uniforms(**fc.scene_uniforms, **fc.camera_uniforms)
 
     def scene_call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:

@@ -5,7 +5,9 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
+from ..scene.light_selection import LIGHT_SELECTIONS, resolve_light_selection
 from .base import FrameContext, RenderPass, SdfParams
+from .params import one_of, param
 
 # The path tracer's outputs, averaged over the frame's samples (DESIGN.md's AOV names).
 RADIANCE = (
@@ -29,16 +31,23 @@ class Pathtrace(RenderPass):
 
     @dataclass(frozen=True)
     class Params(SdfParams):
-        pass
+        # How NEE picks a light (mgl_gi/scene/light_selection.py): a #define, not a uniform.
+        light_selection: str = param("auto", one_of(*LIGHT_SELECTIONS))
 
     def defines(self, features, settings) -> dict:
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
-        return {"JITTER": 1} if settings.jitter else {"PRIMARY_FROM_GBUFFER": 1}
+        d = {"JITTER": 1} if settings.jitter else {"PRIMARY_FROM_GBUFFER": 1}
+        mode = resolve_light_selection(self.params.light_selection, features.num_lights)
+        d[f"LIGHT_SELECT_{mode.upper()}"] = 1
+        if mode == "importance":
+            d["LIGHT_COUNT"] = features.num_lights      # the selection loop's bound, as a constant
+        return d
 
     def reflect(self, features, settings) -> Reflection:
         r = Reflection(self.name)
-        if not settings.jitter:           # the G-buffer is the first hit (geo_normal: meshes only)
-            r.read("position", "normal", "object_id", *(("geo_normal",) if features.has_mesh else ()))
+        if not settings.jitter:           # the G-buffer is the first hit (geo_normal, material_id: meshes only;
+            mesh = ("geo_normal", "material_id") if features.has_mesh else ()      # albedo: the textured one)
+            r.read("position", "normal", "object_id", *mesh, *(("albedo",) if features.num_textures else ()))
         return r.write(*RADIANCE).write_if_read(FULL_ESTIMATE)   # accumulated over the frame's samples
 
     def run(self, fc: FrameContext) -> None:

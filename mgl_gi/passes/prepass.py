@@ -39,14 +39,25 @@ GBUFFER = (
     BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
     BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
 )
-GBUFFER_VIEWS = (
-    ViewSpec("position", ("depth",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth and the "
-             "camera ray"),
-    ViewSpec("albedo", ("object_id",), 4, "base colour, from the object's material"),
-    ViewSpec("material", ("object_id",), 4, "roughness, metallic, specular, glossy flag, from the object's material"),
-)
 GEO_NORMAL = BufferSpec("geo_normal", "rgba16f", "geometric normal facing the camera (ray offsets); differs "
                         "from `normal` on smooth-shaded meshes; scenes with meshes only")
+MATERIAL_ID = BufferSpec("material_id", "r32f", "index of the hit's material (a mesh part's, or the object's); "
+                         "-1 on the sky; scenes with meshes only")
+ALBEDO = BufferSpec("albedo", "rgba32f", "base colour with its texture; scenes with textures only")
+
+
+def gbuffer_views(features) -> tuple[ViewSpec, ...]:
+    """What the G-buffer's readers compute instead of reading it (lib/gbuffer.glsl): the
+    position from the depth; the material (and the albedo, unless textures vary it inside a
+    material) from the scene's tables at the hit's material, which is the object's unless
+    meshes have parts (material_id)."""
+    material = ("material_id",) if features.has_mesh else ("object_id",)
+    views = [ViewSpec("position", ("depth",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth "
+                      "and the camera ray"),
+             ViewSpec("material", material, 4, "roughness, metallic, specular, glossy flag, from the hit's material")]
+    if not features.num_textures:
+        views.append(ViewSpec("albedo", material, 4, "base colour, from the hit's material"))
+    return tuple(views)
 
 MESH_PRIMARY = ("auto", "raster", "ray")
 
@@ -84,8 +95,9 @@ class Prepass(RenderPass):
         return {"MESH_RASTER": 1} if features.has_mesh and self._rasterize else {}
 
     def reflect(self, features, settings) -> Reflection:
-        return (Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL,) if features.has_mesh else ()))
-                .view(*GBUFFER_VIEWS))
+        stored = GBUFFER + ((GEO_NORMAL, MATERIAL_ID) if features.has_mesh else ()) \
+            + ((ALBEDO,) if features.num_textures else ())
+        return Reflection(self.name).write(*stored).view(*gbuffer_views(features))
 
     def run(self, fc: FrameContext) -> None:
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
