@@ -19,7 +19,6 @@ uniform uint u_sample;
 #ifdef PRIMARY_FROM_GBUFFER
 #ifdef HAS_MESH
 uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric normal offsets rays
-uniform sampler2D u_material_id;   // a mesh part's material (the prepass's hit)
 #endif
 #endif
 
@@ -92,7 +91,7 @@ void shade(ivec2 pixel) {
     }
 #ifdef PRIMARY_FROM_GBUFFER
 #ifdef HAS_MESH
-    Surface s = surface_of_material(int(texelFetch(u_material_id, pixel, 0).r));
+    Surface s = surface_of_material(gbuffer_material_index(pixel));   // a mesh part's material
 #ifdef HAS_TEXTURES
     s.albedo = gbuffer_albedo(pixel);     // the prepass's textured base colour
 #endif

@@ -1,29 +1,103 @@
 // The G-buffer as every pass reads it (the prepass writes it: glsl/prepass.glsl): one
 // accessor per quantity, so that its storage is decided here and in mgl_gi/buffers.py (the
 // NumPy twin: pack/unpack for tests, oracle inputs, AOVs, EXR) and nowhere else. A pass
-// declares the buffers it reads in reflect() by these names (position, normal, depth,
-// albedo, material, motion, object_id); the dispatcher binds what they are stored in.
+// declares what it reads in reflect() by these names (position, normal, depth, albedo,
+// material, motion, object_id); the dispatcher binds what they are stored in.
+//
+// Stored (32 bytes a pixel, 8 more with meshes: geo_normal):
+//   depth      r32f     view-space z, positive in front; 0 on the sky
+//   normal     rgba32f  world normal facing the camera, w = +1 front face, -1 back; 0 on the sky
+//                       (octahedral in rg32f would save 8 bytes but its decoding costs 9% of
+//                       SVGF's a-trous filter, whose taps read it: docs/architecture.md)
+//   object_id  r32f     object index; -1 on the sky
+//   motion     rg32f    pixels, current minus previous position
+// With meshes (HAS_MESH):
+//   geo_normal   rgba16f  the geometric normal (read by the path tracer itself)
+//   material_id  r32f     the hit's material (a mesh part's, or the object's); -1 on the sky
+// With textures (HAS_TEXTURES):
+//   albedo       rgba32f  the base colour with its texture
+// Computed (mgl_gi/buffers.py ViewSpec; no storage):
+//   position   the camera + depth * the pixel centre's ray scaled to unit view depth
+//              (lib/camera.glsl: camera_plane_ray); needs this frame's camera uniforms
+//   material, and albedo without textures: the scene's tables (lib/scene.glsl) at the
+//              hit's material (material_id with meshes, else the object's)
 #include "lib/common.glsl"
+#include "lib/camera.glsl"
+#include "lib/scene.glsl"
 
-uniform sampler2D u_position;
 uniform sampler2D u_normal;
 uniform sampler2D u_depth;
-uniform sampler2D u_albedo;
-uniform sampler2D u_material;
 uniform sampler2D u_motion;
 uniform sampler2D u_object_id;
+#ifdef HAS_MESH
+uniform sampler2D u_material_id;
+#endif
+#ifdef HAS_TEXTURES
+uniform sampler2D u_albedo;
+#endif
 
-// World position, w = 1 on a hit and 0 on the sky.
-vec4 gbuffer_position4(ivec2 pixel) { return texelFetch(u_position, pixel, 0); }
-// World normal facing the camera, w = +1 where the front face was hit, -1 the back.
-vec4 gbuffer_normal4(ivec2 pixel) { return texelFetch(u_normal, pixel, 0); }
 // View-space z, positive in front; 0 on the sky.
 float gbuffer_depth(ivec2 pixel) { return texelFetch(u_depth, pixel, 0).r; }
-// Base colour of the surface seen (0 on the sky).
-vec3 gbuffer_albedo(ivec2 pixel) { return texelFetch(u_albedo, pixel, 0).rgb; }
-// roughness, metallic, specular (F0 of dielectrics), glossy flag (0 on the sky).
-vec4 gbuffer_material(ivec2 pixel) { return texelFetch(u_material, pixel, 0); }
-// Pixels, current minus previous position of the surface seen.
-vec2 gbuffer_motion(ivec2 pixel) { return texelFetch(u_motion, pixel, 0).xy; }
+
+// World position, w = 1 on a hit and 0 on the sky: on the pixel centre's primary ray (the
+// prepass's camera_ray before it is normalised), at the stored view depth. (A cheaper ray,
+// its per-pixel divisions taken out, put the points 1e-6 m off that ray and moved the path
+// tracer's oracle comparison by 3e-3: the points must lie on the rays that found them.)
+vec4 gbuffer_position4(ivec2 pixel) {
+    float z = gbuffer_depth(pixel);
+    return z > 0.0 ? vec4(u_cam_pos + z * camera_plane_ray(vec2(pixel) + 0.5), 1.0) : vec4(0.0);
+}
+
+// World normal facing the camera, w = +1 where the front face was hit, -1 the back; 0 on the sky.
+vec4 gbuffer_normal4(ivec2 pixel) { return texelFetch(u_normal, pixel, 0); }
+
 // Object index (a float holding an integer); -1 on the sky.
 float gbuffer_object_id(ivec2 pixel) { return texelFetch(u_object_id, pixel, 0).r; }
+
+// Index of the material seen (materials[] of lib/scene.glsl); -1 on the sky.
+int gbuffer_material_index(ivec2 pixel) {
+#ifdef HAS_MESH
+    return int(texelFetch(u_material_id, pixel, 0).r);
+#else
+    float id = gbuffer_object_id(pixel);
+    return id >= 0.0 ? objects[int(id)].info.y : -1;
+#endif
+}
+
+// Base colour of the surface seen, its texture applied (0 on the sky).
+vec3 gbuffer_albedo(ivec2 pixel) {
+#ifdef HAS_TEXTURES
+    return texelFetch(u_albedo, pixel, 0).rgb;
+#else
+    int m = gbuffer_material_index(pixel);
+    return m >= 0 ? materials[m].albedo_roughness.rgb : vec3(0.0);
+#endif
+}
+
+// roughness, metallic, specular (F0 of dielectrics), glossy flag (0 on the sky).
+vec4 gbuffer_material(ivec2 pixel) {
+    int i = gbuffer_material_index(pixel);
+    if (i < 0) return vec4(0.0);
+    Material m = materials[i];
+    return vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy);
+}
+
+// The surface seen, as the shading code takes it (albedo, roughness, metallic, specular; no
+// emission): one lookup of the scene's tables where gbuffer_albedo and gbuffer_material
+// would make two. Only on a hit (gbuffer_object_id >= 0).
+Surface gbuffer_surface(ivec2 pixel) {
+    Material m = materials[gbuffer_material_index(pixel)];
+    Surface s = Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.x,
+                        vec3(0.0));
+#ifdef HAS_TEXTURES
+    s.albedo = gbuffer_albedo(pixel);
+#endif
+    return s;
+}
+
+// The direction from the surface seen at a pixel towards the camera (the primary ray's
+// reverse: no depth needed).
+vec3 gbuffer_view_direction(ivec2 pixel) { return -camera_ray(vec2(pixel) + 0.5); }
+
+// Pixels, current minus previous position of the surface seen.
+vec2 gbuffer_motion(ivec2 pixel) { return texelFetch(u_motion, pixel, 0).xy; }
