@@ -10,7 +10,7 @@ __all__ = ["Compose", "TONEMAPS", "COLOR", "DISPLAY"]
 
 COLOR = BufferSpec("color", "rgba32f", "final linear colour")
 DISPLAY = BufferSpec("display", "rgba8", "tone-mapped sRGB, 8 bit")
-GBUFFER_INPUTS = ("position", "normal", "albedo", "material")   # the demodulation factors' inputs
+GBUFFER_INPUTS = ("depth", "normal", "albedo", "material")   # the demodulation factors' inputs (depth: hit or sky)
 
 
 class Compose(RenderPass):
