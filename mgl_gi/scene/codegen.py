@@ -17,7 +17,21 @@ given to the preprocessor; glsl/lib/intersect.glsl includes it in place of the g
 loop. Programs are cached by their source (gl/dispatch.py), so a second pipeline of the
 same scene compiles nothing, and a moving camera or object changes no source. Every
 function of intersect.glsl that calls `trace_objects` (`trace_scene`, `occluded`) is then
-specialized too: the path tracer can opt in the same way.
+specialized too: the path tracer does, for every ray (Pathtrace.Params.scene_code).
+
+`scene_tables_glsl` writes the scene's tables (SCENE_TABLES_FILE) for the path tracer, which
+compiles with SCENE_TABLES (glsl/lib/scene.glsl's accessors): its materials, lights,
+light-selection records and each object's material and light index as functions of their
+index, each component a chain of selects over the distinct literals (one value: the literal
+alone), and the light counts as literals, so that NEE's selection folds for the scene (one
+light: no selection at all) and a material's unused lobes fold away. Only what moves is read
+from the buffers (the records of emitters whose object moves); a table over `MAX_TABLE_ROWS`
+rows stays in its buffer (a varying-index read: a gather per lane on llvmpipe, where the
+selects of 32 rows still measured faster). The line, measured on llvmpipe (320x180, 4
+bounces, the Cornell box plus small spheres and boxes, one run each): with 8, 32 and 63 objects the specialized path tracer compiles in 0.13, 0.33 and 0.8 s and traces 4.3x,
+6.6x and 10x faster than the generic loop; 127 objects would compile in 2.9 s and 255 in 14 s
+(hence MAX_UNROLLED = 64, quad lights' quads included). Triangle meshes always go through
+their BVH, whatever their size.
 """
 from __future__ import annotations
 
@@ -27,7 +41,9 @@ from .gpu import SHAPE_IDS, PackedScene
 from . import model as m
 
 SCENE_CODE_FILE = "generated/scene_objects.glsl"
+SCENE_TABLES_FILE = "generated/scene_tables.glsl"
 MAX_UNROLLED = 64          # more objects: the generic loop (compile time grows with the count)
+MAX_TABLE_ROWS = 32        # a table (materials, lights) with more rows is read from its buffer
 
 _SPHERE, _BOX, _PLANE, _QUAD = (SHAPE_IDS[k] for k in (m.Sphere, m.Box, m.Plane, m.Quad))
 _MESH = SHAPE_IDS[m.Mesh]
@@ -58,10 +74,20 @@ def _object_test(i: int, rec, moving: bool) -> str | None:
     c3 = f"{src}.c.xyz" if moving else _vec(rec["c"][:3])
     if shape == _SPHERE:
         test = f"hit_sphere(ro, rd, {a4}, h.t, t, n)"
+    elif shape == _BOX and not moving:          # the rotation's cosine and sine as constants
+        angle = float(rec["a"][3])
+        test = f"hit_box_cs(ro, rd, {a3}, {_f(np.cos(angle))}, {_f(np.sin(angle))}, {b3}, h.t, t, n)"
     elif shape == _BOX:
         test = f"hit_box(ro, rd, {a4}, {b3}, h.t, t, n)"
     elif shape == _PLANE:
         return f"    if (hit_plane(ro, rd, {a3}, {b3}, h.t, t)) {{ n = {b3}; HIT_OBJECT({i}, {mat}) }}"
+    elif shape == _QUAD and not moving:         # its normal and barycentric planes as constants
+        e1, e2 = rec["b"][:3].astype(np.float64), rec["c"][:3].astype(np.float64)
+        nr = np.cross(e1, e2)
+        w = nr / nr.dot(nr)
+        unit = nr / np.linalg.norm(nr)
+        return (f"    if (hit_quad_planes(ro, rd, {a3}, {_vec(unit)}, {_vec(np.cross(e2, w))}, {_vec(np.cross(w, e1))}, "
+                f"h.t, t)) {{ n = {_vec(unit)}; HIT_OBJECT({i}, {mat}) }}")
     elif shape == _QUAD:
         test = f"hit_quad(ro, rd, {a3}, {b3}, {c3}, h.t, t, n)"
     else:                                  # an SDF shape (torus, mandelbulb): sphere tracing
@@ -99,8 +125,99 @@ def trace_objects_glsl(packed: PackedScene, max_objects: int = MAX_UNROLLED) -> 
     return "\n".join(lines)
 
 
+def _select(index: str, values: list[str]) -> str:
+    """A GLSL expression equal to values[index] for index in 0 .. len(values) - 1: the distinct
+    values in a chain of selects on the index (one value: that value alone, no select). On
+    llvmpipe a select of constants costs a few SIMD instructions where a buffer or a constant
+    array read with a varying index is a gather (issue 10's probes)."""
+    rows: dict[str, list[int]] = {}
+    for i, v in enumerate(values):
+        rows.setdefault(v, []).append(i)
+    if len(rows) == 1:
+        return values[0]
+    # the most frequent value last (the default), the others tested in order of first appearance
+    ordered = sorted(rows.items(), key=lambda kv: len(kv[1]))
+    default = ordered[-1][0]
+    chain = default
+    for value, idx in reversed(sorted(ordered[:-1], key=lambda kv: kv[1][0])):
+        cond = " || ".join(f"{index} == {i}" for i in idx)
+        chain = f"(({cond}) ? {value} : {chain})"
+    return chain
+
+
+def _row_values(rec, field: str, kind: str, moving: bool, source: str) -> list[str]:
+    """The components of one field of a record: literals, or reads of row `source` when it moves."""
+    comps = "xyzw"
+    arr = np.atleast_1d(rec[field])
+    if moving and kind != "i*":       # padding ("i*") is never read: its literal
+        return [f"{source}.{field}" if len(arr) == 1 else f"{source}.{field}.{comps[c]}" for c in range(len(arr))]
+    if kind in ("i", "i*"):
+        return [str(int(v)) for v in arr]
+    return [_f(v) for v in arr]
+
+
+def _table(struct: str, fname: str, buffer: str, table: np.ndarray, fields: list[tuple[str, str]],
+           moving: list[bool], max_rows: int) -> list[str]:
+    """`struct fname(int i)`: row i of `table` (a structured array as the std430 buffer `buffer`
+    holds it) as selects of constants, rows that move read from the buffer; the buffer itself
+    for more than max_rows rows."""
+    n = len(table)
+    if n > max_rows:
+        return [f"{struct} {fname}(int i) {{ return {buffer}[i]; }}"]
+    args = []
+    for field, kind in fields:
+        per_row = [_row_values(table[r], field, kind, moving[r], f"{buffer}[{r}]") for r in range(n)]
+        width = len(per_row[0])
+        comps = [_select("i", [row[c] for row in per_row]) for c in range(width)]
+        if width == 1 or kind == "i*":          # a scalar, or an array of scalars in the GLSL struct
+            args.extend(comps)
+        else:
+            ctor = ("ivec" if kind == "i" else "vec") + str(width)
+            args.append(f"{ctor}({', '.join(comps)})")
+    return [f"{struct} {fname}(int i) {{", f"    return {struct}(" + ",\n        ".join(args) + ");", "}"]
+
+
+def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> str:
+    """GLSL of the scene's tables as functions of their index (glsl/lib/scene.glsl's accessors
+    under SCENE_TABLES): material_at, light_at, light_select_at, object_material, object_light,
+    and NUM_LIGHTS / NUM_SUNS as constants. Only what moves is read from the buffers: the
+    light records of emitters whose object moves (their position and bound at this frame);
+    a table of more than `max_rows` rows stays in its buffer."""
+    n_obj = packed.num_objects
+    moving_object = [bool(np.any(packed.objects[i]["velocity"][:3] != 0.0)) for i in range(n_obj)]
+    n_lights = packed.num_lights
+    lights = packed.lights[:max(1, n_lights)]
+    select = packed.light_select[:max(1, n_lights)]
+    moving_light = []
+    for k in range(len(lights)):
+        obj = int(lights[k]["info"][1])
+        moving_light.append(k < n_lights and 0 <= obj < n_obj and moving_object[obj])
+    lines = ["// Generated by mgl_gi/scene/codegen.py: the scene's materials and lights as constants",
+             "// (selects on the index), only what moves read from the buffers.",
+             f"#define NUM_LIGHTS {n_lights}",
+             f"#define NUM_SUNS {packed.num_suns}"]
+    lines += _table("Material", "material_at", "materials", packed.materials,
+                    [("albedo_roughness", "f"), ("emission_metallic", "f"), ("specular_glossy", "f")],
+                    [False] * len(packed.materials), max_rows)
+    lines += _table("Light", "light_at", "lights", lights,
+                    [("info", "i"), ("a", "f"), ("b", "f"), ("c", "f"), ("radiance", "f")], moving_light, max_rows)
+    lines += _table("LightSelect", "light_select_at", "light_select", select,
+                    [("bound", "f"), ("cone", "f"), ("sin_o", "f"), ("phi", "f"), ("pmf", "f"), ("prob", "f"),
+                     ("alias", "i"), ("pad", "i*")], moving_light, max_rows)
+    info = packed.objects["info"][:n_obj]              # an empty scene: no object to ask about
+    lines.append("int object_material(int i) { return " + (_select("i", [str(int(v[1])) for v in info]) if n_obj else "0")
+                 + "; }")
+    lines.append("int object_light(int i) { return " + (_select("i", [str(int(v[2])) for v in info]) if n_obj else "-1")
+                 + "; }")
+    return "\n".join(lines) + "\n"
+
+
 def scene_code(scene: m.Scene) -> dict[str, str]:
-    """The generated files of a scene ({SCENE_CODE_FILE: source}), empty when it is not specialized."""
+    """The generated files of a scene ({SCENE_CODE_FILE: trace_objects, SCENE_TABLES_FILE: its
+    tables}), empty when it is not specialized (more than MAX_UNROLLED objects)."""
     from .gpu import pack_scene
-    source = trace_objects_glsl(pack_scene(scene, 0.0))
-    return {} if source is None else {SCENE_CODE_FILE: source}
+    packed = pack_scene(scene, 0.0)
+    source = trace_objects_glsl(packed)
+    if source is None:
+        return {}
+    return {SCENE_CODE_FILE: source, SCENE_TABLES_FILE: scene_tables_glsl(packed)}
