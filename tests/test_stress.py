@@ -9,6 +9,8 @@ from __future__ import annotations
 import os
 import re
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -328,8 +330,14 @@ def test_14b_white_furnace_converges(gl_ctx, tmp_path, bounces):
                          ids=["black", "sky_only"])
 @pytest.mark.parametrize("denoise", DENOISERS)
 def test_15_empty_scene(gl_ctx, tmp_path, text, expect, denoise):
-    """No objects, no lights: the sky everywhere (black without one); nothing to filter."""
-    out = _render(_load(tmp_path, text), gl_ctx, frames=2, denoise=denoise)[-1]
+    """No objects, no lights: the sky everywhere (black without one); nothing to filter. The
+    Renderer says what the scene lacks (a SceneWarning per missing part), and renders anyway."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        out = _render(_load(tmp_path, text), gl_ctx, frames=2, denoise=denoise)[-1]
+    said = [str(w.message) for w in caught if issubclass(w.category, mgl_gi.SceneWarning)]
+    assert any("no [[objects]]" in m for m in said)
+    assert any("nothing emits light" in m for m in said) == (expect is not None)
     _assert_finite(out)
     sky = np.float32([0.5, 0.25, 1.0]) if expect is None else np.zeros(3, np.float32)
     np.testing.assert_allclose(out["color"], np.broadcast_to(sky, out["color"].shape), rtol=1e-6)
