@@ -131,7 +131,7 @@ void shade(ivec2 pixel) {
             vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
             if (hq.w < 0.0) continue;
             vec3 rq = camera_ray(film_point(q));
-            float plane = abs(dot(n, u_cam_pos + rq * (hq.z / dot(rq, u_cam_forward)) - p)) / (u_plane_sigma * fp);
+            float plane = abs(dot(n, u_cam_pos + rq * (hq.z * u_depth_unit / dot(rq, u_cam_forward)) - p)) / (u_plane_sigma * fp);
             float gn = normal_weight(dot(n, oct_decode(hq.xy)), NORMAL_POWER);
             if (gn <= 0.0) continue;
             vec4 gj = texelFetch(u_rnlm_guide, q, 0);

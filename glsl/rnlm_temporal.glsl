@@ -56,7 +56,8 @@
 // Storage (every history buffer half floats, rounded to nearest: lib/screen.glsl half_round): history_diffuse / history_specular = (e, n),
 // history_moments = (mean, sigma) of both lobes' input luminance, history_geometry = (octahedral
 // normal, view depth, object id) of this frame's sample for the next frame's tests (half
-// floats: the depth to 2^-11 relative, 0.17 pixel footprints at 720 rows; ids exact to 2048).
+// floats: the depth in u_depth_unit (lib/camera.glsl) to 2^-11 relative, 0.17 pixel footprints
+// at 720 rows, at any scene scale; ids exact to 2048).
 // rnlm_lum (lum(e), its variance, for both lobes) feeds the guide. The second dispatch,
 // glsl/rnlm_temporal_guide.glsl, writes the block means of the new history (rnlm_guide), read
 // by rnlm_spatial this frame and by the radiance test next frame. WRITE_<AOV>: the optional
@@ -273,7 +274,7 @@ float texel_confidence(ivec2 q, vec3 p_before, vec3 n, float id, float fp, float
     if (nd < normal_tol) return 0.0;
     float c = smoothstep(normal_tol, 0.5 * (1.0 + normal_tol), nd);
     if (plane_test) {
-        float plane = abs(dot(n, previous_position(q, g.z) - p_before)) / (u_plane_tol * fp);
+        float plane = abs(dot(n, previous_position(q, g.z * u_depth_unit) - p_before)) / (u_plane_tol * fp);
         if (plane > 3.0) return 0.0;
         c *= clamp(1.5 - 0.5 * plane, 0.0, 1.0);
     }
@@ -486,7 +487,7 @@ void shade(ivec2 pixel) {
     STORE(history_diffuse, pixel, half_round(vec4(od.e, od.len)));
     STORE(history_specular, pixel, half_round(vec4(os.e, os.len)));
     STORE(history_moments, pixel, half_round(vec4(od.mom.x, sigma_of(od.mom), os.mom.x, sigma_of(os.mom))));
-    STORE(history_geometry, pixel, half_round(vec4(oct_encode(n), view_depth(p), id)));
+    STORE(history_geometry, pixel, half_round(vec4(oct_encode(n), view_depth(p) / u_depth_unit, id)));
     STORE(rnlm_lum, pixel, vec4(luminance(od.e), od.var, luminance(os.e), os.var));
 #ifdef WRITE_CONFIDENCE
     STORE(confidence, pixel, vec4(found ? d.conf : 0.0, found ? s.conf : 0.0, 0.0, 0.0));

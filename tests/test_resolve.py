@@ -52,7 +52,10 @@ def test_coverage_matches_oracle(gl_ctx, room, frame):
     changed = np.any(np.abs(pipe.read("color")[..., :3] - inp["composed"][..., :3]) > 1e-6, -1)
     other = np.any(np.abs(ids - inp["object_id"][..., :1]) > 0.5, -1)
     assert changed.sum() > 20 and not np.any(changed & ~other)
-    np.testing.assert_array_equal(pipe.read("display")[..., :3], oracle.display(pipe.read("color")[..., :3]))
+    # The 8-bit display of the same colour: GL's pow and unorm conversion in float32 against
+    # float64 rint can land one level apart at a rounding boundary (as test_compose allows).
+    d = np.abs(pipe.read("display")[..., :3].astype(int) - oracle.display(pipe.read("color")[..., :3]).astype(int))
+    assert d.max() <= 1 and (d > 0).mean() < 1e-3, (d.max(), (d > 0).mean())
 
 
 @on_both_backends

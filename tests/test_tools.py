@@ -107,6 +107,47 @@ def test_every_stage_shader_is_named_after_its_pass():
     assert {cls.name for cls in passes} <= oracles and Oidn.name not in oracles
 
 
+def test_bench_frame_runs_against_a_baseline(tmp_path):
+    """Two sides (this checkout as its own baseline) interleaved: every pass timed on both,
+    the speed-ups and the size ratio printed, bytes per pixel from the pool."""
+    out = tmp_path / "bench_frame.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_frame.py"), "--sizes", "16x9", "32x18",
+                           "--frames", "2", "--warmup", "0", "--denoise", "none", "--baseline", str(ROOT),
+                           "--variants", "--json", str(out)], env=env, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(out.read_text())
+    assert res["sides"] == ["this", "baseline", "generic prepass"]
+    for size in ("16x9", "32x18"):
+        for side in res["sides"]:
+            r = res["results"]["none"][size][side]
+            assert {"prepass", "pathtrace", "compose"} <= set(r["passes"]) and r["frame"] > 0
+            assert r["bytes_per_pixel"] == 116          # lean: the G-buffer, three path-tracer outputs, colour
+    assert "speed-up vs baseline" in proc.stdout and "16x9 -> 32x18 (pixels 4x)" in proc.stdout
+
+
+def test_bench_llvmpipe_runs(tmp_path):
+    out = tmp_path / "knobs.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_llvmpipe.py"), "--size", "16x9", "--frames", "1",
+                           "--warmup", "0", "--denoise", "none", "--configs", "default", "compute, local 4",
+                           "--json", str(out)], env=env, capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    res = json.loads(out.read_text())["results"]
+    assert set(res) == {"default", "compute, local 4"} and all(r["frame"] > 0 for r in res.values())
+
+
+def test_probe_writes_runs(tmp_path):
+    out = tmp_path / "probe.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_writes.py"), "--size", "32x18", "--outputs", "1",
+                           "2", "--format", "rgba32f", "--rounds", "1", "--json", str(out)],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    kinds = {(r["outputs"], r["kernel"]) for r in json.loads(out.read_text())}
+    assert {(2, "fragment_mrt"), (2, "fragment_image"), (2, "compute_image(local 8)")} <= kinds
+
+
 def _run_json(tool, *args, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = tmp_path / "figures.json"
@@ -142,3 +183,39 @@ def test_bench_pathtrace_ab_runs(tmp_path):
                           tmp_path=tmp_path)
     (row,) = res["rows"]
     assert row["ms"] > 0 and row["baseline_ms"] > 0 and row["ratio"] > 0 and row["light_selection"] == "uniform"
+
+
+def test_bench_pathtrace_runs(tmp_path):
+    """Both scenes' rows, this checkout against itself as the baseline and its generic variant
+    (Mitsuba only where DRJIT_LIBLLVM_PATH is set: --no-mitsuba here), paths/s from the pass's ms."""
+    res = _run("bench_pathtrace.py", "--sizes", "16x9", "24x12", "--frames", "2", "--warmup", "1", "--no-mitsuba",
+               "--variants", "--baseline", str(ROOT), tmp_path=tmp_path)
+    assert res["sides"] == ["this", "generic", "baseline"] and res["spp"] == 1 and res["bounces"] == 4
+    assert set(res["results"]) == {"cornell", "paper_room"}
+    for scene in res["results"].values():
+        assert set(scene) == {"16x9", "24x12"}
+        for size, row in scene.items():
+            w, h = map(int, size.split("x"))
+            for side in res["sides"]:
+                r = row[side]
+                assert r["ms"] > 0 and abs(r["paths_per_s"] - w * h / (r["ms"] / 1e3)) <= 1e-6 * r["paths_per_s"]
+                assert r["first_pass_ms"] > 0 and r["cpu_ms"] >= 0 and r["paths_per_cpu_s"] > 0
+    md = (tmp_path / "results.md").read_text()
+    assert "this / baseline" in md and "Cost ratio 16x9 -> 24x12" in md and "Compile time" in md
+    assert "per CPU second" in md
+
+
+def test_probe_pathtrace_kernel_runs():
+    """The lean kernel's variants render the same image as the constants variant (its mean to the 4
+    decimals printed: the same estimator, the same random numbers), but rng3, which draws other
+    numbers (within 20% on these 576 pixels: 1.0015 at 1280x720), beside the pass."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_pathtrace_kernel.py"), "--size", "32x18",
+                           "--rounds", "1"], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = {line.split("|")[1].strip(): line.split("|")[2:] for line in proc.stdout.splitlines()
+            if line.startswith("| ") and not line.startswith("| kernel")}
+    assert set(rows) == {"lean", "lean3", "lean_compute", "lean_ssbo", "lean_rng3", "mgl_gi pathtrace"}
+    for name in ("lean3", "lean_compute", "lean_ssbo"):
+        assert float(rows[name][3]) == 1.0, name        # the same image as the constants variant
+    assert abs(float(rows["lean_rng3"][3]) - 1.0) < 0.2

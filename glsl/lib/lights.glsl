@@ -36,7 +36,7 @@ float power_heuristic(float a, float b) {
 // --- light selection ------------------------------------------------------------------------
 
 #ifdef LIGHT_SELECT_IMPORTANCE
-// LIGHT_COUNT = u_num_lights, as a constant: the selection loop unrolls (measured 4% of the pass).
+// LIGHT_COUNT = NUM_LIGHTS, as a constant: the selection loop unrolls (measured 4% of the pass).
 // A bound on the irradiance light i gives at p (normal n), relative to the other lights': its phi
 // over the squared distance to its bounding sphere's centre (at least the radius squared), times
 // the cosine at the emitter (the angle from its normal cone to p, less the angle theta_u that the
@@ -44,9 +44,9 @@ float power_heuristic(float a, float b) {
 // Suns: phi cos(theta_i less the disc's half angle). Angles are differences clamped at 0,
 // cos(max(0, a - b)), from their cosines and sines (2 or 3 square roots in all).
 float light_importance(int i, vec3 p, vec3 n) {
-    LightSelect ls = light_select[i];
+    LightSelect ls = light_select_at(i);
 #ifdef HAS_SUN
-    if (i < u_num_suns) {
+    if (i < NUM_SUNS) {
         float c = dot(n, ls.bound.xyz), sn = sqrt(max(0.0, 1.0 - c * c));
         return max(0.0, ls.phi * (c >= ls.bound.w ? 1.0 : c * ls.bound.w + sn * ls.sin_o));
     }
@@ -74,19 +74,27 @@ float light_importance(int i, vec3 p, vec3 n) {
 
 // Each light's importance at the last point select_light ran at (this invocation's own copy).
 float selected_importance[LIGHT_COUNT];
+
+// selected_importance[li], li varying: a select per light (constant indices: registers, where a
+// varying index into a local array is a gather from memory on llvmpipe).
+float selected_importance_of(int li) {
+    float w = 0.0;
+    for (int i = 0; i < LIGHT_COUNT; ++i) w = i == li ? selected_importance[i] : w;
+    return w;
+}
 #endif
 
 // The probability that NEE at p (normal n) picks light li. `total`: the sum of the importance
 // of all lights at (p, n), as select_light returned it there (importance selection only).
 float light_select_pmf(int li, vec3 p, vec3 n, float total) {
 #if defined(LIGHT_SELECT_IMPORTANCE)
-    return total > 0.0 ? selected_importance[li] / total : 0.0;
+    return total > 0.0 ? selected_importance_of(li) / total : 0.0;
 #elif defined(LIGHT_SELECT_POWER)
-    return light_select[li].pmf;
+    return light_select_at(li).pmf;
 #elif defined(LIGHT_SELECT_NONE)
     return 0.0;
 #else
-    return 1.0 / float(u_num_lights);
+    return 1.0 / float(NUM_LIGHTS);
 #endif
 }
 
@@ -100,20 +108,17 @@ int select_light(float u, float coin, vec3 p, vec3 n, out float pmf, out float t
 #if defined(LIGHT_SELECT_IMPORTANCE)
     int chosen = -1;
     float w_chosen = 0.0;
-    for (int i = 0; i < LIGHT_COUNT; ++i) {
+    for (int i = 0; i < LIGHT_COUNT; ++i) {     // unrolled; selects, no branches
         float w = light_importance(i, p, n);
         selected_importance[i] = w;
-        if (w > 0.0) {
-            total += w;
-            float q = w / total;
-            if (u < q) {
-                chosen = i;
-                w_chosen = w;
-                u = u / q;
-            } else {
-                u = min((u - q) / (1.0 - q), 0.99999994);
-            }
-        }
+        bool counts = w > 0.0;
+        float running = total + w;
+        float q = w / running;
+        bool take = counts && u < q;
+        chosen = take ? i : chosen;
+        w_chosen = take ? w : w_chosen;
+        u = counts ? (take ? u / q : min((u - q) / (1.0 - q), 0.99999994)) : u;
+        total = counts ? running : total;
     }
     pmf = chosen >= 0 ? w_chosen / total : 0.0;
     return chosen;
@@ -121,13 +126,14 @@ int select_light(float u, float coin, vec3 p, vec3 n, out float pmf, out float t
     pmf = 0.0;
     return -1;
 #elif defined(LIGHT_SELECT_POWER)
-    int j = min(int(u * float(u_num_lights)), u_num_lights - 1);
-    int i = coin < light_select[j].prob ? j : light_select[j].alias;
-    pmf = light_select[i].pmf;
+    int j = min(int(u * float(NUM_LIGHTS)), NUM_LIGHTS - 1);
+    LightSelect lj = light_select_at(j);
+    int i = coin < lj.prob ? j : lj.alias;
+    pmf = light_select_at(i).pmf;
     return i;
 #else
-    pmf = 1.0 / float(u_num_lights);
-    return min(int(u * float(u_num_lights)), u_num_lights - 1);
+    pmf = 1.0 / float(NUM_LIGHTS);
+    return NUM_LIGHTS == 1 ? 0 : min(int(u * float(NUM_LIGHTS)), NUM_LIGHTS - 1);   // u < 1: the same
 #endif
 }
 
@@ -146,8 +152,12 @@ float sphere_cone_one_minus_cos(float r2, float d2) {
 // The faces of box light l turned towards p, weighted by their solid angle as a small face would
 // subtend it: area (|o_a| - h_a) / d^3, o = p in the box's frame, d the distance to the face's
 // centre; 0 for faces turned away. `o` returns p in the box's frame.
+// A box light's frame: its rotation about y by the cosine and sine in its record (no cos/sin here).
+vec3 box_light_to_local(Light l, vec3 v) { return vec3(l.c.x * v.x - l.c.y * v.z, v.y, l.c.y * v.x + l.c.x * v.z); }
+vec3 box_light_to_world(Light l, vec3 v) { return vec3(l.c.x * v.x + l.c.y * v.z, v.y, -l.c.y * v.x + l.c.x * v.z); }
+
 vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
-    o = rotate_y(p - l.a.xyz, -l.a.w);
+    o = box_light_to_local(l, p - l.a.xyz);
     vec3 h = l.b.xyz;
     vec3 w;
     for (int k = 0; k < 3; ++k) {
@@ -166,11 +176,10 @@ vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
 // surface a ray from there met at distance t with outward normal n_light (BSDF hits, MIS).
 // `select_total`: what direct_light returned at (p, n).
 float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t, vec3 n_light) {
-    Light l = lights[li];
+    Light l = light_at(max(li, 0));    // no early returns (lib/intersect.glsl): -1 gives 0 at the end
     int kind = l.info.x;
     float pdf = 0.0;
     float cos_l = -dot(wi, n_light);
-    if (cos_l <= 0.0) return 0.0;
 #ifdef HAS_QUAD_LIGHT
     if (kind == LIGHT_QUAD) pdf = t * t / (l.c.w * cos_l);
 #endif
@@ -185,17 +194,19 @@ float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t
     if (kind == LIGHT_BOX) {
         vec3 o;
         vec3 w = box_face_weights(l, p, o);
-        vec3 nl = abs(rotate_y(n_light, -l.a.w));
+        vec3 nl = abs(box_light_to_local(l, n_light));
         int a = nl.x >= nl.y && nl.x >= nl.z ? 0 : (nl.y >= nl.z ? 1 : 2);
         float total = w.x + w.y + w.z;
-        float area = 4.0 * l.b[(a + 1) % 3] * l.b[(a + 2) % 3];
-        pdf = total > 0.0 ? w[a] / total * t * t / (area * cos_l) : 0.0;
+        vec3 h = l.b.xyz;            // selects on the axis (no varying index into a vector)
+        float area = a == 0 ? 4.0 * h.y * h.z : (a == 1 ? 4.0 * h.z * h.x : 4.0 * h.x * h.y);
+        float w_a = a == 0 ? w.x : (a == 1 ? w.y : w.z);
+        pdf = total > 0.0 ? w_a / total * t * t / (area * cos_l) : 0.0;
     }
 #endif
 #ifdef HAS_MESH_LIGHT
     if (kind == LIGHT_MESH) pdf = t * t / (l.c.w * cos_l);
 #endif
-    return pdf > 0.0 ? pdf * light_select_pmf(li, p, n, select_total) : 0.0;
+    return li >= 0 && !(cos_l <= 0.0) && pdf > 0.0 ? pdf * light_select_pmf(max(li, 0), p, n, select_total) : 0.0;
 }
 
 // Radiance arriving along an escaping ray from p (normal n; `select_total` from direct_light
@@ -204,8 +215,8 @@ float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t
 vec3 escaped_radiance(vec3 rd, float pdf_brdf, vec3 p, vec3 n, float select_total) {
     vec3 L = u_env_radiance;
 #ifdef HAS_SUN
-    for (int i = 0; i < u_num_suns; ++i) {
-        Light l = lights[i];
+    for (int i = 0; i < NUM_SUNS; ++i) {
+        Light l = light_at(i);
         if (l.b.x >= 1.0) continue;                            // delta suns cannot be hit
         if (dot(rd, l.a.xyz) >= l.b.x) {
             float w = pdf_brdf > 0.0 ? power_heuristic(pdf_brdf, light_select_pmf(i, p, n, select_total) / l.b.y) : 1.0;
@@ -228,11 +239,13 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
 #ifdef LIGHT_SELECT_NONE
     return;
 #endif
-    if (u_num_lights == 0) return;
+    if (NUM_LIGHTS == 0) return;       // uniform (a literal in the specialized variant)
+    // No early returns below: the sample's validity is `ok`, its contribution selected at the end
+    // (on llvmpipe each return is mask bookkeeping around all that follows; lib/intersect.glsl).
     float select;
     int li = select_light(u.x, v.x, p, n, select, select_total);
-    if (li < 0) return;
-    Light l = lights[li];
+    bool ok = li >= 0;
+    Light l = light_at(max(li, 0));
     int kind = l.info.x;
     vec3 wi = n;
     float dist = INF;
@@ -255,29 +268,26 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         vec3 o;
         vec3 w = box_face_weights(l, p, o);
         float total = w.x + w.y + w.z;
-        if (!(total > 0.0)) return;                            // inside the box: nothing faces p
-        float target = u.w * total, acc = 0.0;
-        int a = -1, last = 0;
-        for (int k = 0; k < 3; ++k) {
-            acc += w[k];
-            if (w[k] > 0.0) {
-                if (a < 0 && target < acc) a = k;
-                last = k;
-            }
-        }
-        if (a < 0) a = last;
-        int b = (a + 1) % 3, c = (a + 2) % 3;
+        ok = ok && total > 0.0;                                // inside the box: nothing faces p
+        // The face a: the first facing one whose running sum of weights exceeds u.w * total (else
+        // the last facing one); as selects on the three axes (a varying index into a vector is a
+        // gather on llvmpipe).
+        float target = u.w * total;
+        float acc1 = w.x + w.y, acc2 = acc1 + w.z;
+        int last = w.z > 0.0 ? 2 : (w.y > 0.0 ? 1 : 0);
+        int a = w.x > 0.0 && target < w.x ? 0 : (w.y > 0.0 && target < acc1 ? 1 : (w.z > 0.0 && target < acc2 ? 2 : last));
         vec3 h = l.b.xyz;
-        float side = o[a] > 0.0 ? 1.0 : -1.0;
-        vec3 local = vec3(0.0), axis = vec3(0.0);
-        local[a] = side * h[a];
-        local[b] = (2.0 * u.y - 1.0) * h[b];
-        local[c] = (2.0 * u.z - 1.0) * h[c];
-        axis[a] = side;
+        float side = (a == 0 ? o.x : (a == 1 ? o.y : o.z)) > 0.0 ? 1.0 : -1.0;
+        float ub = (2.0 * u.y - 1.0), uc = (2.0 * u.z - 1.0);    // along the axes a + 1 and a + 2 (mod 3)
+        vec3 local = a == 0 ? vec3(side * h.x, ub * h.y, uc * h.z)
+                            : (a == 1 ? vec3(uc * h.x, side * h.y, ub * h.z) : vec3(ub * h.x, uc * h.y, side * h.z));
+        vec3 axis = a == 0 ? vec3(side, 0.0, 0.0) : (a == 1 ? vec3(0.0, side, 0.0) : vec3(0.0, 0.0, side));
+        float face_area = a == 0 ? 4.0 * h.y * h.z : (a == 1 ? 4.0 * h.z * h.x : 4.0 * h.x * h.y);
+        float w_a = a == 0 ? w.x : (a == 1 ? w.y : w.z);
         on_area = true;
-        y = l.a.xyz + rotate_y(local, l.a.w);
-        nl = rotate_y(axis, l.a.w);
-        pdf_area = w[a] / total / (4.0 * h[b] * h[c]);
+        y = l.a.xyz + box_light_to_world(l, local);
+        nl = box_light_to_world(l, axis);
+        pdf_area = w_a / total / face_area;
     }
 #endif
 #ifdef HAS_MESH_LIGHT
@@ -297,20 +307,15 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float d2 = dot(d, d);
         wi = d * inversesqrt(d2);
         float cos_l = -dot(wi, nl);
-        if (cos_l <= 0.0) return;                // one-sided emitter seen from behind
+        ok = ok && !(cos_l <= 0.0);              // one-sided emitter seen from behind
         pdf_light = select * pdf_area * d2 / cos_l;
         Li = l.radiance.rgb / pdf_light;
-        // The shadow ray runs from the offset origin to just short of where it meets the
-        // light's plane from there: measured from p, the offset could carry it past a near or
-        // grazing light, which then shadowed itself.
-        vec3 ro = offset_ray(p, ng, wi);
-        dist = dot(y - ro, nl) / dot(wi, nl) * (1.0 - 1e-4);
     }
 #ifdef HAS_SPHERE_LIGHT
     if (kind == LIGHT_SPHERE) {                  // uniform in the cone the sphere subtends
         vec3 dc = l.a.xyz - p;
         float d2 = dot(dc, dc), r2 = l.a.w * l.a.w;
-        if (d2 <= r2) return;                    // inside: its one-sided surface faces away
+        ok = ok && !(d2 <= r2);                  // inside: its one-sided surface faces away
         float omc = sphere_cone_one_minus_cos(r2, d2);
         float k = u.y * omc;
         float cos_t = 1.0 - k, sin_t = sqrt(max(0.0, k * (2.0 - k)));
@@ -320,9 +325,6 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + axis * cos_t);
         pdf_light = select / (2.0 * PI * omc);
         Li = l.radiance.rgb / pdf_light;
-        vec3 oc = offset_ray(p, ng, wi) - l.a.xyz;  // to just short of the sphere, from the offset origin
-        float bb = dot(oc, wi);
-        dist = (-bb - sqrt(max(0.0, bb * bb - (dot(oc, oc) - r2)))) * (1.0 - 1e-4);
     }
 #endif
 #ifdef HAS_POINT_LIGHT
@@ -352,14 +354,25 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         }
     }
 #endif
+    // The shadow ray, from the offset origin (computed once, here, for every kind): to an area
+    // light, up to just short of where it meets the light's plane from there (measured from p,
+    // the offset could carry it past a near or grazing light, which then shadowed itself); to a
+    // sphere, just short of the sphere.
+    vec3 ro = offset_ray(p, ng, wi);
+    if (on_area) dist = dot(y - ro, nl) / dot(wi, nl) * (1.0 - 1e-4);
+#ifdef HAS_SPHERE_LIGHT
+    if (kind == LIGHT_SPHERE) {
+        vec3 oc = ro - l.a.xyz;
+        float bb = dot(oc, wi);
+        dist = (-bb - sqrt(max(0.0, bb * bb - (dot(oc, oc) - l.a.w * l.a.w)))) * (1.0 - 1e-4);
+    }
+#endif
     float nol = dot(n, wi);
-    if (nol <= 0.0) return;
     vec3 fm, fg;
     brdf_eval(s, n, wo, wi, fm, fg);
-    if (max3(fm + fg) <= 0.0) return;
-    if (occluded(offset_ray(p, ng, wi), wi, dist)) return;
-    float w = 1.0;
-    if (pdf_light > 0.0) w = power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy));
-    L_matte = fm * nol * Li * w;
-    L_glossy = fg * nol * Li * w;
+    ok = ok && !(nol <= 0.0) && !(max3(fm + fg) <= 0.0);
+    bool visible = !occluded(ro, wi, dist);
+    float w = pdf_light > 0.0 ? power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy)) : 1.0;
+    L_matte = ok && visible ? fm * nol * Li * w : vec3(0.0);
+    L_glossy = ok && visible ? fg * nol * Li * w : vec3(0.0);
 }

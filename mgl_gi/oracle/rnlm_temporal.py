@@ -155,7 +155,7 @@ def _footprint(P, p_before, n, oid, fp, hist_geo, normal_tol, plane_test, plane_
         conf = _smoothstep(normal_tol, 0.5 * (1.0 + normal_tol), nd)
         valid = on & (np.abs(g[..., 3] - oid) <= 0.5) & (nd >= normal_tol)
         if plane_test:
-            pp = _previous_position(qx, qy, g[..., 2], camera, w, h)
+            pp = _previous_position(qx, qy, g[..., 2] * camera.get("u_depth_unit", 1.0), camera, w, h)
             plane = np.abs(np.sum(n * (pp - p_before), -1)) / (plane_tol * fp)
             valid &= plane <= 3.0
             conf = conf * np.clip(1.5 - 0.5 * plane, 0.0, 1.0)
@@ -352,7 +352,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
         "history_diffuse": np.where(hit3, np.concatenate([e_d, len_d[..., None]], -1), 0.0),
         "history_specular": np.where(hit3, np.concatenate([e_s, len_s[..., None]], -1), 0.0),
         "history_moments": np.where(hit3, np.stack([m_d[..., 0], sig(m_d), m_s[..., 0], sig(m_s)], -1), 0.0),
-        "history_geometry": np.where(hit3, np.concatenate([oct_encode(n), view_depth(p, camera)[..., None],
+        "history_geometry": np.where(hit3, np.concatenate([oct_encode(n), (view_depth(p, camera) / camera.get("u_depth_unit", 1.0))[..., None],
                                                            oid[..., None]], -1), np.array([0.0, 0.0, 0.0, -1.0])),
         "rnlm_lum": np.where(hit3, np.stack([luminance(e_d), v_d, luminance(e_s), v_s], -1), 0.0),
         "confidence": np.where(hit3, conf, 0.0),

@@ -1,13 +1,15 @@
-"""Stage 2: 1 spp path tracing per dispatch (glsl/pathtrace.glsl; oracle: oracle/pathtrace.py)."""
+"""Stage 2: path tracing, up to SAMPLES_PER_DISPATCH samples per pixel per dispatch (glsl/pathtrace.glsl;
+oracle: oracle/pathtrace.py)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
+from ..scene.codegen import SCENE_TABLES_FILE
 from ..scene.light_selection import LIGHT_SELECTIONS, resolve_light_selection
 from .base import FrameContext, RenderPass, SdfParams
-from .params import one_of, param
+from .params import boolean, one_of, param
 
 # The path tracer's outputs, averaged over the frame's samples (DESIGN.md's AOV names).
 RADIANCE = (
@@ -19,6 +21,11 @@ RADIANCE = (
 FULL_ESTIMATE = BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True)
 
 GOLDEN = 0x9E3779B9
+# Samples one dispatch loops over (the shader averages them and writes once). More samples take
+# more dispatches, each blending its mean into the buffers: a read-modify-write per 16 samples
+# instead of per sample (an imageStore costs ~6x a colour attachment on llvmpipe), and short
+# enough dispatches for a GPU's watchdog and for the progress bar (called per dispatch).
+SAMPLES_PER_DISPATCH = 16
 
 
 def seed_hash(seed: int) -> int:
@@ -33,6 +40,13 @@ class Pathtrace(RenderPass):
     class Params(SdfParams):
         # How NEE picks a light (mgl_gi/scene/light_selection.py): a #define, not a uniform.
         light_selection: str = param("auto", one_of(*LIGHT_SELECTIONS))
+        # Every ray (primary, NEE, BSDF) through the scene's generated code (mgl_gi/scene/codegen.py)
+        # rather than the generic loop over the object buffer: the same tests, the same images.
+        scene_code: bool = param(True, boolean)
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        self.scene_code = self.params.scene_code
 
     def defines(self, features, settings) -> dict:
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
@@ -42,6 +56,13 @@ class Pathtrace(RenderPass):
         if mode == "importance":
             d["LIGHT_COUNT"] = features.num_lights      # the selection loop's bound, as a constant
         return d
+
+    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
+        """The base program, with the scene's tables as constants (SCENE_TABLES) where the scene
+        is specialized (scene_code)."""
+        if self.scene_code and SCENE_TABLES_FILE in fc.scene_code:
+            extra = {**(extra or {}), "SCENE_TABLES": 1}
+        return super().program(fc, glsl_file, extra)
 
     def reflect(self, features, settings) -> Reflection:
         r = Reflection(self.name)
@@ -54,13 +75,19 @@ class Pathtrace(RenderPass):
         s = fc.settings
         r = self.reflection(fc)
         writes = [n for n in r.writes if n in fc.buffers]
-        for sample in range(s.spp):           # sample 0 writes, the others accumulate (read back)
-            extra = {"ACCUMULATE": 1} if sample else {}
+        done = 0
+        while done < s.spp:           # the first dispatch writes, a later one blends in (read back)
+            n = min(SAMPLES_PER_DISPATCH, s.spp - done)
+            extra = {"ACCUMULATE": 1} if done else {}
+            if n > 1:
+                extra["SAMPLE_LOOP"] = 1
             if FULL_ESTIMATE.name in writes:
                 extra["WRITE_RADIANCE"] = 1
             self.scene_call(fc, extra=extra).read(*r.reads).write(*writes).uniforms(
-                u_bounces=s.bounces, u_sample=sample, u_frame=fc.frame & 0xFFFFFFFF,
+                u_bounces=s.bounces, u_sample=done, u_samples=n, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
+            done += n
             if fc.progress is not None:
                 fc.ctx.finish()
-                fc.progress()
+                for _ in range(n):
+                    fc.progress()

@@ -24,28 +24,40 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..buffers import BufferSpec
+from ..buffers import BufferSpec, ViewSpec
 from ..errors import ShaderError
 from ..gl.preprocess import preprocess
 from ..graph import Reflection
 from .base import FrameContext, RenderPass, SdfParams
 from .params import at_least, boolean, one_of, param
 
-# The G-buffer (DESIGN.md's AOV names).
+# The G-buffer (DESIGN.md's AOV names): what is stored (glsl/lib/gbuffer.glsl says how; the
+# pool's read() unpacks it) and what its readers compute from it (ViewSpec: no storage).
 GBUFFER = (
-    BufferSpec("position", "rgba32f", "world position; w = 1 on a hit, 0 on the sky"),
     BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
     BufferSpec("depth", "r32f", "view-space z, positive in front; 0 on the sky"),
-    BufferSpec("albedo", "rgba32f", "base colour"),
-    BufferSpec("material", "rgba32f", "roughness, metallic, specular, glossy flag"),
     BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
     BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
 )
 GEO_NORMAL = BufferSpec("geo_normal", "rgba16f", "geometric normal facing the camera (ray offsets); differs "
                         "from `normal` on smooth-shaded meshes; scenes with meshes only")
-
 MATERIAL_ID = BufferSpec("material_id", "r32f", "index of the hit's material (a mesh part's, or the object's); "
                          "-1 on the sky; scenes with meshes only")
+ALBEDO = BufferSpec("albedo", "rgba32f", "base colour with its texture; scenes with textures only")
+
+
+def gbuffer_views(features) -> tuple[ViewSpec, ...]:
+    """What the G-buffer's readers compute instead of reading it (lib/gbuffer.glsl): the
+    position from the depth; the material (and the albedo, unless textures vary it inside a
+    material) from the scene's tables at the hit's material, which is the object's unless
+    meshes have parts (material_id)."""
+    material = ("material_id",) if features.has_mesh else ("object_id",)
+    views = [ViewSpec("position", ("depth",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth "
+                      "and the camera ray"),
+             ViewSpec("material", material, 4, "roughness, metallic, specular, glossy flag, from the hit's material")]
+    if not features.num_textures:
+        views.append(ViewSpec("albedo", material, 4, "base colour, from the hit's material"))
+    return tuple(views)
 
 MESH_PRIMARY = ("auto", "raster", "ray")
 
@@ -83,7 +95,9 @@ class Prepass(RenderPass):
         return {"MESH_RASTER": 1} if features.has_mesh and self._rasterize else {}
 
     def reflect(self, features, settings) -> Reflection:
-        return Reflection(self.name).write(*GBUFFER, *((GEO_NORMAL, MATERIAL_ID) if features.has_mesh else ()))
+        stored = GBUFFER + ((GEO_NORMAL, MATERIAL_ID) if features.has_mesh else ()) \
+            + ((ALBEDO,) if features.num_textures else ())
+        return Reflection(self.name).write(*stored).view(*gbuffer_views(features))
 
     def run(self, fc: FrameContext) -> None:
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)

@@ -34,7 +34,7 @@ HISTORY = (
     BufferSpec("history_moments", "rgba16f", "mean and standard deviation of the input luminance: diffuse, then "
                "specular", history=True),
     BufferSpec("history_geometry", "rgba16f", "the sample the history was made at: octahedral normal (xy), view "
-               "depth, object id (-1: sky)", history=True),
+               "depth (in u_depth_unit: the scene extent), object id (-1: sky)", history=True),
 )
 HISTORY_BUFFERS = tuple(b.name for b in HISTORY)
 # Luminance and variance of the new history, for the guide (transient).
