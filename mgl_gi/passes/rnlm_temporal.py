@@ -72,7 +72,11 @@ class RnlmTemporal(RenderPass):
         # ... of the virtual motion of reflections (a curved mirror shows them elsewhere on itself)
         virtual_normal_tol: float = param(0.8, in_range(-1.0, 1.0, closed=False), uniform=True)
         block_radius: int = param(1, integer(0, 3))     # the guide's blocks: (2r+1)^2
-        reject_z2: float = param(16.0, positive, uniform=True)   # block distance (squared z-score) above which history fades
+        # Block distance (squared z-score) above which history fades. 4 (2 sigma), not 16: a
+        # moving shadow (scenes/moving_object.toml, the ball's) left a lagging bright trail at
+        # 16; tools/sweep.py, 160x90, 16 frames, box references: moving_object relMSE 0.0171 ->
+        # 0.0092, FLIP 0.104 -> 0.096; paper_room 0.00757 -> 0.00744, FLIP 0.0839 -> 0.0855.
+        reject_z2: float = param(4.0, positive, uniform=True)
         reject_z2_spec: float = param(2.0, positive, uniform=True)   # ... for the specular of a mirror (grows to reject_z2)
         k_ring: float = param(8.0, positive, uniform=True)       # firefly cap without history: k x robust mean of the 3x3 block
         k_hist: float = param(4.0, positive, uniform=True)       # firefly cap with history: mean + k sigma sqrt(n + 1)
