@@ -267,18 +267,17 @@ vec3 previous_position(ivec2 q, float depth) {
 // the cone `normal_tol` or (`plane_test`) a point beyond 3 tolerances of the plane; 1 inside
 // the tolerances (plane within one, normals within half the cone).
 float texel_confidence(ivec2 q, vec3 p_before, vec3 n, float id, float fp, float normal_tol, bool plane_test) {
-    if (!on_screen(q)) return 0.0;
-    vec4 g = texelFetch(u_history_geometry_prev, q, 0);
-    if (abs(g.w - id) > 0.5) return 0.0;
+    // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
+    vec4 g = texelFetch(u_history_geometry_prev, clamp(q, ivec2(0), u_size - 1), 0);
     float nd = dot(n, oct_decode(g.xy));
-    if (nd < normal_tol) return 0.0;
     float c = smoothstep(normal_tol, 0.5 * (1.0 + normal_tol), nd);
-    if (plane_test) {
+    bool ok = on_screen(q) && abs(g.w - id) <= 0.5 && nd >= normal_tol;
+    if (plane_test) {      // a constant at each call: no branch is left
         float plane = abs(dot(n, previous_position(q, g.z * u_depth_unit) - p_before)) / (u_plane_tol * fp);
-        if (plane > 3.0) return 0.0;
+        ok = ok && plane <= 3.0;
         c *= clamp(1.5 - 0.5 * plane, 0.0, 1.0);
     }
-    return c;
+    return ok ? c : 0.0;
 }
 
 // The 2 x 2 texels around a point of the previous frame's image (pixels), with their
@@ -355,36 +354,44 @@ void accumulate(inout Lobe l, float w, vec3 v) {
     l.w2 += w * w;
 }
 
+// 4. One neighbour's term of the in-frame sum (o its offset, k its tile index), branch-free: on
+// llvmpipe the loop with `continue`s cost 21% of this pass at 720p (both sides of a branch run);
+// a neighbour off the screen or on the sky weighs 0 (its fetch clamped to the screen).
+void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 p, vec3 n, float fp, vec4 lam_v, inout Lobe d,
+                       inout Lobe s) {
+    vec3 vd = clamp_luminance_known(tile_d[k], lum_d[k], d.cap);
+    vec3 vs = clamp_luminance_known(tile_s[k], lum_s[k], s.cap);
+    ivec2 q = clamp(pixel + o, ivec2(0), u_size - 1);
+    vec4 pq = gbuffer_position4(q);
+    bool ok = tile_w[k] > 0.0 && pq.w > 0.0;
+    float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
+    float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz), NORMAL_POWER);
+    float wd = inframe_weight(lam_v.x, gn, plane * plane, luminance(vd) - d.yc, lam_v.z);
+    float ws = inframe_weight(lam_v.y, gn, plane * plane, luminance(vs) - s.yc, lam_v.w);
+    accumulate(d, ok ? wd : 0.0, vd);
+    accumulate(s, ok ? ws : 0.0, vs);
+}
+
 // 4. The in-frame sum of eq. 2 for both lobes: NLM weights on the neighbours' samples against
-// the centre's block mean, guided by the G-buffer (shared by the lobes); the centre has weight 1.
+// the centre's block mean, guided by the G-buffer (shared by the lobes); the centre has weight 1
+// (0 if its sample was not finite). Without INFRAME_NEIGHBOURS (lambda 0) the centre alone.
 void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t, inout Lobe d, inout Lobe s) {
-    float lam_d = u_lambda / (1.0 + d.n), lam_s = u_lambda / (1.0 + s.n) * rough_t;
-    float v_d = d.sv * (1.0 + 1.0 / nb), v_s = s.sv * (1.0 + 1.0 / nb);
-    for (int dy = -1; dy <= 1; ++dy)
-        for (int dx = -1; dx <= 1; ++dx) {
-            int k = tidx(dx, dy);
-            if (tile_w[k] == 0.0) continue;
-            vec3 vd = clamp_luminance_known(tile_d[k], lum_d[k], d.cap);
-            vec3 vs = clamp_luminance_known(tile_s[k], lum_s[k], s.cap);
-            float wd, ws;
+    int kc = tidx(0, 0);
+    accumulate(d, tile_w[kc], clamp_luminance_known(tile_d[kc], lum_d[kc], d.cap));
+    accumulate(s, tile_w[kc], clamp_luminance_known(tile_s[kc], lum_s[kc], s.cap));
 #ifdef INFRAME_NEIGHBOURS
-            if (dx == 0 && dy == 0) {
-#else
-            if (true) {                // the centre alone (lambda 0): no neighbour is fetched
+    // the lobes' strengths and noise: lambda_d, lambda_s, v_d, v_s
+    vec4 lam_v = vec4(u_lambda / (1.0 + d.n), u_lambda / (1.0 + s.n) * rough_t,
+                      d.sv * (1.0 + 1.0 / nb), s.sv * (1.0 + 1.0 / nb));
+    inframe_neighbour(pixel, ivec2(-1, -1), tidx(-1, -1), p, n, fp, lam_v, d, s);
+    inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), p, n, fp, lam_v, d, s);
+    inframe_neighbour(pixel, ivec2(1, -1), tidx(1, -1), p, n, fp, lam_v, d, s);
+    inframe_neighbour(pixel, ivec2(-1, 0), tidx(-1, 0), p, n, fp, lam_v, d, s);
+    inframe_neighbour(pixel, ivec2(1, 0), tidx(1, 0), p, n, fp, lam_v, d, s);
+    inframe_neighbour(pixel, ivec2(-1, 1), tidx(-1, 1), p, n, fp, lam_v, d, s);
+    inframe_neighbour(pixel, ivec2(0, 1), tidx(0, 1), p, n, fp, lam_v, d, s);
+    inframe_neighbour(pixel, ivec2(1, 1), tidx(1, 1), p, n, fp, lam_v, d, s);
 #endif
-                wd = ws = 1.0;
-            } else {
-                ivec2 q = pixel + ivec2(dx, dy);
-                vec4 pq = gbuffer_position4(q);
-                if (pq.w <= 0.0) continue;
-                float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
-                float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz), NORMAL_POWER);
-                wd = inframe_weight(lam_d, gn, plane * plane, luminance(vd) - d.yc, v_d);
-                ws = inframe_weight(lam_s, gn, plane * plane, luminance(vs) - s.yc, v_s);
-            }
-            accumulate(d, wd, vd);
-            accumulate(s, ws, vs);
-        }
 }
 
 // 5. The recursion of one lobe, e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised

@@ -61,7 +61,11 @@ for line in sys.stdin:
             r = mgl_gi.Renderer(scene, **kw)
         renderers[key] = r
     st = r.pipeline.render_frame(cmd["frame"])
-    bpp = r.pipeline.buffers.bytes_per_pixel()[0]
+    pool = r.pipeline.buffers
+    if hasattr(pool, "bytes_per_pixel"):
+        bpp = pool.bytes_per_pixel()[0]
+    else:               # a checkout from before the pool counted its bytes: its textures' sizes
+        bpp = sum(pool[n].components * {"f1": 1, "f2": 2, "f4": 4, "u4": 4, "i4": 4}[pool[n].dtype] for n in pool.names())
     print(json.dumps({"passes": st.passes, "total_ms": st.total_ms, "wall_ms": st.wall_ms,
                       "bytes_per_pixel": bpp, "buffers": len(r.pipeline.buffers.names())}), flush=True)
     if cmd.get("last"):
