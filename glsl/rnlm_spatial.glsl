@@ -87,6 +87,59 @@ float guide_weight(float ai, float aj, bool relative) {
     return exp(-d * d);
 }
 
+// The pixel's state for its taps (per invocation): its point, normal, footprint, guide and
+// geometry sample, the lobes' fades and guide strengths, the specular footprint, the sums.
+vec3 c_p, c_n;
+float c_fp, c_sig_s, c_ao, c_do;
+vec4 c_gi, c_g0;
+vec2 c_fade, c_strength;
+vec3 sum_d, sum_s;
+float w_d, w_s;
+
+// One neighbour tap (offset o in steps of step_ pixels), branch-free: on llvmpipe a `continue`
+// costs what the whole body does (both sides of a branch run), so a tap off the screen, on the
+// sky or facing away weighs 0 instead (its fetches clamped to the screen).
+void spatial_tap(ivec2 pixel, ivec2 o, int step_) {
+    ivec2 q0 = pixel + step_ * o;
+    ivec2 q = clamp(q0, ivec2(0), u_size - 1);
+    vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
+    vec3 rq = camera_ray(film_point(q));
+    float plane = abs(dot(c_n, u_cam_pos + rq * (hq.z * u_depth_unit / dot(rq, u_cam_forward)) - c_p)) / (u_plane_sigma * c_fp);
+    float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
+    bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
+    vec4 gj = texelFetch(u_rnlm_guide, q, 0);
+    float plane2 = plane * plane;
+    float wd = ok ? c_fade.x * gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y)) : 0.0;
+    vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
+#ifdef USE_AO
+#ifdef GUIDE_WEIGHT
+    wd *= guide_weight(c_ao, texelFetch(u_ao, q, 0).r, false);
+#else
+    vd *= guide_ratio(c_ao, texelFetch(u_ao, q, 0).r, c_strength.x);
+#endif
+#endif
+    sum_d += wd * vd;
+    w_d += wd;
+#ifdef HAS_SPECULAR
+    bool ok_s = ok && c_sig_s > 0.0 && abs(hq.w - c_g0.w) <= 0.5;     // specular: the same object (its material)
+    float ws = ok_s ? c_fade.y * gn * exp(-plane2 - nlm_distance(c_gi.z, c_gi.w, gj.z, gj.w)
+                                          - float(step_ * step_ * (o.x * o.x + o.y * o.y)) / (2.0 * c_sig_s * c_sig_s))
+                    : 0.0;
+    vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
+#ifdef USE_DO
+    float do_q = luminance(texelFetch(u_do, q, 0).rgb);
+    bool do_ok = c_do > 0.0 && do_q > 0.0;
+#ifdef GUIDE_WEIGHT
+    ws *= do_ok ? guide_weight(c_do, do_q, true) : 1.0;
+#else
+    vs *= do_ok ? guide_ratio(c_do, do_q, c_strength.y) : 1.0;
+#endif
+#endif
+    sum_s += ws * vs;
+    w_s += ws;
+#endif
+}
+
 void shade(ivec2 pixel) {
     vec4 geo = gbuffer_position4(pixel);
     vec4 hd = texelFetch(u_history_diffuse, pixel, 0), hs = texelFetch(u_history_specular, pixel, 0);
@@ -96,75 +149,40 @@ void shade(ivec2 pixel) {
         STORE(denoised_specular, pixel, vec4(ys, 1.0));
         return;
     }
-    vec3 p = geo.xyz;
-    vec4 g0 = texelFetch(u_history_geometry, pixel, 0);
-    vec3 n = oct_decode(g0.xy);
+    c_p = geo.xyz;
+    c_g0 = texelFetch(u_history_geometry, pixel, 0);
+    c_n = oct_decode(c_g0.xy);
     float rough = gbuffer_material(pixel).x;
-    float fp = pixel_footprint(view_depth(p));
-    vec4 gi = texelFetch(u_rnlm_guide, pixel, 0);
+    c_fp = pixel_footprint(view_depth(c_p));
+    c_gi = texelFetch(u_rnlm_guide, pixel, 0);
 #ifdef USE_AO
-    float ao_i = texelFetch(u_ao, pixel, 0).r;
+    c_ao = texelFetch(u_ao, pixel, 0).r;
 #endif
 #ifdef USE_DO
-    float do_i = luminance(texelFetch(u_do, pixel, 0).rgb);
+    c_do = luminance(texelFetch(u_do, pixel, 0).rgb);
 #endif
-    float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
+    c_sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
     vec2 len = vec2(hd.a, hs.a);
-    vec2 strength = 1.0 / (1.0 + len / u_guide_history);
-    vec2 fade = u_fade_frames / (u_fade_frames + len);
-    vec3 sum_d = yd, sum_s = ys;
-    float w_d = 1.0, w_s = 1.0;
+    c_strength = 1.0 / (1.0 + len / u_guide_history);
+    c_fade = u_fade_frames / (u_fade_frames + len);
+    sum_d = yd; sum_s = ys;
+    w_d = 1.0; w_s = 1.0;
     int step_ = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
 #ifdef SPARSE
-    const ivec2 TAPS[16] = ivec2[16](ivec2(-1, -1), ivec2(0, -1), ivec2(1, -1), ivec2(-1, 0), ivec2(1, 0),
-                                     ivec2(-1, 1), ivec2(0, 1), ivec2(1, 1), ivec2(-2, -2), ivec2(0, -2),
-                                     ivec2(2, -2), ivec2(-2, 0), ivec2(2, 0), ivec2(-2, 2), ivec2(0, 2), ivec2(2, 2));
-    for (int t = 0; t < 16; ++t) {
-            int dx = TAPS[t].x, dy = TAPS[t].y;
+    // The sparse window: the 3 x 3 ring and the 5 x 5's corners and edge centres (16 taps).
+    spatial_tap(pixel, ivec2(-1, -1), step_); spatial_tap(pixel, ivec2(0, -1), step_);
+    spatial_tap(pixel, ivec2(1, -1), step_);  spatial_tap(pixel, ivec2(-1, 0), step_);
+    spatial_tap(pixel, ivec2(1, 0), step_);   spatial_tap(pixel, ivec2(-1, 1), step_);
+    spatial_tap(pixel, ivec2(0, 1), step_);   spatial_tap(pixel, ivec2(1, 1), step_);
+    spatial_tap(pixel, ivec2(-2, -2), step_); spatial_tap(pixel, ivec2(0, -2), step_);
+    spatial_tap(pixel, ivec2(2, -2), step_);  spatial_tap(pixel, ivec2(-2, 0), step_);
+    spatial_tap(pixel, ivec2(2, 0), step_);   spatial_tap(pixel, ivec2(-2, 2), step_);
+    spatial_tap(pixel, ivec2(0, 2), step_);   spatial_tap(pixel, ivec2(2, 2), step_);
 #else
     for (int dy = -RADIUS; dy <= RADIUS; ++dy)
-        for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
-            if (dx == 0 && dy == 0) continue;
+        for (int dx = -RADIUS; dx <= RADIUS; ++dx)
+            if (dx != 0 || dy != 0) spatial_tap(pixel, ivec2(dx, dy), step_);
 #endif
-            ivec2 q = pixel + step_ * ivec2(dx, dy);
-            if (!on_screen(q)) continue;
-            vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
-            if (hq.w < 0.0) continue;
-            vec3 rq = camera_ray(film_point(q));
-            float plane = abs(dot(n, u_cam_pos + rq * (hq.z * u_depth_unit / dot(rq, u_cam_forward)) - p)) / (u_plane_sigma * fp);
-            float gn = normal_weight(dot(n, oct_decode(hq.xy)), NORMAL_POWER);
-            if (gn <= 0.0) continue;
-            vec4 gj = texelFetch(u_rnlm_guide, q, 0);
-            float plane2 = plane * plane;
-            float wd = fade.x * gn * exp(-plane2 - nlm_distance(gi.x, gi.y, gj.x, gj.y));
-            vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
-#ifdef USE_AO
-#ifdef GUIDE_WEIGHT
-            wd *= guide_weight(ao_i, texelFetch(u_ao, q, 0).r, false);
-#else
-            vd *= guide_ratio(ao_i, texelFetch(u_ao, q, 0).r, strength.x);
-#endif
-#endif
-            sum_d += wd * vd;
-            w_d += wd;
-#ifdef HAS_SPECULAR
-            if (sig_s > 0.0 && abs(hq.w - g0.w) <= 0.5) {      // specular: the same object (its material)
-                float ws = fade.y * gn * exp(-plane2 - nlm_distance(gi.z, gi.w, gj.z, gj.w)
-                                             - float(step_ * step_ * (dx * dx + dy * dy)) / (2.0 * sig_s * sig_s));
-                vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
-#ifdef USE_DO
-                float do_q = luminance(texelFetch(u_do, q, 0).rgb);
-#ifdef GUIDE_WEIGHT
-                if (do_i > 0.0 && do_q > 0.0) ws *= guide_weight(do_i, do_q, true);
-#else
-                if (do_i > 0.0 && do_q > 0.0) vs *= guide_ratio(do_i, do_q, strength.y);
-#endif
-#endif
-                sum_s += ws * vs;
-                w_s += ws;
-            }
-#endif
-        }
     vec3 out_d = sum_d / w_d, out_s = sum_s / w_s;
     if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
     if (!all_finite(out_s)) out_s = ys;
