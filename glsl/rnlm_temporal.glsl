@@ -185,21 +185,22 @@ float load_tile(ivec2 pixel) {
     for (int dy = -1; dy <= 1; ++dy)
         for (int dx = -1; dx <= 1; ++dx) {
             int k = tidx(dx, dy);
-            ivec2 q = pixel + ivec2(dx, dy);
-            bool okd = false, oks = false;
-            tile_d[k] = vec3(0.0);
-            tile_s[k] = vec3(0.0);
-            if (on_screen(q)) {
-                tile_d[k] = sanitize(texelFetch(u_diffuse, q, 0).rgb, okd);
+            ivec2 q0 = pixel + ivec2(dx, dy);
+            ivec2 q = clamp(q0, ivec2(0), u_size - 1);      // branch-free: off the screen weighs 0
+            bool on = on_screen(q0), okd = false, oks = true;
+            tile_d[k] = sanitize(texelFetch(u_diffuse, q, 0).rgb, okd);
 #ifdef HAS_SPECULAR
-                vec4 sp = texelFetch(u_specular, q, 0);
-                tile_s[k] = sanitize(sp.rgb, oks);
-                if (sp.w > 0.0 && sp.w < INF) { inv_t += 1.0 / sp.w; count_t += 1.0; }
+            vec4 sp = texelFetch(u_specular, q, 0);
+            tile_s[k] = sanitize(sp.rgb, oks);
+            bool has_t = on && sp.w > 0.0 && sp.w < INF;
+            inv_t += has_t ? 1.0 / sp.w : 0.0;
+            count_t += has_t ? 1.0 : 0.0;
 #else
-                oks = true;
+            tile_s[k] = vec3(0.0);
 #endif
-            }
-            tile_w[k] = (okd && oks) ? 1.0 : 0.0;
+            tile_w[k] = (on && okd && oks) ? 1.0 : 0.0;
+            tile_d[k] = on ? tile_d[k] : vec3(0.0);
+            tile_s[k] = on ? tile_s[k] : vec3(0.0);
             lum_d[k] = luminance(tile_d[k]);
             lum_s[k] = luminance(tile_s[k]);
         }
@@ -211,15 +212,15 @@ float load_tile(ivec2 pixel) {
 float ring_cap(bool spec) {
     // The three largest are kept apart and everything else summed in `rest`, so that no
     // large value is ever subtracted (float32 cancellation next to a 1e6 firefly).
+    // Branch-free: each value enters the top three through min/max, what falls out joins
+    // `rest`; an invalid one counts as 0 (luminances are >= 0, so a 0 changes no sum).
     float rest = 0.0, m1 = 0.0, m2 = 0.0, m3 = 0.0, c = 0.0;
     for (int k = 0; k < 9; ++k) {
-        if (tile_w[k] == 0.0) continue;
-        float l = spec ? lum_s[k] : lum_d[k];
-        c += 1.0;
-        if (l > m1) { rest += m3; m3 = m2; m2 = m1; m1 = l; }
-        else if (l > m2) { rest += m3; m3 = m2; m2 = l; }
-        else if (l > m3) { rest += m3; m3 = l; }
-        else rest += l;
+        float l = tile_w[k] > 0.0 ? (spec ? lum_s[k] : lum_d[k]) : 0.0;
+        c += tile_w[k];
+        float l1 = min(m1, l); m1 = max(m1, l);
+        float l2 = min(m2, l1); m2 = max(m2, l1);
+        rest += min(m3, l2); m3 = max(m3, l2);
     }
     float robust = c >= 6.0 ? rest / (c - 3.0) : (c > 1.0 ? (rest + m2 + m3) / (c - 1.0) : m1);
     return u_k_ring * robust + CAP_FLOOR;
