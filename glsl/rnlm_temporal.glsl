@@ -322,9 +322,11 @@ void take_history(inout Lobe l, vec4 value, vec2 mean_sigma) {
     l.h = value.rgb;
     l.n = value.a;
     l.mom = vec2(mean_sigma.x, mean_sigma.y * mean_sigma.y + mean_sigma.x * mean_sigma.x);
-    if (!all_finite(vec3(l.h)) || !all_finite(vec3(l.n, l.mom))) {
-        l.n = 0.0; l.h = vec3(0.0); l.mom = vec2(0.0); l.conf = 0.0;
-    }
+    bool ok = all_finite(vec3(l.h)) && all_finite(vec3(l.n, l.mom));
+    l.n = ok ? l.n : 0.0;
+    l.h = ok ? l.h : vec3(0.0);
+    l.mom = ok ? l.mom : vec2(0.0);
+    l.conf = ok ? l.conf : 0.0;
 }
 
 // The history length after confidence, capped at n_cap under motion.
@@ -448,32 +450,32 @@ void shade(ivec2 pixel) {
     Footprint f = footprint(P, p_before, n, id, fp, u_normal_tol, true);
     float reject_spec = mix(u_reject_z2_spec, u_reject_z2, rough_t);   // highlights move over glossy surfaces
     bool found = u_reset == 0 && f.total >= MIN_FOOTPRINT;
-    if (found) {
-        vec4 g = texelFetch(u_rnlm_guide_prev, f.best, 0);
-        vec4 mom = resample(u_history_moments_prev, f);
-        float c = min(f.total, 1.0);
+    // Branch-free: everything is fetched and computed, `found` selects (llvmpipe runs both
+    // sides of a branch); without a history the lobes keep new_lobe's zeros.
+    vec4 g = texelFetch(u_rnlm_guide_prev, clamp(f.best, ivec2(0), u_size - 1), 0);
+    vec4 mom = found ? resample(u_history_moments_prev, f) : vec4(0.0);
+    float c = found ? min(f.total, 1.0) : 0.0;
 #ifdef STATIC
-        d.conf = s.conf = c;                // static lighting: no radiance test (exact accumulation)
+    d.conf = s.conf = c;                // static lighting: no radiance test (exact accumulation)
 #else
-        d.conf = c * radiance_confidence(block_z2(g.x, g.y, d), u_reject_z2);
-        s.conf = c * radiance_confidence(block_z2(g.z, g.w, s), reject_spec);
+    d.conf = c * radiance_confidence(block_z2(g.x, g.y, d), u_reject_z2);
+    s.conf = c * radiance_confidence(block_z2(g.z, g.w, s), reject_spec);
 #endif
-        take_history(d, resample(u_history_diffuse_prev, f), mom.xy);
-        take_history(s, resample(u_history_specular_prev, f), mom.zw);
+    vec4 hist_s = resample(u_history_specular_prev, f);
 #if defined(HAS_SPECULAR) && !defined(STATIC)
-        // ... and, for reflections, over the virtual motion's, where that is the more confident.
-        vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
-        Footprint v = footprint(project_previous(virtual_point - u_prev_cam_pos) - u_jitter, p_before, n, id, fp,
-                                u_virtual_normal_tol, false);
-        vec4 gv = texelFetch(u_rnlm_guide_prev, v.best, 0);
-        float conf_v = v.total >= MIN_FOOTPRINT ? min(v.total, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
-                                                : 0.0;
-        if (rough_t < 1.0 && conf_v > s.conf) {
-            s.conf = conf_v;
-            take_history(s, resample(u_history_specular_prev, v), mom.zw);
-        }
+    // ... and, for reflections, over the virtual motion's, where that is the more confident.
+    vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
+    Footprint v = footprint(project_previous(virtual_point - u_prev_cam_pos) - u_jitter, p_before, n, id, fp,
+                            u_virtual_normal_tol, false);
+    vec4 gv = texelFetch(u_rnlm_guide_prev, clamp(v.best, ivec2(0), u_size - 1), 0);
+    float conf_v = v.total >= MIN_FOOTPRINT ? min(v.total, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
+                                            : 0.0;
+    bool use_virtual = found && rough_t < 1.0 && conf_v > s.conf;
+    s.conf = use_virtual ? conf_v : s.conf;
+    hist_s = use_virtual ? resample(u_history_specular_prev, v) : hist_s;
 #endif
-    }
+    take_history(d, found ? resample(u_history_diffuse_prev, f) : vec4(0.0), mom.xy);
+    take_history(s, found ? hist_s : vec4(0.0), mom.zw);
     confident_length(d, u_n_max);
     confident_length(s, mix(u_n_max_spec, u_n_max, rough_t));   // mirrors: shorter
 
