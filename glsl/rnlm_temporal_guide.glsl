@@ -24,15 +24,17 @@ void shade(ivec2 pixel) {
     vec3 n0 = oct_decode(g0.xy);
     vec4 sum = vec4(0.0);
     float count = 0.0;
+    // Branch-free (selects, fetches clamped to the screen): llvmpipe runs every branch.
     for (int dy = -BLOCK_RADIUS; dy <= BLOCK_RADIUS; ++dy)
         for (int dx = -BLOCK_RADIUS; dx <= BLOCK_RADIUS; ++dx) {
-            ivec2 q = pixel + ivec2(dx, dy);
-            if (!on_screen(q)) continue;
+            ivec2 q0 = pixel + ivec2(dx, dy);
+            ivec2 q = clamp(q0, ivec2(0), u_size - 1);
             vec4 g = texelFetch(u_history_geometry, q, 0);
-            if (abs(g.w - g0.w) > 0.5) continue;
-            if ((dx != 0 || dy != 0) && dot(oct_decode(g.xy), n0) < 0.8) continue;
-            sum += texelFetch(u_rnlm_lum, q, 0);
-            count += 1.0;
+            bool in_block = on_screen(q0) && abs(g.w - g0.w) <= 0.5
+                            && ((dx == 0 && dy == 0) || dot(oct_decode(g.xy), n0) >= 0.8);
+            vec4 v = texelFetch(u_rnlm_lum, q, 0);
+            sum += in_block ? v : vec4(0.0);
+            count += in_block ? 1.0 : 0.0;
         }
     // Block mean, and the variance of that mean (independent pixels).
     STORE(rnlm_guide, pixel, half_round(vec4(sum.x / count, sum.y / (count * count), sum.z / count,
