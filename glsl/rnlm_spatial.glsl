@@ -91,6 +91,12 @@ float guide_weight(float ai, float aj, bool relative) {
 // geometry sample, the lobes' fades and guide strengths, the specular footprint, the sums.
 vec3 c_p, c_n;
 float c_fp, c_sig_s, c_ao, c_do;
+// The plane distance of a neighbour in one multiply-add: its point is the camera plus its view
+// depth times its film point's ray scaled to unit depth (lib/camera.glsl camera_plane_ray),
+// and that ray is linear in the pixel: n.(p_q - p) = z_q (c_ray_n + dx c_step_n.x + dy c_step_n.y)
+// - c_depth_n. (A normalised ray per tap cost more than the rest of the tap's arithmetic.)
+float c_ray_n, c_depth_n;
+vec2 c_step_n;
 vec4 c_gi, c_g0;
 vec2 c_fade, c_strength;
 vec3 sum_d, sum_s;
@@ -103,8 +109,9 @@ void spatial_tap(ivec2 pixel, ivec2 o, int step_) {
     ivec2 q0 = pixel + step_ * o;
     ivec2 q = clamp(q0, ivec2(0), u_size - 1);
     vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
-    vec3 rq = camera_ray(film_point(q));
-    float plane = abs(dot(c_n, u_cam_pos + rq * (hq.z * u_depth_unit / dot(rq, u_cam_forward)) - c_p)) / (u_plane_sigma * c_fp);
+    vec2 d = vec2(q - pixel);
+    float plane = abs(hq.z * u_depth_unit * (c_ray_n + d.x * c_step_n.x + d.y * c_step_n.y) - c_depth_n)
+                  / (u_plane_sigma * c_fp);
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
     vec4 gj = texelFetch(u_rnlm_guide, q, 0);
@@ -154,6 +161,11 @@ void shade(ivec2 pixel) {
     c_n = oct_decode(c_g0.xy);
     float rough = gbuffer_material(pixel).x;
     c_fp = pixel_footprint(view_depth(c_p));
+    float aspect = float(u_size.x) / float(u_size.y);
+    c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel)));
+    c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
+                    -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y));
+    c_depth_n = dot(c_n, c_p - u_cam_pos);
     c_gi = texelFetch(u_rnlm_guide, pixel, 0);
 #ifdef USE_AO
     c_ao = texelFetch(u_ao, pixel, 0).r;
