@@ -245,24 +245,27 @@ class FrameGraph:
         Transient buffers (lifetime "frame") of one stored format share a texture when their
         lifetimes do not overlap: a buffer may take the texture of one whose last pass comes
         strictly before its first (a pass never reads and writes one texture). Greedy in
-        order of first use, which for intervals needs the fewest textures. Buffers in `keep`
-        (read after the frame: `color`, `display`, the AOVs a Renderer returns), persistent
-        and history buffers keep their own."""
+        order of first use, which for intervals needs the fewest textures. A buffer in `keep`
+        (read after the frame: `color`, `display`, the AOVs a Renderer returns) may take a
+        texture the same way but is its last user: nothing written after it in the frame
+        shares it, so it still holds the buffer when the caller reads it (the next frame's
+        passes overwrite it). Persistent and history buffers keep their own."""
         life = self.lifetimes()
         keep = set(self.expand_views(keep))
         order = list(self.specs)
-        transient = sorted((n for n in order if life[n].kind == "frame" and n not in keep),
+        transient = sorted((n for n in order if life[n].kind == "frame"),
                            key=lambda n: (life[n].first, order.index(n)))
         out = {n: n for n in order}
         slots: list[list] = []                  # [format, holder buffer, last pass of its latest user]
         for n in transient:
             fmt = self.stored_spec(n, precision).format
+            last = float("inf") if n in keep else life[n].last    # a kept buffer closes its texture
             for slot in slots:
                 if slot[0] == fmt and slot[2] < life[n].first:
-                    out[n], slot[2] = slot[1], life[n].last
+                    out[n], slot[2] = slot[1], last
                     break
             else:
-                slots.append([fmt, n, life[n].last])
+                slots.append([fmt, n, last])
         return out
 
     def bytes_per_pixel(self, precision: str = "full", keep: Iterable[str] | None = None) -> int:

@@ -134,8 +134,8 @@ class Pipeline:
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
     shaders: ShaderCache | None = None
     backend: str | None = None  # of the context made when ctx is None (gl.context.BACKENDS)
-    # Buffers read after a frame besides `color` and `display` (AOVs): they keep their own
-    # storage, other transient buffers may share textures (FrameGraph.shared_storage), and
+    # Buffers read after a frame besides `color` and `display` (AOVs): they are the last in
+    # the frame to use their texture, transient buffers share textures (FrameGraph.shared_storage), and
     # a buffer no pass reads may be left out (Reflection.write_if_read). None: every buffer
     # keeps its own and is made (the viewer shows any of them; tests read them all).
     keep: tuple | None = None

@@ -126,15 +126,19 @@ def test_transient_buffers_of_one_format_share_storage_when_their_lifetimes_do_n
     passes = [Fake("p0", lambda r: r.write(spec("a"), spec("b"), spec("h", history=True))),
               Fake("p1", lambda r: r.read("a").write(spec("c"), spec("r", "r32f"))),
               Fake("p2", lambda r: r.read("b", "c").write(spec("d"), spec("e"))),
-              Fake("p3", lambda r: r.read("d", "e", "r", "h").write(spec("f"), spec("kept")))]
+              Fake("p3", lambda r: r.read("d", "e", "r", "h").write(spec("f"), spec("kept"))),
+              Fake("p4", lambda r: r.read("d", "e", "f").write(spec("g")))]
     g = FrameGraph(passes, features, _settings())
     shared = g.shared_storage(keep=("kept",))
-    # a (p0..p1) is free for d (p2..p3); b (p0..p2) for f (p3); e (p2..) finds a taken by d
-    # and b, c still in use; r is another format; h a history; kept is read after the frame
+    # a (p0..p1) is free for d (p2..p4); b (p0..p2) for f (p3..p4); e (p2..) finds a taken by
+    # d and b, c still in use; kept (read after the frame) takes c (p1..p2) as its last user,
+    # so g (p4) finds no texture free; r is another format; h a history
     assert shared["d"] == "a" and shared["f"] == "b" and shared["e"] == "e"
-    assert {shared[n] for n in ("a", "b", "c", "r", "h", "kept")} == {"a", "b", "c", "r", "h", "kept"}
-    assert g.bytes_per_pixel(keep=("kept",)) == g.bytes_per_pixel() - 2 * 16
-    assert g.shared_storage(keep=("kept", "f"))["f"] == "f"
+    assert shared["kept"] == "c" and shared["g"] == "g"
+    assert {shared[n] for n in ("a", "b", "c", "r", "h")} == {"a", "b", "c", "r", "h"}
+    assert g.bytes_per_pixel(keep=("kept",)) == g.bytes_per_pixel() - 3 * 16
+    # not kept, its texture is free again after p3: g takes it
+    assert g.shared_storage(keep=())["kept"] == "c" and g.shared_storage(keep=())["g"] == "c"
     # without a keep list nothing is shared (every buffer stays readable after the frame)
     assert g.bytes_per_pixel() == sum(s.bytes_per_pixel for s in g.specs.values())
 
@@ -159,6 +163,8 @@ def test_a_lean_renderer_renders_the_same_images_and_refuses_an_overwritten_buff
                 images[aovs] = [r.render(f) for f in range(3)]
                 if aovs == () and denoise == "rnlm":
                     assert r.pipeline.buffers.shares_with("diffuse") == ("denoised_diffuse",)
+                    # the colour, read after the frame, is the last user of a G-buffer texture
+                    assert r.pipeline.buffers.shares_with("color") == ("normal",)
                     with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'denoised_diffuse'"):
                         r.pipeline.read("diffuse")
                     lean = r.pipeline.buffers.bytes_per_pixel()[0]
