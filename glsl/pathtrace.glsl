@@ -26,13 +26,15 @@ uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric n
 #endif
 #endif
 
+const float HALF_MAX = 65504.0;     // the largest finite half float
+
 vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
 
 #ifdef ACCUMULATE
 // A later dispatch of the frame's samples: read-modify-write images (the running mean).
 layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
 layout(RADIANCE_FORMAT) uniform image2D img_specular;
-layout(RADIANCE_FORMAT) uniform image2D img_emission;
+layout(rgba16f) uniform image2D img_emission;
 #ifdef WRITE_RADIANCE
 layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 #endif
@@ -49,7 +51,7 @@ layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 // The first dispatch: plain outputs (lib/outputs.glsl: colour attachments on the fragment entry).
 OUTPUT(RADIANCE_FORMAT, diffuse)
 OUTPUT(RADIANCE_FORMAT, specular)
-OUTPUT(RADIANCE_FORMAT, emission)
+OUTPUT(rgba16f, emission)
 #ifdef WRITE_RADIANCE
 OUTPUT(RADIANCE_FORMAT, radiance)
 #endif
@@ -224,7 +226,9 @@ void shade(ivec2 pixel) {
     float n = float(u_samples);
     accumulate(diffuse, pixel, sum_d / n);
     accumulate_w(specular, pixel, sum_s / n, reflection_t);
-    accumulate(emission, pixel, sum_e / n);
+    // emission is stored in rgba16f (its one reader, compose, adds it once): clamped to half's
+    // largest value, as a sun disc seen directly may exceed it (inf would reach the colour)
+    accumulate(emission, pixel, min(sum_e / n, vec3(HALF_MAX)));
 #ifdef WRITE_RADIANCE
     accumulate(radiance, pixel, sum_r / n);
 #endif

@@ -133,7 +133,9 @@ def test_emission_of_a_part_reaches_the_path_tracer(gl_ctx, tmp_path):
     """The emissive part's emissiveFactor is what the path tracer emits at its pixels, from the
     G-buffer's material_id (pixel centres) and from its own jittered primary rays (surface_at on
     a traced hit); the other parts emit nothing. Interior pixels only (3x3 of one material in
-    the reference), where a jittered ray stays on the part; exact (float32 factors)."""
+    the reference), where a jittered ray stays on the part; exact but for the rounding to
+    half (the emission buffer is rgba16f): within one half ulp, 2^-10 relative (llvmpipe
+    rounds towards zero, a GPU to nearest)."""
     scene = _scene(tmp_path)
     packed = pack_scene(scene, 0)
     ref = mesh_gbuffer_reference(packed, scene.camera.at(0), W, H)
@@ -143,7 +145,8 @@ def test_emission_of_a_part_reaches_the_path_tracer(gl_ctx, tmp_path):
     for jitter in (False, True):
         r = mgl_gi.Renderer(scene, ctx=gl_ctx, denoise="none", jitter=jitter)
         out = r.render(0, aovs=("emission",))
-        np.testing.assert_array_equal(out["emission"][interior], ref["emission"][interior].astype(np.float32))
+        want = ref["emission"][interior].astype(np.float32)
+        np.testing.assert_allclose(out["emission"][interior], want, rtol=2.0 ** -10, atol=0)
         assert np.count_nonzero(out["emission"][interior][:, 0] > 0) > 20
         r.release()
 

@@ -117,7 +117,7 @@ def test_lifetimes_say_what_persists(features):
     assert plain.lifetimes()["color"].kind == "frame"
     # bytes per pixel: history pairs count twice, half precision halves the half_ok buffers
     assert plain.bytes_per_pixel() == sum(s.bytes_per_pixel for s in plain.specs.values())
-    assert plain.bytes_per_pixel("half") == plain.bytes_per_pixel() - 4 * 8     # 4 radiance buffers x 8 bytes saved
+    assert plain.bytes_per_pixel("half") == plain.bytes_per_pixel() - 3 * 8     # 3 radiance buffers x 8 bytes saved (emission is half anyway)
     assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 8          # a pair of rgba16f
 
 

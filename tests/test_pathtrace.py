@@ -217,3 +217,22 @@ def test_tiny_sun_is_a_delta_sun(gl_ctx):
     _, a = render_gl(gl_ctx, with_lights(base, SUN0), 32, 18, bounces=1)
     _, b = render_gl(gl_ctx, with_lights(base, tiny), 32, 18, bounces=1)
     assert rel_mean_error(b["radiance"][..., :3], a["radiance"][..., :3]) <= 1e-4
+
+
+def test_emission_is_stored_in_half_and_clamped_to_its_largest_value(gl_ctx):
+    """The emission buffer is rgba16f: the sky seen directly is its radiance rounded to half
+    (within one half ulp, 2^-10 relative: llvmpipe rounds towards zero, a GPU to nearest),
+    and a sky brighter than half's largest value (65504) is stored as 65504, not inf, so the
+    composed colour stays finite."""
+    from scenes import sky_plane
+    import mgl_gi
+    sky = np.array([0.8, 0.9, 1.0])
+    for radiance, want in ((sky, sky), (1e5 * sky, np.minimum(1e5 * sky, 65504.0))):
+        s = with_sky(sky_plane(), radiance)
+        _, gl = render_gl(gl_ctx, s, 32, 18, bounces=1)
+        miss = gl["object_id"] < 0
+        assert miss.sum() > 20
+        np.testing.assert_allclose(gl["emission"][miss][:, :3], np.broadcast_to(want, (miss.sum(), 3)),
+                                   rtol=2.0 ** -10, atol=0)
+        with mgl_gi.Renderer(s, width=32, height=18, ctx=gl_ctx, aovs=()) as r:
+            assert np.all(np.isfinite(r.render(0)["color"]))

@@ -15,7 +15,9 @@ from .params import boolean, one_of, param
 RADIANCE = (
     BufferSpec("diffuse", "rgba32f", "demodulated matte radiance (eq. 7)", half_ok=True),
     BufferSpec("specular", "rgba32f", "demodulated glossy radiance (eq. 8)", half_ok=True),
-    BufferSpec("emission", "rgba32f", "emitted radiance at the primary hit, or the sky", half_ok=True),
+    # rgba16f in any precision: read once, by compose, and added to the colour (half's 2^-11
+    # relative rounding; clamped at 65504, a sun disc seen directly may be brighter)
+    BufferSpec("emission", "rgba16f", "emitted radiance at the primary hit, or the sky (half; at most 65504)"),
 )
 # Written only where something reads it (compose without remodulation, OIDN, an AOV, the viewer).
 FULL_ESTIMATE = BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True)
