@@ -120,12 +120,13 @@ def test_remodulation_reproduces_radiance_gl(gl_ctx):
     per pixel within 1e-5 relative + 1e-6 (float32: the demodulation divides by kd, ks and
     compose multiplies by its own float32 kd, ks, recomputed from the G-buffer), plus the
     emission's rounding to half (stored rgba16f, where radiance holds it in float32: up to
-    one half ulp, 2^-10 of it, as llvmpipe rounds towards zero). And the GL and the oracle's remodulation agree on the same buffers to 1e-5."""
+    2^-11 of it: the path tracer rounds to nearest). And the GL and the oracle's
+    remodulation agree on the same buffers to 1e-5."""
     s = _shapes()
     r, gl = render_gl(gl_ctx, s, W, H, bounces=4)
     color, _ = _run_compose(r, RemodulatingCompose())
     rad = np.maximum(gl["radiance"][..., :3], 0.0)
-    half_rounding = 2.0 ** -10 * np.abs(gl["emission"][..., :3])
+    half_rounding = 2.0 ** -11 * np.abs(gl["emission"][..., :3])
     assert np.all(np.abs(color - rad) <= 1e-5 * np.abs(rad) + 1e-6 + half_rounding), np.abs(color - rad).max()
     assert np.any(half_rounding > 1e-5 * np.abs(rad) + 1e-6)        # the emitters are seen
     ref = remodulate({k: gl[k] for k in INPUTS}, s.camera.position, True)

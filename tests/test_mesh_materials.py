@@ -134,8 +134,8 @@ def test_emission_of_a_part_reaches_the_path_tracer(gl_ctx, tmp_path):
     G-buffer's material_id (pixel centres) and from its own jittered primary rays (surface_at on
     a traced hit); the other parts emit nothing. Interior pixels only (3x3 of one material in
     the reference), where a jittered ray stays on the part; exact but for the rounding to
-    half (the emission buffer is rgba16f): within one half ulp, 2^-10 relative (llvmpipe
-    rounds towards zero, a GPU to nearest)."""
+    half (the emission buffer is rgba16f): within half a half ulp, 2^-11 relative (the
+    path tracer rounds to nearest)."""
     scene = _scene(tmp_path)
     packed = pack_scene(scene, 0)
     ref = mesh_gbuffer_reference(packed, scene.camera.at(0), W, H)
@@ -146,7 +146,7 @@ def test_emission_of_a_part_reaches_the_path_tracer(gl_ctx, tmp_path):
         r = mgl_gi.Renderer(scene, ctx=gl_ctx, denoise="none", jitter=jitter)
         out = r.render(0, aovs=("emission",))
         want = ref["emission"][interior].astype(np.float32)
-        np.testing.assert_allclose(out["emission"][interior], want, rtol=2.0 ** -10, atol=0)
+        np.testing.assert_allclose(out["emission"][interior], want, rtol=2.0 ** -11, atol=0)
         assert np.count_nonzero(out["emission"][interior][:, 0] > 0) > 20
         r.release()
 

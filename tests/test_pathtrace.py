@@ -221,18 +221,18 @@ def test_tiny_sun_is_a_delta_sun(gl_ctx):
 
 def test_emission_is_stored_in_half_and_clamped_to_its_largest_value(gl_ctx):
     """The emission buffer is rgba16f: the sky seen directly is its radiance rounded to half
-    (within one half ulp, 2^-10 relative: llvmpipe rounds towards zero, a GPU to nearest),
+    (to nearest: within 2^-11 relative, on llvmpipe, whose conversion truncates, too),
     and a sky brighter than half's largest value (65504) is stored as 65504, not inf, so the
     composed colour stays finite."""
     from scenes import sky_plane
     import mgl_gi
-    sky = np.array([0.8, 0.9, 1.0])
+    sky = np.array([0.3, 0.6, 0.9])      # truncated to half, 0.3 and 0.6 would be 6.5e-4 low
     for radiance, want in ((sky, sky), (1e5 * sky, np.minimum(1e5 * sky, 65504.0))):
         s = with_sky(sky_plane(), radiance)
         _, gl = render_gl(gl_ctx, s, 32, 18, bounces=1)
         miss = gl["object_id"] < 0
         assert miss.sum() > 20
         np.testing.assert_allclose(gl["emission"][miss][:, :3], np.broadcast_to(want, (miss.sum(), 3)),
-                                   rtol=2.0 ** -10, atol=0)
+                                   rtol=2.0 ** -11, atol=0)
         with mgl_gi.Renderer(s, width=32, height=18, ctx=gl_ctx, aovs=()) as r:
             assert np.all(np.isfinite(r.render(0)["color"]))
