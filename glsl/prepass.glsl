@@ -1,11 +1,11 @@
 // Stage 1, prepass: primary visibility into the G-buffer, one ray through each pixel's film point
 // (its centre, or the frame's subpixel jitter: lib/camera.glsl film_point).
-// Writes (stored as lib/gbuffer.glsl says): normal (world, facing the camera, and whether the
-// front face was hit), depth (view-space z, 0 where nothing is hit), motion (pixels, current
+// Writes (stored as lib/gbuffer.glsl says): normal (world, facing the camera, and in w the
+// view-space z signed by the face hit: + front, - back; 0 where nothing is hit), motion (pixels, current
 // minus previous), object_id (-1 where nothing is hit); with meshes also geo_normal (the
 // geometric normal facing the camera, for ray offsets, where `normal` holds the smooth
 // shading normal) and material_id (a mesh part's material); with textures the textured
-// albedo. Position, material and (untextured) albedo are computed from these where read.
+// albedo. Depth, position, material and (untextured) albedo are computed from these where read.
 // MESH_RASTER: the meshes were rasterized first (prepass_raster.glsl) into a visibility
 // buffer of triangle ids; here their hit is resolved and merged by depth with the rays of
 // the other shapes (the hybrid). Without it, primary rays trace the meshes' BVH too.
@@ -16,8 +16,7 @@
 
 // The stored G-buffer (lib/gbuffer.glsl says how; position, albedo and material are computed
 // from these by its readers).
-OUTPUT(rgba32f, normal)
-OUTPUT(r32f, depth)
+OUTPUT(rgba32f, normal)       // xyz, w = +-depth (the face's sign)
 OUTPUT(rg32f, motion)
 OUTPUT(r32f, object_id)
 #ifdef HAS_MESH
@@ -44,7 +43,6 @@ void shade(ivec2 pixel) {
 #endif
     if (h.object < 0) {
         STORE(normal, pixel, vec4(0.0));
-        STORE(depth, pixel, vec4(0.0));
         STORE(motion, pixel, vec4(film - project_previous(rd), 0.0, 0.0));  // the sky is at infinity
         STORE(object_id, pixel, vec4(-1.0));
 #ifdef HAS_MESH
@@ -68,8 +66,8 @@ void shade(ivec2 pixel) {
     STORE(albedo, pixel, vec4(surface_at(h).albedo, 1.0));
 #endif
     vec3 previous = p - objects[h.object].velocity.xyz;
-    STORE(normal, pixel, vec4(n, front ? 1.0 : -1.0));
-    STORE(depth, pixel, vec4(dot(p - u_cam_pos, u_cam_forward)));
+    float depth = dot(p - u_cam_pos, u_cam_forward);
+    STORE(normal, pixel, vec4(n, front ? depth : -depth));
     STORE(motion, pixel, vec4(film - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));
     STORE(object_id, pixel, vec4(float(h.object)));
 }

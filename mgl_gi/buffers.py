@@ -129,6 +129,27 @@ def unpack_normal(stored: np.ndarray) -> np.ndarray:
     return out.astype(np.float32)
 
 
+def pack_normal_depth(normal: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """The G-buffer's normal (H x W x 4: xyz, w = +1 front face, -1 back; 0 on the sky; or
+    H x W x 3, taken as front faces) and view depth (H x W or H x W x 1: > 0 on a hit, 0 on the
+    sky) as stored together (rgba32f, lib/gbuffer.glsl): xyz, w = the depth signed by the
+    face. A back face at depth 0 keeps its sign as -0.0; normal.w reads back 0 where depth is 0."""
+    normal = np.asarray(normal, np.float32)
+    z = np.abs(np.asarray(depth, np.float32).reshape(normal.shape[0], normal.shape[1]))
+    face = normal[..., 3] if normal.shape[-1] > 3 else np.ones(z.shape, np.float32)
+    return np.concatenate([normal[..., :3], np.copysign(z, np.where(face < 0.0, -1.0, 1.0))[..., None]],
+                          axis=-1).astype(np.float32)
+
+
+def unpack_normal_depth(stored: np.ndarray) -> tuple:
+    """(normal H x W x 4 with w = +1 / -1 / 0 on the sky, depth H x W x 1), float32, from the
+    stored normal-and-depth (H x W x 4): what glsl/lib/gbuffer.glsl's accessors return."""
+    stored = np.asarray(stored, np.float32)
+    w = stored[..., 3:4]
+    normal = np.concatenate([stored[..., :3], np.sign(w) + np.float32(0.0)], axis=-1)   # + 0: no -0.0
+    return normal.astype(np.float32), np.abs(w).astype(np.float32)
+
+
 def camera_plane_rays(camera: dict, width: int, height: int) -> np.ndarray:
     """H x W x 3 float32: per pixel film point (its centre plus the frame's jitter, `u_jitter`
     when the dict holds it: lib/camera.glsl film_point), forward + sx right + sy up
@@ -179,7 +200,20 @@ def unpack_surface(material_index: np.ndarray, materials: np.ndarray) -> tuple:
     return albedo.astype(np.float32), material.astype(np.float32)
 
 
-PACKINGS = ("octahedral_normal",)
+PACKINGS = ("octahedral_normal", "normal_depth")
+
+
+def read_depth_in_normal(pool: "BufferPool") -> np.ndarray:
+    """The view depth (H x W x 1) the G-buffer stores in its normal's w (ViewSpec "depth")."""
+    return unpack_normal_depth(pool.read_stored("normal"))[1]
+
+
+def write_depth_in_normal(pool: "BufferPool", depth: np.ndarray) -> None:
+    """Stores the view depth in the normal's w, keeping the face (its sign) the normal holds."""
+    stored = pool._stored_now("normal", False)
+    z = np.abs(np.asarray(depth, np.float32).reshape(pool.height, pool.width))
+    stored[..., 3] = np.copysign(z, stored[..., 3])
+    pool.write_stored("normal", stored)
 
 
 def half_spec(spec: BufferSpec) -> BufferSpec:
@@ -242,10 +276,12 @@ class BufferPool:
                                  f"(read it with read())")
             raise MglGiError(f"no buffer '{name}' in this pipeline (its passes declare: {', '.join(self.names())})")
 
-    def set_view(self, view: ViewSpec, read) -> None:
+    def set_view(self, view: ViewSpec, read, write=None) -> None:
         """Makes `read()` of `view.name` return `read(self)` (an H x W x C float32 array): the
-        pipeline gives each frame's function (its camera, its scene tables)."""
-        self._views[view.name] = (view, read)
+        pipeline gives each frame's function (its camera, its scene tables). `write(self, data)`,
+        where given, makes `write()` of it store `data` in its sources (the depth: in the
+        normal's w); without it the view cannot be written."""
+        self._views[view.name] = (view, read, write)
 
     def is_view(self, name: str) -> bool:
         return name in self._views and name not in self._specs
@@ -334,25 +370,59 @@ class BufferPool:
         if self.is_view(name) and not previous:
             return self._views[name][1](self)
         spec = self.spec(name)
+        arr = self.read_stored(name, previous)
+        if spec.packing == "octahedral_normal":
+            return unpack_normal(arr)
+        if spec.packing == "normal_depth":
+            return unpack_normal_depth(arr)[0]
+        return arr.astype(np.float32) if arr.dtype == np.float16 else arr
+
+    def read_stored(self, name: str, previous: bool = False) -> np.ndarray:
+        """The buffer's texture as stored, H x W x C (packed buffers not unpacked): what the
+        computed quantities stored inside another buffer (the depth in the normal) read."""
+        spec = self.spec(name)
         if not previous and not self.holds(name):
             raise MglGiError(f"buffer '{name}' shares its storage with '{self._holds[self._holder_of[name]]}', "
                              f"which overwrote it this frame: keep it (Renderer(aovs=...), Pipeline(keep=...))")
         raw = (self.previous(name) if previous else self[name]).read()
         dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
-        arr = np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.channels)
-        if spec.packing == "octahedral_normal":
-            return unpack_normal(arr)
-        return arr.astype(np.float32) if dtype == np.float16 else arr.copy()
+        return np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.channels).copy()
 
     def write(self, name: str, data: np.ndarray, previous: bool = False) -> None:
         """Uploads an H x W x C (or H x W) array into the buffer (this frame's texture, or the
-        previous one), packed as the buffer is stored (the normal: give xyz and the face in w)."""
+        previous one), packed as the buffer is stored (the octahedral normal: give xyz and the
+        face in w; the normal stored with the depth keeps the depth it holds). A computed
+        quantity (ViewSpec) is written into its sources where it can be (the depth)."""
+        data = np.asarray(data)
+        if data.ndim == 2:
+            data = data[..., None]
+        if self.is_view(name) and not previous:
+            view, _, write = self._views[name]
+            if write is None:
+                raise MglGiError(f"'{name}' is not stored: it is computed from {', '.join(view.sources)} "
+                                 f"(write those)")
+            write(self, data)
+            return
+        spec = self.spec(name)
+        if data.shape[:2] == (self.height, self.width):
+            if spec.packing == "octahedral_normal":
+                data = pack_normal(data)
+            elif spec.packing == "normal_depth":
+                data = pack_normal_depth(data, unpack_normal_depth(self._stored_now(name, previous))[1])
+        self.write_stored(name, data, previous)
+
+    def _stored_now(self, name: str, previous: bool) -> np.ndarray:
+        """What the buffer's texture holds for it (zeros where another buffer sharing it overwrote it)."""
+        if previous or self.holds(name):
+            return self.read_stored(name, previous)
+        return np.zeros((self.height, self.width, self.spec(name).channels), np.float32)
+
+    def write_stored(self, name: str, data: np.ndarray, previous: bool = False) -> None:
+        """Uploads an array as the buffer stores it (no packing; fewer channels padded with 0)."""
         spec = self.spec(name)
         data = np.asarray(data)
         if data.ndim == 2:
             data = data[..., None]
-        if spec.packing == "octahedral_normal" and data.shape[:2] == (self.height, self.width):
-            data = pack_normal(data)
         if data.shape[:2] != (self.height, self.width) or data.shape[2] > spec.channels:
             raise ValueError(f"buffer {name}: expected {self.height}x{self.width}x{spec.channels}, got {data.shape}")
         if data.shape[2] < spec.channels:

@@ -34,7 +34,8 @@ from typing import Any
 import numpy as np
 
 from . import capacity
-from .buffers import BufferPool, material_indices, unpack_position, unpack_surface
+from .buffers import (BufferPool, material_indices, read_depth_in_normal, unpack_position, unpack_surface,
+                      write_depth_in_normal)
 from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
@@ -234,13 +235,15 @@ class Pipeline:
                 index = material_indices(pool.read("object_id"), objects)
             return unpack_surface(index, materials)
         readers = {
+            "depth": read_depth_in_normal,
             "position": lambda pool: unpack_position(pool.read("depth"), self._view_state["camera"]),
             "albedo": lambda pool: surface(pool)[0],
             "material": lambda pool: surface(pool)[1],
         }
+        writers = {"depth": write_depth_in_normal}
         for view in self.graph.views.values():
             if all(s in self.buffers for s in view.sources):
-                self.buffers.set_view(view, readers[view.name])
+                self.buffers.set_view(view, readers[view.name], writers.get(view.name))
 
     def _upload_scene(self, frame: int):
         packed = pack_scene(self.scene, frame)

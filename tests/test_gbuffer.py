@@ -15,10 +15,39 @@ from mgl_gi.settings import frame_settings
 from oracle_support import scene
 
 
-def test_the_stored_gbuffer_is_32_bytes_a_pixel():
-    assert sum(s.bytes_per_pixel for s in GBUFFER) == 32
+def test_the_stored_gbuffer_is_28_bytes_a_pixel():
+    """normal (16, the depth in its w), motion (8), object_id (4); the rest is computed."""
+    assert sum(s.bytes_per_pixel for s in GBUFFER) == 28
     from mgl_gi.scene.features import scene_features
-    assert {v.name for v in gbuffer_views(scene_features(scene("shapes")))} == {"position", "albedo", "material"}
+    assert {v.name for v in gbuffer_views(scene_features(scene("shapes")))} == {"depth", "position", "albedo",
+                                                                                 "material"}
+
+
+def test_normal_and_depth_share_a_texel_and_read_back_apart(gl_ctx):
+    """The normal's w holds the depth signed by the face (lib/gbuffer.glsl): the pool reads
+    the normal with w = +1 / -1 (0 on the sky) and the depth as |w|, exactly; writing either
+    keeps the other, in either order (a back face written before its depth keeps its sign
+    as -0.0)."""
+    from mgl_gi.buffers import BufferPool, read_depth_in_normal, write_depth_in_normal
+    from mgl_gi.buffers import ViewSpec
+    rng = np.random.default_rng(1)
+    h, w = 4, 8
+    n = rng.standard_normal((h, w, 3)).astype(np.float32)
+    face = np.where(rng.random((h, w)) < 0.5, 1.0, -1.0).astype(np.float32)
+    z = (rng.random((h, w)) * 30 + 0.01).astype(np.float32)
+    normal = np.concatenate([n, face[..., None]], axis=-1)
+    normal[0, :3], z[0, :3] = 0.0, 0.0                                     # sky
+    for order in (("normal", "depth"), ("depth", "normal")):
+        spec = GBUFFER[0]
+        pool = BufferPool(gl_ctx, w, h, {"normal": spec})
+        pool.set_view(ViewSpec("depth", ("normal",), 1, "the depth"), read_depth_in_normal, write_depth_in_normal)
+        for name in order:
+            pool.write(name, normal if name == "normal" else z)
+        assert np.array_equal(pool.read("normal"), normal) and not np.signbit(pool.read("normal")[0, 0]).any()
+        assert np.array_equal(pool.read("depth")[..., 0], z)
+        raw = np.frombuffer(pool["normal"].read(), np.float32).reshape(h, w, 4)
+        assert np.array_equal(raw[..., 3], face * z)
+        pool.release()
 
 
 def test_normal_packing_round_trips_to_float32_precision():
@@ -73,7 +102,7 @@ def test_the_glsl_accessors_read_what_python_unpacks(gl_ctx, tmp_path, monkeypat
     fc = pipe.frame_context(frame)
     outs = {k: gl_ctx.texture((48, 27), 4, dtype="f4") for k in "pnam"}
     call = prog.call()
-    for b in ("depth", "normal", "object_id"):
+    for b in ("normal", "object_id"):                   # the depth is in the normal's w
         call.read_as(f"u_{b}", pipe.buffers[b])
     for binding, buf in fc.scene_buffers.items():
         call.storage(binding, buf)

@@ -63,7 +63,7 @@ def test_every_shipped_graph_is_accepted(features):
 
 def test_a_read_before_any_write_is_refused(features):
     with pytest.raises(MglGiError, match=r"pathtrace reads 'position' before any pass writes it \(computed from "
-                                         r"depth, written by: prepass\)"):
+                                         r"normal, written by: prepass\)"):
         FrameGraph([Pathtrace(), Prepass(), Compose()], features, _settings())
 
 
@@ -74,8 +74,8 @@ def test_a_buffer_no_pass_defines_is_refused(features):
 
 
 def test_two_definitions_of_one_buffer_are_refused(features):
-    again = Fake("again", lambda r: r.write(BufferSpec("depth", "r32f", "a second depth")))
-    with pytest.raises(MglGiError, match="buffer 'depth' is defined by both prepass and again"):
+    again = Fake("again", lambda r: r.write(BufferSpec("object_id", "r32f", "a second object id")))
+    with pytest.raises(MglGiError, match="buffer 'object_id' is defined by both prepass and again"):
         FrameGraph([Prepass(), again], features, _settings())
 
 
@@ -191,7 +191,8 @@ class ComposeBindsNothing(Compose):
 
 class PrepassWrongFormat(Prepass):
     def reflect(self, features, settings):
-        specs = [BufferSpec("depth", "rg32f", "depth declared with two channels") if s.name == "depth" else s
+        specs = [BufferSpec("object_id", "rg32f", "object id declared with two channels") if s.name == "object_id"
+                 else s
                  for s in GBUFFER]
         return Reflection(self.name).write(*specs).view(*gbuffer_views(features))
 
@@ -199,7 +200,7 @@ class PrepassWrongFormat(Prepass):
 @pytest.mark.parametrize("replace,words", [
     (ComposeReadsUndeclared, "compose (compose.glsl): binds 'radiance' to read it, which the pass does not declare"),
     (ComposeBindsNothing, "compose (compose.glsl): the shader uses u_radiance but the pass bound nothing to it"),
-    (PrepassWrongFormat, "prepass (prepass.glsl): img_depth is declared layout(r32f) but buffer 'depth' is rg32f"),
+    (PrepassWrongFormat, "prepass (prepass.glsl): img_object_id is declared layout(r32f) but buffer 'object_id' is rg32f"),
 ], ids=["undeclared", "unbound", "format"])
 def test_a_dispatch_checks_its_bindings(gl_ctx, replace, words):
     pipe = _with_pass(Pipeline(cornell(), _settings(), gl_ctx), replace())

@@ -4,11 +4,13 @@
 // declares what it reads in reflect() by these names (position, normal, depth, albedo,
 // material, motion, object_id); the dispatcher binds what they are stored in.
 //
-// Stored (32 bytes a pixel, 8 more with meshes: geo_normal):
-//   depth      r32f     view-space z, positive in front; 0 on the sky
-//   normal     rgba32f  world normal facing the camera, w = +1 front face, -1 back; 0 on the sky
-//                       (octahedral in rg32f would save 8 bytes but its decoding costs 9% of
-//                       SVGF's a-trous filter, whose taps read it: docs/architecture.md)
+// Stored (28 bytes a pixel, 12 more with meshes: geo_normal, material_id):
+//   normal     rgba32f  world normal facing the camera (xyz), w = the view depth signed by the
+//                       face hit: +depth front face, -depth back; 0 0 0 0 on the sky (a hit's
+//                       depth is > 0). gbuffer_normal4 gives w = sign (+1 / -1, 0 on the sky),
+//                       gbuffer_depth |w|: one fetch for a tap reading both. (Octahedral in
+//                       rg32f would save 8 bytes but its decoding costs 9% of SVGF's a-trous
+//                       filter, whose taps read it: docs/architecture.md)
 //   object_id  r32f     object index; -1 on the sky
 //   motion     rg32f    pixels, current minus previous position
 // With meshes (HAS_MESH):
@@ -17,6 +19,7 @@
 // With textures (HAS_TEXTURES):
 //   albedo       rgba32f  the base colour with its texture
 // Computed (mgl_gi/buffers.py ViewSpec; no storage):
+//   depth      view-space z, positive in front; 0 on the sky: |normal.w|
 //   position   the camera + depth * the film point's ray (pixel centre + jitter) scaled to unit view depth
 //              (lib/camera.glsl: camera_plane_ray); needs this frame's camera uniforms
 //   material, and albedo without textures: the scene's tables (lib/scene.glsl) at the
@@ -26,7 +29,6 @@
 #include "lib/scene.glsl"
 
 uniform sampler2D u_normal;
-uniform sampler2D u_depth;
 uniform sampler2D u_motion;
 uniform sampler2D u_object_id;
 #ifdef HAS_MESH
@@ -37,7 +39,7 @@ uniform sampler2D u_albedo;
 #endif
 
 // View-space z, positive in front; 0 on the sky.
-float gbuffer_depth(ivec2 pixel) { return texelFetch(u_depth, pixel, 0).r; }
+float gbuffer_depth(ivec2 pixel) { return abs(texelFetch(u_normal, pixel, 0).w); }
 
 // World position, w = 1 on a hit and 0 on the sky: on the pixel's primary ray (film_point) (the
 // prepass's camera_ray before it is normalised), at the stored view depth. (A cheaper ray,
@@ -49,7 +51,10 @@ vec4 gbuffer_position4(ivec2 pixel) {
 }
 
 // World normal facing the camera, w = +1 where the front face was hit, -1 the back; 0 on the sky.
-vec4 gbuffer_normal4(ivec2 pixel) { return texelFetch(u_normal, pixel, 0); }
+vec4 gbuffer_normal4(ivec2 pixel) {
+    vec4 n = texelFetch(u_normal, pixel, 0);
+    return vec4(n.xyz, sign(n.w));
+}
 
 // Object index (a float holding an integer); -1 on the sky.
 float gbuffer_object_id(ivec2 pixel) { return texelFetch(u_object_id, pixel, 0).r; }

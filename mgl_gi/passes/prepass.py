@@ -34,8 +34,8 @@ from .params import at_least, boolean, one_of, param
 # The G-buffer (DESIGN.md's AOV names): what is stored (glsl/lib/gbuffer.glsl says how; the
 # pool's read() unpacks it) and what its readers compute from it (ViewSpec: no storage).
 GBUFFER = (
-    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
-    BufferSpec("depth", "r32f", "view-space z, positive in front; 0 on the sky"),
+    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back (stored: "
+               "w = the view depth signed by the face)", packing="normal_depth"),
     BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
     BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
 )
@@ -48,11 +48,12 @@ ALBEDO = BufferSpec("albedo", "rgba32f", "base colour with its texture; scenes w
 
 def gbuffer_views(features) -> tuple[ViewSpec, ...]:
     """What the G-buffer's readers compute instead of reading it (lib/gbuffer.glsl): the
-    position from the depth; the material (and the albedo, unless textures vary it inside a
+    depth from the normal's w (where it is stored, signed by the face), the position from the depth; the material (and the albedo, unless textures vary it inside a
     material) from the scene's tables at the hit's material, which is the object's unless
     meshes have parts (material_id)."""
     material = ("material_id",) if features.has_mesh else ("object_id",)
-    views = [ViewSpec("position", ("depth",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth "
+    views = [ViewSpec("depth", ("normal",), 1, "view-space z, positive in front; 0 on the sky (the normal's w, unsigned)"),
+             ViewSpec("position", ("normal",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth "
                       "and the camera ray"),
              ViewSpec("material", material, 4, "roughness, metallic, specular, glossy flag, from the hit's material")]
     if not features.num_textures:
