@@ -122,7 +122,9 @@ def test_bench_frame_runs_against_a_baseline(tmp_path):
         for side in res["sides"]:
             r = res["results"]["none"][size][side]
             assert {"prepass", "pathtrace", "compose"} <= set(r["passes"]) and r["frame"] > 0
-            assert r["bytes_per_pixel"] == 92           # lean: the G-buffer, three path-tracer outputs (emission half; colour in normal's)
+            # lean: the G-buffer (28: the depth in the normal), three path-tracer outputs (emission
+            # half; colour in normal's)
+            assert r["bytes_per_pixel"] == 88
     assert "speed-up vs baseline" in proc.stdout and "16x9 -> 32x18 (pixels 4x)" in proc.stdout
 
 
