@@ -2,9 +2,10 @@
 // next-event estimation with MIS over every emitter (lib/lights.glsl), the factored BRDF (eq. 3)
 // sampled per lobe (eq. 5, GGX).
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
-// chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl).
+// chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl);
+// specular.w holds sample 0's reflection distance (see reflection_t).
 // `radiance` is the full estimate, remodulated per sample (WRITE_RADIANCE: where it is read).
-// Variants: PRIMARY_FROM_GBUFFER starts from the prepass (pixel centres); JITTER traces its
+// Variants: PRIMARY_FROM_GBUFFER starts from the prepass (its film points); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).
 // A dispatch adds samples u_sample .. u_sample + u_samples - 1 of the frame: the first writes their
 // mean, a later one (ACCUMULATE: more samples than one dispatch takes) blends its mean in.
@@ -17,6 +18,7 @@
 uniform int u_bounces;
 uniform uint u_sample;         // the frame's first sample in this dispatch
 uniform int u_samples;         // how many this dispatch adds (the pass's SAMPLES_PER_DISPATCH at most)
+const float SKY_DISTANCE = 1e4;    // specular.w of a reflection that escaped (metres; half floats hold it)
 
 #ifdef PRIMARY_FROM_GBUFFER
 #ifdef HAS_MESH
@@ -24,13 +26,24 @@ uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric n
 #endif
 #endif
 
+const float HALF_MAX = 65504.0;     // the largest finite half float
+
+// v rounded to the nearest half float (ties away from zero), clamped to HALF_MAX: a value
+// every conversion to half stores exactly. llvmpipe's conversion truncates (a 2^-10 bias
+// downwards that moved the sweep's FLIP by 0.5% through the sky), a GPU's rounds to nearest:
+// rounding here gives both the same buffer. Exact for half's normal range (>= 2^-14).
+vec3 to_half_nearest(vec3 v) {
+    uvec3 u = (floatBitsToUint(v) + 0x1000u) & ~0x1FFFu;     // 13 of float's 23 mantissa bits dropped
+    return min(uintBitsToFloat(u), vec3(HALF_MAX));
+}
+
 vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
 
 #ifdef ACCUMULATE
 // A later dispatch of the frame's samples: read-modify-write images (the running mean).
 layout(RADIANCE_FORMAT) uniform image2D img_diffuse;
 layout(RADIANCE_FORMAT) uniform image2D img_specular;
-layout(RADIANCE_FORMAT) uniform image2D img_emission;
+layout(rgba16f) uniform image2D img_emission;
 #ifdef WRITE_RADIANCE
 layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 #endif
@@ -39,15 +52,20 @@ layout(RADIANCE_FORMAT) uniform image2D img_radiance;
 #define accumulate(name, pixel, value) { \
         vec3 v_ = mix(imageLoad(img_##name, pixel).rgb, value, float(u_samples) / float(u_sample + uint(u_samples))); \
         imageStore(img_##name, pixel, vec4(v_, 1.0)); }
+// ... keeping `.w` (the specular buffer's reflection distance: the first dispatch's sample 0)
+#define accumulate_w(name, pixel, value, w_) { \
+        vec4 o_ = imageLoad(img_##name, pixel); \
+        imageStore(img_##name, pixel, vec4(mix(o_.rgb, value, float(u_samples) / float(u_sample + uint(u_samples))), o_.w)); }
 #else
 // The first dispatch: plain outputs (lib/outputs.glsl: colour attachments on the fragment entry).
 OUTPUT(RADIANCE_FORMAT, diffuse)
 OUTPUT(RADIANCE_FORMAT, specular)
-OUTPUT(RADIANCE_FORMAT, emission)
+OUTPUT(rgba16f, emission)
 #ifdef WRITE_RADIANCE
 OUTPUT(RADIANCE_FORMAT, radiance)
 #endif
 #define accumulate(name, pixel, value) STORE(name, pixel, vec4(value, 1.0))
+#define accumulate_w(name, pixel, value, w_) STORE(name, pixel, vec4(value, w_))
 #endif
 
 vec3 demodulate(vec3 v, vec3 factor) {
@@ -57,11 +75,11 @@ vec3 demodulate(vec3 v, vec3 factor) {
 
 // One sample of the pixel: its four estimates (not demodulated: radiance; demodulated: the rest).
 void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 out_specular, out vec3 out_emission,
-                 out vec3 out_radiance) {
+                 out vec3 out_radiance, out float out_reflection_t) {
 #ifdef JITTER
     vec2 film = vec2(pixel) + rand4(pixel, sample_index, 0u).xy;
 #else
-    vec2 film = vec2(pixel) + 0.5;
+    vec2 film = film_point(pixel);      // the G-buffer's (the frame's subpixel jitter)
 #endif
     vec3 rd = camera_ray(film);
 #ifdef PRIMARY_FROM_GBUFFER
@@ -89,6 +107,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
         out_specular = vec3(0.0);
         out_emission = sky;
         out_radiance = sky;
+        out_reflection_t = 0.0;
         return;
     }
 #ifdef PRIMARY_FROM_GBUFFER
@@ -116,6 +135,10 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 #else
     const vec3 acc_g = vec3(0.0);
 #endif
+    // The distance to what the first glossy bounce hit (SKY_DISTANCE when it escaped; 0 when
+    // the first scattering picked the matte lobe or ended): specular.w, the temporal RNLM's
+    // virtual motion of reflections.
+    float reflection_t = 0.0;
     for (int k = 0; k < u_bounces; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
@@ -136,7 +159,8 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
         acc_d += beta_d * lm;
 #endif
 
-        BrdfSample bs = brdf_sample(s, n, wo, rand4(pixel, sample_index, 2u + 2u * uint(k)), pg);
+        vec4 u_bsdf = rand4(pixel, sample_index, 2u + 2u * uint(k));
+        BrdfSample bs = brdf_sample(s, n, wo, u_bsdf, pg);
 #ifdef HAS_SPECULAR
         vec3 w_sum = bs.weight_matte + bs.weight_glossy;
         beta_d = first ? bs.weight_matte : beta_d * w_sum;
@@ -149,6 +173,9 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 
         vec3 ro = offset_ray(p, ng, bs.wi);
         Hit next = trace_scene(ro, bs.wi, INF, false);
+#ifdef HAS_SPECULAR
+        reflection_t = k == 0 && u_bsdf.x < pg ? (next.object < 0 ? SKY_DISTANCE : next.t) : reflection_t;
+#endif
         float pdf_b = bs.delta ? 0.0 : bs.pdf;
         if (next.object < 0) {
             vec3 le = escaped_radiance(bs.wi, pdf_b, p, n, select_total);
@@ -181,6 +208,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
     out_specular = demodulate(acc_g, ks);
     out_emission = emission;
     out_radiance = emission + acc_d + acc_g;
+    out_reflection_t = reflection_t;
 }
 
 // This dispatch's samples of the pixel, each estimate's non-finite samples taken as 0, averaged
@@ -189,13 +217,16 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 // on llvmpipe the loop around the path's own loop cost 20% at 1 spp).
 void shade(ivec2 pixel) {
     vec3 sum_d = vec3(0.0), sum_s = vec3(0.0), sum_e = vec3(0.0), sum_r = vec3(0.0);
+    float reflection_t = 0.0;      // this dispatch's first sample's (the frame's sample 0 in the first)
 #ifdef SAMPLE_LOOP
     for (int i = 0; i < u_samples; ++i) {
 #else
     { int i = 0;
 #endif
         vec3 d, sp, e, r;
-        path_sample(pixel, u_sample + uint(i), d, sp, e, r);
+        float t;
+        path_sample(pixel, u_sample + uint(i), d, sp, e, r, t);
+        reflection_t = i == 0 ? t : reflection_t;
         sum_d += finite_or_zero(d);
         sum_s += finite_or_zero(sp);
         sum_e += finite_or_zero(e);
@@ -203,8 +234,11 @@ void shade(ivec2 pixel) {
     }
     float n = float(u_samples);
     accumulate(diffuse, pixel, sum_d / n);
-    accumulate(specular, pixel, sum_s / n);
-    accumulate(emission, pixel, sum_e / n);
+    accumulate_w(specular, pixel, sum_s / n, reflection_t);
+    // emission is stored in rgba16f (its one reader, compose, adds it once): rounded to nearest
+    // and clamped to half's largest value, as a sun disc seen directly may exceed it (inf would
+    // reach the colour)
+    accumulate(emission, pixel, to_half_nearest(sum_e / n));
 #ifdef WRITE_RADIANCE
     accumulate(radiance, pixel, sum_r / n);
 #endif

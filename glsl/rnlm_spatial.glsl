@@ -2,7 +2,10 @@
 // fed back: the recursion's state stays the unfiltered running estimate, so a static view
 // keeps converging). Oracle: mgl_gi/oracle/rnlm_spatial.py.
 //
-// For every pixel i, a (2 RADIUS + 1)^2 search window; neighbour j gets
+// For every pixel i, a (2 RADIUS + 1)^2 search window (SPARSE: 16 of the 5 x 5's taps, the 3 x 3
+// ring and every other pixel of the outer ring), its taps 1 pixel apart, or 2 and 3 where the
+// history is shorter than u_wide_frames and half of it (the first frame, disocclusions: a
+// wider window where the history is short); neighbour j gets
 //   w(i,j) = G(i,j) exp(-max(0, d2(i,j))),
 //   G = exp(-(plane distance / (plane_sigma footprint))^2) max(n_i.n_j, 0)^normal_power,
 //   d2 = ((u_i - u_j)^2 - (v_i + min(v_i, v_j))) / (eps + k^2 (v_i + v_j))
@@ -17,7 +20,10 @@
 // on a long static view the filter without it *added* error (tools/eval_paper_claim.py: its
 // static-view claim, with the ablation variant no_fade).
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
-// rough_ref pixels; a mirror is not filtered) and neighbours must have similar roughness.
+// rough_ref pixels of the tap's offset; a mirror is not filtered) and neighbours must be on the
+// same object (its material). A neighbour's geometry is one fetch: the temporal pass's
+// history_geometry of this frame (octahedral normal, view depth: its point rebuilt along its
+// film point's ray; object id).
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
 // lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
 // 1 / (1 + n / guide_history) (n: the pixel's history length), so the screen-space estimate
@@ -26,7 +32,12 @@
 // are not blurred away (SSAO / SSDO as guides). GUIDE_WEIGHT instead uses them as
 // edge-stopping features of the weights.
 #include "lib/screen.glsl"
+#include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
+
+#ifndef NORMAL_POWER
+#define NORMAL_POWER 16.0   // exponent of n_i.n_j in the NLM weights (the pass's normal_power)
+#endif
 
 #ifndef RADIUS
 #define RADIUS 2
@@ -34,12 +45,10 @@
 
 const float EPS_VAR = 1e-6;
 
-uniform sampler2D u_history_diffuse;
+uniform sampler2D u_history_diffuse;    // this frame's (after the swap); a: history length
 uniform sampler2D u_history_specular;
+uniform sampler2D u_history_geometry;   // this frame's samples: octahedral normal, view depth, object id
 uniform sampler2D u_rnlm_guide;
-uniform sampler2D u_history_geometry;   // this frame's position and object id (after the swap)
-uniform sampler2D u_history_normal;     // this frame's normal and roughness
-uniform sampler2D u_history_length;
 #ifdef USE_AO
 uniform sampler2D u_ao;
 #endif
@@ -52,9 +61,7 @@ OUTPUT(rgba32f, denoised_specular)
 
 uniform float u_k;
 uniform float u_plane_sigma;
-uniform float u_normal_power;
 uniform float u_rough_ref;
-uniform float u_rough_sigma;     // roughness difference scale of the specular weights
 uniform float u_ratio_max;
 
 // The exponent of the NLM weight (exp(-nlm_distance) is the weight): exponents of one
@@ -64,21 +71,10 @@ float nlm_distance(float ui, float vi, float uj, float vj) {
     return max(d2, 0.0);
 }
 
-// max(c, 0)^u_normal_power; the default 16 as four squarings (pow is exp(log) on CPUs).
-float normal_weight(float c) {
-    c = max(c, 0.0);
-    if (u_normal_power == 16.0) {
-        c *= c;
-        c *= c;
-        c *= c;
-        return c * c;
-    }
-    return pow(c, u_normal_power);
-}
-
 uniform float u_guide_sigma;     // GUIDE_WEIGHT: AO difference scale; DO relative difference scale
 uniform float u_guide_history;   // the guides' strength is 1 / (1 + n / u_guide_history), n the history length
 uniform float u_fade_frames;     // neighbour weights x fade / (fade + n): the filter hands over to the history
+uniform float u_wide_frames;     // histories shorter than this (half of it) take taps 2 (3) pixels apart
 
 // The ratio, raised to the strength: the guides act where the history is short (low confidence).
 float guide_ratio(float ai, float aj, float strength) {
@@ -91,76 +87,114 @@ float guide_weight(float ai, float aj, bool relative) {
     return exp(-d * d);
 }
 
+// The pixel's state for its taps (per invocation): its point, normal, footprint, guide and
+// geometry sample, the lobes' fades and guide strengths, the specular footprint, the sums.
+vec3 c_p, c_n;
+float c_fp, c_sig_s, c_ao, c_do;
+// The plane distance of a neighbour in one multiply-add: its point is the camera plus its view
+// depth times its film point's ray scaled to unit depth (lib/camera.glsl camera_plane_ray),
+// and that ray is linear in the pixel: n.(p_q - p) = z_q (c_ray_n + dx c_step_n.x + dy c_step_n.y)
+// - c_depth_n. (A normalised ray per tap cost more than the rest of the tap's arithmetic.)
+float c_ray_n, c_depth_n;
+vec2 c_step_n;
+vec4 c_gi, c_g0;
+vec2 c_fade, c_strength;
+vec3 sum_d, sum_s;
+float w_d, w_s;
+
+// One neighbour tap (offset o in steps of step_ pixels), branch-free: on llvmpipe a `continue`
+// costs what the whole body does (both sides of a branch run), so a tap off the screen, on the
+// sky or facing away weighs 0 instead (its fetches clamped to the screen).
+void spatial_tap(ivec2 pixel, ivec2 o, int step_) {
+    ivec2 q0 = pixel + step_ * o;
+    ivec2 q = clamp(q0, ivec2(0), u_size - 1);
+    vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
+    vec2 d = vec2(q - pixel);
+    float plane = abs(hq.z * u_depth_unit * (c_ray_n + d.x * c_step_n.x + d.y * c_step_n.y) - c_depth_n)
+                  / (u_plane_sigma * c_fp);
+    float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
+    bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
+    vec4 gj = texelFetch(u_rnlm_guide, q, 0);
+    float plane2 = plane * plane;
+    float wd = ok ? c_fade.x * gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y)) : 0.0;
+    vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
+#ifdef USE_AO
+#ifdef GUIDE_WEIGHT
+    wd *= guide_weight(c_ao, texelFetch(u_ao, q, 0).r, false);
+#else
+    vd *= guide_ratio(c_ao, texelFetch(u_ao, q, 0).r, c_strength.x);
+#endif
+#endif
+    sum_d += wd * vd;
+    w_d += wd;
+#ifdef HAS_SPECULAR
+    bool ok_s = ok && c_sig_s > 0.0 && abs(hq.w - c_g0.w) <= 0.5;     // specular: the same object (its material)
+    float ws = ok_s ? c_fade.y * gn * exp(-plane2 - nlm_distance(c_gi.z, c_gi.w, gj.z, gj.w)
+                                          - float(step_ * step_ * (o.x * o.x + o.y * o.y)) / (2.0 * c_sig_s * c_sig_s))
+                    : 0.0;
+    vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
+#ifdef USE_DO
+    float do_q = luminance(texelFetch(u_do, q, 0).rgb);
+    bool do_ok = c_do > 0.0 && do_q > 0.0;
+#ifdef GUIDE_WEIGHT
+    ws *= do_ok ? guide_weight(c_do, do_q, true) : 1.0;
+#else
+    vs *= do_ok ? guide_ratio(c_do, do_q, c_strength.y) : 1.0;
+#endif
+#endif
+    sum_s += ws * vs;
+    w_s += ws;
+#endif
+}
+
 void shade(ivec2 pixel) {
-    vec4 geo = texelFetch(u_history_geometry, pixel, 0);
-    vec3 yd = texelFetch(u_history_diffuse, pixel, 0).rgb;
-    vec3 ys = texelFetch(u_history_specular, pixel, 0).rgb;
-    if (geo.w < 0.0) {                   // the sky
+    vec4 geo = gbuffer_position4(pixel);
+    vec4 hd = texelFetch(u_history_diffuse, pixel, 0), hs = texelFetch(u_history_specular, pixel, 0);
+    vec3 yd = hd.rgb, ys = hs.rgb;
+    if (geo.w <= 0.0) {                  // the sky
         STORE(denoised_diffuse, pixel, vec4(yd, 1.0));
         STORE(denoised_specular, pixel, vec4(ys, 1.0));
         return;
     }
-    vec3 p = geo.xyz;
-    vec4 nr = texelFetch(u_history_normal, pixel, 0);
-    vec3 n = nr.xyz;
-    float rough = nr.w;
-    float fp = pixel_footprint(view_depth(p));
-    vec4 gi = texelFetch(u_rnlm_guide, pixel, 0);
+    c_p = geo.xyz;
+    c_g0 = texelFetch(u_history_geometry, pixel, 0);
+    c_n = oct_decode(c_g0.xy);
+    float rough = gbuffer_material(pixel).x;
+    c_fp = pixel_footprint(view_depth(c_p));
+    float aspect = float(u_size.x) / float(u_size.y);
+    c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel)));
+    c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
+                    -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y));
+    c_depth_n = dot(c_n, c_p - u_cam_pos);
+    c_gi = texelFetch(u_rnlm_guide, pixel, 0);
 #ifdef USE_AO
-    float ao_i = texelFetch(u_ao, pixel, 0).r;
+    c_ao = texelFetch(u_ao, pixel, 0).r;
 #endif
 #ifdef USE_DO
-    float do_i = luminance(texelFetch(u_do, pixel, 0).rgb);
+    c_do = luminance(texelFetch(u_do, pixel, 0).rgb);
 #endif
-    float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
-    vec2 len = texelFetch(u_history_length, pixel, 0).xy;
-    vec2 strength = 1.0 / (1.0 + len / u_guide_history);
-    vec2 fade = u_fade_frames / (u_fade_frames + len);
-    vec3 sum_d = yd, sum_s = ys;
-    float w_d = 1.0, w_s = 1.0;
+    c_sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
+    vec2 len = vec2(hd.a, hs.a);
+    c_strength = 1.0 / (1.0 + len / u_guide_history);
+    c_fade = u_fade_frames / (u_fade_frames + len);
+    sum_d = yd; sum_s = ys;
+    w_d = 1.0; w_s = 1.0;
+    int step_ = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
+#ifdef SPARSE
+    // The sparse window: the 3 x 3 ring and the 5 x 5's corners and edge centres (16 taps).
+    spatial_tap(pixel, ivec2(-1, -1), step_); spatial_tap(pixel, ivec2(0, -1), step_);
+    spatial_tap(pixel, ivec2(1, -1), step_);  spatial_tap(pixel, ivec2(-1, 0), step_);
+    spatial_tap(pixel, ivec2(1, 0), step_);   spatial_tap(pixel, ivec2(-1, 1), step_);
+    spatial_tap(pixel, ivec2(0, 1), step_);   spatial_tap(pixel, ivec2(1, 1), step_);
+    spatial_tap(pixel, ivec2(-2, -2), step_); spatial_tap(pixel, ivec2(0, -2), step_);
+    spatial_tap(pixel, ivec2(2, -2), step_);  spatial_tap(pixel, ivec2(-2, 0), step_);
+    spatial_tap(pixel, ivec2(2, 0), step_);   spatial_tap(pixel, ivec2(-2, 2), step_);
+    spatial_tap(pixel, ivec2(0, 2), step_);   spatial_tap(pixel, ivec2(2, 2), step_);
+#else
     for (int dy = -RADIUS; dy <= RADIUS; ++dy)
-        for (int dx = -RADIUS; dx <= RADIUS; ++dx) {
-            if (dx == 0 && dy == 0) continue;
-            ivec2 q = pixel + ivec2(dx, dy);
-            if (!on_screen(q)) continue;
-            vec4 gq = texelFetch(u_history_geometry, q, 0);
-            if (gq.w < 0.0) continue;
-            vec4 nq = texelFetch(u_history_normal, q, 0);
-            float plane = abs(dot(n, gq.xyz - p)) / (u_plane_sigma * fp);
-            float gn = normal_weight(dot(n, nq.xyz));
-            if (gn <= 0.0) continue;
-            vec4 gj = texelFetch(u_rnlm_guide, q, 0);
-            float plane2 = plane * plane;
-            float wd = fade.x * gn * exp(-plane2 - nlm_distance(gi.x, gi.y, gj.x, gj.y));
-            vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
-#ifdef USE_AO
-#ifdef GUIDE_WEIGHT
-            wd *= guide_weight(ao_i, texelFetch(u_ao, q, 0).r, false);
-#else
-            vd *= guide_ratio(ao_i, texelFetch(u_ao, q, 0).r, strength.x);
+        for (int dx = -RADIUS; dx <= RADIUS; ++dx)
+            if (dx != 0 || dy != 0) spatial_tap(pixel, ivec2(dx, dy), step_);
 #endif
-#endif
-            sum_d += wd * vd;
-            w_d += wd;
-#ifdef HAS_SPECULAR
-            if (sig_s > 0.0) {
-                float dr = (nq.w - rough) / u_rough_sigma;
-                float ws = fade.y * gn * exp(-plane2 - nlm_distance(gi.z, gi.w, gj.z, gj.w)
-                                             - float(dx * dx + dy * dy) / (2.0 * sig_s * sig_s) - dr * dr);
-                vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
-#ifdef USE_DO
-                float do_q = luminance(texelFetch(u_do, q, 0).rgb);
-#ifdef GUIDE_WEIGHT
-                if (do_i > 0.0 && do_q > 0.0) ws *= guide_weight(do_i, do_q, true);
-#else
-                if (do_i > 0.0 && do_q > 0.0) vs *= guide_ratio(do_i, do_q, strength.y);
-#endif
-#endif
-                sum_s += ws * vs;
-                w_s += ws;
-            }
-#endif
-        }
     vec3 out_d = sum_d / w_d, out_s = sum_s / w_s;
     if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
     if (!all_finite(out_s)) out_s = ys;

@@ -1,7 +1,7 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose   denoise="rnlm"
-    prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous]       -> compose   denoise="svgf"
+    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose -> resolve   denoise="rnlm"
+    prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous]       -> compose -> resolve   denoise="svgf"
     prepass -> pathtrace -> [oidn (CPU)]                                           -> compose   denoise="oidn"
     prepass -> pathtrace                                                           -> compose   denoise="none"
 
@@ -13,6 +13,10 @@ filter's bias then never enters the recursion, so a static view keeps converging
 measured, they do not lower the error for their cost) need only the G-buffer and, for
 SSDO, last frame's `color`, so both run before compose overwrites it; they enter as
 confidence-weighted guides of the spatial filter.
+
+The temporal filters are followed by the antialiasing (resolve): compose writes `composed`
+and resolve writes `color` and `display`, pixels filtered over their area (geometric, from
+subsample rays; or, with the frame jitter, temporal: FrameSettings.frame_jitter).
 
 Each pass is asked whether this scene and these settings need it; the passes
 that run, and their GL-timed milliseconds, are reported per frame.
@@ -30,12 +34,14 @@ from typing import Any
 import numpy as np
 
 from . import capacity
-from .buffers import BufferPool, material_indices, unpack_position, unpack_surface
+from .buffers import (BufferPool, material_indices, read_depth_in_normal, unpack_position, unpack_surface,
+                      write_depth_in_normal)
 from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
 from .gl.timing import PassTimer
 from .graph import FRAME_OUTPUTS, FrameGraph, History
+from .jitter import jitter_uniforms
 from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
@@ -47,11 +53,12 @@ from .passes.ssdo import Ssdo
 from .passes.svgf_atrous import SvgfAtrous
 from .passes.svgf_temporal import SvgfTemporal
 from .passes.svgf_variance import SvgfVariance
+from .passes.resolve import RESOLVING_DENOISERS, Resolve
 from .scene import model as m
 from .scene.codegen import scene_code
 from .scene.features import scene_features
 from .scene.load import scene_warnings
-from .scene.gpu import camera_uniforms, pack_scene
+from .scene.gpu import camera_uniforms, pack_scene, scene_extent
 from .settings import DEFAULT_DENOISER, DENOISERS, check, check_frame_settings, frame_settings  # noqa: F401
 RECONSTRUCTION_PASSES = (Ssao, Ssdo, RnlmTemporal, RnlmSpatial)
 SVGF_PASSES = (SvgfTemporal, SvgfVariance, SvgfAtrous)
@@ -77,7 +84,9 @@ def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
         from .passes.oidn import Oidn
         classes.append(Oidn)
     classes.append(Compose)
-    known = {c.name for c in (Prepass, Pathtrace, Compose) + RECONSTRUCTION_PASSES + SVGF_PASSES}
+    if denoise in RESOLVING_DENOISERS:  # antialiasing: geometric, or temporal with the frame jitter
+        classes.append(Resolve)
+    known = {c.name for c in (Prepass, Pathtrace, Compose, Resolve) + RECONSTRUCTION_PASSES + SVGF_PASSES}
     unknown = sorted(set(params) - known)
     if unknown:
         raise MglGiError(f"parameters for unknown pass(es) {', '.join(unknown)} (passes: {', '.join(sorted(known))})")
@@ -86,6 +95,16 @@ def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
         if given is not None and not isinstance(given, c.Params):
             raise MglGiError(f"pass_params['{c.name}']: expected {c.__name__}.Params(...), found {given!r}")
     return [c(params.get(c.name)) for c in classes]
+
+
+def select_passes(passes: list[RenderPass], features, settings) -> list[RenderPass]:
+    """The passes this scene and these settings need (each pass's `needed`), in frame order,
+    linked: compose hands its colour to the antialiasing (resolve) when that runs."""
+    chosen = [p for p in passes if p.needed(features, settings)]
+    for p in chosen:
+        if isinstance(p, Compose):
+            p.to_resolve = any(isinstance(q, Resolve) for q in chosen)
+    return chosen
 
 
 @dataclass
@@ -116,8 +135,8 @@ class Pipeline:
     free_camera: bool = False   # the caller drives the camera (render_frame(camera=...)): it moves
     shaders: ShaderCache | None = None
     backend: str | None = None  # of the context made when ctx is None (gl.context.BACKENDS)
-    # Buffers read after a frame besides `color` and `display` (AOVs): they keep their own
-    # storage, other transient buffers may share textures (FrameGraph.shared_storage), and
+    # Buffers read after a frame besides `color` and `display` (AOVs): they are the last in
+    # the frame to use their texture, transient buffers share textures (FrameGraph.shared_storage), and
     # a buffer no pass reads may be left out (Reflection.write_if_read). None: every buffer
     # keeps its own and is made (the viewer shows any of them; tests read them all).
     keep: tuple | None = None
@@ -139,9 +158,10 @@ class Pipeline:
         try:
             make_current(self.ctx)
             self.features = scene_features(self.scene)
+            self._depth_unit = float(scene_extent(self.scene))   # camera.glsl u_depth_unit
             if self.free_camera:    # select the reprojecting passes even if the file's camera is still
                 self.features = replace(self.features, has_motion=True)
-            self.passes = [p for p in passes if p.needed(self.features, self.settings)]
+            self.passes = select_passes(passes, self.features, self.settings)
             self.graph = FrameGraph(self.passes, self.features, self.settings, self._kept())  # refuses a broken one
             self._check_capacity()                # before the pool allocates the graph's buffers
             self.buffers = BufferPool(self.ctx, self.settings.width, self.settings.height, self.graph.specs,
@@ -215,13 +235,15 @@ class Pipeline:
                 index = material_indices(pool.read("object_id"), objects)
             return unpack_surface(index, materials)
         readers = {
+            "depth": read_depth_in_normal,
             "position": lambda pool: unpack_position(pool.read("depth"), self._view_state["camera"]),
             "albedo": lambda pool: surface(pool)[0],
             "material": lambda pool: surface(pool)[1],
         }
+        writers = {"depth": write_depth_in_normal}
         for view in self.graph.views.values():
             if all(s in self.buffers for s in view.sources):
-                self.buffers.set_view(view, readers[view.name])
+                self.buffers.set_view(view, readers[view.name], writers.get(view.name))
 
     def _upload_scene(self, frame: int):
         packed = pack_scene(self.scene, frame)
@@ -274,6 +296,8 @@ class Pipeline:
         if camera is None:
             camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
+        cams.update(jitter_uniforms(frame, self.settings.frame_jitter))
+        cams["u_depth_unit"] = self._depth_unit
         self._view_state["camera"] = cams
         textures = {"u_mesh_textures": self._texture_array} if getattr(self, "_texture_array", None) else {}
         return FrameContext(self.ctx, self.shaders, self.buffers, dict(self._ssbos), scene_uniforms, cams,
@@ -368,7 +392,9 @@ class Renderer:
     frames in order for temporal reuse), "none" (the raw path tracer's estimate), "svgf",
     "oidn"; left as None it follows `settings.default_denoiser` (rnlm at 1 spp, none for
     more: a reference is not filtered). `jitter` left as None follows
-    `settings.default_jitter` (on when spp > 1, a box filter). `pass_params` maps pass
+    `settings.default_jitter` (on when spp > 1, a box filter), `frame_jitter` (the frame's
+    Halton subpixel offset for the G-buffer, mgl_gi/jitter.py) `settings.default_frame_jitter`.
+    `pass_params` maps pass
     names to their Params. With `ctx` left as None the renderer makes its own GL context
     and `release()` (or leaving the `with` block) destroys it; a context passed in stays
     the caller's. `backend` picks the headless context made when `ctx` is None: "auto"
@@ -387,7 +413,7 @@ class Renderer:
                  denoise: str | None = None, jitter: bool | None = None, exposure: float = 0.0,
                  tonemap: str = "clamp", ctx: Any = None, precision: str = "full",
                  pass_params: dict[str, Any] | None = None, backend: str | None = None,
-                 aovs: tuple[str, ...] | None = None) -> None:
+                 aovs: tuple[str, ...] | None = None, frame_jitter: bool | None = None) -> None:
         if ctx is not None and backend is not None:
             raise MglGiError("give Renderer a ctx or a backend to make one with, not both")
         scene = _as_scene(scene)
@@ -395,7 +421,7 @@ class Renderer:
         scene = scene.with_render(**{k: check(k, v) for k, v in overrides.items() if v is not None})
         self.scene = scene
         self.settings = frame_settings(scene.render, denoise=denoise, jitter=jitter, exposure=exposure,
-                                       tonemap=tonemap, precision=precision)
+                                       tonemap=tonemap, precision=precision, frame_jitter=frame_jitter)
         for text in scene_warnings(scene):
             warnings.warn(text, SceneWarning, stacklevel=2)
         if isinstance(aovs, str):

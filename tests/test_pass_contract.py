@@ -17,7 +17,7 @@ from mgl_gi.passes.rnlm_spatial import RnlmSpatial
 from mgl_gi.passes.rnlm_temporal import RnlmTemporal
 from mgl_gi.passes.ssao import Ssao
 from mgl_gi.passes.ssdo import Ssdo
-from mgl_gi.pipeline import DENOISERS, Pipeline, build_passes
+from mgl_gi.pipeline import DENOISERS, Pipeline, build_passes, select_passes
 from mgl_gi.scene.features import scene_features
 
 from scenes import cornell, furnace, glossy_sphere, paper_room
@@ -53,13 +53,17 @@ def test_every_shipped_graph_is_accepted(features):
             passes = [Prepass(), Pathtrace(), Oidn.__new__(Oidn), Compose()]
             passes[2].params = Oidn.Params()
         else:
-            passes = build_passes(denoise, on if denoise == "rnlm" else None)
+            passes = select_passes(build_passes(denoise, on if denoise == "rnlm" else None), features,
+                                   _settings(denoise))
         FrameGraph(passes, features, _settings(denoise))
+        if denoise in ("rnlm", "svgf"):     # the frame jitter: the temporal antialiasing's graph
+            jittered = _settings(denoise, frame_jitter=True)
+            FrameGraph(select_passes(build_passes(denoise), features, jittered), features, jittered)
 
 
 def test_a_read_before_any_write_is_refused(features):
     with pytest.raises(MglGiError, match=r"pathtrace reads 'position' before any pass writes it \(computed from "
-                                         r"depth, written by: prepass\)"):
+                                         r"normal, written by: prepass\)"):
         FrameGraph([Pathtrace(), Prepass(), Compose()], features, _settings())
 
 
@@ -70,8 +74,8 @@ def test_a_buffer_no_pass_defines_is_refused(features):
 
 
 def test_two_definitions_of_one_buffer_are_refused(features):
-    again = Fake("again", lambda r: r.write(BufferSpec("depth", "r32f", "a second depth")))
-    with pytest.raises(MglGiError, match="buffer 'depth' is defined by both prepass and again"):
+    again = Fake("again", lambda r: r.write(BufferSpec("object_id", "r32f", "a second object id")))
+    with pytest.raises(MglGiError, match="buffer 'object_id' is defined by both prepass and again"):
         FrameGraph([Prepass(), again], features, _settings())
 
 
@@ -90,7 +94,7 @@ def test_only_its_owner_writes_a_history_buffer(features):
 
 
 def test_optional_reads_need_no_writer(features):
-    passes = [p for p in build_passes("rnlm") if p.needed(features, _settings("rnlm"))]   # SSAO, SSDO are off
+    passes = select_passes(build_passes("rnlm"), features, _settings("rnlm"))   # SSAO, SSDO are off
     g = FrameGraph(passes, features, _settings("rnlm"))                   # rnlm_spatial's guides are absent
     assert "ao" not in g.specs and "do" not in g.specs
 
@@ -98,14 +102,14 @@ def test_optional_reads_need_no_writer(features):
 def test_lifetimes_say_what_persists(features):
     on = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
     glossy = scene_features(cornell(glossy=True))
-    passes = [p for p in build_passes("rnlm", on) if p.needed(glossy, _settings("rnlm"))]
+    passes = select_passes(build_passes("rnlm", on), glossy, _settings("rnlm"))
     g = FrameGraph(passes, glossy, _settings("rnlm"))
     life = g.lifetimes()
     names = [p.name for p in passes]
-    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "compose"]
+    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "compose", "resolve"]
     assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
-    assert life["rnlm_guide"].kind == "persistent"     # the next frame's block matching reads it
+    assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance test reads it
     assert life["ao_raw"].kind == "frame" and life["ao_raw"].first == life["ao_raw"].last == names.index("ssao")
     assert (life["ao"].first, life["ao"].last) == (names.index("ssao"), names.index("rnlm_spatial"))
     assert g.histories() == {"rnlm_temporal": tuple(b for b in g.specs if g.specs[b].history)}
@@ -113,8 +117,8 @@ def test_lifetimes_say_what_persists(features):
     assert plain.lifetimes()["color"].kind == "frame"
     # bytes per pixel: history pairs count twice, half precision halves the half_ok buffers
     assert plain.bytes_per_pixel() == sum(s.bytes_per_pixel for s in plain.specs.values())
-    assert plain.bytes_per_pixel("half") == plain.bytes_per_pixel() - 4 * 8     # 4 radiance buffers x 8 bytes saved
-    assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 16
+    assert plain.bytes_per_pixel("half") == plain.bytes_per_pixel() - 3 * 8     # 3 radiance buffers x 8 bytes saved (emission is half anyway)
+    assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 8          # a pair of rgba16f
 
 
 def test_transient_buffers_of_one_format_share_storage_when_their_lifetimes_do_not_overlap(features):
@@ -122,25 +126,30 @@ def test_transient_buffers_of_one_format_share_storage_when_their_lifetimes_do_n
     passes = [Fake("p0", lambda r: r.write(spec("a"), spec("b"), spec("h", history=True))),
               Fake("p1", lambda r: r.read("a").write(spec("c"), spec("r", "r32f"))),
               Fake("p2", lambda r: r.read("b", "c").write(spec("d"), spec("e"))),
-              Fake("p3", lambda r: r.read("d", "e", "r", "h").write(spec("f"), spec("kept")))]
+              Fake("p3", lambda r: r.read("d", "e", "r", "h").write(spec("f"), spec("kept"))),
+              Fake("p4", lambda r: r.read("d", "e", "f").write(spec("g")))]
     g = FrameGraph(passes, features, _settings())
     shared = g.shared_storage(keep=("kept",))
-    # a (p0..p1) is free for d (p2..p3); b (p0..p2) for f (p3); e (p2..) finds a taken by d
-    # and b, c still in use; r is another format; h a history; kept is read after the frame
+    # a (p0..p1) is free for d (p2..p4); b (p0..p2) for f (p3..p4); e (p2..) finds a taken by
+    # d and b, c still in use; kept (read after the frame) takes c (p1..p2) as its last user,
+    # so g (p4) finds no texture free; r is another format; h a history
     assert shared["d"] == "a" and shared["f"] == "b" and shared["e"] == "e"
-    assert {shared[n] for n in ("a", "b", "c", "r", "h", "kept")} == {"a", "b", "c", "r", "h", "kept"}
-    assert g.bytes_per_pixel(keep=("kept",)) == g.bytes_per_pixel() - 2 * 16
-    assert g.shared_storage(keep=("kept", "f"))["f"] == "f"
+    assert shared["kept"] == "c" and shared["g"] == "g"
+    assert {shared[n] for n in ("a", "b", "c", "r", "h")} == {"a", "b", "c", "r", "h"}
+    assert g.bytes_per_pixel(keep=("kept",)) == g.bytes_per_pixel() - 3 * 16
+    # not kept, its texture is free again after p3: g takes it
+    assert g.shared_storage(keep=())["kept"] == "c" and g.shared_storage(keep=())["g"] == "c"
     # without a keep list nothing is shared (every buffer stays readable after the frame)
     assert g.bytes_per_pixel() == sum(s.bytes_per_pixel for s in g.specs.values())
 
 
 def test_a_buffer_written_only_if_read_is_left_out_when_nothing_reads_it(features):
     full = FrameGraph([Prepass(), Pathtrace(), Compose()], features, _settings("none"), keep=())
-    rnlm = [p for p in build_passes("rnlm") if p.needed(features, _settings("rnlm"))]
+    rnlm = select_passes(build_passes("rnlm"), features, _settings("rnlm"))
     lean = FrameGraph(rnlm, features, _settings("rnlm"), keep=())
     assert "radiance" in full.specs                        # compose shows it as it is
-    assert "radiance" not in lean.specs and lean.unread == {"radiance"}
+    # the temporal RNLM's AOVs too (confidence, history length, variance: only where kept)
+    assert "radiance" not in lean.specs and lean.unread == {"radiance", "confidence", "history_length", "variance"}
     assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm"), keep=("radiance",)).specs
     assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm")).specs      # keep=None: everything
 
@@ -154,6 +163,8 @@ def test_a_lean_renderer_renders_the_same_images_and_refuses_an_overwritten_buff
                 images[aovs] = [r.render(f) for f in range(3)]
                 if aovs == () and denoise == "rnlm":
                     assert r.pipeline.buffers.shares_with("diffuse") == ("denoised_diffuse",)
+                    # the colour, read after the frame, is the last user of a G-buffer texture
+                    assert r.pipeline.buffers.shares_with("color") == ("normal",)
                     with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'denoised_diffuse'"):
                         r.pipeline.read("diffuse")
                     lean = r.pipeline.buffers.bytes_per_pixel()[0]
@@ -180,7 +191,8 @@ class ComposeBindsNothing(Compose):
 
 class PrepassWrongFormat(Prepass):
     def reflect(self, features, settings):
-        specs = [BufferSpec("depth", "rg32f", "depth declared with two channels") if s.name == "depth" else s
+        specs = [BufferSpec("object_id", "rg32f", "object id declared with two channels") if s.name == "object_id"
+                 else s
                  for s in GBUFFER]
         return Reflection(self.name).write(*specs).view(*gbuffer_views(features))
 
@@ -188,7 +200,7 @@ class PrepassWrongFormat(Prepass):
 @pytest.mark.parametrize("replace,words", [
     (ComposeReadsUndeclared, "compose (compose.glsl): binds 'radiance' to read it, which the pass does not declare"),
     (ComposeBindsNothing, "compose (compose.glsl): the shader uses u_radiance but the pass bound nothing to it"),
-    (PrepassWrongFormat, "prepass (prepass.glsl): img_depth is declared layout(r32f) but buffer 'depth' is rg32f"),
+    (PrepassWrongFormat, "prepass (prepass.glsl): img_object_id is declared layout(r32f) but buffer 'object_id' is rg32f"),
 ], ids=["undeclared", "unbound", "format"])
 def test_a_dispatch_checks_its_bindings(gl_ctx, replace, words):
     pipe = _with_pass(Pipeline(cornell(), _settings(), gl_ctx), replace())
@@ -232,8 +244,7 @@ def test_a_cpu_pass_touches_only_declared_buffers(gl_ctx):
 def test_history_pairs_flip_and_reset(gl_ctx):
     pipe = Pipeline(paper_room(), _settings("rnlm"), gl_ctx)
     h = pipe.histories["rnlm_temporal"]
-    assert h.names == ("history_diffuse", "history_specular", "history_moments", "history_length",
-                       "history_geometry", "history_normal", "variance")
+    assert h.names == ("history_diffuse", "history_specular", "history_moments", "history_geometry")
     pipe.render_frame(0)
     first = pipe.read("history_diffuse")
     assert (h.last_frame, h.age) == (0, 1)
@@ -275,9 +286,12 @@ def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
     weights = {**on, "rnlm_spatial": RnlmSpatial.Params(guide_mode="weight")}
     members, uniforms = {}, {}
     # every pass and variant: the options on, guides as weights, motion (search), SDF shapes
-    for denoise, scene, params in (("rnlm", cornell(glossy=True), on), ("rnlm", glossy_sphere(orbit=True), weights),
-                                   ("svgf", glossy_sphere(orbit=True), None), ("none", furnace(0.5, 0.5), None)):
-        pipe = Pipeline(scene, _settings(denoise), gl_ctx, params)
+    for denoise, scene, params, jitter in (("rnlm", cornell(glossy=True), on, False),
+                                           ("rnlm", glossy_sphere(orbit=True), weights, False),
+                                           ("svgf", glossy_sphere(orbit=True), None, True),   # temporal antialiasing
+                                           ("rnlm", cornell(), None, True),                   # ... of a still view
+                                           ("none", furnace(0.5, 0.5), None, False)):
+        pipe = Pipeline(scene, _settings(denoise, frame_jitter=jitter), gl_ctx, params)
         pipe.render_frame(0)
         pipe.render_frame(1)
         for p in pipe.passes:
@@ -286,6 +300,6 @@ def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
                 if file.startswith(p.name):
                     members.setdefault(p.name, set()).update(prog._members)
         pipe.release()
-    assert len(uniforms) == 10             # every pass but OIDN (no shader)
+    assert len(uniforms) == 11             # every pass but OIDN (no shader)
     for name, u in uniforms.items():
         assert u <= members[name], (name, u - members[name])

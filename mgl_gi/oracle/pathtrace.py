@@ -34,6 +34,9 @@ docstring gives the details of its part):
   `radiance` = emission + both sums (not demodulated).
 - A sample whose value is not finite is replaced by 0 (per buffer); spp samples are
   averaged.
+- `reflection_t` (the GL side's specular.w, sample 0's): the distance to what the first
+  BSDF ray hit when that first sample picked the glossy lobe (SKY_DISTANCE when it
+  escaped), 0 otherwise (matte lobe, or the path ended before the ray).
 """
 from __future__ import annotations
 
@@ -49,6 +52,7 @@ from .lib.world import World, build_world, offset_ray
 from .prepass import prepass
 
 BUFFERS = ("diffuse", "specular", "emission", "radiance")
+SKY_DISTANCE = 1e4      # reflection_t of a first glossy bounce that escaped
 
 
 def _demodulate(v: np.ndarray, factor: np.ndarray) -> np.ndarray:
@@ -60,9 +64,10 @@ def _finite_or_zero(v: np.ndarray) -> np.ndarray:
     return np.where(np.all(np.isfinite(v), axis=1, keepdims=True), v, 0.0)
 
 
-def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer):
+def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer, frame_jitter=(0.0, 0.0)):
     N = len(px)
     out = {k: np.zeros((N, 3)) for k in BUFFERS}
+    out["reflection_t"] = np.zeros((N, 1))
     if jitter:
         film = np.stack([px, py], axis=1) + rand4(px, py, sample, STREAM_JITTER, frame, seed)[:, :2]
         rd = ray_directions(view, film)
@@ -72,7 +77,7 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
         ng = nrm
         n = np.where(front[:, None], nrm, -nrm)
     else:
-        rd = ray_directions(view, np.stack([px + 0.5, py + 0.5], axis=1))
+        rd = ray_directions(view, np.stack([px + 0.5 + frame_jitter[0], py + 0.5 + frame_jitter[1]], axis=1))
         obj = np.rint(gbuffer["object_id"].reshape(-1)).astype(np.int64)
         p = gbuffer["position"].reshape(N, -1)[:, :3].astype(np.float64)
         nf = gbuffer["normal"].reshape(N, -1).astype(np.float64)
@@ -106,7 +111,9 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
         else:
             acc_d[alive] += bd * (lm + lg)
             acc_g[alive] += bg * (lm + lg)
-        bs = brdf_sample(S, Nn, WO, rand4(qx, qy, sample, stream_bsdf(k), frame, seed), pg, world.has_specular)
+        u_bsdf = rand4(qx, qy, sample, stream_bsdf(k), frame, seed)
+        bs = brdf_sample(S, Nn, WO, u_bsdf, pg, world.has_specular)
+        glossy_pick = u_bsdf[:, 0] < pg
         if k == 0:
             bd, bg = bs.weight_matte, bs.weight_glossy
         else:
@@ -118,6 +125,9 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
         ro = offset_ray(world, P, NG, wi)
         t, o2, nrm2 = trace(world, ro, wi)
         esc = o2 < 0
+        if k == 0:            # the first glossy bounce's distance (the shader's reflection_t)
+            g = glossy_pick[keep]
+            out["reflection_t"][pix[alive[g]], 0] = np.where(esc[g], SKY_DISTANCE, t[g])
         if esc.any():
             le = escaped_radiance(world, wi[esc], pdf_b[esc], P[esc], Nn[esc])
             acc_d[alive[esc]] += bd[esc] * le
@@ -151,22 +161,29 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
 
 def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, frame: int = 0, spp: int = 1,
               jitter: bool = False, gbuffer: dict | None = None, sdf_max_steps: int = 256,
-              sdf_rel_eps: float = 2e-4, light_selection: str = "auto") -> dict[str, np.ndarray]:
-    """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples.
+              sdf_rel_eps: float = 2e-4, light_selection: str = "auto",
+              frame_jitter: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
+    """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples, and
+    reflection_t (H x W: sample 0's, the specular buffer's .w).
 
     Without jitter the primary vertices come from `gbuffer` (a dict with position,
     normal, object_id, e.g. the GL prepass read back), or from oracle.prepass when
-    it is None. `light_selection` as the GL pass's parameter of that name (auto, uniform,
-    power, importance).
+    it is None, whose rays go through the pixel centres moved by `frame_jitter` (pixels:
+    mgl_gi/jitter.py). `light_selection` as the GL pass's parameter of that name (auto,
+    uniform, power, importance).
     """
     world = build_world(scene, frame, sdf_max_steps, sdf_rel_eps, light_selection)
     view = make_view(scene.camera.at(frame), width, height)
     px, py = pixel_grid(width, height)
     if not jitter and gbuffer is None:
-        gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps)
+        gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps, frame_jitter)
     sums = {k: np.zeros((width * height, 3)) for k in BUFFERS}
     for s in range(spp):
-        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer)
+        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter)
         for k in BUFFERS:
             sums[k] += _finite_or_zero(one[k])
-    return {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}
+        if s == 0:
+            reflection_t = one["reflection_t"].reshape(height, width)
+    out = {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}
+    out["reflection_t"] = reflection_t
+    return out

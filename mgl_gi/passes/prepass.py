@@ -34,8 +34,8 @@ from .params import at_least, boolean, one_of, param
 # The G-buffer (DESIGN.md's AOV names): what is stored (glsl/lib/gbuffer.glsl says how; the
 # pool's read() unpacks it) and what its readers compute from it (ViewSpec: no storage).
 GBUFFER = (
-    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back"),
-    BufferSpec("depth", "r32f", "view-space z, positive in front; 0 on the sky"),
+    BufferSpec("normal", "rgba32f", "world normal facing the camera; w = +1 front face, -1 back (stored: "
+               "w = the view depth signed by the face)", packing="normal_depth"),
     BufferSpec("motion", "rg32f", "pixels, current minus previous position"),
     BufferSpec("object_id", "r32f", "object index; -1 on the sky"),
 )
@@ -48,11 +48,12 @@ ALBEDO = BufferSpec("albedo", "rgba32f", "base colour with its texture; scenes w
 
 def gbuffer_views(features) -> tuple[ViewSpec, ...]:
     """What the G-buffer's readers compute instead of reading it (lib/gbuffer.glsl): the
-    position from the depth; the material (and the albedo, unless textures vary it inside a
+    depth from the normal's w (where it is stored, signed by the face), the position from the depth; the material (and the albedo, unless textures vary it inside a
     material) from the scene's tables at the hit's material, which is the object's unless
     meshes have parts (material_id)."""
     material = ("material_id",) if features.has_mesh else ("object_id",)
-    views = [ViewSpec("position", ("depth",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth "
+    views = [ViewSpec("depth", ("normal",), 1, "view-space z, positive in front; 0 on the sky (the normal's w, unsigned)"),
+             ViewSpec("position", ("normal",), 4, "world position (w = 1 on a hit, 0 on the sky), from depth "
                       "and the camera ray"),
              ViewSpec("material", material, 4, "roughness, metallic, specular, glossy flag, from the hit's material")]
     if not features.num_textures:
@@ -148,7 +149,7 @@ class MeshRasterizer:
         vis.write(np.zeros((s.height, s.width), np.int32).tobytes())
         u = fc.scene_uniforms
         view_proj = view_projection(fc.camera_uniforms, s.width / s.height,
-                                    u["u_mesh_bounds_min"], u["u_mesh_bounds_max"])
+                                    u["u_mesh_bounds_min"], u["u_mesh_bounds_max"], (s.width, s.height))
         if view_proj is None:                     # every mesh behind the camera
             return vis
         for binding, buf in fc.scene_buffers.items():
@@ -165,9 +166,10 @@ class MeshRasterizer:
         return vis
 
 
-def view_projection(cam: dict, aspect: float, lo, hi):
-    """The matrix from camera-relative positions to clip space for the pixel-centre rays of
-    lib/camera.glsl, or None when the meshes' bounds lie behind the camera.
+def view_projection(cam: dict, aspect: float, lo, hi, size: tuple[int, int] | None = None):
+    """The matrix from camera-relative positions to clip space for the rays of lib/camera.glsl
+    through the pixels' film points (their centres shifted by the frame's `u_jitter` in `cam`,
+    when `size` (width, height) is given), or None when the meshes' bounds lie behind the camera.
 
     Near and far planes enclose the meshes' bounds: far just past the farthest corner, near
     at the nearest one, but no nearer than 1e-4 of far (24-bit depth keeps ~1e-3 relative
@@ -191,4 +193,8 @@ def view_projection(cam: dict, aspect: float, lo, hi):
     m[1, :3] = -up / t                # image row 0 (the top) at texture row 0: flip y
     m[2, :3], m[2, 3] = a * f, b
     m[3, :3] = f
+    if size is not None:              # the pixel whose film point a ray goes through rasterizes it
+        jx, jy = cam.get("u_jitter", (0.0, 0.0))
+        m[0, :3] -= 2.0 * jx / size[0] * f
+        m[1, :3] -= 2.0 * jy / size[1] * f
     return m.T                        # GLSL mat4 uniforms are column-major
