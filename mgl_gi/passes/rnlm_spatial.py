@@ -29,10 +29,12 @@ class RnlmSpatial(RenderPass):
     class Params(PassParams):
         # search window (2r+1)^2 (3: lower error for twice the cost; tools/eval_paper_claim.py --ablation)
         radius: int = param(2, integer(0, 6))
-        # histories shorter than this (1.5x it) take their taps 2 (3) pixels apart: a wider window
-        # where the history is short (the first frame, disocclusions; paper_room path: frame 0's
-        # relMSE 0.0194 -> 0.0159, the mean over 16 frames -2.5%, tools/sweep.py)
-        wide_frames: float = param(3.0, at_least(0.0), uniform=True)
+        # histories shorter than this (half of it) take their taps 2 (3) pixels apart: a wider
+        # window where the history is short (the first frame, disocclusions; paper_room path:
+        # frame 0's relMSE 0.0194 -> 0.0159, the mean over 16 frames -2.5%, tools/sweep.py).
+        # 6, not 3, since the in-frame sum's bandwidth went to 3 (rnlm_temporal k_inframe):
+        # relMSE paper_room -4%, moving_object -2%, the held-out scenes -2..-3%.
+        wide_frames: float = param(6.0, at_least(0.0), uniform=True)
         # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
         # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
         sparse: bool = param(True, boolean)

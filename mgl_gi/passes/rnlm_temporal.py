@@ -64,7 +64,14 @@ class RnlmTemporal(RenderPass):
         n_max_spec: float = param(4.0, positive, uniform=True)   # ... for the specular of a mirror (grows to n_max at rough_ref)
         rough_ref: float = param(0.5, positive, uniform=True)    # roughness from which specular is reused/filtered like diffuse
         lam: float = param(2.0, at_least(0.0), uniform="u_lambda")   # in-frame neighbour strength at history length 0
-        k_inframe: float = param(1.0, positive, uniform=True)    # NLM bandwidth of the in-frame weights
+        # NLM bandwidth of the in-frame weights, in noise sigmas: 3, not 1 (a 3x3's variance at
+        # 1 spp is itself noisy, and k = 1 turned most neighbours away). tools/sweep.py, 160x90,
+        # 16 frames, 1024-spp box references, relMSE / FLIP, k 1 -> 3 (with rnlm_spatial
+        # wide_frames 3 -> 6): paper_room 0.00744 / 0.0859 -> 0.00678 / 0.0725, moving_object
+        # 0.00923 / 0.0960 -> 0.00808 / 0.0740, and on two scenes not tuned on,
+        # cornell_sphere_light 0.00645 / 0.104 -> 0.00371 / 0.0765, corridor_lamps
+        # 0.00343 / 0.0507 -> 0.00237 / 0.0314.
+        k_inframe: float = param(3.0, positive, uniform=True)
         plane_sigma: float = param(1.0, positive, uniform=True)  # in-frame plane distance scale, pixel footprints
         normal_power: float = param(16.0, positive)   # in-frame normal weight exponent
         plane_tol: float = param(1.0, positive, uniform=True)    # reprojection plane distance tolerance, pixel footprints
