@@ -150,8 +150,9 @@ def shared_options(default_scene: str) -> argparse.ArgumentParser:
                    help="random point in the pixel per sample, a box filter (default: on when spp > 1)")
     g.add_argument("--frame-jitter", action=argparse.BooleanOptionalAction, default=None,
                    help="the frame's Halton(2,3) subpixel offset for the G-buffer and its 1 spp sample, which the "
-                        "temporal filters accumulate into a box-filtered, antialiased image (default: "
-                        "mgl_gi.settings.default_frame_jitter)")
+                        "temporal filters accumulate into a box-filtered, antialiased image (default off: "
+                        "along a moving camera the geometric antialiasing measures better; a still view of 64 "
+                        "frames or more converges further with it)")
     g.add_argument("--exposure", type=limited("exposure"), default=0.0,
                    help=limit_help("exposure", "exposure in stops of the displayed image", "0"))
     g.add_argument("--tonemap", choices=TONEMAP_NAMES, default=DEFAULT_TONEMAP,
