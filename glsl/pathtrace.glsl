@@ -9,6 +9,8 @@
 // own primary ray through a random point of the pixel (a box filter, for references).
 // A dispatch adds samples u_sample .. u_sample + u_samples - 1 of the frame: the first writes their
 // mean, a later one (ACCUMULATE: more samples than one dispatch takes) blends its mean in.
+// Their random numbers are those of sample indices u_sample_offset + u_sample + i: the offset is
+// 0 for the frame's own render and k * spp for the k-th warm-up render of a still frame.
 #include "lib/lights.glsl"
 #include "lib/camera.glsl"
 #include "lib/rng.glsl"
@@ -18,6 +20,7 @@
 uniform int u_bounces;
 uniform uint u_sample;         // the frame's first sample in this dispatch
 uniform int u_samples;         // how many this dispatch adds (the pass's SAMPLES_PER_DISPATCH at most)
+uniform uint u_sample_offset;  // the render's first sample index (FrameContext.sample_offset)
 const float SKY_DISTANCE = 1e4;    // specular.w of a reflection that escaped (metres; half floats hold it)
 
 #ifdef PRIMARY_FROM_GBUFFER
@@ -225,7 +228,7 @@ void shade(ivec2 pixel) {
 #endif
         vec3 d, sp, e, r;
         float t;
-        path_sample(pixel, u_sample + uint(i), d, sp, e, r, t);
+        path_sample(pixel, u_sample_offset + u_sample + uint(i), d, sp, e, r, t);
         reflection_t = i == 0 ? t : reflection_t;
         sum_d += finite_or_zero(d);
         sum_s += finite_or_zero(sp);

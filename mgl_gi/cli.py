@@ -48,7 +48,11 @@ def _add_render(sub):
                    help="frames rendered, and not written, before START so that the denoiser's history at "
                         "START is what a run from frame 0 gives it: auto (the filter's history reach: rnlm and "
                         "svgf 32 frames under motion, every frame from 0 for rnlm in a still scene, none "
-                        "without a temporal filter), N frames, or 0 (start cold, as at a cut); default auto")
+                        "without a temporal filter), N frames, or 0 (start cold, as at a cut); default auto. "
+                        "In a still scene (camera and every object still) with rnlm or svgf the warm-up also "
+                        "renders frame 0 again with other random numbers before it: 16 times under auto (so a "
+                        "single frame 0 looks like frame 16 of a sequence), or what the frames before START "
+                        "lack of N")
     p.add_argument("--ssao", action="store_true",
                    help="with rnlm: add SSAO on matte surfaces (an option: it lowered the paper scene's error "
                         "by under 1%% for its cost, so it is off by default)")
@@ -138,7 +142,7 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
     from .pipeline import EXTRA_AOVS
     st = renderer.settings
     frames = args.frames
-    warmup = renderer.warmup_frames(frames.start, args.warmup)
+    warmup = renderer.warmup_plan(frames.start, args.warmup)   # (frame, sample_pass) pairs, in order
     frames_bar = _progress(len(warmup) + len(frames), "frames", args.quiet)
     samples_bar = _progress(st.spp, "samples", args.quiet) if len(frames) == 1 and not warmup and st.spp >= 16 \
         else None
@@ -149,8 +153,8 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
     written: list[str] = []
     t0 = time.perf_counter()
     try:
-        for frame in warmup:                     # the history's warm-up: rendered, not written
-            renderer.render(frame, aovs=())
+        for frame, sample_pass in warmup:        # the history's warm-up: rendered, not written
+            renderer.render(frame, aovs=(), sample_pass=sample_pass)
             if frames_bar is not None:
                 frames_bar.update(1)
         for frame, path in zip(frames, paths):
@@ -171,7 +175,7 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
             if bar is not None:
                 bar.close()
     if args.stats:
-        _write_stats(args.stats, renderer, scene, set(warmup))
+        _write_stats(args.stats, renderer, scene, len(warmup))
     elapsed = time.perf_counter() - t0
     if not args.quiet:
         shown = written[0] if len(written) == 1 else f"{written[0]} .. {written[-1]}"
@@ -192,7 +196,9 @@ def _pass_params(args) -> dict:
     return params
 
 
-def _write_stats(path: str, renderer, scene, warmup=frozenset()) -> None:
+def _write_stats(path: str, renderer, scene, warmup: int = 0) -> None:
+    """The settings and per-frame timings; the first `warmup` renders were the warm-up (not
+    written): marked "warmup", a still frame's repeats also with their "sample_pass"."""
     from dataclasses import asdict
     from .io import write_json
     info = renderer.ctx.info
@@ -202,10 +208,12 @@ def _write_stats(path: str, renderer, scene, warmup=frozenset()) -> None:
         "backend": getattr(renderer.ctx, "mgl_gi_backend", "?"),
         "timing": renderer.pipeline.timer.method,
         "passes_run": renderer.pipeline.pass_names,
-        "warmup_frames": sorted(warmup),
+        "warmup_frames": sorted({s.frame for s in renderer.stats[:warmup] if not s.sample_pass}),
+        "warmup_repeats": sum(1 for s in renderer.stats[:warmup] if s.sample_pass),
         "frames": [{"frame": s.frame, "passes": {k: round(v, 4) for k, v in s.passes.items()},
-                    "total_ms": round(s.total_ms, 4), **({"warmup": True} if s.frame in warmup else {})}
-                   for s in renderer.stats],
+                    "total_ms": round(s.total_ms, 4), **({"warmup": True} if i < warmup else {}),
+                    **({"sample_pass": s.sample_pass} if s.sample_pass else {})}
+                   for i, s in enumerate(renderer.stats)],
     }
     write_json(path, doc)
 

@@ -59,7 +59,7 @@ from .scene.codegen import scene_code
 from .scene.features import scene_features
 from .scene.load import scene_warnings
 from .scene.gpu import camera_uniforms, pack_scene, scene_extent
-from .settings import DEFAULT_DENOISER, DENOISERS, check, check_frame_settings, frame_settings  # noqa: F401
+from .settings import DEFAULT_DENOISER, DENOISERS, LIMITS, check, check_frame_settings, frame_settings  # noqa: F401
 RECONSTRUCTION_PASSES = (Ssao, Ssdo, RnlmTemporal, RnlmSpatial)
 SVGF_PASSES = (SvgfTemporal, SvgfVariance, SvgfAtrous)
 
@@ -107,12 +107,18 @@ def select_passes(passes: list[RenderPass], features, settings) -> list[RenderPa
     return chosen
 
 
+# Renders of frame 0 with other random numbers that `--warmup auto` puts before a still scene's
+# frame 0 (Renderer.still_repeats): issue 13's "16"; measured by tools/bench_still_warmup.py.
+STILL_WARMUP = 16
+
+
 @dataclass
 class FrameStats:
     frame: int
     passes: dict[str, float]
     total_ms: float
     wall_ms: float
+    sample_pass: int = 0      # 0: the frame's own samples; k >= 1: a still frame's k-th warm-up render
 
 
 @dataclass
@@ -291,7 +297,8 @@ class Pipeline:
         self._texture_array = tex
 
     def frame_context(self, frame: int, camera: m.CameraState | None = None,
-                      previous_camera: m.CameraState | None = None, progress=None) -> FrameContext:
+                      previous_camera: m.CameraState | None = None, progress=None,
+                      sample_pass: int = 0) -> FrameContext:
         scene_uniforms = self._upload_scene(frame)
         if camera is None:
             camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
@@ -304,27 +311,30 @@ class Pipeline:
                             frame, self.settings, self.features,
                             defines={**self.features.defines(), **self.buffers.format_defines()},
                             histories=self.histories, progress=progress, scene_textures=textures,
-                            scene_code=self.scene_code)
+                            scene_code=self.scene_code, sample_offset=sample_pass * self.settings.spp)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
-                     previous_camera: m.CameraState | None = None, progress=None) -> FrameStats:
+                     previous_camera: m.CameraState | None = None, progress=None,
+                     sample_pass: int = 0) -> FrameStats:
         """Runs every selected pass for one frame; the results stay in `self.buffers`.
 
         The camera is the scene's at `frame` and `frame - 1` (motion vectors, reprojection)
         unless `camera` is given (an interactive viewer); then `previous_camera` is last
         frame's camera, or `camera` itself (no camera motion) when left out. `progress`, if
-        given, is called after each sample of the path tracer.
+        given, is called after each sample of the path tracer. `sample_pass` k picks the path
+        tracer's sample indices k * spp .. (k + 1) * spp - 1 of the frame (0: its own).
         """
         t0 = time.perf_counter()
         self._alive()
         check("frame", frame)
-        fc = self.frame_context(frame, camera, previous_camera, progress)
+        sample_pass = _check_sample_pass(sample_pass, self.settings.spp)
+        fc = self.frame_context(frame, camera, previous_camera, progress, sample_pass)
         for p in self.passes:
             with self.timer.measure(p.name, cpu=getattr(p, "cpu", False)):
                 p.run(fc)
         self.ctx.finish()
         passes = self.timer.collect()
-        return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3)
+        return FrameStats(frame, passes, sum(passes.values()), (time.perf_counter() - t0) * 1e3, sample_pass)
 
     def read(self, name: str) -> np.ndarray:
         """A buffer after the frame, H x W x C (a shared one only while it holds its own contents)."""
@@ -439,7 +449,7 @@ class Renderer:
         return self.pipeline.ctx
 
     def render(self, frame: int | None = None, camera: m.CameraState | None = None,
-               aovs: tuple[str, ...] | str | None = None) -> dict[str, np.ndarray]:
+               aovs: tuple[str, ...] | str | None = None, sample_pass: int = 0) -> dict[str, np.ndarray]:
         """Renders one frame; returns `color`, `display` and the requested AOV buffers (those
         the selected passes made; a name no pass can make is an error).
 
@@ -461,6 +471,11 @@ class Renderer:
         `aovs` left as None: the ones the Renderer keeps (its `aovs` argument), or AOV_BUFFERS
         when it keeps all; a buffer a lean Renderer does not keep may share its storage with
         one written later in the frame, and asking for it then is an error.
+
+        `sample_pass` k >= 1 renders the frame with the path tracer's sample indices
+        k * spp .. (k + 1) * spp - 1 instead of its own 0 .. spp - 1: other random numbers, as
+        the warm-up of a still frame needs (`warmup_plan`). In a still scene the temporal
+        filters take such a repeat of a frame as one more frame of their history.
         """
         if aovs is None:
             aovs = self.aovs if self.aovs is not None else AOV_BUFFERS
@@ -484,7 +499,7 @@ class Renderer:
             current = self.scene.camera.at(frame)
             previous = self._last_camera if follows else self.scene.camera.at(frame - 1)
         self.stats.append(self.pipeline.render_frame(frame, camera=current, previous_camera=previous,
-                                                     progress=self.on_sample))
+                                                     progress=self.on_sample, sample_pass=sample_pass))
         self._last_frame, self._last_camera = frame, current
         out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
         for name in aovs:
@@ -524,15 +539,16 @@ class Renderer:
         return self._last_frame
 
     def warmup_frames(self, start: int, warmup: int | str = "auto") -> range:
-        """The frames to render (and not keep) before frame `start`, so that the filters'
-        history at `start` is what a sequence from frame 0 would give it: the denoiser's
-        warm-up rule. "auto": none for a filter without history (denoise "none", "oidn");
-        for the temporal filters the frames their history reaches back under motion (rnlm's
-        `n_max`, svgf's `max_history`: 32 frames, after which older frames weigh little:
-        tools/bench_frame_range.py measures what is left), and every frame from 0 for rnlm
-        in a still scene, whose history is a progressive average of all frames with no cap.
-        An integer renders that many (at most `start`); 0 starts the history cold at `start`,
-        as a cut does."""
+        """The frames along the camera path to render (and not keep) before frame `start`, so
+        that the filters' history at `start` is what a sequence from frame 0 would give it:
+        the denoiser's warm-up rule. "auto": none for a filter without history (denoise
+        "none", "oidn"); for the temporal filters the frames their history reaches back under
+        motion (rnlm's `n_max`, svgf's `max_history`: 32 frames, after which older frames
+        weigh little: tools/bench_frame_range.py measures what is left), and every frame from
+        0 for rnlm in a still scene, whose history is a progressive average of all frames with
+        no cap. An integer renders that many (at most `start`); 0 starts the history cold at
+        `start`, as a cut does. A still scene's warm-up also renders frame 0 again first
+        (`still_repeats`); `warmup_plan` gives both in order."""
         start = check("frame", start)
         if warmup == "auto":
             reach = self.history_reach()
@@ -542,6 +558,34 @@ class Renderer:
         else:
             raise MglGiError(f"warmup: expected 'auto' or a number of frames >= 0, found {warmup!r}")
         return range(start - count, start)
+
+    def still_repeats(self, start: int, warmup: int | str = "auto") -> int:
+        """How many times a still scene's warm-up renders frame 0 with other random numbers
+        (sample passes 1 .. n) before the frames of `warmup_frames(start, warmup)`: there is
+        no camera path before frame 0, and in a scene with no motion at all (camera and every
+        object still) a repeat of frame 0 is as good a frame of history as any. "auto":
+        STILL_WARMUP (16) when the warm-up reaches back to frame 0, so that frame 0 of a
+        still scene, and any range starting at frame 32 or earlier, carries the history a
+        full run from frame 0 has (a full run starts with the same repeats: its frames are
+        those of the range bit for bit); an integer N: what the path before `start` lacks of N
+        renders (N - start, when positive). 0 in a moving scene or without a temporal filter
+        whose history takes repeats (rnlm and svgf take them in a still scene: svgf's colour
+        average weighs its last frames by alpha 0.2 however long its history, so 16 repeats
+        bring it to its steady state; oidn and none keep no history)."""
+        frames = self.warmup_frames(start, warmup)
+        if self.pipeline.features.has_motion or self.history_reach() == 0 or frames.start != 0:
+            return 0
+        if warmup == "auto":
+            return STILL_WARMUP
+        return max(0, warmup - len(frames))
+
+    def warmup_plan(self, start: int, warmup: int | str = "auto") -> list[tuple[int, int]]:
+        """The warm-up before frame `start` in the order to render it: (frame, sample_pass)
+        pairs for `render(frame, sample_pass=...)`, none of them kept: frame 0 again
+        `still_repeats` times with sample passes 1, 2, ... (a still scene), then the frames
+        of `warmup_frames` with their own samples (pass 0)."""
+        repeats = self.still_repeats(start, warmup)
+        return [(0, k) for k in range(1, repeats + 1)] + [(f, 0) for f in self.warmup_frames(start, warmup)]
 
     def history_reach(self) -> int | None:
         """How many frames back the filters' history reaches: 0 without a temporal filter, None
@@ -572,6 +616,16 @@ class Renderer:
     def __exit__(self, *exc) -> bool:
         self.release()
         return False
+
+
+def _check_sample_pass(sample_pass, spp: int) -> int:
+    """sample_pass as an int >= 0 whose sample indices the RNG's counter holds (LIMITS "spp")."""
+    most = LIMITS["spp"].maximum // spp - 1
+    if isinstance(sample_pass, bool) or not isinstance(sample_pass, (int, np.integer)) \
+            or not 0 <= sample_pass <= most:
+        raise MglGiError(f"sample_pass: expected an integer in 0..{int(most)} (at {spp} spp: (sample_pass + 1) * spp "
+                         f"sample indices must fit the RNG's counter, {LIMITS['spp'].maximum}), found {sample_pass!r}")
+    return int(sample_pass)
 
 
 def _check_aovs(aovs) -> tuple[str, ...]:

@@ -162,9 +162,13 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
 def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, frame: int = 0, spp: int = 1,
               jitter: bool = False, gbuffer: dict | None = None, sdf_max_steps: int = 256,
               sdf_rel_eps: float = 2e-4, light_selection: str = "auto",
-              frame_jitter: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
+              frame_jitter: tuple[float, float] = (0.0, 0.0), first_sample: int = 0) -> dict[str, np.ndarray]:
     """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples, and
-    reflection_t (H x W: sample 0's, the specular buffer's .w).
+    reflection_t (H x W: the first sample's, the specular buffer's .w).
+
+    The samples are the frame's sample indices first_sample .. first_sample + spp - 1 (the
+    GL pass's FrameContext.sample_offset: a still frame's warm-up renders it again with
+    other indices).
 
     Without jitter the primary vertices come from `gbuffer` (a dict with position,
     normal, object_id, e.g. the GL prepass read back), or from oracle.prepass when
@@ -178,11 +182,11 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
     if not jitter and gbuffer is None:
         gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps, frame_jitter)
     sums = {k: np.zeros((width * height, 3)) for k in BUFFERS}
-    for s in range(spp):
+    for s in range(first_sample, first_sample + spp):
         one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter)
         for k in BUFFERS:
             sums[k] += _finite_or_zero(one[k])
-        if s == 0:
+        if s == first_sample:
             reflection_t = one["reflection_t"].reshape(height, width)
     out = {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}
     out["reflection_t"] = reflection_t

@@ -55,6 +55,9 @@ class FrameContext:
     scene_textures: dict = field(default_factory=dict)   # sampler uniform -> texture of the scene (mesh textures)
     ran: list = field(default_factory=list)       # the passes that have dispatched this frame, in order
     scene_code: dict = field(default_factory=dict)  # generated GLSL of the scene (scene/codegen.py), if any
+    # The path tracer's first sample index: 0 for the frame's own samples, sample_pass * spp for
+    # a warm-up render of a still frame (other random numbers than the frame's own; Renderer.render)
+    sample_offset: int = 0
 
     def note_ran(self, pass_name: str) -> None:
         if pass_name not in self.ran:
