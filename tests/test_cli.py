@@ -47,7 +47,9 @@ def test_frame_sequence_and_stats(tmp_path):
     assert sorted(p.name for p in tmp_path.glob("f_*.npy")) == ["f_000.npy", "f_001.npy", "f_002.npy"]
     doc = json.loads(stats.read_text())
     assert doc["settings"]["width"] == 16 and doc["settings"]["spp"] == 1
-    assert [f["frame"] for f in doc["frames"]] == [0, 1, 2]
+    # the still box's warm-up first (frame 0 again, 16 times, other random numbers), then the frames
+    assert [(f["frame"], f.get("sample_pass", 0), f.get("warmup", False)) for f in doc["frames"]] == \
+        [(0, k, True) for k in range(1, 17)] + [(0, 0, False), (1, 0, False), (2, 0, False)]
     for f in doc["frames"]:
         assert set(f["passes"]) == set(doc["passes_run"])
         assert f["total_ms"] == pytest.approx(sum(f["passes"].values()), abs=1e-2)

@@ -8,6 +8,8 @@ reprojection tests, plus real buffers from the path tracer for the chained passe
 """
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import asdict
 
 import numpy as np
@@ -127,8 +129,10 @@ def test_oct_encoding_roundtrip():
     np.testing.assert_allclose(oct_decode(oct_encode(n)), n, atol=1e-5)
 
 
-@pytest.mark.parametrize("case", ["first_frame", "with_history", "jump_in_frames"])
+@pytest.mark.parametrize("case", ["first_frame", "with_history", "jump_in_frames", "repeat_in_a_still_scene"])
 def test_temporal_matches_oracle(gl_ctx, case):
+    """Under motion a jump in frames starts a new history; a scene with no motion at all takes
+    any frame as the next, a repeat of the same frame included (a still frame's warm-up)."""
     g = synthetic_gbuffer()
     g["diffuse"][5, 5] = np.nan                  # sanitised to 0
     g["diffuse"][6, 7] = (np.inf, 1.0, 1.0)
@@ -143,9 +147,12 @@ def test_temporal_matches_oracle(gl_ctx, case):
         # What the pass wrote last frame becomes the previous half of each history pair at the
         # start of this one (the pass's History flips them).
         inputs.update({k: v for k, v in hist.items()})
-        pipe.histories["svgf_temporal"].last_frame = frame - 1 if case == "with_history" else frame - 3
+        pipe.histories["svgf_temporal"].last_frame = {"with_history": frame - 1, "jump_in_frames": frame - 3,
+                                                      "repeat_in_a_still_scene": frame}[case]
+    if case == "jump_in_frames":
+        pipe.features = dataclasses.replace(pipe.features, has_motion=True)   # a moving scene's jump
     _run(pipe, p, inputs, frame)
-    use = hist if case == "with_history" else None
+    use = hist if case in ("with_history", "repeat_in_a_still_scene") else None
     ref = svgf_temporal(g["diffuse"], g["specular"], motion, g["depth"], g["normal"], g["object_id"], use,
                         **asdict(p.params))
     # Tolerances: the same float32 arithmetic in the same order, but the GPU may fuse a*b+c
@@ -171,6 +178,8 @@ def test_temporal_matches_oracle(gl_ctx, case):
         assert np.all(length[12:14, 21:24] == 1.0), "normal 30 degrees off"
         assert np.all(length[3:6, 1:5] > 1.0), "normal 15 degrees off: within the normal tolerance"
         assert np.all(length[10:12, 20:24] == 1.0)           # came from off screen
+    elif case == "repeat_in_a_still_scene":
+        assert np.all(length[4:6, 25:29] == 1.0) and np.all(length[18:22, 35:40] > 1.0)   # the same tests apply
     else:
         assert np.all(length[g["object_id"] >= 0] == 1.0)
     assert np.all(np.isfinite(pipe.buffers.read("svgf_diffuse")))

@@ -1,0 +1,135 @@
+"""The still-frame warm-up: in a scene with no motion at all, `--warmup` renders frame 0 again with
+other random numbers (sample passes 1..16 under auto) before it, so one frame at 1 spp carries the
+history of a sequence (Renderer.still_repeats, warmup_plan; the path tracer's sample offset)."""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import mgl_gi
+from mgl_gi.cli import main
+from mgl_gi.metrics import relmse
+from mgl_gi.resources import builtin_scene
+
+CORNELL = str(builtin_scene("cornell"))
+MOTION = "tests/scenes/motion.toml"
+
+
+@pytest.fixture(autouse=True)
+def _repo_root(monkeypatch, request):
+    monkeypatch.chdir(request.config.rootpath)
+
+
+def still(scene):
+    """The scene with its camera held at frame 0's key (paper_room has no moving object)."""
+    c0 = scene.camera.at(0)
+    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, position=c0.position,
+                                                                 look_at=c0.look_at, keys=()))
+
+
+def test_the_still_repeat_rule(gl_ctx):
+    """auto: 16 repeats of frame 0 where the warm-up reaches frame 0 in a still scene (rnlm: from
+    any START; svgf: START <= 32, its reach); N: what the frames before START lack of N; none in a
+    moving scene or without a temporal filter. The plan puts the repeats first."""
+    still_box = mgl_gi.load_scene(CORNELL).with_render(width=8, height=8)
+    moving = mgl_gi.load_scene(MOTION).with_render(width=8, height=8)
+    cases = [(still_box, "rnlm", {0: 16, 40: 16}), (still_box, "svgf", {0: 16, 32: 16, 33: 0}),
+             (moving, "rnlm", {0: 0, 40: 0}), (moving, "svgf", {0: 0}), (still_box, "none", {0: 0})]
+    for scene, denoise, expected in cases:
+        r = mgl_gi.Renderer(scene, ctx=gl_ctx, denoise=denoise)
+        for start, n in expected.items():
+            assert r.still_repeats(start) == n, (denoise, start)
+        if denoise == "rnlm" and scene is still_box:
+            assert r.still_repeats(2, 5) == 3 and r.still_repeats(10, 5) == 0 and r.still_repeats(0, 0) == 0
+            assert r.warmup_plan(2, 5) == [(0, 1), (0, 2), (0, 3), (0, 0), (1, 0)]
+            assert r.warmup_plan(0) == [(0, k) for k in range(1, 17)]
+        r.release()
+
+
+def test_a_sample_pass_takes_the_next_sample_indices(gl_ctx):
+    """sample_pass k at spp uses the frame's sample indices k*spp .. (k+1)*spp - 1: at 2 spp, pass
+    1 is the mean of 1-spp passes 2 and 3 (pass 0: of 0 and 1); and no two passes share random
+    numbers: the raw 1-spp estimates of passes 0..4 all differ. Tolerance: float32 rounding of a
+    mean of two (one dispatch sums both; here NumPy adds two stored means), 1e-5 relative."""
+    scene = mgl_gi.load_scene(builtin_scene("paper_room")).with_render(width=24, height=16)
+
+    def raw(spp, sample_pass):
+        r = mgl_gi.Renderer(scene.with_render(spp=spp), ctx=gl_ctx, denoise="none", jitter=False)
+        r.render(0, sample_pass=sample_pass)
+        out = np.concatenate([r.pipeline.read(n)[..., :3] for n in ("diffuse", "specular")], axis=-1)
+        r.release()
+        return out
+
+    one = [raw(1, k) for k in range(5)]
+    for i in range(5):
+        for j in range(i):
+            assert not np.array_equal(one[i], one[j]), (i, j)
+    for k in (0, 1):
+        np.testing.assert_allclose(raw(2, k), (one[2 * k] + one[2 * k + 1]) / 2, rtol=1e-5, atol=1e-6)
+
+
+def test_sample_pass_out_of_range_is_one_line(gl_ctx):
+    r = mgl_gi.Renderer(mgl_gi.load_scene(CORNELL).with_render(width=8, height=8, spp=2 ** 20), ctx=gl_ctx,
+                        denoise="none")
+    for bad in (-1, 64, 1.5, True):
+        with pytest.raises(mgl_gi.MglGiError, match="sample_pass: expected an integer in 0..63"):
+            r.render(0, sample_pass=bad)
+    r.release()
+
+
+@pytest.mark.parametrize("denoise, most", [("rnlm", 0.85), ("svgf", 0.9)])
+def test_the_warmup_brings_a_still_frame_0_closer_to_converged(gl_ctx, denoise, most):
+    """paper_room made still, 64x36, 1 spp: frame 0 after the 16 repeats is closer to a 256-spp
+    reference than frame 0 cold. The warmed frame's history averages 17 independent frames (rnlm's
+    static variant: a progressive mean; svgf: its alpha-0.2 moving average, about 9 frames' worth),
+    so its noise variance falls by that much; but the cold frame's error is mostly the in-frame
+    filter's bias (its smoothing of a 1-spp frame), not noise, and that shrinks only as the
+    history's weight grows, so the ratio is far above 1/17. Measured (this commit, relMSE):
+    rnlm 0.0665 -> 0.0471 (0.71; 64 repeats: 0.60), svgf 0.163 -> 0.123 (0.75); the reference's
+    own noise is ~0.005 (256 vs 4096 spp). The bounds leave room for other machines' rounding,
+    and a warm-up that did nothing (ratio 1) fails them."""
+    scene = still(mgl_gi.load_scene(builtin_scene("paper_room"))).with_render(width=64, height=36, spp=1)
+    ref_r = mgl_gi.Renderer(scene.with_render(spp=256), ctx=gl_ctx, denoise="none", jitter=False)
+    ref = ref_r.render(0, aovs=())["color"]
+    ref_r.release()
+    errs = {}
+    for warmup in (0, "auto"):
+        r = mgl_gi.Renderer(scene, ctx=gl_ctx, denoise=denoise)
+        for frame, sample_pass in r.warmup_plan(0, warmup):
+            r.render(frame, aovs=(), sample_pass=sample_pass)
+        errs[warmup] = relmse(r.render(0, aovs=())["color"], ref)
+        r.release()
+    assert errs["auto"] < most * errs[0], errs
+
+
+def test_warmup_0_stays_cold_and_auto_warms_up(tmp_path, gl_ctx):
+    """--warmup 0 of a still frame 0 is today's cold frame bit for bit (a fresh Renderer's first
+    frame); the default (auto) is another image, and --stats marks its 16 repeats."""
+    size = ["--width", "24", "--height", "16"]
+    stats = tmp_path / "s.json"
+    assert main(["render", CORNELL, *size, "--warmup", "0", "--out", str(tmp_path / "cold.npy"), "-q"]) == 0
+    assert main(["render", CORNELL, *size, "--out", str(tmp_path / "warm.npy"), "--stats", str(stats), "-q"]) == 0
+    r = mgl_gi.Renderer(mgl_gi.load_scene(CORNELL).with_render(width=24, height=16), ctx=gl_ctx)
+    np.testing.assert_array_equal(np.load(tmp_path / "cold.npy"), r.render(0, aovs=())["color"])
+    r.release()
+    assert not np.array_equal(np.load(tmp_path / "cold.npy"), np.load(tmp_path / "warm.npy"))
+    doc = json.loads(stats.read_text())
+    assert doc["warmup_repeats"] == 16 and doc["warmup_frames"] == []
+    assert [(f["frame"], f.get("sample_pass", 0), f.get("warmup", False)) for f in doc["frames"]] == \
+        [(0, k, True) for k in range(1, 17)] + [(0, 0, False)]
+
+
+def test_a_range_of_a_still_scene_equals_the_same_frames_of_a_full_run(tmp_path):
+    """Both start with the 16 repeats of frame 0: --frames 2:4 equals frames 2 and 3 of --frames 4
+    bit for bit, and --warmup 3 (1 repeat, frames 0-1) is another image."""
+    size = ["--width", "16", "--height", "16"]
+    assert main(["render", CORNELL, *size, "--frames", "4", "--out", str(tmp_path / "full_{frame}.npy"), "-q"]) == 0
+    assert main(["render", CORNELL, *size, "--frames", "2:4", "--out", str(tmp_path / "part_{frame}.npy"), "-q"]) == 0
+    for f in (2, 3):
+        np.testing.assert_array_equal(np.load(tmp_path / f"part_{f}.npy"), np.load(tmp_path / f"full_{f}.npy"))
+    assert main(["render", CORNELL, *size, "--frames", "2:3", "--warmup", "3", "--out",
+                 str(tmp_path / "short_{frame}.npy"), "-q"]) == 0
+    assert not np.array_equal(np.load(tmp_path / "short_2.npy"), np.load(tmp_path / "full_2.npy"))
