@@ -49,8 +49,9 @@ def _add_render(sub):
                         "START is what a run from frame 0 gives it: auto (the filter's history reach: rnlm and "
                         "svgf 32 frames under motion, every frame from 0 for rnlm in a still scene, none "
                         "without a temporal filter), N frames, or 0 (start cold, as at a cut); default auto. "
-                        "In a still scene (camera and every object still) with rnlm or svgf the warm-up also "
-                        "renders frame 0 again with other random numbers before it: 16 times under auto (so a "
+                        "Where frame 0 is still (no object moves; the camera still or held before its first "
+                        "key, as a camera path is) with rnlm or svgf the warm-up also renders frame 0 again "
+                        "with other random numbers before it: 16 times under auto (so a "
                         "single frame 0 looks like frame 16 of a sequence), or what the frames before START "
                         "lack of N")
     p.add_argument("--ssao", action="store_true",

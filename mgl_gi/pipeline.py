@@ -165,6 +165,8 @@ class Pipeline:
             make_current(self.ctx)
             self.features = scene_features(self.scene)
             self._depth_unit = float(scene_extent(self.scene))   # camera.glsl u_depth_unit
+            self._objects_move = any(any(v != 0 for v in o.velocity) for o in self.scene.objects)
+            self._last_render = None      # (frame, sample_pass, camera) of the last render_frame
             if self.free_camera:    # select the reprojecting passes even if the file's camera is still
                 self.features = replace(self.features, has_motion=True)
             self.passes = select_passes(passes, self.features, self.settings)
@@ -311,7 +313,23 @@ class Pipeline:
                             frame, self.settings, self.features,
                             defines={**self.features.defines(), **self.buffers.format_defines()},
                             histories=self.histories, progress=progress, scene_textures=textures,
-                            scene_code=self.scene_code, sample_offset=sample_pass * self.settings.spp)
+                            scene_code=self.scene_code, sample_offset=sample_pass * self.settings.spp,
+                            repeat=self._is_repeat(frame, camera, sample_pass))
+
+    def still_at_frame_zero(self) -> bool:
+        """Whether frame 0 may be repeated as a still (a warm-up with other random numbers):
+        no object moves, and the file's camera is held before frame 0 (a camera path starts
+        from rest there), so a repeat shows exactly the same view. A scene whose objects move
+        has no such moment: their motion vectors would say they moved."""
+        return not self._objects_move and self.scene.camera.at(-1) == self.scene.camera.at(0)
+
+    def _is_repeat(self, frame: int, camera: m.CameraState, sample_pass: int) -> bool:
+        """Whether rendering `frame` now repeats the render before it with other random numbers
+        and nothing in the scene moved (no object has a velocity; the same camera): then the
+        history holds the same view, and a temporal filter may take it as one more frame."""
+        last = getattr(self, "_last_render", None)
+        return (last is not None and last[0] == frame and last[1] != sample_pass and last[2] == camera
+                and not self._objects_move)
 
     def render_frame(self, frame: int, camera: m.CameraState | None = None,
                      previous_camera: m.CameraState | None = None, progress=None,
@@ -329,6 +347,7 @@ class Pipeline:
         check("frame", frame)
         sample_pass = _check_sample_pass(sample_pass, self.settings.spp)
         fc = self.frame_context(frame, camera, previous_camera, progress, sample_pass)
+        self._last_render = (frame, sample_pass, camera if camera is not None else self.scene.camera.at(frame))
         for p in self.passes:
             with self.timer.measure(p.name, cpu=getattr(p, "cpu", False)):
                 p.run(fc)
@@ -346,6 +365,7 @@ class Pipeline:
         for h in self.histories.values():
             h.reset()
         self.buffers.forget_writes()
+        self._last_render = None
 
     def allow_camera_motion(self) -> None:
         """The caller drives the camera from now on (render_frame(camera=...)): select the
@@ -488,6 +508,7 @@ class Renderer:
             frame = 0 if self._last_frame is None else self._last_frame + 1
         frame = check("frame", frame)
         follows = self._last_frame is not None and frame == self._last_frame + 1
+        repeats = self._last_frame is not None and frame == self._last_frame   # the same view again: no motion
         if camera is not None:
             if not isinstance(camera, m.CameraState):
                 raise MglGiError(f"camera: expected an mgl_gi.Camera (or scene.camera.at(frame)), "
@@ -497,7 +518,7 @@ class Renderer:
             previous = self._last_camera if follows else camera
         else:
             current = self.scene.camera.at(frame)
-            previous = self._last_camera if follows else self.scene.camera.at(frame - 1)
+            previous = self._last_camera if follows else (current if repeats else self.scene.camera.at(frame - 1))
         self.stats.append(self.pipeline.render_frame(frame, camera=current, previous_camera=previous,
                                                      progress=self.on_sample, sample_pass=sample_pass))
         self._last_frame, self._last_camera = frame, current
@@ -560,20 +581,21 @@ class Renderer:
         return range(start - count, start)
 
     def still_repeats(self, start: int, warmup: int | str = "auto") -> int:
-        """How many times a still scene's warm-up renders frame 0 with other random numbers
-        (sample passes 1 .. n) before the frames of `warmup_frames(start, warmup)`: there is
-        no camera path before frame 0, and in a scene with no motion at all (camera and every
-        object still) a repeat of frame 0 is as good a frame of history as any. "auto":
+        """How many times the warm-up renders frame 0 with other random numbers (sample passes
+        1 .. n) before the frames of `warmup_frames(start, warmup)`: there is no camera path
+        before frame 0, and where frame 0 is a still moment (no object moves; the camera,
+        moving or not, is held before frame 0: `Pipeline.still_at_frame_zero`) a repeat of
+        frame 0 is as good a frame of history as any. "auto":
         STILL_WARMUP (16) when the warm-up reaches back to frame 0, so that frame 0 of a
         still scene, and any range starting at frame 32 or earlier, carries the history a
         full run from frame 0 has (a full run starts with the same repeats: its frames are
         those of the range bit for bit); an integer N: what the path before `start` lacks of N
-        renders (N - start, when positive). 0 in a moving scene or without a temporal filter
-        whose history takes repeats (rnlm and svgf take them in a still scene: svgf's colour
+        renders (N - start, when positive). 0 where objects move or without a temporal filter
+        whose history takes repeats (rnlm and svgf take them: svgf's colour
         average weighs its last frames by alpha 0.2 however long its history, so 16 repeats
         bring it to its steady state; oidn and none keep no history)."""
         frames = self.warmup_frames(start, warmup)
-        if self.pipeline.features.has_motion or self.history_reach() == 0 or frames.start != 0:
+        if not self.pipeline.still_at_frame_zero() or self.history_reach() == 0 or frames.start != 0:
             return 0
         if warmup == "auto":
             return STILL_WARMUP

@@ -1,6 +1,7 @@
-"""The still-frame warm-up: in a scene with no motion at all, `--warmup` renders frame 0 again with
-other random numbers (sample passes 1..16 under auto) before it, so one frame at 1 spp carries the
-history of a sequence (Renderer.still_repeats, warmup_plan; the path tracer's sample offset)."""
+"""The still-frame warm-up: where frame 0 is a still moment (no object moves; the camera held before
+frame 0, as a camera path is), `--warmup` renders frame 0 again with other random numbers (sample
+passes 1..16 under auto) before it, so one frame at 1 spp carries the history of a sequence
+(Renderer.still_repeats, warmup_plan; the path tracer's sample offset; FrameContext.repeat)."""
 from __future__ import annotations
 
 import dataclasses
@@ -35,9 +36,11 @@ def test_the_still_repeat_rule(gl_ctx):
     any START; svgf: START <= 32, its reach); N: what the frames before START lack of N; none in a
     moving scene or without a temporal filter. The plan puts the repeats first."""
     still_box = mgl_gi.load_scene(CORNELL).with_render(width=8, height=8)
-    moving = mgl_gi.load_scene(MOTION).with_render(width=8, height=8)
+    moving = mgl_gi.load_scene(MOTION).with_render(width=8, height=8)          # objects move
+    path = mgl_gi.load_scene(builtin_scene("paper_room")).with_render(width=8, height=8)   # the camera alone
     cases = [(still_box, "rnlm", {0: 16, 40: 16}), (still_box, "svgf", {0: 16, 32: 16, 33: 0}),
-             (moving, "rnlm", {0: 0, 40: 0}), (moving, "svgf", {0: 0}), (still_box, "none", {0: 0})]
+             (moving, "rnlm", {0: 0, 40: 0}), (moving, "svgf", {0: 0}), (still_box, "none", {0: 0}),
+             (path, "rnlm", {0: 16, 32: 16, 33: 0}), (path, "svgf", {0: 16, 33: 0})]
     for scene, denoise, expected in cases:
         r = mgl_gi.Renderer(scene, ctx=gl_ctx, denoise=denoise)
         for start, n in expected.items():
@@ -103,6 +106,48 @@ def test_the_warmup_brings_a_still_frame_0_closer_to_converged(gl_ctx, denoise, 
         errs[warmup] = relmse(r.render(0, aovs=())["color"], ref)
         r.release()
     assert errs["auto"] < most * errs[0], errs
+
+
+@pytest.mark.parametrize("denoise", ["rnlm", "svgf"])
+def test_a_camera_path_takes_the_repeats_of_frame_0_as_history(gl_ctx, denoise):
+    """paper_room as it is (its camera moves, nothing else; the camera is held before frame 0):
+    the moving-scene filters take a repeat of frame 0 (FrameContext.repeat) as history, so the
+    warmed frame 0 is closer to a 256-spp reference, by about what the still scene gets (the same
+    view and filter settings but the moving variants: rnlm's motion cap of 32 frames is not
+    reached; measured rnlm 0.0665 -> 0.0485, svgf 0.163 -> 0.123; at 160x90 against 1024 spp
+    rnlm 0.0248 -> 0.0161). A history that restarted at each repeat would give the cold frame
+    itself: the bound 0.9 fails it. And frame 1 continues the warmed history (closer than frame
+    1 after a cold frame 0)."""
+    scene = mgl_gi.load_scene(builtin_scene("paper_room")).with_render(width=64, height=36, spp=1)
+    refs = []
+    for f in (0, 1):
+        ref_r = mgl_gi.Renderer(scene.with_render(spp=256), ctx=gl_ctx, denoise="none", jitter=False)
+        refs.append(ref_r.render(f, aovs=())["color"])
+        ref_r.release()
+    errs = {}
+    for warmup in (0, "auto"):
+        r = mgl_gi.Renderer(scene, ctx=gl_ctx, denoise=denoise)
+        assert len(r.warmup_plan(0, warmup)) == (16 if warmup == "auto" else 0)
+        for frame, sample_pass in r.warmup_plan(0, warmup):
+            r.render(frame, aovs=(), sample_pass=sample_pass)
+        errs[warmup] = [relmse(r.render(f, aovs=())["color"], refs[f]) for f in (0, 1)]
+        r.release()
+    assert errs["auto"][0] < 0.9 * errs[0][0] and errs["auto"][1] < errs[0][1], errs
+
+
+def test_a_repeat_is_history_only_when_nothing_moved(gl_ctx):
+    """FrameContext.repeat: the same frame again with another sample pass, the same camera, no
+    moving object. In a scene whose objects move it is never a repeat (their motion vectors would
+    say they moved); rendering the same sample pass again is not one either (the same random numbers)."""
+    def repeats(scene, second_pass):
+        r = mgl_gi.Renderer(scene, ctx=gl_ctx)
+        r.render(0, aovs=())
+        fc = r.pipeline.frame_context(0, scene.camera.at(0), scene.camera.at(0), sample_pass=second_pass)
+        r.release()
+        return fc.repeat
+    path = mgl_gi.load_scene(builtin_scene("paper_room")).with_render(width=8, height=8)
+    moving = mgl_gi.load_scene(MOTION).with_render(width=8, height=8)
+    assert repeats(path, 1) and not repeats(path, 0) and not repeats(moving, 1)
 
 
 def test_warmup_0_stays_cold_and_auto_warms_up(tmp_path, gl_ctx):

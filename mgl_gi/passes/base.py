@@ -58,6 +58,10 @@ class FrameContext:
     # The path tracer's first sample index: 0 for the frame's own samples, sample_pass * spp for
     # a warm-up render of a still frame (other random numbers than the frame's own; Renderer.render)
     sample_offset: int = 0
+    # This render repeats the frame rendered last, with other random numbers, and nothing moved
+    # between the two (no moving object; the camera where it was): the temporal filters take it
+    # as one more frame of history even in a moving scene (a warm-up of frame 0: Renderer.warmup_plan)
+    repeat: bool = False
 
     def note_ran(self, pass_name: str) -> None:
         if pass_name not in self.ran:

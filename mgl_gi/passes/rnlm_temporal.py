@@ -113,12 +113,13 @@ class RnlmTemporal(RenderPass):
     def history_valid(self, fc: FrameContext) -> bool:
         """Whether the buffers hold this camera's previous frame (else the history restarts).
 
-        A static scene accumulates whatever frames come; a moving one needs frame - 1.
+        A static scene accumulates whatever frames come; a moving one needs frame - 1, or a
+        repeat of the last frame with nothing moved (`fc.repeat`: a warm-up of frame 0).
         """
         h = self.history(fc)
         if h.last_frame is None:
             return False
-        return (not fc.features.has_motion) or h.follows(fc.frame)
+        return (not fc.features.has_motion) or h.follows(fc.frame) or fc.repeat
 
     def restarts(self, fc: FrameContext) -> bool:
         """Whether this frame starts the history afresh: no valid history, or reuse is off."""
