@@ -461,6 +461,7 @@ class Renderer:
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
         self._last_frame: int | None = None
+        self._last_sample_pass = 0
         self._last_camera: m.CameraState | None = None
 
     @property
@@ -508,7 +509,9 @@ class Renderer:
             frame = 0 if self._last_frame is None else self._last_frame + 1
         frame = check("frame", frame)
         follows = self._last_frame is not None and frame == self._last_frame + 1
-        repeats = self._last_frame is not None and frame == self._last_frame   # the same view again: no motion
+        # a warm-up repeat (the same frame, other random numbers) shows the same view: no motion;
+        # the same frame with the same samples again keeps its own motion along the path
+        repeats = self._last_frame is not None and frame == self._last_frame and sample_pass != self._last_sample_pass
         if camera is not None:
             if not isinstance(camera, m.CameraState):
                 raise MglGiError(f"camera: expected an mgl_gi.Camera (or scene.camera.at(frame)), "
@@ -521,7 +524,7 @@ class Renderer:
             previous = self._last_camera if follows else (current if repeats else self.scene.camera.at(frame - 1))
         self.stats.append(self.pipeline.render_frame(frame, camera=current, previous_camera=previous,
                                                      progress=self.on_sample, sample_pass=sample_pass))
-        self._last_frame, self._last_camera = frame, current
+        self._last_frame, self._last_camera, self._last_sample_pass = frame, current, sample_pass
         out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
         for name in aovs:
             if name in self.pipeline.buffers:

@@ -178,3 +178,22 @@ def test_a_range_of_a_still_scene_equals_the_same_frames_of_a_full_run(tmp_path)
     assert main(["render", CORNELL, *size, "--frames", "2:3", "--warmup", "3", "--out",
                  str(tmp_path / "short_{frame}.npy"), "-q"]) == 0
     assert not np.array_equal(np.load(tmp_path / "short_2.npy"), np.load(tmp_path / "full_2.npy"))
+
+
+def test_a_repeat_has_no_motion_and_the_same_frame_again_keeps_its_own(gl_ctx):
+    """paper_room's camera moves between frames 0 and 1. Frame 1 rendered again with the same
+    samples keeps its motion along the path (the motion AOV equal to the first time's); frame 1
+    repeated with other random numbers (a warm-up repeat) shows the same view as the render
+    before it: no motion (the previous camera is the current one; what is left is float32 rounding
+    of a point projected back through the same camera, ~1e-6 px: bound 1e-4 px, against the
+    path's motion of over 0.1 px)."""
+    scene = mgl_gi.load_scene(builtin_scene("paper_room")).with_render(width=32, height=18)
+    r = mgl_gi.Renderer(scene, ctx=gl_ctx)
+    r.render(0, aovs=())
+    first = r.render(1, aovs=("motion",))["motion"]
+    again = r.render(1, aovs=("motion",))["motion"]
+    repeat = r.render(1, aovs=("motion",), sample_pass=1)["motion"]
+    r.release()
+    assert np.abs(first).max() > 0.1                     # the camera moved between frames 0 and 1
+    np.testing.assert_array_equal(again, first)
+    assert np.abs(repeat).max() < 1e-4
