@@ -23,18 +23,23 @@ def _repo_root(monkeypatch, request):
     monkeypatch.chdir(request.config.rootpath)
 
 
-def test_a_range_equals_the_same_frames_of_a_full_run(tmp_path):
-    """--frames 3:5 writes f_0003 and f_0004 only; with the automatic warm-up (frames 0-2 here:
-    fewer than the 32 the history reaches) they equal frames 3 and 4 of --frames 5 bit for bit;
-    starting cold (--warmup 0) frame 3 is another image (a history of one frame)."""
-    assert main(["render", MOTION, *SIZE, "--frames", "5", "--out", str(tmp_path / "full_{frame:04d}.npy"), "-q"]) == 0
-    assert main(["render", MOTION, *SIZE, "--frames", "3:5", "--out", str(tmp_path / "part.npy"), "-q"]) == 0
-    assert sorted(p.name for p in tmp_path.glob("part*")) == ["part_0003.npy", "part_0004.npy"]
-    for f in (3, 4):
+@pytest.mark.parametrize("scene, first, stop, other", [(MOTION, 3, 5, "0"), (str(builtin_scene("cornell")), 2, 4, "3")],
+                         ids=["moving", "still"])
+def test_a_range_equals_the_same_frames_of_a_full_run(tmp_path, scene, first, stop, other):
+    """--frames FIRST:STOP writes those frames only, and with the automatic warm-up they equal
+    the same frames of --frames STOP bit for bit. moving (objects move): the warm-up is frames
+    0..FIRST-1 (fewer than the 32 the history reaches); --warmup 0 (cold) is another image.
+    still (Cornell box, nothing moves): both runs start with the 16 repeats of frame 0
+    (tests/test_still_warmup.py); --warmup 3 (1 repeat and frames 0-1) is another image."""
+    assert main(["render", scene, *SIZE, "--frames", str(stop), "--out", str(tmp_path / "full_{frame:04d}.npy"),
+                 "-q"]) == 0
+    assert main(["render", scene, *SIZE, "--frames", f"{first}:{stop}", "--out", str(tmp_path / "part.npy"), "-q"]) == 0
+    assert sorted(p.name for p in tmp_path.glob("part*")) == [f"part_{f:04d}.npy" for f in range(first, stop)]
+    for f in range(first, stop):
         np.testing.assert_array_equal(np.load(tmp_path / f"part_{f:04d}.npy"), np.load(tmp_path / f"full_{f:04d}.npy"))
-    assert main(["render", MOTION, *SIZE, "--frames", "3:4", "--warmup", "0", "--out",
-                 str(tmp_path / "cold_{frame}.npy"), "-q"]) == 0
-    assert not np.array_equal(np.load(tmp_path / "cold_3.npy"), np.load(tmp_path / "full_0003.npy"))
+    assert main(["render", scene, *SIZE, "--frames", f"{first}:{first + 1}", "--warmup", other, "--out",
+                 str(tmp_path / "other_{frame}.npy"), "-q"]) == 0
+    assert not np.array_equal(np.load(tmp_path / f"other_{first}.npy"), np.load(tmp_path / f"full_{first:04d}.npy"))
 
 
 def test_stats_mark_the_warmup_frames(tmp_path):

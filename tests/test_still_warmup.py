@@ -167,19 +167,6 @@ def test_warmup_0_stays_cold_and_auto_warms_up(tmp_path, gl_ctx):
         [(0, k, True) for k in range(1, 17)] + [(0, 0, False)]
 
 
-def test_a_range_of_a_still_scene_equals_the_same_frames_of_a_full_run(tmp_path):
-    """Both start with the 16 repeats of frame 0: --frames 2:4 equals frames 2 and 3 of --frames 4
-    bit for bit, and --warmup 3 (1 repeat, frames 0-1) is another image."""
-    size = ["--width", "16", "--height", "16"]
-    assert main(["render", CORNELL, *size, "--frames", "4", "--out", str(tmp_path / "full_{frame}.npy"), "-q"]) == 0
-    assert main(["render", CORNELL, *size, "--frames", "2:4", "--out", str(tmp_path / "part_{frame}.npy"), "-q"]) == 0
-    for f in (2, 3):
-        np.testing.assert_array_equal(np.load(tmp_path / f"part_{f}.npy"), np.load(tmp_path / f"full_{f}.npy"))
-    assert main(["render", CORNELL, *size, "--frames", "2:3", "--warmup", "3", "--out",
-                 str(tmp_path / "short_{frame}.npy"), "-q"]) == 0
-    assert not np.array_equal(np.load(tmp_path / "short_2.npy"), np.load(tmp_path / "full_2.npy"))
-
-
 def test_a_repeat_has_no_motion_and_the_same_frame_again_keeps_its_own(gl_ctx):
     """paper_room's camera moves between frames 0 and 1. Frame 1 rendered again with the same
     samples keeps its motion along the path (the motion AOV equal to the first time's); frame 1
