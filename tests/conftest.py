@@ -13,6 +13,24 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
 
 
+def missing(reason: str):
+    """What a test needs is not on this machine (a GL backend, a tool, a [test] dependency): a
+    skip that says why, and in CI (CI=true: .ci/run installs the tools and the [test] extras, so
+    nothing may be missing there) a failure, so that no skip hides a feature CI could run."""
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason} (CI=true: .ci/run and the [test] extras provide it)")
+    pytest.skip(reason)
+
+
+def require(module: str, reason: str):
+    """`module` imported, or `missing(reason)`."""
+    import importlib
+    try:
+        return importlib.import_module(module)
+    except ImportError as e:
+        missing(f"{reason}: {e}")
+
+
 @pytest.fixture(scope="session")
 def gl_ctx(request):
     """A standalone OpenGL 4.3+ context. In CI (CI=true) a missing context is a failure, not a skip.
@@ -26,9 +44,7 @@ def gl_ctx(request):
     try:
         ctx = create_context(backend=backend)
     except GLContextError as e:
-        if os.environ.get("CI"):
-            raise
-        pytest.skip(f"no OpenGL 4.3 context{f' from {backend}' if backend else ''} on this machine: {e}")
+        missing(f"no OpenGL 4.3 context{f' from {backend}' if backend else ''} on this machine: {e}")
     yield ctx
     release_context(ctx)
 

@@ -17,7 +17,7 @@ from mgl_gi.errors import GLContextError, MglGiError
 from mgl_gi.gl import context as glc
 from mgl_gi.gl.context import create_context, make_current, release_context
 
-from conftest import ROOT, SCENES
+from conftest import ROOT, SCENES, missing, require
 from gl_backends import BACKENDS
 
 
@@ -25,9 +25,7 @@ def _context(backend):
     try:
         return create_context(backend=backend)
     except GLContextError as e:
-        if os.environ.get("CI"):
-            raise
-        pytest.skip(f"no {backend} context on this machine: {e}")
+        missing(f"no {backend} context on this machine: {e}")
 
 
 @pytest.fixture(scope="module")
@@ -248,7 +246,7 @@ def test_osmesa_contexts_in_dask_workers(tmp_path):
     """The sweep's set-up (a LocalCluster of worker processes) on OSMesa, chosen through
     MGL_GI_BACKEND, which the workers inherit: each job renders with two contexts alive and
     releases them; the images equal the same frames rendered in the parent process."""
-    pytest.importorskip("distributed", reason="optional dependency dask[distributed] is not installed")
+    require("distributed", "dask[distributed] is not installed")
     script = tmp_path / "dask_osmesa.py"
     script.write_text(DASK_JOB)
     env = {**os.environ, "MGL_GI_BACKEND": "osmesa", "PYTHONPATH": str(ROOT)}

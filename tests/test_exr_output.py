@@ -16,6 +16,7 @@ import mgl_gi
 from mgl_gi import io
 from mgl_gi.cli import main
 from mgl_gi.resources import builtin_scene
+from conftest import missing
 
 CORNELL = str(builtin_scene("cornell"))
 W, H = 40, 24
@@ -126,7 +127,7 @@ def test_oiiotool_reads_channels_and_attributes(tmp_path):
     their types and the header's attributes, and extracts A and a layer."""
     oiiotool = shutil.which("oiiotool")
     if oiiotool is None:
-        pytest.skip("oiiotool is not installed (Debian/Ubuntu: apt-get install openimageio-tools)")
+        missing("oiiotool is not installed (Debian/Ubuntu: apt-get install openimageio-tools)")
     path = _render(tmp_path, "--half")
     info = subprocess.run([oiiotool, "--info", "-v", str(path)], capture_output=True, text=True, timeout=60)
     assert info.returncode == 0, info.stderr

@@ -3,7 +3,6 @@ the denoiser's history warmed up by the frames before START (--warmup), and the 
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -3,9 +3,8 @@
 import os
 
 import numpy as np
+import OpenEXR
 import pytest
-
-OpenEXR = pytest.importorskip("OpenEXR")
 
 from mgl_gi import io as gio
 from mgl_gi.io import (
@@ -356,5 +355,5 @@ def test_to_display_u8_unknown_tonemap():
 def test_module_exports():
     assert LAYER_CHANNELS["normal"] == "XYZ" and LAYER_CHANNELS["depth"] == "Z"
     assert issubclass(gio.OutputError, Exception)
-    errors = pytest.importorskip("mgl_gi.errors")
-    assert issubclass(gio.OutputError, errors.MglGiError)  # the CLI's one-line errors
+    from mgl_gi.errors import MglGiError
+    assert issubclass(gio.OutputError, MglGiError)  # the CLI's one-line errors

@@ -20,6 +20,7 @@ from mgl_gi.scene.bvh import intersect_watertight
 from mgl_gi.scene.gpu import camera_basis, pack_scene
 from mgl_gi.scene.mesh import mesh_geometry
 
+from conftest import missing
 from scenes import mesh_object, mesh_scene_toml
 
 
@@ -189,7 +190,7 @@ def _pyrender_depth(tmp_path, tri, state, w, h):
     if res.returncode != 0:
         last = (res.stderr.strip().splitlines() or ["?"])[-1]
         if "No module named" in last:
-            pytest.skip(f"pyrender is not installed: {last}")
+            missing(f"pyrender is not installed: {last}")
         raise AssertionError(f"pyrender failed: {last}")
     return np.load(tmp_path / "out.npy")
 

@@ -1,6 +1,7 @@
 """Tests for mgl_gi.metrics on small analytic cases with closed-form answers."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -137,8 +138,8 @@ def test_smape_closed_form(yv):
 
 # --------------------------------------------------------------- FLIP ------
 
-needs_flip = pytest.mark.skipif(
-    not M.FLIP_AVAILABLE, reason=f"flip_evaluator not installed: {M.FLIP_UNAVAILABLE_REASON}")
+needs_flip = pytest.mark.skipif(       # not in CI (CI=true installs the [test] extras: there it fails)
+    not M.FLIP_AVAILABLE and not os.environ.get("CI"), reason=f"flip_evaluator not installed: {M.FLIP_UNAVAILABLE_REASON}")
 
 
 @needs_flip

@@ -13,7 +13,9 @@ import pytest
 
 import mgl_gi
 
-mitsuba = pytest.importorskip("mitsuba", reason="Mitsuba 3 is not installed (pip install mitsuba)")
+from conftest import require
+
+mitsuba = require("mitsuba", "Mitsuba 3 is not installed (pip install mitsuba)")
 
 from mgl_gi.reference import render_mitsuba  # noqa: E402
 

@@ -1,6 +1,7 @@
 """denoise="oidn": Intel Open Image Denoise on `radiance` with albedo and normal guides (optional pyoidn)."""
 from __future__ import annotations
 
+import os
 import sys
 
 import numpy as np
@@ -10,7 +11,9 @@ from mgl_gi.errors import MglGiError
 from mgl_gi.passes.oidn import guides, oidn_available
 
 OK, WHY = oidn_available()
-needs_oidn = pytest.mark.skipif(not OK, reason=f"optional dependency missing: {WHY}")
+# A skip where pyoidn is missing, but not in CI (CI=true installs the [test] extras): there the
+# tests run and fail.
+needs_oidn = pytest.mark.skipif(not OK and not os.environ.get("CI"), reason=f"optional dependency missing: {WHY}")
 
 
 def test_missing_pyoidn_is_one_clear_line(monkeypatch):

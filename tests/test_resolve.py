@@ -1,7 +1,6 @@
 """The antialiasing after compose (resolve): GL against its oracle, and what it must do."""
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require
 
 ROOT = Path(__file__).resolve().parent.parent
 SWEEP = ROOT / "tools" / "sweep.py"
@@ -25,8 +26,8 @@ def _sweep_module():
 
 
 def test_smoke_sweep_runs_through_dask(tmp_path):
-    pytest.importorskip("distributed", reason="optional dependency dask[distributed] is not installed")
-    pytest.importorskip("matplotlib", reason="optional dependency matplotlib is not installed")
+    require("distributed", "dask[distributed] is not installed")
+    require("matplotlib", "matplotlib is not installed")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = tmp_path / "sweep"
     proc = subprocess.run([sys.executable, str(SWEEP), "--smoke", "--out", str(out), "--cache", str(tmp_path / "cache")],

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import require
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -33,7 +34,7 @@ def test_bench_precision_runs(tmp_path):
 
 
 def test_bench_bounces_runs(tmp_path):
-    pytest.importorskip("matplotlib", reason="optional dependency matplotlib is not installed")
+    require("matplotlib", "matplotlib is not installed")
     res = _run("bench_bounces.py", "--size", "16x9", "--bounces", "1", "3", "--sizes", "16x9,24x12",
                "--frames", "1", "--denoise", "svgf", "rnlm+ao/do", "--entries", tmp_path=tmp_path)
     assert set(res["figure3"]) == {"none", "svgf", "rnlm+ao/do"} and set(res["figure3"]["none"]) == {"1", "3"}
@@ -163,7 +164,7 @@ def test_compare_variance_runs(tmp_path):
     """Both references: Mitsuba (the optional dependency; scalar variant unless DRJIT_LIBLLVM_PATH
     is set) and mgl_gi's own; a row per strategy and spp, mean ratios positive and finite (at 16x9
     the lamp is a sub-pixel sphere whose coverage is most of the image's noise: measured 0.8)."""
-    pytest.importorskip("mitsuba", reason="optional dependency mitsuba is not installed")
+    require("mitsuba", "mitsuba is not installed")
     common = ["--scene", "scenes/cornell_sphere_light.toml", "--frames", "0-1", "--size", "16x9", "--spp", "2", "4",
               "--ref-spp", "64", "--mean-spp", "64", "--cache", str(tmp_path / "cache")]
     res, text = _run_json("compare_variance.py", *common, "--light-selection", "importance", "uniform",
