@@ -222,3 +222,15 @@ def test_probe_pathtrace_kernel_runs():
     for name in ("lean3", "lean_compute", "lean_ssbo"):
         assert float(rows[name][3]) == 1.0, name        # the same image as the constants variant
     assert abs(float(rows["lean_rng3"][3]) - 1.0) < 0.2
+
+
+def test_compare_error_runs_and_agrees_with_itself(tmp_path):
+    """tools/compare_error.py with this checkout as its own baseline: both sides render the same
+    frames with the same code, so their errors against the same references agree exactly (a
+    side that loaded the other's mgl_gi, or rendered another path, would show here only as a
+    crash; a real baseline is what it is for)."""
+    res = _run("compare_error.py", "--baseline", str(ROOT), "--scene", "scenes/cornell.toml", "--size", "16x9",
+               "--frames", "2", "--ref-spp", "4", "--cache", str(tmp_path / "cache"), tmp_path=tmp_path)
+    rows = {r["side"]: r for r in res["rows"]}
+    assert set(rows) == {"this", "baseline"} and rows["this"]["relmse"] > 0
+    assert rows["this"]["relmse"] == rows["baseline"]["relmse"] and rows["this"]["flip"] == rows["baseline"]["flip"]

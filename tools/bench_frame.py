@@ -62,9 +62,11 @@ for line in sys.stdin:
         renderers[key] = r
     st = r.pipeline.render_frame(cmd["frame"])
     pool = r.pipeline.buffers
-    if hasattr(pool, "bytes_per_pixel"):
+    try:                # the allocated textures' bytes (older checkouts' pools count given names)
         bpp = pool.bytes_per_pixel()[0]
-    else:               # a checkout from before the pool counted its bytes: its textures' sizes
+    except TypeError:
+        bpp = pool.bytes_per_pixel(pool.names())[0]
+    except AttributeError:  # a checkout from before the pool counted its bytes: its textures' sizes
         bpp = sum(pool[n].components * {"f1": 1, "f2": 2, "f4": 4, "u4": 4, "i4": 4}[pool[n].dtype] for n in pool.names())
     print(json.dumps({"passes": st.passes, "total_ms": st.total_ms, "wall_ms": st.wall_ms,
                       "bytes_per_pixel": bpp, "buffers": len(r.pipeline.buffers.names())}), flush=True)
