@@ -304,6 +304,9 @@ class Pipeline:
         scene_uniforms = self._upload_scene(frame)
         if camera is None:
             camera, previous_camera = self.scene.camera.at(frame), self.scene.camera.at(frame - 1)
+        repeat = self._is_repeat(frame, camera, sample_pass)
+        if repeat:                    # the same view as the render before: no motion
+            previous_camera = camera
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
         cams.update(jitter_uniforms(frame, self.settings.frame_jitter))
         cams["u_depth_unit"] = self._depth_unit
@@ -314,7 +317,7 @@ class Pipeline:
                             defines={**self.features.defines(), **self.buffers.format_defines()},
                             histories=self.histories, progress=progress, scene_textures=textures,
                             scene_code=self.scene_code, sample_offset=sample_pass * self.settings.spp,
-                            repeat=self._is_repeat(frame, camera, sample_pass))
+                            repeat=repeat)
 
     def still_at_frame_zero(self) -> bool:
         """Whether frame 0 may be repeated as a still (a warm-up with other random numbers):
@@ -327,7 +330,7 @@ class Pipeline:
         """Whether rendering `frame` now repeats the render before it with other random numbers
         and nothing in the scene moved (no object has a velocity; the same camera): then the
         history holds the same view, and a temporal filter may take it as one more frame."""
-        last = getattr(self, "_last_render", None)
+        last = self._last_render
         return (last is not None and last[0] == frame and last[1] != sample_pass and last[2] == camera
                 and not self._objects_move)
 
@@ -461,7 +464,6 @@ class Renderer:
         self.stats: list[FrameStats] = []
         self.on_sample = None            # called after each path-traced sample (progress bars)
         self._last_frame: int | None = None
-        self._last_sample_pass = 0
         self._last_camera: m.CameraState | None = None
 
     @property
@@ -509,9 +511,6 @@ class Renderer:
             frame = 0 if self._last_frame is None else self._last_frame + 1
         frame = check("frame", frame)
         follows = self._last_frame is not None and frame == self._last_frame + 1
-        # a warm-up repeat (the same frame, other random numbers) shows the same view: no motion;
-        # the same frame with the same samples again keeps its own motion along the path
-        repeats = self._last_frame is not None and frame == self._last_frame and sample_pass != self._last_sample_pass
         if camera is not None:
             if not isinstance(camera, m.CameraState):
                 raise MglGiError(f"camera: expected an mgl_gi.Camera (or scene.camera.at(frame)), "
@@ -521,10 +520,11 @@ class Renderer:
             previous = self._last_camera if follows else camera
         else:
             current = self.scene.camera.at(frame)
-            previous = self._last_camera if follows else (current if repeats else self.scene.camera.at(frame - 1))
+            # (a repeat of the frame: Pipeline.frame_context takes the current camera as the previous)
+            previous = self._last_camera if follows else self.scene.camera.at(frame - 1)
         self.stats.append(self.pipeline.render_frame(frame, camera=current, previous_camera=previous,
                                                      progress=self.on_sample, sample_pass=sample_pass))
-        self._last_frame, self._last_camera, self._last_sample_pass = frame, current, sample_pass
+        self._last_frame, self._last_camera = frame, current
         out = {"color": self.pipeline.read("color")[..., :3], "display": self.pipeline.read("display")[..., :3]}
         for name in aovs:
             if name in self.pipeline.buffers:
