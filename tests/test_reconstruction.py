@@ -18,7 +18,6 @@ from mgl_gi.scene.features import scene_features
 
 from conftest import SCENES
 from recon_util import make_pipeline, render
-from test_rnlm_temporal import static_version
 
 W, H = 64, 36
 
@@ -65,7 +64,7 @@ def test_pass_selection(gl_ctx, room, cornell, case, build, denoise, params, exp
 
 
 def test_static_scene_accumulates_without_search(room, cornell):
-    moving, still = scene_features(room), scene_features(static_version(room))
+    moving, still = scene_features(room), scene_features(room.with_camera_held())
     rt = RnlmTemporal()
     assert moving.has_motion and not still.has_motion
     assert "STATIC" not in rt.defines(moving, None) and rt.defines(still, None)["STATIC"] == 1
@@ -129,7 +128,7 @@ def run(scene, ctx, frames, inject_at=(), seed=3, params=ON):
 
 @pytest.mark.parametrize("variant", ["moving", "static"])
 def test_poisoned_radiance_never_reaches_the_output_and_history_recovers(gl_ctx, room, variant):
-    scene = room if variant == "moving" else static_version(room)
+    scene = room if variant == "moving" else room.with_camera_held()
     frames = list(range(12))
     clean = run(scene, gl_ctx, frames)
     bad = run(scene, gl_ctx, frames, inject_at={0, 4, 5})      # frame 0: no history to lean on
@@ -151,7 +150,7 @@ def test_poisoned_radiance_never_reaches_the_output_and_history_recovers(gl_ctx,
 
 def test_all_nan_frame_keeps_the_history(gl_ctx, room):
     """A frame whose every sample is NaN: all weights are zero, the history carries on unchanged."""
-    pipe = make_pipeline(static_version(room), gl_ctx, W, H)
+    pipe = make_pipeline(room.with_camera_held(), gl_ctx, W, H)
     for f in range(3):
         render(pipe, f)
     before = pipe.read("history_diffuse")
@@ -166,7 +165,7 @@ def test_all_nan_frame_keeps_the_history(gl_ctx, room):
     np.testing.assert_array_equal(pipe.read("history_length"), length)
     assert np.all(np.isfinite(pipe.read("color")))
     # Without history there is nothing to keep: the output is black, not NaN.
-    pipe = make_pipeline(static_version(room), gl_ctx, W, H)
+    pipe = make_pipeline(room.with_camera_held(), gl_ctx, W, H)
     render(pipe, 0, all_nan)
     hit = pipe.read("position")[..., 3] > 0
     np.testing.assert_array_equal(pipe.read("denoised_diffuse")[..., :3][hit], 0.0)
@@ -218,7 +217,7 @@ def test_static_view_keeps_converging(gl_ctx, room):
     """No filter bias stays: the error keeps falling with frames, and after 32 frames it is
     within 2x of a raw 32 spp frame's (the issue's 256-frame check, small and short). Against a
     box-filtered (jittered) reference: the reconstruction antialiases its silhouettes (resolve)."""
-    scene = static_version(room)
+    scene = room.with_camera_held()
     ref = mgl_gi.Renderer(scene, width=W, height=H, spp=512, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
     raw32 = mgl_gi.Renderer(scene, width=W, height=H, spp=32, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
     pipe = make_pipeline(scene, gl_ctx, W, H)

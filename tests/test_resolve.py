@@ -13,7 +13,6 @@ from mgl_gi.passes.resolve import Resolve
 from conftest import SCENES
 from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
-from test_rnlm_temporal import static_version
 
 W, H = 64, 36
 
@@ -63,7 +62,7 @@ def test_temporal_matches_oracle(gl_ctx, room, variant):
     """Temporal antialiasing of the jittered frames, frame 4 after 0..3. Tolerances: the history is
     half floats (2^-11); Catmull-Rom and YCoCg in float32 against float64: 2e-3 relative on 99.5%
     of the pixels (a texel's depth test can flip at its bound)."""
-    scene = room if variant == "moving" else static_version(room)
+    scene = room if variant == "moving" else room.with_camera_held()
     pipe = jittered_pipeline(scene, gl_ctx)
     for f in range(4):
         render(pipe, f)
@@ -81,7 +80,7 @@ def test_temporal_static_view_converges_to_the_box_filtered_image(gl_ctx, room):
     """A still view with the frame jitter: the resolved image keeps approaching a jittered (box
     filtered) reference (measured at 64x36: 0.57x from 4 to 32 frames; on 160x90 it goes on to
     256 frames and ends below the geometric antialiasing, README's Results)."""
-    scene = static_version(room)
+    scene = room.with_camera_held()
     ref = mgl_gi.Renderer(scene, width=W, height=H, spp=512, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
     err = {}
     r = mgl_gi.Renderer(scene, width=W, height=H, ctx=gl_ctx, frame_jitter=True)

@@ -5,7 +5,6 @@ real G-buffers and 1 spp radiance; the oracle gets the very buffers the shader r
 """
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -17,12 +16,6 @@ from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
 from conftest import SCENES
 from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot, velocities
-
-
-def static_version(scene):
-    c0 = scene.camera.at(0)
-    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, position=c0.position,
-                                                                 look_at=c0.look_at, keys=()))
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +48,7 @@ FLOAT = ("rnlm_lum", "history_length", "variance")
 @on_both_backends
 @pytest.mark.parametrize("case,variant,before,frame,params", CASES, ids=[c[0] for c in CASES])
 def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, params):
-    scene = room if variant == "moving" else static_version(room)
+    scene = room if variant == "moving" else room.with_camera_held()
     pipe = make_pipeline(scene, gl_ctx, params={"rnlm_temporal": RnlmTemporal.Params(**params)})
     for f in before:
         render(pipe, f)
@@ -86,7 +79,7 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):
     """With the in-frame neighbours off, a static view's history is exactly the mean of its inputs."""
-    scene = static_version(room)
+    scene = room.with_camera_held()
     params = {"rnlm_temporal": RnlmTemporal.Params(lam=1e-12)}
     pipe = make_pipeline(scene, gl_ctx, params=params)
     rng = np.random.default_rng(1)

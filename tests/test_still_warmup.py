@@ -4,7 +4,6 @@ passes 1..16 under auto) before it, so one frame at 1 spp carries the history of
 (Renderer.still_repeats, warmup_plan; the path tracer's sample offset; FrameContext.repeat)."""
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
@@ -22,13 +21,6 @@ MOTION = "tests/scenes/motion.toml"
 @pytest.fixture(autouse=True)
 def _repo_root(monkeypatch, request):
     monkeypatch.chdir(request.config.rootpath)
-
-
-def still(scene):
-    """The scene with its camera held at frame 0's key (paper_room has no moving object)."""
-    c0 = scene.camera.at(0)
-    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, position=c0.position,
-                                                                 look_at=c0.look_at, keys=()))
 
 
 def test_the_still_repeat_rule(gl_ctx):
@@ -94,7 +86,8 @@ def test_the_warmup_brings_a_still_frame_0_closer_to_converged(gl_ctx, denoise, 
     rnlm 0.0665 -> 0.0471 (0.71; 64 repeats: 0.60), svgf 0.163 -> 0.123 (0.75); the reference's
     own noise is ~0.005 (256 vs 4096 spp). The bounds leave room for other machines' rounding,
     and a warm-up that did nothing (ratio 1) fails them."""
-    scene = still(mgl_gi.load_scene(builtin_scene("paper_room"))).with_render(width=64, height=36, spp=1)
+    scene = mgl_gi.load_scene(builtin_scene("paper_room")).with_camera_held().with_render(width=64, height=36,
+                                                                                          spp=1)
     ref_r = mgl_gi.Renderer(scene.with_render(spp=256), ctx=gl_ctx, denoise="none", jitter=False)
     ref = ref_r.render(0, aovs=())["color"]
     ref_r.release()

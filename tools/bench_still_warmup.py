@@ -11,7 +11,6 @@ cold and warmed interleaved in one process (this machine is shared: ratios, not 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import sys
 import time
@@ -23,13 +22,6 @@ import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import create_context, release_context  # noqa: E402
 from mgl_gi.metrics import flip, relmse  # noqa: E402
 from mgl_gi.options import resolve_scene  # noqa: E402
-
-
-def still(scene):
-    """The scene with its camera held at frame 0's key (paper_room has no moving object)."""
-    c0 = scene.camera.at(0)
-    return dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, position=c0.position,
-                                                                 look_at=c0.look_at, keys=()))
 
 
 def render_frame0(scene, ctx, denoise: str, warmup):
@@ -53,7 +45,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     w, h = (int(x) for x in args.size.split("x"))
-    scene = still(mgl_gi.load_scene(resolve_scene(args.scene, "paper_room"))).with_render(width=w, height=h)
+    scene = mgl_gi.load_scene(resolve_scene(args.scene, "paper_room")).with_camera_held()   # objects keep moving
+    scene = scene.with_render(width=w, height=h)
     ctx = create_context()
     ref_r = mgl_gi.Renderer(scene.with_render(spp=args.ref_spp), ctx=ctx, denoise="none", jitter=False)
     ref = ref_r.render(0, aovs=())["color"]

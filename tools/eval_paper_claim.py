@@ -18,7 +18,6 @@ References are cached as .npy under --cache (gitignored). Usage:
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import hashlib
 import json
 import sys
@@ -111,9 +110,7 @@ def claim_path(scene, args, ctx, variants) -> dict:
 
 
 def claim_static(scene, args, ctx, variant="rnlm") -> dict:
-    cam0 = scene.camera.at(0)
-    static = dataclasses.replace(scene, camera=dataclasses.replace(
-        scene.camera, position=cam0.position, look_at=cam0.look_at, keys=()))
+    static = scene.with_camera_held(0)
     n = args.static_frames
     ref = reference(static, 0, args.width, args.height, args.ref_spp, args.cache, ctx, "static")
     r = mgl_gi.Renderer(static, width=args.width, height=args.height, spp=1, denoise="rnlm", ctx=ctx,

@@ -221,3 +221,10 @@ class Scene:
         """A copy with some render settings replaced (command-line flags override the file)."""
         from dataclasses import replace
         return replace(self, render=replace(self.render, **{k: v for k, v in changes.items() if v is not None}))
+
+    def with_camera_held(self, frame: int = 0) -> "Scene":
+        """A copy whose camera stays where its path is at `frame` (no camera keys); moving
+        objects keep moving."""
+        from dataclasses import replace
+        c = self.camera.at(frame)
+        return replace(self, camera=replace(self.camera, position=c.position, look_at=c.look_at, keys=()))
