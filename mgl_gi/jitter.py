@@ -30,7 +30,7 @@ def radical_inverse(index: int, base: int) -> float:
 def frame_jitter(frame: int) -> tuple[float, float]:
     """The subpixel offset of `frame` in pixels, each coordinate in [-0.5, 0.5) (x right,
     y down): Halton(2, 3) at index (frame mod PERIOD) + 1, minus the pixel centre. Any
-    integer frame, negative ones (a warm-up before frame 0) included."""
+    integer frame >= 0."""
     i = frame % PERIOD + 1
     return radical_inverse(i, 2) - 0.5, radical_inverse(i, 3) - 0.5
 

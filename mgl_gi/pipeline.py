@@ -308,7 +308,8 @@ class Pipeline:
         if repeat:                    # the same view as the render before: no motion
             previous_camera = camera
         cams = camera_uniforms(camera, previous_camera if previous_camera is not None else camera)
-        cams.update(jitter_uniforms(frame, self.settings.frame_jitter))
+        # a repeat's previous render was this frame, with this frame's jitter
+        cams.update(jitter_uniforms(frame, self.settings.frame_jitter, previous_frame=frame if repeat else None))
         cams["u_depth_unit"] = self._depth_unit
         self._view_state["camera"] = cams
         textures = {"u_mesh_textures": self._texture_array} if getattr(self, "_texture_array", None) else {}
@@ -377,7 +378,7 @@ class Pipeline:
         if not self.features.has_motion:
             self.free_camera = True
             self.features = replace(self.features, has_motion=True)
-            graph = FrameGraph(self.passes, self.features, self.settings)
+            graph = FrameGraph(self.passes, self.features, self.settings, self._kept())
             if graph.specs != self.graph.specs or graph.histories() != self.graph.histories():
                 raise MglGiError("a camera from code needs the moving-camera frame graph, which declares other "
                                  "buffers than this scene's still one: make the Pipeline with free_camera=True")

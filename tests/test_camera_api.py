@@ -66,6 +66,22 @@ def test_from_matrix_is_the_opengl_pose():
 
 
 @pytest.mark.parametrize("denoise", ["rnlm", "svgf"])
+def test_a_lean_renderer_takes_a_camera_from_code(gl_ctx, denoise):
+    """Renderer(aovs=()) keeps only the beauty (its optional outputs dropped from the frame
+    graph); a camera given from code switches it to the moving-camera graph, which must be
+    built with the same kept buffers, and renders the same colour as a full renderer does."""
+    base = _cornell()
+    still = replace(base, camera=replace(base.camera, position=PATH[0][0], look_at=PATH[0][1]))
+    lean = mgl_gi.Renderer(still, ctx=gl_ctx, denoise=denoise, aovs=())
+    full = mgl_gi.Renderer(still, ctx=gl_ctx, denoise=denoise)
+    for f, (pos, at) in enumerate(PATH[:2]):
+        cam = mgl_gi.Camera(pos, at, fov_y=base.camera.fov_y)
+        assert np.array_equal(lean.render(f, camera=cam, aovs=())["color"], full.render(f, camera=cam)["color"]), f
+    lean.release()
+    full.release()
+
+
+@pytest.mark.parametrize("denoise", ["rnlm", "svgf"])
 def test_a_camera_in_code_renders_as_the_same_camera_path_in_a_file(gl_ctx, denoise):
     """Four frames along a camera path given as [[camera.keys]] (one key per frame) and the same
     cameras given from code to a renderer of the scene without keys (a still camera in the file):

@@ -35,10 +35,11 @@ class RemodulatingCompose(Compose):
         return True
 
 
-def _run_compose(renderer, pass_=None):
-    """Runs compose alone again on what is now in the renderer's buffers; returns color, display."""
+def _run_compose(renderer, pass_=None, frame: int = 0):
+    """Runs compose alone again on what is now in the renderer's buffers (of `frame`); returns
+    color, display."""
     pl = renderer.pipeline
-    (pass_ or next(p for p in pl.passes if p.name == "compose")).run(pl.frame_context(0))
+    (pass_ or next(p for p in pl.passes if p.name == "compose")).run(pl.frame_context(frame))
     return pl.read("color")[..., :3], pl.read("display")[..., :3]
 
 
@@ -114,17 +115,21 @@ def test_srgb_and_tonemaps_known_values():
     assert tonemap(np.array([7.3]), "aces")[0] == 1.0                  # ACES reaches 1 at x ~ 7.24
 
 
-def test_remodulation_reproduces_radiance_gl(gl_ctx):
+@pytest.mark.parametrize("frame_jitter", [False, True], ids=["centre", "frame-jitter"])
+def test_remodulation_reproduces_radiance_gl(gl_ctx, frame_jitter):
     """Behind a denoiser, compose rebuilds the colour as emission + kd diffuse + ks specular
     (eq. 7, 8). With nothing filtered in between, that is the path tracer's radiance again:
     per pixel within 1e-5 relative + 1e-6 (float32: the demodulation divides by kd, ks and
     compose multiplies by its own float32 kd, ks, recomputed from the G-buffer), plus the
     emission's rounding to half (stored rgba16f, where radiance holds it in float32: up to
     2^-11 of it: the path tracer rounds to nearest). And the GL and the oracle's
-    remodulation agree on the same buffers to 1e-5."""
+    remodulation agree on the same buffers to 1e-5. With the frame jitter (frame 1: a
+    non-zero offset) compose's view direction goes through the same film point as the path
+    tracer's primary ray (the pixel centre's put kd, ks 1e-3 off at glancing pixels)."""
     s = _shapes()
-    r, gl = render_gl(gl_ctx, s, W, H, bounces=4)
-    color, _ = _run_compose(r, RemodulatingCompose())
+    frame = 1 if frame_jitter else 0
+    r, gl = render_gl(gl_ctx, s, W, H, bounces=4, frame_jitter=frame_jitter, frame=frame)
+    color, _ = _run_compose(r, RemodulatingCompose(), frame)
     rad = np.maximum(gl["radiance"][..., :3], 0.0)
     half_rounding = 2.0 ** -11 * np.abs(gl["emission"][..., :3])
     assert np.all(np.abs(color - rad) <= 1e-5 * np.abs(rad) + 1e-6 + half_rounding), np.abs(color - rad).max()

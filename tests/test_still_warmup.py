@@ -177,3 +177,17 @@ def test_a_repeat_has_no_motion_and_the_same_frame_again_keeps_its_own(gl_ctx):
     assert np.abs(first).max() > 0.1                     # the camera moved between frames 0 and 1
     np.testing.assert_array_equal(again, first)
     assert np.abs(repeat).max() < 1e-4
+
+
+def test_a_repeat_rebuilds_the_previous_rays_with_its_own_jitter(gl_ctx):
+    """With the frame jitter, a repeat of frame 0 follows a render of frame 0: the previous
+    jitter (u_prev_jitter, with which the temporal filters rebuild last frame's rays) is frame
+    0's own, not frame -1's; a following frame keeps the previous frame's."""
+    scene = mgl_gi.load_scene(builtin_scene("paper_room")).with_render(width=8, height=8)
+    r = mgl_gi.Renderer(scene, ctx=gl_ctx, frame_jitter=True)
+    r.render(0, aovs=())
+    cam0, cam1 = scene.camera.at(0), scene.camera.at(1)
+    repeat = r.pipeline.frame_context(0, cam0, cam0, sample_pass=1).camera_uniforms
+    follow = r.pipeline.frame_context(1, cam1, cam0).camera_uniforms
+    r.release()
+    assert repeat["u_prev_jitter"] == repeat["u_jitter"] and follow["u_prev_jitter"] == repeat["u_jitter"]

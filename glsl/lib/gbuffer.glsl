@@ -101,8 +101,8 @@ Surface gbuffer_surface(ivec2 pixel) {
 }
 
 // The direction from the surface seen at a pixel towards the camera (the primary ray's
-// reverse: no depth needed).
-vec3 gbuffer_view_direction(ivec2 pixel) { return -camera_ray(vec2(pixel) + 0.5); }
+// reverse, through the film point the prepass traced: no depth needed).
+vec3 gbuffer_view_direction(ivec2 pixel) { return -camera_ray(film_point(pixel)); }
 
 // Pixels, current minus previous position of the surface seen.
 vec2 gbuffer_motion(ivec2 pixel) { return texelFetch(u_motion, pixel, 0).xy; }
