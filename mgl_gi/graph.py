@@ -280,6 +280,16 @@ class FrameGraph:
         return sum(s.readback_bytes_per_pixel for s in self.specs.values())
 
 
+def continues(last_frame: int | None, fc) -> bool:
+    """Whether what was written at frame `last_frame` may serve frame `fc.frame` (a
+    FrameContext) as its previous frame: the frame just before; in a scene with no motion any
+    earlier frame; or a repeat of the last render with nothing moved (`fc.repeat`: the warm-up
+    of frame 0). The one rule of every temporal pass (rnlm, svgf, TAA, SSDO's last colour)."""
+    if last_frame is None:
+        return False
+    return last_frame == fc.frame - 1 or not fc.features.has_motion or fc.repeat
+
+
 class History:
     """The frame-to-frame state of one temporal pass: its history buffers (ping-pong pairs in
     the pool), the frame it last ran and for how many frames in a row its history has grown.
@@ -298,6 +308,10 @@ class History:
     def follows(self, frame: int) -> bool:
         """Whether the previous halves hold the frame just before `frame`."""
         return self.last_frame is not None and self.last_frame == frame - 1
+
+    def continues(self, fc) -> bool:
+        """Whether this frame (a FrameContext) may build on the previous halves: `continues`."""
+        return continues(self.last_frame, fc)
 
     def begin(self, frame: int) -> None:
         if self.last_frame is not None:

@@ -71,12 +71,11 @@ class Resolve(RenderPass):
         uniforms = {"u_exposure": float(fc.settings.exposure)}
         if self.temporal(fc.settings):
             h = self.history(fc)
-            # A moving view needs the frame just before; a still one accumulates any frames.
-            if h.last_frame is None or (fc.features.has_motion and not h.follows(fc.frame)):
-                h.begin(fc.frame)
+            # A moving view needs the frame just before (or a repeat); a still one accumulates any frames.
+            has_history = h.continues(fc)
+            h.begin(fc.frame)
+            if not has_history:
                 h.restart()
-            else:
-                h.begin(fc.frame)
             self.scene_call(fc).read(*TEMPORAL_INPUTS).read_previous(TAA_HISTORY.name) \
                 .write(TAA_HISTORY.name, COLOR.name, DISPLAY.name) \
                 .uniforms(u_frames=float(h.age), **uniforms, **self.params.uniforms()).dispatch()

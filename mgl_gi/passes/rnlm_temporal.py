@@ -116,10 +116,7 @@ class RnlmTemporal(RenderPass):
         A static scene accumulates whatever frames come; a moving one needs frame - 1, or a
         repeat of the last frame with nothing moved (`fc.repeat`: a warm-up of frame 0).
         """
-        h = self.history(fc)
-        if h.last_frame is None:
-            return False
-        return (not fc.features.has_motion) or h.follows(fc.frame) or fc.repeat
+        return self.history(fc).continues(fc)
 
     def restarts(self, fc: FrameContext) -> bool:
         """Whether this frame starts the history afresh: no valid history, or reuse is off."""

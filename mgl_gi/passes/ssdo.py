@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..buffers import BufferSpec
-from ..graph import Reflection
+from ..graph import Reflection, continues
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, integer, param, positive
 
@@ -55,9 +55,9 @@ class Ssdo(RenderPass):
                 .read("do_raw").write(DO))           # the 3x3 filter: a second dispatch
 
     def has_previous_color(self, fc: FrameContext) -> bool:
-        """Whether `color` holds the previous frame (a still scene: any earlier frame)."""
-        last = fc.buffers.written_frame("color")
-        return last == fc.frame - 1 or (not fc.features.has_motion and last is not None)
+        """Whether `color` holds the previous frame (graph.continues: a still scene, any earlier
+        frame; a repeat, the same frame)."""
+        return continues(fc.buffers.written_frame("color"), fc)
 
     def run(self, fc: FrameContext) -> None:
         self.scene_call(fc).read(*INPUTS).read_previous("color").write("do_raw").uniforms(

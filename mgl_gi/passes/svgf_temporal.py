@@ -61,7 +61,7 @@ class SvgfTemporal(RenderPass):
         # unless it repeats the last frame with nothing moved (fc.repeat: the warm-up of frame 0
         # of a camera path); a scene with no motion at all takes any frame as the next (as rnlm's
         # static variant does: a still frame's warm-up renders frame 0 again, Renderer.warmup_plan).
-        has_history = h.follows(fc.frame) or ((not fc.features.has_motion or fc.repeat) and h.last_frame is not None)
+        has_history = h.continues(fc)
         h.begin(fc.frame)                  # last frame's outputs become the previous halves
         if not has_history:
             h.restart()
