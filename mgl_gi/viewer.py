@@ -44,10 +44,12 @@ from .window.views import VIEW_NAMES, VIEWS, View, view_buffer, view_by_name
 HELP = help_text()         # window/keys.py: the key table
 
 
-def _settings(scene, denoise: str | None, exposure: float, tonemap: str, jitter: bool | None = None):
+def _settings(scene, denoise: str | None, exposure: float, tonemap: str, jitter: bool | None = None,
+              frame_jitter: bool | None = None):
     """FrameSettings as `Renderer` makes them (settings.frame_settings: the same rules and checks)."""
     from .settings import frame_settings
-    return frame_settings(scene.render, denoise=denoise, jitter=jitter, exposure=exposure, tonemap=tonemap)
+    return frame_settings(scene.render, denoise=denoise, jitter=jitter, exposure=exposure, tonemap=tonemap,
+                          frame_jitter=frame_jitter)
 
 
 class Viewer:
@@ -56,7 +58,7 @@ class Viewer:
     def __init__(self, scene, denoise: str, exposure: float, tonemap: str, view: str = "beauty",
                  scale: float = 1.0, free_camera: bool = True, visible: bool = True, vsync: bool = False,
                  output_dir: Path = Path("."), camera_file: Path | None = None, quiet: bool = False,
-                 jitter: bool | None = None):
+                 jitter: bool | None = None, frame_jitter: bool | None = None):
         from .gl.dispatch import ShaderCache
         from .scene.gpu import scene_extent
         self.scene = scene
@@ -67,7 +69,8 @@ class Viewer:
         self.extent = scene_extent(scene)
         self.depth_scale = 0.5 * self.extent
         self.jitter_choice = jitter          # None: the rule (settings.default_jitter) as spp changes
-        self.settings = _settings(scene, denoise, exposure, tonemap, jitter)
+        self.frame_jitter_choice = frame_jitter   # None: the rule (settings.default_frame_jitter)
+        self.settings = _settings(scene, denoise, exposure, tonemap, jitter, frame_jitter)
         r = scene.render
         self.glfw, self.window, self.ctx = open_window(max(1, round(r.width * scale)), max(1, round(r.height * scale)),
                                                        "mgl-gi view", visible=visible, vsync=vsync)
@@ -104,7 +107,7 @@ class Viewer:
         from .settings import check_frame_settings, default_frame_jitter, default_jitter
         if "spp" in changes and self.jitter_choice is None:
             changes["jitter"] = default_jitter(changes["spp"])
-        if "spp" in changes or "denoise" in changes:      # the frame jitter follows its rule
+        if ("spp" in changes or "denoise" in changes) and self.frame_jitter_choice is None:   # its rule
             changes["frame_jitter"] = default_frame_jitter(changes.get("spp", self.settings.spp),
                                                            changes.get("denoise", self.settings.denoise))
         new = replace(self.settings, **changes)
@@ -490,7 +493,8 @@ def _run(args) -> int:
         viewer = Viewer(scene, settings.denoise, args.exposure, args.tonemap, view=args.show, scale=scale,
                         free_camera=not scripted,   # scripted: the scene's own path, as the headless renderer
                         visible=not args.hidden, vsync=args.vsync, output_dir=args.output_dir,
-                        camera_file=args.camera_file, quiet=args.quiet, jitter=args.jitter)
+                        camera_file=args.camera_file, quiet=args.quiet, jitter=args.jitter,
+                        frame_jitter=args.frame_jitter)
         if scripted:
             return viewer.run_scripted(args.frames, args.screenshot, args.stats_json)
         return viewer.run_interactive()

@@ -380,3 +380,29 @@ def test_the_key_table_is_the_one_definition_of_the_keys():
         assert f"{b.label:<14} {b.help}" in viewer.HELP
     flat = " ".join(viewer.HELP.split())
     assert all(f"{v.key} {v.name}" in flat for v in VIEWS)
+
+
+def test_the_frame_jitter_option_reaches_the_viewer_and_outlives_its_keys(monkeypatch, path_scene):
+    """`mgl-gi view --frame-jitter` gives the Viewer the explicit choice, and changing spp or
+    the denoiser (the = and N keys) keeps an explicit choice; left out, the rule decides (no
+    window is opened: the Viewer is recorded, and change_settings runs on a stand-in)."""
+    import types
+    from mgl_gi import viewer as viewer_mod
+    seen, real = {}, viewer_mod.Viewer
+
+    class Recorder:
+        def __init__(self, *a, **kw):
+            seen.update(kw)
+            raise SystemExit(0)
+    monkeypatch.setattr(viewer_mod, "Viewer", Recorder)
+    monkeypatch.setattr(viewer_mod, "has_display", lambda: True)
+    with pytest.raises(SystemExit):
+        viewer_mod.main([str(path_scene), "--frame-jitter", "--frames", "1"])
+    assert seen["frame_jitter"] is True
+    for choice, expected in ((True, True), (None, False)):      # the rule: off (settings.FRAME_JITTER_DENOISERS)
+        stub = types.SimpleNamespace(jitter_choice=None, frame_jitter_choice=choice, _say=print,
+                                     _build_pipeline=lambda: None,
+                                     settings=viewer_mod._settings(load_scene(path_scene), "rnlm", 0.0, "clamp",
+                                                                   frame_jitter=choice))
+        real.change_settings(stub, denoise="svgf")
+        assert stub.settings.frame_jitter is expected and stub.settings.denoise == "svgf", choice
