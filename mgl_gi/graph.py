@@ -26,7 +26,7 @@ pass that does not own it. It then gives the pool its specs (`specs`), the histo
 (`histories`) and each buffer's lifetime (`lifetimes`: transient within a frame from its
 first writer to its last reader, or persistent across frames) and bytes per pixel.
 
-At run time a pass binds buffers through `PassCall` (RenderPass.call / scene_call), which
+At run time a pass binds buffers through `PassCall` (RenderPass.call), which
 refuses a buffer the pass did not declare for that use, a written buffer whose texture
 format differs from the shader's layout qualifier, and, at dispatch, any active sampler or
 image uniform of the program left unbound (checked against the program's active uniforms).

@@ -259,9 +259,11 @@ def test_atrous_iteration_matches_oracle(gl_ctx, step):
     prog = p.program(fc)
     b = pipe.buffers
     prog.call().read_as("u_src_diffuse", b["svgf_diffuse_b"]).read_as("u_src_specular", b["svgf_specular_b"]) \
-        .read(b, "svgf_depth_grad", "depth", "normal", "object_id") \
+        .read_as("u_svgf_depth_grad", b["svgf_depth_grad"]).read_as("u_normal", b["normal"]) \
+        .read_as("u_object_id", b["object_id"]) \
         .write_as("img_dst_diffuse", b["diffuse"]).write_as("img_dst_specular", b["specular"]) \
-        .write(b, "svgf_history_diffuse", "svgf_history_specular") \
+        .write_as("img_svgf_history_diffuse", b["svgf_history_diffuse"]) \
+        .write_as("img_svgf_history_specular", b["svgf_history_specular"]) \
         .uniforms(u_step=step, u_sigma_z=1.0, u_sigma_n=128.0, u_sigma_l=4.0).dispatch(W, H)
     rd, rs = atrous_iteration(d0, s0, step, t["svgf_depth_grad"], g["depth"], g["normal"], g["object_id"])
     # 24 weights exp(-x) * (n.n)^128 in float32 (GPU exp/pow: a few ulp, pow's error times

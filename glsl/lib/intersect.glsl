@@ -47,11 +47,6 @@ vec3 facing_shading_normal(Hit h, vec3 n_facing, vec3 wo) {
 }
 #endif
 
-vec3 rotate_y(vec3 v, float angle) {
-    float c = cos(angle), s = sin(angle);
-    return vec3(c * v.x + s * v.z, v.y, -s * v.x + c * v.z);
-}
-
 // The closed-form tests below compute their result on every path and combine the conditions at
 // the end, without early returns: on llvmpipe each return or branch becomes mask bookkeeping
 // around all that follows (measured: 15% of the path tracer's time at 720p, issue 10). The out
@@ -71,7 +66,7 @@ bool hit_sphere(vec3 ro, vec3 rd, vec4 sph, float tmax, out float t, out vec3 n)
 bool hit_box_cs(vec3 ro, vec3 rd, vec3 centre, float cos_a, float sin_a, vec3 half_size, float tmax, out float t,
                 out vec3 n) {
     vec3 o = ro - centre;
-    o = vec3(cos_a * o.x - sin_a * o.z, o.y, sin_a * o.x + cos_a * o.z);      // rotate_y(o, -angle)
+    o = vec3(cos_a * o.x - sin_a * o.z, o.y, sin_a * o.x + cos_a * o.z);      // o rotated by -angle about +Y
     vec3 d = vec3(cos_a * rd.x - sin_a * rd.z, rd.y, sin_a * rd.x + cos_a * rd.z);
     vec3 inv = 1.0 / d;
     vec3 t1 = (-half_size - o) * inv;
@@ -84,7 +79,7 @@ bool hit_box_cs(vec3 ro, vec3 rd, vec3 centre, float cos_a, float sin_a, vec3 ha
     vec3 slabs = inside ? tf : tn;       // the face: the first axis whose slab gives t
     vec3 sg = inside ? sign(d) : -sign(d);
     vec3 nl = t == slabs.x ? vec3(sg.x, 0, 0) : (t == slabs.y ? vec3(0, sg.y, 0) : vec3(0, 0, sg.z));
-    n = vec3(cos_a * nl.x + sin_a * nl.z, nl.y, -sin_a * nl.x + cos_a * nl.z);  // rotate_y(nl, angle)
+    n = vec3(cos_a * nl.x + sin_a * nl.z, nl.y, -sin_a * nl.x + cos_a * nl.z);  // nl rotated by angle about +Y
     return !(t_near > t_far || t_far <= 0.0) && t < tmax;
 }
 

@@ -15,10 +15,11 @@ measured it faster than compute on llvmpipe (its fragment path runs whole tiles
 per thread; the tool prints the ratio per pass), and compute on GPUs, where compute
 is usually the faster and needs no framebuffer. MGL_GI_ENTRY=compute|fragment overrides it.
 
-    stage.call().read(gbuffer, "position", "normal").write(out, "diffuse") \
+    stage.call().read_as("u_normal", normal).write_as("img_diffuse", diffuse) \
          .uniforms(frame=3).dispatch(width, height)
 
-reads bind `sampler2D u_<name>`, writes bind `image2D img_<name>` or the output `<name>`.
+reads bind `sampler2D u_<name>`, writes bind `image2D img_<name>` or the output `<name>`
+(passes go through mgl_gi/graph.py's PassCall, which binds by buffer name).
 A stage's `samplers`, `images`, `attachments` and `image_formats` (its active texture
 uniforms, its fragment outputs as `img_<name>`, and their formats) are what
 mgl_gi/graph.py checks a pass's bindings against.
@@ -81,7 +82,6 @@ def default_entry(ctx) -> str:
     chosen = os.environ.get("MGL_GI_ENTRY")
     if chosen:
         if chosen not in (ENTRY_COMPUTE, ENTRY_FRAGMENT):
-            from ..errors import MglGiError
             raise MglGiError(f"MGL_GI_ENTRY must be '{ENTRY_COMPUTE}' or '{ENTRY_FRAGMENT}', found '{chosen}'")
         return chosen
     return ENTRY_FRAGMENT if is_software_renderer(ctx) else ENTRY_COMPUTE
@@ -149,14 +149,6 @@ class Dispatch:
         if name in self.stage._members:   # uniforms compiled out by #ifdef are skipped
             self.stage.program[name].value = value
 
-    def read(self, buffers, *names) -> "Dispatch":
-        """Binds each named buffer as `sampler2D u_<name>`."""
-        for name in names:
-            if f"u_{name}" not in self.stage._members:
-                continue
-            self.read_as(f"u_{name}", buffers[name])
-        return self
-
     def read_as(self, uniform: str, texture) -> "Dispatch":
         """Binds a texture to an explicitly named sampler (e.g. a history buffer)."""
         if uniform in self.stage._members:
@@ -165,13 +157,6 @@ class Dispatch:
             self._texture_unit += 1
             self.bound.add(uniform)
             self._sampled.append(texture)
-        return self
-
-    def write(self, buffers, *names) -> "Dispatch":
-        """Binds each named buffer as `image2D img_<name>` (read-write image unit), or as the
-        colour attachment of the output `<name>` on the fragment entry."""
-        for name in names:
-            self.write_as(f"img_{name}", buffers[name])
         return self
 
     def write_as(self, uniform: str, texture) -> "Dispatch":

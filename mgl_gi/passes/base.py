@@ -6,7 +6,7 @@ passes/params.py), `needed(features, settings)` for pass selection, `defines(...
 shader variants and `reflect(features, settings)`: the buffers it defines, reads and
 writes (mgl_gi/graph.py), which the pipeline checks as a graph and every dispatch checks
 against the shader's active uniforms. The pipeline alone decides the order and calls `run`.
-A pass binds buffers only through `call` / `scene_call` (GL) or `host_buffers` (CPU).
+A pass binds buffers only through `call` (GL) or `host_buffers` (CPU).
 """
 from __future__ import annotations
 
@@ -156,10 +156,6 @@ class RenderPass:
         for uniform, texture in fc.scene_textures.items():
             call.read_texture(uniform, texture)
         return call.uniforms(**fc.scene_uniforms, **fc.camera_uniforms)
-
-    def scene_call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:
-        """`call` (which binds the scene and the camera for every pass now)."""
-        return self.call(fc, glsl_file, extra)
 
     def host_buffers(self, fc: FrameContext) -> HostBuffers:
         """The pool for a pass that works on the CPU: its declared buffers only."""

@@ -85,7 +85,7 @@ class Pathtrace(RenderPass):
                 extra["SAMPLE_LOOP"] = 1
             if FULL_ESTIMATE.name in writes:
                 extra["WRITE_RADIANCE"] = 1
-            self.scene_call(fc, extra=extra).read(*r.reads).write(*writes).uniforms(
+            self.call(fc, extra=extra).read(*r.reads).write(*writes).uniforms(
                 u_bounces=s.bounces, u_sample=done, u_samples=n, u_sample_offset=fc.sample_offset, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             done += n

@@ -102,7 +102,7 @@ class Prepass(RenderPass):
 
     def run(self, fc: FrameContext) -> None:
         self._rasterize = self.rasterizes(fc)          # before the program is chosen (defines)
-        call = self.scene_call(fc)
+        call = self.call(fc)
         if self._rasterize:
             if self._raster is None or self._raster.ctx is not fc.ctx:
                 self._raster = MeshRasterizer(fc.ctx, fc.defines)

@@ -76,8 +76,8 @@ class Resolve(RenderPass):
             h.begin(fc.frame)
             if not has_history:
                 h.restart()
-            self.scene_call(fc).read(*TEMPORAL_INPUTS).read_previous(TAA_HISTORY.name) \
+            self.call(fc).read(*TEMPORAL_INPUTS).read_previous(TAA_HISTORY.name) \
                 .write(TAA_HISTORY.name, COLOR.name, DISPLAY.name) \
                 .uniforms(u_frames=float(h.age), **uniforms, **self.params.uniforms()).dispatch()
         else:
-            self.scene_call(fc).read(*COVERAGE_INPUTS).write(COLOR.name, DISPLAY.name).uniforms(**uniforms).dispatch()
+            self.call(fc).read(*COVERAGE_INPUTS).write(COLOR.name, DISPLAY.name).uniforms(**uniforms).dispatch()

@@ -130,7 +130,7 @@ class RnlmTemporal(RenderPass):
             h.restart()
         aovs = [b.name for b in AOVS if b.name in fc.buffers]
         extra = {f"WRITE_{n.upper()}": 1 for n in aovs}
-        self.scene_call(fc, extra=extra).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
+        self.call(fc, extra=extra).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
             .write(*HISTORY_BUFFERS, LUMINANCE.name, *aovs) \
             .uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
         # The block means of the new history: this frame's spatial filter and next frame's radiance test.

@@ -60,7 +60,7 @@ class Ssdo(RenderPass):
         return continues(fc.buffers.written_frame("color"), fc)
 
     def run(self, fc: FrameContext) -> None:
-        self.scene_call(fc).read(*INPUTS).read_previous("color").write("do_raw").uniforms(
+        self.call(fc).read(*INPUTS).read_previous("color").write("do_raw").uniforms(
             u_have_prev=int(self.has_previous_color(fc)), **self.params.uniforms()).dispatch()
         self.call(fc, self.more_glsl[0]).read("position", "normal", "material", "do_raw").write("do") \
             .uniforms(**fc.camera_uniforms).dispatch()

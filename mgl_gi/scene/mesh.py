@@ -436,7 +436,7 @@ def placement(obj: m.Mesh) -> tuple[np.ndarray, np.ndarray]:
     """The 3x3 linear part (rotate_y * scale) and translation of a scene mesh at frame 0."""
     a = math.radians(obj.rotate_y)
     c, s = math.cos(a), math.sin(a)
-    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])   # as rotate_y() in intersect.glsl
+    rot = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])   # as hit_box_cs in lib/intersect.glsl rotates
     return rot * obj.scale, np.asarray(obj.translate, np.float64)
 
 
