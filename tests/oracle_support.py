@@ -10,14 +10,10 @@ from pathlib import Path
 
 import numpy as np
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
-
 import mgl_gi
 from mgl_gi.scene import model as m
-from mgl_gi.scene.load import parse_scene
+
+from scenes import from_toml
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -33,8 +29,8 @@ def scene(name: str) -> m.Scene:
 
 
 def scene_from_toml(text: str) -> m.Scene:
-    """A scene written inline in a test."""
-    return parse_scene(tomllib.loads(text), Path("<inline>"))
+    """A scene written inline in a test (tests/scenes.py from_toml)."""
+    return from_toml(text)
 
 
 def with_lights(s: m.Scene, *lights) -> m.Scene:

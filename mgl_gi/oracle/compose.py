@@ -70,6 +70,11 @@ def compose(buffers: dict, scene: m.Scene, frame: int = 0, denoise: str = "none"
         color = np.asarray(buffers["radiance"], np.float64)[..., :3].copy()
     color = np.where(np.all(np.isfinite(color), axis=-1, keepdims=True), color, 0.0)
     color = np.maximum(color, 0.0)
+    return {"color": color, "display": display(color, exposure, tonemap_name)}
+
+
+def display(color: np.ndarray, exposure: float = 0.0, tonemap_name: str = "clamp") -> np.ndarray:
+    """H x W x 3 uint8: sRGB(tonemap(min(color 2^exposure, 1e6))) (lib/tonemap.glsl display_value;
+    resolve writes its display the same way)."""
     exposed = np.minimum(color * 2.0 ** exposure, 1e6)
-    display = np.rint(srgb_encode(tonemap(exposed, tonemap_name)) * 255.0).astype(np.uint8)
-    return {"color": color, "display": display}
+    return np.rint(srgb_encode(tonemap(exposed, tonemap_name)) * 255.0).astype(np.uint8)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..scene import model as m
-from .compose import srgb_encode, tonemap
+from .compose import display  # noqa: F401  (resolve writes its display as compose does)
 from .lib.camera import make_view, pixel_grid, ray_directions
 from .lib.shapes import trace
 from .lib.world import build_world
@@ -149,7 +149,3 @@ def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: b
     return resolved, np.concatenate([resolved, depth[..., None]], -1)
 
 
-def display(color: np.ndarray, exposure: float = 0.0, tonemap_name: str = "clamp") -> np.ndarray:
-    """H x W x 3 uint8: sRGB(tonemap(min(color 2^exposure, 1e6)))."""
-    exposed = np.minimum(color * 2.0 ** exposure, 1e6)
-    return np.rint(srgb_encode(tonemap(exposed, tonemap_name)) * 255.0).astype(np.uint8)
