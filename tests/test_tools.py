@@ -224,12 +224,16 @@ def test_probe_pathtrace_kernel_runs():
     assert abs(float(rows["lean_rng3"][3]) - 1.0) < 0.2
 
 
-def test_compare_error_runs_and_agrees_with_itself(tmp_path):
-    """tools/compare_error.py with this checkout as its own baseline: both sides render the same
-    frames with the same code, so their errors against the same references agree exactly (a
-    side that loaded the other's mgl_gi, or rendered another path, would show here only as a
-    crash; a real baseline is what it is for)."""
-    res = _run("compare_error.py", "--baseline", str(ROOT), "--scene", "scenes/cornell.toml", "--size", "16x9",
+def test_compare_error_renders_each_side_with_its_own_checkout(tmp_path):
+    """tools/compare_error.py against a copy of this checkout (mgl_gi, glsl, scenes) as the
+    baseline: each side's worker must import its own mgl_gi (the worker asserts it: a side run
+    with the other's code fails the tool), and the same code gives the same errors against the
+    same references, exactly."""
+    import shutil
+    base = tmp_path / "base"
+    for part in ("mgl_gi", "glsl", "scenes"):
+        shutil.copytree(ROOT / part, base / part, ignore=shutil.ignore_patterns("__pycache__", "_data"))
+    res = _run("compare_error.py", "--baseline", str(base), "--scene", "scenes/cornell.toml", "--size", "16x9",
                "--frames", "2", "--ref-spp", "4", "--cache", str(tmp_path / "cache"), tmp_path=tmp_path)
     rows = {r["side"]: r for r in res["rows"]}
     assert set(rows) == {"this", "baseline"} and rows["this"]["relmse"] > 0
