@@ -97,9 +97,7 @@ def default_jitter(spp: int) -> bool:
     return spp > 1
 
 
-# The denoisers whose default is the frame jitter (none yet: it is an option until the
-# reconstruction accumulates it measurably better than pixel centres).
-# None by default: measured against box-filtered references (tools/sweep.py, 160x90, 16 frames),
+# The denoisers whose default is the frame jitter. None: measured against box-filtered references (tools/sweep.py, 160x90, 16 frames),
 # rnlm with the frame jitter is worse along a moving camera than without it, whose geometric
 # antialiasing (the resolve pass) wins (paper_room relMSE 0.0162 against 0.0068, moving_object
 # 0.0140 against 0.0081); on a still view it catches up after ~64 frames and converges further
