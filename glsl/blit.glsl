@@ -34,7 +34,9 @@ void main() {
     if (u_mode == 0) {                       // already tone-mapped sRGB (the beauty)
         c = t.rgb;
     } else if (u_mode == 1) {                // linear radiance or colour
-        c = finite(t.rgb) ? srgb_encode(tonemap(max(t.rgb, vec3(0.0)) * u_gain, u_tonemap)) : vec3(1.0, 0.0, 1.0);
+        // lib/tonemap.glsl's display_value, with the gain as the exposure: its 1e6 clamp keeps
+        // ACES finite (it squares its input), as compose's display
+        c = finite(t.rgb) ? display_value(max(t.rgb, vec3(0.0)), log2(u_gain), u_tonemap).rgb : vec3(1.0, 0.0, 1.0);
     } else if (u_mode == 2) {                // unit vectors
         c = t.xyz * 0.5 + 0.5;
     } else if (u_mode == 3) {                // view depth: near bright, far dark, sky black
