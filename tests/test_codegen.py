@@ -46,15 +46,21 @@ def test_too_many_objects_keep_the_generic_loop():
     assert trace_objects_glsl(packed, max_objects=packed.num_objects - 1) is None
 
 
-def test_the_prepass_compiles_the_generated_code_and_a_second_pipeline_compiles_nothing(gl_ctx):
+@pytest.mark.parametrize("pass_name, defines", [("prepass", {"SCENE_CODE": SCENE_CODE_FILE}),
+                                                ("pathtrace", {"SCENE_CODE": SCENE_CODE_FILE,
+                                                               "SCENE_TABLES": SCENE_TABLES_FILE})])
+def test_a_pass_compiles_the_generated_code_and_a_second_pipeline_compiles_nothing(gl_ctx, pass_name, defines):
+    """The pass's program carries the scene's generated files (its #defines and their text),
+    and a second pipeline of the same scene on the same ShaderCache compiles nothing."""
     s = cornell()
     shaders = ShaderCache(gl_ctx)
     settings = frame_settings(s.render.__class__(width=32, height=18), denoise="none")
     first = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders)
     first.render_frame(0)
-    prepass = next(p for p in first.passes if p.name == "prepass")
-    program = prepass.program(first.frame_context(0))
-    assert "#define SCENE_CODE 1" in program.source and scene_code(s)[SCENE_CODE_FILE] in program.source
+    source = next(p for p in first.passes if p.name == pass_name).program(first.frame_context(0)).source
+    files = scene_code(s)
+    for define, file in defines.items():
+        assert f"#define {define} 1" in source and files[file] in source, define
     compiled = shaders.compiled
     second = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders)
     second.render_frame(1)
@@ -123,24 +129,11 @@ def test_tables_are_constants_and_moving_emitters_are_read_from_the_buffer():
     assert "return materials[i];" in many and "return lights[i];" in many
 
 
-def test_the_path_tracer_compiles_the_scene_tables_and_a_second_pipeline_compiles_nothing(gl_ctx):
+def test_the_generic_path_tracer_compiles_no_scene_code(gl_ctx):
+    """Pathtrace.Params(scene_code=False): the generic variant, neither generated file."""
     s = cornell()
-    shaders = ShaderCache(gl_ctx)
     settings = frame_settings(s.render.__class__(width=32, height=18), denoise="none")
-    first = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders)
-    first.render_frame(0)
-    pt = next(p for p in first.passes if p.name == "pathtrace")
-    source = pt.program(first.frame_context(0)).source
-    files = scene_code(s)
-    assert "#define SCENE_TABLES 1" in source and files[SCENE_TABLES_FILE] in source
-    assert "#define SCENE_CODE 1" in source and files[SCENE_CODE_FILE] in source
-    compiled = shaders.compiled
-    second = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders)
-    second.render_frame(1)
-    assert shaders.compiled == compiled
-    generic = Pipeline(s, settings, ctx=gl_ctx, shaders=shaders,
-                       pass_params={"pathtrace": Pathtrace.Params(scene_code=False)})
+    generic = Pipeline(s, settings, ctx=gl_ctx, pass_params={"pathtrace": Pathtrace.Params(scene_code=False)})
     g_source = next(p for p in generic.passes if p.name == "pathtrace").program(generic.frame_context(0)).source
     assert "#define SCENE_TABLES" not in g_source and "#define SCENE_CODE" not in g_source
-    for p in (first, second, generic):
-        p.release()
+    generic.release()
