@@ -77,32 +77,37 @@ for line in sys.stdin:
 
 
 class Side:
-    """One checkout's worker process."""
+    """One checkout's worker process (in the checkout's folder, without PYTHONPATH: its own
+    mgl_gi), a JSON command a line in and a JSON result a line out. `worker` and `argv` are
+    the worker's source and arguments after the checkout (tools/bench_pathtrace.py's own)."""
 
-    def __init__(self, name: str, tree: Path, pass_params: dict | None = None, env: dict | None = None):
-        self.name, self.tree, self.pass_params = name, tree, pass_params
+    def __init__(self, name: str, tree: Path, pass_params: dict | None = None, env: dict | None = None,
+                 worker: str = _WORKER, argv: tuple[str, ...] = (), tool: str = "bench_frame"):
+        self.name, self.tree, self.pass_params, self.tool = name, tree, pass_params, tool
         env = {**os.environ, **(env or {})}
         env.pop("PYTHONPATH", None)
-        self.proc = subprocess.Popen([sys.executable, "-c", _WORKER, str(tree)], stdin=subprocess.PIPE,
+        self.proc = subprocess.Popen([sys.executable, "-c", worker, *argv, str(tree)], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, text=True, env=env, cwd=str(tree))
 
-    def render(self, scene: str, size, denoise: str, frame: int, last: bool) -> dict:
-        cmd = {"scene": scene, "size": list(size), "denoise": denoise, "frame": frame, "last": last,
-               "pass_params": self.pass_params}
-        self.proc.stdin.write(json.dumps(cmd) + "\n")
+    def request(self, cmd: dict) -> dict:
+        """Sends one command (with this side's pass parameters), returns the worker's answer."""
+        self.proc.stdin.write(json.dumps({**cmd, "pass_params": self.pass_params}) + "\n")
         self.proc.stdin.flush()
         line = self.proc.stdout.readline()
         if not line:
-            raise SystemExit(f"bench_frame: the {self.name} worker ({self.tree}) stopped (see its error above)")
+            raise SystemExit(f"{self.tool}: the {self.name} worker ({self.tree}) stopped (see its error above)")
         return json.loads(line)
 
-    def close(self):
+    def render(self, scene: str, size, denoise: str, frame: int, last: bool) -> dict:
+        return self.request({"scene": scene, "size": list(size), "denoise": denoise, "frame": frame, "last": last})
+
+    def close(self, timeout: float = 120):
         try:
             self.proc.stdin.write(json.dumps({"quit": True}) + "\n")
             self.proc.stdin.close()
         except (BrokenPipeError, ValueError):
             pass
-        self.proc.wait(timeout=60)
+        self.proc.wait(timeout=timeout)
 
 
 def _sizes(texts):

@@ -31,11 +31,13 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+import bench_frame  # noqa: E402  (its worker Side)
 
 # A worker: one JSON command per line in, one result line out. argv: kind (mgl_gi or mitsuba), checkout.
 _WORKER = r"""
@@ -109,32 +111,18 @@ for line in sys.stdin:
 MITSUBA_ENV = "DRJIT_LIBLLVM_PATH"
 
 
-class Side:
-    """One worker process: a checkout of mgl_gi (with pass parameters), or Mitsuba."""
+class Side(bench_frame.Side):
+    """One worker process (bench_frame's, with this tool's worker): a checkout of mgl_gi (with
+    pass parameters), or Mitsuba."""
 
     def __init__(self, name: str, kind: str, tree: Path, pass_params: dict | None = None):
-        self.name, self.kind, self.tree, self.pass_params = name, kind, tree, pass_params
-        env = dict(os.environ)
-        env.pop("PYTHONPATH", None)
-        env["MESA_SHADER_CACHE_DISABLE"] = "true"   # compile times without Mesa's disk cache of earlier runs
-        self.proc = subprocess.Popen([sys.executable, "-c", _WORKER, kind, str(tree)], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True, env=env, cwd=str(tree))
+        # compile times without Mesa's disk cache of earlier runs
+        super().__init__(name, tree, pass_params, env={"MESA_SHADER_CACHE_DISABLE": "true"}, worker=_WORKER,
+                         argv=(kind,), tool="bench_pathtrace")
+        self.kind = kind
 
     def render(self, cmd: dict) -> dict:
-        self.proc.stdin.write(json.dumps({**cmd, "pass_params": self.pass_params}) + "\n")
-        self.proc.stdin.flush()
-        line = self.proc.stdout.readline()
-        if not line:
-            raise SystemExit(f"bench_pathtrace: the {self.name} worker stopped (see its error above)")
-        return json.loads(line)
-
-    def close(self):
-        try:
-            self.proc.stdin.write(json.dumps({"quit": True}) + "\n")
-            self.proc.stdin.close()
-        except (BrokenPipeError, ValueError):
-            pass
-        self.proc.wait(timeout=120)
+        return self.request(cmd)
 
 
 def measure(sides: list[Side], scene: str, sizes, spp: int, bounces: int, frames: int, warmup: int) -> dict:
