@@ -155,37 +155,55 @@ vec3 temporal_resolve(ivec2 pixel, vec3 current, vec4 pos) {
 #endif
 
 #ifdef COVERAGE
-// The rotated-grid subsample points (offsets from the pixel centre, x right, y down), and for
-// each the 8 neighbours (index (dy + 1) * 3 + dx + 1) by distance from it (the oracle sorts).
-const vec2 SUBSAMPLES[4] = vec2[4](vec2(-0.125, -0.375), vec2(0.375, -0.125), vec2(0.125, 0.375), vec2(-0.375, 0.125));
-const int NEAREST[32] = int[32](1, 3, 0, 5, 2, 7, 6, 8,
-                                5, 1, 2, 7, 8, 3, 0, 6,
-                                7, 5, 8, 3, 6, 1, 2, 0,
-                                3, 7, 6, 1, 0, 5, 8, 2);
+// The 8 neighbours around the pixel clockwise from the top left (x right, y down): (-1,-1)
+// (0,-1) (1,-1) (1,0) (1,1) (0,1) (-1,1) (-1,0). The rotated-grid subsample points are a
+// quarter turn (x, y) -> (-y, x) apart, from (-0.125, -0.375); a quarter turn moves a
+// neighbour two places along the ring, so the neighbours of subsample s by distance from it
+// are those of subsample 0 (NEAR0, the oracle sorts them) turned s times: the ring's
+// positions P of NEAR0 in the ring turned by s (constant indices; no array indexed by lane).
+const ivec2 NEAR0[8] = ivec2[8](ivec2(0, -1), ivec2(-1, 0), ivec2(-1, -1), ivec2(1, 0), ivec2(1, -1), ivec2(0, 1),
+                                ivec2(-1, 1), ivec2(1, 1));
+const int NEAR0_RING[8] = int[8](1, 7, 0, 3, 2, 5, 6, 4);
 
+// A subsample on another object than the pixel's takes the colour of a neighbour whose sample
+// is on that object; where all 8 neighbours' samples are on the pixel's object, none can, and
+// the pixel is its own colour whatever the subsamples hit. So the rays are traced only where
+// the 3x3 holds another object: a loop of 4 iterations there and none elsewhere, since
+// llvmpipe runs both sides of a branch but leaves a loop once no lane is in it (its body
+// still runs once with no lane active: one ray's cost for every pixel, not four; measured
+// 0.53x the pass's CPU time at 1280x720 on paper_room, tools/bench_frame.py). The 3x3's ids:
+// four textureGathers (clamped to the edge as the fetches were) instead of nine fetches.
 vec3 coverage_resolve(ivec2 pixel, vec3 current) {
-    float ids[9];
-    vec3 colours[9];
-    for (int k = 0; k < 9; ++k) {
-        ivec2 q = clamp(pixel + ivec2(k % 3 - 1, k / 3 - 1), ivec2(0), u_size - 1);
-        ids[k] = gbuffer_object_id(q);
-        colours[k] = texelFetch(u_composed, q, 0).rgb;
-    }
+    vec2 inv = 1.0 / vec2(u_size);
+    // a gather at texel corner (x, y) returns (x-1, y), (x, y), (x, y-1), (x-1, y-1)
+    vec4 g00 = textureGather(u_object_id, vec2(pixel) * inv);
+    vec4 g10 = textureGather(u_object_id, vec2(pixel + ivec2(1, 0)) * inv);
+    vec4 g01 = textureGather(u_object_id, vec2(pixel + ivec2(0, 1)) * inv);
+    vec4 g11 = textureGather(u_object_id, vec2(pixel + ivec2(1, 1)) * inv);
+    float id0 = g00.y;
+    float ring[8] = float[8](g00.w, g00.z, g10.z, g10.y, g11.y, g01.y, g01.x, g00.x);
+    bool mixed = false;
+    for (int i = 0; i < 8; ++i) mixed = mixed || abs(ring[i] - id0) > 0.5;
     vec3 sum = vec3(0.0);
-    for (int s = 0; s < 4; ++s) {
-        Hit h = trace_scene(u_cam_pos, camera_ray(vec2(pixel) + 0.5 + SUBSAMPLES[s]), INF, false);
-        float id = float(h.object);
-        vec3 c = current;
-        if (abs(id - ids[4]) > 0.5) {          // another surface: its nearest sample's colour
-            bool taken = false;
-            for (int k = 0; k < 8; ++k) {
-                int q = NEAREST[s * 8 + k];
-                if (!taken && abs(ids[q] - id) <= 0.5) { c = colours[q]; taken = true; }
-            }
+    vec2 o = vec2(-0.125, -0.375);                  // subsample s's offset from the centre
+    ivec2 rx = ivec2(1, 0), ry = ivec2(0, 1);       // s quarter turns, as columns
+    int n = mixed ? 4 : 0;
+    for (int s = 0; s < n; ++s) {
+        float id = float(trace_scene(u_cam_pos, camera_ray(vec2(pixel) + 0.5 + o), INF, false).object);
+        bool taken = abs(id - id0) <= 0.5;          // the pixel's own object: its own colour
+        ivec2 off = ivec2(0);
+        for (int k = 0; k < 8; ++k) {               // else the nearest neighbour on that object (none: its own)
+            bool take = !taken && abs(ring[NEAR0_RING[k]] - id) <= 0.5;
+            off = take ? NEAR0[k] : off;
+            taken = taken || take;
         }
-        sum += c;
+        sum += texelFetch(u_composed, clamp(pixel + off.x * rx + off.y * ry, ivec2(0), u_size - 1), 0).rgb;
+        o = vec2(-o.y, o.x);
+        rx = ivec2(-rx.y, rx.x);
+        ry = ivec2(-ry.y, ry.x);
+        ring = float[8](ring[2], ring[3], ring[4], ring[5], ring[6], ring[7], ring[0], ring[1]);
     }
-    return 0.25 * sum;
+    return mixed ? 0.25 * sum : current;
 }
 #endif
 
