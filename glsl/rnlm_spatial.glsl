@@ -64,13 +64,6 @@ uniform float u_plane_sigma;
 uniform float u_rough_ref;
 uniform float u_ratio_max;
 
-// The exponent of the NLM weight (exp(-nlm_distance) is the weight): exponents of one
-// neighbour are summed and exponentiated once.
-float nlm_distance(float ui, float vi, float uj, float vj) {
-    float d2 = ((ui - uj) * (ui - uj) - (vi + min(vi, vj))) / (EPS_VAR + u_k * u_k * (vi + vj));
-    return max(d2, 0.0);
-}
-
 uniform float u_guide_sigma;     // GUIDE_WEIGHT: AO difference scale; DO relative difference scale
 uniform float u_guide_history;   // the guides' strength is 1 / (1 + n / u_guide_history), n the history length
 uniform float u_fade_frames;     // neighbour weights x fade / (fade + n): the filter hands over to the history
@@ -87,36 +80,49 @@ float guide_weight(float ai, float aj, bool relative) {
     return exp(-d * d);
 }
 
-// The pixel's state for its taps (per invocation): its point, normal, footprint, guide and
-// geometry sample, the lobes' fades and guide strengths, the specular footprint, the sums.
-vec3 c_p, c_n;
-float c_fp, c_sig_s, c_ao, c_do;
-// The plane distance of a neighbour in one multiply-add: its point is the camera plus its view
-// depth times its film point's ray scaled to unit depth (lib/camera.glsl camera_plane_ray),
-// and that ray is linear in the pixel: n.(p_q - p) = z_q (c_ray_n + dx c_step_n.x + dy c_step_n.y)
-// - c_depth_n. (A normalised ray per tap cost more than the rest of the tap's arithmetic.)
+// The pixel's state for its taps (per invocation), everything of a tap's arithmetic that does
+// not depend on the neighbour taken out of it (measured: 0.9x the pass's time at 1280x720):
+// its normal, geometry sample and guide, the lobes' NLM denominators' own parts, guide
+// strengths, the specular footprint's 1 / (2 sigma^2) in steps, the step, the sums.
+vec3 c_n;
+float c_ao, c_do;
+// The plane distance in pixel footprints of a neighbour at offset o (steps) in one multiply-add:
+// its point is the camera plus its view depth times its film point's ray scaled to unit depth
+// (lib/camera.glsl camera_plane_ray), and that ray is linear in the pixel, so
+// n.(p_q - p) / (plane_sigma fp) = z_q (c_ray_n + o.x c_step_n.x + o.y c_step_n.y) - c_depth_n with
+// the depth unit, the step and 1 / (plane_sigma fp) folded into the constants. (A normalised ray
+// per tap cost more than the rest of the tap's arithmetic.) An off-screen tap weighs 0, so its
+// offset need not be the clamped one.
 float c_ray_n, c_depth_n;
 vec2 c_step_n;
 vec4 c_gi, c_g0;
-vec2 c_fade, c_strength;
+vec2 c_den;            // EPS_VAR + k^2 v_i of each lobe: the NLM distance's denominator less k^2 v_j
+float c_k2, c_inv2s2;  // k^2; step^2 / (2 sigma_s^2) (a mirror's sigma 0: ~1e30, its weights 0)
+vec2 c_strength;
+int c_step;
 vec3 sum_d, sum_s;
-float w_d, w_s;
+float w_d, w_s;        // the sums of the neighbours' weights without the lobes' fades (applied once, at the end)
 
-// One neighbour tap (offset o in steps of step_ pixels), branch-free: on llvmpipe a `continue`
+// The exponent of the NLM weight (exp(-distance) is the weight; the exponents of one
+// neighbour are summed and exponentiated once).
+float nlm_distance(float ui, float vi, float uj, float vj, float den_i) {
+    float du = ui - uj;
+    return max((du * du - (vi + min(vi, vj))) / (den_i + c_k2 * vj), 0.0);
+}
+
+// One neighbour tap (offset o in steps of c_step pixels), branch-free: on llvmpipe a `continue`
 // costs what the whole body does (both sides of a branch run), so a tap off the screen, on the
 // sky or facing away weighs 0 instead (its fetches clamped to the screen).
-void spatial_tap(ivec2 pixel, ivec2 o, int step_) {
-    ivec2 q0 = pixel + step_ * o;
+void spatial_tap(ivec2 pixel, ivec2 o) {
+    ivec2 q0 = pixel + c_step * o;
     ivec2 q = clamp(q0, ivec2(0), u_size - 1);
     vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
-    vec2 d = vec2(q - pixel);
-    float plane = abs(hq.z * u_depth_unit * (c_ray_n + d.x * c_step_n.x + d.y * c_step_n.y) - c_depth_n)
-                  / (u_plane_sigma * c_fp);
+    float plane = hq.z * (c_ray_n + float(o.x) * c_step_n.x + float(o.y) * c_step_n.y) - c_depth_n;
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
     vec4 gj = texelFetch(u_rnlm_guide, q, 0);
     float plane2 = plane * plane;
-    float wd = ok ? c_fade.x * gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y)) : 0.0;
+    float wd = ok ? gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y, c_den.x)) : 0.0;
     vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
 #ifdef USE_AO
 #ifdef GUIDE_WEIGHT
@@ -128,9 +134,9 @@ void spatial_tap(ivec2 pixel, ivec2 o, int step_) {
     sum_d += wd * vd;
     w_d += wd;
 #ifdef HAS_SPECULAR
-    bool ok_s = ok && c_sig_s > 0.0 && abs(hq.w - c_g0.w) <= 0.5;     // specular: the same object (its material)
-    float ws = ok_s ? c_fade.y * gn * exp(-plane2 - nlm_distance(c_gi.z, c_gi.w, gj.z, gj.w)
-                                          - float(step_ * step_ * (o.x * o.x + o.y * o.y)) / (2.0 * c_sig_s * c_sig_s))
+    bool ok_s = ok && abs(hq.w - c_g0.w) <= 0.5;     // specular: the same object (its material)
+    float ws = ok_s ? gn * exp(-plane2 - nlm_distance(c_gi.z, c_gi.w, gj.z, gj.w, c_den.y)
+                               - float(o.x * o.x + o.y * o.y) * c_inv2s2)
                     : 0.0;
     vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
 #ifdef USE_DO
@@ -156,46 +162,52 @@ void shade(ivec2 pixel) {
         STORE(denoised_specular, pixel, vec4(ys, 1.0));
         return;
     }
-    c_p = geo.xyz;
+    vec3 p = geo.xyz;
     c_g0 = texelFetch(u_history_geometry, pixel, 0);
     c_n = oct_decode(c_g0.xy);
     float rough = gbuffer_material(pixel).x;
-    c_fp = pixel_footprint(view_depth(c_p));
+    c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
+    float inv_plane = 1.0 / (u_plane_sigma * pixel_footprint(view_depth(p)));
     float aspect = float(u_size.x) / float(u_size.y);
-    c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel)));
+    float ray_scale = u_depth_unit * inv_plane;
+    c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel))) * ray_scale;
     c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
-                    -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y));
-    c_depth_n = dot(c_n, c_p - u_cam_pos);
+                    -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(c_step) * ray_scale);
+    c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
     c_gi = texelFetch(u_rnlm_guide, pixel, 0);
+    c_k2 = u_k * u_k;
+    c_den = EPS_VAR + c_k2 * c_gi.yw;
 #ifdef USE_AO
     c_ao = texelFetch(u_ao, pixel, 0).r;
 #endif
 #ifdef USE_DO
     c_do = luminance(texelFetch(u_do, pixel, 0).rgb);
 #endif
-    c_sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
+    float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
+    c_inv2s2 = float(c_step * c_step) / (2.0 * max(sig_s * sig_s, 1e-30));
     vec2 len = vec2(hd.a, hs.a);
     c_strength = 1.0 / (1.0 + len / u_guide_history);
-    c_fade = u_fade_frames / (u_fade_frames + len);
-    sum_d = yd; sum_s = ys;
-    w_d = 1.0; w_s = 1.0;
-    int step_ = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
+    vec2 fade = u_fade_frames / (u_fade_frames + len);
+    sum_d = vec3(0.0); sum_s = vec3(0.0);
+    w_d = 0.0; w_s = 0.0;
 #ifdef SPARSE
     // The sparse window: the 3 x 3 ring and the 5 x 5's corners and edge centres (16 taps).
-    spatial_tap(pixel, ivec2(-1, -1), step_); spatial_tap(pixel, ivec2(0, -1), step_);
-    spatial_tap(pixel, ivec2(1, -1), step_);  spatial_tap(pixel, ivec2(-1, 0), step_);
-    spatial_tap(pixel, ivec2(1, 0), step_);   spatial_tap(pixel, ivec2(-1, 1), step_);
-    spatial_tap(pixel, ivec2(0, 1), step_);   spatial_tap(pixel, ivec2(1, 1), step_);
-    spatial_tap(pixel, ivec2(-2, -2), step_); spatial_tap(pixel, ivec2(0, -2), step_);
-    spatial_tap(pixel, ivec2(2, -2), step_);  spatial_tap(pixel, ivec2(-2, 0), step_);
-    spatial_tap(pixel, ivec2(2, 0), step_);   spatial_tap(pixel, ivec2(-2, 2), step_);
-    spatial_tap(pixel, ivec2(0, 2), step_);   spatial_tap(pixel, ivec2(2, 2), step_);
+    spatial_tap(pixel, ivec2(-1, -1)); spatial_tap(pixel, ivec2(0, -1));
+    spatial_tap(pixel, ivec2(1, -1));  spatial_tap(pixel, ivec2(-1, 0));
+    spatial_tap(pixel, ivec2(1, 0));   spatial_tap(pixel, ivec2(-1, 1));
+    spatial_tap(pixel, ivec2(0, 1));   spatial_tap(pixel, ivec2(1, 1));
+    spatial_tap(pixel, ivec2(-2, -2)); spatial_tap(pixel, ivec2(0, -2));
+    spatial_tap(pixel, ivec2(2, -2));  spatial_tap(pixel, ivec2(-2, 0));
+    spatial_tap(pixel, ivec2(2, 0));   spatial_tap(pixel, ivec2(-2, 2));
+    spatial_tap(pixel, ivec2(0, 2));   spatial_tap(pixel, ivec2(2, 2));
 #else
     for (int dy = -RADIUS; dy <= RADIUS; ++dy)
         for (int dx = -RADIUS; dx <= RADIUS; ++dx)
-            if (dx != 0 || dy != 0) spatial_tap(pixel, ivec2(dx, dy), step_);
+            if (dx != 0 || dy != 0) spatial_tap(pixel, ivec2(dx, dy));
 #endif
-    vec3 out_d = sum_d / w_d, out_s = sum_s / w_s;
+    // The centre weighs 1, each neighbour its weight times the lobe's fade.
+    vec3 out_d = (yd + fade.x * sum_d) / (1.0 + fade.x * w_d);
+    vec3 out_s = (ys + fade.y * sum_s) / (1.0 + fade.y * w_s);
     if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
     if (!all_finite(out_s)) out_s = ys;
     STORE(denoised_diffuse, pixel, vec4(out_d, 1.0));
