@@ -31,9 +31,16 @@
 // radiance relative to the occlusion estimate, so contact shadows and occluded reflections
 // are not blurred away (SSAO / SSDO as guides). GUIDE_WEIGHT instead uses them as
 // edge-stopping features of the weights.
+// COMPOSE (mgl_gi/pipeline.py select_passes folds compose into this pass where it remodulates
+// this pass's output): the pixel's colour is composed here (lib/remodulate.glsl) instead of in
+// a pass of its own, which read back the two lobes this one wrote; they are still written
+// where something reads them (WRITE_DENOISED_DIFFUSE / _SPECULAR: AOVs).
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
+#ifdef COMPOSE
+#include "lib/remodulate.glsl"
+#endif
 
 #ifndef NORMAL_POWER
 #define NORMAL_POWER 16.0   // exponent of n_i.n_j in the NLM weights (the pass's normal_power)
@@ -56,8 +63,12 @@ uniform sampler2D u_ao;
 uniform sampler2D u_do;
 #endif
 
+#if !defined(COMPOSE) || defined(WRITE_DENOISED_DIFFUSE)
 OUTPUT(rgba32f, denoised_diffuse)
+#endif
+#if !defined(COMPOSE) || defined(WRITE_DENOISED_SPECULAR)
 OUTPUT(rgba32f, denoised_specular)
+#endif
 
 uniform float u_k;
 uniform float u_plane_sigma;
@@ -153,65 +164,77 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
 #endif
 }
 
+// The pass's outputs (once per path through shade()).
+void store_lobes(ivec2 pixel, vec3 d, vec3 s) {
+#if !defined(COMPOSE) || defined(WRITE_DENOISED_DIFFUSE)
+    STORE(denoised_diffuse, pixel, vec4(d, 1.0));
+#endif
+#if !defined(COMPOSE) || defined(WRITE_DENOISED_SPECULAR)
+    STORE(denoised_specular, pixel, vec4(s, 1.0));
+#endif
+#ifdef COMPOSE
+    store_colour(pixel, remodulated(pixel, d, s));
+#endif
+}
+
 void shade(ivec2 pixel) {
     vec4 geo = gbuffer_position4(pixel);
     vec4 hd = texelFetch(u_history_diffuse, pixel, 0), hs = texelFetch(u_history_specular, pixel, 0);
     vec3 yd = hd.rgb, ys = hs.rgb;
-    if (geo.w <= 0.0) {                  // the sky
-        STORE(denoised_diffuse, pixel, vec4(yd, 1.0));
-        STORE(denoised_specular, pixel, vec4(ys, 1.0));
-        return;
-    }
-    vec3 p = geo.xyz;
-    c_g0 = texelFetch(u_history_geometry, pixel, 0);
-    c_n = oct_decode(c_g0.xy);
-    float rough = gbuffer_material(pixel).x;
-    c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
-    float inv_plane = 1.0 / (u_plane_sigma * pixel_footprint(view_depth(p)));
-    float aspect = float(u_size.x) / float(u_size.y);
-    float ray_scale = u_depth_unit * inv_plane;
-    c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel))) * ray_scale;
-    c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
-                    -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(c_step) * ray_scale);
-    c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
-    c_gi = texelFetch(u_rnlm_guide, pixel, 0);
-    c_k2 = u_k * u_k;
-    c_den = EPS_VAR + c_k2 * c_gi.yw;
+    vec3 out_d = yd, out_s = ys;         // the sky: unfiltered
+    // One exit (no return on the sky): on llvmpipe both sides of a branch run, and the outputs
+    // (compose's colour, where folded in) would be computed on both.
+    if (geo.w > 0.0) {
+        vec3 p = geo.xyz;
+        c_g0 = texelFetch(u_history_geometry, pixel, 0);
+        c_n = oct_decode(c_g0.xy);
+        float rough = gbuffer_material(pixel).x;
+        c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
+        float inv_plane = 1.0 / (u_plane_sigma * pixel_footprint(view_depth(p)));
+        float aspect = float(u_size.x) / float(u_size.y);
+        float ray_scale = u_depth_unit * inv_plane;
+        c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel))) * ray_scale;
+        c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
+                        -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(c_step) * ray_scale);
+        c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
+        c_gi = texelFetch(u_rnlm_guide, pixel, 0);
+        c_k2 = u_k * u_k;
+        c_den = EPS_VAR + c_k2 * c_gi.yw;
 #ifdef USE_AO
-    c_ao = texelFetch(u_ao, pixel, 0).r;
+        c_ao = texelFetch(u_ao, pixel, 0).r;
 #endif
 #ifdef USE_DO
-    c_do = luminance(texelFetch(u_do, pixel, 0).rgb);
+        c_do = luminance(texelFetch(u_do, pixel, 0).rgb);
 #endif
-    float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
-    c_inv2s2 = float(c_step * c_step) / (2.0 * max(sig_s * sig_s, 1e-30));
-    vec2 len = vec2(hd.a, hs.a);
-    c_strength = 1.0 / (1.0 + len / u_guide_history);
-    vec2 fade = u_fade_frames / (u_fade_frames + len);
-    sum_d = vec3(0.0); sum_s = vec3(0.0);
-    w_d = 0.0; w_s = 0.0;
+        float sig_s = float(RADIUS) * clamp(rough / u_rough_ref, 0.0, 1.0);
+        c_inv2s2 = float(c_step * c_step) / (2.0 * max(sig_s * sig_s, 1e-30));
+        vec2 len = vec2(hd.a, hs.a);
+        c_strength = 1.0 / (1.0 + len / u_guide_history);
+        vec2 fade = u_fade_frames / (u_fade_frames + len);
+        sum_d = vec3(0.0); sum_s = vec3(0.0);
+        w_d = 0.0; w_s = 0.0;
 #ifdef SPARSE
-    // The sparse window: the 3 x 3 ring and the 5 x 5's corners and edge centres (16 taps).
-    spatial_tap(pixel, ivec2(-1, -1)); spatial_tap(pixel, ivec2(0, -1));
-    spatial_tap(pixel, ivec2(1, -1));  spatial_tap(pixel, ivec2(-1, 0));
-    spatial_tap(pixel, ivec2(1, 0));   spatial_tap(pixel, ivec2(-1, 1));
-    spatial_tap(pixel, ivec2(0, 1));   spatial_tap(pixel, ivec2(1, 1));
-    spatial_tap(pixel, ivec2(-2, -2)); spatial_tap(pixel, ivec2(0, -2));
-    spatial_tap(pixel, ivec2(2, -2));  spatial_tap(pixel, ivec2(-2, 0));
-    spatial_tap(pixel, ivec2(2, 0));   spatial_tap(pixel, ivec2(-2, 2));
-    spatial_tap(pixel, ivec2(0, 2));   spatial_tap(pixel, ivec2(2, 2));
+        // The sparse window: the 3 x 3 ring and the 5 x 5's corners and edge centres (16 taps).
+        spatial_tap(pixel, ivec2(-1, -1)); spatial_tap(pixel, ivec2(0, -1));
+        spatial_tap(pixel, ivec2(1, -1));  spatial_tap(pixel, ivec2(-1, 0));
+        spatial_tap(pixel, ivec2(1, 0));   spatial_tap(pixel, ivec2(-1, 1));
+        spatial_tap(pixel, ivec2(0, 1));   spatial_tap(pixel, ivec2(1, 1));
+        spatial_tap(pixel, ivec2(-2, -2)); spatial_tap(pixel, ivec2(0, -2));
+        spatial_tap(pixel, ivec2(2, -2));  spatial_tap(pixel, ivec2(-2, 0));
+        spatial_tap(pixel, ivec2(2, 0));   spatial_tap(pixel, ivec2(-2, 2));
+        spatial_tap(pixel, ivec2(0, 2));   spatial_tap(pixel, ivec2(2, 2));
 #else
-    for (int dy = -RADIUS; dy <= RADIUS; ++dy)
-        for (int dx = -RADIUS; dx <= RADIUS; ++dx)
-            if (dx != 0 || dy != 0) spatial_tap(pixel, ivec2(dx, dy));
+        for (int dy = -RADIUS; dy <= RADIUS; ++dy)
+            for (int dx = -RADIUS; dx <= RADIUS; ++dx)
+                if (dx != 0 || dy != 0) spatial_tap(pixel, ivec2(dx, dy));
 #endif
-    // The centre weighs 1, each neighbour its weight times the lobe's fade.
-    vec3 out_d = (yd + fade.x * sum_d) / (1.0 + fade.x * w_d);
-    vec3 out_s = (ys + fade.y * sum_s) / (1.0 + fade.y * w_s);
-    if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
-    if (!all_finite(out_s)) out_s = ys;
-    STORE(denoised_diffuse, pixel, vec4(out_d, 1.0));
-    STORE(denoised_specular, pixel, vec4(out_s, 1.0));
+        // The centre weighs 1, each neighbour its weight times the lobe's fade.
+        out_d = (yd + fade.x * sum_d) / (1.0 + fade.x * w_d);
+        out_s = (ys + fade.y * sum_s) / (1.0 + fade.y * w_s);
+        if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
+        if (!all_finite(out_s)) out_s = ys;
+    }
+    store_lobes(pixel, out_d, out_s);
 }
 
 #include "lib/entry.glsl"

@@ -1,9 +1,9 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial] -> compose -> resolve   denoise="rnlm"
-    prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous]       -> compose -> resolve   denoise="svgf"
-    prepass -> pathtrace -> [oidn (CPU)]                                           -> compose   denoise="oidn"
-    prepass -> pathtrace                                                           -> compose   denoise="none"
+    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial+compose] -> resolve   denoise="rnlm"
+    prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous] -> compose  -> resolve   denoise="svgf"
+    prepass -> pathtrace -> [oidn (CPU)]                                     -> compose               denoise="oidn"
+    prepass -> pathtrace                                                     -> compose               denoise="none"
 
 The reconstruction (denoise="rnlm"): the temporal RNLM (eq. 2) fuses the raw 1 spp input
 with its own previous output and is the only recursive state; the spatial RNLM filters
@@ -13,6 +13,10 @@ filter's bias then never enters the recursion, so a static view keeps converging
 measured, they do not lower the error for their cost) need only the G-buffer and, for
 SSDO, last frame's `color`, so both run before compose overwrites it; they enter as
 confidence-weighted guides of the spatial filter.
+
+With rnlm, compose is folded into the spatial filter (rnlm_spatial+compose: its dispatch writes
+compose's colour from the lobes it filtered; RnlmSpatial.Params.fuse_compose=False keeps the
+compose pass).
 
 The temporal filters are followed by the antialiasing (resolve): compose writes `composed`
 and resolve writes `color` and `display`, pixels filtered over their area (geometric, from
@@ -46,7 +50,7 @@ from .passes.base import FrameContext, FrameSettings, RenderPass
 from .passes.compose import Compose
 from .passes.pathtrace import Pathtrace
 from .passes.prepass import Prepass
-from .passes.rnlm_spatial import RnlmSpatial
+from .passes.rnlm_spatial import DENOISED, RnlmSpatial
 from .passes.rnlm_temporal import RnlmTemporal
 from .passes.ssao import Ssao
 from .passes.ssdo import Ssdo
@@ -99,11 +103,22 @@ def build_passes(denoise: str, params: dict | None = None) -> list[RenderPass]:
 
 def select_passes(passes: list[RenderPass], features, settings) -> list[RenderPass]:
     """The passes this scene and these settings need (each pass's `needed`), in frame order,
-    linked: compose hands its colour to the antialiasing (resolve) when that runs."""
+    linked: compose hands its colour to the antialiasing (resolve) when that runs, and is
+    folded into the spatial RNLM (which directly precedes it) where it remodulates that
+    pass's output (RnlmSpatial.Params.fuse_compose): one dispatch instead of two, the lobes
+    not written and read back (passes/rnlm_spatial.py)."""
     chosen = [p for p in passes if p.needed(features, settings)]
+    compose = next((p for p in chosen if isinstance(p, Compose)), None)
+    if compose is not None:
+        compose.to_resolve = any(isinstance(q, Resolve) for q in chosen)
     for p in chosen:
-        if isinstance(p, Compose):
-            p.to_resolve = any(isinstance(q, Resolve) for q in chosen)
+        if isinstance(p, RnlmSpatial):
+            folds = (compose is not None and p.params.fuse_compose and compose.remodulates(settings)
+                     and compose.sources(settings) == tuple(b.name for b in DENOISED))
+            p.compose = compose if folds else None
+            if folds:
+                chosen.remove(compose)
+            break
     return chosen
 
 

@@ -106,7 +106,7 @@ def test_lifetimes_say_what_persists(features):
     g = FrameGraph(passes, glossy, _settings("rnlm"))
     life = g.lifetimes()
     names = [p.name for p in passes]
-    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "compose", "resolve"]
+    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "resolve"]   # compose folded in
     assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
     assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance test reads it
@@ -149,7 +149,11 @@ def test_a_buffer_written_only_if_read_is_left_out_when_nothing_reads_it(feature
     lean = FrameGraph(rnlm, features, _settings("rnlm"), keep=())
     assert "radiance" in full.specs                        # compose shows it as it is
     # the temporal RNLM's AOVs too (confidence, history length, variance: only where kept)
-    assert "radiance" not in lean.specs and lean.unread == {"radiance", "confidence", "history_length", "variance"}
+    # and the spatial filter's lobes, with compose folded into it (select_passes): only as AOVs
+    assert "radiance" not in lean.specs and lean.unread == {"radiance", "confidence", "history_length", "variance",
+                                                             "denoised_diffuse", "denoised_specular"}
+    kept = FrameGraph(rnlm, features, _settings("rnlm"), keep=("denoised_specular",))
+    assert "denoised_specular" in kept.specs and "denoised_diffuse" not in kept.specs
     assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm"), keep=("radiance",)).specs
     assert "radiance" in FrameGraph(rnlm, features, _settings("rnlm")).specs      # keep=None: everything
 
@@ -162,10 +166,10 @@ def test_a_lean_renderer_renders_the_same_images_and_refuses_an_overwritten_buff
             with mgl_gi.Renderer(paper_room(), width=48, height=27, denoise=denoise, ctx=gl_ctx, aovs=aovs) as r:
                 images[aovs] = [r.render(f) for f in range(3)]
                 if aovs == () and denoise == "rnlm":
-                    assert r.pipeline.buffers.shares_with("diffuse") == ("denoised_diffuse",)
+                    assert r.pipeline.buffers.shares_with("diffuse") == ("composed",)
                     # the colour, read after the frame, is the last user of a G-buffer texture
                     assert r.pipeline.buffers.shares_with("color") == ("normal",)
-                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'denoised_diffuse'"):
+                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'composed'"):
                         r.pipeline.read("diffuse")
                     lean = r.pipeline.buffers.bytes_per_pixel()[0]
                 if aovs is None and denoise == "rnlm":

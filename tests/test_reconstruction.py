@@ -55,7 +55,8 @@ SELECTION = [
 @pytest.mark.parametrize("case,build,denoise,params,expected", SELECTION, ids=[c[0] for c in SELECTION])
 def test_pass_selection(gl_ctx, room, cornell, case, build, denoise, params, expected):
     pipe = make_pipeline(build(room, cornell), gl_ctx, W, H, params, denoise)
-    tail = ["compose", "resolve"] if denoise == "rnlm" else ["compose"]      # resolve: the antialiasing
+    # resolve: the antialiasing; with rnlm compose is folded into rnlm_spatial (select_passes)
+    tail = ["resolve"] if denoise == "rnlm" else ["compose"]
     assert pipe.pass_names == ["prepass", "pathtrace"] + expected + tail
     stats = pipe.render_frame(0)
     assert list(stats.passes) == pipe.pass_names            # --stats: what ran, ms each

@@ -8,6 +8,7 @@ import pytest
 
 import mgl_gi
 from mgl_gi.oracle import rnlm_spatial as oracle
+from mgl_gi.oracle.compose import remodulate
 from mgl_gi.passes.rnlm_spatial import RnlmSpatial
 from mgl_gi.passes.ssao import Ssao
 from mgl_gi.passes.ssdo import Ssdo
@@ -69,6 +70,36 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
             continue
         frac = close_fraction(pipe.read(name), want[name], RTOL, ATOL)
         assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
+    # compose folded into the pass (the default): its colour is compose's oracle of the oracle's
+    # lobes (same tolerance: the remodulation multiplies by factors <= 1 and adds the emission)
+    assert sp.compose is not None and sp.compose.to_resolve
+    g = snapshot(pipe, ("emission", "position", "normal", "albedo", "material"))
+    lobes = {"diffuse": want["denoised_diffuse"], "specular": want["denoised_specular"]}
+    colour = np.maximum(remodulate({**g, **lobes}, scene.camera.at(len(before)).position, fc.features.has_specular), 0.0)
+    frac = close_fraction(pipe.read("composed")[..., :3], colour, RTOL, ATOL)
+    assert frac >= MIN_FRACTION, f"{case}: composed agrees on {frac:.3%} of the pixels"
+
+
+def test_compose_folded_in_renders_what_the_compose_pass_did_and_keeps_the_lobes_as_aovs(gl_ctx, room):
+    """With compose folded into the spatial filter (select_passes; fuse_compose, the default) the
+    frame is the one the separate compose pass made: the same maths in one dispatch (float32
+    rounding of the same expressions: 1e-6 relative, all pixels). Its lobes are written only
+    where read: an AOV asked for is the unfused pass's, one not asked for is not allocated."""
+    unfused = {"rnlm_spatial": RnlmSpatial.Params(fuse_compose=False)}
+    out = {}
+    for key, params, aovs in (("fused", None, ("denoised_specular",)), ("unfused", unfused, ("denoised_specular",)),
+                              ("lean", None, ())):
+        with mgl_gi.Renderer(room, width=48, height=27, ctx=gl_ctx, pass_params=params, aovs=aovs) as r:
+            names = r.pipeline.pass_names
+            assert ("compose" in names) == (key == "unfused")
+            out[key] = [r.render(f) for f in range(3)]
+            assert ("denoised_diffuse" in r.pipeline.buffers) == (key == "unfused")
+            assert ("denoised_specular" in r.pipeline.buffers) == (key != "lean")
+    for a, b, c in zip(out["fused"], out["unfused"], out["lean"]):
+        np.testing.assert_allclose(a["color"], b["color"], rtol=1e-6, atol=1e-7)
+        assert np.abs(a["display"].astype(int) - b["display"].astype(int)).max() <= 1
+        np.testing.assert_allclose(a["denoised_specular"], b["denoised_specular"], rtol=1e-6, atol=1e-7)
+        assert np.array_equal(a["color"], c["color"])
 
 
 def test_radius_0_passes_the_temporal_output_through(gl_ctx, room):

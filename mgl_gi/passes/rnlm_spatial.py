@@ -4,6 +4,14 @@ Runs after the temporal RNLM on its output; its result (denoised_diffuse/specula
 compose and is never fed back. Its strength comes from the estimate's variance, so it
 works hardest where the history is short (first frame, disocclusions, rejected
 reprojection) and fades as a static view converges.
+
+Compose folded in (`fuse_compose`, the default): where compose would remodulate this pass's
+output, the pipeline (select_passes) hands the Compose pass to this one (`self.compose`) and
+leaves it out of the frame; this pass then writes compose's output (`composed`, or `color` and
+`display`) from its filtered lobes in the same dispatch (glsl/lib/remodulate.glsl, the same
+maths as compose.glsl), and the lobes themselves only where something reads them (AOVs).
+Measured at 1280x720 on paper_room (tools/bench_frame.py): compose's own dispatch read back
+both lobes and the G-buffer (~20 ms); folded, the spatial pass costs ~? ms more.
 """
 from __future__ import annotations
 
@@ -12,6 +20,7 @@ from dataclasses import dataclass
 from ..buffers import BufferSpec
 from ..graph import Reflection
 from .base import FrameContext, RenderPass
+from .compose import COLOR, DISPLAY, GBUFFER_INPUTS
 from .params import PassParams, at_least, boolean, integer, one_of, param, positive
 
 DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
@@ -50,13 +59,33 @@ class RnlmSpatial(RenderPass):
         guide_history: float = param(1.0, positive, uniform=True) # "ratio": strength 1 / (1 + n / guide_history), n = history length
         use_ao: bool = param(True, boolean)   # rescale neighbours by the SSAO ratio (when the ssao pass runs)
         use_do: bool = param(True, boolean)   # rescale glossy neighbours by the SSDO ratio (when ssdo runs)
+        # write compose's output in this dispatch (the pipeline then runs no compose pass)
+        fuse_compose: bool = param(True, boolean)
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        # Set by the pipeline (select_passes) when compose is folded into this pass: the Compose
+        # pass whose output this one writes (its tone map, exposure and destination), else None.
+        self.compose = None
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
 
+    def outputs(self) -> tuple[str, ...]:
+        """compose's outputs where it is folded in (`composed` before the antialiasing)."""
+        if self.compose is None:
+            return ()
+        return ("composed",) if self.compose.to_resolve else (COLOR.name, DISPLAY.name)
+
     def reflect(self, features, settings) -> Reflection:
         # The guides exist only with the SSAO / SSDO options.
-        return Reflection(self.name).read(*INPUTS).read_optional("ao", "do").write(*DENOISED)
+        r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do")
+        if self.compose is None:
+            return r.write(*DENOISED)
+        from .resolve import COMPOSED
+        r.read("emission", *GBUFFER_INPUTS)
+        r.write(*((COMPOSED,) if self.compose.to_resolve else (COLOR, DISPLAY)))
+        return r.write_if_read(*DENOISED)
 
     def guides(self, fc: FrameContext) -> tuple[bool, bool]:
         """Which screen-space guides this frame has (their passes ran before this one)."""
@@ -69,6 +98,9 @@ class RnlmSpatial(RenderPass):
             d["NORMAL_POWER_16"] = 1
         if self.params.sparse and self.params.radius == 2:
             d["SPARSE"] = 1
+        if self.compose is not None:
+            d.update(self.compose.defines(features, settings))     # its tone map, TO_RESOLVE
+            d["COMPOSE"] = 1
         return d
 
     def run(self, fc: FrameContext) -> None:
@@ -82,5 +114,13 @@ class RnlmSpatial(RenderPass):
         if p.guide_mode == "weight":
             d["GUIDE_WEIGHT"] = 1
         guides = ("ao",) * use_ao + ("do",) * use_do
-        self.call(fc, extra=d).read(*INPUTS, *guides).write("denoised_diffuse", "denoised_specular") \
-            .uniforms(**fc.camera_uniforms, **p.uniforms()).dispatch()
+        writes: tuple = tuple(b.name for b in DENOISED)
+        uniforms = {}
+        if self.compose is not None:
+            lobes = tuple(n for n in writes if n in fc.buffers)       # the lobes: where read
+            d.update({f"WRITE_{n.upper()}": 1 for n in lobes})
+            writes = self.outputs() + lobes
+            guides += ("emission",) + GBUFFER_INPUTS
+            uniforms["u_exposure"] = float(fc.settings.exposure)
+        self.call(fc, extra=d).read(*INPUTS, *guides).write(*writes) \
+            .uniforms(**fc.camera_uniforms, **p.uniforms(), **uniforms).dispatch()
