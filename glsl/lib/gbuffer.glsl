@@ -59,13 +59,15 @@ vec4 gbuffer_normal4(ivec2 pixel) {
 // Object index (a float holding an integer); -1 on the sky.
 float gbuffer_object_id(ivec2 pixel) { return texelFetch(u_object_id, pixel, 0).r; }
 
-// Index of the material seen (materials[] of lib/scene.glsl); -1 on the sky.
+// Index of the material seen (materials[] of lib/scene.glsl); -1 on the sky. The tables are read
+// through lib/scene.glsl's accessors: a pass compiled with SCENE_TABLES gets the scene's constants
+// (a varying-index buffer read is a gather per lane on llvmpipe: rnlm_spatial's, 0.8x its time).
 int gbuffer_material_index(ivec2 pixel) {
 #ifdef HAS_MESH
     return int(texelFetch(u_material_id, pixel, 0).r);
 #else
     float id = gbuffer_object_id(pixel);
-    return id >= 0.0 ? objects[int(id)].info.y : -1;
+    return id >= 0.0 ? object_material(int(id)) : -1;
 #endif
 }
 
@@ -75,7 +77,7 @@ vec3 gbuffer_albedo(ivec2 pixel) {
     return texelFetch(u_albedo, pixel, 0).rgb;
 #else
     int m = gbuffer_material_index(pixel);
-    return m >= 0 ? materials[m].albedo_roughness.rgb : vec3(0.0);
+    return m >= 0 ? material_at(m).albedo_roughness.rgb : vec3(0.0);
 #endif
 }
 
@@ -83,7 +85,7 @@ vec3 gbuffer_albedo(ivec2 pixel) {
 vec4 gbuffer_material(ivec2 pixel) {
     int i = gbuffer_material_index(pixel);
     if (i < 0) return vec4(0.0);
-    Material m = materials[i];
+    Material m = material_at(i);
     return vec4(m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.xy);
 }
 
@@ -91,7 +93,7 @@ vec4 gbuffer_material(ivec2 pixel) {
 // emission): one lookup of the scene's tables where gbuffer_albedo and gbuffer_material
 // would make two. Only on a hit (gbuffer_object_id >= 0).
 Surface gbuffer_surface(ivec2 pixel) {
-    Material m = materials[gbuffer_material_index(pixel)];
+    Material m = material_at(gbuffer_material_index(pixel));
     Surface s = Surface(m.albedo_roughness.rgb, m.albedo_roughness.a, m.emission_metallic.a, m.specular_glossy.x,
                         vec3(0.0));
 #ifdef HAS_TEXTURES

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
+from ..scene.codegen import SCENE_TABLES_FILE
 from ..tonemap import TONEMAPS, tonemap
 from .base import FrameContext, RenderPass
 
@@ -15,12 +16,20 @@ GBUFFER_INPUTS = ("depth", "normal", "albedo", "material")   # the demodulation 
 
 class Compose(RenderPass):
     name = "compose"
+    # The scene's tables as constants (SCENE_TABLES) where it has them: the demodulation factors'
+    # material per pixel without a per-lane buffer read (mgl_gi/scene/codegen.py)
+    scene_code = True
 
     def __init__(self, params=None):
         super().__init__(params)
         # Set by the pipeline when the antialiasing (passes/resolve.py) follows: the colour
         # then goes to `composed`, and that pass writes `color` and `display`.
         self.to_resolve = False
+
+    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
+        if fc.scene_code and SCENE_TABLES_FILE in fc.scene_code:
+            extra = {**(extra or {}), "SCENE_TABLES": 1}
+        return super().program(fc, glsl_file, extra)
 
     def remodulates(self, settings) -> bool:
         """Whether the filtered, demodulated buffers are multiplied back (every denoiser but

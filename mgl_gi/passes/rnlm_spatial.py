@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
+from ..scene.codegen import SCENE_TABLES_FILE
 from .base import FrameContext, RenderPass
 from .compose import COLOR, DISPLAY, GBUFFER_INPUTS
 from .params import PassParams, at_least, boolean, integer, one_of, param, positive
@@ -33,6 +34,9 @@ INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide
 
 class RnlmSpatial(RenderPass):
     name = "rnlm_spatial"
+    # The scene's tables as constants (SCENE_TABLES: the material of each pixel's object, for the
+    # specular footprint and compose's factors), where the scene has them (mgl_gi/scene/codegen.py)
+    scene_code = True
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -76,6 +80,11 @@ class RnlmSpatial(RenderPass):
         if self.compose is None:
             return ()
         return ("composed",) if self.compose.to_resolve else (COLOR.name, DISPLAY.name)
+
+    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
+        if fc.scene_code and SCENE_TABLES_FILE in fc.scene_code:
+            extra = {**(extra or {}), "SCENE_TABLES": 1}
+        return super().program(fc, glsl_file, extra)
 
     def reflect(self, features, settings) -> Reflection:
         # The guides exist only with the SSAO / SSDO options.
