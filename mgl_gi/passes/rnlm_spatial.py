@@ -10,8 +10,9 @@ output, the pipeline (select_passes) hands the Compose pass to this one (`self.c
 leaves it out of the frame; this pass then writes compose's output (`composed`, or `color` and
 `display`) from its filtered lobes in the same dispatch (glsl/lib/remodulate.glsl, the same
 maths as compose.glsl), and the lobes themselves only where something reads them (AOVs).
-Measured at 1280x720 on paper_room (tools/bench_frame.py): compose's own dispatch read back
-both lobes and the G-buffer (~20 ms); folded, the spatial pass costs ~? ms more.
+Compose's own dispatch read back both lobes and the G-buffer; folded, the two passes cost 0.93x
+their CPU time at 1280x720 on paper_room, and 0.78x with the scene's tables as constants for
+the material (SCENE_TABLES; one interleaved run of the checkouts, process CPU time per pass).
 """
 from __future__ import annotations
 
