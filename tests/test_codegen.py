@@ -13,8 +13,11 @@ from mgl_gi.gl.dispatch import ShaderCache
 from mgl_gi.passes.prepass import Prepass
 from mgl_gi.pipeline import Pipeline
 from mgl_gi.passes.pathtrace import Pathtrace
+from mgl_gi.oracle.lib.shapes import hit_primitive, rotate_y
+from mgl_gi.oracle.lib.world import build_world, offset_ray
+from mgl_gi.scene import codegen
 from mgl_gi.scene.codegen import (SCENE_CODE_FILE, SCENE_TABLES_FILE, _f, _select, scene_code, scene_tables_glsl,
-                                  trace_objects_glsl)
+                                  shadow_occluders, trace_objects_glsl)
 from mgl_gi.scene.gpu import pack_scene
 from mgl_gi.settings import frame_settings
 
@@ -137,3 +140,115 @@ def test_the_generic_path_tracer_compiles_no_scene_code(gl_ctx):
     g_source = next(p for p in generic.passes if p.name == "pathtrace").program(generic.frame_context(0)).source
     assert "#define SCENE_TABLES" not in g_source and "#define SCENE_CODE" not in g_source
     generic.release()
+
+
+def _surface_points(world, rng, per_object: int):
+    """Random points on every (still, analytic) object's surface, with their outward normals."""
+    pts, nrm = [], []
+    for prim in world.objects:
+        p = prim.params
+        if prim.kind == "quad":
+            u = rng.random((per_object, 2))
+            n = np.cross(p["edge1"], p["edge2"])
+            pts.append(p["corner"] + u[:, :1] * p["edge1"] + u[:, 1:] * p["edge2"])
+            nrm.append(np.tile(n / np.linalg.norm(n), (per_object, 1)))
+        elif prim.kind == "sphere":
+            d = rng.standard_normal((per_object, 3))
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            pts.append(p["center"] + p["radius"] * d)
+            nrm.append(d)
+        elif prim.kind == "box":
+            local = (2.0 * rng.random((per_object, 3)) - 1.0) * p["half"]
+            axis = rng.integers(0, 3, per_object)
+            side = np.where(rng.random(per_object) < 0.5, -1.0, 1.0)
+            local[np.arange(per_object), axis] = side * p["half"][axis]
+            n = np.zeros((per_object, 3))
+            n[np.arange(per_object), axis] = side
+            pts.append(rotate_y(local, p["angle"]) + p["center"])
+            nrm.append(rotate_y(n, p["angle"]))
+        else:
+            raise AssertionError(prim.kind)
+    return np.concatenate(pts), np.concatenate(nrm)
+
+
+@pytest.mark.parametrize("name, kept", [("paper_room", [2, 4, 5, 6, 7]), ("cornell", [5, 6])])
+def test_shadow_test_leaves_out_only_walls_no_shadow_ray_can_cross(name, kept):
+    """shadow_occluders keeps what may block NEE's shadow rays: in the paper room the walls a
+    sun ray can leave through (front, right), the spheres and the box; in the Cornell box (one
+    quad light under the ceiling) only the two boxes. Segments from random points on every
+    object's surface (the ray offset as the shaders apply it) to random points of every light
+    (and along the sun) never meet an object left out; and without the cut a wall kept does
+    meet some (the check can fail)."""
+    s = scene(name)
+    packed = pack_scene(s, 0.0)
+    assert shadow_occluders(packed) == kept
+    world = build_world(s, 0.0)
+    rng = np.random.default_rng(1)
+    p, n = _surface_points(world, rng, 400)
+    blocked_by = np.zeros(len(world.objects), int)
+    for light in world.lights:
+        if light.kind == "sun":
+            wi = np.tile(light.direction, (len(p), 1))
+            ro = offset_ray(world, p, n, wi)
+            dist = np.full(len(p), 1e30)
+        else:
+            if light.kind == "quad":
+                u = rng.random((len(p), 2))
+                y = light.corner + u[:, :1] * light.edge1 + u[:, 1:] * light.edge2
+                nl = np.tile(light.normal, (len(p), 1))
+            else:                                        # a box: a face turned towards the point
+                assert light.kind == "box", light.kind
+                o = rotate_y(p - light.center, -light.angle)
+                facing = np.abs(o) > light.half
+                axis = np.argmax(facing * rng.random(o.shape), axis=1)
+                local = (2.0 * rng.random(o.shape) - 1.0) * light.half
+                rows = np.arange(len(p))
+                side = np.sign(o[rows, axis])
+                local[rows, axis] = side * light.half[axis]
+                nl = np.zeros_like(o)
+                nl[rows, axis] = side
+                y, nl = rotate_y(local, light.angle) + light.center, rotate_y(nl, light.angle)
+            d = y - p
+            wi = d / np.linalg.norm(d, axis=1, keepdims=True)
+            ro = offset_ray(world, p, n, wi)
+            # as lib/lights.glsl: up to (1 - 1e-4) of where the ray meets the light's plane
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dist = np.sum((y - ro) * nl, axis=1) / np.sum(wi * nl, axis=1) * (1.0 - 1e-4)
+            front = np.sum(wi * nl, axis=1) < 0.0      # one-sided: NEE skips the others
+            if light.kind == "box":
+                front &= facing.any(axis=1)             # on the box itself: no face turned to it
+            ro, wi, dist = ro[front], wi[front], dist[front]
+        for i, prim in enumerate(world.objects):
+            blocked_by[i] += int(np.sum(hit_primitive(world, prim, ro, wi, dist)[0]))
+    left_out = [i for i in range(len(world.objects)) if i not in kept]
+    assert all(blocked_by[i] == 0 for i in left_out), blocked_by
+    assert all(blocked_by[i] > 0 for i in kept if world.objects[i].kind == "quad"), blocked_by
+
+
+def test_shadow_test_keeps_everything_where_the_receivers_are_unbounded_or_move():
+    """Planes (the corridor) or a moving object: every object stays in the shadow test."""
+    for s in (scene("corridor_lamps"), scene("motion")):
+        packed = pack_scene(s, 0.0)
+        keep = shadow_occluders(packed)
+        assert keep == [i for i in range(packed.num_objects) if int(packed.objects[i]["info"][0]) != 6]
+
+
+@pytest.mark.parametrize("name", ["paper_room", "cornell_sphere_light"])
+def test_shadow_test_without_the_objects_left_out_renders_the_same_image(gl_ctx, name, monkeypatch):
+    """The path tracer with the cut shadow test and with every object in it: the same random
+    numbers give the same image but for float32 ties (at most 0.2% of the pixels measured
+    0 here); the cut leaves out 3 of 8 objects in the paper room and the emissive sphere
+    itself (its only light) in the other."""
+    s = scene(name)
+    out = {}
+    for cut in (True, False):
+        if not cut:
+            monkeypatch.setattr(codegen, "shadow_occluders", lambda packed: list(range(packed.num_objects)))
+        with mgl_gi.Renderer(s, width=48, height=27, spp=4, bounces=3, denoise="none", ctx=gl_ctx,
+                             aovs=("radiance",)) as r:
+            r.render(0)
+            out[cut] = r.pipeline.read("radiance")[..., :3]
+    assert len(shadow_occluders(pack_scene(s, 0.0))) < pack_scene(s, 0.0).num_objects
+    same = np.all(out[True] == out[False], axis=-1)
+    assert same.mean() >= 0.998, same.mean()
+    assert np.mean(out[True]) > 0.0

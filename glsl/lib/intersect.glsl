@@ -170,6 +170,17 @@ Hit trace_scene(vec3 ro, vec3 rd, float tmax, bool any_hit) {
     return h;
 }
 
+// A shadow ray of NEE (lib/lights.glsl): from a point on a surface towards a light, up to tmax.
+// With the scene's generated code, only the objects that may block some light's shadow ray
+// are tested (mgl_gi/scene/codegen.py: shadow_occluders); not for rays of any other kind.
 bool occluded(vec3 ro, vec3 rd, float tmax) {
+#ifdef SCENE_CODE
+#ifdef HAS_MESH
+    Hit h = no_hit(tmax);
+    if (trace_meshes(ro, rd, h, true)) return true;
+#endif
+    return occluded_objects(ro, rd, tmax);
+#else
     return trace_scene(ro, rd, tmax, true).object >= 0;
+#endif
 }

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gpu import SHAPE_IDS, PackedScene
+from .gpu import LIGHT_BOX, LIGHT_MESH, LIGHT_POINT, LIGHT_QUAD, LIGHT_SPHERE, LIGHT_SUN, SHAPE_IDS, PackedScene
 from . import model as m
 
 SCENE_CODE_FILE = "generated/scene_objects.glsl"
@@ -101,6 +101,104 @@ def _object_test(i: int, rec, moving: bool) -> str | None:
     return f"    if ({test}) HIT_OBJECT({i}, {mat})"
 
 
+def _moving(rec) -> bool:
+    return bool(np.any(rec["velocity"][:3] != 0.0))
+
+
+def _corners(lo, hi) -> np.ndarray:
+    return np.array([[(lo, hi)[(k >> a) & 1][a] for a in range(3)] for k in range(8)], np.float64)
+
+
+def _object_points(rec) -> np.ndarray | None:
+    """Points whose convex hull holds a still object (the vertices of its box or quad; a sphere's
+    bounding box), or None where that is not known here (planes: unbounded; SDF shapes)."""
+    shape = int(rec["info"][0])
+    a, b, c = (rec[k].astype(np.float64) for k in "abc")
+    if shape == _SPHERE:
+        return _corners(a[:3] - a[3], a[:3] + a[3])
+    if shape == _BOX:
+        local = _corners(-b[:3], b[:3])
+        cs, sn = np.cos(float(np.float32(a[3]))), np.sin(float(np.float32(a[3])))
+        # lib/intersect.glsl's hit_box_cs: world = R(angle about +y) local
+        world = np.stack([cs * local[:, 0] + sn * local[:, 2], local[:, 1], -sn * local[:, 0] + cs * local[:, 2]], 1)
+        return world + a[:3]
+    if shape == _QUAD:
+        return np.array([a[:3], a[:3] + b[:3], a[:3] + c[:3], a[:3] + b[:3] + c[:3]])
+    if shape == _MESH:
+        return _corners(a[:3], b[:3])
+    return None
+
+
+def shadow_occluders(packed: PackedScene) -> list[int]:
+    """The objects that may block a shadow ray of NEE (lib/lights.glsl's direct_light): a ray from
+    a point on an object's surface towards a point of a light (or along a sun's directions),
+    ending short of the light. The others are left out of the generated shadow test (they
+    cannot block any light's shadow ray, in exact arithmetic):
+
+    - a still quad whose plane has every object's surface and the light on one closed side
+      (a sun: its directions never lead from that side towards the plane), for every light:
+      such a segment cannot cross the plane (the walls of a room, for a light inside it);
+    - none otherwise; and an emissive sphere, box or quad never blocks its own light's rays
+      (convex, and they end short of the sampled point on its face turned towards the origin),
+      which only matters for a scene of that one light.
+
+    Every object is kept where any object moves, or is a plane or an SDF shape (the receivers'
+    extent is then not known here). Meshes are traced through their BVH, not here."""
+    n = packed.num_objects
+    objects = packed.objects[:n]
+    everything = list(range(n))
+    if any(_moving(r) for r in objects):
+        return everything
+    points = [_object_points(r) for r in objects]
+    if any(p is None for p in points):
+        return everything
+    receivers = np.concatenate(points)
+    extent = float(np.max(receivers.max(0) - receivers.min(0))) if len(receivers) else 1.0
+    tol = 1e-6 * max(extent, 1e-6)              # float32 corners of touching shapes (below the ray offset)
+    lights = packed.lights[:packed.num_lights]
+
+    def light_side_ok(light, m, c, side: float) -> bool:
+        """Whether every shadow ray to this light stays on `side` (+1 / -1) of the plane (c, m)."""
+        kind, obj = int(light["info"][0]), int(light["info"][1])
+        if kind == LIGHT_SUN:
+            sin_half = np.sqrt(max(0.0, 1.0 - float(light["b"][0]) ** 2))
+            return side * float(np.dot(light["a"][:3].astype(np.float64), m)) > sin_half + 1e-6
+        if kind == LIGHT_POINT:
+            pts = light["a"][:3].astype(np.float64)[None]
+        elif 0 <= obj < n:
+            pts = points[obj]
+        else:
+            return False
+        return bool(np.all(side * ((pts - c) @ m) >= -tol))
+
+    def self_only(i: int) -> bool:       # an emissive convex object that only its own light's rays meet
+        li = int(objects[i]["info"][2])
+        return (len(lights) == 1 and li == 0 and int(objects[i]["info"][0]) in (_SPHERE, _BOX, _QUAD)
+                and int(lights[0]["info"][0]) in (LIGHT_QUAD, LIGHT_SPHERE, LIGHT_BOX))
+
+    keep = []
+    for i, rec in enumerate(objects):
+        shape = int(rec["info"][0])
+        if shape == _MESH:
+            continue
+        if self_only(i):
+            continue
+        if shape == _QUAD:
+            corner, e1, e2 = (rec[k][:3].astype(np.float64) for k in "abc")
+            m = np.cross(e1, e2)
+            m /= np.linalg.norm(m)
+            d = (receivers - corner) @ m
+            blocked = True
+            for side in (1.0, -1.0):
+                if np.all(side * d >= -tol) and all(
+                        light_side_ok(l, m, corner, side) or int(l["info"][1]) == i for l in lights):
+                    blocked = False
+            if not blocked:
+                continue
+        keep.append(i)
+    return keep
+
+
 def trace_objects_glsl(packed: PackedScene, max_objects: int = MAX_UNROLLED) -> str | None:
     """GLSL of `trace_objects(ro, rd, h, any_hit)` specialized for a packed scene (module doc),
     or None when the scene has more than `max_objects` objects (the generic loop then)."""
@@ -122,7 +220,29 @@ def trace_objects_glsl(packed: PackedScene, max_objects: int = MAX_UNROLLED) -> 
         if test is not None:
             lines.append(test)
     lines += ["}", "#undef HIT_OBJECT", ""]
+    lines += shadow_test_glsl(packed)
     return "\n".join(lines)
+
+
+def shadow_test_glsl(packed: PackedScene) -> list[str]:
+    """`bool occluded_objects(ro, rd, tmax)`: whether one of `shadow_occluders` is hit before tmax,
+    as one boolean of their tests (no closest hit to keep, no early return: on llvmpipe every
+    test runs anyway, and a return is mask bookkeeping around the rest)."""
+    keep = shadow_occluders(packed)
+    lines = ["// NEE's shadow test (lib/intersect.glsl's occluded): the objects that may block a shadow ray",
+             f"// ({len(keep)} of {packed.num_objects}: mgl_gi/scene/codegen.py's shadow_occluders).",
+             "#define HIT_OBJECT(i, mat) { hit = true; }",
+             "bool occluded_objects(vec3 ro, vec3 rd, float tmax) {",
+             "    bool hit = false;",
+             "    float t;",
+             "    vec3 n;"]
+    for i in keep:
+        rec = packed.objects[i]
+        test = _object_test(i, rec, _moving(rec))
+        if test is not None:
+            lines.append(test.replace("h.t", "tmax"))
+    lines += ["    return hit;", "}", "#undef HIT_OBJECT", ""]
+    return lines
 
 
 def _select(index: str, values: list[str]) -> str:
