@@ -145,14 +145,13 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
     for (int k = 0; k < u_bounces; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
-        float select_total;    // light selection at (p, n), for the MIS weights of this vertex's BSDF ray
+        LightVertex lv;        // NEE at (p, n), for the MIS weights of this vertex's BSDF ray
 #if defined(LIGHT_SELECT_POWER) || defined(HAS_MESH_LIGHT)
         vec4 v = rand4(pixel, sample_index, 33u + uint(k));       // the extra light stream (lib/rng.glsl)
 #else
         vec4 v = vec4(0.0);
 #endif
-        direct_light(s, p, n, ng, wo, pg, rand4(pixel, sample_index, 1u + 2u * uint(k)), v, lm, lg,
-                     select_total);
+        direct_light(s, p, n, ng, wo, pg, rand4(pixel, sample_index, 1u + 2u * uint(k)), v, lm, lg, lv);
         // Selects rather than branches inside the loop (on llvmpipe a branch costs both sides).
 #ifdef HAS_SPECULAR
         bool first = k == 0;
@@ -181,7 +180,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 #endif
         float pdf_b = bs.delta ? 0.0 : bs.pdf;
         if (next.object < 0) {
-            vec3 le = escaped_radiance(bs.wi, pdf_b, p, n, select_total);
+            vec3 le = escaped_radiance(bs.wi, pdf_b, p, n, lv.select_total);
             acc_d += beta_d * le;
 #ifdef HAS_SPECULAR
             acc_g += beta_g * le;
@@ -192,7 +191,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
         bool front2 = dot(bs.wi, next.normal) < 0.0;
         bool lit = front2 && max3(s2.emission) > 0.0;
         int li = object_light(next.object);
-        float w = li >= 0 && pdf_b > 0.0 ? power_heuristic(pdf_b, light_hit_pdf(li, p, n, select_total, bs.wi, next.t,
+        float w = li >= 0 && pdf_b > 0.0 ? power_heuristic(pdf_b, light_hit_pdf(li, p, n, lv, bs.wi, next.t,
                                                                                 next.normal)) : 1.0;
         acc_d = lit ? acc_d + beta_d * s2.emission * w : acc_d;
 #ifdef HAS_SPECULAR

@@ -28,6 +28,52 @@ struct EmitterTriangle {
 layout(std430, binding = 8) readonly buffer EmitterTriangleBuffer { EmitterTriangle emitter_triangles[]; };
 #endif
 
+// The light of a kind the scene has one of (mgl_gi/scene/codegen.py: LIGHT_ROW_<kind>, from the
+// scene's tables): inside that kind's code its row's constants, where `l` (the selected light) is
+// a select on the light index per component; otherwise `l`.
+#ifdef LIGHT_ROW_QUAD
+#define QUAD_LIGHT(l) light_at(LIGHT_ROW_QUAD)
+#else
+#define QUAD_LIGHT(l) (l)
+#endif
+#ifdef LIGHT_ROW_POINT
+#define POINT_LIGHT(l) light_at(LIGHT_ROW_POINT)
+#else
+#define POINT_LIGHT(l) (l)
+#endif
+#ifdef LIGHT_ROW_SUN
+#define SUN_LIGHT(l) light_at(LIGHT_ROW_SUN)
+#else
+#define SUN_LIGHT(l) (l)
+#endif
+#ifdef LIGHT_ROW_SPHERE
+#define SPHERE_LIGHT(l) light_at(LIGHT_ROW_SPHERE)
+#else
+#define SPHERE_LIGHT(l) (l)
+#endif
+#ifdef LIGHT_ROW_BOX
+#define BOX_LIGHT(l) light_at(LIGHT_ROW_BOX)
+#else
+#define BOX_LIGHT(l) (l)
+#endif
+#ifdef LIGHT_ROW_MESH
+#define MESH_LIGHT(l) light_at(LIGHT_ROW_MESH)
+#else
+#define MESH_LIGHT(l) (l)
+#endif
+#if defined(HAS_BOX_LIGHT) && defined(LIGHT_ROW_BOX)
+#define BOX_WEIGHTS_AT_VERTEX     // the one box light's face weights: computed once per vertex
+#endif
+
+// What NEE at a vertex (p, n) leaves for the MIS weights of the BSDF ray from there (light_hit_pdf,
+// escaped_radiance): the selection's sum of importance, and the one box light's face weights at p.
+struct LightVertex {
+    float select_total;
+#ifdef BOX_WEIGHTS_AT_VERTEX
+    vec3 box_w;
+#endif
+};
+
 float power_heuristic(float a, float b) {
     float a2 = a * a, b2 = b * b;
     return a2 + b2 > 0.0 ? a2 / (a2 + b2) : 0.0;
@@ -174,39 +220,45 @@ vec3 box_face_weights(Light l, vec3 p, out vec3 o) {
 
 // Solid-angle density with which NEE at p (normal n) picks direction wi towards light li, whose
 // surface a ray from there met at distance t with outward normal n_light (BSDF hits, MIS).
-// `select_total`: what direct_light returned at (p, n).
-float light_hit_pdf(int li, vec3 p, vec3 n, float select_total, vec3 wi, float t, vec3 n_light) {
+// `lv`: what direct_light returned at (p, n).
+float light_hit_pdf(int li, vec3 p, vec3 n, LightVertex lv, vec3 wi, float t, vec3 n_light) {
     Light l = light_at(max(li, 0));    // no early returns (lib/intersect.glsl): -1 gives 0 at the end
     int kind = l.info.x;
     float pdf = 0.0;
     float cos_l = -dot(wi, n_light);
 #ifdef HAS_QUAD_LIGHT
-    if (kind == LIGHT_QUAD) pdf = t * t / (l.c.w * cos_l);
+    if (kind == LIGHT_QUAD) pdf = t * t / (QUAD_LIGHT(l).c.w * cos_l);
 #endif
 #ifdef HAS_SPHERE_LIGHT
     if (kind == LIGHT_SPHERE) {
-        vec3 dc = l.a.xyz - p;
-        float d2 = dot(dc, dc), r2 = l.a.w * l.a.w;
+        Light ls = SPHERE_LIGHT(l);
+        vec3 dc = ls.a.xyz - p;
+        float d2 = dot(dc, dc), r2 = ls.a.w * ls.a.w;
         pdf = d2 > r2 ? 1.0 / (2.0 * PI * sphere_cone_one_minus_cos(r2, d2)) : 0.0;
     }
 #endif
 #ifdef HAS_BOX_LIGHT
     if (kind == LIGHT_BOX) {
+        Light lb = BOX_LIGHT(l);
+#ifdef BOX_WEIGHTS_AT_VERTEX
+        vec3 w = lv.box_w;
+#else
         vec3 o;
-        vec3 w = box_face_weights(l, p, o);
-        vec3 nl = abs(box_light_to_local(l, n_light));
+        vec3 w = box_face_weights(lb, p, o);
+#endif
+        vec3 nl = abs(box_light_to_local(lb, n_light));
         int a = nl.x >= nl.y && nl.x >= nl.z ? 0 : (nl.y >= nl.z ? 1 : 2);
         float total = w.x + w.y + w.z;
-        vec3 h = l.b.xyz;            // selects on the axis (no varying index into a vector)
+        vec3 h = lb.b.xyz;           // selects on the axis (no varying index into a vector)
         float area = a == 0 ? 4.0 * h.y * h.z : (a == 1 ? 4.0 * h.z * h.x : 4.0 * h.x * h.y);
         float w_a = a == 0 ? w.x : (a == 1 ? w.y : w.z);
         pdf = total > 0.0 ? w_a / total * t * t / (area * cos_l) : 0.0;
     }
 #endif
 #ifdef HAS_MESH_LIGHT
-    if (kind == LIGHT_MESH) pdf = t * t / (l.c.w * cos_l);
+    if (kind == LIGHT_MESH) pdf = t * t / (MESH_LIGHT(l).c.w * cos_l);
 #endif
-    return li >= 0 && !(cos_l <= 0.0) && pdf > 0.0 ? pdf * light_select_pmf(max(li, 0), p, n, select_total) : 0.0;
+    return li >= 0 && !(cos_l <= 0.0) && pdf > 0.0 ? pdf * light_select_pmf(max(li, 0), p, n, lv.select_total) : 0.0;
 }
 
 // Radiance arriving along an escaping ray from p (normal n; `select_total` from direct_light
@@ -230,12 +282,16 @@ vec3 escaped_radiance(vec3 rd, float pdf_brdf, vec3 p, vec3 n, float select_tota
 // Direct light at p (normal n facing wo, geometric normal ng), split into the matte and glossy
 // parts of the BRDF. u (light stream): x picks the light, (y, z) the point on it, w a box's face
 // or a mesh's triangle; v (the extra light stream): x the alias coin of power selection, y that
-// of a mesh's triangle. `select_total` returns what light_select_pmf needs at (p, n).
+// of a mesh's triangle. `lv` returns what the MIS weights of the BSDF ray from (p, n) need.
 void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, vec4 u, vec4 v,
-                  out vec3 L_matte, out vec3 L_glossy, out float select_total) {
+                  out vec3 L_matte, out vec3 L_glossy, out LightVertex lv) {
     L_matte = vec3(0.0);
     L_glossy = vec3(0.0);
-    select_total = 0.0;
+    lv.select_total = 0.0;
+#ifdef BOX_WEIGHTS_AT_VERTEX
+    vec3 box_o;
+    lv.box_w = box_face_weights(light_at(LIGHT_ROW_BOX), p, box_o);
+#endif
 #ifdef LIGHT_SELECT_NONE
     return;
 #endif
@@ -243,7 +299,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     // No early returns below: the sample's validity is `ok`, its contribution selected at the end
     // (on llvmpipe each return is mask bookkeeping around all that follows; lib/intersect.glsl).
     float select;
-    int li = select_light(u.x, v.x, p, n, select, select_total);
+    int li = select_light(u.x, v.x, p, n, select, lv.select_total);
     bool ok = li >= 0;
     Light l = light_at(max(li, 0));
     int kind = l.info.x;
@@ -257,16 +313,22 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     float pdf_area = 0.0;
 #ifdef HAS_QUAD_LIGHT
     if (kind == LIGHT_QUAD) {
+        Light lq = QUAD_LIGHT(l);
         on_area = true;
-        y = l.a.xyz + u.y * l.b.xyz + u.z * l.c.xyz;
-        nl = normalize(cross(l.b.xyz, l.c.xyz));
-        pdf_area = 1.0 / l.c.w;
+        y = lq.a.xyz + u.y * lq.b.xyz + u.z * lq.c.xyz;
+        nl = normalize(cross(lq.b.xyz, lq.c.xyz));
+        pdf_area = 1.0 / lq.c.w;
     }
 #endif
 #ifdef HAS_BOX_LIGHT
     if (kind == LIGHT_BOX) {
+        Light lb = BOX_LIGHT(l);
+#ifdef BOX_WEIGHTS_AT_VERTEX
+        vec3 o = box_o, w = lv.box_w;
+#else
         vec3 o;
-        vec3 w = box_face_weights(l, p, o);
+        vec3 w = box_face_weights(lb, p, o);
+#endif
         float total = w.x + w.y + w.z;
         ok = ok && total > 0.0;                                // inside the box: nothing faces p
         // The face a: the first facing one whose running sum of weights exceeds u.w * total (else
@@ -276,7 +338,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float acc1 = w.x + w.y, acc2 = acc1 + w.z;
         int last = w.z > 0.0 ? 2 : (w.y > 0.0 ? 1 : 0);
         int a = w.x > 0.0 && target < w.x ? 0 : (w.y > 0.0 && target < acc1 ? 1 : (w.z > 0.0 && target < acc2 ? 2 : last));
-        vec3 h = l.b.xyz;
+        vec3 h = lb.b.xyz;
         float side = (a == 0 ? o.x : (a == 1 ? o.y : o.z)) > 0.0 ? 1.0 : -1.0;
         float ub = (2.0 * u.y - 1.0), uc = (2.0 * u.z - 1.0);    // along the axes a + 1 and a + 2 (mod 3)
         vec3 local = a == 0 ? vec3(side * h.x, ub * h.y, uc * h.z)
@@ -285,21 +347,22 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float face_area = a == 0 ? 4.0 * h.y * h.z : (a == 1 ? 4.0 * h.z * h.x : 4.0 * h.x * h.y);
         float w_a = a == 0 ? w.x : (a == 1 ? w.y : w.z);
         on_area = true;
-        y = l.a.xyz + box_light_to_world(l, local);
-        nl = box_light_to_world(l, axis);
+        y = lb.a.xyz + box_light_to_world(lb, local);
+        nl = box_light_to_world(lb, axis);
         pdf_area = w_a / total / face_area;
     }
 #endif
 #ifdef HAS_MESH_LIGHT
     if (kind == LIGHT_MESH) {
-        int rows = l.info.w;
-        EmitterTriangle e = emitter_triangles[l.info.z + min(int(u.w * float(rows)), rows - 1)];
+        Light lm = MESH_LIGHT(l);
+        int rows = lm.info.w;
+        EmitterTriangle e = emitter_triangles[lm.info.z + min(int(u.w * float(rows)), rows - 1)];
         Triangle tr = triangles[v.y < e.prob ? e.triangle : e.alias_triangle];
         float su = sqrt(u.y);
         on_area = true;
-        y = (1.0 - su) * tr.v0 + (su * (1.0 - u.z)) * tr.v1 + (su * u.z) * tr.v2 + l.a.xyz;
+        y = (1.0 - su) * tr.v0 + (su * (1.0 - u.z)) * tr.v1 + (su * u.z) * tr.v2 + lm.a.xyz;
         nl = normalize(cross(tr.v1 - tr.v0, tr.v2 - tr.v0));
-        pdf_area = 1.0 / l.c.w;
+        pdf_area = 1.0 / lm.c.w;
     }
 #endif
     if (on_area) {
@@ -313,8 +376,9 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     }
 #ifdef HAS_SPHERE_LIGHT
     if (kind == LIGHT_SPHERE) {                  // uniform in the cone the sphere subtends
-        vec3 dc = l.a.xyz - p;
-        float d2 = dot(dc, dc), r2 = l.a.w * l.a.w;
+        Light ls = SPHERE_LIGHT(l);
+        vec3 dc = ls.a.xyz - p;
+        float d2 = dot(dc, dc), r2 = ls.a.w * ls.a.w;
         ok = ok && !(d2 <= r2);                  // inside: its one-sided surface faces away
         float omc = sphere_cone_one_minus_cos(r2, d2);
         float k = u.y * omc;
@@ -329,7 +393,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
 #endif
 #ifdef HAS_POINT_LIGHT
     if (kind == LIGHT_POINT) {
-        vec3 d = l.a.xyz - p;
+        vec3 d = POINT_LIGHT(l).a.xyz - p;
         float d2 = dot(d, d);
         dist = sqrt(d2);
         wi = d / dist;
@@ -338,18 +402,19 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
 #endif
 #ifdef HAS_SUN
     if (kind == LIGHT_SUN) {
+        Light ls = SUN_LIGHT(l);
         dist = INF;
-        if (l.b.x >= 1.0) {                      // a delta sun: irradiance
-            wi = l.a.xyz;
+        if (ls.b.x >= 1.0) {                     // a delta sun: irradiance (one sun: a constant condition)
+            wi = ls.a.xyz;
             Li = l.radiance.rgb / select;
         } else {                                 // a sun disc: uniform in its cone
-            float cos_t = 1.0 - u.y * (1.0 - l.b.x);
+            float cos_t = 1.0 - u.y * (1.0 - ls.b.x);
             float sin_t = sqrt(max(0.0, 1.0 - cos_t * cos_t));
             float phi = 2.0 * PI * u.z;
             vec3 t, b;
-            make_basis(l.a.xyz, t, b);
-            wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + l.a.xyz * cos_t);
-            pdf_light = select / l.b.y;
+            make_basis(ls.a.xyz, t, b);
+            wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + ls.a.xyz * cos_t);
+            pdf_light = select / ls.b.y;
             Li = l.radiance.rgb / pdf_light;
         }
     }
@@ -362,9 +427,10 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     if (on_area) dist = dot(y - ro, nl) / dot(wi, nl) * (1.0 - 1e-4);
 #ifdef HAS_SPHERE_LIGHT
     if (kind == LIGHT_SPHERE) {
-        vec3 oc = ro - l.a.xyz;
+        Light ls = SPHERE_LIGHT(l);
+        vec3 oc = ro - ls.a.xyz;
         float bb = dot(oc, wi);
-        dist = (-bb - sqrt(max(0.0, bb * bb - (dot(oc, oc) - l.a.w * l.a.w)))) * (1.0 - 1e-4);
+        dist = (-bb - sqrt(max(0.0, bb * bb - (dot(oc, oc) - ls.a.w * ls.a.w)))) * (1.0 - 1e-4);
     }
 #endif
     float nol = dot(n, wi);

@@ -324,6 +324,14 @@ def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> st
     lines += _table("LightSelect", "light_select_at", "light_select", select,
                     [("bound", "f"), ("cone", "f"), ("sin_o", "f"), ("phi", "f"), ("pmf", "f"), ("prob", "f"),
                      ("alias", "i"), ("pad", "i*")], moving_light, max_rows)
+    # A kind of light with one light of it (that does not move): its row, so that lib/lights.glsl's
+    # code for that kind uses the constants of that row rather than selects on the light index.
+    kinds = [int(lights[k]["info"][0]) for k in range(n_lights)]
+    for kind, name in ((LIGHT_QUAD, "QUAD"), (LIGHT_POINT, "POINT"), (LIGHT_SUN, "SUN"), (LIGHT_SPHERE, "SPHERE"),
+                       (LIGHT_BOX, "BOX"), (LIGHT_MESH, "MESH")):
+        rows = [k for k in range(n_lights) if kinds[k] == kind]
+        if len(rows) == 1 and not moving_light[rows[0]] and n_lights <= max_rows:
+            lines.append(f"#define LIGHT_ROW_{name} {rows[0]}")
     info = packed.objects["info"][:n_obj]              # an empty scene: no object to ask about
     lines.append("int object_material(int i) { return " + (_select("i", [str(int(v[1])) for v in info]) if n_obj else "0")
                  + "; }")
