@@ -142,7 +142,10 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
     // the first scattering picked the matte lobe or ended): specular.w, the temporal RNLM's
     // virtual motion of reflections.
     float reflection_t = 0.0;
-    for (int k = 0; k < u_bounces; ++k) {
+    // The bound is tested at the bottom (u_bounces > 0 above: a uniform): on llvmpipe a loop
+    // whose condition is tested at its top runs its body once more, every lane masked off,
+    // after the condition turns false (measured: 17% of the pass's CPU time at 4 bounces).
+    for (int k = 0; u_bounces > 0; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
         LightVertex lv;        // NEE at (p, n), for the MIS weights of this vertex's BSDF ray
@@ -205,6 +208,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 #endif
         wo = -bs.wi;
         s = s2;
+        if (k + 1 >= u_bounces) break;
     }
     out_diffuse = demodulate(acc_d, kd);
     out_specular = demodulate(acc_g, ks);
@@ -216,12 +220,13 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 // This dispatch's samples of the pixel, each estimate's non-finite samples taken as 0, averaged
 // and written once (the first dispatch) or blended into the frame's mean so far (ACCUMULATE).
 // SAMPLE_LOOP: more than one sample in this dispatch (one sample alone compiles without the loop:
-// on llvmpipe the loop around the path's own loop cost 20% at 1 spp).
+// on llvmpipe the loop around the path's own loop cost 20% at 1 spp), its bound tested at the
+// bottom as the bounces' (u_samples >= 1).
 void shade(ivec2 pixel) {
     vec3 sum_d = vec3(0.0), sum_s = vec3(0.0), sum_e = vec3(0.0), sum_r = vec3(0.0);
     float reflection_t = 0.0;      // this dispatch's first sample's (the frame's sample 0 in the first)
 #ifdef SAMPLE_LOOP
-    for (int i = 0; i < u_samples; ++i) {
+    for (int i = 0; ; ++i) {
 #else
     { int i = 0;
 #endif
@@ -233,6 +238,9 @@ void shade(ivec2 pixel) {
         sum_s += finite_or_zero(sp);
         sum_e += finite_or_zero(e);
         sum_r += finite_or_zero(r);
+#ifdef SAMPLE_LOOP
+        if (i + 1 >= u_samples) break;
+#endif
     }
     float n = float(u_samples);
     accumulate(diffuse, pixel, sum_d / n);
