@@ -8,6 +8,23 @@
 
 const float DELTA_ALPHA = 1e-3;
 
+// (cos, sin) of the angle 2 pi u for u in [0, 1): one cosine, and the sine from it with the sign
+// of the half turn, sqrt((1 - c)(1 + c)). On llvmpipe sin and cos are each a polynomial after a
+// range reduction; this one measured 6% of the path tracer's CPU time at 1280x720 (its two
+// directions of brdf_sample). The same angle to float32 rounding: the sine's absolute error is
+// that of the cosine over the sine (at most ~1e-4 where |sin| < 1e-3).
+vec2 unit_circle(float u) {
+    float c = cos(2.0 * PI * u);
+    return vec2(c, (u < 0.5 ? 1.0 : -1.0) * sqrt(max(0.0, (1.0 - c) * (1.0 + c))));
+}
+
+// The direction sin_t (cs.x t + cs.y b) + cos_t n of an orthonormal frame (t, b, n), with
+// sin_t^2 + cos_t^2 = 1: a unit vector to float32 rounding, so not normalized again (measured 3%
+// of the pass's CPU time for brdf_sample's two).
+vec3 frame_direction(vec3 t, vec3 b, vec3 n, vec2 cs, float sin_t, float cos_t) {
+    return t * (sin_t * cs.x) + b * (sin_t * cs.y) + n * cos_t;
+}
+
 vec3 surface_f0(Surface s) { return mix(vec3(s.specular), s.albedo, s.metallic); }
 vec3 fresnel_schlick(vec3 f0, float cos_theta) {
     float k = 1.0 - clamp(cos_theta, 0.0, 1.0);
@@ -114,9 +131,9 @@ BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
     BrdfSample bs;
     vec3 t, b;
     make_basis(n, t, b);
-    float phi = 2.0 * PI * u.y;
+    vec2 cs = unit_circle(u.y);          // phi = 2 pi u.y, shared by both lobes
     float sin_t = sqrt(u.z), cos_t = sqrt(max(0.0, 1.0 - u.z));
-    vec3 wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + n * cos_t);
+    vec3 wi = frame_direction(t, b, n, cs, sin_t, cos_t);
     bool delta = false;
 #ifdef HAS_SPECULAR
     bool glossy = u.x < p_glossy;
@@ -124,7 +141,7 @@ BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
     float a = ggx_alpha(s);
     float cos2 = (1.0 - u.z) / (1.0 + (a * a - 1.0) * u.z);
     float gcos = sqrt(cos2), gsin = sqrt(max(0.0, 1.0 - cos2));
-    vec3 h = normalize(t * (gsin * cos(phi)) + b * (gsin * sin(phi)) + n * gcos);
+    vec3 h = frame_direction(t, b, n, cs, gsin, gcos);
     wi = delta ? reflect(-wo, n) : (glossy ? 2.0 * dot(wo, h) * h - wo : wi);
 #endif
     bs.wi = wi;

@@ -383,10 +383,9 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float omc = sphere_cone_one_minus_cos(r2, d2);
         float k = u.y * omc;
         float cos_t = 1.0 - k, sin_t = sqrt(max(0.0, k * (2.0 - k)));
-        float phi = 2.0 * PI * u.z;
         vec3 axis = dc * inversesqrt(d2), t, b;
         make_basis(axis, t, b);
-        wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + axis * cos_t);
+        wi = frame_direction(t, b, axis, unit_circle(u.z), sin_t, cos_t);
         pdf_light = select / (2.0 * PI * omc);
         Li = l.radiance.rgb / pdf_light;
     }
@@ -410,10 +409,9 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         } else {                                 // a sun disc: uniform in its cone
             float cos_t = 1.0 - u.y * (1.0 - ls.b.x);
             float sin_t = sqrt(max(0.0, 1.0 - cos_t * cos_t));
-            float phi = 2.0 * PI * u.z;
             vec3 t, b;
             make_basis(ls.a.xyz, t, b);
-            wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + ls.a.xyz * cos_t);
+            wi = frame_direction(t, b, ls.a.xyz, unit_circle(u.z), sin_t, cos_t);
             pdf_light = select / ls.b.y;
             Li = l.radiance.rgb / pdf_light;
         }
