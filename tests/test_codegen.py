@@ -252,3 +252,16 @@ def test_shadow_test_without_the_objects_left_out_renders_the_same_image(gl_ctx,
     same = np.all(out[True] == out[False], axis=-1)
     assert same.mean() >= 0.998, same.mean()
     assert np.mean(out[True]) > 0.0
+
+
+def test_tables_say_no_delta_material_only_where_no_material_is_a_mirror():
+    """NO_DELTA_MATERIAL (lib/brdf.glsl's is_delta folds to false): the paper room (roughness
+    0.2 and up) has it, glossy.toml (a roughness-0 mirror) does not, and neither does the
+    paper room with its gold sphere polished to 0.03 (alpha 9e-4, below DELTA_ALPHA 1e-3)."""
+    room = scene("paper_room")
+    assert "#define NO_DELTA_MATERIAL" in scene_tables_glsl(pack_scene(room, 0.0))
+    assert "#define NO_DELTA_MATERIAL" not in scene_tables_glsl(pack_scene(scene("glossy"), 0.0))
+    mats = dict(room.materials)
+    mats["glossy_gold"] = dataclasses.replace(mats["glossy_gold"], roughness=0.03)
+    polished = dataclasses.replace(room, materials=mats)
+    assert "#define NO_DELTA_MATERIAL" not in scene_tables_glsl(pack_scene(polished, 0.0))

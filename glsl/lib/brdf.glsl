@@ -43,7 +43,13 @@ vec3 surface_fresnel(Surface s, float cos_theta) {
 #endif
 }
 float ggx_alpha(Surface s) { return s.roughness * s.roughness; }
+// NO_DELTA_MATERIAL (the path tracer's scene tables, mgl_gi/scene/codegen.py): no material of the
+// scene is below DELTA_ALPHA, so the mirror's code folds away.
+#ifdef NO_DELTA_MATERIAL
+bool is_delta(Surface s) { return false; }
+#else
 bool is_delta(Surface s) { return ggx_alpha(s) < DELTA_ALPHA; }
+#endif
 
 float ggx_d(float noh, float a) {
     float a2 = a * a;
@@ -91,7 +97,7 @@ void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f
     // mirror direction ws, where eq. 7 factors it out (so demodulation is unchanged), and
     // reciprocal. With F(h.wo) in both places a smooth plastic reflected up to 1.24x the
     // light it received at grazing view (tests/test_physics.py's white furnace of the BRDF).
-    vec3 fm = (1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov)) * s.albedo * (1.0 - s.metallic) / PI;
+    vec3 fm = (1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov)) * s.albedo * ((1.0 - s.metallic) * (1.0 / PI));
     f_matte = ok ? fm : vec3(0.0);
     f_glossy = vec3(0.0);
 #ifdef HAS_SPECULAR
@@ -106,7 +112,7 @@ void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f
 // Solid-angle density of the one-sample mixture of the two lobes (the delta lobe excluded).
 float brdf_pdf(Surface s, vec3 n, vec3 wo, vec3 wi, float p_glossy) {
     float nol = dot(n, wi);
-    float pdf = (1.0 - p_glossy) * nol / PI;                   // eq. 5
+    float pdf = (1.0 - p_glossy) * nol * (1.0 / PI);           // eq. 5
 #ifdef HAS_SPECULAR
     vec3 h = normalize(wi + wo);
     float a = ggx_alpha(s);
@@ -153,10 +159,11 @@ BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
     brdf_eval(s, n, wo, wi, fm, fg);
     bool ok = up && !(pdf <= 0.0);
     bs.pdf = delta || !up ? 0.0 : pdf;
-    bs.weight_matte = ok && !delta ? fm * nol / pdf : vec3(0.0);
-    bs.weight_glossy = ok && !delta ? fg * nol / pdf : vec3(0.0);
+    float r = nol / pdf;                 // one division for both lobes' weights
+    bs.weight_matte = ok && !delta ? fm * r : vec3(0.0);
+    bs.weight_glossy = ok && !delta ? fg * r : vec3(0.0);
 #ifdef HAS_SPECULAR
-    if (delta) bs.weight_glossy = surface_fresnel(s, dot(n, wo)) / p_glossy;
+    if (delta) bs.weight_glossy = surface_fresnel(s, dot(n, wo)) * (1.0 / p_glossy);
 #endif
     return bs;
 }

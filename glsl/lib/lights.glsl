@@ -372,7 +372,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float cos_l = -dot(wi, nl);
         ok = ok && !(cos_l <= 0.0);              // one-sided emitter seen from behind
         pdf_light = select * pdf_area * d2 / cos_l;
-        Li = l.radiance.rgb / pdf_light;
+        Li = l.radiance.rgb * (1.0 / pdf_light);
     }
 #ifdef HAS_SPHERE_LIGHT
     if (kind == LIGHT_SPHERE) {                  // uniform in the cone the sphere subtends
@@ -387,7 +387,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         make_basis(axis, t, b);
         wi = frame_direction(t, b, axis, unit_circle(u.z), sin_t, cos_t);
         pdf_light = select / (2.0 * PI * omc);
-        Li = l.radiance.rgb / pdf_light;
+        Li = l.radiance.rgb * (1.0 / pdf_light);
     }
 #endif
 #ifdef HAS_POINT_LIGHT
@@ -396,7 +396,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         float d2 = dot(d, d);
         dist = sqrt(d2);
         wi = d / dist;
-        Li = l.radiance.rgb / (d2 * select);
+        Li = l.radiance.rgb * (1.0 / (d2 * select));
     }
 #endif
 #ifdef HAS_SUN
@@ -405,7 +405,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         dist = INF;
         if (ls.b.x >= 1.0) {                     // a delta sun: irradiance (one sun: a constant condition)
             wi = ls.a.xyz;
-            Li = l.radiance.rgb / select;
+            Li = l.radiance.rgb * (1.0 / select);
         } else {                                 // a sun disc: uniform in its cone
             float cos_t = 1.0 - u.y * (1.0 - ls.b.x);
             float sin_t = sqrt(max(0.0, 1.0 - cos_t * cos_t));
@@ -413,7 +413,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
             make_basis(ls.a.xyz, t, b);
             wi = frame_direction(t, b, ls.a.xyz, unit_circle(u.z), sin_t, cos_t);
             pdf_light = select / ls.b.y;
-            Li = l.radiance.rgb / pdf_light;
+            Li = l.radiance.rgb * (1.0 / pdf_light);
         }
     }
 #endif

@@ -44,6 +44,7 @@ SCENE_CODE_FILE = "generated/scene_objects.glsl"
 SCENE_TABLES_FILE = "generated/scene_tables.glsl"
 MAX_UNROLLED = 64          # more objects: the generic loop (compile time grows with the count)
 MAX_TABLE_ROWS = 32        # a table (materials, lights) with more rows is read from its buffer
+DELTA_ALPHA = 1e-3         # lib/brdf.glsl's: a GGX alpha below it is a mirror
 
 _SPHERE, _BOX, _PLANE, _QUAD = (SHAPE_IDS[k] for k in (m.Sphere, m.Box, m.Plane, m.Quad))
 _MESH = SHAPE_IDS[m.Mesh]
@@ -332,6 +333,11 @@ def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> st
         rows = [k for k in range(n_lights) if kinds[k] == kind]
         if len(rows) == 1 and not moving_light[rows[0]] and n_lights <= max_rows:
             lines.append(f"#define LIGHT_ROW_{name} {rows[0]}")
+    # No material is a mirror (alpha = roughness^2 below lib/brdf.glsl's DELTA_ALPHA, in float32 as
+    # there): the delta lobe's code folds away.
+    rough = packed.materials["albedo_roughness"][:, 3].astype(np.float32)
+    if not np.any(rough * rough < np.float32(DELTA_ALPHA)):
+        lines.append("#define NO_DELTA_MATERIAL")
     info = packed.objects["info"][:n_obj]              # an empty scene: no object to ask about
     lines.append("int object_material(int i) { return " + (_select("i", [str(int(v[1])) for v in info]) if n_obj else "0")
                  + "; }")
