@@ -151,8 +151,8 @@ def shadow_occluders(packed: PackedScene) -> list[int]:
     if any(_moving(r) for r in objects):
         return everything
     points = [_object_points(r) for r in objects]
-    if any(p is None for p in points):
-        return everything
+    if not points or any(p is None for p in points):
+        return everything                 # (an empty scene: nothing to test)
     receivers = np.concatenate(points)
     extent = float(np.max(receivers.max(0) - receivers.min(0))) if len(receivers) else 1.0
     tol = 1e-6 * max(extent, 1e-6)              # float32 corners of touching shapes (below the ray offset)
