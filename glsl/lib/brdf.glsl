@@ -8,6 +8,23 @@
 
 const float DELTA_ALPHA = 1e-3;
 
+// (cos, sin) of the angle 2 pi u for u in [0, 1): one cosine, and the sine from it with the sign
+// of the half turn, sqrt((1 - c)(1 + c)). On llvmpipe sin and cos are each a polynomial after a
+// range reduction; this one measured 6% of the path tracer's CPU time at 1280x720 (its two
+// directions of brdf_sample). The same angle to float32 rounding: the sine's absolute error is
+// that of the cosine over the sine (at most ~1e-4 where |sin| < 1e-3).
+vec2 unit_circle(float u) {
+    float c = cos(2.0 * PI * u);
+    return vec2(c, (u < 0.5 ? 1.0 : -1.0) * sqrt(max(0.0, (1.0 - c) * (1.0 + c))));
+}
+
+// The direction sin_t (cs.x t + cs.y b) + cos_t n of an orthonormal frame (t, b, n), with
+// sin_t^2 + cos_t^2 = 1: a unit vector to float32 rounding, so not normalized again (measured 3%
+// of the pass's CPU time for brdf_sample's two).
+vec3 frame_direction(vec3 t, vec3 b, vec3 n, vec2 cs, float sin_t, float cos_t) {
+    return t * (sin_t * cs.x) + b * (sin_t * cs.y) + n * cos_t;
+}
+
 vec3 surface_f0(Surface s) { return mix(vec3(s.specular), s.albedo, s.metallic); }
 vec3 fresnel_schlick(vec3 f0, float cos_theta) {
     float k = 1.0 - clamp(cos_theta, 0.0, 1.0);
@@ -26,7 +43,13 @@ vec3 surface_fresnel(Surface s, float cos_theta) {
 #endif
 }
 float ggx_alpha(Surface s) { return s.roughness * s.roughness; }
+// NO_DELTA_MATERIAL (the path tracer's scene tables, mgl_gi/scene/codegen.py): no material of the
+// scene is below DELTA_ALPHA, so the mirror's code folds away.
+#ifdef NO_DELTA_MATERIAL
+bool is_delta(Surface s) { return false; }
+#else
 bool is_delta(Surface s) { return ggx_alpha(s) < DELTA_ALPHA; }
+#endif
 
 float ggx_d(float noh, float a) {
     float a2 = a * a;
@@ -74,7 +97,7 @@ void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f
     // mirror direction ws, where eq. 7 factors it out (so demodulation is unchanged), and
     // reciprocal. With F(h.wo) in both places a smooth plastic reflected up to 1.24x the
     // light it received at grazing view (tests/test_physics.py's white furnace of the BRDF).
-    vec3 fm = (1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov)) * s.albedo * (1.0 - s.metallic) / PI;
+    vec3 fm = (1.0 - surface_fresnel(s, nol)) * (1.0 - surface_fresnel(s, nov)) * s.albedo * ((1.0 - s.metallic) * (1.0 / PI));
     f_matte = ok ? fm : vec3(0.0);
     f_glossy = vec3(0.0);
 #ifdef HAS_SPECULAR
@@ -89,7 +112,7 @@ void brdf_eval(Surface s, vec3 n, vec3 wo, vec3 wi, out vec3 f_matte, out vec3 f
 // Solid-angle density of the one-sample mixture of the two lobes (the delta lobe excluded).
 float brdf_pdf(Surface s, vec3 n, vec3 wo, vec3 wi, float p_glossy) {
     float nol = dot(n, wi);
-    float pdf = (1.0 - p_glossy) * nol / PI;                   // eq. 5
+    float pdf = (1.0 - p_glossy) * nol * (1.0 / PI);           // eq. 5
 #ifdef HAS_SPECULAR
     vec3 h = normalize(wi + wo);
     float a = ggx_alpha(s);
@@ -114,9 +137,9 @@ BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
     BrdfSample bs;
     vec3 t, b;
     make_basis(n, t, b);
-    float phi = 2.0 * PI * u.y;
+    vec2 cs = unit_circle(u.y);          // phi = 2 pi u.y, shared by both lobes
     float sin_t = sqrt(u.z), cos_t = sqrt(max(0.0, 1.0 - u.z));
-    vec3 wi = normalize(t * (sin_t * cos(phi)) + b * (sin_t * sin(phi)) + n * cos_t);
+    vec3 wi = frame_direction(t, b, n, cs, sin_t, cos_t);
     bool delta = false;
 #ifdef HAS_SPECULAR
     bool glossy = u.x < p_glossy;
@@ -124,7 +147,7 @@ BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
     float a = ggx_alpha(s);
     float cos2 = (1.0 - u.z) / (1.0 + (a * a - 1.0) * u.z);
     float gcos = sqrt(cos2), gsin = sqrt(max(0.0, 1.0 - cos2));
-    vec3 h = normalize(t * (gsin * cos(phi)) + b * (gsin * sin(phi)) + n * gcos);
+    vec3 h = frame_direction(t, b, n, cs, gsin, gcos);
     wi = delta ? reflect(-wo, n) : (glossy ? 2.0 * dot(wo, h) * h - wo : wi);
 #endif
     bs.wi = wi;
@@ -136,10 +159,11 @@ BrdfSample brdf_sample(Surface s, vec3 n, vec3 wo, vec4 u, float p_glossy) {
     brdf_eval(s, n, wo, wi, fm, fg);
     bool ok = up && !(pdf <= 0.0);
     bs.pdf = delta || !up ? 0.0 : pdf;
-    bs.weight_matte = ok && !delta ? fm * nol / pdf : vec3(0.0);
-    bs.weight_glossy = ok && !delta ? fg * nol / pdf : vec3(0.0);
+    float r = nol / pdf;                 // one division for both lobes' weights
+    bs.weight_matte = ok && !delta ? fm * r : vec3(0.0);
+    bs.weight_glossy = ok && !delta ? fg * r : vec3(0.0);
 #ifdef HAS_SPECULAR
-    if (delta) bs.weight_glossy = surface_fresnel(s, dot(n, wo)) / p_glossy;
+    if (delta) bs.weight_glossy = surface_fresnel(s, dot(n, wo)) * (1.0 / p_glossy);
 #endif
     return bs;
 }
