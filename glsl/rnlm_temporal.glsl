@@ -256,25 +256,44 @@ float radiance_confidence(float z2, float reject) {
     return exp(-max(z2 - reject, 0.0) / reject);
 }
 
-// Where last frame's sample of history texel q was: its stored view depth along the ray
-// through its film point (last frame's camera and jitter).
-vec3 previous_position(ivec2 q, float depth) {
-    vec3 d = previous_camera_ray(vec2(q) + 0.5 + u_prev_jitter);
-    return u_prev_cam_pos + d * (depth / dot(d, u_prev_cam_forward));
+// The plane test of a footprint's texels as one multiply-add each. Last frame's sample of
+// history texel q was at its stored view depth z_q along the ray through its film point (last
+// frame's camera and jitter) scaled to unit view depth (lib/camera.glsl
+// previous_camera_plane_ray), which is linear in q: with q = base + o,
+//   n.(p_q - p_before) = n.(prev_cam - p_before) + z_q (ray_n + o.x step_n.x + o.y step_n.y),
+// in units of the tolerance u_plane_tol fp. (A ray normalised and a position rebuilt per
+// texel cost two divisions and a square root each.)
+struct PlaneFit {
+    float offset_n;  // n.(prev_cam - p_before), over the tolerance
+    float ray_n;     // n . the ray through texel `base`, over the tolerance (z_q in u_depth_unit)
+    vec2 step_n;     // its change per texel in x and y
+};
+
+PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
+    float inv_tol = 1.0 / (u_plane_tol * fp);
+    float aspect = float(u_size.x) / float(u_size.y);
+    float unit = u_depth_unit * inv_tol;
+    PlaneFit f;
+    f.offset_n = dot(n, u_prev_cam_pos - p_before) * inv_tol;
+    f.ray_n = dot(n, previous_camera_plane_ray(vec2(base) + 0.5 + u_prev_jitter)) * unit;
+    f.step_n = vec2(dot(n, u_prev_cam_right) * 2.0 * u_prev_tan_half_fov * aspect / float(u_size.x),
+                    -dot(n, u_prev_cam_up) * 2.0 * u_prev_tan_half_fov / float(u_size.y)) * unit;
+    return f;
 }
 
-// The geometric confidence of history texel q for this pixel's surface (its point where it
-// was last frame, normal, object id, pixel footprint): 0 for another object, a normal beyond
-// the cone `normal_tol` or (`plane_test`) a point beyond 3 tolerances of the plane; 1 inside
+// The geometric confidence of history texel base + o for this pixel's surface (its normal,
+// object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
+// normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
 // the tolerances (plane within one, normals within half the cone).
-float texel_confidence(ivec2 q, vec3 p_before, vec3 n, float id, float fp, float normal_tol, bool plane_test) {
+float texel_confidence(ivec2 base, ivec2 o, vec3 n, float id, PlaneFit pf, float normal_tol, bool plane_test) {
     // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
+    ivec2 q = base + o;
     vec4 g = texelFetch(u_history_geometry_prev, clamp(q, ivec2(0), u_size - 1), 0);
     float nd = dot(n, oct_decode(g.xy));
     float c = smoothstep(normal_tol, 0.5 * (1.0 + normal_tol), nd);
     bool ok = on_screen(q) && abs(g.w - id) <= 0.5 && nd >= normal_tol;
     if (plane_test) {      // a constant at each call: no branch is left
-        float plane = abs(dot(n, previous_position(q, g.z * u_depth_unit) - p_before)) / (u_plane_tol * fp);
+        float plane = abs(pf.offset_n + g.z * (pf.ray_n + float(o.x) * pf.step_n.x + float(o.y) * pf.step_n.y));
         ok = ok && plane <= 3.0;
         c *= clamp(1.5 - 0.5 * plane, 0.0, 1.0);
     }
@@ -298,11 +317,13 @@ Footprint footprint(vec2 P, vec3 p_before, vec3 n, float id, float fp, float nor
     f.total = 0.0;
     f.best = base;
     float top = 0.0;
+    PlaneFit pf = PlaneFit(0.0, 0.0, vec2(0.0));
+    if (plane_test) pf = plane_fit(base, p_before, n, fp);     // a constant at each call
     for (int k = 0; k < 4; ++k) {
         ivec2 o = ivec2(k & 1, k >> 1);
         f.texel[k] = base + o;
         float b = (o.x == 1 ? t.x : 1.0 - t.x) * (o.y == 1 ? t.y : 1.0 - t.y);
-        f.w[k] = b * texel_confidence(f.texel[k], p_before, n, id, fp, normal_tol, plane_test);
+        f.w[k] = b * texel_confidence(base, o, n, id, pf, normal_tol, plane_test);
         f.total += f.w[k];
         if (f.w[k] > top) { top = f.w[k]; f.best = f.texel[k]; }
     }
@@ -343,13 +364,26 @@ void raise_cap(inout Lobe l) {
 }
 
 // 4. One neighbour's NLM weight: the variance-cancelling distance of its sample from the
-// centre's block mean (block_diff) over their noise v (one sample's plus the block mean's),
-// times the G-buffer weight (its normal weight gn, exp(-plane2)) and the lobe's strength lam:
-// one exponential for both exponents.
-float inframe_weight(float lam, float gn, float plane2, float block_diff, float v) {
-    float dist = (block_diff * block_diff - v) / (EPS_VAR + u_k_inframe * u_k_inframe * v);
+// centre's block mean (block_diff) over their noise v (one sample's plus the block mean's;
+// inv_den = 1 / (eps + k^2 v)), times the G-buffer weight (its normal weight gn, exp(-plane2))
+// and the lobe's strength lam: one exponential for both exponents.
+float inframe_weight(float lam, float gn, float plane2, float block_diff, float v, float inv_den) {
+    float dist = (block_diff * block_diff - v) * inv_den;
     return lam * gn * exp(-plane2 - max(dist, 0.0));
 }
+
+// What the in-frame sum's neighbours share (per pixel): the lobes' strengths, noise and
+// reciprocal denominators, and the plane distance as one multiply-add per neighbour: its
+// point is the camera plus its view depth z_q times its film point's ray scaled to unit depth
+// (lib/camera.glsl camera_plane_ray), and that ray is linear in the offset (dx, dy), so
+// n.(p_q - p) = z_q (ray_n + dx step_n.x + dy step_n.y) - depth_n (rnlm_spatial.glsl's
+// form; a position rebuilt per neighbour cost two divisions and a ray each).
+struct Inframe {
+    vec4 lam_v;      // lambda_d, lambda_s, v_d, v_s
+    vec2 inv_den;    // 1 / (eps + k^2 v) of each lobe
+    float ray_n, depth_n, inv_plane;
+    vec2 step_n;
+};
 
 void accumulate(inout Lobe l, float w, vec3 v) {
     l.sum += w * v;
@@ -360,17 +394,18 @@ void accumulate(inout Lobe l, float w, vec3 v) {
 // 4. One neighbour's term of the in-frame sum (o its offset, k its tile index), branch-free: on
 // llvmpipe the loop with `continue`s cost 21% of this pass at 720p (both sides of a branch run);
 // a neighbour off the screen or on the sky weighs 0 (its fetch clamped to the screen).
-void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 p, vec3 n, float fp, vec4 lam_v, inout Lobe d,
-                       inout Lobe s) {
+void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 n, Inframe c, inout Lobe d, inout Lobe s) {
     vec3 vd = clamp_luminance_known(tile_d[k], lum_d[k], d.cap);
     vec3 vs = clamp_luminance_known(tile_s[k], lum_s[k], s.cap);
     ivec2 q = clamp(pixel + o, ivec2(0), u_size - 1);
-    vec4 pq = gbuffer_position4(q);
-    bool ok = tile_w[k] > 0.0 && pq.w > 0.0;
-    float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
+    float zq = gbuffer_depth(q);          // one fetch with the normal (the G-buffer's normal.w)
+    bool ok = tile_w[k] > 0.0 && zq > 0.0;
+    vec2 dq = vec2(q - pixel);            // the clamped offset: the neighbour's own film point
+    float plane = (zq * (c.ray_n + dq.x * c.step_n.x + dq.y * c.step_n.y) - c.depth_n) * c.inv_plane;
     float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz), NORMAL_POWER);
-    float wd = inframe_weight(lam_v.x, gn, plane * plane, luminance(vd) - d.yc, lam_v.z);
-    float ws = inframe_weight(lam_v.y, gn, plane * plane, luminance(vs) - s.yc, lam_v.w);
+    // the luminance of a sample clamped to the cap is min(lum, cap)
+    float wd = inframe_weight(c.lam_v.x, gn, plane * plane, min(lum_d[k], d.cap) - d.yc, c.lam_v.z, c.inv_den.x);
+    float ws = inframe_weight(c.lam_v.y, gn, plane * plane, min(lum_s[k], s.cap) - s.yc, c.lam_v.w, c.inv_den.y);
     accumulate(d, ok ? wd : 0.0, vd);
     accumulate(s, ok ? ws : 0.0, vs);
 }
@@ -383,17 +418,24 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
     accumulate(d, tile_w[kc], clamp_luminance_known(tile_d[kc], lum_d[kc], d.cap));
     accumulate(s, tile_w[kc], clamp_luminance_known(tile_s[kc], lum_s[kc], s.cap));
 #ifdef INFRAME_NEIGHBOURS
-    // the lobes' strengths and noise: lambda_d, lambda_s, v_d, v_s
-    vec4 lam_v = vec4(u_lambda / (1.0 + d.n), u_lambda / (1.0 + s.n) * rough_t,
-                      d.sv * (1.0 + 1.0 / nb), s.sv * (1.0 + 1.0 / nb));
-    inframe_neighbour(pixel, ivec2(-1, -1), tidx(-1, -1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(1, -1), tidx(1, -1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(-1, 0), tidx(-1, 0), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(1, 0), tidx(1, 0), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(-1, 1), tidx(-1, 1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(0, 1), tidx(0, 1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(1, 1), tidx(1, 1), p, n, fp, lam_v, d, s);
+    Inframe c;
+    c.lam_v = vec4(u_lambda / (1.0 + d.n), u_lambda / (1.0 + s.n) * rough_t,
+                   d.sv * (1.0 + 1.0 / nb), s.sv * (1.0 + 1.0 / nb));
+    c.inv_den = 1.0 / (EPS_VAR + u_k_inframe * u_k_inframe * c.lam_v.zw);
+    float aspect = float(u_size.x) / float(u_size.y);
+    c.ray_n = dot(n, camera_plane_ray(film_point(pixel)));
+    c.step_n = vec2(dot(n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
+                    -dot(n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y));
+    c.depth_n = dot(n, p - u_cam_pos);
+    c.inv_plane = 1.0 / (u_plane_sigma * fp);
+    inframe_neighbour(pixel, ivec2(-1, -1), tidx(-1, -1), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(1, -1), tidx(1, -1), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(-1, 0), tidx(-1, 0), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(1, 0), tidx(1, 0), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(-1, 1), tidx(-1, 1), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(0, 1), tidx(0, 1), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(1, 1), tidx(1, 1), n, c, d, s);
 #endif
 }
 

@@ -36,13 +36,17 @@ vec3 camera_plane_ray(vec2 pixel_pos) {
 // Direction through a point of the image given in pixels (x right, y down).
 vec3 camera_ray(vec2 pixel_pos) { return normalize(camera_plane_ray(pixel_pos)); }
 
-// Direction through a point of the previous frame's image (pixels), in its camera.
-vec3 previous_camera_ray(vec2 pixel_pos) {
+// The ray through a point of the previous frame's image (pixels), in its camera, scaled to
+// unit view depth (camera_plane_ray's twin): linear in the point.
+vec3 previous_camera_plane_ray(vec2 pixel_pos) {
     float aspect = float(u_size.x) / float(u_size.y);
     float sx = (2.0 * pixel_pos.x / float(u_size.x) - 1.0) * u_prev_tan_half_fov * aspect;
     float sy = (1.0 - 2.0 * pixel_pos.y / float(u_size.y)) * u_prev_tan_half_fov;
-    return normalize(u_prev_cam_forward + sx * u_prev_cam_right + sy * u_prev_cam_up);
+    return u_prev_cam_forward + sx * u_prev_cam_right + sy * u_prev_cam_up;
 }
+
+// Direction through a point of the previous frame's image (pixels), in its camera.
+vec3 previous_camera_ray(vec2 pixel_pos) { return normalize(previous_camera_plane_ray(pixel_pos)); }
 
 // Where a camera-relative offset `d` lands in the previous frame's image, in pixels.
 vec2 project_previous(vec3 d) {
