@@ -18,9 +18,10 @@
 // texels on this surface). Reflections (the specular lobe of glossy surfaces) also try a
 // virtual motion (NRD's ReBLUR/ReLAX): the reflected point, at the reflection distance that
 // the path tracer leaves in specular.w, seen behind the surface, reprojected with last frame's
-// camera; its footprint is tested for object and normal only (a curved mirror shows a
-// reflection's history elsewhere on itself), and it replaces the surface motion's where it
-// is the more confident.
+// camera; the one texel it lands in (nearest, not a 2 x 2 footprint: that one cost 7% of this
+// pass at 720p for sweep errors within 0.2%, tools/compare_error.py) is tested for object and
+// normal only (a curved mirror shows a reflection's history elsewhere on itself), and it
+// replaces the surface motion's where it is the more confident.
 // Confidence (per lobe) is then the footprint's, times a radiance test: the block mean of the
 // history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame) against
 // this frame's block mean of y_k, a squared z-score in units of their noise, fading above
@@ -505,16 +506,16 @@ void shade(ivec2 pixel) {
 #endif
     vec4 hist_s = resample(u_history_specular_prev, f);
 #if defined(HAS_SPECULAR) && !defined(STATIC)
-    // ... and, for reflections, over the virtual motion's, where that is the more confident.
+    // ... and, for reflections, at the virtual motion's texel, where that is the more confident.
     vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
-    Footprint v = footprint(project_previous(virtual_point - u_prev_cam_pos) - u_jitter, p_before, n, id, fp,
-                            u_virtual_normal_tol, false);
-    vec4 gv = texelFetch(u_rnlm_guide_prev, clamp(v.best, ivec2(0), u_size - 1), 0);
-    float conf_v = v.total >= MIN_FOOTPRINT ? min(v.total, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
+    ivec2 qv = ivec2(floor(project_previous(virtual_point - u_prev_cam_pos) - u_jitter));   // the texel it lands in
+    float cv = texel_confidence(qv, ivec2(0), n, id, PlaneFit(0.0, 0.0, vec2(0.0)), u_virtual_normal_tol, false);
+    vec4 gv = texelFetch(u_rnlm_guide_prev, clamp(qv, ivec2(0), u_size - 1), 0);
+    float conf_v = cv >= MIN_FOOTPRINT ? min(cv, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
                                             : 0.0;
     bool use_virtual = found && rough_t < 1.0 && conf_v > s.conf;
     s.conf = use_virtual ? conf_v : s.conf;
-    hist_s = use_virtual ? resample(u_history_specular_prev, v) : hist_s;
+    hist_s = use_virtual ? texelFetch(u_history_specular_prev, clamp(qv, ivec2(0), u_size - 1), 0) : hist_s;
 #endif
     take_history(d, found ? resample(u_history_diffuse_prev, f) : vec4(0.0), mom.xy);
     take_history(s, found ? hist_s : vec4(0.0), mom.zw);

@@ -319,14 +319,18 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
         view = p - np.asarray(camera["u_cam_pos"], np.float64)
         virtual = p + view / np.linalg.norm(view, axis=-1, keepdims=True) * reflection_t[..., None] - vel
         Pv = project(virtual, camera, w, h, "u_prev_cam") - np.asarray(camera.get("u_jitter", (0.0, 0.0)))
-        tv, wv, total_v, best_v = _footprint(Pv, p_before, n, oid, fp, hist_geo, P.virtual_normal_tol, False,
-                                             P.plane_tol, camera)
-        gv, _ = gather(inp["rnlm_guide"].astype(np.float64), best_v[..., 0], best_v[..., 1])
-        conf_v = np.where(total_v >= MIN_FOOTPRINT, np.minimum(total_v, 1.0)
+        qv = np.floor(Pv).astype(np.int64)                 # the one texel it lands in
+        gq, on = gather(hist_geo, qv[..., 0], qv[..., 1])
+        nd = np.sum(n * oct_decode(gq[..., :2]), -1)
+        tol = P.virtual_normal_tol
+        conf_q = np.where(on & (np.abs(gq[..., 3] - oid) <= 0.5) & (nd >= tol), _smoothstep(tol, 0.5 * (1.0 + tol), nd), 0.0)
+        gv, _ = gather(inp["rnlm_guide"].astype(np.float64), qv[..., 0], qv[..., 1])
+        conf_v = np.where(conf_q >= MIN_FOOTPRINT, np.minimum(conf_q, 1.0)
                           * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), reject_spec), 0.0)
         use = found & (geo["rough_t"] < 1.0) & (conf_v > s.conf)
         s.conf = np.where(use, conf_v, s.conf)
-        _take_history(s, use, _resample(inp["history_specular"].astype(np.float64), tv, wv, total_v), mom[..., 2:])
+        hv, _ = gather(inp["history_specular"].astype(np.float64), qv[..., 0], qv[..., 1])
+        _take_history(s, use, hv, mom[..., 2:])
     for l, cap in ((d, P.n_max), (s, P.n_max_spec + (P.n_max - P.n_max_spec) * geo["rough_t"])):
         l.n = l.n * l.conf
         if not static:
