@@ -130,7 +130,6 @@ int tidx(int dx, int dy) { return (dy + 1) * 3 + (dx + 1); }
 // clamp_luminance with the luminance already known.
 vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (cap / l) : v; }
 
-float var_ratio(float w, float w2) { return w2 > 0.0 ? clamp((w2 / w) / w, 0.0, 1.0) : 1.0; }
 
 void write_empty(ivec2 pixel) {
     STORE(history_diffuse, pixel, vec4(0.0));
@@ -282,6 +281,13 @@ PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
     return f;
 }
 
+// An octahedral normal decoded without its normalisation.
+vec3 oct_decode_unnormalized(vec2 e) {
+    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+    n.xy = n.z < 0.0 ? oct_wrap(n.xy) : n.xy;
+    return n;
+}
+
 // The geometric confidence of history texel base + o for this pixel's surface (its normal,
 // object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
 // normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
@@ -290,8 +296,11 @@ float texel_confidence(ivec2 base, ivec2 o, vec3 n, float id, PlaneFit pf, float
     // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
     ivec2 q = base + o;
     vec4 g = texelFetch(u_history_geometry_prev, clamp(q, ivec2(0), u_size - 1), 0);
-    float nd = dot(n, oct_decode(g.xy));
-    float c = smoothstep(normal_tol, 0.5 * (1.0 + normal_tol), nd);
+    vec3 nq = oct_decode_unnormalized(g.xy);
+    float nd = dot(n, nq) * inversesqrt(dot(nq, nq));      // the cosine: one reciprocal square root
+    // smoothstep(normal_tol, (1 + normal_tol) / 2, nd), its division a multiplication
+    float t = clamp((nd - normal_tol) * (2.0 / (1.0 - normal_tol)), 0.0, 1.0);
+    float c = t * t * (3.0 - 2.0 * t);
     bool ok = on_screen(q) && abs(g.w - id) <= 0.5 && nd >= normal_tol;
     if (plane_test) {      // a constant at each call: no branch is left
         float plane = abs(pf.offset_n + g.z * (pf.ray_n + float(o.x) * pf.step_n.x + float(o.y) * pf.step_n.y));
@@ -442,19 +451,22 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
 
 // 5. The recursion of one lobe, e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised
 // in-frame estimate, and the moments and variance that go with it. All-zero weights (a NaN
-// centre with no usable neighbour) keep the history. var_ratio: the in-frame estimate's
-// variance over one sample's, sum w^2 / (sum w)^2, in a form that cannot overflow, and 1
-// where tiny weights underflow (w^2 flushed to 0).
+// centre with no usable neighbour) keep the history. ratio: the in-frame estimate's
+// variance over one sample's, sum w^2 / (sum w)^2, as (w^2 / w) / w so that it cannot overflow,
+// and 1 where tiny weights underflow (w^2 flushed to 0).
 LobeOut recurse(Lobe l, bool center_ok, float center_lum) {
     vec2 m = l.mom;
     LobeOut o = LobeOut(l.h, m, max(m.y - m.x * m.x, 0.0) / max(l.n, 1.0), l.n);
     if (l.w > 0.0) {
-        vec3 S = l.sum / l.w;
+        // two reciprocals, no division per channel (llvmpipe runs this for every pixel)
+        float inv_w = 1.0 / l.w, inv_n1 = 1.0 / (l.n + 1.0);
+        vec3 S = l.sum * inv_w;
         float lum = center_ok ? min(center_lum, l.cap) : luminance(S);
-        o.e = (l.n * l.h + S) / (l.n + 1.0);
-        o.mom = (l.n * l.mom + vec2(lum, lum * lum)) / (l.n + 1.0);
-        float sigma2 = mix(l.sv, max(o.mom.y - o.mom.x * o.mom.x, 0.0), min(1.0, (l.n + 1.0) / 4.0));
-        o.var = sigma2 * (l.n + var_ratio(l.w, l.w2)) / ((l.n + 1.0) * (l.n + 1.0));
+        o.e = (l.n * l.h + S) * inv_n1;
+        o.mom = (l.n * l.mom + vec2(lum, lum * lum)) * inv_n1;
+        float sigma2 = mix(l.sv, max(o.mom.y - o.mom.x * o.mom.x, 0.0), min(1.0, (l.n + 1.0) * 0.25));
+        float ratio = l.w2 > 0.0 ? clamp(l.w2 * inv_w * inv_w, 0.0, 1.0) : 1.0;     // var_ratio's
+        o.var = sigma2 * (l.n + ratio) * inv_n1 * inv_n1;
         o.len = l.n + 1.0;
     }
     return o;
