@@ -31,9 +31,13 @@
 // screen, u_reset) the pixel restarts from the in-frame estimate. The radiance test was the
 // block matching's cost term before (its search over candidates is replaced by the resampling).
 //
-// The in-frame sum eps(i): the 3 x 3 neighbours, NLM weights of each neighbour's sample against
-// the centre's 3 x 3 block mean with Rousselle et al.'s variance-cancelling distance (a patch
-// of one pixel against a block), times G-buffer weights (plane distance, normals).
+// The in-frame sum eps(i): the centre's four edge neighbours (the 3 x 3's cross), NLM weights of
+// each neighbour's sample against the centre's 3 x 3 block mean with Rousselle et al.'s
+// variance-cancelling distance (a patch of one pixel against a block), times G-buffer weights
+// (plane distance, normals). The cross, not all eight: 7% of this pass at 720p cheaper, and the
+// sweep's error lower on all four scenes (tools/compare_error.py, 160x90, 16 frames: relMSE
+// paper_room -3%, moving_object -1.5%, cornell_sphere_light -4%, corridor_lamps -10%; about what
+// halving lambda with all eight gives, so the diagonals' weight was too much in-frame smoothing).
 //
 // Weights: the recursive weight is w_e = n W_y, n = the history length at p_k(i) times the
 // confidence, so e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised in-frame
@@ -438,14 +442,10 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
                     -dot(n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y));
     c.depth_n = dot(n, p - u_cam_pos);
     c.inv_plane = 1.0 / (u_plane_sigma * fp);
-    inframe_neighbour(pixel, ivec2(-1, -1), tidx(-1, -1), n, c, d, s);
-    inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), n, c, d, s);
-    inframe_neighbour(pixel, ivec2(1, -1), tidx(1, -1), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), n, c, d, s);      // the cross
     inframe_neighbour(pixel, ivec2(-1, 0), tidx(-1, 0), n, c, d, s);
     inframe_neighbour(pixel, ivec2(1, 0), tidx(1, 0), n, c, d, s);
-    inframe_neighbour(pixel, ivec2(-1, 1), tidx(-1, 1), n, c, d, s);
     inframe_neighbour(pixel, ivec2(0, 1), tidx(0, 1), n, c, d, s);
-    inframe_neighbour(pixel, ivec2(1, 1), tidx(1, 1), n, c, d, s);
 #endif
 }
 

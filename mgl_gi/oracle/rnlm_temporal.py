@@ -198,7 +198,8 @@ def _inframe_weight(lam, g, diff, v, k2):
 
 
 def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
-    """The in-frame sum of eq. 2 for both lobes; the G-buffer weight is shared, the centre weighs 1."""
+    """The in-frame sum of eq. 2 for both lobes over the centre and its four edge neighbours (the
+    3x3's cross); the G-buffer weight is shared, the centre weighs 1."""
     pos, p, n, fp = geo["pos"], geo["p"], geo["n"], geo["fp"]
     h, w = fp.shape
     lam_d, lam_s = P.lam / (1.0 + d.n), P.lam / (1.0 + s.n) * geo["rough_t"]
@@ -207,6 +208,8 @@ def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
     for l in (d, s):
         l.sum, l.w, l.w2 = np.zeros((h, w, 3)), np.zeros((h, w)), np.zeros((h, w))
     for (dx, dy), m in masks.items():
+        if dx and dy:
+            continue                  # the diagonals are not in eps(i)
         vd = clamp_luminance(shift(d.y, dx, dy)[0], d.cap)
         vs = clamp_luminance(shift(s.y, dx, dy)[0], s.cap)
         if dx == 0 and dy == 0:
