@@ -181,6 +181,13 @@ struct LobeOut {
     float len;
 };
 
+// lib/screen.glsl's sanitize with the finiteness test as one comparison a channel (|v| <= the
+// largest float: false for NaN and +-Inf) where all_finite makes two.
+vec3 sanitize_finite(vec3 v, out bool ok) {
+    ok = all(lessThanEqual(abs(v), vec3(3.4028234663852886e38)));
+    return ok ? max(v, vec3(0.0)) : vec3(0.0);
+}
+
 // 1. This frame's raw input around the pixel, sanitised, and its luminance; returns the
 // reflection distance of the tile (the harmonic mean of the specular.w the path tracer left
 // where its first bounce was glossy; 0: none).
@@ -192,10 +199,10 @@ float load_tile(ivec2 pixel) {
             ivec2 q0 = pixel + ivec2(dx, dy);
             ivec2 q = clamp(q0, ivec2(0), u_size - 1);      // branch-free: off the screen weighs 0
             bool on = on_screen(q0), okd = false, oks = true;
-            tile_d[k] = sanitize(texelFetch(u_diffuse, q, 0).rgb, okd);
+            tile_d[k] = sanitize_finite(texelFetch(u_diffuse, q, 0).rgb, okd);
 #ifdef HAS_SPECULAR
             vec4 sp = texelFetch(u_specular, q, 0);
-            tile_s[k] = sanitize(sp.rgb, oks);
+            tile_s[k] = sanitize_finite(sp.rgb, oks);
             bool has_t = on && sp.w > 0.0 && sp.w < INF;
             inv_t += has_t ? 1.0 / sp.w : 0.0;
             count_t += has_t ? 1.0 : 0.0;
@@ -230,23 +237,30 @@ float ring_cap(bool spec) {
     return u_k_ring * robust + CAP_FLOOR;
 }
 
+// The valid count c of the 3x3 and the reciprocals of its statistics, 1 / c and 1 / (c - 1)
+// (0 where there is no mean / variance), once a pixel (tile_stats runs six times).
+float tile_count;
+vec2 tile_inv_count;
+
+void count_tile() {
+    float c = 0.0;
+    for (int k = 0; k < 9; ++k) c += tile_w[k];
+    tile_count = c;
+    tile_inv_count = vec2(c > 0.0 ? 1.0 / c : 0.0, c > 1.0 ? 1.0 / (c - 1.0) : 0.0);
+}
+
 // Mean and sample variance of min(lum, cap) over the valid 3x3 (the spatial estimate).
 vec2 tile_stats(bool spec, float cap) {
-    float s = 0.0, s2 = 0.0, c = 0.0;
+    float s = 0.0, s2 = 0.0;
     for (int k = 0; k < 9; ++k) {
         float l = min(spec ? lum_s[k] : lum_d[k], cap);
         s += tile_w[k] * l;
         s2 += tile_w[k] * l * l;
-        c += tile_w[k];
     }
-    return vec2(c > 0.0 ? s / c : 0.0, c > 1.0 ? max(s2 - s * s / c, 0.0) / (c - 1.0) : 0.0);
+    return vec2(s * tile_inv_count.x, max(s2 - s * s * tile_inv_count.x, 0.0) * tile_inv_count.y);
 }
 
-float valid_count() {
-    float c = 0.0;
-    for (int k = 0; k < 9; ++k) c += tile_w[k];
-    return max(c, 1.0);
-}
+float valid_count() { return max(tile_count, 1.0); }
 
 // The block distance of one lobe as a squared z-score: the history's block mean and its
 // variance (rnlm_guide) against this frame's block mean and its noise.
@@ -487,6 +501,7 @@ void shade(ivec2 pixel) {
     // 1. The input, the ring caps and the block means of the radiance test.
     float reflection_t = load_tile(pixel);
     Lobe d = new_lobe(ring_cap(false)), s = new_lobe(ring_cap(true));
+    count_tile();
     float nb = valid_count();
     d.yb = tile_stats(false, d.cap).x;
     s.yb = tile_stats(true, s.cap).x;

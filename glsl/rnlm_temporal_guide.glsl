@@ -51,9 +51,9 @@ void shade(ivec2 pixel) {
             sum += in_block ? v : vec4(0.0);
             count += in_block ? 1.0 : 0.0;
         }
-    // Block mean, and the variance of that mean (independent pixels).
-    STORE(rnlm_guide, pixel, half_round(vec4(sum.x / count, sum.y / (count * count), sum.z / count,
-                                             sum.w / (count * count))));
+    // Block mean, and the variance of that mean (independent pixels); count >= 1 (the centre).
+    float inv = 1.0 / count;
+    STORE(rnlm_guide, pixel, half_round(sum * vec4(inv, inv * inv, inv, inv * inv)));
 }
 
 #include "lib/entry.glsl"
