@@ -18,9 +18,10 @@
 // texels on this surface). Reflections (the specular lobe of glossy surfaces) also try a
 // virtual motion (NRD's ReBLUR/ReLAX): the reflected point, at the reflection distance that
 // the path tracer leaves in specular.w, seen behind the surface, reprojected with last frame's
-// camera; its footprint is tested for object and normal only (a curved mirror shows a
-// reflection's history elsewhere on itself), and it replaces the surface motion's where it
-// is the more confident.
+// camera; the one texel it lands in (nearest, not a 2 x 2 footprint: that one cost 7% of this
+// pass at 720p for sweep errors within 0.2%, tools/compare_error.py) is tested for object and
+// normal only (a curved mirror shows a reflection's history elsewhere on itself), and it
+// replaces the surface motion's where it is the more confident.
 // Confidence (per lobe) is then the footprint's, times a radiance test: the block mean of the
 // history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame) against
 // this frame's block mean of y_k, a squared z-score in units of their noise, fading above
@@ -30,9 +31,13 @@
 // screen, u_reset) the pixel restarts from the in-frame estimate. The radiance test was the
 // block matching's cost term before (its search over candidates is replaced by the resampling).
 //
-// The in-frame sum eps(i): the 3 x 3 neighbours, NLM weights of each neighbour's sample against
-// the centre's 3 x 3 block mean with Rousselle et al.'s variance-cancelling distance (a patch
-// of one pixel against a block), times G-buffer weights (plane distance, normals).
+// The in-frame sum eps(i): the centre's four edge neighbours (the 3 x 3's cross), NLM weights of
+// each neighbour's sample against the centre's 3 x 3 block mean with Rousselle et al.'s
+// variance-cancelling distance (a patch of one pixel against a block), times G-buffer weights
+// (plane distance, normals). The cross, not all eight: 7% of this pass at 720p cheaper, and the
+// sweep's error lower on all four scenes (tools/compare_error.py, 160x90, 16 frames: relMSE
+// paper_room -3%, moving_object -1.5%, cornell_sphere_light -4%, corridor_lamps -10%; about what
+// halving lambda with all eight gives, so the diagonals' weight was too much in-frame smoothing).
 //
 // Weights: the recursive weight is w_e = n W_y, n = the history length at p_k(i) times the
 // confidence, so e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised in-frame
@@ -129,7 +134,6 @@ int tidx(int dx, int dy) { return (dy + 1) * 3 + (dx + 1); }
 // clamp_luminance with the luminance already known.
 vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (cap / l) : v; }
 
-float var_ratio(float w, float w2) { return w2 > 0.0 ? clamp((w2 / w) / w, 0.0, 1.0) : 1.0; }
 
 void write_empty(ivec2 pixel) {
     STORE(history_diffuse, pixel, vec4(0.0));
@@ -177,6 +181,13 @@ struct LobeOut {
     float len;
 };
 
+// lib/screen.glsl's sanitize with the finiteness test as one comparison a channel (|v| <= the
+// largest float: false for NaN and +-Inf) where all_finite makes two.
+vec3 sanitize_finite(vec3 v, out bool ok) {
+    ok = all(lessThanEqual(abs(v), vec3(3.4028234663852886e38)));
+    return ok ? max(v, vec3(0.0)) : vec3(0.0);
+}
+
 // 1. This frame's raw input around the pixel, sanitised, and its luminance; returns the
 // reflection distance of the tile (the harmonic mean of the specular.w the path tracer left
 // where its first bounce was glossy; 0: none).
@@ -188,10 +199,10 @@ float load_tile(ivec2 pixel) {
             ivec2 q0 = pixel + ivec2(dx, dy);
             ivec2 q = clamp(q0, ivec2(0), u_size - 1);      // branch-free: off the screen weighs 0
             bool on = on_screen(q0), okd = false, oks = true;
-            tile_d[k] = sanitize(texelFetch(u_diffuse, q, 0).rgb, okd);
+            tile_d[k] = sanitize_finite(texelFetch(u_diffuse, q, 0).rgb, okd);
 #ifdef HAS_SPECULAR
             vec4 sp = texelFetch(u_specular, q, 0);
-            tile_s[k] = sanitize(sp.rgb, oks);
+            tile_s[k] = sanitize_finite(sp.rgb, oks);
             bool has_t = on && sp.w > 0.0 && sp.w < INF;
             inv_t += has_t ? 1.0 / sp.w : 0.0;
             count_t += has_t ? 1.0 : 0.0;
@@ -226,23 +237,30 @@ float ring_cap(bool spec) {
     return u_k_ring * robust + CAP_FLOOR;
 }
 
+// The valid count c of the 3x3 and the reciprocals of its statistics, 1 / c and 1 / (c - 1)
+// (0 where there is no mean / variance), once a pixel (tile_stats runs six times).
+float tile_count;
+vec2 tile_inv_count;
+
+void count_tile() {
+    float c = 0.0;
+    for (int k = 0; k < 9; ++k) c += tile_w[k];
+    tile_count = c;
+    tile_inv_count = vec2(c > 0.0 ? 1.0 / c : 0.0, c > 1.0 ? 1.0 / (c - 1.0) : 0.0);
+}
+
 // Mean and sample variance of min(lum, cap) over the valid 3x3 (the spatial estimate).
 vec2 tile_stats(bool spec, float cap) {
-    float s = 0.0, s2 = 0.0, c = 0.0;
+    float s = 0.0, s2 = 0.0;
     for (int k = 0; k < 9; ++k) {
         float l = min(spec ? lum_s[k] : lum_d[k], cap);
         s += tile_w[k] * l;
         s2 += tile_w[k] * l * l;
-        c += tile_w[k];
     }
-    return vec2(c > 0.0 ? s / c : 0.0, c > 1.0 ? max(s2 - s * s / c, 0.0) / (c - 1.0) : 0.0);
+    return vec2(s * tile_inv_count.x, max(s2 - s * s * tile_inv_count.x, 0.0) * tile_inv_count.y);
 }
 
-float valid_count() {
-    float c = 0.0;
-    for (int k = 0; k < 9; ++k) c += tile_w[k];
-    return max(c, 1.0);
-}
+float valid_count() { return max(tile_count, 1.0); }
 
 // The block distance of one lobe as a squared z-score: the history's block mean and its
 // variance (rnlm_guide) against this frame's block mean and its noise.
@@ -256,25 +274,54 @@ float radiance_confidence(float z2, float reject) {
     return exp(-max(z2 - reject, 0.0) / reject);
 }
 
-// Where last frame's sample of history texel q was: its stored view depth along the ray
-// through its film point (last frame's camera and jitter).
-vec3 previous_position(ivec2 q, float depth) {
-    vec3 d = previous_camera_ray(vec2(q) + 0.5 + u_prev_jitter);
-    return u_prev_cam_pos + d * (depth / dot(d, u_prev_cam_forward));
+// The plane test of a footprint's texels as one multiply-add each. Last frame's sample of
+// history texel q was at its stored view depth z_q along the ray through its film point (last
+// frame's camera and jitter) scaled to unit view depth (lib/camera.glsl
+// previous_camera_plane_ray), which is linear in q: with q = base + o,
+//   n.(p_q - p_before) = n.(prev_cam - p_before) + z_q (ray_n + o.x step_n.x + o.y step_n.y),
+// in units of the tolerance u_plane_tol fp. (A ray normalised and a position rebuilt per
+// texel cost two divisions and a square root each.)
+struct PlaneFit {
+    float offset_n;  // n.(prev_cam - p_before), over the tolerance
+    float ray_n;     // n . the ray through texel `base`, over the tolerance (z_q in u_depth_unit)
+    vec2 step_n;     // its change per texel in x and y
+};
+
+PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
+    float inv_tol = 1.0 / (u_plane_tol * fp);
+    float aspect = float(u_size.x) / float(u_size.y);
+    float unit = u_depth_unit * inv_tol;
+    PlaneFit f;
+    f.offset_n = dot(n, u_prev_cam_pos - p_before) * inv_tol;
+    f.ray_n = dot(n, previous_camera_plane_ray(vec2(base) + 0.5 + u_prev_jitter)) * unit;
+    f.step_n = vec2(dot(n, u_prev_cam_right) * 2.0 * u_prev_tan_half_fov * aspect / float(u_size.x),
+                    -dot(n, u_prev_cam_up) * 2.0 * u_prev_tan_half_fov / float(u_size.y)) * unit;
+    return f;
 }
 
-// The geometric confidence of history texel q for this pixel's surface (its point where it
-// was last frame, normal, object id, pixel footprint): 0 for another object, a normal beyond
-// the cone `normal_tol` or (`plane_test`) a point beyond 3 tolerances of the plane; 1 inside
+// An octahedral normal decoded without its normalisation.
+vec3 oct_decode_unnormalized(vec2 e) {
+    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
+    n.xy = n.z < 0.0 ? oct_wrap(n.xy) : n.xy;
+    return n;
+}
+
+// The geometric confidence of history texel base + o for this pixel's surface (its normal,
+// object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
+// normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
 // the tolerances (plane within one, normals within half the cone).
-float texel_confidence(ivec2 q, vec3 p_before, vec3 n, float id, float fp, float normal_tol, bool plane_test) {
+float texel_confidence(ivec2 base, ivec2 o, vec3 n, float id, PlaneFit pf, float normal_tol, bool plane_test) {
     // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
+    ivec2 q = base + o;
     vec4 g = texelFetch(u_history_geometry_prev, clamp(q, ivec2(0), u_size - 1), 0);
-    float nd = dot(n, oct_decode(g.xy));
-    float c = smoothstep(normal_tol, 0.5 * (1.0 + normal_tol), nd);
+    vec3 nq = oct_decode_unnormalized(g.xy);
+    float nd = dot(n, nq) * inversesqrt(dot(nq, nq));      // the cosine: one reciprocal square root
+    // smoothstep(normal_tol, (1 + normal_tol) / 2, nd), its division a multiplication
+    float t = clamp((nd - normal_tol) * (2.0 / (1.0 - normal_tol)), 0.0, 1.0);
+    float c = t * t * (3.0 - 2.0 * t);
     bool ok = on_screen(q) && abs(g.w - id) <= 0.5 && nd >= normal_tol;
     if (plane_test) {      // a constant at each call: no branch is left
-        float plane = abs(dot(n, previous_position(q, g.z * u_depth_unit) - p_before)) / (u_plane_tol * fp);
+        float plane = abs(pf.offset_n + g.z * (pf.ray_n + float(o.x) * pf.step_n.x + float(o.y) * pf.step_n.y));
         ok = ok && plane <= 3.0;
         c *= clamp(1.5 - 0.5 * plane, 0.0, 1.0);
     }
@@ -298,11 +345,13 @@ Footprint footprint(vec2 P, vec3 p_before, vec3 n, float id, float fp, float nor
     f.total = 0.0;
     f.best = base;
     float top = 0.0;
+    PlaneFit pf = PlaneFit(0.0, 0.0, vec2(0.0));
+    if (plane_test) pf = plane_fit(base, p_before, n, fp);     // a constant at each call
     for (int k = 0; k < 4; ++k) {
         ivec2 o = ivec2(k & 1, k >> 1);
         f.texel[k] = base + o;
         float b = (o.x == 1 ? t.x : 1.0 - t.x) * (o.y == 1 ? t.y : 1.0 - t.y);
-        f.w[k] = b * texel_confidence(f.texel[k], p_before, n, id, fp, normal_tol, plane_test);
+        f.w[k] = b * texel_confidence(base, o, n, id, pf, normal_tol, plane_test);
         f.total += f.w[k];
         if (f.w[k] > top) { top = f.w[k]; f.best = f.texel[k]; }
     }
@@ -343,13 +392,26 @@ void raise_cap(inout Lobe l) {
 }
 
 // 4. One neighbour's NLM weight: the variance-cancelling distance of its sample from the
-// centre's block mean (block_diff) over their noise v (one sample's plus the block mean's),
-// times the G-buffer weight (its normal weight gn, exp(-plane2)) and the lobe's strength lam:
-// one exponential for both exponents.
-float inframe_weight(float lam, float gn, float plane2, float block_diff, float v) {
-    float dist = (block_diff * block_diff - v) / (EPS_VAR + u_k_inframe * u_k_inframe * v);
+// centre's block mean (block_diff) over their noise v (one sample's plus the block mean's;
+// inv_den = 1 / (eps + k^2 v)), times the G-buffer weight (its normal weight gn, exp(-plane2))
+// and the lobe's strength lam: one exponential for both exponents.
+float inframe_weight(float lam, float gn, float plane2, float block_diff, float v, float inv_den) {
+    float dist = (block_diff * block_diff - v) * inv_den;
     return lam * gn * exp(-plane2 - max(dist, 0.0));
 }
+
+// What the in-frame sum's neighbours share (per pixel): the lobes' strengths, noise and
+// reciprocal denominators, and the plane distance as one multiply-add per neighbour: its
+// point is the camera plus its view depth z_q times its film point's ray scaled to unit depth
+// (lib/camera.glsl camera_plane_ray), and that ray is linear in the offset (dx, dy), so
+// n.(p_q - p) = z_q (ray_n + dx step_n.x + dy step_n.y) - depth_n (rnlm_spatial.glsl's
+// form; a position rebuilt per neighbour cost two divisions and a ray each).
+struct Inframe {
+    vec4 lam_v;      // lambda_d, lambda_s, v_d, v_s
+    vec2 inv_den;    // 1 / (eps + k^2 v) of each lobe
+    float ray_n, depth_n, inv_plane;
+    vec2 step_n;
+};
 
 void accumulate(inout Lobe l, float w, vec3 v) {
     l.sum += w * v;
@@ -360,17 +422,18 @@ void accumulate(inout Lobe l, float w, vec3 v) {
 // 4. One neighbour's term of the in-frame sum (o its offset, k its tile index), branch-free: on
 // llvmpipe the loop with `continue`s cost 21% of this pass at 720p (both sides of a branch run);
 // a neighbour off the screen or on the sky weighs 0 (its fetch clamped to the screen).
-void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 p, vec3 n, float fp, vec4 lam_v, inout Lobe d,
-                       inout Lobe s) {
+void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 n, Inframe c, inout Lobe d, inout Lobe s) {
     vec3 vd = clamp_luminance_known(tile_d[k], lum_d[k], d.cap);
     vec3 vs = clamp_luminance_known(tile_s[k], lum_s[k], s.cap);
     ivec2 q = clamp(pixel + o, ivec2(0), u_size - 1);
-    vec4 pq = gbuffer_position4(q);
-    bool ok = tile_w[k] > 0.0 && pq.w > 0.0;
-    float plane = abs(dot(n, pq.xyz - p)) / (u_plane_sigma * fp);
+    float zq = gbuffer_depth(q);          // one fetch with the normal (the G-buffer's normal.w)
+    bool ok = tile_w[k] > 0.0 && zq > 0.0;
+    vec2 dq = vec2(q - pixel);            // the clamped offset: the neighbour's own film point
+    float plane = (zq * (c.ray_n + dq.x * c.step_n.x + dq.y * c.step_n.y) - c.depth_n) * c.inv_plane;
     float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz), NORMAL_POWER);
-    float wd = inframe_weight(lam_v.x, gn, plane * plane, luminance(vd) - d.yc, lam_v.z);
-    float ws = inframe_weight(lam_v.y, gn, plane * plane, luminance(vs) - s.yc, lam_v.w);
+    // the luminance of a sample clamped to the cap is min(lum, cap)
+    float wd = inframe_weight(c.lam_v.x, gn, plane * plane, min(lum_d[k], d.cap) - d.yc, c.lam_v.z, c.inv_den.x);
+    float ws = inframe_weight(c.lam_v.y, gn, plane * plane, min(lum_s[k], s.cap) - s.yc, c.lam_v.w, c.inv_den.y);
     accumulate(d, ok ? wd : 0.0, vd);
     accumulate(s, ok ? ws : 0.0, vs);
 }
@@ -383,35 +446,41 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
     accumulate(d, tile_w[kc], clamp_luminance_known(tile_d[kc], lum_d[kc], d.cap));
     accumulate(s, tile_w[kc], clamp_luminance_known(tile_s[kc], lum_s[kc], s.cap));
 #ifdef INFRAME_NEIGHBOURS
-    // the lobes' strengths and noise: lambda_d, lambda_s, v_d, v_s
-    vec4 lam_v = vec4(u_lambda / (1.0 + d.n), u_lambda / (1.0 + s.n) * rough_t,
-                      d.sv * (1.0 + 1.0 / nb), s.sv * (1.0 + 1.0 / nb));
-    inframe_neighbour(pixel, ivec2(-1, -1), tidx(-1, -1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(1, -1), tidx(1, -1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(-1, 0), tidx(-1, 0), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(1, 0), tidx(1, 0), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(-1, 1), tidx(-1, 1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(0, 1), tidx(0, 1), p, n, fp, lam_v, d, s);
-    inframe_neighbour(pixel, ivec2(1, 1), tidx(1, 1), p, n, fp, lam_v, d, s);
+    Inframe c;
+    c.lam_v = vec4(u_lambda / (1.0 + d.n), u_lambda / (1.0 + s.n) * rough_t,
+                   d.sv * (1.0 + 1.0 / nb), s.sv * (1.0 + 1.0 / nb));
+    c.inv_den = 1.0 / (EPS_VAR + u_k_inframe * u_k_inframe * c.lam_v.zw);
+    float aspect = float(u_size.x) / float(u_size.y);
+    c.ray_n = dot(n, camera_plane_ray(film_point(pixel)));
+    c.step_n = vec2(dot(n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
+                    -dot(n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y));
+    c.depth_n = dot(n, p - u_cam_pos);
+    c.inv_plane = 1.0 / (u_plane_sigma * fp);
+    inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), n, c, d, s);      // the cross
+    inframe_neighbour(pixel, ivec2(-1, 0), tidx(-1, 0), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(1, 0), tidx(1, 0), n, c, d, s);
+    inframe_neighbour(pixel, ivec2(0, 1), tidx(0, 1), n, c, d, s);
 #endif
 }
 
 // 5. The recursion of one lobe, e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised
 // in-frame estimate, and the moments and variance that go with it. All-zero weights (a NaN
-// centre with no usable neighbour) keep the history. var_ratio: the in-frame estimate's
-// variance over one sample's, sum w^2 / (sum w)^2, in a form that cannot overflow, and 1
-// where tiny weights underflow (w^2 flushed to 0).
+// centre with no usable neighbour) keep the history. ratio: the in-frame estimate's
+// variance over one sample's, sum w^2 / (sum w)^2, as (w^2 / w) / w so that it cannot overflow,
+// and 1 where tiny weights underflow (w^2 flushed to 0).
 LobeOut recurse(Lobe l, bool center_ok, float center_lum) {
     vec2 m = l.mom;
     LobeOut o = LobeOut(l.h, m, max(m.y - m.x * m.x, 0.0) / max(l.n, 1.0), l.n);
     if (l.w > 0.0) {
-        vec3 S = l.sum / l.w;
+        // two reciprocals, no division per channel (llvmpipe runs this for every pixel)
+        float inv_w = 1.0 / l.w, inv_n1 = 1.0 / (l.n + 1.0);
+        vec3 S = l.sum * inv_w;
         float lum = center_ok ? min(center_lum, l.cap) : luminance(S);
-        o.e = (l.n * l.h + S) / (l.n + 1.0);
-        o.mom = (l.n * l.mom + vec2(lum, lum * lum)) / (l.n + 1.0);
-        float sigma2 = mix(l.sv, max(o.mom.y - o.mom.x * o.mom.x, 0.0), min(1.0, (l.n + 1.0) / 4.0));
-        o.var = sigma2 * (l.n + var_ratio(l.w, l.w2)) / ((l.n + 1.0) * (l.n + 1.0));
+        o.e = (l.n * l.h + S) * inv_n1;
+        o.mom = (l.n * l.mom + vec2(lum, lum * lum)) * inv_n1;
+        float sigma2 = mix(l.sv, max(o.mom.y - o.mom.x * o.mom.x, 0.0), min(1.0, (l.n + 1.0) * 0.25));
+        float ratio = l.w2 > 0.0 ? clamp(l.w2 * inv_w * inv_w, 0.0, 1.0) : 1.0;     // var_ratio's
+        o.var = sigma2 * (l.n + ratio) * inv_n1 * inv_n1;
         o.len = l.n + 1.0;
     }
     return o;
@@ -432,6 +501,7 @@ void shade(ivec2 pixel) {
     // 1. The input, the ring caps and the block means of the radiance test.
     float reflection_t = load_tile(pixel);
     Lobe d = new_lobe(ring_cap(false)), s = new_lobe(ring_cap(true));
+    count_tile();
     float nb = valid_count();
     d.yb = tile_stats(false, d.cap).x;
     s.yb = tile_stats(true, s.cap).x;
@@ -463,16 +533,16 @@ void shade(ivec2 pixel) {
 #endif
     vec4 hist_s = resample(u_history_specular_prev, f);
 #if defined(HAS_SPECULAR) && !defined(STATIC)
-    // ... and, for reflections, over the virtual motion's, where that is the more confident.
+    // ... and, for reflections, at the virtual motion's texel, where that is the more confident.
     vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
-    Footprint v = footprint(project_previous(virtual_point - u_prev_cam_pos) - u_jitter, p_before, n, id, fp,
-                            u_virtual_normal_tol, false);
-    vec4 gv = texelFetch(u_rnlm_guide_prev, clamp(v.best, ivec2(0), u_size - 1), 0);
-    float conf_v = v.total >= MIN_FOOTPRINT ? min(v.total, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
+    ivec2 qv = ivec2(floor(project_previous(virtual_point - u_prev_cam_pos) - u_jitter));   // the texel it lands in
+    float cv = texel_confidence(qv, ivec2(0), n, id, PlaneFit(0.0, 0.0, vec2(0.0)), u_virtual_normal_tol, false);
+    vec4 gv = texelFetch(u_rnlm_guide_prev, clamp(qv, ivec2(0), u_size - 1), 0);
+    float conf_v = cv >= MIN_FOOTPRINT ? min(cv, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
                                             : 0.0;
     bool use_virtual = found && rough_t < 1.0 && conf_v > s.conf;
     s.conf = use_virtual ? conf_v : s.conf;
-    hist_s = use_virtual ? resample(u_history_specular_prev, v) : hist_s;
+    hist_s = use_virtual ? texelFetch(u_history_specular_prev, clamp(qv, ivec2(0), u_size - 1), 0) : hist_s;
 #endif
     take_history(d, found ? resample(u_history_diffuse_prev, f) : vec4(0.0), mom.xy);
     take_history(s, found ? hist_s : vec4(0.0), mom.zw);

@@ -198,7 +198,8 @@ def _inframe_weight(lam, g, diff, v, k2):
 
 
 def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
-    """The in-frame sum of eq. 2 for both lobes; the G-buffer weight is shared, the centre weighs 1."""
+    """The in-frame sum of eq. 2 for both lobes over the centre and its four edge neighbours (the
+    3x3's cross); the G-buffer weight is shared, the centre weighs 1."""
     pos, p, n, fp = geo["pos"], geo["p"], geo["n"], geo["fp"]
     h, w = fp.shape
     lam_d, lam_s = P.lam / (1.0 + d.n), P.lam / (1.0 + s.n) * geo["rough_t"]
@@ -207,6 +208,8 @@ def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
     for l in (d, s):
         l.sum, l.w, l.w2 = np.zeros((h, w, 3)), np.zeros((h, w)), np.zeros((h, w))
     for (dx, dy), m in masks.items():
+        if dx and dy:
+            continue                  # the diagonals are not in eps(i)
         vd = clamp_luminance(shift(d.y, dx, dy)[0], d.cap)
         vs = clamp_luminance(shift(s.y, dx, dy)[0], s.cap)
         if dx == 0 and dy == 0:
@@ -319,14 +322,18 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
         view = p - np.asarray(camera["u_cam_pos"], np.float64)
         virtual = p + view / np.linalg.norm(view, axis=-1, keepdims=True) * reflection_t[..., None] - vel
         Pv = project(virtual, camera, w, h, "u_prev_cam") - np.asarray(camera.get("u_jitter", (0.0, 0.0)))
-        tv, wv, total_v, best_v = _footprint(Pv, p_before, n, oid, fp, hist_geo, P.virtual_normal_tol, False,
-                                             P.plane_tol, camera)
-        gv, _ = gather(inp["rnlm_guide"].astype(np.float64), best_v[..., 0], best_v[..., 1])
-        conf_v = np.where(total_v >= MIN_FOOTPRINT, np.minimum(total_v, 1.0)
+        qv = np.floor(Pv).astype(np.int64)                 # the one texel it lands in
+        gq, on = gather(hist_geo, qv[..., 0], qv[..., 1])
+        nd = np.sum(n * oct_decode(gq[..., :2]), -1)
+        tol = P.virtual_normal_tol
+        conf_q = np.where(on & (np.abs(gq[..., 3] - oid) <= 0.5) & (nd >= tol), _smoothstep(tol, 0.5 * (1.0 + tol), nd), 0.0)
+        gv, _ = gather(inp["rnlm_guide"].astype(np.float64), qv[..., 0], qv[..., 1])
+        conf_v = np.where(conf_q >= MIN_FOOTPRINT, np.minimum(conf_q, 1.0)
                           * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), reject_spec), 0.0)
         use = found & (geo["rough_t"] < 1.0) & (conf_v > s.conf)
         s.conf = np.where(use, conf_v, s.conf)
-        _take_history(s, use, _resample(inp["history_specular"].astype(np.float64), tv, wv, total_v), mom[..., 2:])
+        hv, _ = gather(inp["history_specular"].astype(np.float64), qv[..., 0], qv[..., 1])
+        _take_history(s, use, hv, mom[..., 2:])
     for l, cap in ((d, P.n_max), (s, P.n_max_spec + (P.n_max - P.n_max_spec) * geo["rough_t"])):
         l.n = l.n * l.conf
         if not static:
