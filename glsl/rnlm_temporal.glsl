@@ -22,10 +22,14 @@
 // reflection's history elsewhere on itself), and it replaces the surface motion's where it
 // is the more confident.
 // Confidence (per lobe) is then the footprint's, times a radiance test: the block mean of the
-// history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame) against
-// this frame's block mean of y_k, a squared z-score in units of their noise, fading above
-// u_reject_z2 (moving highlights, changed lighting; for the specular lobe of glossy surfaces
-// u_reject_z2_spec, growing to u_reject_z2 at u_rough_ref: highlights move over them).
+// history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame,
+// resampled over the footprint like the history) against this frame's block mean of y_k, a
+// squared z-score in units of their noise, fading above u_reject_z2 (moving shadows and
+// highlights, changed lighting; for the specular lobe of glossy surfaces u_reject_z2_spec,
+// growing to u_reject_z2 at u_rough_ref: highlights move over them). The noise of this frame's
+// block mean is, for the diffuse lobe, the history's (the per-sample variance its block has
+// measured over time, once it holds 3 frames) instead of the 3x3's sample variance, which at a
+// shadow's edge measures the edge (a moving shadow kept its lit history along its front).
 // Without a history (disocclusion, off
 // screen, u_reset) the pixel restarts from the in-frame estimate. The radiance test was the
 // block matching's cost term before (its search over candidates is replaced by the resampling).
@@ -452,12 +456,18 @@ void shade(ivec2 pixel) {
     bool found = u_reset == 0 && f.total >= MIN_FOOTPRINT;
     // Branch-free: everything is fetched and computed, `found` selects (llvmpipe runs both
     // sides of a branch); without a history the lobes keep new_lobe's zeros.
-    vec4 g = texelFetch(u_rnlm_guide_prev, clamp(f.best, ivec2(0), u_size - 1), 0);
+    vec4 g = resample(u_rnlm_guide_prev, f);
     vec4 mom = found ? resample(u_history_moments_prev, f) : vec4(0.0);
+    vec4 hist_d = found ? resample(u_history_diffuse_prev, f) : vec4(0.0);
     float c = found ? min(f.total, 1.0) : 0.0;
 #ifdef STATIC
     d.conf = s.conf = c;                // static lighting: no radiance test (exact accumulation)
 #else
+    // The noise of this frame's diffuse block mean under "nothing changed": the history block's
+    // per-sample variance over the block, g.y (the variance of its block mean) times its length
+    // n (the estimate's variance is about sigma^2 / n), taken in over its first 3 frames as
+    // `recurse` takes the temporal variance in (moving_object.toml, issue 13).
+    d.var_yb = mix(d.var_yb, g.y * hist_d.a, min(1.0, (hist_d.a + 1.0) / 4.0));
     d.conf = c * radiance_confidence(block_z2(g.x, g.y, d), u_reject_z2);
     s.conf = c * radiance_confidence(block_z2(g.z, g.w, s), reject_spec);
 #endif
@@ -474,7 +484,7 @@ void shade(ivec2 pixel) {
     s.conf = use_virtual ? conf_v : s.conf;
     hist_s = use_virtual ? resample(u_history_specular_prev, v) : hist_s;
 #endif
-    take_history(d, found ? resample(u_history_diffuse_prev, f) : vec4(0.0), mom.xy);
+    take_history(d, hist_d, mom.xy);
     take_history(s, found ? hist_s : vec4(0.0), mom.zw);
     confident_length(d, u_n_max);
     confident_length(s, mix(u_n_max_spec, u_n_max, rough_t));   // mirrors: shorter

@@ -301,17 +301,24 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     texels, weights, total, best = _footprint(Pk, p_before, n, oid, fp, hist_geo, P.normal_tol, True, P.plane_tol,
                                               camera)
     found = geo["hit"] & (not reset) & (total >= MIN_FOOTPRINT)
-    g, _ = gather(inp["rnlm_guide"].astype(np.float64), best[..., 0], best[..., 1])
+    # The history's block means resampled over the footprint, like the history itself.
+    g = _resample(inp["rnlm_guide"].astype(np.float64), texels, weights, total)
     mom = _resample(inp["history_moments"].astype(np.float64), texels, weights, total)
+    hist_d = _resample(inp["history_diffuse"].astype(np.float64), texels, weights, total)
     c = np.minimum(total, 1.0)
     reject_spec = P.reject_z2_spec + (P.reject_z2 - P.reject_z2_spec) * geo["rough_t"]
     if static:
         d.conf = np.where(found, c, 0.0)
         s.conf = d.conf.copy()
     else:
+        # The diffuse block mean's noise: the history block's per-sample variance (the variance
+        # of its block mean times its length), taken in over the history's first 3 frames.
+        n_hist = np.where(found, hist_d[..., 3], 0.0)
+        t = np.minimum(1.0, (n_hist + 1.0) / 4.0)
+        d.var_yb = d.var_yb + (np.where(found, g[..., 1], 0.0) * n_hist - d.var_yb) * t
         d.conf = np.where(found, c * _radiance_confidence(_block_z2(g[..., 0], g[..., 1], d), P.reject_z2), 0.0)
         s.conf = np.where(found, c * _radiance_confidence(_block_z2(g[..., 2], g[..., 3], s), reject_spec), 0.0)
-    _take_history(d, found, _resample(inp["history_diffuse"].astype(np.float64), texels, weights, total), mom[..., :2])
+    _take_history(d, found, hist_d, mom[..., :2])
     _take_history(s, found, _resample(inp["history_specular"].astype(np.float64), texels, weights, total),
                   mom[..., 2:])
     if has_specular and not static:
