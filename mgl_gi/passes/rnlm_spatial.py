@@ -34,12 +34,28 @@ class RnlmSpatial(RenderPass):
         # frame 0's relMSE 0.0194 -> 0.0159, the mean over 16 frames -2.5%, tools/sweep.py).
         # 6, not 3, since the in-frame sum's bandwidth went to 3 (rnlm_temporal k_inframe):
         # relMSE paper_room -4%, moving_object -2%, the held-out scenes -2..-3%.
-        wide_frames: float = param(6.0, at_least(0.0), uniform=True)
+        # 10, not 6 (issue 13): each frame's in-frame sum is a 3x3 estimate and stays in the
+        # running mean, so neighbouring pixels' young histories share samples and taps 1 pixel
+        # apart add little; tools/sweep.py's protocol (160x90, 16 frames, 1024-spp box
+        # references), relMSE / FLIP with k 3, wide_frames 6 -> 10: paper_room 0.00673 / 0.0714
+        # -> 0.00660 / 0.0697, moving_object 0.00723 / 0.0722 -> 0.00723 / 0.0701,
+        # cornell_sphere_light 0.00299 / 0.0598 -> 0.00294 / 0.0591, corridor_lamps 0.00227 /
+        # 0.0285 -> 0.00223 / 0.0285 (8: 0.00666, 0.00721, 0.00295, 0.00223; 12: 0.00657,
+        # 0.00726, 0.00293, 0.00223; 16: 0.00658, 0.00731, 0.00294, 0.00223).
+        wide_frames: float = param(10.0, at_least(0.0), uniform=True)
         # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
         # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
         sparse: bool = param(True, boolean)
         fade_frames: float = param(32.0, positive, uniform=True)  # neighbour weights x fade / (fade + n), n = history length
-        k: float = param(4.0, positive, uniform=True)             # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
+        # NLM bandwidth (Rousselle et al. 2012's k). 3, not 4 (issue 13: the radiance test's new
+        # noise and in-frame lam 1 in rnlm_temporal leave sharper, less biased histories):
+        # relMSE / FLIP, k 4 -> 3 (wide_frames 6): paper_room 0.00685 / 0.0712 -> 0.00673 /
+        # 0.0714, moving_object 0.00750 / 0.0719 -> 0.00723 / 0.0722 (contact shadows under the
+        # spheres: less of the lit floor), cornell_sphere_light 0.00297 / 0.0598 -> 0.00299 /
+        # 0.0598, corridor_lamps 0.00228 / 0.0286 -> 0.00227 / 0.0285; with wide_frames 10,
+        # k 2.5 / 3 / 3.5 / 4: paper_room 0.00670 / 0.00660 / 0.00660 / 0.00668, moving_object
+        # 0.00730 / 0.00723 / 0.00731 / 0.00753, cornell 0.00301 / 0.00294 / 0.00293 / 0.00295.
+        k: float = param(3.0, positive, uniform=True)
         plane_sigma: float = param(1.0, positive, uniform=True)   # plane distance scale, pixel footprints
         normal_power: float = param(16.0, positive) # normal weight exponent
         rough_ref: float = param(0.5, positive, uniform=True)     # roughness at which the specular footprint is the whole window
