@@ -46,7 +46,19 @@ class RnlmSpatial(RenderPass):
         # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
         # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
         sparse: bool = param(True, boolean)
-        fade_frames: float = param(32.0, positive, uniform=True)  # neighbour weights x fade / (fade + n), n = history length
+        # Neighbour weights x fade / (fade + n), n = history length. 16, not 32 (issue 13): with
+        # k 3, in-frame lam 1 and wide_frames 10 the still view (paper_room held, 64x36, frame
+        # jitter, against a 512-spp box reference: tests/test_resolve.py) reached its least
+        # error at 16 frames and rose by 5-10% to 48 (relMSE at 16 / 32 / 64 frames, seed 0:
+        # 0.01114 / 0.01168 / 0.01051; main 0.01373 / 0.01280 / 0.01102): the filter's bias,
+        # like k^2 times the estimate's variance, outweighed the variance it removes. fade 16:
+        # 0.01075 / 0.01009 / 0.00790, falling all the way (seed 1: 0.00969 / 0.00907 /
+        # 0.00720); 8: 0.01023 / 0.00850 / 0.00618; 4: 0.00964 / 0.00731 / 0.00534. On the
+        # sweep's moving paths (16 frames, 1024-spp box references) 32 -> 16 changes relMSE by
+        # at most 0.2% (paper_room 0.00660 -> 0.00659, moving_object 0.00723 -> 0.00723,
+        # cornell_sphere_light 0.00294 -> 0.00293, corridor_lamps 0.00223 -> 0.00223; fade 4:
+        # moving_object 0.00729, FLIP 0.0701 -> 0.0707), so the still view decides.
+        fade_frames: float = param(16.0, positive, uniform=True)
         # NLM bandwidth (Rousselle et al. 2012's k). 3, not 4 (issue 13: the radiance test's new
         # noise and in-frame lam 1 in rnlm_temporal leave sharper, less biased histories):
         # relMSE / FLIP, k 4 -> 3 (wide_frames 6): paper_room 0.00685 / 0.0712 -> 0.00673 /
