@@ -67,7 +67,14 @@ class RnlmSpatial(RenderPass):
         # 0.0598, corridor_lamps 0.00228 / 0.0286 -> 0.00227 / 0.0285; with wide_frames 10,
         # k 2.5 / 3 / 3.5 / 4: paper_room 0.00670 / 0.00660 / 0.00660 / 0.00668, moving_object
         # 0.00730 / 0.00723 / 0.00731 / 0.00753, cornell 0.00301 / 0.00294 / 0.00293 / 0.00295.
-        k: float = param(3.0, positive, uniform=True)
+        # 3.5 (with fade_frames 16), not 3: the same relMSE but moving_object's (0.00723 ->
+        # 0.00731), less flicker and higher SSIM on all four (tools/sweep.py's flicker / SSIM, k 3
+        # -> 3.5: paper_room 0.0629 / 0.8864 -> 0.0613 / 0.8881, moving_object 0.0462 / 0.9249 ->
+        # 0.0447 / 0.9274, cornell 0.0493 / 0.9582 -> 0.0492 / 0.9591, corridor 0.0180 / 0.9775 ->
+        # 0.0179 / 0.9787; main: 0.0567 / 0.8886, 0.0418 / 0.9290, 0.0475 / 0.9590, 0.0175 /
+        # 0.9808); relMSE / FLIP at 3.5: 0.00658 / 0.0695, 0.00731 / 0.0699, 0.00292 / 0.0591,
+        # 0.00222 / 0.0285.
+        k: float = param(3.5, positive, uniform=True)
         plane_sigma: float = param(1.0, positive, uniform=True)   # plane distance scale, pixel footprints
         normal_power: float = param(16.0, positive) # normal weight exponent
         rough_ref: float = param(0.5, positive, uniform=True)     # roughness at which the specular footprint is the whole window
