@@ -15,7 +15,8 @@
 // point on this pixel's plane (within 3 u_plane_tol footprints, full confidence inside one).
 // Texels of another surface drop out and the others are renormalised, so a silhouette keeps
 // the history of its own side; the summed weight is the footprint's confidence (1: all four
-// texels on this surface). Reflections (the specular lobe of glossy surfaces) also try a
+// texels on this surface), times footprint_quality (last frame's pixel on the surface no more
+// than MAX_MAGNIFICATION times this one's area). Reflections (the specular lobe of glossy surfaces) also try a
 // virtual motion (NRD's ReBLUR/ReLAX): the reflected point, at the reflection distance that
 // the path tracer leaves in specular.w, seen behind the surface, reprojected with last frame's
 // camera; its footprint is tested for object and normal only (a curved mirror shows a
@@ -82,6 +83,7 @@
 const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on black regions
 const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 const float MIN_FOOTPRINT = 0.01;   // the least summed texel weight that counts as a history (SVGF's)
+const float MAX_MAGNIFICATION = 2.0;   // history texel area over this pixel's, on the surface, at full confidence
 
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
@@ -285,6 +287,18 @@ float texel_confidence(ivec2 q, vec3 p_before, vec3 n, float id, float fp, float
     return ok ? c : 0.0;
 }
 
+// How well last frame's sampling resolves this pixel: its pixel's area on the surface (view
+// depth squared over the cosine to the view) over this frame's, at full confidence up to
+// MAX_MAGNIFICATION, falling to 0 beyond. Under a camera cut a surface seen far or grazing last
+// frame left a history that is a blur at this pixel's scale (moving_object's floor after its
+// cut at frame 8, issue 13); along a smooth path the ratio stays near 1.
+float footprint_quality(vec3 p, vec3 p_before, vec3 n) {
+    vec3 to_prev = u_prev_cam_pos - p_before, to_now = u_cam_pos - p;
+    float z_prev = max(-dot(to_prev, u_prev_cam_forward), 1e-6), z_now = max(view_depth(p), 1e-6);
+    float cos_prev = max(abs(dot(n, normalize(to_prev))), 1e-3), cos_now = max(abs(dot(n, normalize(to_now))), 1e-3);
+    return min(1.0, MAX_MAGNIFICATION * (z_now * z_now * cos_prev) / (z_prev * z_prev * cos_now));
+}
+
 // The 2 x 2 texels around a point of the previous frame's image (pixels), with their
 // bilinear weights times their confidence, and the texel of the largest such weight.
 struct Footprint {
@@ -460,6 +474,9 @@ void shade(ivec2 pixel) {
     vec4 mom = found ? resample(u_history_moments_prev, f) : vec4(0.0);
     vec4 hist_d = found ? resample(u_history_diffuse_prev, f) : vec4(0.0);
     float c = found ? min(f.total, 1.0) : 0.0;
+#ifndef STATIC
+    c *= footprint_quality(p, p_before, n);
+#endif
 #ifdef STATIC
     d.conf = s.conf = c;                // static lighting: no radiance test (exact accumulation)
 #else

@@ -6,12 +6,15 @@ real G-buffers and 1 spp radiance; the oracle gets the very buffers the shader r
 from __future__ import annotations
 
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 import mgl_gi
 from mgl_gi.oracle import rnlm_temporal as oracle
 from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
+from mgl_gi.scene.model import CameraKey
 
 from conftest import SCENES
 from gl_backends import on_both_backends
@@ -23,6 +26,15 @@ def room():
     return mgl_gi.load_scene(SCENES / "paper_room.toml")
 
 
+def cut_scene(room):
+    """paper_room with a cut: frames 0 and 1 see the room from 5 m up (its floor 2 to 3 times as
+    far as from the path's first camera, at frame 2), so last frame's pixels cover more of the
+    surface than MAX_MAGNIFICATION times this frame's (on 87% of frame 2's hits)."""
+    first = room.camera.keys[0]
+    keys = (CameraKey(1, (0.0, 5.0, 1.8), (0.0, 0.0, -0.4)), CameraKey(2, first.position, first.look_at))
+    return replace(room, camera=replace(room.camera, keys=keys))
+
+
 # (case id, scene variant, frames rendered before the checked one, checked frame, Params)
 CASES = [
     ("first_frame", "moving", [], 0, {}),        # no history: single-frame NLM (Ali & Hardie's first frame)
@@ -30,6 +42,7 @@ CASES = [
     ("static", "static", [0, 1, 2], 3, {}),      # progressive accumulation, no search
     ("jump", "moving", [0, 1], 5, {}),           # frames out of order: the history restarts
     ("no_reuse", "moving", [0, 1, 2], 3, {"reuse_history": False}),   # the no-temporal ablation: restarts
+    ("cut", "cut", [0, 1], 2, {}),               # a camera cut from high above: footprint_quality < 1
 ]
 RESTARTS = ("first_frame", "jump", "no_reuse")
 
@@ -41,6 +54,10 @@ RESTARTS = ("first_frame", "jump", "no_reuse")
 # agree to 2e-3 relative on the half-float outputs (4 half ulps), 1e-3 on the float32 ones.
 RTOL, ATOL, MIN_FRACTION = 1e-3, 1e-5, 0.995
 RTOL_HALF = 2e-3
+# history_moments' sigma is sqrt(E[l^2] - E[l]^2): float32 cancellation leaves it an absolute
+# error of about sqrt(2^-23 E[l^2]), 3.5e-4 at E[l^2] = 1 (a young history, 2 or 3 nearly equal
+# samples, has sigma near 0: the cut case's frame 2 differs there by up to 2e-4).
+SIGMA_ATOL = 4e-4
 HALF = ("history_diffuse", "history_specular", "history_moments")
 FLOAT = ("rnlm_lum", "history_length", "variance")
 
@@ -48,7 +65,7 @@ FLOAT = ("rnlm_lum", "history_length", "variance")
 @on_both_backends
 @pytest.mark.parametrize("case,variant,before,frame,params", CASES, ids=[c[0] for c in CASES])
 def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, params):
-    scene = room if variant == "moving" else room.with_camera_held()
+    scene = {"moving": room, "static": room.with_camera_held(), "cut": cut_scene(room)}[variant]
     pipe = make_pipeline(scene, gl_ctx, params={"rnlm_temporal": RnlmTemporal.Params(**params)})
     for f in before:
         render(pipe, f)
@@ -63,7 +80,12 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     for names_, rtol in ((HALF, RTOL_HALF), (FLOAT, RTOL)):
         for name in names_:
             got = pipe.read(name)
-            frac = close_fraction(got, want[name][..., :got.shape[-1]], rtol, ATOL)
+            w = want[name][..., :got.shape[-1]]
+            if name == "history_moments":       # (mean, sigma) of each lobe: sigma to SIGMA_ATOL
+                ok = np.abs(got - w) <= np.array([ATOL, SIGMA_ATOL, ATOL, SIGMA_ATOL]) + rtol * np.abs(w)
+                frac = float(ok.all(-1).mean())
+            else:
+                frac = close_fraction(got, w, rtol, ATOL)
             assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
     frac = close_fraction(pipe.read("confidence"), want["confidence"], RTOL, 1e-4)
     assert frac >= MIN_FRACTION, f"{case}: confidence agrees on {frac:.3%}"

@@ -23,6 +23,7 @@ from .screen import (camera_ray, clamp_luminance, gather, luminance, pixel_footp
 EPS_VAR = 1e-6
 CAP_FLOOR = 1e-3
 MIN_FOOTPRINT = 0.01
+MAX_MAGNIFICATION = 2.0
 INF = 1e30
 
 
@@ -168,6 +169,17 @@ def _footprint(P, p_before, n, oid, fp, hist_geo, normal_tol, plane_test, plane_
     return texels, weights, sum(weights), best
 
 
+def _footprint_quality(p, p_before, n, camera):
+    """min(1, MAX_MAGNIFICATION x this frame's pixel area on the surface / last frame's): view
+    depth squared over the cosine between the normal and the direction to the camera."""
+    to_prev = np.asarray(camera["u_prev_cam_pos"], np.float64) - p_before
+    to_now = np.asarray(camera["u_cam_pos"], np.float64) - p
+    z_prev = np.maximum(-(to_prev @ np.asarray(camera["u_prev_cam_forward"], np.float64)), 1e-6)
+    z_now = np.maximum(view_depth(p, camera), 1e-6)
+    cos = lambda d: np.maximum(np.abs(np.sum(n * d, -1)) / np.linalg.norm(d, axis=-1), 1e-3)  # noqa: E731
+    return np.minimum(1.0, MAX_MAGNIFICATION * (z_now ** 2 * cos(to_prev)) / (z_prev ** 2 * cos(to_now)))
+
+
 def _resample(history, texels, weights, total):
     out = sum(wk[..., None] * history[qy, qx] for (qx, qy), wk in zip(texels, weights))
     return out / np.maximum(total, 1e-20)[..., None]
@@ -306,6 +318,8 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     mom = _resample(inp["history_moments"].astype(np.float64), texels, weights, total)
     hist_d = _resample(inp["history_diffuse"].astype(np.float64), texels, weights, total)
     c = np.minimum(total, 1.0)
+    if not static:
+        c = c * _footprint_quality(p, p_before, n, camera)
     reject_spec = P.reject_z2_spec + (P.reject_z2 - P.reject_z2_spec) * geo["rough_t"]
     if static:
         d.conf = np.where(found, c, 0.0)
