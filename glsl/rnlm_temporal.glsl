@@ -15,7 +15,8 @@
 // point on this pixel's plane (within 3 u_plane_tol footprints, full confidence inside one).
 // Texels of another surface drop out and the others are renormalised, so a silhouette keeps
 // the history of its own side; the summed weight is the footprint's confidence (1: all four
-// texels on this surface). Reflections (the specular lobe of glossy surfaces) also try a
+// texels on this surface), times footprint_quality (last frame's pixel on the surface no more
+// than MAX_MAGNIFICATION times this one's area). Reflections (the specular lobe of glossy surfaces) also try a
 // virtual motion (NRD's ReBLUR/ReLAX): the reflected point, at the reflection distance that
 // the path tracer leaves in specular.w, seen behind the surface, reprojected with last frame's
 // camera; the one texel it lands in (nearest, not a 2 x 2 footprint: that one cost 7% of this
@@ -23,10 +24,14 @@
 // normal only (a curved mirror shows a reflection's history elsewhere on itself), and it
 // replaces the surface motion's where it is the more confident.
 // Confidence (per lobe) is then the footprint's, times a radiance test: the block mean of the
-// history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame) against
-// this frame's block mean of y_k, a squared z-score in units of their noise, fading above
-// u_reject_z2 (moving highlights, changed lighting; for the specular lobe of glossy surfaces
-// u_reject_z2_spec, growing to u_reject_z2 at u_rough_ref: highlights move over them).
+// history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame,
+// resampled over the footprint like the history) against this frame's block mean of y_k, a
+// squared z-score in units of their noise, fading above u_reject_z2 (moving shadows and
+// highlights, changed lighting; for the specular lobe of glossy surfaces u_reject_z2_spec,
+// growing to u_reject_z2 at u_rough_ref: highlights move over them). The noise of this frame's
+// block mean is, for the diffuse lobe, the history's (the per-sample variance its block has
+// measured over time, once it holds 3 frames) instead of the 3x3's sample variance, which at a
+// shadow's edge measures the edge (a moving shadow kept its lit history along its front).
 // Without a history (disocclusion, off
 // screen, u_reset) the pixel restarts from the in-frame estimate. The radiance test was the
 // block matching's cost term before (its search over candidates is replaced by the resampling).
@@ -83,6 +88,7 @@
 const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on black regions
 const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 const float MIN_FOOTPRINT = 0.01;   // the least summed texel weight that counts as a history (SVGF's)
+const float MAX_MAGNIFICATION = 2.0;   // history texel area over this pixel's, on the surface, at full confidence
 
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
@@ -328,6 +334,18 @@ float texel_confidence(ivec2 base, ivec2 o, vec3 n, float id, PlaneFit pf, float
     return ok ? c : 0.0;
 }
 
+// How well last frame's sampling resolves this pixel: its pixel's area on the surface (view
+// depth squared over the cosine to the view) over this frame's, at full confidence up to
+// MAX_MAGNIFICATION, falling to 0 beyond. Under a camera cut a surface seen far or grazing last
+// frame left a history that is a blur at this pixel's scale (moving_object's floor after its
+// cut at frame 8, issue 13); along a smooth path the ratio stays near 1.
+float footprint_quality(vec3 p, vec3 p_before, vec3 n) {
+    vec3 to_prev = u_prev_cam_pos - p_before, to_now = u_cam_pos - p;
+    float z_prev = max(-dot(to_prev, u_prev_cam_forward), 1e-6), z_now = max(view_depth(p), 1e-6);
+    float cos_prev = max(abs(dot(n, normalize(to_prev))), 1e-3), cos_now = max(abs(dot(n, normalize(to_now))), 1e-3);
+    return min(1.0, MAX_MAGNIFICATION * (z_now * z_now * cos_prev) / (z_prev * z_prev * cos_now));
+}
+
 // The 2 x 2 texels around a point of the previous frame's image (pixels), with their
 // bilinear weights times their confidence, and the texel of the largest such weight.
 struct Footprint {
@@ -522,12 +540,21 @@ void shade(ivec2 pixel) {
     bool found = u_reset == 0 && f.total >= MIN_FOOTPRINT;
     // Branch-free: everything is fetched and computed, `found` selects (llvmpipe runs both
     // sides of a branch); without a history the lobes keep new_lobe's zeros.
-    vec4 g = texelFetch(u_rnlm_guide_prev, clamp(f.best, ivec2(0), u_size - 1), 0);
+    vec4 g = resample(u_rnlm_guide_prev, f);
     vec4 mom = found ? resample(u_history_moments_prev, f) : vec4(0.0);
+    vec4 hist_d = found ? resample(u_history_diffuse_prev, f) : vec4(0.0);
     float c = found ? min(f.total, 1.0) : 0.0;
+#ifndef STATIC
+    c *= footprint_quality(p, p_before, n);
+#endif
 #ifdef STATIC
     d.conf = s.conf = c;                // static lighting: no radiance test (exact accumulation)
 #else
+    // The noise of this frame's diffuse block mean under "nothing changed": the history block's
+    // per-sample variance over the block, g.y (the variance of its block mean) times its length
+    // n (the estimate's variance is about sigma^2 / n), taken in over its first 3 frames as
+    // `recurse` takes the temporal variance in (moving_object.toml, issue 13).
+    d.var_yb = mix(d.var_yb, g.y * hist_d.a, min(1.0, (hist_d.a + 1.0) / 4.0));
     d.conf = c * radiance_confidence(block_z2(g.x, g.y, d), u_reject_z2);
     s.conf = c * radiance_confidence(block_z2(g.z, g.w, s), reject_spec);
 #endif
@@ -544,7 +571,7 @@ void shade(ivec2 pixel) {
     s.conf = use_virtual ? conf_v : s.conf;
     hist_s = use_virtual ? texelFetch(u_history_specular_prev, clamp(qv, ivec2(0), u_size - 1), 0) : hist_s;
 #endif
-    take_history(d, found ? resample(u_history_diffuse_prev, f) : vec4(0.0), mom.xy);
+    take_history(d, hist_d, mom.xy);
     take_history(s, found ? hist_s : vec4(0.0), mom.zw);
     confident_length(d, u_n_max);
     confident_length(s, mix(u_n_max_spec, u_n_max, rough_t));   // mirrors: shorter

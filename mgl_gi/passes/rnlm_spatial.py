@@ -48,12 +48,47 @@ class RnlmSpatial(RenderPass):
         # frame 0's relMSE 0.0194 -> 0.0159, the mean over 16 frames -2.5%, tools/sweep.py).
         # 6, not 3, since the in-frame sum's bandwidth went to 3 (rnlm_temporal k_inframe):
         # relMSE paper_room -4%, moving_object -2%, the held-out scenes -2..-3%.
-        wide_frames: float = param(6.0, at_least(0.0), uniform=True)
+        # 10, not 6 (issue 13): each frame's in-frame sum is a 3x3 estimate and stays in the
+        # running mean, so neighbouring pixels' young histories share samples and taps 1 pixel
+        # apart add little; tools/sweep.py's protocol (160x90, 16 frames, 1024-spp box
+        # references), relMSE / FLIP with k 3, wide_frames 6 -> 10: paper_room 0.00673 / 0.0714
+        # -> 0.00660 / 0.0697, moving_object 0.00723 / 0.0722 -> 0.00723 / 0.0701,
+        # cornell_sphere_light 0.00299 / 0.0598 -> 0.00294 / 0.0591, corridor_lamps 0.00227 /
+        # 0.0285 -> 0.00223 / 0.0285 (8: 0.00666, 0.00721, 0.00295, 0.00223; 12: 0.00657,
+        # 0.00726, 0.00293, 0.00223; 16: 0.00658, 0.00731, 0.00294, 0.00223).
+        wide_frames: float = param(10.0, at_least(0.0), uniform=True)
         # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
         # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
         sparse: bool = param(True, boolean)
-        fade_frames: float = param(32.0, positive, uniform=True)  # neighbour weights x fade / (fade + n), n = history length
-        k: float = param(4.0, positive, uniform=True)             # NLM bandwidth (Rousselle et al. 2012's k); tuned on paper_room
+        # Neighbour weights x fade / (fade + n), n = history length. 16, not 32 (issue 13): with
+        # k 3, in-frame lam 1 and wide_frames 10 the still view (paper_room held, 64x36, frame
+        # jitter, against a 512-spp box reference: tests/test_resolve.py) reached its least
+        # error at 16 frames and rose by 5-10% to 48 (relMSE at 16 / 32 / 64 frames, seed 0:
+        # 0.01114 / 0.01168 / 0.01051; main 0.01373 / 0.01280 / 0.01102): the filter's bias,
+        # like k^2 times the estimate's variance, outweighed the variance it removes. fade 16:
+        # 0.01075 / 0.01009 / 0.00790, falling all the way (seed 1: 0.00969 / 0.00907 /
+        # 0.00720); 8: 0.01023 / 0.00850 / 0.00618; 4: 0.00964 / 0.00731 / 0.00534. On the
+        # sweep's moving paths (16 frames, 1024-spp box references) 32 -> 16 changes relMSE by
+        # at most 0.2% (paper_room 0.00660 -> 0.00659, moving_object 0.00723 -> 0.00723,
+        # cornell_sphere_light 0.00294 -> 0.00293, corridor_lamps 0.00223 -> 0.00223; fade 4:
+        # moving_object 0.00729, FLIP 0.0701 -> 0.0707), so the still view decides.
+        fade_frames: float = param(16.0, positive, uniform=True)
+        # NLM bandwidth (Rousselle et al. 2012's k). 3, not 4 (issue 13: the radiance test's new
+        # noise and in-frame lam 1 in rnlm_temporal leave sharper, less biased histories):
+        # relMSE / FLIP, k 4 -> 3 (wide_frames 6): paper_room 0.00685 / 0.0712 -> 0.00673 /
+        # 0.0714, moving_object 0.00750 / 0.0719 -> 0.00723 / 0.0722 (contact shadows under the
+        # spheres: less of the lit floor), cornell_sphere_light 0.00297 / 0.0598 -> 0.00299 /
+        # 0.0598, corridor_lamps 0.00228 / 0.0286 -> 0.00227 / 0.0285; with wide_frames 10,
+        # k 2.5 / 3 / 3.5 / 4: paper_room 0.00670 / 0.00660 / 0.00660 / 0.00668, moving_object
+        # 0.00730 / 0.00723 / 0.00731 / 0.00753, cornell 0.00301 / 0.00294 / 0.00293 / 0.00295.
+        # 3.5 (with fade_frames 16), not 3: the same relMSE but moving_object's (0.00723 ->
+        # 0.00731), less flicker and higher SSIM on all four (tools/sweep.py's flicker / SSIM, k 3
+        # -> 3.5: paper_room 0.0629 / 0.8864 -> 0.0613 / 0.8881, moving_object 0.0462 / 0.9249 ->
+        # 0.0447 / 0.9274, cornell 0.0493 / 0.9582 -> 0.0492 / 0.9591, corridor 0.0180 / 0.9775 ->
+        # 0.0179 / 0.9787; main: 0.0567 / 0.8886, 0.0418 / 0.9290, 0.0475 / 0.9590, 0.0175 /
+        # 0.9808); relMSE / FLIP at 3.5: 0.00658 / 0.0695, 0.00731 / 0.0699, 0.00292 / 0.0591,
+        # 0.00222 / 0.0285.
+        k: float = param(3.5, positive, uniform=True)
         plane_sigma: float = param(1.0, positive, uniform=True)   # plane distance scale, pixel footprints
         normal_power: float = param(16.0, positive) # normal weight exponent
         rough_ref: float = param(0.5, positive, uniform=True)     # roughness at which the specular footprint is the whole window
