@@ -68,17 +68,22 @@ class RnlmTemporal(RenderPass):
         n_max: float = param(32.0, positive, uniform=True)       # longest history under motion, frames
         n_max_spec: float = param(4.0, positive, uniform=True)   # ... for the specular of a mirror (grows to n_max at rough_ref)
         rough_ref: float = param(0.5, positive, uniform=True)    # roughness from which specular is reused/filtered like diffuse
-        # In-frame neighbour strength at history length 0. 1, not 2: the in-frame sum S_k enters
-        # the running mean with weight 1 / (n + 1) and its spatial bias stays there for the
+        # In-frame neighbour strength at history length 0. The in-frame sum S_k enters the
+        # running mean with weight 1 / (n + 1) and its spatial bias stays there for the
         # history's life (moving_object: the thin contact shadows under the spheres filled from
-        # the lit floor around them, 3x the input's mean); the display filter (rnlm_spatial, not
-        # fed back) does the rest. tools/sweep.py's protocol (160x90, 16 frames, 1024-spp box
-        # references), relMSE / FLIP, lam 2 -> 1: paper_room 0.00678 / 0.0725 -> 0.00659 / 0.0720,
-        # moving_object 0.00808 / 0.0740 -> 0.00792 / 0.0736, cornell_sphere_light 0.00371 /
-        # 0.0765 -> 0.00360 / 0.0748, corridor_lamps 0.00237 / 0.0314 -> 0.00227 / 0.0307
-        # (lam 0.5: relMSE 0.00662, 0.00792, 0.00351, 0.00218; 1.5: 0.00668, 0.00800, 0.00367,
-        # 0.00233; 0, no in-frame sum: moving_object 0.0113).
-        lam: float = param(1.0, at_least(0.0), uniform="u_lambda")
+        # the lit floor around them); the display filter (rnlm_spatial, not fed back) does the
+        # rest. Over the 3x3's 8 neighbours 1 was best (tools/sweep.py's protocol, 160x90, 16
+        # frames, 1024-spp box references, relMSE / FLIP, lam 2 -> 1: paper_room 0.00678 /
+        # 0.0725 -> 0.00659 / 0.0720, moving_object 0.00808 / 0.0740 -> 0.00792 / 0.0736,
+        # cornell_sphere_light 0.00371 / 0.0765 -> 0.00360 / 0.0748, corridor_lamps 0.00237 /
+        # 0.0314 -> 0.00227 / 0.0307; lam 0, no in-frame sum: moving_object 0.0113). Over the
+        # cross (its 4 edge neighbours, rnlm_temporal.glsl), about the same total weight needs
+        # 2: with the radiance test's history noise and rnlm_spatial's k 3.5 / wide_frames 10 /
+        # fade_frames 16, relMSE / flicker at lam 1 / 2 / 3 / 4: paper_room 0.00664 / 0.00661 /
+        # 0.00666 / 0.00670 (flicker 0.0660 / 0.0641 / 0.0637 / 0.0639), moving_object 0.00772 /
+        # 0.00757 / 0.00761 / 0.00767 (0.0527 / 0.0493 / 0.0488 / 0.0488), cornell 0.00298 /
+        # 0.00295 / 0.00297 / 0.00299, corridor 0.00204 / 0.00207 / 0.00210 / 0.00212.
+        lam: float = param(2.0, at_least(0.0), uniform="u_lambda")
         # NLM bandwidth of the in-frame weights, in noise sigmas: 3, not 1 (a 3x3's variance at
         # 1 spp is itself noisy, and k = 1 turned most neighbours away). tools/sweep.py, 160x90,
         # 16 frames, 1024-spp box references, relMSE / FLIP, k 1 -> 3 (with rnlm_spatial
