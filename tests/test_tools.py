@@ -238,3 +238,19 @@ def test_compare_error_renders_each_side_with_its_own_checkout(tmp_path):
     rows = {r["side"]: r for r in res["rows"]}
     assert set(rows) == {"this", "baseline"} and rows["this"]["relmse"] > 0
     assert rows["this"]["relmse"] == rows["baseline"]["relmse"] and rows["this"]["flip"] == rows["baseline"]["flip"]
+
+
+def test_eval_paper_claim_runs_every_variant(tmp_path):
+    """Its ablation variants are built from the passes' current parameters (a renamed or
+    removed parameter broke the tool at import before: inframe_radius, radiance_weight)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = tmp_path / "claim.json"
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "eval_paper_claim.py"), "--width", "16", "--height",
+                           "9", "--frames", "2", "--history", "1", "--ref-spp", "8", "--static-frames", "2",
+                           "--ablation", "--cache", str(tmp_path / "cache"), "--json", str(out)],
+                          env=env, capture_output=True, text=True, timeout=300)
+    # exit 1 is "a claim does not hold" (it does not at 16x9 and 2 frames), not a crash
+    assert proc.returncode in (0, 1) and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    text = out.read_text()
+    for name in ("no_inframe", "no_radiance_test", "no_spatial", "no_fade"):
+        assert name in text

@@ -45,8 +45,9 @@ VARIANTS = {
     "with_ssao_ssdo": {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)},
     "guides_as_weights": {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True),
                           "rnlm_spatial": RnlmSpatial.Params(guide_mode="weight")},
-    "no_inframe": {"rnlm_temporal": RnlmTemporal.Params(inframe_radius=0)},
-    "no_radiance_bma": {"rnlm_temporal": RnlmTemporal.Params(radiance_weight=0.0)},
+    "no_inframe": {"rnlm_temporal": RnlmTemporal.Params(lam=0.0)},     # the in-frame sum: the centre alone
+    # the radiance test off (a block distance that never fades the history)
+    "no_radiance_test": {"rnlm_temporal": RnlmTemporal.Params(reject_z2=1e30, reject_z2_spec=1e30)},
     "no_spatial": {"rnlm_spatial": RnlmSpatial.Params(radius=0)},
     "spatial_radius3": {"rnlm_spatial": RnlmSpatial.Params(radius=3, k=3.0)},
     "no_fade": {"rnlm_spatial": RnlmSpatial.Params(fade_frames=1e9)},
@@ -125,7 +126,8 @@ def claim_static(scene, args, ctx, variant="rnlm") -> dict:
             print(f"  static ({variant}): {curve[-1]}", flush=True)
     r.release()
     last = curve[-1]
-    return {"curve": curve, "ratio_at_end": last["denoised"] / last["raw_same_spp"]}
+    ratio = last["denoised"] / last["raw_same_spp"] if last["raw_same_spp"] > 0 else float("inf")
+    return {"curve": curve, "ratio_at_end": ratio}
 
 
 def main(argv=None) -> int:
