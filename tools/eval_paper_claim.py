@@ -3,8 +3,10 @@
 1. Along paper_room's camera path: a denoised 1 spp frame after 10 frames of history has a
    lower relMSE than a raw 32 spp frame, and far lower than raw 1 spp, against a 4096 spp
    reference of the same frame. Each evaluated frame f starts a fresh denoiser at f - 10
-   and renders f - 10 .. f in order; raw and reference frames are pixel-centre samples
-   (jitter off), like the 1 spp frames the denoiser sees.
+   and renders f - 10 .. f in order; raw and reference frames are box-filtered (each sample
+   through a random point of its pixel: what the default output, antialiased by the resolve
+   pass, estimates; --reference centre for pixel-centre samples, the protocol before the
+   resolve pass, against which the antialiased output keeps a floor of ~0.011 relMSE).
 2. On a static view (the path's first camera, held) the denoised output keeps converging:
    after 256 frames its relMSE is within 2x of a raw 256 spp frame's.
 3. --ablation: the same table without SSAO, without SSDO, without both, and with other
@@ -61,13 +63,19 @@ def scene_key(scene, *extra) -> str:
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
-def reference(scene, frame: int, w: int, h: int, spp: int, cache: Path, ctx, tag: str) -> np.ndarray:
-    """The many-spp pixel-centre reference of one frame (cached)."""
-    path = cache / f"ref_{tag}_{scene_key(scene, w, h, spp)}_{w}x{h}_{spp}spp_f{frame:03d}.npy"
+# "box": each sample through a random point of its pixel (what other renderers show, and what
+# the default pipeline's antialiased output estimates: tools/sweep.py's references); "centre":
+# through the pixel centres (before the resolve pass, the denoised frames were centre samples).
+BOX = {"box": True, "centre": False}
+
+
+def reference(scene, frame: int, w: int, h: int, spp: int, cache: Path, ctx, tag: str, kind: str = "box") -> np.ndarray:
+    """The many-spp reference of one frame, box-filtered or pixel-centre (`kind`; cached)."""
+    path = cache / f"ref_{tag}_{kind}_{scene_key(scene, w, h, spp)}_{w}x{h}_{spp}spp_f{frame:03d}.npy"
     if path.exists():
         return np.load(path)
     t0 = time.perf_counter()
-    r = mgl_gi.Renderer(scene, width=w, height=h, spp=spp, jitter=False, denoise="none", ctx=ctx)
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=spp, jitter=BOX[kind], denoise="none", ctx=ctx)
     img = r.render(frame, aovs=())["color"]
     r.release()
     cache.mkdir(parents=True, exist_ok=True)
@@ -76,8 +84,9 @@ def reference(scene, frame: int, w: int, h: int, spp: int, cache: Path, ctx, tag
     return img
 
 
-def raw(scene, frame, w, h, spp, ctx) -> np.ndarray:
-    r = mgl_gi.Renderer(scene, width=w, height=h, spp=spp, jitter=False, denoise="none", ctx=ctx)
+def raw(scene, frame, w, h, spp, ctx, kind: str = "box") -> np.ndarray:
+    """N spp, sampled as the reference is (`kind`)."""
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=spp, jitter=BOX[kind], denoise="none", ctx=ctx)
     img = r.render(frame, aovs=())["color"]
     r.release()
     return img
@@ -96,10 +105,10 @@ def denoised(scene, frame, w, h, history, ctx, params=None) -> tuple[np.ndarray,
 def claim_path(scene, args, ctx, variants) -> dict:
     rows = []
     for f in args.frames:
-        ref = reference(scene, f, args.width, args.height, args.ref_spp, args.cache, ctx, "path")
+        ref = reference(scene, f, args.width, args.height, args.ref_spp, args.cache, ctx, "path", args.reference)
         row = {"frame": f,
-               "raw_1spp": relmse(raw(scene, f, args.width, args.height, 1, ctx), ref),
-               "raw_32spp": relmse(raw(scene, f, args.width, args.height, 32, ctx), ref)}
+               "raw_1spp": relmse(raw(scene, f, args.width, args.height, 1, ctx, args.reference), ref),
+               "raw_32spp": relmse(raw(scene, f, args.width, args.height, 32, ctx, args.reference), ref)}
         for name in variants:
             img, ms = denoised(scene, f, args.width, args.height, args.history, ctx, VARIANTS[name])
             row[name] = relmse(img, ref)
@@ -113,7 +122,7 @@ def claim_path(scene, args, ctx, variants) -> dict:
 def claim_static(scene, args, ctx, variant="rnlm") -> dict:
     static = scene.with_camera_held(0)
     n = args.static_frames
-    ref = reference(static, 0, args.width, args.height, args.ref_spp, args.cache, ctx, "static")
+    ref = reference(static, 0, args.width, args.height, args.ref_spp, args.cache, ctx, "static", args.reference)
     r = mgl_gi.Renderer(static, width=args.width, height=args.height, spp=1, denoise="rnlm", ctx=ctx,
                         pass_params=VARIANTS[variant])
     checkpoints = {1, 4, 16, 64, n}
@@ -121,7 +130,7 @@ def claim_static(scene, args, ctx, variant="rnlm") -> dict:
     for f in range(n):
         out = r.render(f, aovs=())
         if f + 1 in checkpoints:
-            raw_n = raw(static, 0, args.width, args.height, f + 1, ctx)
+            raw_n = raw(static, 0, args.width, args.height, f + 1, ctx, args.reference)
             curve.append({"frames": f + 1, "denoised": relmse(out["color"], ref), "raw_same_spp": relmse(raw_n, ref)})
             print(f"  static ({variant}): {curve[-1]}", flush=True)
     r.release()
@@ -139,6 +148,9 @@ def main(argv=None) -> int:
     ap.add_argument("--history", type=int, default=10)
     ap.add_argument("--ref-spp", type=int, default=4096)
     ap.add_argument("--static-frames", type=int, default=256)
+    ap.add_argument("--reference", choices=tuple(BOX), default="box",
+                    help="box: references and raw N spp through random points of each pixel (the default output "
+                         "is antialiased); centre: through the pixel centres")
     ap.add_argument("--cache", type=Path, default=ROOT / ".cache" / "eval")
     ap.add_argument("--ablation", action="store_true", help="also run the variants with SSAO/SSDO, without parts ...")
     ap.add_argument("--variants", default=None, help="comma-separated subset of: " + ", ".join(VARIANTS))
