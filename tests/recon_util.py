@@ -8,8 +8,8 @@ from mgl_gi.pipeline import Pipeline
 from mgl_gi.scene.gpu import pack_scene
 
 
-def make_pipeline(scene, ctx, width=64, height=36, params=None, denoise="rnlm") -> Pipeline:
-    settings = FrameSettings(width, height, 1, scene.render.bounces, 0, False, denoise)
+def make_pipeline(scene, ctx, width=64, height=36, params=None, denoise="rnlm", frame_jitter=False) -> Pipeline:
+    settings = FrameSettings(width, height, 1, scene.render.bounces, 0, False, denoise, frame_jitter=frame_jitter)
     return Pipeline(scene, settings, ctx, params)
 
 

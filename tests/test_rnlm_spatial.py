@@ -64,7 +64,8 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
     assert use_do == (case not in plain + ("no_specular_lobe",))     # cornell has no glossy surface
     inp = snapshot(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
     sp.run(fc)
-    want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do)
+    want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do,
+                         fc.settings.frame_jitter)
     for name in ("denoised_diffuse", "denoised_specular"):
         if name == "denoised_specular" and not fc.features.has_specular:
             continue
@@ -78,6 +79,24 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
     colour = np.maximum(remodulate({**g, **lobes}, scene.camera.at(len(before)).position, fc.features.has_specular), 0.0)
     frac = close_fraction(pipe.read("composed")[..., :3], colour, RTOL, ATOL)
     assert frac >= MIN_FRACTION, f"{case}: composed agrees on {frac:.3%} of the pixels"
+
+
+def test_the_frame_jitter_hands_over_sooner(gl_ctx, room):
+    """With the frame jitter the neighbours fade after fade_frames_jitter frames, not
+    fade_frames (the history already averages the pixel's area). The oracle with the right
+    fade agrees (tolerances: test_spatial_matches_oracle's); with the other one it does not."""
+    pipe = make_pipeline(room, gl_ctx, frame_jitter=True)
+    for f in range(4):
+        render(pipe, f)
+    fc, sp = run_until(pipe, 4, "rnlm_spatial")
+    assert fc.settings.frame_jitter and sp.fade_frames(True) != sp.fade_frames(False)
+    inp = snapshot(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    sp.run(fc)
+    got = pipe.read("denoised_diffuse")
+    right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, frame_jitter=True)
+    wrong = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, frame_jitter=False)
+    assert close_fraction(got, right["denoised_diffuse"], RTOL, ATOL) >= MIN_FRACTION
+    assert close_fraction(got, wrong["denoised_diffuse"], RTOL, ATOL) < 0.9
 
 
 def test_compose_folded_in_renders_what_the_compose_pass_did_and_keeps_the_lobes_as_aovs(gl_ctx, room):

@@ -35,10 +35,11 @@ def _guide_weight(ai, aj, sigma, relative):
 
 
 def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: bool = False,
-           use_do: bool = False) -> dict:
+           use_do: bool = False, frame_jitter: bool = False) -> dict:
     """denoised_diffuse, denoised_specular (H x W x 4) from the temporal output (its .a the history
     length), the geometry of its samples (history_geometry: octahedral normal, view depth, object
-    id), its guide and the G-buffer's position and material (the centre's)."""
+    id), its guide and the G-buffer's position and material (the centre's). The neighbours' fade
+    hands over after params.fade_frames, or fade_frames_jitter with the frame jitter."""
     P = params
     pos = inp["position"].astype(np.float64)
     h, w = pos.shape[:2]
@@ -63,7 +64,8 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     sig_s = P.radius * np.clip(rough / P.rough_ref, 0.0, 1.0)
     length = np.stack([inp["history_diffuse"][..., 3], inp["history_specular"][..., 3]], -1).astype(np.float64)
     strength = 1.0 / (1.0 + length / P.guide_history)
-    fade = P.fade_frames / (P.fade_frames + length)
+    fade_n = P.fade_frames_jitter if frame_jitter else P.fade_frames
+    fade = fade_n / (fade_n + length)
     sum_d, sum_s = yd.copy(), ys.copy()
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
     # The step between taps: 1, or 2 / 3 pixels for histories shorter than wide_frames / half of it.

@@ -60,7 +60,20 @@ class RnlmSpatial(RenderPass):
         # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
         # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
         sparse: bool = param(True, boolean)
-        # Neighbour weights x fade / (fade + n), n = history length. 16, not 32 (issue 13): with
+        # Neighbour weights x fade / (fade + n), n = history length: the display filter hands
+        # over to the history, at a rate that depends on what the history is. Without the frame
+        # jitter (the default) each history is its pixel centre's radiance, and the box-filtered
+        # image is that radiance averaged over the pixel: the filter's edge-aware blur over
+        # neighbours of the same surface moves the centre towards that average as well as
+        # removing noise, so it should hand over slowly: 128. The still view (paper_room held,
+        # 160x90, against an 8192-spp box reference), relMSE at 64 / 128 / 256 frames: fade 16
+        # 0.00171 / 0.00175 / 0.00185 (rising after 64), 32 0.00166 / 0.00163 / 0.00169, 64
+        # 0.00166 / 0.00158 / 0.00159, 128 0.00168 / 0.00157 / 0.00154 (falling all the way),
+        # 256 0.00170 / 0.00158 / 0.00153, no fade 0.00172 / 0.00161 / 0.00156. With the frame
+        # jitter the history already averages the pixel's area, and the same blur only adds
+        # bias: fade_frames_jitter.
+        fade_frames: float = param(128.0, positive, uniform=True)
+        # fade_frames with the frame jitter (FrameSettings.frame_jitter). 16, not 32 (issue 13): with
         # k 3, in-frame lam 1 and wide_frames 10 the still view (paper_room held, 64x36, frame
         # jitter, against a 512-spp box reference: tests/test_resolve.py) reached its least
         # error at 16 frames and rose by 5-10% to 48 (relMSE at 16 / 32 / 64 frames, seed 0:
@@ -71,8 +84,8 @@ class RnlmSpatial(RenderPass):
         # sweep's moving paths (16 frames, 1024-spp box references) 32 -> 16 changes relMSE by
         # at most 0.2% (paper_room 0.00660 -> 0.00659, moving_object 0.00723 -> 0.00723,
         # cornell_sphere_light 0.00294 -> 0.00293, corridor_lamps 0.00223 -> 0.00223; fade 4:
-        # moving_object 0.00729, FLIP 0.0701 -> 0.0707), so the still view decides.
-        fade_frames: float = param(16.0, positive, uniform=True)
+        # moving_object 0.00729, FLIP 0.0701 -> 0.0707), so the still view decides (then with the jitter and without: one fade).
+        fade_frames_jitter: float = param(16.0, positive)
         # NLM bandwidth (Rousselle et al. 2012's k). 3, not 4 (issue 13: the radiance test's new
         # noise and in-frame lam 1 in rnlm_temporal leave sharper, less biased histories):
         # relMSE / FLIP, k 4 -> 3 (wide_frames 6): paper_room 0.00685 / 0.0712 -> 0.00673 /
@@ -167,5 +180,10 @@ class RnlmSpatial(RenderPass):
             writes = self.outputs() + lobes
             guides += ("emission",) + GBUFFER_INPUTS
             uniforms["u_exposure"] = float(fc.settings.exposure)
+        uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)
         self.call(fc, extra=d).read(*INPUTS, *guides).write(*writes) \
-            .uniforms(**fc.camera_uniforms, **p.uniforms(), **uniforms).dispatch()
+            .uniforms(**{**fc.camera_uniforms, **p.uniforms(), **uniforms}).dispatch()
+
+    def fade_frames(self, frame_jitter: bool) -> float:
+        """The hand-over's frame count: `fade_frames`, or `fade_frames_jitter` with the frame jitter."""
+        return float(self.params.fade_frames_jitter if frame_jitter else self.params.fade_frames)
