@@ -28,7 +28,8 @@
 //     drops an occluder a pixel or more away;
 //   - the history is clipped towards the 3 x 3 neighbourhood's mean, to the box
 //     mean +- gamma sigma in YCoCg (variance clipping);
-//   - blend: c = mix(history, this frame, alpha), alpha = max(1 / u_frames, u_alpha) with
+//   - blend: c = mix(history, this frame, alpha), alpha = max(1 / u_frames, u_alpha) (under
+//     motion each side also weighted by 1 / (1 + its displayed luminance), Karis 2014) with
 //     u_frames the frames since the history restarted (1: no history);
 //   - STATIC (nothing moves): no resampling, no tests and no clipping (the lighting is
 //     static), alpha at least u_alpha_static, so the image keeps following the denoiser's
@@ -147,7 +148,19 @@ vec3 temporal_resolve(ivec2 pixel, vec3 current, vec4 pos) {
     history = max(ycocg_to_rgb(clip_to_box(rgb_to_ycocg(history), m1, u_gamma * sigma)), vec3(0.0));
 #endif
     float alpha = found && all_finite(history) ? max(1.0 / u_frames, alpha_min) : 1.0;
+#ifdef STATIC
     vec3 resolved = mix(history, current, alpha);
+#else
+    // Under motion each side weighs 1 / (1 + its displayed luminance) besides its alpha (Karis
+    // 2014): a history far brighter than this frame's sample (an emitter's radiance left behind
+    // its trailing edge, which the 3x3's clip box spans because the emitter is in the 3x3)
+    // fades in a few frames instead of as (1 - alpha)^k. A still scene keeps the plain mean
+    // (the weights would bias its convergence to the box-filtered image).
+    float expose = exp2(u_exposure);
+    float w_history = (1.0 - alpha) / (1.0 + expose * luminance(history));
+    float w_current = alpha / (1.0 + expose * luminance(current));
+    vec3 resolved = (w_history * history + w_current * current) / (w_history + w_current);
+#endif
     float depth = pos.w > 0.0 ? view_depth(pos.xyz) : SKY_DEPTH;
     STORE(taa_history, pixel, half_round(vec4(resolved, depth)));
     return resolved;

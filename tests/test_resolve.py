@@ -71,7 +71,7 @@ def test_temporal_matches_oracle(gl_ctx, room, variant):
     inp = snapshot(pipe, ("composed", "motion", "position", "object_id", "taa_history"))
     rs.run(fc)
     color, history = oracle.temporal(inp, rs.params, fc.camera_uniforms, velocities(scene, 4),
-                                     rs.history(fc).age, static=variant == "static")
+                                     rs.history(fc).age, static=variant == "static", exposure=fc.settings.exposure)
     assert close_fraction(pipe.read("color")[..., :3], color, 2e-3, 1e-5) >= 0.995
     assert close_fraction(pipe.read("taa_history"), history, 2e-3, 1e-5) >= 0.995
 

@@ -11,7 +11,8 @@ at the pixel centre minus the motion, Catmull-Rom over 4 x 4 texels where the 2 
 all hold a sample depth within the 3x3's range of last-frame depths (widened by depth_tol),
 else bilinear over those of the 2 x 2 that do (renormalised), none: no history; clipped
 towards the 3x3 mean onto mean +- gamma sigma in YCoCg; blended with alpha =
-max(1 / frames, alpha) (1 without a history). Static: the pixel's own texel, no clipping,
+max(1 / frames, alpha) (1 without a history), each side also weighted by 1 / (1 + its
+displayed luminance) (Karis 2014: a bright history left behind an emitter fades). Static: the pixel's own texel, no clipping,
 alpha at least alpha_static. Returns the colour and the new history (colour, view depth;
 65504 on the sky).
 
@@ -26,7 +27,7 @@ from .compose import display  # noqa: F401  (resolve writes its display as compo
 from .lib.camera import make_view, pixel_grid, ray_directions
 from .lib.shapes import trace
 from .lib.world import build_world
-from .screen import gather, view_depth
+from .screen import gather, luminance, view_depth
 
 SUBSAMPLES = ((-0.125, -0.375), (0.375, -0.125), (0.125, 0.375), (-0.375, 0.125))   # x right, y down
 SKY_DEPTH = 65504.0
@@ -82,9 +83,10 @@ def _rgb(y):
     return np.stack([y[..., 0] + y[..., 1] - y[..., 2], y[..., 0] + y[..., 2], y[..., 0] - y[..., 1] - y[..., 2]], -1)
 
 
-def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: bool):
+def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: bool, exposure: float = 0.0):
     """(resolved colour H x W x 3, new history H x W x 4) from `inp`: composed, motion, position,
-    object_id (this frame's) and taa_history (last frame's)."""
+    object_id (this frame's) and taa_history (last frame's); `exposure` in stops (the blend's
+    luminance weights under motion are the displayed luminance's)."""
     P = params
     c = inp["composed"][..., :3].astype(np.float64)
     pos = inp["position"].astype(np.float64)
@@ -144,7 +146,14 @@ def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: b
         history = np.maximum(_rgb(np.where(mx > 1.0, m1 + d / np.maximum(mx, 1.0), yh)), 0.0)
     ok = found & np.all(np.isfinite(history), -1)
     alpha = np.where(ok, max(1.0 / frames, alpha_min), 1.0)[..., None]
-    resolved = (1.0 - alpha) * np.nan_to_num(history) + alpha * c
+    history = np.nan_to_num(history)
+    if static:
+        resolved = (1.0 - alpha) * history + alpha * c
+    else:       # each side also weighs 1 / (1 + its displayed luminance) (Karis 2014)
+        expose = 2.0 ** exposure
+        w_h = (1.0 - alpha) / (1.0 + expose * luminance(history))[..., None]
+        w_c = alpha / (1.0 + expose * luminance(c))[..., None]
+        resolved = (w_h * history + w_c * c) / (w_h + w_c)
     depth = np.where(pos[..., 3] > 0, view_depth(pos[..., :3], camera), SKY_DEPTH)
     return resolved, np.concatenate([resolved, depth[..., None]], -1)
 
