@@ -22,6 +22,12 @@ def missing(reason: str):
     pytest.skip(reason)
 
 
+def needs(available: bool, reason: str):
+    """A marker for tests that need something optional: skipped with `reason` where it is not
+    available, except in CI, where the tests run (and fail: `missing`'s rule, as a marker)."""
+    return pytest.mark.skipif(not available and not os.environ.get("CI"), reason=reason)
+
+
 def require(module: str, reason: str):
     """`module` imported, or `missing(reason)`."""
     import importlib

@@ -1,13 +1,14 @@
 """Tests for mgl_gi.metrics on small analytic cases with closed-form answers."""
 
 import math
-import os
 
 import numpy as np
 import pytest
 
 from mgl_gi import metrics as M
 from mgl_gi.io import srgb_encode
+
+from conftest import needs
 
 H, W = 8, 9  # tiny; >= 7 so SSIM uses its full 7x7 window
 
@@ -138,8 +139,8 @@ def test_smape_closed_form(yv):
 
 # --------------------------------------------------------------- FLIP ------
 
-needs_flip = pytest.mark.skipif(       # not in CI (CI=true installs the [test] extras: there it fails)
-    not M.FLIP_AVAILABLE and not os.environ.get("CI"), reason=f"flip_evaluator not installed: {M.FLIP_UNAVAILABLE_REASON}")
+# not in CI (CI=true installs the [test] extras: there it fails)
+needs_flip = needs(M.FLIP_AVAILABLE, f"flip_evaluator not installed: {M.FLIP_UNAVAILABLE_REASON}")
 
 
 @needs_flip

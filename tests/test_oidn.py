@@ -1,7 +1,6 @@
 """denoise="oidn": Intel Open Image Denoise on `radiance` with albedo and normal guides (optional pyoidn)."""
 from __future__ import annotations
 
-import os
 import sys
 
 import numpy as np
@@ -10,10 +9,12 @@ import pytest
 from mgl_gi.errors import MglGiError
 from mgl_gi.passes.oidn import guides, oidn_available
 
+from conftest import needs
+
 OK, WHY = oidn_available()
 # A skip where pyoidn is missing, but not in CI (CI=true installs the [test] extras): there the
 # tests run and fail.
-needs_oidn = pytest.mark.skipif(not OK and not os.environ.get("CI"), reason=f"optional dependency missing: {WHY}")
+needs_oidn = needs(OK, f"optional dependency missing: {WHY}")
 
 
 def test_missing_pyoidn_is_one_clear_line(monkeypatch):

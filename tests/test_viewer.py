@@ -23,6 +23,8 @@ from mgl_gi.scene import load_scene
 from mgl_gi.scene.model import CameraState
 from mgl_gi.viewer import VIEWS, FlyCamera, camera_key_toml, view_buffer
 
+from conftest import missing
+
 ROOT = Path(__file__).resolve().parent.parent
 W, H = 64, 36              # small: every frame is path traced on llvmpipe
 FRAMES = 3                 # enough for the previous camera to differ from the current one
@@ -157,9 +159,7 @@ def xvfb_display():
     """An Xvfb server for this session; its display name (':N')."""
     exe = shutil.which("Xvfb")
     if exe is None:
-        if os.environ.get("CI"):
-            pytest.fail("Xvfb is required in CI for the viewer tests: apt-get install -y xvfb")
-        pytest.skip("Xvfb is not installed (apt-get install xvfb); the viewer window is untested")
+        missing("Xvfb is not installed (apt-get install xvfb); the viewer window is untested")
     read_fd, write_fd = os.pipe()
     proc = subprocess.Popen([exe, "-displayfd", str(write_fd), "-screen", "0", "640x480x24", "-nolisten", "tcp"],
                             pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
