@@ -72,7 +72,7 @@ class RnlmSpatial(RenderPass):
         # 256 0.00170 / 0.00158 / 0.00153, no fade 0.00172 / 0.00161 / 0.00156. With the frame
         # jitter the history already averages the pixel's area, and the same blur only adds
         # bias: fade_frames_jitter.
-        fade_frames: float = param(128.0, positive, uniform=True)
+        fade_frames: float = param(128.0, positive)
         # fade_frames with the frame jitter (FrameSettings.frame_jitter). 16, not 32 (issue 13): with
         # k 3, in-frame lam 1 and wide_frames 10 the still view (paper_room held, 64x36, frame
         # jitter, against a 512-spp box reference: tests/test_resolve.py) reached its least
@@ -180,9 +180,9 @@ class RnlmSpatial(RenderPass):
             writes = self.outputs() + lobes
             guides += ("emission",) + GBUFFER_INPUTS
             uniforms["u_exposure"] = float(fc.settings.exposure)
-        uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)
+        uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades
         self.call(fc, extra=d).read(*INPUTS, *guides).write(*writes) \
-            .uniforms(**{**fc.camera_uniforms, **p.uniforms(), **uniforms}).dispatch()
+            .uniforms(**fc.camera_uniforms, **p.uniforms(), **uniforms).dispatch()
 
     def fade_frames(self, frame_jitter: bool) -> float:
         """The hand-over's frame count: `fade_frames`, or `fade_frames_jitter` with the frame jitter."""
