@@ -187,12 +187,6 @@ struct LobeOut {
     float len;
 };
 
-// lib/screen.glsl's sanitize with the finiteness test as one comparison a channel (|v| <= the
-// largest float: false for NaN and +-Inf) where all_finite makes two.
-vec3 sanitize_finite(vec3 v, out bool ok) {
-    ok = all(lessThanEqual(abs(v), vec3(3.4028234663852886e38)));
-    return ok ? max(v, vec3(0.0)) : vec3(0.0);
-}
 
 // 1. This frame's raw input around the pixel, sanitised, and its luminance; returns the
 // reflection distance of the tile (the harmonic mean of the specular.w the path tracer left
@@ -205,10 +199,10 @@ float load_tile(ivec2 pixel) {
             ivec2 q0 = pixel + ivec2(dx, dy);
             ivec2 q = clamp(q0, ivec2(0), u_size - 1);      // branch-free: off the screen weighs 0
             bool on = on_screen(q0), okd = false, oks = true;
-            tile_d[k] = sanitize_finite(texelFetch(u_diffuse, q, 0).rgb, okd);
+            tile_d[k] = sanitize(texelFetch(u_diffuse, q, 0).rgb, okd);
 #ifdef HAS_SPECULAR
             vec4 sp = texelFetch(u_specular, q, 0);
-            tile_s[k] = sanitize_finite(sp.rgb, oks);
+            tile_s[k] = sanitize(sp.rgb, oks);
             bool has_t = on && sp.w > 0.0 && sp.w < INF;
             inv_t += has_t ? 1.0 / sp.w : 0.0;
             count_t += has_t ? 1.0 : 0.0;
@@ -305,12 +299,6 @@ PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
     return f;
 }
 
-// An octahedral normal decoded without its normalisation.
-vec3 oct_decode_unnormalized(vec2 e) {
-    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-    n.xy = n.z < 0.0 ? oct_wrap(n.xy) : n.xy;
-    return n;
-}
 
 // The geometric confidence of history texel base + o for this pixel's surface (its normal,
 // object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a

@@ -16,12 +16,6 @@ uniform sampler2D u_rnlm_lum;          // lum(e_d), var_d, lum(e_s), var_s
 uniform sampler2D u_history_geometry;  // this frame's samples: octahedral normal, view depth, object id
 OUTPUT(rgba16f, rnlm_guide)
 
-// An octahedral normal decoded without its normalisation (the cone test below scales instead).
-vec3 oct_decode_unnormalized(vec2 e) {
-    vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-    n.xy = n.z < 0.0 ? oct_wrap(n.xy) : n.xy;
-    return n;
-}
 
 // Whether the normals n and n0 are within the block's cone, n.n0 >= 0.8 |n| |n0|, squared
 // (len2 = 0.64 |n0|^2): no square root and division a tap (8% of this dispatch at 720p).

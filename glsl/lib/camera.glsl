@@ -45,9 +45,6 @@ vec3 previous_camera_plane_ray(vec2 pixel_pos) {
     return u_prev_cam_forward + sx * u_prev_cam_right + sy * u_prev_cam_up;
 }
 
-// Direction through a point of the previous frame's image (pixels), in its camera.
-vec3 previous_camera_ray(vec2 pixel_pos) { return normalize(previous_camera_plane_ray(pixel_pos)); }
-
 // Where a camera-relative offset `d` lands in the previous frame's image, in pixels.
 vec2 project_previous(vec3 d) {
     float aspect = float(u_size.x) / float(u_size.y);

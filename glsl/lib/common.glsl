@@ -17,11 +17,14 @@ vec2 oct_encode(vec3 n) {
     n /= max(abs(n.x) + abs(n.y) + abs(n.z), 1e-20);
     return n.z >= 0.0 ? n.xy : oct_wrap(n.xy);
 }
-vec3 oct_decode(vec2 e) {
+// The decoded direction before its normalisation (for tests that need only its direction
+// against a cone: n.m >= c |n| |m| without the square root).
+vec3 oct_decode_unnormalized(vec2 e) {
     vec3 n = vec3(e, 1.0 - abs(e.x) - abs(e.y));
-    if (n.z < 0.0) n.xy = oct_wrap(n.xy);
-    return normalize(n);
+    n.xy = n.z < 0.0 ? oct_wrap(n.xy) : n.xy;
+    return n;
 }
+vec3 oct_decode(vec2 e) { return normalize(oct_decode_unnormalized(e)); }
 
 // Orthonormal basis around a unit vector (Duff et al. 2017, "Building an
 // Orthonormal Basis, Revisited"). The oracle uses the very same formula: the

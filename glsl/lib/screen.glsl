@@ -38,9 +38,10 @@ float normal_weight(float c, float power) {
 }
 
 // Radiance as the filters accept it: NaN/Inf samples are dropped (ok = false), negative
-// channels are clamped to 0 (a radiance estimate is never negative).
+// channels are clamped to 0 (a radiance estimate is never negative). Finite as one comparison
+// a channel (|v| <= the largest float: false for NaN and +-Inf) where all_finite makes two.
 vec3 sanitize(vec3 v, out bool ok) {
-    ok = all_finite(v);
+    ok = all(lessThanEqual(abs(v), vec3(3.4028234663852886e38)));
     return ok ? max(v, vec3(0.0)) : vec3(0.0);
 }
 

@@ -60,7 +60,7 @@ def project(world: np.ndarray, camera: dict, width: int, height: int, prefix: st
 
 def camera_ray(film: np.ndarray, camera: dict, width: int, height: int, prefix: str = "u_cam") -> np.ndarray:
     """Unit directions (... x 3) through points of the image (... x 2, pixels) of the current
-    (or "u_prev_cam") camera (glsl: camera_ray / previous_camera_ray)."""
+    (or "u_prev_cam") camera (glsl: camera_ray / previous_camera_plane_ray, normalised)."""
     _, fwd, right, up, tan = camera_axes(camera, prefix)
     aspect = width / height
     sx = (2.0 * film[..., 0] / width - 1.0) * tan * aspect
