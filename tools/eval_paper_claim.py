@@ -52,7 +52,7 @@ VARIANTS = {
     "no_radiance_test": {"rnlm_temporal": RnlmTemporal.Params(reject_z2=1e30, reject_z2_spec=1e30)},
     "no_spatial": {"rnlm_spatial": RnlmSpatial.Params(radius=0)},
     "spatial_radius3": {"rnlm_spatial": RnlmSpatial.Params(radius=3, k=3.0)},
-    "no_fade": {"rnlm_spatial": RnlmSpatial.Params(fade_frames=1e9)},
+    "no_fade": {"rnlm_spatial": RnlmSpatial.Params(fade_frames=1e9, fade_frames_jitter=1e9)},
 }
 
 

@@ -69,4 +69,4 @@ class Compose(RenderPass):
         else:
             call.read("radiance")
         call.write(*(("composed",) if self.to_resolve else ("color", "display"))) \
-            .uniforms(u_exposure=float(s.exposure), **fc.camera_uniforms).dispatch()
+            .uniforms(u_exposure=float(s.exposure)).dispatch()     # (call() sets the camera's)

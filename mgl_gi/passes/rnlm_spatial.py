@@ -84,7 +84,7 @@ class RnlmSpatial(RenderPass):
         # sweep's moving paths (16 frames, 1024-spp box references) 32 -> 16 changes relMSE by
         # at most 0.2% (paper_room 0.00660 -> 0.00659, moving_object 0.00723 -> 0.00723,
         # cornell_sphere_light 0.00294 -> 0.00293, corridor_lamps 0.00223 -> 0.00223; fade 4:
-        # moving_object 0.00729, FLIP 0.0701 -> 0.0707), so the still view decides (then with the jitter and without: one fade).
+        # moving_object 0.00729, FLIP 0.0701 -> 0.0707), so the still view with the jitter decides.
         fade_frames_jitter: float = param(16.0, positive)
         # NLM bandwidth (Rousselle et al. 2012's k). 3, not 4 (issue 13: the radiance test's new
         # noise and in-frame lam 1 in rnlm_temporal leave sharper, less biased histories):
@@ -94,7 +94,7 @@ class RnlmSpatial(RenderPass):
         # 0.0598, corridor_lamps 0.00228 / 0.0286 -> 0.00227 / 0.0285; with wide_frames 10,
         # k 2.5 / 3 / 3.5 / 4: paper_room 0.00670 / 0.00660 / 0.00660 / 0.00668, moving_object
         # 0.00730 / 0.00723 / 0.00731 / 0.00753, cornell 0.00301 / 0.00294 / 0.00293 / 0.00295.
-        # 3.5 (with fade_frames 16), not 3: the same relMSE but moving_object's (0.00723 ->
+        # 3.5 (measured with one fade of 16 for both, before fade_frames 128), not 3: the same relMSE but moving_object's (0.00723 ->
         # 0.00731), less flicker and higher SSIM on all four (tools/sweep.py's flicker / SSIM, k 3
         # -> 3.5: paper_room 0.0629 / 0.8864 -> 0.0613 / 0.8881, moving_object 0.0462 / 0.9249 ->
         # 0.0447 / 0.9274, cornell 0.0493 / 0.9582 -> 0.0492 / 0.9591, corridor 0.0180 / 0.9775 ->
@@ -182,7 +182,7 @@ class RnlmSpatial(RenderPass):
             uniforms["u_exposure"] = float(fc.settings.exposure)
         uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades
         self.call(fc, extra=d).read(*INPUTS, *guides).write(*writes) \
-            .uniforms(**fc.camera_uniforms, **p.uniforms(), **uniforms).dispatch()
+            .uniforms(**p.uniforms(), **uniforms).dispatch()     # (call() sets the camera's)
 
     def fade_frames(self, frame_jitter: bool) -> float:
         """The hand-over's frame count: `fade_frames`, or `fade_frames_jitter` with the frame jitter."""

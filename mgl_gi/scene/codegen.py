@@ -16,8 +16,10 @@ How a shader gets it (mgl_gi/gl/preprocess.py's generated files): a pass whose c
 given to the preprocessor; glsl/lib/intersect.glsl includes it in place of the generic
 loop. Programs are cached by their source (gl/dispatch.py), so a second pipeline of the
 same scene compiles nothing, and a moving camera or object changes no source. Every
-function of intersect.glsl that calls `trace_objects` (`trace_scene`, `occluded`) is then
-specialized too: the path tracer does, for every ray (Pathtrace.Params.scene_code).
+function of intersect.glsl that traces the objects is then specialized too: `trace_scene`
+through `trace_objects`, `occluded` (NEE's shadow rays) through `occluded_objects`, which tests
+only the objects `shadow_occluders` keeps; the path tracer does, for every ray
+(Pathtrace.Params.scene_code).
 
 `scene_tables_glsl` writes the scene's tables (SCENE_TABLES_FILE) for the path tracer, which
 compiles with SCENE_TABLES (glsl/lib/scene.glsl's accessors): its materials, lights,
@@ -139,9 +141,9 @@ def shadow_occluders(packed: PackedScene) -> list[int]:
     - a still quad whose plane has every object's surface and the light on one closed side
       (a sun: its directions never lead from that side towards the plane), for every light:
       such a segment cannot cross the plane (the walls of a room, for a light inside it);
-    - none otherwise; and an emissive sphere, box or quad never blocks its own light's rays
-      (convex, and they end short of the sampled point on its face turned towards the origin),
-      which only matters for a scene of that one light.
+    - in a scene of one light, its emissive sphere, box or quad: it never blocks its own
+      light's rays (convex, and they end short of the sampled point on its face turned
+      towards the origin).
 
     Every object is kept where any object moves, or is a plane or an SDF shape (the receivers'
     extent is then not known here). Meshes are traced through their BVH, not here."""
@@ -216,8 +218,7 @@ def trace_objects_glsl(packed: PackedScene, max_objects: int = MAX_UNROLLED) -> 
              "    vec3 n;"]
     for i in range(n):
         rec = packed.objects[i]
-        moving = bool(np.any(rec["velocity"][:3] != 0.0))
-        test = _object_test(i, rec, moving)
+        test = _object_test(i, rec, _moving(rec))
         if test is not None:
             lines.append(test)
     lines += ["}", "#undef HIT_OBJECT", ""]
@@ -305,7 +306,7 @@ def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> st
     light records of emitters whose object moves (their position and bound at this frame);
     a table of more than `max_rows` rows stays in its buffer."""
     n_obj = packed.num_objects
-    moving_object = [bool(np.any(packed.objects[i]["velocity"][:3] != 0.0)) for i in range(n_obj)]
+    moving_object = [_moving(packed.objects[i]) for i in range(n_obj)]
     n_lights = packed.num_lights
     lights = packed.lights[:max(1, n_lights)]
     select = packed.light_select[:max(1, n_lights)]
