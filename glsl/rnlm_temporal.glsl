@@ -140,7 +140,6 @@ int tidx(int dx, int dy) { return (dy + 1) * 3 + (dx + 1); }
 // clamp_luminance with the luminance already known.
 vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (cap / l) : v; }
 
-
 void write_empty(ivec2 pixel) {
     STORE(history_diffuse, pixel, vec4(0.0));
     STORE(history_specular, pixel, vec4(0.0));
@@ -163,7 +162,7 @@ void write_empty(ivec2 pixel) {
 struct Lobe {
     float cap;       // firefly cap of this frame's luminance (step 1, raised in step 3)
     float yb;        // 3x3 block mean of this frame's luminance under the ring cap (the radiance test's)
-    float var_yb;    // its noise: the uncapped 3x3 sample variance over the block's size
+    float var_yb;    // its noise: the uncapped 3x3 sample variance over the block's size (diffuse: mixed with the history's, shade())
     float conf;      // reprojection confidence, 0..1 (step 2)
     vec3 h;          // the previous output at p_k(i)
     vec2 mom;        // its input luminance moments E[l], E[l^2]
@@ -186,7 +185,6 @@ struct LobeOut {
     float var;       // the variance of e_k's luminance
     float len;
 };
-
 
 // 1. This frame's raw input around the pixel, sanitised, and its luminance; returns the
 // reflection distance of the tile (the harmonic mean of the specular.w the path tracer left
@@ -299,7 +297,6 @@ PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
     return f;
 }
 
-
 // The geometric confidence of history texel base + o for this pixel's surface (its normal,
 // object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
 // normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
@@ -324,7 +321,7 @@ float texel_confidence(ivec2 base, ivec2 o, vec3 n, float id, PlaneFit pf, float
 
 // How well last frame's sampling resolves this pixel: its pixel's area on the surface (view
 // depth squared over the cosine to the view) over this frame's, at full confidence up to
-// MAX_MAGNIFICATION, falling to 0 beyond. Under a camera cut a surface seen far or grazing last
+// MAX_MAGNIFICATION, falling as MAX_MAGNIFICATION / ratio beyond. Under a camera cut a surface seen far or grazing last
 // frame left a history that is a blur at this pixel's scale (moving_object's floor after its
 // cut at frame 8, issue 13); along a smooth path the ratio stays near 1.
 float footprint_quality(vec3 p, vec3 p_before, vec3 n) {
@@ -335,12 +332,11 @@ float footprint_quality(vec3 p, vec3 p_before, vec3 n) {
 }
 
 // The 2 x 2 texels around a point of the previous frame's image (pixels), with their
-// bilinear weights times their confidence, and the texel of the largest such weight.
+// bilinear weights times their confidence.
 struct Footprint {
     ivec2 texel[4];
     float w[4];
     float total;     // summed weight: the footprint's confidence
-    ivec2 best;
 };
 
 Footprint footprint(vec2 P, vec3 p_before, vec3 n, float id, float fp, float normal_tol, bool plane_test) {
@@ -349,8 +345,6 @@ Footprint footprint(vec2 P, vec3 p_before, vec3 n, float id, float fp, float nor
     ivec2 base = ivec2(floor(c));
     vec2 t = c - vec2(base);
     f.total = 0.0;
-    f.best = base;
-    float top = 0.0;
     PlaneFit pf = PlaneFit(0.0, 0.0, vec2(0.0));
     if (plane_test) pf = plane_fit(base, p_before, n, fp);     // a constant at each call
     for (int k = 0; k < 4; ++k) {
@@ -359,7 +353,6 @@ Footprint footprint(vec2 P, vec3 p_before, vec3 n, float id, float fp, float nor
         float b = (o.x == 1 ? t.x : 1.0 - t.x) * (o.y == 1 ? t.y : 1.0 - t.y);
         f.w[k] = b * texel_confidence(base, o, n, id, pf, normal_tol, plane_test);
         f.total += f.w[k];
-        if (f.w[k] > top) { top = f.w[k]; f.best = f.texel[k]; }
     }
     return f;
 }
@@ -485,7 +478,7 @@ LobeOut recurse(Lobe l, bool center_ok, float center_lum) {
         o.e = (l.n * l.h + S) * inv_n1;
         o.mom = (l.n * l.mom + vec2(lum, lum * lum)) * inv_n1;
         float sigma2 = mix(l.sv, max(o.mom.y - o.mom.x * o.mom.x, 0.0), min(1.0, (l.n + 1.0) * 0.25));
-        float ratio = l.w2 > 0.0 ? clamp(l.w2 * inv_w * inv_w, 0.0, 1.0) : 1.0;     // var_ratio's
+        float ratio = l.w2 > 0.0 ? clamp(l.w2 * inv_w * inv_w, 0.0, 1.0) : 1.0;     // sum w^2 / (sum w)^2, 1 where w^2 underflows
         o.var = sigma2 * (l.n + ratio) * inv_n1 * inv_n1;
         o.len = l.n + 1.0;
     }

@@ -138,15 +138,12 @@ def _previous_position(qx, qy, depth, camera, w, h):
 
 def _footprint(P, p_before, n, oid, fp, hist_geo, normal_tol, plane_test, plane_tol, camera):
     """The 2 x 2 texels around the points P (H x W x 2, pixels) of last frame's image: their
-    coordinates, bilinear weights times geometric confidence, the summed weight and the texel
-    of the largest weight (the first of equals; the corner texel when all are 0)."""
+    coordinates, bilinear weights times geometric confidence, and the summed weight."""
     h, w = oid.shape
     c = P - 0.5
     base = np.floor(c).astype(np.int64)
     t = c - base
     texels, weights = [], []
-    best = base.copy()
-    top = np.zeros((h, w))
     for k in range(4):
         ox, oy = k & 1, k >> 1
         qx, qy = base[..., 0] + ox, base[..., 1] + oy
@@ -161,12 +158,9 @@ def _footprint(P, p_before, n, oid, fp, hist_geo, normal_tol, plane_test, plane_
             valid &= plane <= 3.0
             conf = conf * np.clip(1.5 - 0.5 * plane, 0.0, 1.0)
         wk = np.where(valid, b * conf, 0.0)
-        better = wk > top
-        top = np.where(better, wk, top)
-        best = np.where(better[..., None], np.stack([qx, qy], -1), best)
         texels.append((np.clip(qx, 0, w - 1), np.clip(qy, 0, h - 1)))
         weights.append(wk)
-    return texels, weights, sum(weights), best
+    return texels, weights, sum(weights)
 
 
 def _footprint_quality(p, p_before, n, camera):
@@ -313,7 +307,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     else:
         Pk, p_before = centre - inp["motion"][..., :2].astype(np.float64), p - vel
     hist_geo = inp["history_geometry"].astype(np.float64)
-    texels, weights, total, best = _footprint(Pk, p_before, n, oid, fp, hist_geo, P.normal_tol, True, P.plane_tol,
+    texels, weights, total = _footprint(Pk, p_before, n, oid, fp, hist_geo, P.normal_tol, True, P.plane_tol,
                                               camera)
     found = geo["hit"] & (not reset) & (total >= MIN_FOOTPRINT)
     # The history's block means resampled over the footprint, like the history itself.
