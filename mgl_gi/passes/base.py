@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 
 from ..errors import MglGiError
 from ..graph import HostBuffers, History, PassCall, Reflection
+from ..scene.codegen import SCENE_TABLES_FILE
 from ..scene.features import SceneFeatures
 from .params import PassParams, integer, param, positive
 
@@ -86,6 +87,10 @@ class RenderPass:
     # Trace rays through the scene's generated code (mgl_gi/scene/codegen.py) where the scene has
     # one: SCENE_CODE defined and the generated files given to the preprocessor.
     scene_code: ClassVar[bool] = False
+    # With scene_code: the stage's own GLSL file (not more_glsl) is compiled with SCENE_TABLES
+    # where the scene has tables (glsl/lib/scene.glsl's accessors as the generated constants:
+    # on llvmpipe a per-pixel-indexed buffer read is a gather per lane)
+    scene_tables: ClassVar[bool] = False
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -143,6 +148,8 @@ class RenderPass:
         if self.scene_code and fc.scene_code:
             d["SCENE_CODE"] = 1
             files = fc.scene_code
+            if self.scene_tables and SCENE_TABLES_FILE in files and (glsl_file or self.glsl_file) == self.glsl_file:
+                d["SCENE_TABLES"] = 1
         return fc.shaders.get(glsl_file or self.glsl_file, d, files)
 
     def call(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None) -> PassCall:

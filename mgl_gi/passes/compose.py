@@ -3,7 +3,6 @@ from __future__ import annotations
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from ..scene.codegen import SCENE_TABLES_FILE
 from ..tonemap import TONEMAPS, tonemap
 from .base import FrameContext, RenderPass
 
@@ -19,17 +18,13 @@ class Compose(RenderPass):
     # The scene's tables as constants (SCENE_TABLES) where it has them: the demodulation factors'
     # material per pixel without a per-lane buffer read (mgl_gi/scene/codegen.py)
     scene_code = True
+    scene_tables = True
 
     def __init__(self, params=None):
         super().__init__(params)
         # Set by the pipeline when the antialiasing (passes/resolve.py) follows: the colour
         # then goes to `composed`, and that pass writes `color` and `display`.
         self.to_resolve = False
-
-    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
-        if fc.scene_code and SCENE_TABLES_FILE in fc.scene_code:
-            extra = {**(extra or {}), "SCENE_TABLES": 1}
-        return super().program(fc, glsl_file, extra)
 
     def remodulates(self, settings) -> bool:
         """Whether the filtered, demodulated buffers are multiplied back (every denoiser but
@@ -49,16 +44,21 @@ class Compose(RenderPass):
             d["TO_RESOLVE"] = 1
         return d
 
+    def outputs(self) -> tuple[BufferSpec, ...]:
+        """What this pass writes (or rnlm_spatial, where it is folded in): `composed` when the
+        antialiasing follows, else `color` and `display`."""
+        if self.to_resolve:
+            from .resolve import COMPOSED
+            return (COMPOSED,)
+        return (COLOR, DISPLAY)
+
     def reflect(self, features, settings) -> Reflection:
         r = Reflection(self.name)
         if self.remodulates(settings):
             r.read("emission", *self.sources(settings), *GBUFFER_INPUTS)
         else:
             r.read("radiance")
-        if self.to_resolve:
-            from .resolve import COMPOSED
-            return r.write(COMPOSED)
-        return r.write(COLOR, DISPLAY)
+        return r.write(*self.outputs())
 
     def run(self, fc: FrameContext) -> None:
         s = fc.settings
@@ -68,5 +68,5 @@ class Compose(RenderPass):
             call.read_as("u_diffuse", diffuse).read_as("u_specular", specular).read("emission", *GBUFFER_INPUTS)
         else:
             call.read("radiance")
-        call.write(*(("composed",) if self.to_resolve else ("color", "display"))) \
+        call.write(*(b.name for b in self.outputs())) \
             .uniforms(u_exposure=float(s.exposure)).dispatch()     # (call() sets the camera's)

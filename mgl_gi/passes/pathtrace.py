@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from ..scene.codegen import SCENE_TABLES_FILE
 from ..scene.light_selection import LIGHT_SELECTIONS, resolve_light_selection
 from .base import FrameContext, RenderPass, SdfParams
 from .params import boolean, one_of, param
@@ -37,6 +36,7 @@ def seed_hash(seed: int) -> int:
 
 class Pathtrace(RenderPass):
     name = "pathtrace"
+    scene_tables = True        # with scene_code: the materials and lights as constants
 
     @dataclass(frozen=True)
     class Params(SdfParams):
@@ -58,13 +58,6 @@ class Pathtrace(RenderPass):
         if mode == "importance":
             d["LIGHT_COUNT"] = features.num_lights      # the selection loop's bound, as a constant
         return d
-
-    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
-        """The base program, with the scene's tables as constants (SCENE_TABLES) where the scene
-        is specialized (scene_code)."""
-        if self.scene_code and SCENE_TABLES_FILE in fc.scene_code:
-            extra = {**(extra or {}), "SCENE_TABLES": 1}
-        return super().program(fc, glsl_file, extra)
 
     def reflect(self, features, settings) -> Reflection:
         r = Reflection(self.name)

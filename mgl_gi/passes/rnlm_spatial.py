@@ -20,9 +20,8 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from ..scene.codegen import SCENE_TABLES_FILE
 from .base import FrameContext, RenderPass
-from .compose import COLOR, DISPLAY, GBUFFER_INPUTS
+from .compose import GBUFFER_INPUTS
 from .params import PassParams, at_least, boolean, integer, one_of, param, positive
 
 DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
@@ -38,6 +37,7 @@ class RnlmSpatial(RenderPass):
     # The scene's tables as constants (SCENE_TABLES: the material of each pixel's object, for the
     # specular footprint and compose's factors), where the scene has them (mgl_gi/scene/codegen.py)
     scene_code = True
+    scene_tables = True
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -128,21 +128,15 @@ class RnlmSpatial(RenderPass):
         """compose's outputs where it is folded in (`composed` before the antialiasing)."""
         if self.compose is None:
             return ()
-        return ("composed",) if self.compose.to_resolve else (COLOR.name, DISPLAY.name)
-
-    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
-        if fc.scene_code and SCENE_TABLES_FILE in fc.scene_code:
-            extra = {**(extra or {}), "SCENE_TABLES": 1}
-        return super().program(fc, glsl_file, extra)
+        return tuple(b.name for b in self.compose.outputs())
 
     def reflect(self, features, settings) -> Reflection:
         # The guides exist only with the SSAO / SSDO options.
         r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do")
         if self.compose is None:
             return r.write(*DENOISED)
-        from .resolve import COMPOSED
         r.read("emission", *GBUFFER_INPUTS)
-        r.write(*((COMPOSED,) if self.compose.to_resolve else (COLOR, DISPLAY)))
+        r.write(*self.compose.outputs())
         return r.write_if_read(*DENOISED)
 
     def guides(self, fc: FrameContext) -> tuple[bool, bool]:

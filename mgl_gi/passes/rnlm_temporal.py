@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from ..scene.codegen import SCENE_TABLES_FILE
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, in_range, integer, param, positive
 
@@ -62,6 +61,7 @@ class RnlmTemporal(RenderPass):
     # roughness), where the scene has them (mgl_gi/scene/codegen.py; rnlm_spatial's way): a
     # varying-index buffer read is a gather per lane on llvmpipe.
     scene_code = True
+    scene_tables = True
 
     @dataclass(frozen=True)
     class Params(PassParams):
@@ -113,11 +113,6 @@ class RnlmTemporal(RenderPass):
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
-
-    def program(self, fc: FrameContext, glsl_file: str | None = None, extra: dict | None = None):
-        if fc.scene_code and SCENE_TABLES_FILE in fc.scene_code and (glsl_file or self.glsl_file) == self.glsl_file:
-            extra = {**(extra or {}), "SCENE_TABLES": 1}
-        return super().program(fc, glsl_file, extra)
 
     def defines(self, features, settings) -> dict:
         d = {"BLOCK_RADIUS": self.params.block_radius}
