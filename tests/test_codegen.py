@@ -265,3 +265,15 @@ def test_tables_say_no_delta_material_only_where_no_material_is_a_mirror():
     mats["glossy_gold"] = dataclasses.replace(mats["glossy_gold"], roughness=0.03)
     polished = dataclasses.replace(room, materials=mats)
     assert "#define NO_DELTA_MATERIAL" not in scene_tables_glsl(pack_scene(polished, 0.0))
+
+
+def test_delta_alpha_is_the_shaders():
+    """codegen decides NO_DELTA_MATERIAL (no mirror code in the shaders) with its own copy of
+    lib/brdf.glsl's DELTA_ALPHA: were the shader's threshold raised, a material between the two
+    would be a mirror in the shader with its mirror code left out. The two must be equal."""
+    import re
+    from mgl_gi.resources import glsl_dir
+    text = (glsl_dir() / "lib" / "brdf.glsl").read_text()
+    m = re.search(r"const float DELTA_ALPHA = ([0-9.eE+-]+);", text)
+    assert m, "lib/brdf.glsl no longer declares `const float DELTA_ALPHA`"
+    assert float(m.group(1)) == codegen.DELTA_ALPHA

@@ -46,7 +46,7 @@ SCENE_CODE_FILE = "generated/scene_objects.glsl"
 SCENE_TABLES_FILE = "generated/scene_tables.glsl"
 MAX_UNROLLED = 64          # more objects: the generic loop (compile time grows with the count)
 MAX_TABLE_ROWS = 32        # a table (materials, lights) with more rows is read from its buffer
-DELTA_ALPHA = 1e-3         # lib/brdf.glsl's: a GGX alpha below it is a mirror
+DELTA_ALPHA = 1e-3         # lib/brdf.glsl's: a GGX alpha below it is a mirror (tests/test_codegen.py checks they agree)
 
 _SPHERE, _BOX, _PLANE, _QUAD = (SHAPE_IDS[k] for k in (m.Sphere, m.Box, m.Plane, m.Quad))
 _MESH = SHAPE_IDS[m.Mesh]
