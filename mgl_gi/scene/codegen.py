@@ -64,8 +64,9 @@ def _vec(values) -> str:
     return f"vec{len(values)}(" + ", ".join(_f(v) for v in values) + ")"
 
 
-def _object_test(i: int, rec, moving: bool) -> str | None:
-    """The GLSL test of object i (a record of OBJECT_DTYPE), or None for a mesh."""
+def _object_test(i: int, rec, moving: bool, tmax: str = "h.t") -> str | None:
+    """The GLSL test of object i (a record of OBJECT_DTYPE) for hits nearer than `tmax` (the
+    closest hit so far; a shadow ray's length), or None for a mesh."""
     shape = int(rec["info"][0])
     mat = int(rec["info"][1])
     if shape == _MESH:
@@ -76,23 +77,23 @@ def _object_test(i: int, rec, moving: bool) -> str | None:
     b3 = f"{src}.b.xyz" if moving else _vec(rec["b"][:3])
     c3 = f"{src}.c.xyz" if moving else _vec(rec["c"][:3])
     if shape == _SPHERE:
-        test = f"hit_sphere(ro, rd, {a4}, h.t, t, n)"
+        test = f"hit_sphere(ro, rd, {a4}, {tmax}, t, n)"
     elif shape == _BOX and not moving:          # the rotation's cosine and sine as constants
         angle = float(rec["a"][3])
-        test = f"hit_box_cs(ro, rd, {a3}, {_f(np.cos(angle))}, {_f(np.sin(angle))}, {b3}, h.t, t, n)"
+        test = f"hit_box_cs(ro, rd, {a3}, {_f(np.cos(angle))}, {_f(np.sin(angle))}, {b3}, {tmax}, t, n)"
     elif shape == _BOX:
-        test = f"hit_box(ro, rd, {a4}, {b3}, h.t, t, n)"
+        test = f"hit_box(ro, rd, {a4}, {b3}, {tmax}, t, n)"
     elif shape == _PLANE:
-        return f"    if (hit_plane(ro, rd, {a3}, {b3}, h.t, t)) {{ n = {b3}; HIT_OBJECT({i}, {mat}) }}"
+        return f"    if (hit_plane(ro, rd, {a3}, {b3}, {tmax}, t)) {{ n = {b3}; HIT_OBJECT({i}, {mat}) }}"
     elif shape == _QUAD and not moving:         # its normal and barycentric planes as constants
         e1, e2 = rec["b"][:3].astype(np.float64), rec["c"][:3].astype(np.float64)
         nr = np.cross(e1, e2)
         w = nr / nr.dot(nr)
         unit = nr / np.linalg.norm(nr)
         return (f"    if (hit_quad_planes(ro, rd, {a3}, {_vec(unit)}, {_vec(np.cross(e2, w))}, {_vec(np.cross(w, e1))}, "
-                f"h.t, t)) {{ n = {_vec(unit)}; HIT_OBJECT({i}, {mat}) }}")
+                f"{tmax}, t)) {{ n = {_vec(unit)}; HIT_OBJECT({i}, {mat}) }}")
     elif shape == _QUAD:
-        test = f"hit_quad(ro, rd, {a3}, {b3}, {c3}, h.t, t, n)"
+        test = f"hit_quad(ro, rd, {a3}, {b3}, {c3}, {tmax}, t, n)"
     else:                                  # an SDF shape (torus, mandelbulb): sphere tracing
         if moving:
             obj = src
@@ -100,7 +101,7 @@ def _object_test(i: int, rec, moving: bool) -> str | None:
             info = ", ".join(str(int(v)) for v in rec["info"])
             obj = (f"Object({_vec(rec['a'])}, {_vec(rec['b'])}, {_vec(rec['c'])}, {_vec(rec['velocity'])}, "
                    f"ivec4({info}))")
-        return f"#ifdef HAS_SDF\n    if (march_sdf({obj}, ro, rd, h.t, t, n)) HIT_OBJECT({i}, {mat})\n#endif"
+        return f"#ifdef HAS_SDF\n    if (march_sdf({obj}, ro, rd, {tmax}, t, n)) HIT_OBJECT({i}, {mat})\n#endif"
     return f"    if ({test}) HIT_OBJECT({i}, {mat})"
 
 
@@ -240,9 +241,9 @@ def shadow_test_glsl(packed: PackedScene) -> list[str]:
              "    vec3 n;"]
     for i in keep:
         rec = packed.objects[i]
-        test = _object_test(i, rec, _moving(rec))
+        test = _object_test(i, rec, _moving(rec), tmax="tmax")
         if test is not None:
-            lines.append(test.replace("h.t", "tmax"))
+            lines.append(test)
     lines += ["    return hit;", "}", "#undef HIT_OBJECT", ""]
     return lines
 
