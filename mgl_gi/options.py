@@ -49,6 +49,26 @@ def limited(name: str):
     return parse
 
 
+def image_size(text: str) -> tuple[int, int]:
+    """An argparse `type` for a WIDTHxHEIGHT size ("1280x720"): (width, height), both positive.
+    (A size list, "320x180,1280x720" or several words, is `image_sizes`.)"""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT (e.g. 1280x720), found {text!r}") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive WIDTHxHEIGHT, found {text!r}")
+    return w, h
+
+
+def image_sizes(texts) -> list[tuple[int, int]]:
+    """WIDTHxHEIGHT sizes from one string or a list of them, each comma or space separated
+    (for an option taken with nargs="+" or as one comma-separated word)."""
+    if isinstance(texts, str):
+        texts = [texts]
+    return [image_size(t) for chunk in texts for t in chunk.replace(",", " ").split()]
+
+
 def frame_range(text: str) -> range:
     """An argparse `type` for --frames: "K" is frames 0..K-1, "A:B" frames A..B-1 (Python's
     range: 40:60 is the 20 frames 40..59). Checked against the `frame` and `frames` limits."""

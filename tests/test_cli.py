@@ -105,3 +105,23 @@ def test_aov_writes_the_reconstruction_buffers(tmp_path):
     assert layers["motion"].shape == (18, 32, 2)        # a true two-channel layer stays one layer
     # frame 1 reuses frame 0: some pixels hold two frames of history
     assert layers["history_length_diffuse"].max() >= 2.0
+
+
+@pytest.mark.parametrize("text, expected", [("1280x720", (1280, 720)), ("160X90", (160, 90))])
+def test_image_size_parses_width_by_height(text, expected):
+    from mgl_gi.options import image_size
+    assert image_size(text) == expected
+
+
+@pytest.mark.parametrize("text", ["1280", "1280x", "axb", "0x90", "160x-1", "1x2x3"])
+def test_image_size_rejects_what_is_not_a_positive_size(text):
+    import argparse
+    from mgl_gi.options import image_size
+    with pytest.raises(argparse.ArgumentTypeError, match="WIDTHxHEIGHT"):
+        image_size(text)
+
+
+def test_image_sizes_takes_lists_and_comma_separated_words():
+    from mgl_gi.options import image_sizes
+    assert image_sizes("320x180,1280x720") == [(320, 180), (1280, 720)]
+    assert image_sizes(["16x9", "24x12,8x8"]) == [(16, 9), (24, 12), (8, 8)]

@@ -32,7 +32,7 @@ for _p in (ROOT, ROOT / "tools"):
 import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import context_info, create_context, release_context  # noqa: E402
 from mgl_gi.pipeline import DENOISERS  # noqa: E402
-from bench_bounces import _size_list  # noqa: E402  (WIDTHxHEIGHT, space or comma separated)
+from mgl_gi.options import image_sizes  # noqa: E402  (WIDTHxHEIGHT, space or comma separated)
 
 BACKENDS = ("egl", "osmesa")
 
@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     if args.frames < 1:
         ap.error("--frames must be positive")
     try:
-        sizes = _size_list(args.sizes)
+        sizes = image_sizes(args.sizes)
     except argparse.ArgumentTypeError as e:
         ap.error(str(e))
     try:

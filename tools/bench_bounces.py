@@ -39,20 +39,9 @@ for _p in (ROOT, ROOT / "tools"):
 import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
 from mgl_gi.gl.dispatch import ENTRY_COMPUTE, ENTRY_FRAGMENT  # noqa: E402
+from mgl_gi.options import image_size, image_sizes  # noqa: E402
 from mgl_gi.pipeline import DENOISERS  # noqa: E402
 from sweep import METHODS, method_settings, renderer_arguments  # noqa: E402  (the method table)
-
-
-def _size_list(texts: list[str]) -> list[tuple[int, int]]:
-    """WIDTHxHEIGHT sizes, space or comma separated."""
-    sizes = []
-    for text in (t for chunk in texts for t in chunk.split(",") if t):
-        try:
-            w, h = (int(v) for v in text.lower().split("x"))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-        sizes.append((w, h))
-    return sizes
 
 
 def method_kwargs(name: str) -> dict:
@@ -161,7 +150,7 @@ def plot(args, fig3: dict, out: Path) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scene", default=str(ROOT / "scenes" / "paper_room.toml"))
-    ap.add_argument("--size", default="320x180", help="size of the bounce sweep and of --entries")
+    ap.add_argument("--size", type=image_size, default="320x180", help="size of the bounce sweep and of --entries")
     ap.add_argument("--bounces", type=int, nargs="+", default=list(range(1, 9)))
     ap.add_argument("--sizes", nargs="*", default=["320x180", "1280x720"], help="sizes of Table II")
     ap.add_argument("--denoise", nargs="*", default=["rnlm", "rnlm+ao/do", "svgf"],
@@ -171,10 +160,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "out" / "bench_bounces"))
     args = ap.parse_args(argv)
     try:
-        (args.size,) = _size_list([args.size])
-        args.sizes = _size_list(args.sizes)
-    except (argparse.ArgumentTypeError, ValueError) as e:
-        ap.error(str(e) if isinstance(e, argparse.ArgumentTypeError) else "--size takes one WIDTHxHEIGHT")
+        args.sizes = image_sizes(args.sizes)
+    except argparse.ArgumentTypeError as e:
+        ap.error(f"--sizes: {e}")
     if args.frames < 1 or min(args.bounces) < 0:
         ap.error("--frames must be positive and --bounces not negative")
     denoisers = list(dict.fromkeys(["none"] + args.denoise))

@@ -111,9 +111,14 @@ class Side:
 
 
 def _sizes(texts):
+    # Not mgl_gi.options.image_sizes: this file's worker runs in earlier checkouts, whose
+    # mgl_gi may not have it.
     out = []
     for t in texts:
-        w, h = (int(v) for v in t.lower().split("x"))
+        try:
+            w, h = (int(v) for v in t.lower().split("x"))
+        except ValueError:
+            raise SystemExit(f"bench_frame.py: --sizes: expected WIDTHxHEIGHT, found {t!r}") from None
         out.append((w, h))
     return out
 

@@ -23,20 +23,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import create_context, release_context  # noqa: E402
 from mgl_gi.metrics import relmse  # noqa: E402
-from mgl_gi.options import resolve_scene  # noqa: E402
+from mgl_gi.options import image_size, resolve_scene  # noqa: E402
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scene", default="paper_room")
-    ap.add_argument("--size", default="80x45")
+    ap.add_argument("--size", type=image_size, default="80x45")
     ap.add_argument("--start", type=int, default=40)
     ap.add_argument("--frames", type=int, default=4)
     ap.add_argument("--denoise", default="rnlm")
     ap.add_argument("--warmups", default="0,4,8,16,32,all")
     ap.add_argument("--ref-spp", type=int, default=256)
     args = ap.parse_args()
-    w, h = (int(x) for x in args.size.split("x"))
+    w, h = args.size
     scene = mgl_gi.load_scene(resolve_scene(args.scene, "paper_room")).with_render(width=w, height=h, spp=1)
     ctx = create_context()
     frames = range(args.start, args.start + args.frames)

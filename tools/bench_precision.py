@@ -29,14 +29,7 @@ sys.path.insert(0, str(ROOT))
 import mgl_gi  # noqa: E402
 from mgl_gi import metrics  # noqa: E402
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
-    return w, h
+from mgl_gi.options import image_size  # noqa: E402
 
 
 def bench(scene, size, frames: int, denoise: str, ref_spp: int, ctx, warmup: int = 3) -> dict:
@@ -100,7 +93,7 @@ def markdown(rows: list[dict], meta: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scene", default=str(ROOT / "scenes" / "cornell.toml"))
-    ap.add_argument("--size", type=_size, default=(320, 180))
+    ap.add_argument("--size", type=image_size, default="320x180")
     ap.add_argument("--frames", type=int, default=21, help="timed frames (>= 21 for a claim)")
     ap.add_argument("--denoise", nargs="+", default=["none", "svgf"])
     ap.add_argument("--ref-spp", type=int, default=256)

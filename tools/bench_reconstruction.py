@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import mgl_gi  # noqa: E402
+from mgl_gi.options import image_sizes  # noqa: E402
 from mgl_gi.passes.ssao import Ssao  # noqa: E402
 from mgl_gi.passes.ssdo import Ssdo  # noqa: E402
 
@@ -53,7 +54,7 @@ def bench(scene, width, height, runs, warmup, ctx, params=None):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scene", default=str(ROOT / "scenes" / "paper_room.toml"))
-    ap.add_argument("--sizes", default="320x180,1280x720")
+    ap.add_argument("--sizes", type=image_sizes, default="320x180,1280x720")
     ap.add_argument("--runs", type=int, default=21, help="timed frames per size (>= 21 for a claim)")
     ap.add_argument("--runs-large", type=int, default=None, help="timed frames at sizes over 640 px wide")
     ap.add_argument("--warmup", type=int, default=3)
@@ -63,8 +64,7 @@ def main(argv=None) -> int:
     ctx = mgl_gi.Renderer(scene, width=8, height=8, denoise="none").ctx
     print(f"{Path(args.scene).name} on {ctx.info['GL_RENDERER']}")
     results = []
-    for size in args.sizes.split(","):
-        w, h = (int(x) for x in size.split("x"))
+    for w, h in args.sizes:
         runs = args.runs_large if (args.runs_large and w > 640) else args.runs
         for config, params in CONFIGS.items():
             res = bench(scene, w, h, runs, args.warmup, ctx, params)

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import create_context, release_context  # noqa: E402
 from mgl_gi.metrics import flip, relmse  # noqa: E402
-from mgl_gi.options import resolve_scene  # noqa: E402
+from mgl_gi.options import image_size, resolve_scene  # noqa: E402
 
 
 def render_frame0(scene, ctx, denoise: str, warmup):
@@ -38,13 +38,13 @@ def render_frame0(scene, ctx, denoise: str, warmup):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scene", default="paper_room")
-    ap.add_argument("--size", default="160x90")
+    ap.add_argument("--size", type=image_size, default="160x90")
     ap.add_argument("--denoisers", default="rnlm,svgf")
     ap.add_argument("--warmups", default="0,4,16,32")
     ap.add_argument("--ref-spp", type=int, default=1024)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    w, h = (int(x) for x in args.size.split("x"))
+    w, h = args.size
     scene = mgl_gi.load_scene(resolve_scene(args.scene, "paper_room")).with_camera_held()   # objects keep moving
     scene = scene.with_render(width=w, height=h)
     ctx = create_context()

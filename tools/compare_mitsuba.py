@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import mgl_gi  # noqa: E402
 from mgl_gi import io  # noqa: E402
+from mgl_gi.options import image_size  # noqa: E402
 from mgl_gi.reference import render_mitsuba  # noqa: E402
 
 
@@ -34,13 +35,13 @@ def block_means(img: np.ndarray, b: int = 8) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--scene", default="scenes/cornell.toml")
-    ap.add_argument("--size", default="160x90")
+    ap.add_argument("--size", type=image_size, default="160x90")
     ap.add_argument("--spp", type=int, default=4096)
     ap.add_argument("--bounces", type=int, default=4)
     ap.add_argument("--out", default="out/mitsuba_compare.png")
     ap.add_argument("--json", help="write the figures as JSON")
     args = ap.parse_args(argv)
-    w, h = map(int, args.size.split("x"))
+    w, h = args.size
     scene = mgl_gi.load_scene(args.scene)
 
     t0 = time.perf_counter()

@@ -41,6 +41,7 @@ import numpy as np  # noqa: E402
 
 import mgl_gi  # noqa: E402
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
+from mgl_gi.options import image_size  # noqa: E402
 from mgl_gi.oracle.lib.camera import make_view  # noqa: E402
 from mgl_gi.scene.gpu import LIGHT_QUAD, SHAPE_IDS, pack_scene  # noqa: E402
 from mgl_gi.scene import model as m  # noqa: E402
@@ -302,13 +303,13 @@ def timed(ctx, fn) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scene", default=str(ROOT / "scenes" / "cornell.toml"))
-    ap.add_argument("--size", default="1280x720")
+    ap.add_argument("--size", type=image_size, default="1280x720")
     ap.add_argument("--bounces", type=int, default=4)
     ap.add_argument("--rounds", type=int, default=11)
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument("--no-mgl-gi", action="store_true", help="time the lean kernels only")
     args = ap.parse_args(argv)
-    size = tuple(int(v) for v in args.size.lower().split("x"))
+    size = args.size
     scene = mgl_gi.load_scene(args.scene)
     ctx = create_context()
     kernels = {v: LeanKernel(ctx, scene, v, size, args.bounces) for v in args.variants}

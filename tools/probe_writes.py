@@ -29,6 +29,7 @@ if str(ROOT) not in sys.path:
 import moderngl  # noqa: E402
 
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
+from mgl_gi.options import image_size  # noqa: E402
 
 _VS = """#version 430
 void main() { vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2); gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0); }
@@ -113,14 +114,14 @@ def time_ms(ctx, k: Kernel) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--size", default="1280x720")
+    ap.add_argument("--size", type=image_size, default="1280x720")
     ap.add_argument("--outputs", type=int, nargs="+", default=[1, 4, 8])
     ap.add_argument("--format", nargs="+", default=["rgba32f", "rgba16f"])
     ap.add_argument("--local-size", type=int, nargs="+", default=[8])
     ap.add_argument("--rounds", type=int, default=21)
     ap.add_argument("--json")
     args = ap.parse_args(argv)
-    size = tuple(int(v) for v in args.size.split("x"))
+    size = args.size
     ctx = create_context()
     kernels = {}
     for fmt in args.format:

@@ -558,6 +558,8 @@ def _json_safe(obj):
 
 
 def _size(text: str) -> tuple[int, int]:
+    # Not mgl_gi.options.image_size: tools/compare_error.py runs this module beside earlier
+    # checkouts' mgl_gi, which may not have it.
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
