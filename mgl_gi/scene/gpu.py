@@ -56,7 +56,6 @@ class PackedMeshes:
     normals: np.ndarray         # TRIANGLE_NORMALS_DTYPE, one per triangle (1 dummy if no mesh is smooth)
     roots: list                 # root node of each mesh
     bounds: list                # (lo, hi) of each mesh at frame 0
-    base_colors: list           # linear RGB from each file, or None
     parts: list = None          # each mesh's PartMaterials
     uvs: np.ndarray = None      # TRIANGLE_UV_DTYPE per triangle; None when no mesh has a texture
     textures: list = None       # every mesh's base-colour images (H x W x 3 float32 linear), in order
@@ -235,7 +234,7 @@ def pack_meshes(meshes: tuple) -> PackedMeshes:
         firsts.append(tri0)
         node0 += nn
         tri0 += nt
-    packed = PackedMeshes(nodes, tris, normals, roots, [g.bounds for g in geoms], [g.base_color for g in geoms],
+    packed = PackedMeshes(nodes, tris, normals, roots, [g.bounds for g in geoms],
                           [g.data.parts if g.data is not None else () for g in geoms], uvs, textures, texture_offsets,
                           firsts)
     _PACKED_MESHES["last"] = (geoms, packed)

@@ -107,7 +107,6 @@ class MeshGeometry:
     triangles: np.ndarray
     normals: Optional[np.ndarray]
     bvh: Bvh
-    base_color: Optional[tuple]
     num_dropped: int
     bounds: tuple[np.ndarray, np.ndarray]
     parts: Optional[np.ndarray] = None
@@ -483,7 +482,7 @@ def _place(data: MeshData, obj: m.Mesh) -> MeshGeometry:
         normals = vn[kept_faces]
     parts = data.face_parts()[keep][bvh.order].astype(np.int32)
     uvs = data.uvs.astype(np.float32)[kept_faces] if data.uvs is not None else None
-    return MeshGeometry(tri, normals, bvh, data.base_color, int(np.count_nonzero(~keep)),
+    return MeshGeometry(tri, normals, bvh, int(np.count_nonzero(~keep)),
                         (lo.min(axis=0), hi.max(axis=0)), parts, uvs, data)
 
 
