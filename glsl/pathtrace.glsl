@@ -31,15 +31,6 @@ uniform sampler2D u_geo_normal;    // smooth mesh normals shade; the geometric n
 
 const float HALF_MAX = 65504.0;     // the largest finite half float
 
-// v rounded to the nearest half float (ties away from zero), clamped to HALF_MAX: a value
-// every conversion to half stores exactly. llvmpipe's conversion truncates (a 2^-10 bias
-// downwards that moved the sweep's FLIP by 0.5% through the sky), a GPU's rounds to nearest:
-// rounding here gives both the same buffer. Exact for half's normal range (>= 2^-14).
-vec3 to_half_nearest(vec3 v) {
-    uvec3 u = (floatBitsToUint(v) + 0x1000u) & ~0x1FFFu;     // 13 of float's 23 mantissa bits dropped
-    return min(uintBitsToFloat(u), vec3(HALF_MAX));
-}
-
 vec3 finite_or_zero(vec3 v) { return all_finite(v) ? v : vec3(0.0); }  // an overflow must not reach the buffers
 
 #ifdef ACCUMULATE
@@ -246,9 +237,11 @@ void shade(ivec2 pixel) {
     accumulate(diffuse, pixel, sum_d / n);
     accumulate_w(specular, pixel, sum_s / n, reflection_t);
     // emission is stored in rgba16f (its one reader, compose, adds it once): rounded to nearest
-    // and clamped to half's largest value, as a sun disc seen directly may exceed it (inf would
-    // reach the colour)
-    accumulate(emission, pixel, to_half_nearest(sum_e / n));
+    // (lib/common.glsl half_round: llvmpipe's conversion truncates, a 2^-10 bias downwards that
+    // moved the sweep's FLIP by 0.5% through the sky; a GPU's rounds to nearest: both store the
+    // same) and clamped to half's largest value, as a sun disc seen directly may exceed it (inf
+    // would reach the colour; half_round passes an inf through, hence the min)
+    accumulate(emission, pixel, min(half_round(sum_e / n), vec3(HALF_MAX)));
 #ifdef WRITE_RADIANCE
     accumulate(radiance, pixel, sum_r / n);
 #endif
