@@ -6,15 +6,19 @@ the pixel's own object takes the pixel's composed colour, one on another object 
 the nearest of the 8 neighbours (by distance from the subsample point, their order computed
 here) whose sample saw that object (none: the pixel's own); the pixel is their mean.
 
-`temporal`: temporal antialiasing of jittered frames. Moving: the previous resolved colour
-at the pixel centre minus the motion, Catmull-Rom over 4 x 4 texels where the 2 x 2 nearest
-all hold a sample depth within the 3x3's range of last-frame depths (widened by depth_tol),
-else bilinear over those of the 2 x 2 that do (renormalised), none: no history; clipped
-towards the 3x3 mean onto mean +- gamma sigma in YCoCg; blended with alpha =
-max(1 / frames, alpha) (1 without a history), each side also weighted by 1 / (1 + its
-displayed luminance) (Karis 2014: a bright history left behind an emitter fades). Static: the pixel's own texel, no clipping,
-alpha at least alpha_static. Returns the colour and the new history (colour, view depth;
-65504 on the sky).
+`temporal`: temporal antialiasing of jittered frames. Moving: only where the pixel's 3x3 holds
+another object than its own (a silhouette may cross it; elsewhere the pixel is this frame's
+colour): this frame's colour is the coverage-weighted one (`coverage`), and the 3x3's
+neighbours that count are those whose sample is on an object covering the pixel (its own, or
+one a subsample ray hit). The previous resolved colour at the pixel centre minus the motion,
+Catmull-Rom over 4 x 4 texels where the 2 x 2 nearest all hold a sample depth within the
+counted neighbours' range of last-frame depths (widened by depth_tol), else bilinear over
+those of the 2 x 2 that do (renormalised), none: no history; clipped towards the counted
+neighbours' mean onto mean +- gamma sigma in YCoCg; blended with alpha = max(1 / frames,
+alpha) (1 without a history), each side also weighted by 1 / (1 + its displayed luminance)
+(Karis 2014: a bright history left behind an emitter fades). Static: the pixel's own texel,
+no clipping, alpha at least alpha_static. Returns the colour and the new history (colour,
+view depth; 65504 on the sky).
 
 `display`: the tone-mapped sRGB of the resolved colour, as compose's (oracle/compose.py).
 """
@@ -83,10 +87,12 @@ def _rgb(y):
     return np.stack([y[..., 0] + y[..., 1] - y[..., 2], y[..., 0] + y[..., 2], y[..., 0] - y[..., 1] - y[..., 2]], -1)
 
 
-def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: bool, exposure: float = 0.0):
+def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: bool, exposure: float = 0.0,
+             ids: np.ndarray | None = None):
     """(resolved colour H x W x 3, new history H x W x 4) from `inp`: composed, motion, position,
     object_id (this frame's) and taa_history (last frame's); `exposure` in stops (the blend's
-    luminance weights under motion are the displayed luminance's)."""
+    luminance weights under motion are the displayed luminance's); `ids`: the subsample rays'
+    objects (`subsample_ids` of this frame; needed unless static)."""
     P = params
     c = inp["composed"][..., :3].astype(np.float64)
     pos = inp["position"].astype(np.float64)
@@ -99,6 +105,14 @@ def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: b
         alpha_min = P.alpha_static
     else:
         oid = inp["object_id"][..., 0] if inp["object_id"].ndim == 3 else inp["object_id"]
+        oid = oid.astype(np.float64)
+        # Where the 3x3 (clamped to the image) holds another object: the coverage colour, and the
+        # neighbours on an object covering the pixel count (the centre's, or a subsample's).
+        near = [oid[np.clip(ys + dy, 0, h - 1), np.clip(xs + dx, 0, w - 1)] for dx, dy in NEIGHBOURS]
+        mixed = np.any([np.abs(n - oid) > 0.5 for n in near], axis=0)
+        sub = np.where(mixed[..., None], np.asarray(ids, np.float64), oid[..., None])
+        composed = c                        # the 3x3's statistics: the composed colours
+        c = coverage(composed, oid, sub)
         vel = np.asarray(velocities, np.float64)[np.clip((oid + 0.5).astype(np.int64), 0, len(velocities) - 1)]
         before = pos[..., :3] - vel
         z = np.where(pos[..., 3] > 0, (before - np.asarray(camera["u_prev_cam_pos"])) @
@@ -107,8 +121,10 @@ def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: b
         zlo, zhi = np.full((h, w), np.inf), np.zeros((h, w))
         for dy in (-1, 0, 1):
             for dx in (-1, 0, 1):
-                yq, on = gather(_ycocg(c), xs + dx, ys + dy)
+                yq, on = gather(_ycocg(composed), xs + dx, ys + dy)
                 zq, _ = gather(z, xs + dx, ys + dy)
+                idq = oid[np.clip(ys + dy, 0, h - 1), np.clip(xs + dx, 0, w - 1)]
+                on = on & ((np.abs(idq - oid) <= 0.5) | np.any(np.abs(sub - idq[..., None]) <= 0.5, -1))
                 m1 += np.where(on[..., None], yq, 0.0)
                 m2 += np.where(on[..., None], yq * yq, 0.0)
                 cnt += on
@@ -138,14 +154,14 @@ def temporal(inp: dict, params, camera: dict, velocities, frames: int, static: b
                              0.0)
         inside = (Pk[..., 0] >= 0) & (Pk[..., 1] >= 0) & (Pk[..., 0] < w) & (Pk[..., 1] < h)
         found = (frames > 1) & (w_lin > 1e-4) & inside
-        alpha_min = P.alpha
+        alpha_min = np.where(mixed, P.alpha, 1.0)
         yh = _ycocg(history)
         d = yh - m1
         r = np.abs(d) / np.maximum(P.gamma * sigma, 1e-7)
         mx = r.max(-1, keepdims=True)
         history = np.maximum(_rgb(np.where(mx > 1.0, m1 + d / np.maximum(mx, 1.0), yh)), 0.0)
     ok = found & np.all(np.isfinite(history), -1)
-    alpha = np.where(ok, max(1.0 / frames, alpha_min), 1.0)[..., None]
+    alpha = np.where(ok, np.maximum(1.0 / frames, alpha_min), 1.0)[..., None]
     history = np.nan_to_num(history)
     if static:
         resolved = (1.0 - alpha) * history + alpha * c
