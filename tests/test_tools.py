@@ -240,6 +240,29 @@ def test_compare_error_renders_each_side_with_its_own_checkout(tmp_path):
     assert rows["this"]["relmse"] == rows["baseline"]["relmse"] and rows["this"]["flip"] == rows["baseline"]["flip"]
 
 
+def test_error_breakdown_splits_the_whole_error(tmp_path):
+    """tools/error_breakdown.py: every table's regions partition the pixels, so their shares of
+    the pixels and of the error each sum to 1 (to float rounding, 1e-9), for the full filter
+    and the temporal output; the temporal output (spatial filter off) is a different image, and
+    --set reaches the passes (lam 0: another temporal output)."""
+    def run(*extra):
+        out = tmp_path / f"eb{len(extra)}.json"
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        proc = subprocess.run([sys.executable, str(ROOT / "tools" / "error_breakdown.py"), "--scene",
+                               str(ROOT / "scenes" / "cornell.toml"), "--size", "16x9", "--frames", "3", "--only", "1",
+                               "2", "--ref-spp", "4", "--cache", str(tmp_path / "cache"), "--json", str(out), *extra],
+                              env=env, capture_output=True, text=True, timeout=180)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        return json.loads(out.read_text())["scenes"]["cornell"]
+    res = run()
+    assert res["relmse"] > 0 and res["temporal_relmse"] > 0 and res["relmse"] != res["temporal_relmse"]
+    for table in ("object id", "reference luminance", "history length (diffuse)", "confidence (diffuse)"):
+        rows = res[table]
+        for key in ("pixels", "share", "temporal_share"):
+            assert abs(sum(r[key] for r in rows) - 1.0) < 1e-9, (table, key)
+    assert run("--set", "rnlm_temporal.lam=0")["temporal_relmse"] != res["temporal_relmse"]
+
+
 def test_eval_paper_claim_runs_every_variant(tmp_path):
     """Its ablation variants are built from the passes' current parameters (a renamed or
     removed parameter broke the tool at import before: inframe_radius, radiance_weight)."""
