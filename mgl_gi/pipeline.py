@@ -52,6 +52,7 @@ from .passes.pathtrace import Pathtrace
 from .passes.prepass import Prepass
 from .passes.rnlm_spatial import DENOISED, RnlmSpatial
 from .passes.rnlm_temporal import RnlmTemporal
+from .passes.rnlm_young import RnlmYoung
 from .passes.ssao import Ssao
 from .passes.ssdo import Ssdo
 from .passes.svgf_atrous import SvgfAtrous
@@ -64,7 +65,7 @@ from .scene.features import scene_features
 from .scene.load import scene_warnings
 from .scene.gpu import camera_uniforms, pack_scene, scene_extent
 from .settings import DEFAULT_DENOISER, DENOISERS, LIMITS, check, check_frame_settings, frame_settings  # noqa: F401
-RECONSTRUCTION_PASSES = (Ssao, Ssdo, RnlmTemporal, RnlmSpatial)
+RECONSTRUCTION_PASSES = (Ssao, Ssdo, RnlmTemporal, RnlmYoung, RnlmSpatial)
 SVGF_PASSES = (SvgfTemporal, SvgfVariance, SvgfAtrous)
 
 # Buffers the reconstruction writes that are worth saving as AOVs (the CLI's --aov).

@@ -31,6 +31,8 @@ DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated 
 # of the samples it was made at (history_geometry: one fetch a neighbour), its block means, and
 # the centre's position and roughness from the G-buffer.
 INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "position", "material")
+# The young-history filter's output (rnlm_young), read in place of the history where that pass ran.
+YOUNG = ("young_diffuse", "young_specular")
 
 
 class RnlmSpatial(RenderPass):
@@ -137,7 +139,7 @@ class RnlmSpatial(RenderPass):
 
     def reflect(self, features, settings) -> Reflection:
         # The guides exist only with the SSAO / SSDO options.
-        r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do")
+        r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do", *YOUNG)
         if self.compose is None:
             return r.write(*DENOISED)
         from .resolve import COMPOSED
@@ -181,7 +183,10 @@ class RnlmSpatial(RenderPass):
             guides += ("emission",) + GBUFFER_INPUTS
             uniforms["u_exposure"] = float(fc.settings.exposure)
         uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades
-        self.call(fc, extra=d).read(*INPUTS, *guides).write(*writes) \
+        call = self.call(fc, extra=d)
+        if fc.has_run("rnlm_young"):
+            call.read_as("u_history_diffuse", YOUNG[0]).read_as("u_history_specular", YOUNG[1])
+        call.read(*INPUTS, *guides).write(*writes) \
             .uniforms(**p.uniforms(), **uniforms).dispatch()     # (call() sets the camera's)
 
     def fade_frames(self, frame_jitter: bool) -> float:
