@@ -106,7 +106,7 @@ def test_lifetimes_say_what_persists(features):
     g = FrameGraph(passes, glossy, _settings("rnlm"))
     life = g.lifetimes()
     names = [p.name for p in passes]
-    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "resolve"]   # compose folded in
+    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_young", "rnlm_spatial", "resolve"]   # compose folded in
     assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
     assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance test reads it
@@ -166,10 +166,12 @@ def test_a_lean_renderer_renders_the_same_images_and_refuses_an_overwritten_buff
             with mgl_gi.Renderer(paper_room(), width=48, height=27, denoise=denoise, ctx=gl_ctx, aovs=aovs) as r:
                 images[aovs] = [r.render(f) for f in range(3)]
                 if aovs == () and denoise == "rnlm":
-                    assert r.pipeline.buffers.shares_with("diffuse") == ("composed",)
+                    # (the young-history filter's output, written after rnlm_temporal last reads it)
+                    assert r.pipeline.buffers.shares_with("diffuse") == ("young_diffuse",)
                     # the colour, read after the frame, is the last user of a G-buffer texture
                     assert r.pipeline.buffers.shares_with("color") == ("normal",)
-                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'composed'"):
+                    r.render(0)          # a jump: the history restarts, a cold frame (rnlm_young runs)
+                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'young_diffuse'"):
                         r.pipeline.read("diffuse")
                     lean = r.pipeline.buffers.bytes_per_pixel()[0]
                 if aovs is None and denoise == "rnlm":
@@ -273,7 +275,7 @@ def test_the_frame_context_says_which_passes_ran(gl_ctx):
     fc = pipe.frame_context(0)
     for p in pipe.passes:
         if p.name == "rnlm_spatial":
-            assert fc.ran == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal"]
+            assert fc.ran == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_young"]   # frame 0: cold
             assert p.guides(fc) == (True, True)
         p.run(fc)
     assert fc.ran == pipe.pass_names
@@ -304,6 +306,6 @@ def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
                 if file.startswith(p.name):
                     members.setdefault(p.name, set()).update(prog._members)
         pipe.release()
-    assert len(uniforms) == 11             # every pass but OIDN (no shader)
+    assert len(uniforms) == 12             # every pass but OIDN (no shader)
     for name, u in uniforms.items():
         assert u <= members[name], (name, u - members[name])

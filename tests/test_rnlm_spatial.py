@@ -63,6 +63,9 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
     assert use_ao == (case not in plain)
     assert use_do == (case not in plain + ("no_specular_lobe",))     # cornell has no glossy surface
     inp = snapshot(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
+    if fc.has_run("rnlm_young"):     # a cold frame: the young-history filter's output in the history's place
+        inp.update(history_diffuse=pipe.read("young_diffuse").astype(np.float64),
+                   history_specular=pipe.read("young_specular").astype(np.float64))
     sp.run(fc)
     want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do,
                          fc.settings.frame_jitter)

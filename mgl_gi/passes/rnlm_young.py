@@ -9,7 +9,10 @@ of the history; it is never fed back, so a still view keeps converging.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
@@ -25,12 +28,28 @@ SOURCE = ("history_diffuse", "history_specular")
 GUIDES = ("history_geometry", "rnlm_guide", "material")
 
 
+def camera_cut(camera: dict, turn: float = 0.5, jump: float = 0.1) -> bool:
+    """Whether the camera jumped from the previous frame (a cut: little of this view was seen):
+    its forward turned by more than `turn` times the vertical field of view, or it moved more
+    than `jump` times the scene's extent (u_depth_unit; tools/sweep.py's camera_cuts in the
+    scene's own measure)."""
+    f0, f1 = np.asarray(camera["u_prev_cam_forward"]), np.asarray(camera["u_cam_forward"])
+    cos = float(np.dot(f0, f1) / (np.linalg.norm(f0) * np.linalg.norm(f1)))
+    fov = 2.0 * math.atan(camera["u_tan_half_fov"])
+    moved = float(np.linalg.norm(np.subtract(camera["u_cam_pos"], camera["u_prev_cam_pos"])))
+    return cos < math.cos(turn * fov) or moved > jump * camera.get("u_depth_unit", 1.0)
+
+
 class RnlmYoung(RenderPass):
     name = "rnlm_young"
 
+    def __init__(self, params=None):
+        super().__init__(params)
+        self._cut = None        # the frame of the last camera cut seen
+
     @dataclass(frozen=True)
     class Params(PassParams):
-        levels: int = param(1, integer(0, 4))      # a-trous levels, steps 1, 2, 4, ... (0: the pass is left out)
+        levels: int = param(2, integer(0, 4))      # a-trous levels, steps 1, 2, 4, ... (0: the pass is left out)
         young_frames: float = param(1.0, positive, uniform=True)   # histories shorter than 1 + this are filtered
         sigma_l: float = param(2.0, positive, uniform=True)        # luminance edge-stopping, noise sigmas (SVGF's 4)
         plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
@@ -57,12 +76,30 @@ class RnlmYoung(RenderPass):
             r.write(*MID).read(*(b.name for b in MID), *(b.name for b in OUT))
         return r
 
+    def cold(self, fc: FrameContext) -> bool:
+        """Whether this frame's history is short everywhere, the only frames the pass runs on: one
+        of the first young_frames frames of the temporal history (frame 0, a reset: History.age
+        counts them, this one included), or one of the young_frames frames from a camera cut
+        (`camera_cut`: the history is rejected almost everywhere though it continues). In steady
+        state the pass then costs nothing: a per-pixel test alone left its taps running in 10-35%
+        of llvmpipe's 4x4 blocks along paper_room's path, where scattered pixels' confidence-
+        weighted histories are short (183 ms of a 1460 ms frame at 1280x720, tools/bench_frame.py);
+        disocclusions are left to rnlm_spatial's wide taps."""
+        h = fc.histories.get("rnlm_temporal")
+        if h is None:
+            return False
+        if camera_cut(fc.camera_uniforms):
+            self._cut = fc.frame
+        since_cut = fc.frame - self._cut + 1 if self._cut is not None and fc.frame >= self._cut else None
+        return min(h.age, since_cut or h.age) < 1.0 + self.params.young_frames
+
     def run(self, fc: FrameContext) -> None:
-        last = len(self.schedule()) - 1
-        for i, (step, (sd, ss), (dd, ds)) in enumerate(self.schedule()):
-            extra = {"LAST": 1} if i == last else {}
-            if i > 0:
-                extra["FROM_LEVEL"] = 1
-            self.call(fc, extra=extra).read(*SOURCE).read_as("u_src_diffuse", sd).read_as("u_src_specular", ss).read(*GUIDES) \
+        if self.cold(fc):
+            self.dispatch(fc)   # else rnlm_spatial reads the history (fc.has_run)
+
+    def dispatch(self, fc: FrameContext) -> None:
+        """The levels' dispatches (whether or not the frame is cold: the tests' way in)."""
+        for step, (sd, ss), (dd, ds) in self.schedule():
+            self.call(fc).read_as("u_src_diffuse", sd).read_as("u_src_specular", ss).read(*GUIDES) \
                 .write_as("img_dst_diffuse", dd).write_as("img_dst_specular", ds) \
                 .uniforms(u_step=step, **self.params.uniforms()).dispatch()

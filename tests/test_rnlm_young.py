@@ -1,0 +1,117 @@
+"""The young-history filter (rnlm_young): GL against its oracle, what it leaves alone, what it must do."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mgl_gi
+from mgl_gi.metrics import relmse
+from mgl_gi.oracle import rnlm_young as oracle
+from mgl_gi.passes.rnlm_young import RnlmYoung, camera_cut
+
+from conftest import SCENES
+from gl_backends import on_both_backends
+from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
+
+INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "material")
+
+# (id, scene file, pass params, frames before): the first frame (every pixel young), a moving
+# scene three frames on (young and long histories side by side, longer young histories: a fade
+# 0 < a < 1), one and three levels (the second reads the first's output).
+CASES = [
+    ("first_frame", "paper_room.toml", RnlmYoung.Params(), []),
+    ("moving", "moving_object.toml", RnlmYoung.Params(young_frames=4.0), [0, 1, 2]),
+    ("one_level", "moving_object.toml", RnlmYoung.Params(levels=1, young_frames=4.0), [0, 1]),
+    ("three_levels_first_frame", "paper_room.toml", RnlmYoung.Params(levels=3), []),
+]
+
+# float32 against float64: per level a sum of <= 24 terms whose weights are exponentials of
+# block-mean differences over their noise sigmas and of squared plane distances; measured
+# agreement ~1e-6 relative, 1e-4 leaves margin, with 0.5% of pixels allowed beyond it (a
+# weight's large exponent, where float32's rounding of the distance moves it by more).
+RTOL, ATOL, MIN_FRACTION = 1e-4, 1e-6, 0.995
+
+
+@on_both_backends
+@pytest.mark.parametrize("case,scene_file,params,before", CASES, ids=[c[0] for c in CASES])
+def test_young_matches_oracle(gl_ctx, case, scene_file, params, before):
+    scene = mgl_gi.load_scene(SCENES / scene_file)
+    pipe = make_pipeline(scene, gl_ctx, params={"rnlm_young": params})
+    for f in before:
+        render(pipe, f)
+    fc, yp = run_until(pipe, len(before), "rnlm_young")
+    inp = snapshot(pipe, INPUTS)
+    yp.dispatch(fc)         # on any frame (the pass itself runs on the cold ones: test below)
+    want = oracle.filter(inp, yp.params, fc.camera_uniforms)
+    young = (inp["history_diffuse"][..., 3] < 1.0 + params.young_frames) & (inp["history_geometry"][..., 3] >= 0.0)
+    assert young.mean() > 0.05, f"{case}: too few young pixels to test ({young.mean():.1%})"
+    for name in ("young_diffuse", "young_specular"):
+        got = pipe.read(name)
+        frac = close_fraction(got, want[name], RTOL, ATOL)
+        assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
+        # and it did filter: the young pixels moved (else the test would pass on a copy)
+        moved = np.abs(got[..., :3] - inp[name.replace("young", "history")][..., :3]).max(-1) > 1e-4
+        if name == "young_diffuse":
+            assert moved[young].mean() > 0.5, f"{case}: only {moved[young].mean():.1%} of the young pixels changed"
+
+
+def test_a_long_history_passes_through(gl_ctx):
+    """Where the history holds young_frames + 1 frames or more, the output is the history itself
+    (exactly: the shader's tap loop runs 0 times), its length kept in .a."""
+    scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
+    pipe = make_pipeline(scene, gl_ctx, params={"rnlm_young": RnlmYoung.Params(young_frames=1.0)})
+    for f in range(4):
+        render(pipe, f)
+    fc, yp = run_until(pipe, 4, "rnlm_young")
+    inp = snapshot(pipe, INPUTS)
+    yp.dispatch(fc)
+    old = inp["history_diffuse"][..., 3] >= 2.0
+    assert old.mean() > 0.5
+    for name in ("diffuse", "specular"):
+        np.testing.assert_array_equal(pipe.read(f"young_{name}")[old], inp[f"history_{name}"][old].astype(np.float32))
+
+
+def test_it_runs_on_the_cold_frames_only(gl_ctx):
+    """moving_object: frame 0 and the camera cut at frame 8 (RnlmYoung.cold), not the frames
+    between, where it would cost its taps wherever scattered histories are short."""
+    scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
+    pipe = make_pipeline(scene, gl_ctx, width=32, height=18)
+    ran = []
+    for f in range(10):
+        fc = pipe.frame_context(f)
+        for p in pipe.passes:
+            p.run(fc)
+        ran.append(fc.has_run("rnlm_young"))
+    assert [f for f in range(10) if ran[f]] == [0, 8]
+
+
+def test_camera_cut():
+    cam = {"u_prev_cam_forward": (0.0, 0.0, -1.0), "u_cam_forward": (0.0, 0.0, -1.0), "u_tan_half_fov": 0.5,
+           "u_prev_cam_pos": (0.0, 0.0, 0.0), "u_cam_pos": (0.05, 0.0, 0.0), "u_depth_unit": 1.0}
+    assert not camera_cut(cam)
+    assert camera_cut({**cam, "u_cam_pos": (0.2, 0.0, 0.0)})               # moved a fifth of the extent
+    assert camera_cut({**cam, "u_cam_forward": (0.6, 0.0, -0.8)})          # turned 37 degrees, fov 53
+    assert not camera_cut({**cam, "u_cam_forward": (0.1, 0.0, -1.0)})      # 6 degrees
+
+
+def test_levels_0_leaves_the_pass_out(gl_ctx):
+    scene = mgl_gi.load_scene(SCENES / "paper_room.toml")
+    r = mgl_gi.Renderer(scene, width=32, height=18, ctx=gl_ctx, pass_params={"rnlm_young": RnlmYoung.Params(levels=0)})
+    assert "rnlm_young" not in r.pipeline.pass_names
+    assert "rnlm_young" in mgl_gi.Renderer(scene, width=32, height=18, ctx=gl_ctx).pipeline.pass_names
+
+
+def test_the_first_frame_comes_nearer_the_reference(gl_ctx):
+    """Issue 13: the first frame (and the one after a cut) is where the history is 1 frame; the
+    filter lowers its error against a converged render (moving_object at the sweep's 160x90, a
+    256-spp jittered (box) reference, the default rnlm against levels 0; measured with seeds
+    0 / 1 / 2: 0.84x / 0.86x / 0.90x, so 0.95 leaves room for the seed's noise; at 64x36 the
+    same window is a larger part of the scene and the gain ~2%)."""
+    scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
+    W, H = 160, 90
+    ref = mgl_gi.Renderer(scene, width=W, height=H, spp=256, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
+    err = {}
+    for levels in (0, 2):
+        r = mgl_gi.Renderer(scene, width=W, height=H, ctx=gl_ctx, pass_params={"rnlm_young": RnlmYoung.Params(levels=levels)})
+        err[levels] = relmse(r.render(0)["color"], ref)
+    assert err[2] < 0.95 * err[0], err
