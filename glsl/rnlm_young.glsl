@@ -7,10 +7,11 @@
 // For a pixel whose history holds n < 1 + u_young_frames frames (the diffuse lobe's length), each
 // lobe becomes
 //   y'_i = (y_i + a sum_j h(j) w(i,j) y_j) / (1 + a sum_j h(j) w(i,j)),
-// over the 5 x 5 window with taps u_step pixels apart (h: the B3 spline's 1/16, 1/4, 3/8 over
-// its centre's 3/8, per axis: 1/6, 2/3, 1), a = 1 - (n - 1) / u_young_frames (1 on the first
+// over 16 taps of the 5 x 5 window u_step pixels apart, the 3x3 ring and the outer ring's
+// corners and edge centres (h: the B3 spline's 1/16, 1/4, 3/8 over its centre's 3/8, per axis:
+// 1/6, 2/3, 1; the 8 taps left out weigh 1/9 each: the same errors, 2/3 the taps), a = 1 - (n - 1) / u_young_frames (1 on the first
 // frame of a history, handing over to it), and
-//   w = exp(-plane^2) max(n_i.n_j, 0)^16 exp(-|u_i - u_j| / (sigma_l sqrt(v_i + v_j) + eps)),
+//   w = exp(-plane^2) max(n_i.n_j, 0)^16 exp(-|u_i - u_j| / (sigma_l sqrt(v_i + v_j + eps))),
 // plane the plane distance in u_plane_sigma pixel footprints, u the lobe's 3x3 block mean of
 // the history's luminance and v that mean's variance (rnlm_guide). The edge-stopping compares
 // block means, not the pixels' own values: at 1 spp a pixel's value is mostly noise, and
@@ -24,7 +25,7 @@
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 
-const float EPS_L = 1e-4;
+const float EPS_V = 1e-8;    // keeps the block means' noise sigma above 0 (black regions)
 
 uniform sampler2D u_src_diffuse;     // history_diffuse or the previous level's (a: the history length)
 uniform sampler2D u_src_specular;
@@ -40,44 +41,71 @@ uniform float u_plane_sigma;    // plane distance scale, pixel footprints
 uniform float u_rough_ref;      // roughness at which the specular gets the full filter
 uniform int u_step;             // the a-trous step, pixels
 
-// The B3 spline's weight at offset d (0, 1, 2) over its centre's.
-float b3(int d) { return d == 0 ? 1.0 : (d == 1 ? 2.0 / 3.0 : 1.0 / 6.0); }
+// The pixel's state for its taps (what does not depend on the neighbour), and the sums.
+vec3 c_n;
+vec4 c_g0, c_gi;
+float c_ray_n, c_depth_n, c_a, c_spec, c_inv_sl;
+vec2 c_step_n;
+vec3 sum_d, sum_s;
+float w_d, w_s;
+
+// One tap at offset o (steps) with spline weight h, branch-free (off the screen, the sky or
+// facing away: weight 0, the fetches clamped to the screen).
+void young_tap(ivec2 pixel, ivec2 o, float h) {
+    ivec2 q0 = pixel + u_step * o;
+    ivec2 q = clamp(q0, ivec2(0), u_size - 1);
+    vec4 gq = texelFetch(u_history_geometry, q, 0);
+    float plane = gq.z * (c_ray_n + float(o.x) * c_step_n.x + float(o.y) * c_step_n.y) - c_depth_n;
+    float gn = normal_weight(dot(c_n, oct_decode(gq.xy)), 16.0);
+    bool ok = on_screen(q0) && gq.w >= 0.0 && gn > 0.0;
+    float g = ok ? h * gn : 0.0;
+    vec4 gj = texelFetch(u_rnlm_guide, q, 0);
+    // |u_i - u_j| / (sigma_l sqrt(v_i + v_j + eps)) and the plane's exponent: one exp a lobe
+    vec2 e = abs(c_gi.xz - gj.xz) * inversesqrt(c_gi.yw + gj.yw + EPS_V) * c_inv_sl + plane * plane;
+    float wd = c_a * g * exp(-e.x);
+    float ws = abs(gq.w - c_g0.w) <= 0.5 ? c_spec * g * exp(-e.y) : 0.0;
+    sum_d += wd * texelFetch(u_src_diffuse, q, 0).rgb;
+    sum_s += ws * texelFetch(u_src_specular, q, 0).rgb;
+    w_d += wd;
+    w_s += ws;
+}
 
 void shade(ivec2 pixel) {
     vec4 hd = texelFetch(u_src_diffuse, pixel, 0), hs = texelFetch(u_src_specular, pixel, 0);
-    vec4 g0 = texelFetch(u_history_geometry, pixel, 0);
+    c_g0 = texelFetch(u_history_geometry, pixel, 0);
     float n_len = hd.a;
-    bool young = g0.w >= 0.0 && n_len < 1.0 + u_young_frames;
-    vec3 sum_d = hd.rgb, sum_s = hs.rgb;
-    float w_d = 1.0, w_s = 1.0;
+    bool young = c_g0.w >= 0.0 && n_len < 1.0 + u_young_frames;
+    sum_d = hd.rgb; sum_s = hs.rgb;
+    w_d = 1.0; w_s = 1.0;
     // 0 trips for a longer history or the sky: the taps cost nothing there.
     for (int it = 0; it < (young ? 1 : 0); ++it) {
-        float a = clamp(1.0 - (n_len - 1.0) / u_young_frames, 0.0, 1.0);
-        vec3 n = oct_decode(g0.xy);
-        vec3 p = u_cam_pos + g0.z * u_depth_unit * camera_plane_ray(film_point(pixel));
+        c_a = clamp(1.0 - (n_len - 1.0) / u_young_frames, 0.0, 1.0);
+        c_n = oct_decode(c_g0.xy);
+        vec3 p = u_cam_pos + c_g0.z * u_depth_unit * camera_plane_ray(film_point(pixel));
         float inv_plane = 1.0 / (u_plane_sigma * pixel_footprint(view_depth(p)));
-        vec4 gi = texelFetch(u_rnlm_guide, pixel, 0);
-        float spec = a * clamp(gbuffer_material(pixel).x / u_rough_ref, 0.0, 1.0);
-        for (int dy = -2; dy <= 2; ++dy)
-            for (int dx = -2; dx <= 2; ++dx) {
-                if (dx == 0 && dy == 0) continue;
-                ivec2 q0 = pixel + u_step * ivec2(dx, dy);
-                ivec2 q = clamp(q0, ivec2(0), u_size - 1);
-                vec4 gq = texelFetch(u_history_geometry, q, 0);
-                vec3 pq = u_cam_pos + gq.z * u_depth_unit * camera_plane_ray(film_point(q));
-                float plane = dot(n, pq - p) * inv_plane;
-                float gn = normal_weight(dot(n, oct_decode(gq.xy)), 16.0);
-                bool ok = on_screen(q0) && gq.w >= 0.0 && gn > 0.0;
-                float g = ok ? b3(abs(dx)) * b3(abs(dy)) * gn * exp(-plane * plane) : 0.0;
-                vec4 gj = texelFetch(u_rnlm_guide, q, 0);
-                vec2 inv_sl = 1.0 / (u_sigma_l * sqrt(max(gi.yw + gj.yw, 0.0)) + EPS_L);
-                float wd = a * g * exp(-abs(gi.x - gj.x) * inv_sl.x);
-                float ws = abs(gq.w - g0.w) <= 0.5 ? spec * g * exp(-abs(gi.z - gj.z) * inv_sl.y) : 0.0;
-                sum_d += wd * texelFetch(u_src_diffuse, q, 0).rgb;
-                sum_s += ws * texelFetch(u_src_specular, q, 0).rgb;
-                w_d += wd;
-                w_s += ws;
-            }
+        // The plane distance of the tap at offset o (steps) in footprints as one multiply-add
+        // (rnlm_spatial.glsl's form): its point is the camera plus its view depth z_q times its
+        // film point's ray scaled to unit depth, linear in o.
+        float ray_scale = u_depth_unit * inv_plane;
+        float aspect = float(u_size.x) / float(u_size.y);
+        c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel))) * ray_scale;
+        c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
+                        -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(u_step) * ray_scale);
+        c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
+        c_gi = texelFetch(u_rnlm_guide, pixel, 0);
+        c_inv_sl = 1.0 / u_sigma_l;
+        c_spec = c_a * clamp(gbuffer_material(pixel).x / u_rough_ref, 0.0, 1.0);
+        // 16 taps: the 3x3 ring (B3 weights 2/3 x 1, 2/3 x 2/3) and the outer ring's edge
+        // centres (1/6) and corners (1/36)
+        const float E = 2.0 / 3.0, D = 4.0 / 9.0, C = 1.0 / 6.0, K = 1.0 / 36.0;
+        young_tap(pixel, ivec2(-1, -1), D); young_tap(pixel, ivec2(0, -1), E);
+        young_tap(pixel, ivec2(1, -1), D);  young_tap(pixel, ivec2(-1, 0), E);
+        young_tap(pixel, ivec2(1, 0), E);   young_tap(pixel, ivec2(-1, 1), D);
+        young_tap(pixel, ivec2(0, 1), E);   young_tap(pixel, ivec2(1, 1), D);
+        young_tap(pixel, ivec2(-2, -2), K); young_tap(pixel, ivec2(0, -2), C);
+        young_tap(pixel, ivec2(2, -2), K);  young_tap(pixel, ivec2(-2, 0), C);
+        young_tap(pixel, ivec2(2, 0), C);   young_tap(pixel, ivec2(-2, 2), K);
+        young_tap(pixel, ivec2(0, 2), C);   young_tap(pixel, ivec2(2, 2), K);
     }
     STORE(dst_diffuse, pixel, vec4(sum_d / w_d, hd.a));
     STORE(dst_specular, pixel, vec4(sum_s / w_s, hs.a));

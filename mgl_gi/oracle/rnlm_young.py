@@ -6,7 +6,7 @@ import numpy as np
 from .rnlm_temporal import oct_decode
 from .screen import camera_axes, gather, pixel_footprint
 
-EPS_L = 1e-4
+EPS_V = 1e-8
 # The B3 spline's 1/16, 1/4, 3/8 per axis over its centre's 3/8, at offsets 0, +-1, +-2.
 B3 = {0: 1.0, 1: 2.0 / 3.0, 2: 1.0 / 6.0}
 
@@ -46,15 +46,15 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
     per_tap = np.concatenate([p, hg, gi, src_d[..., :3], src_s[..., :3]], -1)
     for dy in range(-2, 3):
         for dx in range(-2, 3):
-            if dx == 0 and dy == 0:
-                continue
+            if (dx == 0 and dy == 0) or abs(dx) + abs(dy) == 3:
+                continue        # 16 taps: the 3x3 ring, the outer ring's corners and edge centres
             t, on = gather(per_tap, xs + step * dx, ys + step * dy)
             pq, gq, gj, vd, vs = t[..., 0:3], t[..., 3:7], t[..., 7:11], t[..., 11:14], t[..., 14:17]
             plane = np.sum(n * (pq - p), -1) / (P.plane_sigma * fp)
             gn = np.maximum(np.sum(n * oct_decode(gq[..., :2]), -1), 0.0) ** 16
             ok = on & (gq[..., 3] >= 0.0) & (gn > 0.0)
             g = np.where(ok, B3[abs(dx)] * B3[abs(dy)] * gn * np.exp(-np.minimum(plane ** 2, 1e30)), 0.0)
-            sl = P.sigma_l * np.sqrt(np.maximum(gi[..., [1, 3]] + gj[..., [1, 3]], 0.0)) + EPS_L
+            sl = P.sigma_l * np.sqrt(gi[..., [1, 3]] + gj[..., [1, 3]] + EPS_V)
             wd = a * g * np.exp(-np.abs(gi[..., 0] - gj[..., 0]) / sl[..., 0])
             same = np.abs(gq[..., 3] - hg[..., 3]) <= 0.5
             ws = np.where(same, spec * g * np.exp(-np.abs(gi[..., 2] - gj[..., 2]) / sl[..., 1]), 0.0)
