@@ -1,13 +1,15 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> rnlm_spatial+compose] -> resolve   denoise="rnlm"
+    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> (rnlm_young) -> rnlm_spatial+compose] -> resolve   denoise="rnlm"
     prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous] -> compose  -> resolve   denoise="svgf"
     prepass -> pathtrace -> [oidn (CPU)]                                     -> compose               denoise="oidn"
     prepass -> pathtrace                                                     -> compose               denoise="none"
 
 The reconstruction (denoise="rnlm"): the temporal RNLM (eq. 2) fuses the raw 1 spp input
 with its own previous output and is the only recursive state; the spatial RNLM filters
-that for display, fading as the history grows. Why temporal before spatial: a display
+that for display, fading as the history grows; on the frames whose history is short
+everywhere (the first, a reset, a camera cut) the young-history filter (rnlm_young) runs
+between them, a-trous levels that rnlm_spatial reads in the history's place. Why temporal before spatial: a display
 filter's bias then never enters the recursion, so a static view keeps converging
 (tools/eval_paper_claim.py measures both claims). SSAO and SSDO (options, off by default:
 measured, they do not lower the error for their cost) need only the G-buffer and, for

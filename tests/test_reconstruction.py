@@ -40,7 +40,7 @@ def only_glossy(scene):
 # ---------------------------------------------------------------- pass selection
 
 ON = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
-RNLM = ["rnlm_temporal", "rnlm_spatial"]
+RNLM = ["rnlm_temporal", "rnlm_young", "rnlm_spatial"]
 SELECTION = [
     # (id, scene builder, denoise, params, expected passes between pathtrace and compose)
     ("paper_room_default", lambda room, cornell: room, "rnlm", None, RNLM),   # SSAO/SSDO are options

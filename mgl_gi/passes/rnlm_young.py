@@ -19,11 +19,12 @@ from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, integer, param, positive
 
-OUT = (BufferSpec("young_diffuse", "rgba32f", "young-history filter output, demodulated diffuse; a: history length"),
-       BufferSpec("young_specular", "rgba32f", "young-history filter output, demodulated specular; a: history length"))
+# Half floats, as the history they filter (rounded to nearest: lib/screen.glsl half_round).
+OUT = (BufferSpec("young_diffuse", "rgba16f", "young-history filter output, demodulated diffuse; a: history length"),
+       BufferSpec("young_specular", "rgba16f", "young-history filter output, demodulated specular; a: history length"))
 # A second level's ping-pong pair (levels >= 2).
-MID = (BufferSpec("young_diffuse_b", "rgba32f", "young-history filter, an intermediate level (diffuse)"),
-       BufferSpec("young_specular_b", "rgba32f", "young-history filter, an intermediate level (specular)"))
+MID = (BufferSpec("young_diffuse_b", "rgba16f", "young-history filter, an intermediate level (diffuse)"),
+       BufferSpec("young_specular_b", "rgba16f", "young-history filter, an intermediate level (specular)"))
 SOURCE = ("history_diffuse", "history_specular")
 GUIDES = ("history_geometry", "rnlm_guide", "material")
 
@@ -72,8 +73,10 @@ class RnlmYoung(RenderPass):
 
     def reflect(self, features, settings) -> Reflection:
         r = Reflection(self.name).read(*SOURCE, *GUIDES).write(*OUT)
-        if self.params.levels >= 2:
-            r.write(*MID).read(*(b.name for b in MID), *(b.name for b in OUT))
+        if self.params.levels >= 2:     # a level reads the one before it
+            r.write(*MID).read(*(b.name for b in MID))
+        if self.params.levels >= 3:
+            r.read(*(b.name for b in OUT))
         return r
 
     def cold(self, fc: FrameContext) -> bool:
