@@ -32,8 +32,8 @@ uniform sampler2D u_src_specular;
 uniform sampler2D u_history_geometry;   // octahedral normal, view depth, object id
 uniform sampler2D u_rnlm_guide;         // block means of the history's luminance, their variance (d, var, s, var)
 
-OUTPUT(rgba16f, dst_diffuse)     // half floats, as the history (rounded to nearest)
-OUTPUT(rgba16f, dst_specular)
+OUTPUT(rgba32f, dst_diffuse)
+OUTPUT(rgba32f, dst_specular)
 
 uniform float u_young_frames;   // histories shorter than 1 + this are filtered, fading with their length
 uniform float u_sigma_l;        // edge-stopping on the block means, in their noise sigmas
@@ -107,8 +107,8 @@ void shade(ivec2 pixel) {
         young_tap(pixel, ivec2(2, 0), C);   young_tap(pixel, ivec2(-2, 2), K);
         young_tap(pixel, ivec2(0, 2), C);   young_tap(pixel, ivec2(2, 2), K);
     }
-    STORE(dst_diffuse, pixel, half_round(vec4(sum_d / w_d, hd.a)));
-    STORE(dst_specular, pixel, half_round(vec4(sum_s / w_s, hs.a)));
+    STORE(dst_diffuse, pixel, vec4(sum_d / w_d, hd.a));
+    STORE(dst_specular, pixel, vec4(sum_s / w_s, hs.a));
 }
 
 #include "lib/entry.glsl"

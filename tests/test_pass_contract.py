@@ -166,10 +166,12 @@ def test_a_lean_renderer_renders_the_same_images_and_refuses_an_overwritten_buff
             with mgl_gi.Renderer(paper_room(), width=48, height=27, denoise=denoise, ctx=gl_ctx, aovs=aovs) as r:
                 images[aovs] = [r.render(f) for f in range(3)]
                 if aovs == () and denoise == "rnlm":
-                    assert r.pipeline.buffers.shares_with("diffuse") == ("composed",)
+                    # (the young-history filter's output, written after rnlm_temporal last reads it)
+                    assert r.pipeline.buffers.shares_with("diffuse") == ("young_diffuse",)
                     # the colour, read after the frame, is the last user of a G-buffer texture
                     assert r.pipeline.buffers.shares_with("color") == ("normal",)
-                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'composed'"):
+                    r.render(0)          # a jump: the history restarts, a cold frame (rnlm_young runs)
+                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'young_diffuse'"):
                         r.pipeline.read("diffuse")
                     lean = r.pipeline.buffers.bytes_per_pixel()[0]
                 if aovs is None and denoise == "rnlm":

@@ -25,12 +25,11 @@ CASES = [
     ("three_levels_first_frame", "paper_room.toml", RnlmYoung.Params(levels=3), []),
 ]
 
-# float32 against float64, both stored as half floats: per level a sum of 16 terms whose weights
-# are exponentials of block-mean differences over their noise sigmas and of squared plane
-# distances (~1e-6 relative before the rounding); a value within that of a half float's rounding
-# boundary rounds the other way, one half-float step (2^-10 relative at most), so 2e-3 (and a
-# second level takes such a neighbour in with its weight), with 0.5% of pixels allowed beyond it.
-RTOL, ATOL, MIN_FRACTION = 2e-3, 1e-6, 0.995
+# float32 against float64: per level a sum of 16 terms whose weights are exponentials of
+# block-mean differences over their noise sigmas and of squared plane distances; measured
+# agreement ~1e-6 relative, 1e-4 leaves margin, with 0.5% of pixels allowed beyond it (a
+# weight's large exponent, where float32's rounding of the distance moves it by more).
+RTOL, ATOL, MIN_FRACTION = 1e-4, 1e-6, 0.995
 
 
 @on_both_backends
@@ -68,7 +67,7 @@ def test_a_long_history_passes_through(gl_ctx):
     yp.dispatch(fc)
     old = inp["history_diffuse"][..., 3] >= 2.0
     assert old.mean() > 0.5
-    for name in ("diffuse", "specular"):         # half floats both: a half float rounds to itself
+    for name in ("diffuse", "specular"):
         np.testing.assert_array_equal(pipe.read(f"young_{name}")[old], inp[f"history_{name}"][old].astype(np.float32))
 
 

@@ -62,9 +62,8 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
             sum_s += ws[..., None] * vs
             w_d += wd
             w_s += ws
-    # stored as half floats (the shader's half_round: round to nearest even, as float16)
-    return (np.concatenate([sum_d / w_d[..., None], src_d[..., 3:4]], -1).astype(np.float16).astype(np.float64),
-            np.concatenate([sum_s / w_s[..., None], src_s[..., 3:4]], -1).astype(np.float16).astype(np.float64))
+    return (np.concatenate([sum_d / w_d[..., None], src_d[..., 3:4]], -1),
+            np.concatenate([sum_s / w_s[..., None], src_s[..., 3:4]], -1))
 
 
 def filter(inp: dict, params, camera: dict) -> dict:

@@ -19,12 +19,13 @@ from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, integer, param, positive
 
-# Half floats, as the history they filter (rounded to nearest: lib/screen.glsl half_round).
-OUT = (BufferSpec("young_diffuse", "rgba16f", "young-history filter output, demodulated diffuse; a: history length"),
-       BufferSpec("young_specular", "rgba16f", "young-history filter output, demodulated specular; a: history length"))
+# rgba32f: as half floats (the history's format) they took 192 B/px against 176 (1280x720, the
+# pool's sharing: tools/bench_frame.py's B/px; the baseline's 160).
+OUT = (BufferSpec("young_diffuse", "rgba32f", "young-history filter output, demodulated diffuse; a: history length"),
+       BufferSpec("young_specular", "rgba32f", "young-history filter output, demodulated specular; a: history length"))
 # A second level's ping-pong pair (levels >= 2).
-MID = (BufferSpec("young_diffuse_b", "rgba16f", "young-history filter, an intermediate level (diffuse)"),
-       BufferSpec("young_specular_b", "rgba16f", "young-history filter, an intermediate level (specular)"))
+MID = (BufferSpec("young_diffuse_b", "rgba32f", "young-history filter, an intermediate level (diffuse)"),
+       BufferSpec("young_specular_b", "rgba32f", "young-history filter, an intermediate level (specular)"))
 SOURCE = ("history_diffuse", "history_specular")
 GUIDES = ("history_geometry", "rnlm_guide", "material")
 
