@@ -1,11 +1,22 @@
 """Stage 3a: the young-history filter (glsl/rnlm_young.glsl; oracle: oracle/rnlm_young.py).
 
-Between the temporal RNLM and the spatial one: a-trous levels (steps 1, 2, ...; SVGF's
-edge-stopping on plane distance, normals and variance-normalised luminance) over the new
-history, only where it is short (the first frame, after a cut, disocclusions: issue 13); a
-long history passes through (the shader's loop over the taps runs 0 times there). The spatial
-filter reads the result (`young_diffuse`, `young_specular`; .a the history length) in place
-of the history; it is never fed back, so a still view keeps converging.
+Between the temporal RNLM and the spatial one (issue 13: the cold frames held ~2/3 of rnlm's
+gap to OIDN on moving_object): a-trous levels (steps 1, 2; the B3 spline, edge-stopping on the
+plane distance, normals and the guide's block means in their noise sigmas) over the new
+history where it is short, on the frames whose history is short everywhere (`cold`: frame 0,
+a reset, a camera cut). The spatial filter reads the result (`young_diffuse`,
+`young_specular`; .a the history length) in place of the history on those frames; it is
+never fed back, so a still view keeps converging (tools/eval_paper_claim.py claim 2: relMSE
+at 1 / 4 / 16 / 64 / 256 frames 0.01325 / 0.00455 / 0.00269 / 0.00183 / 0.00170 ->
+0.00999 / the same).
+
+Measured (tools/compare_error.py's protocol: 160x90, 16 frames, 1024-spp box references;
+relMSE / FLIP, baseline main 1e040ed -> this): paper_room 0.00665 / 0.0692 -> 0.00645 / 0.0689,
+moving_object 0.00759 / 0.0689 -> 0.00734 / 0.0683 (frame 0 0.0111 -> 0.0091, the cut's frame
+8 0.0117 -> 0.0097), cornell_sphere_light 0.00297 / 0.0582 -> 0.00292 / 0.0582,
+corridor_lamps 0.00208 / 0.0278 -> 0.00208 / 0.0278. Cost: 0 in steady state (the pass does
+not dispatch); on a cold frame at 1280x720 ~2x rnlm_spatial per level (2 levels: a cold
+frame ~2.5x a steady one).
 """
 from __future__ import annotations
 
@@ -51,9 +62,20 @@ class RnlmYoung(RenderPass):
 
     @dataclass(frozen=True)
     class Params(PassParams):
-        levels: int = param(2, integer(0, 4))      # a-trous levels, steps 1, 2, 4, ... (0: the pass is left out)
-        young_frames: float = param(1.0, positive, uniform=True)   # histories shorter than 1 + this are filtered
-        sigma_l: float = param(2.0, positive, uniform=True)        # luminance edge-stopping, noise sigmas (SVGF's 4)
+        # a-trous levels, steps 1, 2, 4, ... (0: the pass is left out). 2: relMSE moving_object
+        # 0.00739 at 1 (frame 0 0.0094), 0.00734 at 2 (0.0091), 0.00738 at 3; paper_room 0.00650 /
+        # 0.00645 / 0.00645; at 1 a cold frame costs half as much.
+        levels: int = param(2, integer(0, 4))
+        # Histories shorter than 1 + this are filtered, the neighbours' weight a = 1 - (n - 1) /
+        # young_frames, and the pass runs on the first young_frames frames after a restart or a
+        # cut. 1, not 2: 2 helps the frame after (moving_object's frames 1 / 9: 0.0086 / 0.0089
+        # -> 0.0084 / 0.0083, mean 0.00730) but corridor_lamps goes 0.00208 / 0.0278 -> 0.00210 /
+        # 0.0279 (its frame 1 0.0049 -> 0.0051).
+        young_frames: float = param(1.0, positive, uniform=True)
+        # Edge-stopping on the block means, in their noise sigmas: 1 / 2 / 4 gave moving_object
+        # 0.00740 / 0.00738 / 0.00737 and paper_room 0.00652 / 0.00649 / 0.00648 (one level of 24 taps),
+        # cornell_sphere_light's FLIP 0.0582 at all three.
+        sigma_l: float = param(2.0, positive, uniform=True)
         plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
         rough_ref: float = param(0.5, positive, uniform=True)      # roughness at which specular is filtered fully
 
