@@ -79,6 +79,9 @@ class RnlmYoung(RenderPass):
         plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
         rough_ref: float = param(0.5, positive, uniform=True)      # roughness at which specular is filtered fully
 
+    def defines(self, features, settings) -> dict:
+        return {"NORMAL_POWER_16": 1}     # lib/screen.glsl normal_weight: n.n^16 as four squarings, not pow
+
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.levels > 0
 
