@@ -1,0 +1,134 @@
+"""Stage 3a: the young-history filter (glsl/rnlm_young.glsl; oracle: oracle/rnlm_young.py).
+
+Between the temporal RNLM and the spatial one (issue 13: the cold frames held ~2/3 of rnlm's
+gap to OIDN on moving_object): a-trous levels (steps 1, 2; the B3 spline, edge-stopping on the
+plane distance, normals and the guide's block means in their noise sigmas) over the new
+history where it is short, on the frames whose history is short everywhere (`cold`: frame 0,
+a reset, a camera cut). The spatial filter reads the result (`young_diffuse`,
+`young_specular`; .a the history length) in place of the history on those frames; it is
+never fed back, so a still view keeps converging (tools/eval_paper_claim.py claim 2: relMSE
+at 1 / 4 / 16 / 64 / 256 frames 0.01325 / 0.00455 / 0.00269 / 0.00183 / 0.00170 ->
+0.00999 / the same).
+
+Measured (tools/compare_error.py's protocol: 160x90, 16 frames, 1024-spp box references;
+relMSE / FLIP, baseline main 1e040ed -> this): paper_room 0.00665 / 0.0692 -> 0.00645 / 0.0689,
+moving_object 0.00759 / 0.0689 -> 0.00734 / 0.0683 (frame 0 0.0111 -> 0.0091, the cut's frame
+8 0.0117 -> 0.0097), cornell_sphere_light 0.00297 / 0.0582 -> 0.00292 / 0.0582,
+corridor_lamps 0.00208 / 0.0278 -> 0.00208 / 0.0278. Cost: 0 in steady state (the pass does
+not dispatch); on a cold frame at 1280x720 ~2x rnlm_spatial per level (2 levels: a cold
+frame ~2.5x a steady one).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..buffers import BufferSpec
+from ..graph import Reflection
+from .base import FrameContext, RenderPass
+from .params import PassParams, at_least, integer, param, positive
+
+# rgba32f: as half floats (the history's format) they took 192 B/px against 176 (1280x720, the
+# pool's sharing: tools/bench_frame.py's B/px; the baseline's 160).
+OUT = (BufferSpec("young_diffuse", "rgba32f", "young-history filter output, demodulated diffuse; a: history length"),
+       BufferSpec("young_specular", "rgba32f", "young-history filter output, demodulated specular; a: history length"))
+# A second level's ping-pong pair (levels >= 2).
+MID = (BufferSpec("young_diffuse_b", "rgba32f", "young-history filter, an intermediate level (diffuse)"),
+       BufferSpec("young_specular_b", "rgba32f", "young-history filter, an intermediate level (specular)"))
+SOURCE = ("history_diffuse", "history_specular")
+GUIDES = ("history_geometry", "rnlm_guide", "material")
+
+
+def camera_cut(camera: dict, turn: float = 0.5, jump: float = 0.1) -> bool:
+    """Whether the camera jumped from the previous frame (a cut: little of this view was seen):
+    its forward turned by more than `turn` times the vertical field of view, or it moved more
+    than `jump` times the scene's extent (u_depth_unit; tools/sweep.py's camera_cuts in the
+    scene's own measure)."""
+    f0, f1 = np.asarray(camera["u_prev_cam_forward"]), np.asarray(camera["u_cam_forward"])
+    cos = float(np.dot(f0, f1) / (np.linalg.norm(f0) * np.linalg.norm(f1)))
+    fov = 2.0 * math.atan(camera["u_tan_half_fov"])
+    moved = float(np.linalg.norm(np.subtract(camera["u_cam_pos"], camera["u_prev_cam_pos"])))
+    return cos < math.cos(turn * fov) or moved > jump * camera.get("u_depth_unit", 1.0)
+
+
+class RnlmYoung(RenderPass):
+    name = "rnlm_young"
+
+    def __init__(self, params=None):
+        super().__init__(params)
+        self._cut = None        # the frame of the last camera cut seen
+
+    @dataclass(frozen=True)
+    class Params(PassParams):
+        # a-trous levels, steps 1, 2, 4, ... (0: the pass is left out). 2: relMSE moving_object
+        # 0.00739 at 1 (frame 0 0.0094), 0.00734 at 2 (0.0091), 0.00738 at 3; paper_room 0.00650 /
+        # 0.00645 / 0.00645; at 1 a cold frame costs half as much.
+        levels: int = param(2, integer(0, 4))
+        # Histories shorter than 1 + this are filtered, the neighbours' weight a = 1 - (n - 1) /
+        # young_frames, and the pass runs on the first young_frames frames after a restart or a
+        # cut. 1, not 2: 2 helps the frame after (moving_object's frames 1 / 9: 0.0086 / 0.0089
+        # -> 0.0084 / 0.0083, mean 0.00730) but corridor_lamps goes 0.00208 / 0.0278 -> 0.00210 /
+        # 0.0279 (its frame 1 0.0049 -> 0.0051).
+        young_frames: float = param(1.0, positive, uniform=True)
+        # Edge-stopping on the block means, in their noise sigmas: 1 / 2 / 4 gave moving_object
+        # 0.00740 / 0.00738 / 0.00737 and paper_room 0.00652 / 0.00649 / 0.00648 (one level of 24 taps),
+        # cornell_sphere_light's FLIP 0.0582 at all three.
+        sigma_l: float = param(2.0, positive, uniform=True)
+        plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
+        rough_ref: float = param(0.5, positive, uniform=True)      # roughness at which specular is filtered fully
+
+    def defines(self, features, settings) -> dict:
+        return {"NORMAL_POWER_16": 1}     # lib/screen.glsl normal_weight: n.n^16 as four squarings, not pow
+
+    def needed(self, features, settings) -> bool:
+        return settings.denoise == "rnlm" and self.params.levels > 0
+
+    def schedule(self) -> list[tuple[int, tuple, tuple]]:
+        """(step, sources, destinations) per level: the history into MID / OUT alternately, OUT last."""
+        out, src = [], SOURCE
+        names_out, names_mid = tuple(b.name for b in OUT), tuple(b.name for b in MID)
+        n = self.params.levels
+        for i in range(n):
+            # the last level writes OUT; before it, levels alternate so that the last-but-one is MID
+            dst = names_out if (n - 1 - i) % 2 == 0 else names_mid
+            out.append((1 << i, src, dst))
+            src = dst
+        return out
+
+    def reflect(self, features, settings) -> Reflection:
+        r = Reflection(self.name).read(*SOURCE, *GUIDES).write(*OUT)
+        if self.params.levels >= 2:     # a level reads the one before it
+            r.write(*MID).read(*(b.name for b in MID))
+        if self.params.levels >= 3:
+            r.read(*(b.name for b in OUT))
+        return r
+
+    def cold(self, fc: FrameContext) -> bool:
+        """Whether this frame's history is short everywhere, the only frames the pass runs on: one
+        of the first young_frames frames of the temporal history (frame 0, a reset: History.age
+        counts them, this one included), or one of the young_frames frames from a camera cut
+        (`camera_cut`: the history is rejected almost everywhere though it continues). In steady
+        state the pass then costs nothing: a per-pixel test alone left its taps running in 10-35%
+        of llvmpipe's 4x4 blocks along paper_room's path, where scattered pixels' confidence-
+        weighted histories are short (183 ms of a 1460 ms frame at 1280x720, tools/bench_frame.py);
+        disocclusions are left to rnlm_spatial's wide taps."""
+        h = fc.histories.get("rnlm_temporal")
+        if h is None:
+            return False
+        if camera_cut(fc.camera_uniforms):
+            self._cut = fc.frame
+        since_cut = fc.frame - self._cut + 1 if self._cut is not None and fc.frame >= self._cut else None
+        return min(h.age, since_cut or h.age) < 1.0 + self.params.young_frames
+
+    def run(self, fc: FrameContext) -> None:
+        if self.cold(fc):
+            self.dispatch(fc)   # else rnlm_spatial reads the history (fc.has_run)
+
+    def dispatch(self, fc: FrameContext) -> None:
+        """The levels' dispatches (whether or not the frame is cold: the tests' way in)."""
+        for step, (sd, ss), (dd, ds) in self.schedule():
+            self.call(fc).read_as("u_src_diffuse", sd).read_as("u_src_specular", ss).read(*GUIDES) \
+                .write_as("img_dst_diffuse", dd).write_as("img_dst_specular", ds) \
+                .uniforms(u_step=step, **self.params.uniforms()).dispatch()
