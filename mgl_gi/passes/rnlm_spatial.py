@@ -178,7 +178,7 @@ class RnlmSpatial(RenderPass):
             uniforms["u_exposure"] = float(fc.settings.exposure)
         uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades
         call = self.call(fc, extra=d)
-        if fc.has_run("rnlm_young"):
+        if fc.has_run("rnlm_young"):     # bound first: read() below skips a sampler already bound
             call.read_as("u_history_diffuse", YOUNG[0]).read_as("u_history_specular", YOUNG[1])
         call.read(*INPUTS, *guides).write(*writes) \
             .uniforms(**p.uniforms(), **uniforms).dispatch()     # (call() sets the camera's)
