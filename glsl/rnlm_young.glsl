@@ -19,8 +19,7 @@
 // cornell_sphere_light's FLIP 0.0582 -> 0.0590 with the pixels' luminance and SVGF's sigma, ->
 // 0.0582 with the block means; tools/compare_error.py's protocol). Specular: the same object,
 // w scaled by roughness / rough_ref (a mirror is not filtered). Elsewhere (a longer history, the
-// sky) y' = y: the loop over the taps runs 0 times (llvmpipe leaves a loop once no lane is in
-// it). Not fed back: the recursion's state stays unfiltered (a still view keeps converging).
+// sky) y' = y. Not fed back: the recursion's state stays unfiltered (a still view keeps converging).
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
@@ -77,8 +76,11 @@ void shade(ivec2 pixel) {
     bool young = c_g0.w >= 0.0 && n_len < 1.0 + u_young_frames;
     sum_d = hd.rgb; sum_s = hs.rgb;
     w_d = 1.0; w_s = 1.0;
-    // 0 trips for a longer history or the sky: the taps cost nothing there.
-    for (int it = 0; it < (young ? 1 : 0); ++it) {
+    // An if, not a loop of 0 or 1 trips: the pass runs on cold frames only, where every pixel
+    // but the sky is young, and on llvmpipe the loop form cost about 1.5x the if's (frame 0 at
+    // 1280x720, this pass's GL time against rnlm_spatial's in the same frames: 3.1-4.6x as a
+    // loop, 2.0-2.7x as an if, for its two levels; a loaded machine, ratios from one process).
+    if (young) {
         c_a = clamp(1.0 - (n_len - 1.0) / u_young_frames, 0.0, 1.0);
         c_n = oct_decode(c_g0.xy);
         vec3 p = u_cam_pos + c_g0.z * u_depth_unit * camera_plane_ray(film_point(pixel));
