@@ -21,9 +21,9 @@
 // static-view claim, with the ablation variant no_fade).
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
 // rough_ref pixels of the tap's offset; a mirror is not filtered) and neighbours must be on the
-// same object (its material). A neighbour's geometry is one fetch: the temporal pass's
-// history_geometry of this frame (octahedral normal, view depth: its point rebuilt along its
-// film point's ray; object id).
+// same object (its material). A neighbour's geometry and guide are one fetch: the temporal
+// pass's rnlm_guide of this frame, its guide packed with its geometry sample (lib/guide.glsl:
+// octahedral normal, view depth: its point rebuilt along its film point's ray; object id).
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
 // lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
 // 1 / (1 + n / guide_history) (n: the pixel's history length), so the screen-space estimate
@@ -38,6 +38,7 @@
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
+#include "lib/guide.glsl"
 #ifdef COMPOSE
 #include "lib/remodulate.glsl"
 #endif
@@ -54,8 +55,7 @@ const float EPS_VAR = 1e-6;
 
 uniform sampler2D u_history_diffuse;    // this frame's (after the swap); a: history length
 uniform sampler2D u_history_specular;
-uniform sampler2D u_history_geometry;   // this frame's samples: octahedral normal, view depth, object id
-uniform sampler2D u_rnlm_guide;
+uniform usampler2D u_rnlm_guide;        // this frame's geometry samples and guide (lib/guide.glsl)
 #ifdef USE_AO
 uniform sampler2D u_ao;
 #endif
@@ -127,11 +127,12 @@ float nlm_distance(float ui, float vi, float uj, float vj, float den_i) {
 void spatial_tap(ivec2 pixel, ivec2 o) {
     ivec2 q0 = pixel + c_step * o;
     ivec2 q = clamp(q0, ivec2(0), u_size - 1);
-    vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
+    uvec4 tq = texelFetch(u_rnlm_guide, q, 0);          // one fetch: the neighbour's sample and guide
+    vec4 hq = packed_geometry(tq);
     float plane = hq.z * (c_ray_n + float(o.x) * c_step_n.x + float(o.y) * c_step_n.y) - c_depth_n;
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
-    vec4 gj = texelFetch(u_rnlm_guide, q, 0);
+    vec4 gj = packed_guide(tq);
     float plane2 = plane * plane;
     float wd = ok ? gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y, c_den.x)) : 0.0;
     vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
@@ -186,7 +187,8 @@ void shade(ivec2 pixel) {
     // (compose's colour, where folded in) would be computed on both.
     if (geo.w > 0.0) {
         vec3 p = geo.xyz;
-        c_g0 = texelFetch(u_history_geometry, pixel, 0);
+        uvec4 t0 = texelFetch(u_rnlm_guide, pixel, 0);
+        c_g0 = packed_geometry(t0);
         c_n = oct_decode(c_g0.xy);
         float rough = gbuffer_material(pixel).x;
         c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
@@ -197,7 +199,7 @@ void shade(ivec2 pixel) {
         c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
                         -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(c_step) * ray_scale);
         c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
-        c_gi = texelFetch(u_rnlm_guide, pixel, 0);
+        c_gi = packed_guide(t0);
         c_k2 = u_k * u_k;
         c_den = EPS_VAR + c_k2 * c_gi.yw;
 #ifdef USE_AO

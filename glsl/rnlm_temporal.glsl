@@ -80,6 +80,7 @@
 #include "lib/scene.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
+#include "lib/guide.glsl"
 
 #ifndef NORMAL_POWER
 #define NORMAL_POWER 16.0   // exponent of n_i.n_j in the NLM weights (the pass's normal_power)
@@ -95,8 +96,7 @@ uniform sampler2D u_specular;
 uniform sampler2D u_history_diffuse_prev;
 uniform sampler2D u_history_specular_prev;
 uniform sampler2D u_history_moments_prev;
-uniform sampler2D u_history_geometry_prev;
-uniform sampler2D u_rnlm_guide_prev;
+uniform usampler2D u_rnlm_guide_prev;       // last frame's geometry sample and guide (lib/guide.glsl)
 
 OUTPUT(rgba16f, history_diffuse)
 OUTPUT(rgba16f, history_specular)
@@ -304,7 +304,7 @@ PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
 float texel_confidence(ivec2 base, ivec2 o, vec3 n, float id, PlaneFit pf, float normal_tol, bool plane_test) {
     // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
     ivec2 q = base + o;
-    vec4 g = texelFetch(u_history_geometry_prev, clamp(q, ivec2(0), u_size - 1), 0);
+    vec4 g = packed_geometry(texelFetch(u_rnlm_guide_prev, clamp(q, ivec2(0), u_size - 1), 0));
     vec3 nq = oct_decode_unnormalized(g.xy);
     float nd = dot(n, nq) * inversesqrt(dot(nq, nq));      // the cosine: one reciprocal square root
     // smoothstep(normal_tol, (1 + normal_tol) / 2, nd), its division a multiplication
@@ -361,6 +361,14 @@ Footprint footprint(vec2 P, vec3 p_before, vec3 n, float id, float fp, float nor
 vec4 resample(sampler2D history, Footprint f) {
     vec4 v = vec4(0.0);
     for (int k = 0; k < 4; ++k) v += f.w[k] * texelFetch(history, clamp(f.texel[k], ivec2(0), u_size - 1), 0);
+    return v / max(f.total, 1e-20);
+}
+
+// Last frame's guide resampled over `f` (resample's sum, of rnlm_guide's guide halves).
+vec4 resample_guide(Footprint f) {
+    vec4 v = vec4(0.0);
+    for (int k = 0; k < 4; ++k)
+        v += f.w[k] * packed_guide(texelFetch(u_rnlm_guide_prev, clamp(f.texel[k], ivec2(0), u_size - 1), 0));
     return v / max(f.total, 1e-20);
 }
 
@@ -521,7 +529,7 @@ void shade(ivec2 pixel) {
     bool found = u_reset == 0 && f.total >= MIN_FOOTPRINT;
     // Branch-free: everything is fetched and computed, `found` selects (llvmpipe runs both
     // sides of a branch); without a history the lobes keep new_lobe's zeros.
-    vec4 g = resample(u_rnlm_guide_prev, f);
+    vec4 g = resample_guide(f);
     vec4 mom = found ? resample(u_history_moments_prev, f) : vec4(0.0);
     vec4 hist_d = found ? resample(u_history_diffuse_prev, f) : vec4(0.0);
     float c = found ? min(f.total, 1.0) : 0.0;
@@ -545,7 +553,7 @@ void shade(ivec2 pixel) {
     vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
     ivec2 qv = ivec2(floor(project_previous(virtual_point - u_prev_cam_pos) - u_jitter));   // the texel it lands in
     float cv = texel_confidence(qv, ivec2(0), n, id, PlaneFit(0.0, 0.0, vec2(0.0)), u_virtual_normal_tol, false);
-    vec4 gv = texelFetch(u_rnlm_guide_prev, clamp(qv, ivec2(0), u_size - 1), 0);
+    vec4 gv = packed_guide(texelFetch(u_rnlm_guide_prev, clamp(qv, ivec2(0), u_size - 1), 0));
     float conf_v = cv >= MIN_FOOTPRINT ? min(cv, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
                                             : 0.0;
     bool use_virtual = found && rough_t < 1.0 && conf_v > s.conf;

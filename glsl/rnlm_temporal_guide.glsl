@@ -1,12 +1,14 @@
 // Stage 4, temporal RNLM, second dispatch (mgl_gi/passes/rnlm_temporal.py runs it after
 // rnlm_temporal.glsl; oracle: mgl_gi/oracle/rnlm_temporal.py, guide): the block means of the
 // new history's luminance over the pixel's own surface, and the variance of those means
-// -> rnlm_guide (d, var, s, var). rnlm_spatial reads it this frame; the radiance test of
-// rnlm_temporal.glsl reads it next frame as u_rnlm_guide_prev. Two fetches a texel: the
-// luminance and variance rnlm_temporal.glsl left in rnlm_lum, and the object id and normal of
-// this frame's sample it left in history_geometry.
+// -> rnlm_guide (d, var, s, var), packed with the pixel's geometry sample (lib/guide.glsl).
+// rnlm_spatial reads it this frame; rnlm_temporal.glsl reads it next frame as
+// u_rnlm_guide_prev (the radiance test the guide, the reprojection test the geometry). Two
+// fetches a texel: the luminance and variance rnlm_temporal.glsl left in rnlm_lum, and the
+// object id and normal of this frame's sample it left in history_geometry.
 #include "lib/screen.glsl"
 #include "lib/outputs.glsl"
+#include "lib/guide.glsl"
 
 #ifndef BLOCK_RADIUS
 #define BLOCK_RADIUS 1
@@ -14,7 +16,7 @@
 
 uniform sampler2D u_rnlm_lum;          // lum(e_d), var_d, lum(e_s), var_s
 uniform sampler2D u_history_geometry;  // this frame's samples: octahedral normal, view depth, object id
-OUTPUT(rgba16f, rnlm_guide)
+OUTPUT_UINT(rgba32ui, rnlm_guide)
 
 
 // Whether the normals n and n0 are within the block's cone, n.n0 >= 0.8 |n| |n0|, squared
@@ -47,7 +49,7 @@ void shade(ivec2 pixel) {
         }
     // Block mean, and the variance of that mean (independent pixels); count >= 1 (the centre).
     float inv = 1.0 / count;
-    STORE(rnlm_guide, pixel, half_round(sum * vec4(inv, inv * inv, inv, inv * inv)));
+    STORE(rnlm_guide, pixel, pack_guide_geometry(g0, half_round(sum * vec4(inv, inv * inv, inv, inv * inv))));
 }
 
 #include "lib/entry.glsl"

@@ -23,8 +23,10 @@ FORMATS = {
     "rgba32f": (4, "f4"), "rg32f": (2, "f4"), "r32f": (1, "f4"),
     "rgba16f": (4, "f2"), "rg16f": (2, "f2"), "r16f": (1, "f2"),
     "rgba8": (4, "f1"),
+    "rgba32ui": (4, "u4"),
 }
-_BYTES = {"f4": 4, "f2": 2, "f1": 1}
+_BYTES = {"f4": 4, "f2": 2, "f1": 1, "u4": 4}
+_NUMPY = {"f4": np.float32, "f2": np.float16, "f1": np.uint8, "u4": np.uint32}
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,7 @@ class BufferSpec:
 
     @property
     def dtype(self) -> str:
-        """moderngl's dtype: f4 (float32), f2 (half), f1 (unorm8)."""
+        """moderngl's dtype: f4 (float32), f2 (half), f1 (unorm8), u4 (uint32)."""
         return FORMATS[self.format][1]
 
     @property
@@ -200,7 +202,29 @@ def unpack_surface(material_index: np.ndarray, materials: np.ndarray) -> tuple:
     return albedo.astype(np.float32), material.astype(np.float32)
 
 
-PACKINGS = ("octahedral_normal", "normal_depth")
+# ------------------------------------------- the temporal RNLM's guide with its geometry ----
+# rnlm_guide (rgba32ui): two half floats a channel (packHalf2x16: the first in the low 16 bits),
+# this frame's geometry sample (history_geometry's four halves: octahedral normal, view depth,
+# object id) in x, y and the guide (rnlm_temporal_guide.glsl's four halves) in z, w: one fetch a
+# tap gives rnlm_spatial both, and next frame's rnlm_temporal the previous frame's geometry.
+
+def pack_halves(values: np.ndarray) -> np.ndarray:
+    """... x 2k float values as ... x k uint32 of two halves each (the first in the low bits)."""
+    h = np.ascontiguousarray(np.asarray(values, np.float32).astype(np.float16))
+    return h.view(np.uint32)
+
+
+def unpack_halves(packed: np.ndarray) -> np.ndarray:
+    """The inverse of pack_halves: ... x k uint32 -> ... x 2k float32."""
+    return np.ascontiguousarray(np.asarray(packed, np.uint32)).view(np.float16).astype(np.float32)
+
+
+def unpack_guide_geometry(stored: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """rnlm_guide as stored (H x W x 4 uint32) -> (guide, geometry), H x W x 4 float32 each."""
+    return unpack_halves(stored[..., 2:4]), unpack_halves(stored[..., 0:2])
+
+
+PACKINGS = ("octahedral_normal", "normal_depth", "guide_geometry")
 
 
 def read_depth_in_normal(pool: "BufferPool") -> np.ndarray:
@@ -375,6 +399,8 @@ class BufferPool:
             return unpack_normal(arr)
         if spec.packing == "normal_depth":
             return unpack_normal_depth(arr)[0]
+        if spec.packing == "guide_geometry":
+            return unpack_guide_geometry(arr)[0]
         return arr.astype(np.float32) if arr.dtype == np.float16 else arr
 
     def read_stored(self, name: str, previous: bool = False) -> np.ndarray:
@@ -385,8 +411,7 @@ class BufferPool:
             raise MglGiError(f"buffer '{name}' shares its storage with '{self._holds[self._holder_of[name]]}', "
                              f"which overwrote it this frame: keep it (Renderer(aovs=...), Pipeline(keep=...))")
         raw = (self.previous(name) if previous else self[name]).read()
-        dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
-        return np.frombuffer(raw, dtype=dtype).reshape(self.height, self.width, spec.channels).copy()
+        return np.frombuffer(raw, dtype=_NUMPY[spec.dtype]).reshape(self.height, self.width, spec.channels).copy()
 
     def write(self, name: str, data: np.ndarray, previous: bool = False) -> None:
         """Uploads an H x W x C (or H x W) array into the buffer (this frame's texture, or the
@@ -409,6 +434,9 @@ class BufferPool:
                 data = pack_normal(data)
             elif spec.packing == "normal_depth":
                 data = pack_normal_depth(data, unpack_normal_depth(self._stored_now(name, previous))[1])
+            elif spec.packing == "guide_geometry":       # the guide; the geometry it holds is kept
+                kept = self._stored_now(name, previous).astype(np.uint32)[..., 0:2]
+                data = np.concatenate([kept, pack_halves(data[..., :4])], axis=-1)
         self.write_stored(name, data, previous)
 
     def _stored_now(self, name: str, previous: bool) -> np.ndarray:
@@ -429,7 +457,7 @@ class BufferPool:
             pad = np.zeros((self.height, self.width, spec.channels), dtype=data.dtype)
             pad[..., :data.shape[2]] = data
             data = pad
-        dtype = np.uint8 if spec.dtype == "f1" else (np.float16 if spec.dtype == "f2" else np.float32)
+        dtype = _NUMPY[spec.dtype]
         (self.previous(name) if previous else self[name]).write(np.ascontiguousarray(data.astype(dtype)).tobytes())
         if not previous:
             self._holds[self._holder_of[name]] = name

@@ -109,7 +109,8 @@ def test_lifetimes_say_what_persists(features):
     assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "resolve"]   # compose folded in
     assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
-    assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance test reads it
+    assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance and reprojection tests read it
+    assert life["history_geometry"].kind == "frame"    # packed into rnlm_guide by the guide dispatch
     assert life["ao_raw"].kind == "frame" and life["ao_raw"].first == life["ao_raw"].last == names.index("ssao")
     assert (life["ao"].first, life["ao"].last) == (names.index("ssao"), names.index("rnlm_spatial"))
     assert g.histories() == {"rnlm_temporal": tuple(b for b in g.specs if g.specs[b].history)}
@@ -248,7 +249,7 @@ def test_a_cpu_pass_touches_only_declared_buffers(gl_ctx):
 def test_history_pairs_flip_and_reset(gl_ctx):
     pipe = Pipeline(paper_room(), _settings("rnlm"), gl_ctx)
     h = pipe.histories["rnlm_temporal"]
-    assert h.names == ("history_diffuse", "history_specular", "history_moments", "history_geometry")
+    assert h.names == ("history_diffuse", "history_specular", "history_moments")   # the geometry: in rnlm_guide
     pipe.render_frame(0)
     first = pipe.read("history_diffuse")
     assert (h.last_frame, h.age) == (0, 1)

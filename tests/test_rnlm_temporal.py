@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import mgl_gi
+from mgl_gi.buffers import unpack_guide_geometry
 from mgl_gi.oracle import rnlm_temporal as oracle
 from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
 from mgl_gi.scene.model import CameraKey
@@ -72,6 +73,8 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     fc, rt = run_until(pipe, frame, "rnlm_temporal")
     names = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular", "rnlm_guide") + HISTORY_BUFFERS
     inp = snapshot(pipe, names)
+    # last frame's geometry sample, packed with its guide (buffers.unpack_guide_geometry)
+    inp["history_geometry"] = unpack_guide_geometry(pipe.buffers.read_stored("rnlm_guide"))[1].astype(np.float64)
     reset = rt.restarts(fc)
     assert reset == (case in RESTARTS)
     rt.run(fc)

@@ -13,6 +13,7 @@ rgba32f values. Variants:
 
   frag_fetch        fragment entry, texelFetch per tap, colour attachments (the passes today)
   comp_fetch        compute entry (local L x L), texelFetch per tap, imageStore
+  frag_packed       fragment entry, two textures' texels as one rgba32ui (unpackHalf2x16)
   comp_shared_aA    compute entry, the group's tile plus an A-pixel apron loaded once into
                     shared memory (vec4 per texel and texture), barrier(), taps read shared;
                     A = 2 covers step 1, A = 6 step 3 (a tap outside the tile falls back to
@@ -62,6 +63,12 @@ def source(entry, mode, n_tex, taps, n_out, local, apron, fixed_step):
     step = "1" if fixed_step else "1 + int(texelFetch(u_t0, pixel, 0).w > 0.6) + int(texelFetch(u_t0, pixel, 0).w > 0.8)"
     if mode == "fetch":
         read = lambda i, q: f"texelFetch(u_t{i}, clamp({q}, ivec2(0), u_size - 1), 0)"  # noqa: E731
+    elif mode == "packed":       # two textures' halves in one rgba32ui texel
+        decl += "".join(f"uniform usampler2D u_p{i};\n" for i in range((n_tex + 1) // 2))
+        decl += ("vec4 lo(uvec4 u) { return vec4(unpackHalf2x16(u.x), unpackHalf2x16(u.y)); }\n"
+                 "vec4 hi(uvec4 u) { return vec4(unpackHalf2x16(u.z), unpackHalf2x16(u.w)); }\n")
+        read = lambda i, q: (f"{'lo' if i % 2 == 0 else 'hi'}(texelFetch(u_p{i // 2}, "  # noqa: E731
+                             f"clamp({q}, ivec2(0), u_size - 1), 0))")
     else:
         T = local + 2 * apron
         nobarrier = mode.endswith("nb")
@@ -124,7 +131,7 @@ class Kernel:
     def __init__(self, ctx, name, size, inputs, n_out, src, entry, local):
         self.ctx, self.name, self.size, self.entry, self.local = ctx, name, size, entry, local
         self.outputs = [ctx.texture(size, 4, dtype="f4") for _ in range(n_out)]
-        self.inputs = inputs
+        self.inputs, self.packed = inputs
         if entry == "frag":
             self.prog = ctx.program(vertex_shader=_VS, fragment_shader=src)
             self.vao = ctx.vertex_array(self.prog, [])
@@ -138,6 +145,10 @@ class Kernel:
             t.use(i)
             if f"u_t{i}" in self.prog:
                 self.prog[f"u_t{i}"].value = i
+        for i, t in enumerate(self.packed):
+            t.use(len(self.inputs) + i)
+            if f"u_p{i}" in self.prog:
+                self.prog[f"u_p{i}"].value = len(self.inputs) + i
         if self.entry == "frag":
             self.fbo.use()
             self.ctx.viewport = (0, 0) + self.size
@@ -177,10 +188,16 @@ def main(argv=None) -> int:
     size = tuple(int(v) for v in args.size.split("x"))
     ctx = create_context()
     rng = np.random.default_rng(1)
-    inputs = []
+    inputs, halves = [], []
     for i in range(args.textures):
         data = rng.random((size[1], size[0], 4), dtype=np.float32).astype(np.float16)
         inputs.append(ctx.texture(size, 4, data=data.tobytes(), dtype="f2"))
+        halves.append(data)
+    packed = []
+    for i in range(0, len(halves), 2):
+        pair = np.concatenate([halves[i], halves[i + 1] if i + 1 < len(halves) else halves[i]], axis=2)
+        packed.append(ctx.texture(size, 4, data=pair.view(np.uint32).tobytes(), dtype="u4"))
+    inputs = (inputs, packed)
     kernels = []
     for v in args.variants:
         parts = v.split(":")

@@ -13,10 +13,13 @@
 // pool). Rules for an OUTPUT: each is stored exactly once on every path through shade(),
 // at `pixel` only, and never read back in the same dispatch; what must scatter, read back
 // (accumulate) or be written on some paths only stays an image2D with imageStore.
+// OUTPUT_UINT(rgba32ui, name): the same for an unsigned integer buffer (a uvec4 value).
 #ifdef ENTRY_FRAGMENT
 #define OUTPUT(FMT, NAME) out vec4 out_##NAME;
+#define OUTPUT_UINT(FMT, NAME) out uvec4 out_##NAME;
 #define STORE(NAME, PIXEL, VALUE) out_##NAME = (VALUE)
 #else
 #define OUTPUT(FMT, NAME) layout(FMT) uniform writeonly image2D img_##NAME;
+#define OUTPUT_UINT(FMT, NAME) layout(FMT) uniform writeonly uimage2D img_##NAME;
 #define STORE(NAME, PIXEL, VALUE) imageStore(img_##NAME, PIXEL, VALUE)
 #endif

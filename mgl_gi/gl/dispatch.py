@@ -42,8 +42,8 @@ LOCAL_SIZE = int(os.environ.get("MGL_GI_LOCAL_SIZE", "8"))
 # GL types of the texture uniforms a stage binds: 2D samplers (float, int, uint) and images.
 _SAMPLER_TYPES = {0x8B5E, 0x8DCA, 0x8DD2}
 _IMAGE_TYPES = {0x904D, 0x9058, 0x9063}
-_IMAGE_DECL = re.compile(r"layout\s*\(\s*(\w+)\s*\)\s*uniform\s+(?:\w+\s+)*image2D\s+(\w+)\s*;")
-_OUTPUT_DECL = re.compile(r"^\s*OUTPUT\s*\(\s*(\w+)\s*,\s*(\w+)\s*\)", re.M)
+_IMAGE_DECL = re.compile(r"layout\s*\(\s*(\w+)\s*\)\s*uniform\s+(?:\w+\s+)*[iu]?image2D\s+(\w+)\s*;")
+_OUTPUT_DECL = re.compile(r"^\s*OUTPUT(?:_UINT)?\s*\(\s*(\w+)\s*,\s*(\w+)\s*\)", re.M)
 _DEFINE = re.compile(r"^\s*#\s*define\s+(\w+)\s+(\w+)\s*$", re.M)
 MAX_ATTACHMENTS = 8        # GL_MAX_DRAW_BUFFERS on llvmpipe (and the GL 4.3 minimum)
 

@@ -34,10 +34,12 @@ HISTORY = (
                history=True),
     BufferSpec("history_moments", "rgba16f", "mean and standard deviation of the input luminance: diffuse, then "
                "specular", history=True),
-    BufferSpec("history_geometry", "rgba16f", "the sample the history was made at: octahedral normal (xy), view "
-               "depth (in u_depth_unit: the scene extent), object id (-1: sky)", history=True),
 )
 HISTORY_BUFFERS = tuple(b.name for b in HISTORY)
+# This frame's sample, for the guide's blocks (transient): the guide dispatch packs it into
+# rnlm_guide, where rnlm_spatial reads it this frame and the reprojection test next frame.
+GEOMETRY = BufferSpec("history_geometry", "rgba16f", "the sample the history is made at: octahedral normal (xy), "
+                      "view depth (in u_depth_unit: the scene extent), object id (-1: sky)")
 # Luminance and variance of the new history, for the guide (transient).
 LUMINANCE = BufferSpec("rnlm_lum", "rgba32f", "luminance of the new history and the variance of its estimate "
                        "(d, var, s, var)")
@@ -49,8 +51,11 @@ AOVS = (
 )
 # Written by the second dispatch from the new history; read by rnlm_spatial this frame and,
 # as last frame's, by the radiance test of the next frame.
-GUIDE = BufferSpec("rnlm_guide", "rgba16f", "3x3 block means of the history's luminance and their variance "
-                   "(d, var, s, var)")
+# Packed with this frame's history_geometry (glsl/lib/guide.glsl; BufferPool.read gives the
+# guide, buffers.unpack_guide_geometry both): one fetch for both in rnlm_spatial's taps, and
+# 24 bytes a pixel as the rgba16f guide and history_geometry's pair took before.
+GUIDE = BufferSpec("rnlm_guide", "rgba32ui", "3x3 block means of the history's luminance and their variance "
+                   "(d, var, s, var), with this frame's history_geometry (halves)", packing="guide_geometry")
 INPUTS = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular")
 GUIDE_INPUTS = ("rnlm_lum", "history_geometry")
 
@@ -132,7 +137,7 @@ class RnlmTemporal(RenderPass):
 
     def reflect(self, features, settings) -> Reflection:
         return (Reflection(self.name).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide")
-                .write(*HISTORY, LUMINANCE).write_if_read(*AOVS)
+                .write(*HISTORY, GEOMETRY, LUMINANCE).write_if_read(*AOVS)
                 .read(*GUIDE_INPUTS).write(GUIDE))          # the guide: a second dispatch
 
     def history_valid(self, fc: FrameContext) -> bool:
@@ -156,7 +161,7 @@ class RnlmTemporal(RenderPass):
         aovs = [b.name for b in AOVS if b.name in fc.buffers]
         extra = {f"WRITE_{n.upper()}": 1 for n in aovs}
         self.call(fc, extra=extra).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
-            .write(*HISTORY_BUFFERS, LUMINANCE.name, *aovs) \
+            .write(*HISTORY_BUFFERS, GEOMETRY.name, LUMINANCE.name, *aovs) \
             .uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
         # The block means of the new history: this frame's spatial filter and next frame's radiance test.
         self.call(fc, self.more_glsl[0]).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()
