@@ -22,7 +22,7 @@
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
 // rough_ref pixels of the tap's offset; a mirror is not filtered) and neighbours must be on the
 // same object (its material). A neighbour's geometry and guide are one fetch: the temporal
-// pass's rnlm_guide of this frame, its guide packed with its geometry sample (lib/guide.glsl:
+// pass's rnlm_guide of this frame, its guide packed with its geometry sample (lib/packed.glsl:
 // octahedral normal, view depth: its point rebuilt along its film point's ray; object id).
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
 // lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
@@ -38,7 +38,7 @@
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
-#include "lib/guide.glsl"
+#include "lib/packed.glsl"
 #ifdef COMPOSE
 #include "lib/remodulate.glsl"
 #endif
@@ -53,9 +53,8 @@
 
 const float EPS_VAR = 1e-6;
 
-uniform sampler2D u_history_diffuse;    // this frame's (after the swap); a: history length
-uniform sampler2D u_history_specular;
-uniform usampler2D u_rnlm_guide;        // this frame's geometry samples and guide (lib/guide.glsl)
+uniform usampler2D u_history_lobes;     // this frame's (after the swap), both lobes (lib/packed.glsl); a: history length
+uniform usampler2D u_rnlm_guide;        // this frame's geometry samples and guide (lib/packed.glsl)
 #ifdef USE_AO
 uniform sampler2D u_ao;
 #endif
@@ -135,7 +134,8 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     vec4 gj = packed_guide(tq);
     float plane2 = plane * plane;
     float wd = ok ? gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y, c_den.x)) : 0.0;
-    vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
+    uvec4 lq = texelFetch(u_history_lobes, q, 0);      // one fetch: both lobes
+    vec3 vd = unpack_lo(lq).rgb;
 #ifdef USE_AO
 #ifdef GUIDE_WEIGHT
     wd *= guide_weight(c_ao, texelFetch(u_ao, q, 0).r, false);
@@ -150,7 +150,7 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     float ws = ok_s ? gn * exp(-plane2 - nlm_distance(c_gi.z, c_gi.w, gj.z, gj.w, c_den.y)
                                - float(o.x * o.x + o.y * o.y) * c_inv2s2)
                     : 0.0;
-    vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
+    vec3 vs = unpack_hi(lq).rgb;
 #ifdef USE_DO
     float do_q = luminance(texelFetch(u_do, q, 0).rgb);
     bool do_ok = c_do > 0.0 && do_q > 0.0;
@@ -180,7 +180,8 @@ void store_lobes(ivec2 pixel, vec3 d, vec3 s) {
 
 void shade(ivec2 pixel) {
     vec4 geo = gbuffer_position4(pixel);
-    vec4 hd = texelFetch(u_history_diffuse, pixel, 0), hs = texelFetch(u_history_specular, pixel, 0);
+    uvec4 l0 = texelFetch(u_history_lobes, pixel, 0);
+    vec4 hd = unpack_lo(l0), hs = unpack_hi(l0);
     vec3 yd = hd.rgb, ys = hs.rgb;
     vec3 out_d = yd, out_s = ys;         // the sky: unfiltered
     // One exit (no return on the sky): on llvmpipe both sides of a branch run, and the outputs

@@ -63,7 +63,7 @@
 // the estimate itself is sigma^2 (n + r) / (n + 1)^2 (the history taken as the mean of n
 // independent samples, r the in-frame sum's variance ratio). All-zero weights keep the history.
 //
-// Storage (every history buffer half floats, rounded to nearest: lib/screen.glsl half_round): history_diffuse / history_specular = (e, n),
+// Storage (every history buffer half floats, rounded to nearest: lib/screen.glsl half_round): history_lobes = (e, n) of the diffuse and the specular lobe (lib/packed.glsl: two halves a channel; read as history_diffuse / history_specular),
 // history_moments = (mean, sigma) of both lobes' input luminance, history_geometry = (octahedral
 // normal, view depth, object id) of this frame's sample for the next frame's tests (half
 // floats: the depth in u_depth_unit (lib/camera.glsl) to 2^-11 relative, 0.17 pixel footprints
@@ -80,7 +80,7 @@
 #include "lib/scene.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
-#include "lib/guide.glsl"
+#include "lib/packed.glsl"
 
 #ifndef NORMAL_POWER
 #define NORMAL_POWER 16.0   // exponent of n_i.n_j in the NLM weights (the pass's normal_power)
@@ -93,13 +93,11 @@ const float MAX_MAGNIFICATION = 2.0;   // history texel area over this pixel's, 
 
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
-uniform sampler2D u_history_diffuse_prev;
-uniform sampler2D u_history_specular_prev;
+uniform usampler2D u_history_lobes_prev;    // last frame's (e, n) of both lobes (lib/packed.glsl)
 uniform sampler2D u_history_moments_prev;
-uniform usampler2D u_rnlm_guide_prev;       // last frame's geometry sample and guide (lib/guide.glsl)
+uniform usampler2D u_rnlm_guide_prev;       // last frame's geometry sample and guide (lib/packed.glsl)
 
-OUTPUT(rgba16f, history_diffuse)
-OUTPUT(rgba16f, history_specular)
+OUTPUT_UINT(rgba32ui, history_lobes)
 OUTPUT(rgba16f, history_moments)
 OUTPUT(rgba16f, history_geometry)
 OUTPUT(rgba32f, rnlm_lum)
@@ -141,8 +139,7 @@ int tidx(int dx, int dy) { return (dy + 1) * 3 + (dx + 1); }
 vec3 clamp_luminance_known(vec3 v, float l, float cap) { return l > cap ? v * (cap / l) : v; }
 
 void write_empty(ivec2 pixel) {
-    STORE(history_diffuse, pixel, vec4(0.0));
-    STORE(history_specular, pixel, vec4(0.0));
+    STORE(history_lobes, pixel, uvec4(0u));
     STORE(history_moments, pixel, vec4(0.0));
     STORE(history_geometry, pixel, vec4(0.0, 0.0, 0.0, -1.0));
     STORE(rnlm_lum, pixel, vec4(0.0));
@@ -364,6 +361,19 @@ vec4 resample(sampler2D history, Footprint f) {
     return v / max(f.total, 1e-20);
 }
 
+// Last frame's state of both lobes resampled over `f` (resample's sums, one fetch a texel).
+void resample_lobes(Footprint f, out vec4 d, out vec4 s) {
+    d = vec4(0.0);
+    s = vec4(0.0);
+    for (int k = 0; k < 4; ++k) {
+        uvec4 t = texelFetch(u_history_lobes_prev, clamp(f.texel[k], ivec2(0), u_size - 1), 0);
+        d += f.w[k] * unpack_lo(t);
+        s += f.w[k] * unpack_hi(t);
+    }
+    d /= max(f.total, 1e-20);
+    s /= max(f.total, 1e-20);
+}
+
 // Last frame's guide resampled over `f` (resample's sum, of rnlm_guide's guide halves).
 vec4 resample_guide(Footprint f) {
     vec4 v = vec4(0.0);
@@ -531,7 +541,9 @@ void shade(ivec2 pixel) {
     // sides of a branch); without a history the lobes keep new_lobe's zeros.
     vec4 g = resample_guide(f);
     vec4 mom = found ? resample(u_history_moments_prev, f) : vec4(0.0);
-    vec4 hist_d = found ? resample(u_history_diffuse_prev, f) : vec4(0.0);
+    vec4 lobe_d, lobe_s;
+    resample_lobes(f, lobe_d, lobe_s);
+    vec4 hist_d = found ? lobe_d : vec4(0.0);
     float c = found ? min(f.total, 1.0) : 0.0;
 #ifndef STATIC
     c *= footprint_quality(p, p_before, n);
@@ -547,7 +559,7 @@ void shade(ivec2 pixel) {
     d.conf = c * radiance_confidence(block_z2(g.x, g.y, d), u_reject_z2);
     s.conf = c * radiance_confidence(block_z2(g.z, g.w, s), reject_spec);
 #endif
-    vec4 hist_s = resample(u_history_specular_prev, f);
+    vec4 hist_s = lobe_s;
 #if defined(HAS_SPECULAR) && !defined(STATIC)
     // ... and, for reflections, at the virtual motion's texel, where that is the more confident.
     vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
@@ -558,7 +570,7 @@ void shade(ivec2 pixel) {
                                             : 0.0;
     bool use_virtual = found && rough_t < 1.0 && conf_v > s.conf;
     s.conf = use_virtual ? conf_v : s.conf;
-    hist_s = use_virtual ? texelFetch(u_history_specular_prev, clamp(qv, ivec2(0), u_size - 1), 0) : hist_s;
+    hist_s = use_virtual ? unpack_hi(texelFetch(u_history_lobes_prev, clamp(qv, ivec2(0), u_size - 1), 0)) : hist_s;
 #endif
     take_history(d, hist_d, mom.xy);
     take_history(s, found ? hist_s : vec4(0.0), mom.zw);
@@ -580,8 +592,7 @@ void shade(ivec2 pixel) {
     bool center_ok = tile_w[kc] > 0.0;
     LobeOut od = recurse(d, center_ok, lum_d[kc]), os = recurse(s, center_ok, lum_s[kc]);
 
-    STORE(history_diffuse, pixel, half_round(vec4(od.e, od.len)));
-    STORE(history_specular, pixel, half_round(vec4(os.e, os.len)));
+    STORE(history_lobes, pixel, pack_halves(half_round(vec4(od.e, od.len)), half_round(vec4(os.e, os.len))));
     STORE(history_moments, pixel, half_round(vec4(od.mom.x, sigma_of(od.mom), os.mom.x, sigma_of(os.mom))));
     STORE(history_geometry, pixel, half_round(vec4(oct_encode(n), view_depth(p) / u_depth_unit, id)));
     STORE(rnlm_lum, pixel, vec4(luminance(od.e), od.var, luminance(os.e), os.var));

@@ -1,14 +1,14 @@
 // Stage 4, temporal RNLM, second dispatch (mgl_gi/passes/rnlm_temporal.py runs it after
 // rnlm_temporal.glsl; oracle: mgl_gi/oracle/rnlm_temporal.py, guide): the block means of the
 // new history's luminance over the pixel's own surface, and the variance of those means
-// -> rnlm_guide (d, var, s, var), packed with the pixel's geometry sample (lib/guide.glsl).
+// -> rnlm_guide (d, var, s, var), packed with the pixel's geometry sample (lib/packed.glsl).
 // rnlm_spatial reads it this frame; rnlm_temporal.glsl reads it next frame as
 // u_rnlm_guide_prev (the radiance test the guide, the reprojection test the geometry). Two
 // fetches a texel: the luminance and variance rnlm_temporal.glsl left in rnlm_lum, and the
 // object id and normal of this frame's sample it left in history_geometry.
 #include "lib/screen.glsl"
 #include "lib/outputs.glsl"
-#include "lib/guide.glsl"
+#include "lib/packed.glsl"
 
 #ifndef BLOCK_RADIUS
 #define BLOCK_RADIUS 1

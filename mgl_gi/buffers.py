@@ -224,7 +224,7 @@ def unpack_guide_geometry(stored: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return unpack_halves(stored[..., 2:4]), unpack_halves(stored[..., 0:2])
 
 
-PACKINGS = ("octahedral_normal", "normal_depth", "guide_geometry")
+PACKINGS = ("octahedral_normal", "normal_depth", "guide_geometry", "halves")
 
 
 def read_depth_in_normal(pool: "BufferPool") -> np.ndarray:
@@ -279,6 +279,7 @@ class BufferPool:
         self._written: dict[str, int] = {}
         self._holds: dict[str, str] = {}                       # texture owner -> the buffer written in it last
         self._views: dict[str, tuple] = {}                     # name -> (ViewSpec, read function)
+        self._view_previous: dict = {}                         # name -> its read of the previous frame
         for name in self._specs:
             if self._holder_of[name] == name:
                 self._textures[name] = [self._texture(name) for _ in range(2 if self._specs[name].history else 1)]
@@ -300,12 +301,15 @@ class BufferPool:
                                  f"(read it with read())")
             raise MglGiError(f"no buffer '{name}' in this pipeline (its passes declare: {', '.join(self.names())})")
 
-    def set_view(self, view: ViewSpec, read, write=None) -> None:
+    def set_view(self, view: ViewSpec, read, write=None, read_previous=None) -> None:
         """Makes `read()` of `view.name` return `read(self)` (an H x W x C float32 array): the
         pipeline gives each frame's function (its camera, its scene tables). `write(self, data)`,
         where given, makes `write()` of it store `data` in its sources (the depth: in the
-        normal's w); without it the view cannot be written."""
+        normal's w); without it the view cannot be written. `read_previous(self)`, where given,
+        is `read(name, previous=True)` of it (a part of a history pair: history_diffuse)."""
         self._views[view.name] = (view, read, write)
+        if read_previous is not None:
+            self._view_previous[view.name] = read_previous
 
     def is_view(self, name: str) -> bool:
         return name in self._views and name not in self._specs
@@ -393,6 +397,8 @@ class BufferPool:
         packed buffer unpacked, a computed one (ViewSpec) computed."""
         if self.is_view(name) and not previous:
             return self._views[name][1](self)
+        if self.is_view(name) and name in self._view_previous:
+            return self._view_previous[name](self)
         spec = self.spec(name)
         arr = self.read_stored(name, previous)
         if spec.packing == "octahedral_normal":
@@ -401,6 +407,8 @@ class BufferPool:
             return unpack_normal_depth(arr)[0]
         if spec.packing == "guide_geometry":
             return unpack_guide_geometry(arr)[0]
+        if spec.packing == "halves":
+            return unpack_halves(arr)
         return arr.astype(np.float32) if arr.dtype == np.float16 else arr
 
     def read_stored(self, name: str, previous: bool = False) -> np.ndarray:
@@ -434,6 +442,8 @@ class BufferPool:
                 data = pack_normal(data)
             elif spec.packing == "normal_depth":
                 data = pack_normal_depth(data, unpack_normal_depth(self._stored_now(name, previous))[1])
+            elif spec.packing == "halves":               # 2 x channels values
+                data = pack_halves(data)
             elif spec.packing == "guide_geometry":       # the guide; the geometry it holds is kept
                 kept = self._stored_now(name, previous).astype(np.uint32)[..., 0:2]
                 data = np.concatenate([kept, pack_halves(data[..., :4])], axis=-1)

@@ -264,9 +264,13 @@ class Pipeline:
             "material": lambda pool: surface(pool)[1],
         }
         writers = {"depth": write_depth_in_normal}
+        previous = {}
+        for name, part in (("history_diffuse", slice(0, 4)), ("history_specular", slice(4, 8))):   # rnlm_temporal's lobes
+            readers[name] = lambda pool, part=part: pool.read("history_lobes")[..., part]
+            previous[name] = lambda pool, part=part: pool.read("history_lobes", previous=True)[..., part]
         for view in self.graph.views.values():
             if all(s in self.buffers for s in view.sources):
-                self.buffers.set_view(view, readers[view.name], writers.get(view.name))
+                self.buffers.set_view(view, readers[view.name], writers.get(view.name), previous.get(view.name))
 
     def _upload_scene(self, frame: int):
         packed = pack_scene(self.scene, frame)

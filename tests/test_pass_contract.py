@@ -107,7 +107,7 @@ def test_lifetimes_say_what_persists(features):
     life = g.lifetimes()
     names = [p.name for p in passes]
     assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_spatial", "resolve"]   # compose folded in
-    assert life["history_diffuse"].kind == "history" and g.specs["history_diffuse"].history
+    assert life["history_lobes"].kind == "history" and g.specs["history_lobes"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
     assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance and reprojection tests read it
     assert life["history_geometry"].kind == "frame"    # packed into rnlm_guide by the guide dispatch
@@ -119,7 +119,7 @@ def test_lifetimes_say_what_persists(features):
     # bytes per pixel: history pairs count twice, half precision halves the half_ok buffers
     assert plain.bytes_per_pixel() == sum(s.bytes_per_pixel for s in plain.specs.values())
     assert plain.bytes_per_pixel("half") == plain.bytes_per_pixel() - 3 * 8     # 3 radiance buffers x 8 bytes saved (emission is half anyway)
-    assert g.specs["history_diffuse"].bytes_per_pixel == 2 * 8          # a pair of rgba16f
+    assert g.specs["history_lobes"].bytes_per_pixel == 2 * 16           # a pair of rgba32ui (both lobes' halves)
 
 
 def test_transient_buffers_of_one_format_share_storage_when_their_lifetimes_do_not_overlap(features):
@@ -249,7 +249,7 @@ def test_a_cpu_pass_touches_only_declared_buffers(gl_ctx):
 def test_history_pairs_flip_and_reset(gl_ctx):
     pipe = Pipeline(paper_room(), _settings("rnlm"), gl_ctx)
     h = pipe.histories["rnlm_temporal"]
-    assert h.names == ("history_diffuse", "history_specular", "history_moments")   # the geometry: in rnlm_guide
+    assert h.names == ("history_lobes", "history_moments")   # the lobes packed, the geometry in rnlm_guide
     pipe.render_frame(0)
     first = pipe.read("history_diffuse")
     assert (h.last_frame, h.age) == (0, 1)

@@ -71,7 +71,7 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     for f in before:
         render(pipe, f)
     fc, rt = run_until(pipe, frame, "rnlm_temporal")
-    names = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular", "rnlm_guide") + HISTORY_BUFFERS
+    names = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular", "rnlm_guide", "history_diffuse", "history_specular") + HISTORY_BUFFERS
     inp = snapshot(pipe, names)
     # last frame's geometry sample, packed with its guide (buffers.unpack_guide_geometry)
     inp["history_geometry"] = unpack_guide_geometry(pipe.buffers.read_stored("rnlm_guide"))[1].astype(np.float64)

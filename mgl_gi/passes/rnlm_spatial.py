@@ -30,7 +30,7 @@ DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated 
 # The temporal RNLM's new history (this frame's, after its dispatch; a: its length), the geometry
 # of the samples it was made at (history_geometry: one fetch a neighbour), its block means, and
 # the centre's position and roughness from the G-buffer.
-INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "position", "material")   # rnlm_guide: with the geometry
+INPUTS = ("history_lobes", "rnlm_guide", "position", "material")   # both lobes in one; rnlm_guide with the geometry
 
 
 class RnlmSpatial(RenderPass):

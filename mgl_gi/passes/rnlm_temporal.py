@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..buffers import BufferSpec
+from ..buffers import BufferSpec, ViewSpec
 from ..graph import Reflection
 from ..scene.codegen import SCENE_TABLES_FILE
 from .base import FrameContext, RenderPass
@@ -27,15 +27,20 @@ from .params import PassParams, at_least, boolean, in_range, integer, param, pos
 
 # The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev),
 # half floats (the oracle tests hold the shader to float64 within half-float rounding).
+# Both lobes' (e, n) in one texel (two halves a channel, glsl/lib/packed.glsl: one fetch a tap in
+# rnlm_spatial and a footprint texel here, 32 bytes a pixel as two rgba16f pairs took), read as
+# history_diffuse and history_specular (LOBE_VIEWS; the pipeline's readers unpack them).
 HISTORY = (
-    BufferSpec("history_diffuse", "rgba16f", "temporal RNLM output, demodulated diffuse (the recursion's state); "
-               "a: history length", history=True),
-    BufferSpec("history_specular", "rgba16f", "temporal RNLM output, demodulated specular; a: history length",
-               history=True),
+    BufferSpec("history_lobes", "rgba32ui", "temporal RNLM output, the recursion's state (halves): demodulated "
+               "diffuse (x, y: rgb, history length), demodulated specular (z, w)", history=True, packing="halves"),
     BufferSpec("history_moments", "rgba16f", "mean and standard deviation of the input luminance: diffuse, then "
                "specular", history=True),
 )
 HISTORY_BUFFERS = tuple(b.name for b in HISTORY)
+LOBE_VIEWS = (ViewSpec("history_diffuse", ("history_lobes",), 4, "temporal RNLM output, demodulated diffuse "
+                       "(the recursion's state); a: history length (history_lobes' x, y)"),
+              ViewSpec("history_specular", ("history_lobes",), 4, "temporal RNLM output, demodulated specular; "
+                       "a: history length (history_lobes' z, w)"))
 # This frame's sample, for the guide's blocks (transient): the guide dispatch packs it into
 # rnlm_guide, where rnlm_spatial reads it this frame and the reprojection test next frame.
 GEOMETRY = BufferSpec("history_geometry", "rgba16f", "the sample the history is made at: octahedral normal (xy), "
@@ -51,7 +56,7 @@ AOVS = (
 )
 # Written by the second dispatch from the new history; read by rnlm_spatial this frame and,
 # as last frame's, by the radiance test of the next frame.
-# Packed with this frame's history_geometry (glsl/lib/guide.glsl; BufferPool.read gives the
+# Packed with this frame's history_geometry (glsl/lib/packed.glsl; BufferPool.read gives the
 # guide, buffers.unpack_guide_geometry both): one fetch for both in rnlm_spatial's taps, and
 # 24 bytes a pixel as the rgba16f guide and history_geometry's pair took before.
 GUIDE = BufferSpec("rnlm_guide", "rgba32ui", "3x3 block means of the history's luminance and their variance "
@@ -138,7 +143,8 @@ class RnlmTemporal(RenderPass):
     def reflect(self, features, settings) -> Reflection:
         return (Reflection(self.name).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide")
                 .write(*HISTORY, GEOMETRY, LUMINANCE).write_if_read(*AOVS)
-                .read(*GUIDE_INPUTS).write(GUIDE))          # the guide: a second dispatch
+                .read(*GUIDE_INPUTS).write(GUIDE)           # the guide: a second dispatch
+                .view(*LOBE_VIEWS))
 
     def history_valid(self, fc: FrameContext) -> bool:
         """Whether the buffers hold this camera's previous frame (else the history restarts).
