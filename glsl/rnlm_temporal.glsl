@@ -63,14 +63,17 @@
 // the estimate itself is sigma^2 (n + r) / (n + 1)^2 (the history taken as the mean of n
 // independent samples, r the in-frame sum's variance ratio). All-zero weights keep the history.
 //
-// Storage (every history buffer half floats, rounded to nearest: lib/screen.glsl half_round): history_lobes = (e, n) of the diffuse and the specular lobe (lib/packed.glsl: two halves a channel; read as history_diffuse / history_specular),
-// history_moments = (mean, sigma) of both lobes' input luminance, history_geometry = (octahedral
-// normal, view depth, object id) of this frame's sample for the next frame's tests (half
-// floats: the depth in u_depth_unit (lib/camera.glsl) to 2^-11 relative, 0.17 pixel footprints
-// at 720 rows, at any scene scale; ids exact to 2048).
+// Storage (every history buffer half floats, rounded to nearest: lib/screen.glsl half_round):
+// history_lobes = (e, n) of the diffuse and the specular lobe (lib/packed.glsl: two halves a
+// channel, one fetch for both; read as history_diffuse / history_specular), history_moments =
+// (mean, sigma) of both lobes' input luminance, history_geometry = (octahedral normal, view
+// depth, object id) of this frame's sample (half floats: the depth in u_depth_unit
+// (lib/camera.glsl) to 2^-11 relative, 0.17 pixel footprints at 720 rows, at any scene scale;
+// ids exact to 2048), a frame buffer: the guide dispatch packs it into rnlm_guide, where the
+// next frame's tests read it (u_rnlm_guide_prev's geometry halves).
 // rnlm_lum (lum(e), its variance, for both lobes) feeds the guide. The second dispatch,
-// glsl/rnlm_temporal_guide.glsl, writes the block means of the new history (rnlm_guide), read
-// by rnlm_spatial this frame and by the radiance test next frame. WRITE_<AOV>: the optional
+// glsl/rnlm_temporal_guide.glsl, writes the block means of the new history with the geometry
+// (rnlm_guide), read by rnlm_spatial this frame and by the radiance test next frame. WRITE_<AOV>: the optional
 // outputs confidence, history_length and variance (kept as AOVs).
 //
 // Layout: shade() runs the steps in order; what differs between the diffuse and the

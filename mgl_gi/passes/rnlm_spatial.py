@@ -27,10 +27,11 @@ from .params import PassParams, at_least, boolean, integer, one_of, param, posit
 
 DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
             BufferSpec("denoised_specular", "rgba32f", "RNLM output, demodulated specular"))
-# The temporal RNLM's new history (this frame's, after its dispatch; a: its length), the geometry
-# of the samples it was made at (history_geometry: one fetch a neighbour), its block means, and
-# the centre's position and roughness from the G-buffer.
-INPUTS = ("history_lobes", "rnlm_guide", "position", "material")   # both lobes in one; rnlm_guide with the geometry
+# The temporal RNLM's new history (this frame's, after its dispatch; both lobes in one texel,
+# a: their lengths), its block means packed with the geometry of the samples it was made at
+# (rnlm_guide: one fetch a neighbour for both), and the centre's position and roughness from
+# the G-buffer.
+INPUTS = ("history_lobes", "rnlm_guide", "position", "material")
 
 
 class RnlmSpatial(RenderPass):
