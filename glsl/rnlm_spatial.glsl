@@ -21,9 +21,9 @@
 // static-view claim, with the ablation variant no_fade).
 // Specular: the footprint follows roughness (a Gaussian of sigma RADIUS * roughness /
 // rough_ref pixels of the tap's offset; a mirror is not filtered) and neighbours must be on the
-// same object (its material). A neighbour's geometry is one fetch: the temporal pass's
-// history_geometry of this frame (octahedral normal, view depth: its point rebuilt along its
-// film point's ray; object id).
+// same object (its material). A neighbour's geometry and guide are one fetch: the temporal
+// pass's rnlm_guide of this frame, its guide packed with its geometry sample (lib/packed.glsl:
+// octahedral normal, view depth: its point rebuilt along its film point's ray; object id).
 // USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
 // lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
 // 1 / (1 + n / guide_history) (n: the pixel's history length), so the screen-space estimate
@@ -38,6 +38,7 @@
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
+#include "lib/packed.glsl"
 #ifdef COMPOSE
 #include "lib/remodulate.glsl"
 #endif
@@ -52,10 +53,8 @@
 
 const float EPS_VAR = 1e-6;
 
-uniform sampler2D u_history_diffuse;    // this frame's (after the swap); a: history length
-uniform sampler2D u_history_specular;
-uniform sampler2D u_history_geometry;   // this frame's samples: octahedral normal, view depth, object id
-uniform sampler2D u_rnlm_guide;
+uniform usampler2D u_history_lobes;     // this frame's (after the swap), both lobes (lib/packed.glsl); a: history length
+uniform usampler2D u_rnlm_guide;        // this frame's geometry samples and guide (lib/packed.glsl)
 #ifdef USE_AO
 uniform sampler2D u_ao;
 #endif
@@ -127,14 +126,16 @@ float nlm_distance(float ui, float vi, float uj, float vj, float den_i) {
 void spatial_tap(ivec2 pixel, ivec2 o) {
     ivec2 q0 = pixel + c_step * o;
     ivec2 q = clamp(q0, ivec2(0), u_size - 1);
-    vec4 hq = texelFetch(u_history_geometry, q, 0);     // one fetch: the neighbour's sample
+    uvec4 tq = texelFetch(u_rnlm_guide, q, 0);          // one fetch: the neighbour's sample and guide
+    vec4 hq = packed_geometry(tq);
     float plane = hq.z * (c_ray_n + float(o.x) * c_step_n.x + float(o.y) * c_step_n.y) - c_depth_n;
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
-    vec4 gj = texelFetch(u_rnlm_guide, q, 0);
+    vec4 gj = packed_guide(tq);
     float plane2 = plane * plane;
     float wd = ok ? gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y, c_den.x)) : 0.0;
-    vec3 vd = texelFetch(u_history_diffuse, q, 0).rgb;
+    uvec4 lq = texelFetch(u_history_lobes, q, 0);      // one fetch: both lobes
+    vec3 vd = unpack_lo(lq).rgb;
 #ifdef USE_AO
 #ifdef GUIDE_WEIGHT
     wd *= guide_weight(c_ao, texelFetch(u_ao, q, 0).r, false);
@@ -149,7 +150,7 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     float ws = ok_s ? gn * exp(-plane2 - nlm_distance(c_gi.z, c_gi.w, gj.z, gj.w, c_den.y)
                                - float(o.x * o.x + o.y * o.y) * c_inv2s2)
                     : 0.0;
-    vec3 vs = texelFetch(u_history_specular, q, 0).rgb;
+    vec3 vs = unpack_hi(lq).rgb;
 #ifdef USE_DO
     float do_q = luminance(texelFetch(u_do, q, 0).rgb);
     bool do_ok = c_do > 0.0 && do_q > 0.0;
@@ -179,14 +180,16 @@ void store_lobes(ivec2 pixel, vec3 d, vec3 s) {
 
 void shade(ivec2 pixel) {
     vec4 geo = gbuffer_position4(pixel);
-    vec4 hd = texelFetch(u_history_diffuse, pixel, 0), hs = texelFetch(u_history_specular, pixel, 0);
+    uvec4 l0 = texelFetch(u_history_lobes, pixel, 0);
+    vec4 hd = unpack_lo(l0), hs = unpack_hi(l0);
     vec3 yd = hd.rgb, ys = hs.rgb;
     vec3 out_d = yd, out_s = ys;         // the sky: unfiltered
     // One exit (no return on the sky): on llvmpipe both sides of a branch run, and the outputs
     // (compose's colour, where folded in) would be computed on both.
     if (geo.w > 0.0) {
         vec3 p = geo.xyz;
-        c_g0 = texelFetch(u_history_geometry, pixel, 0);
+        uvec4 t0 = texelFetch(u_rnlm_guide, pixel, 0);
+        c_g0 = packed_geometry(t0);
         c_n = oct_decode(c_g0.xy);
         float rough = gbuffer_material(pixel).x;
         c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
@@ -197,7 +200,7 @@ void shade(ivec2 pixel) {
         c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
                         -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(c_step) * ray_scale);
         c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
-        c_gi = texelFetch(u_rnlm_guide, pixel, 0);
+        c_gi = packed_guide(t0);
         c_k2 = u_k * u_k;
         c_den = EPS_VAR + c_k2 * c_gi.yw;
 #ifdef USE_AO

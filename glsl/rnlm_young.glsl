@@ -23,16 +23,17 @@
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
+#include "lib/packed.glsl"
 
 const float EPS_V = 1e-8;    // keeps the block means' noise sigma above 0 (black regions)
 
-uniform sampler2D u_src_diffuse;     // history_diffuse or the previous level's (a: the history length)
-uniform sampler2D u_src_specular;
-uniform sampler2D u_history_geometry;   // octahedral normal, view depth, object id
-uniform sampler2D u_rnlm_guide;         // block means of the history's luminance, their variance (d, var, s, var)
+// history_lobes' layout (lib/packed.glsl): the diffuse lobe's (e, n) in the low half, the
+// specular's in the high half, as half floats
+uniform usampler2D u_src_lobes;   // history_lobes or the previous level's (a: the history length)
+uniform usampler2D u_rnlm_guide;  // this frame's geometry samples (octahedral normal, view depth, object id) and
+                                  // the block means of the history's luminance, their variance (d, var, s, var)
 
-OUTPUT(rgba32f, dst_diffuse)
-OUTPUT(rgba32f, dst_specular)
+OUTPUT_UINT(rgba32ui, dst_lobes)
 
 uniform float u_young_frames;   // histories shorter than 1 + this are filtered, fading with their length
 uniform float u_sigma_l;        // edge-stopping on the block means, in their noise sigmas
@@ -53,25 +54,28 @@ float w_d, w_s;
 void young_tap(ivec2 pixel, ivec2 o, float h) {
     ivec2 q0 = pixel + u_step * o;
     ivec2 q = clamp(q0, ivec2(0), u_size - 1);
-    vec4 gq = texelFetch(u_history_geometry, q, 0);
+    uvec4 tq = texelFetch(u_rnlm_guide, q, 0);
+    vec4 gq = packed_geometry(tq);
     float plane = gq.z * (c_ray_n + float(o.x) * c_step_n.x + float(o.y) * c_step_n.y) - c_depth_n;
     float gn = normal_weight(dot(c_n, oct_decode(gq.xy)), 16.0);
     bool ok = on_screen(q0) && gq.w >= 0.0 && gn > 0.0;
     float g = ok ? h * gn : 0.0;
-    vec4 gj = texelFetch(u_rnlm_guide, q, 0);
+    vec4 gj = packed_guide(tq);
     // |u_i - u_j| / (sigma_l sqrt(v_i + v_j + eps)) and the plane's exponent: one exp a lobe
     vec2 e = abs(c_gi.xz - gj.xz) * inversesqrt(c_gi.yw + gj.yw + EPS_V) * c_inv_sl + plane * plane;
     float wd = c_a * g * exp(-e.x);
     float ws = abs(gq.w - c_g0.w) <= 0.5 ? c_spec * g * exp(-e.y) : 0.0;
-    sum_d += wd * texelFetch(u_src_diffuse, q, 0).rgb;
-    sum_s += ws * texelFetch(u_src_specular, q, 0).rgb;
+    uvec4 lq = texelFetch(u_src_lobes, q, 0);
+    sum_d += wd * unpack_lo(lq).rgb;
+    sum_s += ws * unpack_hi(lq).rgb;
     w_d += wd;
     w_s += ws;
 }
 
 void shade(ivec2 pixel) {
-    vec4 hd = texelFetch(u_src_diffuse, pixel, 0), hs = texelFetch(u_src_specular, pixel, 0);
-    c_g0 = texelFetch(u_history_geometry, pixel, 0);
+    uvec4 l0 = texelFetch(u_src_lobes, pixel, 0), t0 = texelFetch(u_rnlm_guide, pixel, 0);
+    vec4 hd = unpack_lo(l0), hs = unpack_hi(l0);
+    c_g0 = packed_geometry(t0);
     float n_len = hd.a;
     bool young = c_g0.w >= 0.0 && n_len < 1.0 + u_young_frames;
     sum_d = hd.rgb; sum_s = hs.rgb;
@@ -94,7 +98,7 @@ void shade(ivec2 pixel) {
         c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
                         -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(u_step) * ray_scale);
         c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
-        c_gi = texelFetch(u_rnlm_guide, pixel, 0);
+        c_gi = packed_guide(t0);
         c_inv_sl = 1.0 / u_sigma_l;
         c_spec = c_a * clamp(gbuffer_material(pixel).x / u_rough_ref, 0.0, 1.0);
         // 16 taps: the 3x3 ring (B3 weights 2/3 x 1, 2/3 x 2/3) and the outer ring's edge
@@ -109,8 +113,9 @@ void shade(ivec2 pixel) {
         young_tap(pixel, ivec2(2, 0), C);   young_tap(pixel, ivec2(-2, 2), K);
         young_tap(pixel, ivec2(0, 2), C);   young_tap(pixel, ivec2(2, 2), K);
     }
-    STORE(dst_diffuse, pixel, vec4(sum_d / w_d, hd.a));
-    STORE(dst_specular, pixel, vec4(sum_s / w_s, hs.a));
+    // rounded to nearest half floats (lib/common.glsl half_round: packHalf2x16 on llvmpipe may
+    // truncate), as the history's own layout
+    STORE(dst_lobes, pixel, pack_halves(half_round(vec4(sum_d / w_d, hd.a)), half_round(vec4(sum_s / w_s, hs.a))));
 }
 
 #include "lib/entry.glsl"

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import mgl_gi
+from mgl_gi.buffers import unpack_guide_geometry
 from mgl_gi.metrics import relmse
 from mgl_gi.oracle import rnlm_young as oracle
 from mgl_gi.passes.rnlm_young import RnlmYoung, camera_cut
@@ -13,7 +14,21 @@ from conftest import SCENES
 from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
 
-INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "material")
+INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "material")
+
+
+def young_inputs(pipe) -> dict:
+    """The pass's inputs as the oracle takes them: the lobes (views of history_lobes), the
+    guide, the material, and this frame's geometry samples (packed in rnlm_guide)."""
+    inp = snapshot(pipe, INPUTS)
+    inp["history_geometry"] = unpack_guide_geometry(pipe.buffers.read_stored("rnlm_guide"))[1].astype(np.float64)
+    return inp
+
+
+def young_output(pipe) -> dict:
+    """young_lobes as the two lobes (H x W x 4 each, .a the history length)."""
+    lobes = pipe.read("young_lobes")
+    return {"young_diffuse": lobes[..., 0:4], "young_specular": lobes[..., 4:8]}
 
 # (id, scene file, pass params, frames before): the first frame (every pixel young), a moving
 # scene three frames on (young and long histories side by side, longer young histories: a fade
@@ -26,10 +41,12 @@ CASES = [
 ]
 
 # float32 against float64: per level a sum of 16 terms whose weights are exponentials of
-# block-mean differences over their noise sigmas and of squared plane distances; measured
-# agreement ~1e-6 relative, 1e-4 leaves margin, with 0.5% of pixels allowed beyond it (a
-# weight's large exponent, where float32's rounding of the distance moves it by more).
-RTOL, ATOL, MIN_FRACTION = 1e-4, 1e-6, 0.995
+# block-mean differences over their noise sigmas and of squared plane distances (measured
+# agreement ~1e-6 relative before the output was stored as half floats), then each level's
+# output rounded to a half float (2^-11 relative steps) on both sides: a value near a rounding
+# boundary lands one step apart, so 2e-3 (a step and margin), with 0.5% of pixels allowed beyond
+# it (a weight's large exponent, where float32's rounding of the distance moves it by more).
+RTOL, ATOL, MIN_FRACTION = 2e-3, 1e-6, 0.995
 
 
 @on_both_backends
@@ -40,13 +57,14 @@ def test_young_matches_oracle(gl_ctx, case, scene_file, params, before):
     for f in before:
         render(pipe, f)
     fc, yp = run_until(pipe, len(before), "rnlm_young")
-    inp = snapshot(pipe, INPUTS)
+    inp = young_inputs(pipe)
     yp.dispatch(fc)         # on any frame (the pass itself runs on the cold ones: test below)
     want = oracle.filter(inp, yp.params, fc.camera_uniforms)
+    out = young_output(pipe)
     young = (inp["history_diffuse"][..., 3] < 1.0 + params.young_frames) & (inp["history_geometry"][..., 3] >= 0.0)
     assert young.mean() > 0.05, f"{case}: too few young pixels to test ({young.mean():.1%})"
     for name in ("young_diffuse", "young_specular"):
-        got = pipe.read(name)
+        got = out[name]
         frac = close_fraction(got, want[name], RTOL, ATOL)
         assert frac >= MIN_FRACTION, f"{case}: {name} agrees on {frac:.3%} of the pixels"
         # and it did filter: the young pixels moved (else the test would pass on a copy)
@@ -57,18 +75,20 @@ def test_young_matches_oracle(gl_ctx, case, scene_file, params, before):
 
 def test_a_long_history_passes_through(gl_ctx):
     """Where the history holds young_frames + 1 frames or more, the output is the history itself
-    (exactly: the shader's tap loop runs 0 times), its length kept in .a."""
+    (exactly: the taps are not taken, and the history's halves are stored as they were), its
+    length kept in .a."""
     scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
     pipe = make_pipeline(scene, gl_ctx, params={"rnlm_young": RnlmYoung.Params(young_frames=1.0)})
     for f in range(4):
         render(pipe, f)
     fc, yp = run_until(pipe, 4, "rnlm_young")
-    inp = snapshot(pipe, INPUTS)
+    inp = young_inputs(pipe)
     yp.dispatch(fc)
     old = inp["history_diffuse"][..., 3] >= 2.0
     assert old.mean() > 0.5
+    out = young_output(pipe)
     for name in ("diffuse", "specular"):
-        np.testing.assert_array_equal(pipe.read(f"young_{name}")[old], inp[f"history_{name}"][old].astype(np.float32))
+        np.testing.assert_array_equal(out[f"young_{name}"][old], inp[f"history_{name}"][old].astype(np.float32))
 
 
 def test_it_runs_on_the_cold_frames_only(gl_ctx):

@@ -62,13 +62,20 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
             sum_s += ws[..., None] * vs
             w_d += wd
             w_s += ws
-    return (np.concatenate([sum_d / w_d[..., None], src_d[..., 3:4]], -1),
-            np.concatenate([sum_s / w_s[..., None], src_s[..., 3:4]], -1))
+    # stored as half floats rounded to nearest (the history's layout), what the next level reads
+    return (_half(np.concatenate([sum_d / w_d[..., None], src_d[..., 3:4]], -1)),
+            _half(np.concatenate([sum_s / w_s[..., None], src_s[..., 3:4]], -1)))
+
+
+def _half(x: np.ndarray) -> np.ndarray:
+    """x rounded to the nearest half float (ties to even), as float64."""
+    return np.asarray(x, np.float64).astype(np.float16).astype(np.float64)
 
 
 def filter(inp: dict, params, camera: dict) -> dict:
-    """young_diffuse, young_specular (H x W x 4, .a the history length) from the temporal
-    output (history_diffuse / _specular, .a its length), history_geometry, rnlm_guide and the
+    """young_diffuse, young_specular (H x W x 4, .a the history length; the pass stores them
+    together as young_lobes) from the temporal output (history_diffuse / _specular, .a its
+    length), history_geometry (this frame's geometry samples), rnlm_guide (the guide) and the
     G-buffer's material: params.levels levels, steps 1, 2, 4, ... (the pass's schedule)."""
     d, s = inp["history_diffuse"], inp["history_specular"]
     for i in range(params.levels):

@@ -26,12 +26,14 @@ from .params import PassParams, at_least, boolean, integer, one_of, param, posit
 
 DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
             BufferSpec("denoised_specular", "rgba32f", "RNLM output, demodulated specular"))
-# The temporal RNLM's new history (this frame's, after its dispatch; a: its length), the geometry
-# of the samples it was made at (history_geometry: one fetch a neighbour), its block means, and
-# the centre's position and roughness from the G-buffer.
-INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "position", "material")
-# The young-history filter's output (rnlm_young), read in place of the history where that pass ran.
-YOUNG = ("young_diffuse", "young_specular")
+# The temporal RNLM's new history (this frame's, after its dispatch; both lobes in one texel,
+# a: their lengths), its block means packed with the geometry of the samples it was made at
+# (rnlm_guide: one fetch a neighbour for both), and the centre's position and roughness from
+# the G-buffer.
+INPUTS = ("history_lobes", "rnlm_guide", "position", "material")
+# The young-history filter's output (rnlm_young, history_lobes' layout), read in place of the
+# history where that pass ran.
+YOUNG = "young_lobes"
 
 
 class RnlmSpatial(RenderPass):
@@ -134,7 +136,7 @@ class RnlmSpatial(RenderPass):
 
     def reflect(self, features, settings) -> Reflection:
         # The guides exist only with the SSAO / SSDO options.
-        r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do", *YOUNG)
+        r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do", YOUNG)
         if self.compose is None:
             return r.write(*DENOISED)
         r.read("emission", *GBUFFER_INPUTS)
@@ -179,7 +181,7 @@ class RnlmSpatial(RenderPass):
         uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades
         call = self.call(fc, extra=d)
         if fc.has_run("rnlm_young"):     # bound first: read() below skips a sampler already bound
-            call.read_as("u_history_diffuse", YOUNG[0]).read_as("u_history_specular", YOUNG[1])
+            call.read_as("u_history_lobes", YOUNG)
         call.read(*INPUTS, *guides).write(*writes) \
             .uniforms(**p.uniforms(), **uniforms).dispatch()     # (call() sets the camera's)
 

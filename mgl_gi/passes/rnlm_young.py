@@ -4,8 +4,8 @@ Between the temporal RNLM and the spatial one (issue 13: the cold frames held ~2
 gap to OIDN on moving_object): a-trous levels (steps 1, 2; the B3 spline, edge-stopping on the
 plane distance, normals and the guide's block means in their noise sigmas) over the new
 history where it is short, on the frames whose history is short everywhere (`cold`: frame 0,
-a reset, a camera cut). The spatial filter reads the result (`young_diffuse`,
-`young_specular`; .a the history length) in place of the history on those frames; it is
+a reset, a camera cut). The spatial filter reads the result (`young_lobes`: history_lobes'
+layout, both lobes as half floats, .a the history length) in place of the history on those frames; it is
 never fed back, so a still view keeps converging (tools/eval_paper_claim.py claim 2: relMSE
 at 1 / 4 / 16 / 64 / 256 frames 0.01325 / 0.00455 / 0.00269 / 0.00183 / 0.00170 ->
 0.00999 / the same).
@@ -15,8 +15,10 @@ relMSE / FLIP, baseline main 1e040ed -> this): paper_room 0.00665 / 0.0692 -> 0.
 moving_object 0.00759 / 0.0689 -> 0.00734 / 0.0683 (frame 0 0.0111 -> 0.0091, the cut's frame
 8 0.0117 -> 0.0097), cornell_sphere_light 0.00297 / 0.0582 -> 0.00292 / 0.0582,
 corridor_lamps 0.00208 / 0.0278 -> 0.00208 / 0.0278. Cost: 0 in steady state (the pass does
-not dispatch); on a cold frame at 1280x720 ~2x rnlm_spatial per level (2 levels: a cold
-frame ~2.5x a steady one).
+not dispatch); on a cold frame at 1280x720 about rnlm_spatial's time per level (its two levels
+2.0-2.7x rnlm_spatial's, glsl/rnlm_young.glsl). Memory: young_lobes and, for a second level,
+young_lobes_b, 16 bytes per pixel each (rgba32ui: no frame buffer of that format to share
+storage with; the pool 192 bytes per pixel against 160 without the pass).
 """
 from __future__ import annotations
 
@@ -30,15 +32,14 @@ from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, integer, param, positive
 
-# rgba32f: as half floats (the history's format) they took 192 B/px against 176 (1280x720, the
-# pool's sharing: tools/bench_frame.py's B/px; the baseline's 160).
-OUT = (BufferSpec("young_diffuse", "rgba32f", "young-history filter output, demodulated diffuse; a: history length"),
-       BufferSpec("young_specular", "rgba32f", "young-history filter output, demodulated specular; a: history length"))
-# A second level's ping-pong pair (levels >= 2).
-MID = (BufferSpec("young_diffuse_b", "rgba32f", "young-history filter, an intermediate level (diffuse)"),
-       BufferSpec("young_specular_b", "rgba32f", "young-history filter, an intermediate level (specular)"))
-SOURCE = ("history_diffuse", "history_specular")
-GUIDES = ("history_geometry", "rnlm_guide", "material")
+# history_lobes' layout (rgba32ui, lib/packed.glsl: both lobes' (e, n) as half floats): one
+# fetch a tap for both lobes, and rnlm_spatial reads it as it reads the history.
+OUT = BufferSpec("young_lobes", "rgba32ui", "young-history filter output: demodulated diffuse (x, y: rgb, history "
+                 "length) and specular (z, w), halves", packing="halves")
+# A second level's ping-pong buffer (levels >= 2).
+MID = BufferSpec("young_lobes_b", "rgba32ui", "young-history filter, an intermediate level (halves)", packing="halves")
+SOURCE = "history_lobes"
+GUIDES = ("rnlm_guide", "material")      # rnlm_guide: this frame's geometry samples with the guide
 
 
 def camera_cut(camera: dict, turn: float = 0.5, jump: float = 0.1) -> bool:
@@ -85,24 +86,23 @@ class RnlmYoung(RenderPass):
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.levels > 0
 
-    def schedule(self) -> list[tuple[int, tuple, tuple]]:
-        """(step, sources, destinations) per level: the history into MID / OUT alternately, OUT last."""
+    def schedule(self) -> list[tuple[int, str, str]]:
+        """(step, source, destination) per level: the history into MID / OUT alternately, OUT last."""
         out, src = [], SOURCE
-        names_out, names_mid = tuple(b.name for b in OUT), tuple(b.name for b in MID)
         n = self.params.levels
         for i in range(n):
             # the last level writes OUT; before it, levels alternate so that the last-but-one is MID
-            dst = names_out if (n - 1 - i) % 2 == 0 else names_mid
+            dst = OUT.name if (n - 1 - i) % 2 == 0 else MID.name
             out.append((1 << i, src, dst))
             src = dst
         return out
 
     def reflect(self, features, settings) -> Reflection:
-        r = Reflection(self.name).read(*SOURCE, *GUIDES).write(*OUT)
+        r = Reflection(self.name).read(SOURCE, *GUIDES).write(OUT)
         if self.params.levels >= 2:     # a level reads the one before it
-            r.write(*MID).read(*(b.name for b in MID))
+            r.write(MID).read(MID.name)
         if self.params.levels >= 3:
-            r.read(*(b.name for b in OUT))
+            r.read(OUT.name)
         return r
 
     def cold(self, fc: FrameContext) -> bool:
@@ -128,7 +128,6 @@ class RnlmYoung(RenderPass):
 
     def dispatch(self, fc: FrameContext) -> None:
         """The levels' dispatches (whether or not the frame is cold: the tests' way in)."""
-        for step, (sd, ss), (dd, ds) in self.schedule():
-            self.call(fc).read_as("u_src_diffuse", sd).read_as("u_src_specular", ss).read(*GUIDES) \
-                .write_as("img_dst_diffuse", dd).write_as("img_dst_specular", ds) \
+        for step, src, dst in self.schedule():
+            self.call(fc).read_as("u_src_lobes", src).read(*GUIDES).write_as("img_dst_lobes", dst) \
                 .uniforms(u_step=step, **self.params.uniforms()).dispatch()
