@@ -277,3 +277,21 @@ def test_eval_paper_claim_runs_every_variant(tmp_path):
     text = out.read_text()
     for name in ("no_inframe", "no_radiance_test", "no_spatial", "no_fade"):
         assert name in text
+
+
+def test_radiance_test_stats_counts_what_the_test_rejects(tmp_path):
+    """tools/radiance_test_stats.py on moving_object (small): the still-lit pixels it counts are
+    rejected at some rate in [0, 1], the shadow front is found, and the rate falls when the test
+    is made lenient (reject_z2 1e6: nothing is far enough to fade): it measures the pass it runs."""
+    def run(*extra):
+        out = tmp_path / f"rts{len(extra)}.json"
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        proc = subprocess.run([sys.executable, str(ROOT / "tools" / "radiance_test_stats.py"), "--scene",
+                               str(ROOT / "scenes" / "moving_object.toml"), "--size", "48x27", "--frames", "6",
+                               "--ref-spp", "4", "--cache", str(tmp_path / "cache"), "--json", str(out), *extra],
+                              env=env, capture_output=True, text=True, timeout=180)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        return json.loads(out.read_text())["scenes"]["moving_object"]["all"]
+    res = run()
+    assert 0.0 < res["rejected"] <= 1.0 and res["front"] > 0, res
+    assert run("--set", "rnlm_temporal.reject_z2=1000000")["rejected"] < 0.5 * res["rejected"]
