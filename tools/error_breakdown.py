@@ -116,7 +116,9 @@ def main(argv=None) -> int:
     params: dict = {}
     for name, param, value in args.set:
         params.setdefault(name, {})[param] = value
-    no_spatial = {**params, "rnlm_spatial": {**params.get("rnlm_spatial", {}), "radius": 0}}
+    # the temporal output: the spatial filter the identity, the cold frames' young-history filter left out
+    no_spatial = {**params, "rnlm_spatial": {**params.get("rnlm_spatial", {}), "radius": 0},
+                  "rnlm_young": {**params.get("rnlm_young", {}), "levels": 0}}
     results = {}
     for scene in args.scene:
         spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames, "orbit": 20.0,

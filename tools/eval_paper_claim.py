@@ -35,6 +35,7 @@ import mgl_gi  # noqa: E402
 from mgl_gi.metrics import psnr, relmse  # noqa: E402
 from mgl_gi.passes.rnlm_spatial import RnlmSpatial  # noqa: E402
 from mgl_gi.passes.rnlm_temporal import RnlmTemporal  # noqa: E402
+from mgl_gi.passes.rnlm_young import RnlmYoung  # noqa: E402
 from mgl_gi.passes.ssao import Ssao  # noqa: E402
 from mgl_gi.passes.ssdo import Ssdo  # noqa: E402
 
@@ -50,7 +51,7 @@ VARIANTS = {
     "no_inframe": {"rnlm_temporal": RnlmTemporal.Params(lam=0.0)},     # the in-frame sum: the centre alone
     # the radiance test off (a block distance that never fades the history)
     "no_radiance_test": {"rnlm_temporal": RnlmTemporal.Params(reject_z2=1e30, reject_z2_spec=1e30)},
-    "no_spatial": {"rnlm_spatial": RnlmSpatial.Params(radius=0)},
+    "no_spatial": {"rnlm_spatial": RnlmSpatial.Params(radius=0), "rnlm_young": RnlmYoung.Params(levels=0)},
     "spatial_radius3": {"rnlm_spatial": RnlmSpatial.Params(radius=3, k=3.0)},
     "no_fade": {"rnlm_spatial": RnlmSpatial.Params(fade_frames=1e9, fade_frames_jitter=1e9)},
 }

@@ -61,14 +61,15 @@ METRICS = ("relmse", "psnr", "ssim", "flip")
 # The filtered methods: name -> (denoiser, {pass: {parameter: value}}, Renderer keyword
 # arguments), all on 1 spp frames. Raw N spp ("raw<N>", from --spp) is ("none", {}) at N spp.
 # The RNLM ablations switch one stage off and change nothing else: SSAO and SSDO are options
-# (off by default), radius 0 makes the spatial filter the identity, reuse_history=False
+# (off by default), radius 0 makes the spatial filter the identity (and levels 0 leaves out the
+# young-history filter of the cold frames, a spatial filter too), reuse_history=False
 # restarts the temporal recursion every frame (eq. 2's in-frame NLM alone), resolve off shows
 # each pixel's centre surface (no antialiasing), and +jitter takes the frames through the
 # frame jitter (Halton subpixel offsets) with the temporal antialiasing.
 METHODS = {
     "rnlm": ("rnlm", {}, {}),
     "rnlm+ao/do": ("rnlm", {"ssao": {"enabled": True}, "ssdo": {"enabled": True}}, {}),
-    "rnlm-no-spatial": ("rnlm", {"rnlm_spatial": {"radius": 0}}, {}),
+    "rnlm-no-spatial": ("rnlm", {"rnlm_spatial": {"radius": 0}, "rnlm_young": {"levels": 0}}, {}),
     "rnlm-no-temporal": ("rnlm", {"rnlm_temporal": {"reuse_history": False}}, {}),
     "rnlm-no-aa": ("rnlm", {"resolve": {"enabled": False}}, {}),
     "rnlm+jitter": ("rnlm", {}, {"frame_jitter": True}),
