@@ -148,10 +148,7 @@ uniform float u_gamma;           // variance clipping: the box is mean +- gamma 
 uniform float u_depth_tol;       // widening of the 3x3's depth range a history texel must lie in
 OUTPUT(rgba16f, taa_history)
 
-const float SKY_DEPTH = 65504.0;
-#ifndef MIX_ALPHA
-#define MIX_ALPHA 1.0
-#endif   // the sky's view depth in the history (the largest half float)
+const float SKY_DEPTH = 65504.0;   // the sky's view depth in the history (the largest half float)
 
 vec3 rgb_to_ycocg(vec3 c) {
     return vec3(0.25 * c.r + 0.5 * c.g + 0.25 * c.b, 0.5 * c.r - 0.5 * c.b, -0.25 * c.r + 0.5 * c.g - 0.25 * c.b);

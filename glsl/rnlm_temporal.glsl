@@ -63,7 +63,7 @@
 // the estimate itself is sigma^2 (n + r) / (n + 1)^2 (the history taken as the mean of n
 // independent samples, r the in-frame sum's variance ratio). All-zero weights keep the history.
 //
-// Storage (every history buffer half floats, rounded to nearest: lib/screen.glsl half_round):
+// Storage (every history buffer half floats, rounded to nearest: lib/common.glsl half_round):
 // history_lobes = (e, n) of the diffuse and the specular lobe (lib/packed.glsl: two halves a
 // channel, one fetch for both; read as history_diffuse / history_specular), history_moments =
 // (mean, sigma) of both lobes' input luminance, history_geometry = (octahedral normal, view

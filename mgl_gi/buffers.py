@@ -63,8 +63,9 @@ class BufferSpec:
 
     @property
     def readback_bytes_per_pixel(self) -> int:
-        """Bytes per pixel of reading it back once (BufferPool.read: float32, or uint8 for 8 bit)."""
-        return self.channels * (1 if self.dtype == "f1" else 4)
+        """Bytes per pixel of reading it back once (BufferPool.read: float32, or uint8 for 8 bit;
+        a "halves" buffer reads back as two float32 values a channel)."""
+        return self.channels * (1 if self.dtype == "f1" else 4) * (2 if self.packing == "halves" else 1)
 
 
 @dataclass(frozen=True)
@@ -443,8 +444,13 @@ class BufferPool:
             elif spec.packing == "normal_depth":
                 data = pack_normal_depth(data, unpack_normal_depth(self._stored_now(name, previous))[1])
             elif spec.packing == "halves":               # 2 x channels values
+                if data.shape[-1] != 2 * spec.channels:
+                    raise MglGiError(f"buffer '{name}' holds {2 * spec.channels} half floats a pixel (two a channel), "
+                                     f"got {data.shape[-1]} values a pixel")
                 data = pack_halves(data)
             elif spec.packing == "guide_geometry":       # the guide; the geometry it holds is kept
+                if data.shape[-1] != 4:
+                    raise MglGiError(f"buffer '{name}' is written as its guide, 4 values a pixel, got {data.shape[-1]}")
                 kept = self._stored_now(name, previous).astype(np.uint32)[..., 0:2]
                 data = np.concatenate([kept, pack_halves(data[..., :4])], axis=-1)
         self.write_stored(name, data, previous)

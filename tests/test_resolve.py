@@ -78,27 +78,27 @@ def test_temporal_matches_oracle(gl_ctx, room, variant):
     assert close_fraction(pipe.read("taa_history"), history, 2e-3, 1e-5) >= 0.995
 
 
-def test_temporal_under_motion_does_not_drift_from_the_box_filtered_image(gl_ctx):
+def test_temporal_under_motion_does_not_drift_from_the_box_filtered_image(gl_ctx, monkeypatch):
     """Along tools/sweep.py's orbit of the paper room (the camera moving), the frame jitter's
     temporal antialiasing stays about as close to a box-filtered reference as the geometric one
     on pixel centres. Measured at 128x72, frame 11, relMSE jittered / centres: 1.04 (0.00980 vs
     0.00944); 1.81 when the whole 3x3 spanned the clip box and every pixel was resampled (the
     floor beside the cube took the cube's colour and kept it: 0.01134 at frame 3 -> 0.01712).
     Bound 1.25: between the two, above the reference's own noise (256 spp)."""
-    import sys
     from conftest import ROOT
-    sys.path.insert(0, str(ROOT / "tools"))
+    monkeypatch.syspath_prepend(str(ROOT / "tools"))
     import sweep
     w, h = 128, 72
     scene = sweep.load_path_scene({"scene": str(SCENES / "paper_room.toml"), "frames": 16, "orbit": 20.0})
-    ref = mgl_gi.Renderer(scene, width=w, height=h, spp=256, jitter=True, denoise="none", ctx=gl_ctx).render(11)["color"]
+    with mgl_gi.Renderer(scene, width=w, height=h, spp=256, jitter=True, denoise="none", ctx=gl_ctx) as r:
+        ref = r.render(11)["color"]
     err = {}
     for jitter in (False, True):
-        r = mgl_gi.Renderer(scene, width=w, height=h, ctx=gl_ctx, frame_jitter=jitter)
-        for f in range(12):
-            img = r.render(f)["color"]
+        with mgl_gi.Renderer(scene, width=w, height=h, ctx=gl_ctx, frame_jitter=jitter) as r:
+            for f in range(12):
+                img = r.render(f)["color"]
+            assert ("resolve" in r.pipeline.pass_names) and r.pipeline.settings.frame_jitter == jitter
         err[jitter] = relmse(img, ref)
-        assert ("resolve" in r.pipeline.pass_names) and r.pipeline.settings.frame_jitter == jitter
     assert err[True] < 1.25 * err[False], err
 
 

@@ -100,6 +100,10 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     # The guide (second dispatch) from the new history's luminance and variance (half floats).
     g = oracle.guide(pipe.read("rnlm_lum"), pipe.read("history_geometry"), rt.params.block_radius)
     assert close_fraction(pipe.read("rnlm_guide"), g, RTOL_HALF, 1e-6) >= 0.999
+    # ... packed with this frame's geometry sample, bit for bit (the halves are stored as they are):
+    # what the next frame's reprojection test and rnlm_spatial's taps read as history_geometry
+    np.testing.assert_array_equal(unpack_guide_geometry(pipe.buffers.read_stored("rnlm_guide"))[1],
+                                  pipe.read("history_geometry"))
 
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):

@@ -41,12 +41,12 @@ CASES = [
 ]
 
 # float32 against float64: per level a sum of 16 terms whose weights are exponentials of
-# block-mean differences over their noise sigmas and of squared plane distances (measured
-# agreement ~1e-6 relative before the output was stored as half floats), then each level's
-# output rounded to a half float (2^-11 relative steps) on both sides: a value near a rounding
-# boundary lands one step apart, so 2e-3 (a step and margin), with 0.5% of pixels allowed beyond
-# it (a weight's large exponent, where float32's rounding of the distance moves it by more).
-RTOL, ATOL, MIN_FRACTION = 2e-3, 1e-6, 0.995
+# block-mean differences over their noise sigmas and of squared plane distances (agreement ~1e-6
+# relative before the output was stored as half floats), then each level's output rounded to a
+# half float on both sides: a value near a rounding boundary lands one half step apart, up to
+# 2^-10 relative (measured worst 9.3e-4 over these cases and jittered ones, every pixel within
+# 1e-3), so 1e-3, with 0.1% of the pixels allowed beyond it.
+RTOL, ATOL, MIN_FRACTION = 1e-3, 1e-6, 0.999
 
 
 @on_both_backends
@@ -105,6 +105,26 @@ def test_it_runs_on_the_cold_frames_only(gl_ctx):
     assert [f for f in range(10) if ran[f]] == [0, 8]
 
 
+@pytest.mark.parametrize("young_frames, order, want", [
+    (2.0, range(11), [0, 1, 8, 9]),                     # the frame after each too: the cut remembered
+    (1.0, [0, 1, 2, 8, 9, 3, 4, 9, 10], [0, 8, 3, 9]),  # out of order: each jump restarts the history
+])
+def test_cold_frames_follow_the_history(gl_ctx, young_frames, order, want):
+    """RnlmYoung.cold against the frames a pipeline is asked for: young_frames frames from a
+    restart or a cut (moving_object cuts at frame 8), whatever order they come in."""
+    scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
+    pipe = make_pipeline(scene, gl_ctx, width=32, height=18,
+                         params={"rnlm_young": RnlmYoung.Params(young_frames=young_frames)})
+    ran = []
+    for f in order:
+        fc = pipe.frame_context(f)
+        for p in pipe.passes:
+            p.run(fc)
+        if fc.has_run("rnlm_young"):
+            ran.append(f)
+    assert ran == want
+
+
 def test_camera_cut():
     cam = {"u_prev_cam_forward": (0.0, 0.0, -1.0), "u_cam_forward": (0.0, 0.0, -1.0), "u_tan_half_fov": 0.5,
            "u_prev_cam_pos": (0.0, 0.0, 0.0), "u_cam_pos": (0.05, 0.0, 0.0), "u_depth_unit": 1.0}
@@ -112,6 +132,8 @@ def test_camera_cut():
     assert camera_cut({**cam, "u_cam_pos": (0.2, 0.0, 0.0)})               # moved a fifth of the extent
     assert camera_cut({**cam, "u_cam_forward": (0.6, 0.0, -0.8)})          # turned 37 degrees, fov 53
     assert not camera_cut({**cam, "u_cam_forward": (0.1, 0.0, -1.0)})      # 6 degrees
+    assert camera_cut({**cam, "u_prev_tan_half_fov": 0.5, "u_tan_half_fov": 0.2})   # zoomed in 2.5x
+    assert not camera_cut({**cam, "u_prev_tan_half_fov": 0.5, "u_tan_half_fov": 0.4})
 
 
 def test_levels_0_leaves_the_pass_out(gl_ctx):

@@ -295,3 +295,24 @@ def test_radiance_test_stats_counts_what_the_test_rejects(tmp_path):
     res = run()
     assert 0.0 < res["rejected"] <= 1.0 and res["front"] > 0, res
     assert run("--set", "rnlm_temporal.reject_z2=1000000")["rejected"] < 0.5 * res["rejected"]
+
+
+def test_probe_pass_variants_reruns_the_same_frame(tmp_path):
+    """tools/probe_pass_variants.py: a variant that is the pass's own file renders exactly the
+    base's output (each run replays the frames from a fresh history: a rerun on the frame's
+    state took the last run's output as history, 3450-4637 values apart); a variant that
+    changes the maths shows up (no false 0)."""
+    (ROOT / "glsl" / "_probe_test_copy.glsl").write_text((ROOT / "glsl" / "rnlm_spatial.glsl").read_text()
+                                                        .replace("out_d = (yd + fade.x * sum_d)", "out_d = 0.5 * (yd + fade.x * sum_d)"))
+    try:
+        proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_pass_variants.py"), "--scene",
+                               str(ROOT / "scenes" / "paper_room.toml"), "--size", "32x18", "--pass", "rnlm_spatial",
+                               "--rounds", "1", "--variant", "same=rnlm_spatial.glsl:rnlm_spatial.glsl",
+                               "--variant", "half=rnlm_spatial.glsl:_probe_test_copy.glsl"],
+                              capture_output=True, text=True, timeout=180)
+    finally:
+        (ROOT / "glsl" / "_probe_test_copy.glsl").unlink()
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = {line.split("|")[1].strip(): line.split("|") for line in proc.stdout.splitlines() if line.startswith("| ")}
+    assert rows["same"][5].strip() == "0", proc.stdout
+    assert int(rows["half"][5]) > 0, proc.stdout

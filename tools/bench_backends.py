@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     try:
         sizes = image_sizes(args.sizes)
     except argparse.ArgumentTypeError as e:
-        ap.error(str(e))
+        ap.error(f"--sizes: {e}")
     try:
         scene = mgl_gi.load_scene(args.scene)
         ctxs = {b: create_context(backend=b) for b in BACKENDS}

@@ -111,14 +111,11 @@ class Side:
 
 
 def _sizes(texts):
-    # Not mgl_gi.options.image_sizes: this file's worker runs in earlier checkouts, whose
-    # mgl_gi may not have it.
+    # Not mgl_gi.options.image_sizes: this parent process never imports mgl_gi (each side's
+    # worker runs its own checkout's); a ValueError becomes main's one-line usage error.
     out = []
     for t in texts:
-        try:
-            w, h = (int(v) for v in t.lower().split("x"))
-        except ValueError:
-            raise SystemExit(f"bench_frame.py: --sizes: expected WIDTHxHEIGHT, found {t!r}") from None
+        w, h = (int(v) for v in t.lower().split("x"))
         out.append((w, h))
     return out
 

@@ -5,14 +5,14 @@
         [--variant NAME=STAGE:FILE ...] [--scene scenes/paper_room.toml] [--size 1280x720]
         [--frames 3] [--rounds 9] [--read composed]
 
-Renders --frames frames (the default pipeline, 1 spp, `aovs=()`), then on the last frame's
-state re-runs the frame's passes up to the one pass (untimed: a later pass may have overwritten
-an input's texture, shared storage) and the one pass (timed), --rounds times per variant, in turn (the machine's load hits all
-alike): CPU ms between two glFinish calls, the median per variant and its ratio to the
-first (the checkout's own shaders, `base`). A variant replaces a stage file by another file
-of glsl/ (`rnlm_spatial.glsl:_try_spatial.glsl`; several for one variant with `,`). The passes
-must be re-runnable on the same frame (they read last frame's buffers and write this frame's), and after each run the --read buffers are compared
-with the base's: the largest absolute difference and the count of differing values.
+Per run, renders --frames frames from a fresh history (the default pipeline, 1 spp, `aovs=()`),
+the last one's passes up to the one pass untimed and the one pass timed; --rounds runs per
+variant, the variants in turn (the machine's load hits all alike): CPU ms between two glFinish
+calls, the median per variant and its ratio to the first (the checkout's own shaders, `base`).
+A variant replaces a stage file by another file of glsl/ (`rnlm_spatial.glsl:_try_spatial.glsl`;
+several for one variant with `,`), in every frame of its runs. After each run the --read
+buffers (default: what the pass writes) are compared with the base's: the largest absolute
+difference and the count of differing values (an identical variant: 0).
 """
 from __future__ import annotations
 
@@ -29,6 +29,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 import mgl_gi  # noqa: E402
+from mgl_gi.options import image_size  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -36,48 +37,58 @@ def main(argv=None) -> int:
     ap.add_argument("--pass", dest="pass_name", required=True)
     ap.add_argument("--variant", action="append", default=[])
     ap.add_argument("--scene", default=str(ROOT / "scenes" / "paper_room.toml"))
-    ap.add_argument("--size", default="1280x720")
+    ap.add_argument("--size", type=image_size, default="1280x720")
     ap.add_argument("--frames", type=int, default=3)
     ap.add_argument("--rounds", type=int, default=9)
     ap.add_argument("--read", nargs="+", default=[])
     ap.add_argument("--denoise", default="rnlm")
     args = ap.parse_args(argv)
-    w, h = (int(v) for v in args.size.split("x"))
-    r = mgl_gi.Renderer(mgl_gi.load_scene(args.scene), width=w, height=h, spp=1, denoise=args.denoise, aovs=())
+    w, h = args.size
+    if args.frames < 1:
+        ap.error("--frames must be positive")
+    try:
+        scene = mgl_gi.load_scene(args.scene)
+    except mgl_gi.MglGiError as e:
+        ap.error(str(e))
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=1, denoise=args.denoise, aovs=())
     pipe = r.pipeline
-    captured = {}
-    make_fc = pipe.frame_context
-
-    def capture(*a, **k):
-        captured["fc"] = fc = make_fc(*a, **k)
-        return fc
-    pipe.frame_context = capture
-    for f in range(args.frames):
-        pipe.render_frame(f)
-    fc = captured["fc"]
-    target = next(p for p in pipe.passes if p.name == args.pass_name)
-    shaders = fc.shaders
+    target = next((p for p in pipe.passes if p.name == args.pass_name), None)
+    if target is None:
+        ap.error(f"--pass: {args.pass_name!r} is not in this pipeline ({', '.join(pipe.pass_names)})")
+    shaders = pipe.shaders
     get = shaders.get
     mapping: dict = {}
     shaders.get = lambda stage, defines=None, files=None: get(mapping.get(stage, stage), defines, files)
     variants = [("base", {})]
     for v in args.variant:
-        name, spec = v.split("=", 1)
-        variants.append((name, dict(pair.split(":") for pair in spec.split(","))))
-    reads = args.read or [b for b in ("composed", "color") if b in pipe.buffers.names()][:1]
-
+        try:
+            name, spec = v.split("=", 1)
+            variants.append((name, dict(pair.split(":") for pair in spec.split(","))))
+        except ValueError:
+            ap.error(f"--variant: expected NAME=STAGE.glsl:FILE.glsl[,...], found {v!r}")
     before = pipe.passes[:pipe.passes.index(target)]
+    last = args.frames - 1
 
     def run(m):
+        """The frames again from a fresh history with the variant's shaders (so a run's own
+        output never becomes the next run's history), the last one up to the pass (untimed) and
+        the pass (timed)."""
         mapping.clear()
         mapping.update(m)
-        for p in before:              # the frame again up to the pass: later passes may have
-            p.run(fc)                 # overwritten its inputs' textures (shared storage)
+        pipe.reset_history()
+        for f in range(last):
+            pipe.render_frame(f)
+        fc = pipe.frame_context(last)
+        for p in before:
+            p.run(fc)
         pipe.ctx.finish()
         t0 = time.perf_counter()
         target.run(fc)
         pipe.ctx.finish()
         return (time.perf_counter() - t0) * 1e3
+
+    # what the pass writes (its own outputs, not an input written before it)
+    reads = args.read or [b for b in target.reflect(pipe.features, pipe.settings).writes if b in pipe.buffers.names()]
 
     for _, m in variants:             # compile
         run(m)

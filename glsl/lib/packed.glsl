@@ -1,7 +1,7 @@
 // Half floats packed two a channel into rgba32ui texels (packHalf2x16: the first in the low 16
 // bits; mgl_gi/buffers.py pack_halves, their NumPy twin), so that one fetch gives what two
 // rgba16f textures held: the values are half floats already (stored rounded to nearest, lib/
-// screen.glsl half_round), so packing and unpacking them are exact.
+// common.glsl half_round), so packing and unpacking them are exact.
 vec4 unpack_lo(uvec4 t) { return vec4(unpackHalf2x16(t.x), unpackHalf2x16(t.y)); }
 vec4 unpack_hi(uvec4 t) { return vec4(unpackHalf2x16(t.z), unpackHalf2x16(t.w)); }
 uvec4 pack_halves(vec4 lo, vec4 hi) {

@@ -128,8 +128,9 @@ class RnlmSpatial(RenderPass):
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
 
-    def outputs(self) -> tuple[str, ...]:
-        """compose's outputs where it is folded in (`composed` before the antialiasing)."""
+    def compose_output_names(self) -> tuple[str, ...]:
+        """The names of compose's outputs where it is folded in (`composed` before the
+        antialiasing), else ()."""
         if self.compose is None:
             return ()
         return tuple(b.name for b in self.compose.outputs())
@@ -175,7 +176,7 @@ class RnlmSpatial(RenderPass):
         if self.compose is not None:
             lobes = tuple(n for n in writes if n in fc.buffers)       # the lobes: where read
             d.update({f"WRITE_{n.upper()}": 1 for n in lobes})
-            writes = self.outputs() + lobes
+            writes = self.compose_output_names() + lobes
             guides += ("emission",) + GBUFFER_INPUTS
             uniforms["u_exposure"] = float(fc.settings.exposure)
         uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades

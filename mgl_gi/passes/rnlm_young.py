@@ -42,16 +42,22 @@ SOURCE = "history_lobes"
 GUIDES = ("rnlm_guide", "material")      # rnlm_guide: this frame's geometry samples with the guide
 
 
-def camera_cut(camera: dict, turn: float = 0.5, jump: float = 0.1) -> bool:
+def camera_cut(camera: dict, turn: float = 0.5, jump: float = 0.1, zoom: float = 2.0) -> bool:
     """Whether the camera jumped from the previous frame (a cut: little of this view was seen):
-    its forward turned by more than `turn` times the vertical field of view, or it moved more
-    than `jump` times the scene's extent (u_depth_unit; tools/sweep.py's camera_cuts in the
-    scene's own measure)."""
+    its forward turned by more than `turn` times the vertical field of view, it moved more than
+    `jump` times the scene's extent (u_depth_unit; tools/sweep.py's camera_cuts in the scene's
+    own measure), or its field of view changed by more than `zoom` times (rnlm_temporal's
+    footprint test, MAX_MAGNIFICATION 2, then rejects the history almost everywhere). A fast
+    free flight (the viewer's, shift held, on slow frames) can pass for cuts: the pass then runs
+    on those frames too, at its cost; the images stay right (its per-pixel test filters only
+    short histories)."""
     f0, f1 = np.asarray(camera["u_prev_cam_forward"]), np.asarray(camera["u_cam_forward"])
     cos = float(np.dot(f0, f1) / (np.linalg.norm(f0) * np.linalg.norm(f1)))
     fov = 2.0 * math.atan(camera["u_tan_half_fov"])
     moved = float(np.linalg.norm(np.subtract(camera["u_cam_pos"], camera["u_prev_cam_pos"])))
-    return cos < math.cos(turn * fov) or moved > jump * camera.get("u_depth_unit", 1.0)
+    scale = camera["u_tan_half_fov"] / camera.get("u_prev_tan_half_fov", camera["u_tan_half_fov"])
+    return (cos < math.cos(turn * fov) or moved > jump * camera.get("u_depth_unit", 1.0)
+            or not 1.0 / zoom < scale < zoom)
 
 
 class RnlmYoung(RenderPass):
