@@ -44,10 +44,12 @@
 //     mean +- gamma sigma in YCoCg (variance clipping);
 //   - blend: c = mix(history, this frame, alpha), alpha = max(1 / u_frames, u_alpha) (under
 //     motion each side also weighted by 1 / (1 + its displayed luminance), Karis 2014) with
-//     u_frames the frames since the history restarted (1: no history);
-//   - STATIC (nothing moves): no resampling, no tests and no clipping (the lighting is
-//     static), alpha at least u_alpha_static, so the image keeps following the denoiser's
-//     progressive estimate while a silhouette averages its sides.
+//     u_frames the frames since the history restarted (1: no history).
+//   "Mixed" is by object id only, as COVERAGE's: an object's own depth edges (a mesh in front
+//   of itself) get no temporal antialiasing under motion.
+//   STATIC (nothing moves), every pixel: no resampling, no tests and no clipping (the lighting
+//   is static), alpha at least u_alpha_static, so the image keeps following the denoiser's
+//   progressive estimate while a silhouette averages its sides.
 //   The history (taa_history, half floats): the colour and this frame's view depth
 //   (SKY_DEPTH on the sky).
 // Writes the resolved colour (`color`) and its tone-mapped `display`.
@@ -145,7 +147,7 @@ uniform float u_frames;          // frames since the history restarted, this one
 uniform float u_alpha;           // least weight of this frame under motion
 uniform float u_alpha_static;    // ... in a static scene
 uniform float u_gamma;           // variance clipping: the box is mean +- gamma sigma
-uniform float u_depth_tol;       // widening of the 3x3's depth range a history texel must lie in
+uniform float u_depth_tol;       // widening of the counted neighbours' depth range a history texel must lie in
 OUTPUT(rgba16f, taa_history)
 
 const float SKY_DEPTH = 65504.0;   // the sky's view depth in the history (the largest half float)
@@ -246,7 +248,7 @@ vec3 temporal_resolve(ivec2 pixel, vec3 current, vec4 pos) {
 #else
     // Under motion each side weighs 1 / (1 + its displayed luminance) besides its alpha (Karis
     // 2014): a history far brighter than this frame's sample (an emitter's radiance left behind
-    // its trailing edge, which the 3x3's clip box spans because the emitter is in the 3x3)
+    // its trailing edge, which the clip box spans where the emitter covers part of the pixel)
     // fades in a few frames instead of as (1 - alpha)^k. A still scene keeps the plain mean
     // (the weights would bias its convergence to the box-filtered image).
     float expose = exp2(u_exposure);

@@ -53,7 +53,9 @@
 
 const float EPS_VAR = 1e-6;
 
-uniform usampler2D u_history_lobes;     // this frame's (after the swap), both lobes (lib/packed.glsl); a: history length
+// this frame's history (after the swap), both lobes (lib/packed.glsl), a: history length; on a
+// cold frame rnlm_young's output in the same layout (passes/rnlm_spatial.py binds it instead)
+uniform usampler2D u_history_lobes;
 uniform usampler2D u_rnlm_guide;        // this frame's geometry samples and guide (lib/packed.glsl)
 #ifdef USE_AO
 uniform sampler2D u_ao;

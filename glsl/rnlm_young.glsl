@@ -80,10 +80,9 @@ void shade(ivec2 pixel) {
     bool young = c_g0.w >= 0.0 && n_len < 1.0 + u_young_frames;
     sum_d = hd.rgb; sum_s = hs.rgb;
     w_d = 1.0; w_s = 1.0;
-    // An if, not a loop of 0 or 1 trips: the pass runs on cold frames only, where every pixel
-    // but the sky is young, and on llvmpipe the loop form cost about 1.5x the if's (frame 0 at
-    // 1280x720, this pass's GL time against rnlm_spatial's in the same frames: 3.1-4.6x as a
-    // loop, 2.0-2.7x as an if, for its two levels; a loaded machine, ratios from one process).
+    // An if, not a loop of 0 or 1 trips: the pass runs on cold frames only, where nearly every
+    // pixel is young, so a loop could not skip work, and its form cost more on llvmpipe (frame 0
+    // at 1280x720: the two levels 3.1-4.6x rnlm_spatial's time as a loop, 2.0-2.7x as an if).
     if (young) {
         c_a = clamp(1.0 - (n_len - 1.0) / u_young_frames, 0.0, 1.0);
         c_n = oct_decode(c_g0.xy);
@@ -113,8 +112,8 @@ void shade(ivec2 pixel) {
         young_tap(pixel, ivec2(2, 0), C);   young_tap(pixel, ivec2(-2, 2), K);
         young_tap(pixel, ivec2(0, 2), C);   young_tap(pixel, ivec2(2, 2), K);
     }
-    // rounded to nearest half floats (lib/common.glsl half_round: packHalf2x16 on llvmpipe may
-    // truncate), as the history's own layout
+    // rounded to half floats first (lib/common.glsl half_round), as rnlm_temporal stores the
+    // history: packHalf2x16's own rounding is then moot (the oracle rounds the same way)
     STORE(dst_lobes, pixel, pack_halves(half_round(vec4(sum_d / w_d, hd.a)), half_round(vec4(sum_s / w_s, hs.a))));
 }
 

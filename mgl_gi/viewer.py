@@ -364,7 +364,8 @@ class Viewer:
             if known is not None:            # DESIGN.md's AOV layers: their own channels (normal.XYZ ...)
                 arr = arr[..., :len(known)]
             elif arr.shape[-1] == 2 or arr.shape[-1] > 4:   # io has no channel names for other 2-channel
-                continue                     # buffers; history_lobes' 8 halves are its views' layers
+                continue                     # buffers; the halves-packed ones (history_lobes, young_lobes):
+                                             # 8 values (history_lobes' are its views' layers)
             layers[name] = arr[..., 0] if arr.shape[-1] == 1 else arr
         write_exr(exr, self.pipeline.read("color")[..., :3], layers)
         self._say(f"wrote {png} and {exr}")

@@ -42,6 +42,24 @@ BANDS = {
 }
 
 
+def check_inputs(ap: argparse.ArgumentParser, scenes, *param_sets: dict) -> None:
+    """One usage line, before any reference is rendered, for a scene that does not load or a
+    --set the passes do not take (its pass, its parameter, its value)."""
+    import mgl_gi
+    for scene in scenes:
+        try:
+            mgl_gi.load_scene(scene)
+        except (mgl_gi.MglGiError, OSError) as e:
+            ap.error(f"--scene: {e}")
+    for params in param_sets:
+        try:
+            sweep.renderer_arguments({"denoise": "rnlm", "pass_params": params})
+        except KeyError as e:
+            ap.error(f"--set: no pass {e} in the rnlm pipeline")
+        except (TypeError, ValueError, mgl_gi.MglGiError) as e:
+            ap.error(f"--set: {e}")
+
+
 def _set(text: str) -> tuple[str, str, object]:
     """'pass.param=value' -> (pass, param, value); the value as JSON where it parses (numbers, true)."""
     key, _, value = text.partition("=")
@@ -119,6 +137,7 @@ def main(argv=None) -> int:
     # the temporal output: the spatial filter the identity, the cold frames' young-history filter left out
     no_spatial = {**params, "rnlm_spatial": {**params.get("rnlm_spatial", {}), "radius": 0},
                   "rnlm_young": {**params.get("rnlm_young", {}), "levels": 0}}
+    check_inputs(ap, args.scene, params, no_spatial)
     results = {}
     for scene in args.scene:
         spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames, "orbit": 20.0,

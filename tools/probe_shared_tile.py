@@ -12,19 +12,19 @@ or 3 pixels as rnlm_spatial's c_step; --step 1 fixes it at 1), does a few ALU op
 rgba32f values. Variants:
 
   frag_fetch        fragment entry, texelFetch per tap, colour attachments (the passes today)
-  comp_fetch        compute entry (local L x L), texelFetch per tap, imageStore
-  frag_packed       fragment entry, two textures' texels as one rgba32ui (unpackHalf2x16)
-  comp_shared_aA    compute entry, the group's tile plus an A-pixel apron loaded once into
-                    shared memory (vec4 per texel and texture), barrier(), taps read shared;
-                    A = 2 covers step 1, A = 6 step 3 (a tap outside the tile falls back to
-                    texelFetch through a select: both run on llvmpipe, so only A = 2*max step
-                    is a fair one)
-  comp_sharedh_aA   as comp_shared_aA with each texel packed to half floats (uvec2) in shared
-  comp_load_aA      the shared tile's loads and barrier only, taps read the centre from shared
-                    (what the load phase costs by itself)
-  comp_<mode>nb_aA  any of the shared modes without the barrier (wrong results: what the barrier
-                    costs on llvmpipe, where a group with a barrier runs its invocations as
-                    coroutines)
+  comp_fetch:L        compute entry (local L x L), texelFetch per tap, imageStore
+  frag_packed         fragment entry, two textures' texels as one rgba32ui (unpackHalf2x16)
+  comp_shared:L:A     compute entry, the group's tile plus an A-pixel apron loaded once into
+                      shared memory (vec4 per texel and texture), barrier(), taps read shared;
+                      a tap beyond the apron is clamped into the tile (its value is wrong:
+                      the timing is what this probe measures), so A = 2 is exact only with
+                      --step 1 and A = 6 covers step 3
+  comp_sharedh:L:A    as comp_shared with each texel packed to half floats (uvec2) in shared
+  comp_load:L:A       the shared tile's loads and barrier only, taps read the centre from shared
+                      (what the load phase costs by itself)
+  comp_<mode>nb:L:A   any of the shared modes without the barrier (wrong results: what the
+                      barrier costs on llvmpipe, where a group with a barrier runs its
+                      invocations as coroutines)
 
 Rounds interleave the variants (the machine's load hits all alike); medians in ms and the
 ratio to frag_fetch. Timing: CPU time between two glFinish calls.
@@ -44,6 +44,7 @@ if str(ROOT) not in sys.path:
 import moderngl  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mgl_gi.options import image_size  # noqa: E402
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
 
 _VS = """#version 430
@@ -175,7 +176,7 @@ def time_ms(ctx, k):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--size", default="1280x720")
+    ap.add_argument("--size", type=image_size, default="1280x720")
     ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--textures", type=int, default=4)
     ap.add_argument("--taps", type=int, default=16)
@@ -185,7 +186,7 @@ def main(argv=None) -> int:
                     default=["frag_fetch", "comp_fetch:8", "comp_shared:8:2", "comp_shared:8:6",
                              "comp_sharedh:8:6", "comp_shared:16:2", "comp_sharedh:16:6", "comp_load:8:6"])
     args = ap.parse_args(argv)
-    size = tuple(int(v) for v in args.size.split("x"))
+    size = args.size
     ctx = create_context()
     rng = np.random.default_rng(1)
     inputs, halves = [], []

@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 import sweep  # noqa: E402  (the camera paths, the references and the pass parameters)
-from error_breakdown import _set  # noqa: E402  (--set's parsing)
+from error_breakdown import _set, check_inputs  # noqa: E402  (--set's parsing, the inputs' checks)
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 STILL, FRONT = 0.05, 0.6        # the reference's relative change of a still-lit pixel; a front's ratio
@@ -68,10 +68,11 @@ def frame_stats(ref_prev, ref, on, off, prev_on) -> dict:
     same = (oid_prev[py, px] == oid) & (c0 > 0.5)
     before = ref_prev[py, px]
     ratio = (ref + 1e-3) / (before + 1e-3)
-    inner = np.ones((h, w), bool)
+    inner = np.ones((h, w), bool)        # the 5x5 on the pixel's object (clamped at the border)
+    padded = np.pad(oid, 2, mode="edge")
     for dy in range(-2, 3):
         for dx in range(-2, 3):
-            inner &= np.roll(np.roll(oid, dy, 0), dx, 1) == oid
+            inner &= padded[2 + dy:2 + dy + h, 2 + dx:2 + dx + w] == oid
     still = same & inner & (np.abs(ratio - 1.0) < STILL)
     front = same & (ratio < FRONT) & (before > 0.05)
     length = on["history_length"][..., 0]
@@ -102,6 +103,7 @@ def main(argv=None) -> int:
     for name, param, value in args.set:
         params.setdefault(name, {})[param] = value
     off = {**params, "rnlm_temporal": {**params.get("rnlm_temporal", {}), "reject_z2": 1e9}}
+    check_inputs(ap, args.scene, params, off)
     results = {}
     for scene in args.scene:
         spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames, "orbit": 20.0,
@@ -111,14 +113,15 @@ def main(argv=None) -> int:
         on, no_test = render(spec, params), render(spec, off)
         rows = [frame_stats(ref[k - 1], ref[k], on[k], no_test[k], on[k - 1]) for k in range(1, args.frames)]
         name = Path(scene).stem
-        results[name] = {"per_frame": rows, "frames 4-6": summary(rows[3:6]), "frames 13-15": summary(rows[12:15]),
-                         "all": summary(rows)}
+        # rows[k - 1] is frame k: early frames (a short history), the last three, all
+        results[name] = {"per_frame": rows, f"frames 4-{min(6, args.frames - 1)}": summary(rows[3:6]),
+                         f"frames {args.frames - 3}-{args.frames - 1}": summary(rows[-3:]), "all": summary(rows)}
         print(f"{name} {params or ''}")
         print("  frame      " + " ".join(f"{k:5d}" for k in range(1, args.frames)))
         print("  rejected % " + " ".join(f"{100 * r['rejected'] / r['still']:5.1f}" if r["still"] else "    -" for r in rows))
         print("  front      " + " ".join(f"{r['front']:5d}" for r in rows))
         print("  kept       " + " ".join(f"{r['kept_sum'] / r['front']:5.2f}" if r["front"] else "    -" for r in rows))
-        for key in ("frames 4-6", "frames 13-15", "all"):
+        for key in (f"frames 4-{min(6, args.frames - 1)}", f"frames {args.frames - 3}-{args.frames - 1}", "all"):
             s = results[name][key]
             rejected = f"{100 * s['rejected']:5.1f}%" if s["rejected"] is not None else "    -"
             print(f"  {key:<13} rejected {rejected}   front {s['front']:5d}  kept {s['kept']:.3f}, "

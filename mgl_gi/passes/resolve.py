@@ -7,10 +7,12 @@ pixel find the surfaces covering it, and the colour of a neighbour's sample stan
 each surface that is not the pixel's own (COVERAGE). With the frame jitter
 (FrameSettings.frame_jitter, mgl_gi/jitter.py: the default in a still scene) it is temporal:
 the jittered samples accumulate into the box-filtered image (TEMPORAL: Karis 2014, Salvi's
-variance clipping under motion; one rgba16f history pair, 16 bytes a pixel). Why both, and
-which where: measured on the paper_room path and a still view (README, Results): under
-motion the temporal history lags behind the parallax of silhouettes (the lamp's edge ghosts
-on the floor), in a still view it converges to the box-filtered image.
+variance clipping; one rgba16f history pair, 16 bytes a pixel); under motion only where a
+silhouette may cross the pixel, with COVERAGE's rays deciding which neighbours count. Why
+both, and which where (README, Results): in a still view the temporal one converges to the
+box-filtered image; along the sweep's camera paths the jittered frames still measure worse
+than the geometric antialiasing of pixel centres (the denoiser's histories of jittered
+samples are noisier at edges), so under motion the default is without the jitter.
 
 It follows the temporal denoisers rnlm and svgf (their histories keep each surface apart,
 so only the colour can be mixed across a silhouette; SVGF's paper ends with TAA too).
@@ -45,7 +47,7 @@ class Resolve(RenderPass):
         alpha: float = param(0.1, in_range(0.0, 1.0, closed=False), uniform=True)   # least weight of a frame, motion
         alpha_static: float = param(1.0 / 16.0, in_range(0.0, 1.0, closed=False), uniform=True)   # ... still scene
         gamma: float = param(1.0, positive, uniform=True)   # variance clipping box: mean +- gamma sigma
-        depth_tol: float = param(0.05, positive, uniform=True)  # widening of the 3x3's depth range (temporal)
+        depth_tol: float = param(0.05, positive, uniform=True)  # widening of the counted neighbours' depth range (temporal)
 
     def needed(self, features, settings) -> bool:
         return self.params.enabled and settings.denoise in RESOLVING_DENOISERS

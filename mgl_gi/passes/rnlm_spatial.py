@@ -1,6 +1,7 @@
 """Stage 3: spatial non-local means for display (glsl/rnlm_spatial.glsl; oracle: oracle/rnlm_spatial.py).
 
-Runs after the temporal RNLM on its output; its result (denoised_diffuse/specular) goes to
+Runs after the temporal RNLM on its output (on a cold frame on the young-history filter's,
+rnlm_young, in the history's place); its result (denoised_diffuse/specular) goes to
 compose and is never fed back. Its strength comes from the estimate's variance, so it
 works hardest where the history is short (first frame, disocclusions, rejected
 reprojection) and fades as a static view converges.

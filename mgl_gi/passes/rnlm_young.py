@@ -62,6 +62,10 @@ def camera_cut(camera: dict, turn: float = 0.5, jump: float = 0.1, zoom: float =
 
 class RnlmYoung(RenderPass):
     name = "rnlm_young"
+    # The scene's tables as constants (SCENE_TABLES: the material of each pixel's object, for the
+    # specular's roughness), as rnlm_spatial reads it
+    scene_code = True
+    scene_tables = True
 
     def __init__(self, params=None):
         super().__init__(params)
@@ -80,8 +84,8 @@ class RnlmYoung(RenderPass):
         # 0.0279 (its frame 1 0.0049 -> 0.0051).
         young_frames: float = param(1.0, positive, uniform=True)
         # Edge-stopping on the block means, in their noise sigmas: 1 / 2 / 4 gave moving_object
-        # 0.00740 / 0.00738 / 0.00737 and paper_room 0.00652 / 0.00649 / 0.00648 (one level of 24 taps),
-        # cornell_sphere_light's FLIP 0.0582 at all three.
+        # 0.00740 / 0.00738 / 0.00737 and paper_room 0.00652 / 0.00649 / 0.00648 (one level of 24 taps,
+        # before the default's two levels of 16), cornell_sphere_light's FLIP 0.0582 at all three.
         sigma_l: float = param(2.0, positive, uniform=True)
         plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
         rough_ref: float = param(0.5, positive, uniform=True)      # roughness at which specular is filtered fully
