@@ -99,41 +99,38 @@ bool ring_objects(ivec2 pixel, out float id0, out float ring[8]) {
     return mixed;
 }
 
-// The objects the four rotated-grid subsample rays through the pixel hit, traced only where
-// `trace` (elsewhere the centre's object, id0): a loop of 4 iterations there and none
+// The coverage-weighted colour (COVERAGE's, module header): four rays through the pixel's
+// rotated-grid subsample points; a subsample on the pixel's own object takes the pixel's
+// colour, one on another object the colour of the nearest of the 8 neighbours whose sample is
+// on that object (none: the pixel's own); the pixel is their mean. Where all 8 neighbours'
+// samples are on the pixel's object (`mixed` false) none can, and the pixel is its own colour
+// whatever the subsamples hit: the rays are a loop of 4 iterations where mixed and none
 // elsewhere, since llvmpipe runs both sides of a branch but leaves a loop once no lane is in it
 // (its body still runs once with no lane active: one ray's cost for every pixel, not four;
 // measured 0.53x the pass's CPU time at 1280x720 on paper_room, tools/bench_frame.py).
-vec4 subsample_objects(ivec2 pixel, bool trace, float id0) {
-    vec4 ids = vec4(id0);
-    vec2 o = vec2(-0.125, -0.375);                  // subsample s's offset from the centre
-    int n = trace ? 4 : 0;
-    for (int s = 0; s < n; ++s) {
-        ids[s] = float(trace_scene(u_cam_pos, camera_ray(vec2(pixel) + 0.5 + o), INF, false).object);
-        o = vec2(-o.y, o.x);
-    }
-    return ids;
-}
-
-// The coverage-weighted colour (COVERAGE's, module header): a subsample on the pixel's own
-// object takes the pixel's colour, one on another object the colour of the nearest of the 8
-// neighbours whose sample is on that object (none: the pixel's own); the pixel is their mean.
-// Where all 8 neighbours' samples are on the pixel's object, none can, and the pixel is its
-// own colour whatever the subsamples hit (`mixed` false: no loop).
-vec3 coverage_colour(ivec2 pixel, vec3 current, bool mixed, float id0, float ring[8], vec4 subsamples) {
+// `covered`: bit k set where ring neighbour k's object is one a subsample hit (TEMPORAL's
+// counted neighbours; a mask, not the subsamples' ids in an array a lane indexes).
+vec3 coverage_colour(ivec2 pixel, vec3 current, bool mixed, float id0, float ring[8], out uint covered) {
     vec3 sum = vec3(0.0);
+    float ring0[8] = ring;                          // unturned, for the mask
+    vec2 o = vec2(-0.125, -0.375);                  // subsample s's offset from the centre
     ivec2 rx = ivec2(1, 0), ry = ivec2(0, 1);       // s quarter turns, as columns
+    covered = 0u;
     int n = mixed ? 4 : 0;
     for (int s = 0; s < n; ++s) {
-        float id = subsamples[s];
+        float id = float(trace_scene(u_cam_pos, camera_ray(vec2(pixel) + 0.5 + o), INF, false).object);
         bool taken = abs(id - id0) <= 0.5;          // the pixel's own object: its own colour
         ivec2 off = ivec2(0);
         for (int k = 0; k < 8; ++k) {               // else the nearest neighbour on that object (none: its own)
             bool take = !taken && abs(ring[NEAR0_RING[k]] - id) <= 0.5;
             off = take ? NEAR0[k] : off;
             taken = taken || take;
+#ifdef TEMPORAL
+            covered |= abs(ring0[k] - id) <= 0.5 ? (1u << uint(k)) : 0u;
+#endif
         }
         sum += texelFetch(u_composed, clamp(pixel + off.x * rx + off.y * ry, ivec2(0), u_size - 1), 0).rgb;
+        o = vec2(-o.y, o.x);
         rx = ivec2(-rx.y, rx.x);
         ry = ivec2(-ry.y, ry.x);
         ring = float[8](ring[2], ring[3], ring[4], ring[5], ring[6], ring[7], ring[0], ring[1]);
@@ -210,15 +207,15 @@ vec3 temporal_resolve(ivec2 pixel, vec3 current, vec4 pos) {
     // velocity, seen from last frame's camera). Module header.
     float id0, ring[8];
     bool mixed = ring_objects(pixel, id0, ring);
-    vec4 cover = subsample_objects(pixel, mixed, id0);
-    current = coverage_colour(pixel, current, mixed, id0, ring, cover);
+    uint covered;
+    current = coverage_colour(pixel, current, mixed, id0, ring, covered);
     vec3 m1 = vec3(0.0), m2 = vec3(0.0);
     float count = 0.0;
     vec2 z_range = vec2(INF, 0.0);
     for (int k = 0; k < 9; ++k) {
         ivec2 q = pixel + (k < 8 ? RING[k] : ivec2(0));
         float id = k < 8 ? ring[k] : id0;
-        bool covering = abs(id - id0) <= 0.5 || any(lessThanEqual(abs(cover - id), vec4(0.5)));
+        bool covering = abs(id - id0) <= 0.5 || (k < 8 && ((covered >> uint(k)) & 1u) != 0u);
         if (!on_screen(q) || !covering) continue;
         vec3 y = rgb_to_ycocg(texelFetch(u_composed, q, 0).rgb);
         m1 += y;
@@ -272,7 +269,8 @@ void shade(ivec2 pixel) {
 #ifdef COVERAGE
     float id0, ring[8];
     bool mixed = ring_objects(pixel, id0, ring);
-    resolved = coverage_colour(pixel, current, mixed, id0, ring, subsample_objects(pixel, mixed, id0));
+    uint covered;                                   // (TEMPORAL's)
+    resolved = coverage_colour(pixel, current, mixed, id0, ring, covered);
 #endif
     STORE(color, pixel, vec4(resolved, 1.0));
     STORE(display, pixel, display_value(resolved, u_exposure, TONEMAP));
