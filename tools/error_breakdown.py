@@ -60,6 +60,16 @@ def check_inputs(ap: argparse.ArgumentParser, scenes, *param_sets: dict) -> None
             ap.error(f"--set: {e}")
 
 
+def path_references(scene: str, size, frames: int, ref_spp: int, cache: str) -> tuple[dict, np.ndarray]:
+    """The sweep's job spec of a scene's camera path (orbit 20 degrees where it has no keys)
+    and its box-filtered references, F x H x W x 3 (rendered into the sweep's cache if missing)."""
+    spec = {"scene": str(Path(scene).resolve()), "size": list(size), "frames": frames, "orbit": 20.0,
+            "bounces": None, "reference": "box", "denoise": "rnlm"}
+    ref = np.stack([np.load(sweep.reference_job(spec, f, ref_spp, cache)["path"])[..., :3]
+                    for f in range(frames)]).astype(np.float64)
+    return spec, ref
+
+
 def _set(text: str) -> tuple[str, str, object]:
     """'pass.param=value' -> (pass, param, value); the value as JSON where it parses (numbers, true)."""
     key, _, value = text.partition("=")
@@ -140,10 +150,7 @@ def main(argv=None) -> int:
     check_inputs(ap, args.scene, params, no_spatial)
     results = {}
     for scene in args.scene:
-        spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames, "orbit": 20.0,
-                "bounces": None, "reference": "box", "denoise": "rnlm"}
-        ref = np.stack([np.load(sweep.reference_job(spec, f, args.ref_spp, args.cache)["path"])[..., :3]
-                        for f in range(args.frames)]).astype(np.float64)
+        spec, ref = path_references(scene, args.size, args.frames, args.ref_spp, args.cache)
         res = breakdown(ref, render(spec, params), render(spec, no_spatial), frames)
         results[Path(scene).stem] = res
         print(f"{Path(scene).stem}: relMSE {res['relmse']:.5f} (temporal output {res['temporal_relmse']:.5f}) "

@@ -45,6 +45,7 @@ import moderngl  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mgl_gi.options import image_size  # noqa: E402
+from probe_writes import time_ms  # noqa: E402  (CPU ms of a kernel between two glFinish calls)
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
 
 _VS = """#version 430
@@ -164,14 +165,6 @@ class Kernel:
 
     def result(self):
         return np.frombuffer(self.outputs[0].read(), dtype=np.float32).reshape(self.size[1], self.size[0], 4)
-
-
-def time_ms(ctx, k):
-    ctx.finish()
-    t0 = time.perf_counter()
-    k.run()
-    ctx.finish()
-    return (time.perf_counter() - t0) * 1e3
 
 
 def main(argv=None) -> int:

@@ -38,7 +38,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 import sweep  # noqa: E402  (the camera paths, the references and the pass parameters)
-from error_breakdown import _set, check_inputs  # noqa: E402  (--set's parsing, the inputs' checks)
+from error_breakdown import _set, check_inputs, path_references  # noqa: E402  (--set, the inputs' checks, the references)
 
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 STILL, FRONT = 0.05, 0.6        # the reference's relative change of a still-lit pixel; a front's ratio
@@ -106,10 +106,8 @@ def main(argv=None) -> int:
     check_inputs(ap, args.scene, params, off)
     results = {}
     for scene in args.scene:
-        spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames, "orbit": 20.0,
-                "bounces": None, "reference": "box", "denoise": "rnlm"}
-        ref = np.stack([np.load(sweep.reference_job(spec, f, args.ref_spp, args.cache)["path"])[..., :3]
-                        for f in range(args.frames)]).astype(np.float64) @ LUMINANCE
+        spec, ref = path_references(scene, args.size, args.frames, args.ref_spp, args.cache)
+        ref = ref @ LUMINANCE
         on, no_test = render(spec, params), render(spec, off)
         rows = [frame_stats(ref[k - 1], ref[k], on[k], no_test[k], on[k - 1]) for k in range(1, args.frames)]
         name = Path(scene).stem
