@@ -217,3 +217,18 @@ def test_attachment_framebuffers_are_cached_and_freed_with_their_textures(gl_ctx
     b.release()
     attachment_framebuffer(gl_ctx, [_tex(gl_ctx, 4, "f4")])                # a miss drops released ones
     assert not any(b in held for _, held in gl_ctx._mgl_gi_attachment_fbos.values())
+
+
+@pytest.mark.parametrize("decl, ok", [("OUTPUT(rgba32f, a)", True), ("OUTPUT_UINT(rgba32ui, a)", True),
+                                      ("OUTPUT(rgba32ui, a)", False), ("OUTPUT_UINT(rgba16f, a)", False)])
+def test_an_output_macro_matches_its_format(decl, ok):
+    """An integer buffer's output is OUTPUT_UINT (a uvec4), every other OUTPUT (a vec4): the
+    other way round the attachment receives the wrong type (undefined values), so the
+    dispatcher's declaration scan refuses it."""
+    from mgl_gi.gl.dispatch import declared_outputs
+    from mgl_gi.errors import ShaderError
+    if ok:
+        assert declared_outputs(decl + "\n") == ["a"]
+    else:
+        with pytest.raises(ShaderError, match="OUTPUT_UINT"):
+            declared_outputs(decl + "\n")

@@ -44,6 +44,9 @@ _SAMPLER_TYPES = {0x8B5E, 0x8DCA, 0x8DD2}
 _IMAGE_TYPES = {0x904D, 0x9058, 0x9063}
 _IMAGE_DECL = re.compile(r"layout\s*\(\s*(\w+)\s*\)\s*uniform\s+(?:\w+\s+)*[iu]?image2D\s+(\w+)\s*;")
 _OUTPUT_DECL = re.compile(r"^\s*OUTPUT(?:_UINT)?\s*\(\s*(\w+)\s*,\s*(\w+)\s*\)", re.M)
+# OUTPUT_UINT goes with an unsigned integer format and OUTPUT with any other (an OUTPUT of an
+# rgba32ui buffer would write a vec4 into an integer attachment: undefined values)
+_OUTPUT_KIND = re.compile(r"^\s*OUTPUT(_UINT)?\s*\(\s*(\w+)\s*,\s*(\w+)\s*\)", re.M)
 _DEFINE = re.compile(r"^\s*#\s*define\s+(\w+)\s+(\w+)\s*$", re.M)
 MAX_ATTACHMENTS = 8        # GL_MAX_DRAW_BUFFERS on llvmpipe (and the GL 4.3 minimum)
 
@@ -63,6 +66,10 @@ def declared_outputs(source: str) -> list[str]:
     """The buffer names of the `OUTPUT(format, name)` declarations the driver compiles in
     this source (conditional directives evaluated), in declaration order."""
     text = "\n".join(active_lines(source))
+    for uint, fmt, name in _OUTPUT_KIND.findall(text):
+        if bool(uint) != fmt.endswith("ui"):
+            raise ShaderError(f"OUTPUT{uint}({fmt}, {name}): an unsigned integer format takes OUTPUT_UINT, "
+                              f"any other OUTPUT")
     names = [name for _, name in _OUTPUT_DECL.findall(text)]
     if len(set(names)) != len(names):
         raise ShaderError(f"an OUTPUT is declared twice: {', '.join(sorted(n for n in set(names) if names.count(n) > 1))}")
