@@ -123,17 +123,31 @@ class RnlmYoung(RenderPass):
         state the pass then costs nothing: a per-pixel test alone left its taps running in 10-35%
         of llvmpipe's 4x4 blocks along paper_room's path, where scattered pixels' confidence-
         weighted histories are short (183 ms of a 1460 ms frame at 1280x720, tools/bench_frame.py);
-        disocclusions are left to rnlm_spatial's wide taps."""
+        disocclusions are left to rnlm_spatial's wide taps. (A query: the cut it remembers is
+        recorded by run(), `note_cut`.)"""
         h = fc.histories.get("rnlm_temporal")
         if h is None:
             return False
+        cut = self._cut
         if camera_cut(fc.camera_uniforms):
-            self._cut = fc.frame
-        since_cut = fc.frame - self._cut + 1 if self._cut is not None and fc.frame >= self._cut else None
+            cut = fc.frame
+        since_cut = fc.frame - cut + 1 if cut is not None and fc.frame >= cut else None
         return min(h.age, since_cut or h.age) < 1.0 + self.params.young_frames
 
+    def note_cut(self, fc: FrameContext) -> None:
+        """Remembers this frame if the camera cut to it, for the young_frames frames after; a
+        restarted history (age 1: frame 0, a jump, Pipeline.reset_history) forgets an earlier cut,
+        which it supersedes."""
+        h = fc.histories.get("rnlm_temporal")
+        if h is not None and h.age <= 1:
+            self._cut = None
+        if camera_cut(fc.camera_uniforms):
+            self._cut = fc.frame
+
     def run(self, fc: FrameContext) -> None:
-        if self.cold(fc):
+        cold = self.cold(fc)
+        self.note_cut(fc)
+        if cold:
             self.dispatch(fc)   # else rnlm_spatial reads the history (fc.has_run)
 
     def dispatch(self, fc: FrameContext) -> None:
