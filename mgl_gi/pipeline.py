@@ -139,6 +139,17 @@ class FrameStats:
     sample_pass: int = 0      # 0: the frame's own samples; k >= 1: a still frame's k-th warm-up render
 
 
+def _write_lobe(pool, part: slice, data) -> None:
+    """Writes one lobe (H x W x 4: rgb, history length; fewer channels leave the rest) into
+    this frame's history_lobes, the other lobe kept (as half floats, as it is stored)."""
+    lobes = pool.read("history_lobes")
+    data = np.asarray(data, np.float32)
+    if data.shape[:2] != lobes.shape[:2] or data.shape[-1] > 4:
+        raise MglGiError(f"a lobe of history_lobes is H x W x 4 at most, got {data.shape}")
+    lobes[..., part][..., :data.shape[-1]] = data
+    pool.write("history_lobes", lobes)
+
+
 @dataclass
 class Pipeline:
     """Renders the frames of one scene at one size on one GL context.
@@ -271,6 +282,7 @@ class Pipeline:
         for name, part in (("history_diffuse", slice(0, 4)), ("history_specular", slice(4, 8))):   # rnlm_temporal's lobes
             readers[name] = lambda pool, part=part: pool.read("history_lobes")[..., part]
             previous[name] = lambda pool, part=part: pool.read("history_lobes", previous=True)[..., part]
+            writers[name] = lambda pool, data, part=part: _write_lobe(pool, part, data)
         for view in self.graph.views.values():
             if all(s in self.buffers for s in view.sources):
                 self.buffers.set_view(view, readers[view.name], writers.get(view.name), previous.get(view.name))

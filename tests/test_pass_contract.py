@@ -308,3 +308,20 @@ def test_every_params_uniform_exists_in_its_pass_shaders(gl_ctx):
     assert len(uniforms) == 12             # every pass but OIDN (no shader)
     for name, u in uniforms.items():
         assert u <= members[name], (name, u - members[name])
+
+
+def test_the_history_lobes_are_written_one_lobe_at_a_time(gl_ctx):
+    """history_diffuse / history_specular are views of history_lobes (both lobes as half floats
+    in one rgba32ui texel): writing one stores it in its half, rounded to half floats, and
+    keeps the other lobe; a wrong shape is a clear error."""
+    import mgl_gi
+    with mgl_gi.Renderer(paper_room(), width=16, height=9, ctx=gl_ctx) as r:
+        r.render(0)
+        pool = r.pipeline.buffers
+        spec_before = pool.read("history_specular")
+        value = np.full((9, 16, 4), 0.1, np.float32)
+        pool.write("history_diffuse", value)
+        np.testing.assert_array_equal(pool.read("history_diffuse"), np.float32(np.float16(0.1)))
+        np.testing.assert_array_equal(pool.read("history_specular"), spec_before)
+        with pytest.raises(MglGiError, match="H x W x 4 at most"):
+            pool.write("history_specular", np.zeros((9, 16, 5)))
