@@ -31,6 +31,16 @@
 // radiance relative to the occlusion estimate, so contact shadows and occluded reflections
 // are not blurred away (SSAO / SSDO as guides). GUIDE_WEIGHT instead uses them as
 // edge-stopping features of the weights.
+// Occluder tilt (diffuse): a tap whose point lies 2..8 plane footprints in front of the
+// pixel's tangent plane (occluder_plane_min / _max: near, above the surface, as an object standing
+// on it) is an occluder; o_c, the sum of the occluders' offsets, points towards them. A
+// contact shadow darkens towards its occluder, and the occluder's own taps weigh ~0 (the plane
+// term), so the window is cut on the dark side and its surviving taps average brighter than
+// the pixel (measured, tools/error_breakdown.py: the floor's contact shadows too bright after
+// this pass, not before it). Each diffuse tap's weight is then scaled by 1 + t o.dir(o_c) / (RADIUS
+// sqrt 2) (t = occluder_tilt in [0, 1]: within [0, 2]), giving the occluder's side the weight the
+// cut took from it; linear in o, it needs only the window's first moments (sum w o, sum w o v),
+// applied once at the end. No occluder (or a symmetric ring of them): no tilt.
 // COMPOSE (mgl_gi/pipeline.py select_passes folds compose into this pass where it remodulates
 // this pass's output): the pixel's colour is composed here (lib/remodulate.glsl) instead of in
 // a pass of its own, which read back the two lobes this one wrote; they are still written
@@ -72,6 +82,9 @@ OUTPUT(rgba32f, denoised_specular)
 #endif
 
 uniform float u_k;
+uniform float u_occluder_plane_min;   // a tap this many plane footprints in front of the pixel's plane ...
+uniform float u_occluder_plane_max;   // ... and fewer than this is an occluder
+uniform float u_occluder_tilt;        // the diffuse weights' tilt towards the occluders, in [0, 1]
 uniform float u_plane_sigma;
 uniform float u_rough_ref;
 uniform float u_ratio_max;
@@ -113,6 +126,9 @@ float c_k2, c_inv2s2;  // k^2; step^2 / (2 sigma_s^2) (a mirror's sigma 0: ~1e30
 vec2 c_strength;
 int c_step;
 vec3 sum_d, sum_s;
+vec2 c_occ;           // the occluder taps' offsets, summed (steps)
+vec2 m_d;             // sum of w o (diffuse), and of w o.x v, w o.y v: the window's first moments
+vec3 sx_d, sy_d;
 float w_d, w_s;        // the sums of the neighbours' weights without the lobes' fades (applied once, at the end)
 
 // The exponent of the NLM weight (exp(-distance) is the weight; the exponents of one
@@ -135,6 +151,8 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
     vec4 gj = packed_guide(tq);
     float plane2 = plane * plane;
+    vec2 of = vec2(o);
+    c_occ += (on_screen(q0) && hq.w >= 0.0 && plane > u_occluder_plane_min && plane < u_occluder_plane_max) ? of : vec2(0.0);
     float wd = ok ? gn * exp(-plane2 - nlm_distance(c_gi.x, c_gi.y, gj.x, gj.y, c_den.x)) : 0.0;
     uvec4 lq = texelFetch(u_history_lobes, q, 0);      // one fetch: both lobes
     vec3 vd = unpack_lo(lq).rgb;
@@ -147,6 +165,9 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
 #endif
     sum_d += wd * vd;
     w_d += wd;
+    m_d += wd * of;
+    sx_d += (wd * of.x) * vd;
+    sy_d += (wd * of.y) * vd;
 #ifdef HAS_SPECULAR
     bool ok_s = ok && abs(hq.w - c_g0.w) <= 0.5;     // specular: the same object (its material)
     float ws = ok_s ? gn * exp(-plane2 - nlm_distance(c_gi.z, c_gi.w, gj.z, gj.w, c_den.y)
@@ -218,6 +239,7 @@ void shade(ivec2 pixel) {
         vec2 fade = u_fade_frames / (u_fade_frames + len);
         sum_d = vec3(0.0); sum_s = vec3(0.0);
         w_d = 0.0; w_s = 0.0;
+        c_occ = vec2(0.0); m_d = vec2(0.0); sx_d = vec3(0.0); sy_d = vec3(0.0);
 #ifdef SPARSE
         // The sparse window: the 3 x 3 ring and the 5 x 5's corners and edge centres (16 taps).
         spatial_tap(pixel, ivec2(-1, -1)); spatial_tap(pixel, ivec2(0, -1));
@@ -234,7 +256,10 @@ void shade(ivec2 pixel) {
                 if (dx != 0 || dy != 0) spatial_tap(pixel, ivec2(dx, dy));
 #endif
         // The centre weighs 1, each neighbour its weight times the lobe's fade.
-        out_d = (yd + fade.x * sum_d) / (1.0 + fade.x * w_d);
+        // The diffuse taps' weights times 1 + lam.o (the occluder tilt; lam 0 without occluders).
+        float occ_len = length(c_occ);
+        vec2 lam = occ_len > 0.0 ? c_occ * (u_occluder_tilt / (float(RADIUS) * 1.41421356 * occ_len)) : vec2(0.0);
+        out_d = (yd + fade.x * (sum_d + lam.x * sx_d + lam.y * sy_d)) / (1.0 + fade.x * (w_d + dot(lam, m_d)));
         out_s = (ys + fade.y * sum_s) / (1.0 + fade.y * w_s);
         if (!all_finite(out_d)) out_d = yd;      // cannot happen with finite inputs; never propagate
         if (!all_finite(out_s)) out_s = ys;

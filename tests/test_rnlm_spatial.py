@@ -163,3 +163,24 @@ def test_constant_input_stays_constant(gl_ctx, room):
     # (With the AO/DO ratio guides on, a flat field is not a fixed point: they rescale neighbours.)
     np.testing.assert_allclose(pipe.read("denoised_diffuse")[..., :3][hit], 0.7, rtol=3e-4)
     np.testing.assert_allclose(pipe.read("denoised_specular")[..., :3][hit], 0.3, rtol=3e-4)
+
+
+def test_the_occluder_tilt_is_applied(gl_ctx, room):
+    """Diffuse taps' weights lean towards the occluders (taps 2..8 plane footprints in front of
+    the pixel's plane: contact shadows). GL agrees with the oracle with the tilt (tolerances:
+    test_spatial_matches_oracle's); without it (occluder_tilt 0, the filter before issue 13's
+    change) it does not, on the pixels that have an occluder in their window (more than 10% of
+    paper_room's at 64x36, frame 3: its objects on the floor, the walls' corners; measured 39%)."""
+    pipe = make_pipeline(room, gl_ctx)
+    for f in range(3):
+        render(pipe, f)
+    fc, sp = run_until(pipe, 3, "rnlm_spatial")
+    assert sp.params.occluder_tilt == 1.0
+    inp = snapshot(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    sp.run(fc)
+    got = pipe.read("denoised_diffuse")
+    right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular)
+    wrong = oracle.filter(inp, dataclasses.replace(sp.params, occluder_tilt=0.0), fc.camera_uniforms,
+                          fc.features.has_specular)
+    assert close_fraction(got, right["denoised_diffuse"], RTOL, ATOL) >= MIN_FRACTION
+    assert close_fraction(got, wrong["denoised_diffuse"], RTOL, ATOL) < 0.9

@@ -303,7 +303,7 @@ def test_probe_pass_variants_reruns_the_same_frame(tmp_path):
     state took the last run's output as history, 3450-4637 values apart); a variant that
     changes the maths shows up (no false 0)."""
     (ROOT / "glsl" / "_probe_test_copy.glsl").write_text((ROOT / "glsl" / "rnlm_spatial.glsl").read_text()
-                                                        .replace("out_d = (yd + fade.x * sum_d)", "out_d = 0.5 * (yd + fade.x * sum_d)"))
+                                                        .replace("out_d = (yd + fade.x * (sum_d", "out_d = 0.5 * (yd + fade.x * (sum_d"))
     try:
         proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_pass_variants.py"), "--scene",
                                str(ROOT / "scenes" / "paper_room.toml"), "--size", "32x18", "--pass", "rnlm_spatial",

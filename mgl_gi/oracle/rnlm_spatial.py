@@ -71,6 +71,12 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     # The step between taps: 1, or 2 / 3 pixels for histories shorter than wide_frames / half of it.
     step = 1 + (length[..., 0] < P.wide_frames) + (length[..., 0] < 0.5 * P.wide_frames)
 
+    # The occluder tilt (diffuse): occluder taps' offsets summed, the window's first moments.
+    occ = np.zeros((h, w, 2))
+    m_d = np.zeros((h, w, 2))
+    sx_d, sy_d = np.zeros((h, w, 3)), np.zeros((h, w, 3))
+    tilt = P.occluder_tilt
+
     def at(a, dx, dy):
         return gather(a, xs_ + step * dx, ys_ + step * dy)
 
@@ -78,7 +84,10 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
         gq, m = at(geo, dx, dy)
         m = m & (gq[..., 3] >= 0.0)
         nq, _ = at(nr, dx, dy)
-        plane = np.abs(np.sum(n * (gq[..., :3] - p), -1)) / (P.plane_sigma * fp)
+        signed = np.sum(n * (gq[..., :3] - p), -1) / (P.plane_sigma * fp)
+        plane = np.abs(signed)
+        is_occ = m & (signed > P.occluder_plane_min) & (signed < P.occluder_plane_max)
+        occ += np.where(is_occ[..., None], np.array([dx, dy], np.float64), 0.0)
         g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power
         m = m & (np.maximum(np.sum(n * nq[..., :3], -1), 0.0) > 0.0)
         gj, _ = at(gi, dx, dy)
@@ -92,6 +101,9 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
                 vd = vd * _ratio(ao, aq, P.ratio_max, strength[..., 0])[..., None]
         sum_d += wd[..., None] * vd
         w_d += wd
+        m_d += wd[..., None] * np.array([dx, dy], np.float64)
+        sx_d += (wd * dx)[..., None] * vd
+        sy_d += (wd * dy)[..., None] * vd
         if has_specular:
             spec = m & (sig_s > 0.0) & (np.abs(nq[..., 3] - hg[..., 3]) <= 0.5)     # the same object
             ss = np.where(sig_s > 0, sig_s, 1.0)
@@ -107,7 +119,11 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
                     vs = vs * np.where(both, _ratio(do, dq, P.ratio_max, strength[..., 1]), 1.0)[..., None]
             sum_s += ws[..., None] * vs
             w_s += ws
-    out_d = sum_d / w_d[..., None]
+    # Diffuse weights x (1 + lam.o), lam towards the occluders (0 without).
+    occ_len = np.sqrt(np.sum(occ * occ, -1))
+    lam = np.where((occ_len > 0.0)[..., None],
+                   occ * (tilt / (P.radius * np.sqrt(2.0) * np.maximum(occ_len, 1e-30)))[..., None], 0.0)
+    out_d = (sum_d + lam[..., 0:1] * sx_d + lam[..., 1:2] * sy_d) / (w_d + np.sum(lam * m_d, -1))[..., None]
     out_s = sum_s / w_s[..., None]
     out_d = np.where(sky[..., None], yd, out_d)
     out_s = np.where(sky[..., None], ys, out_s)

@@ -108,6 +108,19 @@ class RnlmSpatial(RenderPass):
         # 0.00222 / 0.0285.
         k: float = param(3.5, positive, uniform=True)
         plane_sigma: float = param(1.0, positive, uniform=True)   # plane distance scale, pixel footprints
+        # The occluder tilt (glsl/rnlm_spatial.glsl): a tap 2..8 plane footprints in front of the
+        # pixel's plane is an occluder, the diffuse weights x (1 + tilt o.dir(occluders) / (radius
+        # sqrt 2)). Issue 13 (tools/compare_error.py, 160x90, 16 frames, relMSE / FLIP, tilt 0 -> 1):
+        # paper_room 0.00645 / 0.0689 -> 0.00640 / 0.0688, moving_object 0.00734 / 0.0683 ->
+        # 0.00712 / 0.0680, cornell_sphere_light 0.00292 / 0.0582 -> 0.00288 / 0.0579,
+        # corridor_lamps 0.00208 / 0.0278 -> 0.00205 / 0.0276; band (2, 6) / (2, 12): moving_object
+        # 0.00715 / 0.00708, (2, 4) 0.00729, no upper bound 0.00709 but paper_room's FLIP 0.0693
+        # (far foreground surfaces taken as occluders; with tilt 0.5 0.00718 / 0.0690). Flicker
+        # (tools/sweep.py): 0.0621 -> 0.0629, 0.0468 -> 0.0470, 0.0499 -> 0.0500, 0.0180 -> 0.0181.
+        # Only the 3x3 ring's taps tilted: moving_object 0.00719, paper_room's FLIP 0.0690.
+        occluder_plane_min: float = param(2.0, at_least(0.0), uniform=True)
+        occluder_plane_max: float = param(8.0, at_least(0.0), uniform=True)
+        occluder_tilt: float = param(1.0, at_least(0.0), uniform=True)   # 0: off; above 1 a weight can go negative
         normal_power: float = param(16.0, positive) # normal weight exponent
         rough_ref: float = param(0.5, positive, uniform=True)     # roughness at which the specular footprint is the whole window
         ratio_max: float = param(4.0, at_least(1.0), uniform=True)   # clamp of the AO / DO guide ratios
