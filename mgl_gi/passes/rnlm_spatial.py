@@ -23,7 +23,7 @@ from ..buffers import BufferSpec
 from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .compose import GBUFFER_INPUTS
-from .params import PassParams, at_least, boolean, integer, one_of, param, positive
+from .params import PassParams, at_least, boolean, in_range, integer, one_of, param, positive
 
 DENOISED = (BufferSpec("denoised_diffuse", "rgba32f", "RNLM output, demodulated diffuse"),
             BufferSpec("denoised_specular", "rgba32f", "RNLM output, demodulated specular"))
@@ -120,7 +120,7 @@ class RnlmSpatial(RenderPass):
         # Only the 3x3 ring's taps tilted: moving_object 0.00719, paper_room's FLIP 0.0690.
         occluder_plane_min: float = param(2.0, at_least(0.0), uniform=True)
         occluder_plane_max: float = param(8.0, at_least(0.0), uniform=True)
-        occluder_tilt: float = param(1.0, at_least(0.0), uniform=True)   # 0: off; above 1 a weight can go negative
+        occluder_tilt: float = param(1.0, in_range(0.0, 1.0), uniform=True)   # 0: off (above 1 a weight could go negative)
         normal_power: float = param(16.0, positive) # normal weight exponent
         rough_ref: float = param(0.5, positive, uniform=True)     # roughness at which the specular footprint is the whole window
         ratio_max: float = param(4.0, at_least(1.0), uniform=True)   # clamp of the AO / DO guide ratios
