@@ -111,15 +111,9 @@ float guide_weight(float ai, float aj, bool relative) {
 // strengths, the specular footprint's 1 / (2 sigma^2) in steps, the step, the sums.
 vec3 c_n;
 float c_ao, c_do;
-// The plane distance in pixel footprints of a neighbour at offset o (steps) in one multiply-add:
-// its point is the camera plus its view depth times its film point's ray scaled to unit depth
-// (lib/camera.glsl camera_plane_ray), and that ray is linear in the pixel, so
-// n.(p_q - p) / (plane_sigma fp) = z_q (c_ray_n + o.x c_step_n.x + o.y c_step_n.y) - c_depth_n with
-// the depth unit, the step and 1 / (plane_sigma fp) folded into the constants. (A normalised ray
-// per tap cost more than the rest of the tap's arithmetic.) An off-screen tap weighs 0, so its
-// offset need not be the clamped one.
-float c_ray_n, c_depth_n;
-vec2 c_step_n;
+// The plane distance in pixel footprints of a neighbour at offset o (steps): lib/screen.glsl
+// tap_plane. An off-screen tap weighs 0, so its offset need not be the clamped one.
+TapPlane c_plane;
 vec4 c_gi, c_g0;
 vec2 c_den;            // EPS_VAR + k^2 v_i of each lobe: the NLM distance's denominator less k^2 v_j
 float c_k2, c_inv2s2;  // k^2; step^2 / (2 sigma_s^2) (a mirror's sigma 0: ~1e30, its weights 0)
@@ -146,7 +140,7 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     ivec2 q = clamp(q0, ivec2(0), u_size - 1);
     uvec4 tq = texelFetch(u_rnlm_guide, q, 0);          // one fetch: the neighbour's sample and guide
     vec4 hq = packed_geometry(tq);
-    float plane = hq.z * (c_ray_n + float(o.x) * c_step_n.x + float(o.y) * c_step_n.y) - c_depth_n;
+    float plane = tap_plane_distance(c_plane, hq.z, o);
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
     vec4 gj = packed_guide(tq);
@@ -216,13 +210,7 @@ void shade(ivec2 pixel) {
         c_n = oct_decode(c_g0.xy);
         float rough = gbuffer_material(pixel).x;
         c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
-        float inv_plane = 1.0 / (u_plane_sigma * pixel_footprint(view_depth(p)));
-        float aspect = float(u_size.x) / float(u_size.y);
-        float ray_scale = u_depth_unit * inv_plane;
-        c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel))) * ray_scale;
-        c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
-                        -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(c_step) * ray_scale);
-        c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
+        c_plane = tap_plane(pixel, p, c_n, c_step, u_plane_sigma);
         c_gi = packed_guide(t0);
         c_k2 = u_k * u_k;
         c_den = EPS_VAR + c_k2 * c_gi.yw;

@@ -44,8 +44,8 @@ uniform int u_step;             // the a-trous step, pixels
 // The pixel's state for its taps (what does not depend on the neighbour), and the sums.
 vec3 c_n;
 vec4 c_g0, c_gi;
-float c_ray_n, c_depth_n, c_a, c_spec, c_inv_sl;
-vec2 c_step_n;
+TapPlane c_plane;      // a tap's plane distance (lib/screen.glsl tap_plane)
+float c_a, c_spec, c_inv_sl;
 vec3 sum_d, sum_s;
 float w_d, w_s;
 
@@ -56,7 +56,7 @@ void young_tap(ivec2 pixel, ivec2 o, float h) {
     ivec2 q = clamp(q0, ivec2(0), u_size - 1);
     uvec4 tq = texelFetch(u_rnlm_guide, q, 0);
     vec4 gq = packed_geometry(tq);
-    float plane = gq.z * (c_ray_n + float(o.x) * c_step_n.x + float(o.y) * c_step_n.y) - c_depth_n;
+    float plane = tap_plane_distance(c_plane, gq.z, o);
     float gn = normal_weight(dot(c_n, oct_decode(gq.xy)), 16.0);
     bool ok = on_screen(q0) && gq.w >= 0.0 && gn > 0.0;
     float g = ok ? h * gn : 0.0;
@@ -87,16 +87,7 @@ void shade(ivec2 pixel) {
         c_a = clamp(1.0 - (n_len - 1.0) / u_young_frames, 0.0, 1.0);
         c_n = oct_decode(c_g0.xy);
         vec3 p = u_cam_pos + c_g0.z * u_depth_unit * camera_plane_ray(film_point(pixel));
-        float inv_plane = 1.0 / (u_plane_sigma * pixel_footprint(view_depth(p)));
-        // The plane distance of the tap at offset o (steps) in footprints as one multiply-add
-        // (rnlm_spatial.glsl's form): its point is the camera plus its view depth z_q times its
-        // film point's ray scaled to unit depth, linear in o.
-        float ray_scale = u_depth_unit * inv_plane;
-        float aspect = float(u_size.x) / float(u_size.y);
-        c_ray_n = dot(c_n, camera_plane_ray(film_point(pixel))) * ray_scale;
-        c_step_n = vec2(dot(c_n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
-                        -dot(c_n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y)) * (float(u_step) * ray_scale);
-        c_depth_n = dot(c_n, p - u_cam_pos) * inv_plane;
+        c_plane = tap_plane(pixel, p, c_n, u_step, u_plane_sigma);   // lib/screen.glsl: a tap's plane distance
         c_gi = packed_guide(t0);
         c_inv_sl = 1.0 / u_sigma_l;
         c_spec = c_a * clamp(gbuffer_material(pixel).x / u_rough_ref, 0.0, 1.0);

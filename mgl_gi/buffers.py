@@ -74,11 +74,15 @@ class ViewSpec:
     (`sources`): the position from the depth and the camera ray, the albedo and material
     from the object index and the scene's tables. Passes read it by name like a buffer (the
     dispatch binds its sources; lib/gbuffer.glsl computes it); Python reads it through the
-    pool (`BufferPool.read`, with the function the pipeline gives it each frame)."""
+    pool (`BufferPool.read`, with the function the pipeline gives it each frame). With `part`
+    (first, end) it is instead channels first..end-1 of its one source as read (a packed buffer
+    unpacked: history_diffuse, history_lobes' first half): read, written and read for the
+    previous frame through that source (`part_view`)."""
     name: str
     sources: tuple[str, ...]
     channels: int
     doc: str
+    part: "tuple[int, int] | None" = None
 
 
 # ----------------------------------------------------------------- G-buffer packing ----
@@ -226,6 +230,30 @@ def unpack_guide_geometry(stored: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 PACKINGS = ("octahedral_normal", "normal_depth", "guide_geometry", "halves")
+
+
+def part_view(view: ViewSpec):
+    """(read, write, read_previous) of a view that is a channel range of its source
+    (`ViewSpec.part`), for BufferPool.set_view: a write stores its channels into the source,
+    the others kept (packed as the source is stored)."""
+    (source,), (first, end) = view.sources, view.part
+
+    def read(pool):
+        return pool.read(source)[..., first:end]
+
+    def read_previous(pool):
+        return pool.read(source, previous=True)[..., first:end]
+
+    def write(pool, data):
+        whole = pool.read(source)
+        data = np.asarray(data, np.float32)
+        if data.shape[:2] != whole.shape[:2] or data.shape[-1] > end - first:
+            raise MglGiError(f"'{view.name}' is {end - first} channels of '{source}' a pixel "
+                             f"(H x W x {end - first} at most), got {data.shape}")
+        whole[..., first:first + data.shape[-1]] = data
+        pool.write(source, whole)
+
+    return read, write, read_previous
 
 
 def read_depth_in_normal(pool: "BufferPool") -> np.ndarray:

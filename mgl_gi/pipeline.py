@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from . import capacity
-from .buffers import (BufferPool, material_indices, read_depth_in_normal, unpack_position, unpack_surface,
-                      write_depth_in_normal)
+from .buffers import (BufferPool, material_indices, part_view, read_depth_in_normal, unpack_position,
+                      unpack_surface, write_depth_in_normal)
 from .errors import MglGiError, SceneWarning
 from .gl.context import create_context, is_software_renderer, make_current, release_context
 from .gl.dispatch import ShaderCache
@@ -137,17 +137,6 @@ class FrameStats:
     total_ms: float
     wall_ms: float
     sample_pass: int = 0      # 0: the frame's own samples; k >= 1: a still frame's k-th warm-up render
-
-
-def _write_lobe(pool, part: slice, data) -> None:
-    """Writes one lobe (H x W x 4: rgb, history length; fewer channels leave the rest) into
-    this frame's history_lobes, the other lobe kept (as half floats, as it is stored)."""
-    lobes = pool.read("history_lobes")
-    data = np.asarray(data, np.float32)
-    if data.shape[:2] != lobes.shape[:2] or data.shape[-1] > 4:
-        raise MglGiError(f"a lobe of history_lobes is H x W x 4 at most, got {data.shape}")
-    lobes[..., part][..., :data.shape[-1]] = data
-    pool.write("history_lobes", lobes)
 
 
 @dataclass
@@ -278,14 +267,13 @@ class Pipeline:
             "material": lambda pool: surface(pool)[1],
         }
         writers = {"depth": write_depth_in_normal}
-        previous = {}
-        for name, part in (("history_diffuse", slice(0, 4)), ("history_specular", slice(4, 8))):   # rnlm_temporal's lobes
-            readers[name] = lambda pool, part=part: pool.read("history_lobes")[..., part]
-            previous[name] = lambda pool, part=part: pool.read("history_lobes", previous=True)[..., part]
-            writers[name] = lambda pool, data, part=part: _write_lobe(pool, part, data)
         for view in self.graph.views.values():
-            if all(s in self.buffers for s in view.sources):
-                self.buffers.set_view(view, readers[view.name], writers.get(view.name), previous.get(view.name))
+            if not all(s in self.buffers for s in view.sources):
+                continue
+            if view.part is not None:          # a channel range of its source (history_diffuse)
+                self.buffers.set_view(view, *part_view(view))
+            else:
+                self.buffers.set_view(view, readers[view.name], writers.get(view.name))
 
     def _upload_scene(self, frame: int):
         packed = pack_scene(self.scene, frame)

@@ -28,7 +28,7 @@ from .params import PassParams, at_least, boolean, in_range, integer, param, pos
 # half floats (the oracle tests hold the shader to float64 within half-float rounding).
 # Both lobes' (e, n) in one texel (two halves a channel, glsl/lib/packed.glsl: one fetch a tap in
 # rnlm_spatial and a footprint texel here, 32 bytes a pixel as two rgba16f pairs took), read as
-# history_diffuse and history_specular (LOBE_VIEWS; the pipeline's readers unpack them).
+# history_diffuse and history_specular (LOBE_VIEWS: channel ranges of it, buffers.part_view).
 HISTORY = (
     BufferSpec("history_lobes", "rgba32ui", "temporal RNLM output, the recursion's state (halves): demodulated "
                "diffuse (x, y: rgb, history length), demodulated specular (z, w)", history=True, packing="halves"),
@@ -37,9 +37,9 @@ HISTORY = (
 )
 HISTORY_BUFFERS = tuple(b.name for b in HISTORY)
 LOBE_VIEWS = (ViewSpec("history_diffuse", ("history_lobes",), 4, "temporal RNLM output, demodulated diffuse "
-                       "(the recursion's state); a: history length (history_lobes' x, y)"),
+                       "(the recursion's state); a: history length (history_lobes' x, y)", part=(0, 4)),
               ViewSpec("history_specular", ("history_lobes",), 4, "temporal RNLM output, demodulated specular; "
-                       "a: history length (history_lobes' z, w)"))
+                       "a: history length (history_lobes' z, w)", part=(4, 8)))
 # This frame's sample, for the guide's blocks (transient): the guide dispatch packs it into
 # rnlm_guide, where rnlm_spatial reads it this frame and the reprojection test next frame.
 GEOMETRY = BufferSpec("history_geometry", "rgba16f", "the sample the history is made at: octahedral normal (xy), "

@@ -123,15 +123,12 @@ class RnlmYoung(RenderPass):
         state the pass then costs nothing: a per-pixel test alone left its taps running in 10-35%
         of llvmpipe's 4x4 blocks along paper_room's path, where scattered pixels' confidence-
         weighted histories are short (183 ms of a 1460 ms frame at 1280x720, tools/bench_frame.py);
-        disocclusions are left to rnlm_spatial's wide taps. (A query: the cut it remembers is
-        recorded by run(), `note_cut`.)"""
+        disocclusions are left to rnlm_spatial's wide taps. (A query: the cut it counts from is
+        the one run() recorded, `note_cut`, this frame's included.)"""
         h = fc.histories.get("rnlm_temporal")
         if h is None:
             return False
-        cut = self._cut
-        if camera_cut(fc.camera_uniforms):
-            cut = fc.frame
-        since_cut = fc.frame - cut + 1 if cut is not None and fc.frame >= cut else None
+        since_cut = fc.frame - self._cut + 1 if self._cut is not None and fc.frame >= self._cut else None
         return min(h.age, since_cut or h.age) < 1.0 + self.params.young_frames
 
     def note_cut(self, fc: FrameContext) -> None:
@@ -145,9 +142,8 @@ class RnlmYoung(RenderPass):
             self._cut = fc.frame
 
     def run(self, fc: FrameContext) -> None:
-        cold = self.cold(fc)
         self.note_cut(fc)
-        if cold:
+        if self.cold(fc):
             self.dispatch(fc)   # else rnlm_spatial reads the history (fc.has_run)
 
     def dispatch(self, fc: FrameContext) -> None:
