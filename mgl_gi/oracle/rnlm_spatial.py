@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .rnlm_temporal import oct_decode
-from .screen import camera_ray, gather, luminance, pixel_footprint, view_depth
+from .screen import gather, luminance, pixel_footprint, sample_points, view_depth
 
 EPS_VAR = 1e-6
 # The sparse window: the 3x3 ring and every other pixel of the 5x5 ring (16 taps instead of 24).
@@ -49,11 +49,8 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     n = oct_decode(hg[..., :2])
     rough = inp["material"][..., 0].astype(np.float64)
     # Each sample's point rebuilt from its view depth along its film point's ray (the jitter's).
-    ys_, xs_ = np.mgrid[0:h, 0:w]
-    jx, jy = camera.get("u_jitter", (0.0, 0.0))
-    ray = camera_ray(np.stack([xs_ + 0.5 + jx, ys_ + 0.5 + jy], -1).astype(np.float64), camera, w, h)
-    rebuilt = np.asarray(camera["u_cam_pos"]) + ray * (hg[..., 2] * camera.get("u_depth_unit", 1.0) / (ray @ np.asarray(camera["u_cam_forward"])))[..., None]
-    geo = np.concatenate([rebuilt, hg[..., 3:4]], -1)        # point, object id (-1: the sky)
+    geo = np.concatenate([sample_points(hg, camera), hg[..., 3:4]], -1)
+    ys_, xs_ = np.mgrid[0:h, 0:w]        # point, object id (-1: the sky)
     nr = np.concatenate([oct_decode(hg[..., :2]), hg[..., 3:4]], -1)
     fp = pixel_footprint(view_depth(p, camera), camera, h)
     gi = inp["rnlm_guide"].astype(np.float64)

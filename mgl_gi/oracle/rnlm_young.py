@@ -4,23 +4,12 @@ from __future__ import annotations
 import numpy as np
 
 from .rnlm_temporal import oct_decode
-from .screen import camera_axes, gather, pixel_footprint
+from .rnlm_spatial import SPARSE_TAPS
+from .screen import camera_axes, gather, pixel_footprint, sample_points
 
 EPS_V = 1e-8
 # The B3 spline's 1/16, 1/4, 3/8 per axis over its centre's 3/8, at offsets 0, +-1, +-2.
 B3 = {0: 1.0, 1: 2.0 / 3.0, 2: 1.0 / 6.0}
-
-
-def _points(hg: np.ndarray, camera: dict) -> np.ndarray:
-    """Each sample's point: its view depth along its film point's ray scaled to unit depth."""
-    h, w = hg.shape[:2]
-    cam, fwd, right, up, tan = camera_axes(camera)
-    ys, xs = np.mgrid[0:h, 0:w]
-    jx, jy = camera.get("u_jitter", (0.0, 0.0))
-    sx = (2.0 * (xs + 0.5 + jx) / w - 1.0) * tan * (w / h)
-    sy = (1.0 - 2.0 * (ys + 0.5 + jy) / h) * tan
-    ray = fwd + sx[..., None] * right + sy[..., None] * up
-    return cam + ray * (hg[..., 2] * camera.get("u_depth_unit", 1.0))[..., None]
 
 
 def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
@@ -30,7 +19,7 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
     hg = inp["history_geometry"].astype(np.float64)
     h, w = hg.shape[:2]
     n = oct_decode(hg[..., :2])
-    p = _points(hg, camera)
+    p = sample_points(hg, camera)
     cam, fwd, _, _, _ = camera_axes(camera)
     sky = hg[..., 3] < 0.0
     fp = np.where(sky, 1.0, pixel_footprint((p - cam) @ fwd, camera, h))
@@ -44,24 +33,21 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
     ys, xs = np.mgrid[0:h, 0:w]
     per_tap = np.concatenate([p, hg, gi, src_d[..., :3], src_s[..., :3]], -1)
-    for dy in range(-2, 3):
-        for dx in range(-2, 3):
-            if (dx == 0 and dy == 0) or abs(dx) + abs(dy) == 3:
-                continue        # 16 taps: the 3x3 ring, the outer ring's corners and edge centres
-            t, on = gather(per_tap, xs + step * dx, ys + step * dy)
-            pq, gq, gj, vd, vs = t[..., 0:3], t[..., 3:7], t[..., 7:11], t[..., 11:14], t[..., 14:17]
-            plane = np.sum(n * (pq - p), -1) / (P.plane_sigma * fp)
-            gn = np.maximum(np.sum(n * oct_decode(gq[..., :2]), -1), 0.0) ** 16
-            ok = on & (gq[..., 3] >= 0.0) & (gn > 0.0)
-            g = np.where(ok, B3[abs(dx)] * B3[abs(dy)] * gn * np.exp(-np.minimum(plane ** 2, 1e30)), 0.0)
-            sl = P.sigma_l * np.sqrt(gi[..., [1, 3]] + gj[..., [1, 3]] + EPS_V)
-            wd = a * g * np.exp(-np.abs(gi[..., 0] - gj[..., 0]) / sl[..., 0])
-            same = np.abs(gq[..., 3] - hg[..., 3]) <= 0.5
-            ws = np.where(same, spec * g * np.exp(-np.abs(gi[..., 2] - gj[..., 2]) / sl[..., 1]), 0.0)
-            sum_d += wd[..., None] * vd
-            sum_s += ws[..., None] * vs
-            w_d += wd
-            w_s += ws
+    for dx, dy in SPARSE_TAPS:      # 16 taps: the 3x3 ring, the outer ring's corners and edge centres
+        t, on = gather(per_tap, xs + step * dx, ys + step * dy)
+        pq, gq, gj, vd, vs = t[..., 0:3], t[..., 3:7], t[..., 7:11], t[..., 11:14], t[..., 14:17]
+        plane = np.sum(n * (pq - p), -1) / (P.plane_sigma * fp)
+        gn = np.maximum(np.sum(n * oct_decode(gq[..., :2]), -1), 0.0) ** 16
+        ok = on & (gq[..., 3] >= 0.0) & (gn > 0.0)
+        g = np.where(ok, B3[abs(dx)] * B3[abs(dy)] * gn * np.exp(-np.minimum(plane ** 2, 1e30)), 0.0)
+        sl = P.sigma_l * np.sqrt(gi[..., [1, 3]] + gj[..., [1, 3]] + EPS_V)
+        wd = a * g * np.exp(-np.abs(gi[..., 0] - gj[..., 0]) / sl[..., 0])
+        same = np.abs(gq[..., 3] - hg[..., 3]) <= 0.5
+        ws = np.where(same, spec * g * np.exp(-np.abs(gi[..., 2] - gj[..., 2]) / sl[..., 1]), 0.0)
+        sum_d += wd[..., None] * vd
+        sum_s += ws[..., None] * vs
+        w_d += wd
+        w_s += ws
     # stored as half floats rounded to nearest (the history's layout), what the next level reads
     return (_half(np.concatenate([sum_d / w_d[..., None], src_d[..., 3:4]], -1)),
             _half(np.concatenate([sum_s / w_s[..., None], src_s[..., 3:4]], -1)))

@@ -69,6 +69,17 @@ def camera_ray(film: np.ndarray, camera: dict, width: int, height: int, prefix: 
     return d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
+def sample_points(geometry: np.ndarray, camera: dict) -> np.ndarray:
+    """H x W x 3: each pixel's sample point rebuilt from a geometry sample's view depth (its
+    z, in u_depth_unit) along its film point's ray (the pixel centre plus the frame's jitter)."""
+    h, w = geometry.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w]
+    jx, jy = camera.get("u_jitter", (0.0, 0.0))
+    ray = camera_ray(np.stack([xs + 0.5 + jx, ys + 0.5 + jy], -1).astype(np.float64), camera, w, h)
+    depth = geometry[..., 2] * camera.get("u_depth_unit", 1.0)
+    return np.asarray(camera["u_cam_pos"]) + ray * (depth / (ray @ np.asarray(camera["u_cam_forward"])))[..., None]
+
+
 def view_depth(world: np.ndarray, camera: dict) -> np.ndarray:
     pos, fwd, _, _, _ = camera_axes(camera)
     return (world - pos) @ fwd
