@@ -5,7 +5,9 @@
 // For every pixel i, a (2 RADIUS + 1)^2 search window (SPARSE: 16 of the 5 x 5's taps, the 3 x 3
 // ring and every other pixel of the outer ring), its taps 1 pixel apart, or 2 and 3 where the
 // history is shorter than u_wide_frames and half of it (the first frame, disocclusions: a
-// wider window where the history is short); neighbour j gets
+// wider window where the history is short), but 1 at a contact (NARROW_AT_CONTACTS: the guide's
+// contact flag, glsl/rnlm_temporal_guide.glsl: an occluder next to the pixel, whose shadow
+// falls off within a few pixels); neighbour j gets
 //   w(i,j) = G(i,j) exp(-max(0, d2(i,j))),
 //   G = exp(-(plane distance / (plane_sigma footprint))^2) max(n_i.n_j, 0)^normal_power,
 //   d2 = ((u_i - u_j)^2 - (v_i + min(v_i, v_j))) / (eps + k^2 (v_i + v_j))
@@ -210,6 +212,9 @@ void shade(ivec2 pixel) {
         c_n = oct_decode(c_g0.xy);
         float rough = gbuffer_material(pixel).x;
         c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
+#ifdef NARROW_AT_CONTACTS
+        c_step = packed_contact(t0) ? 1 : c_step;       // next to an occluder: taps 1 pixel apart
+#endif
         c_plane = tap_plane(pixel, p, c_n, c_step, u_plane_sigma);
         c_gi = packed_guide(t0);
         c_k2 = u_k * u_k;

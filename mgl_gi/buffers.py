@@ -225,8 +225,17 @@ def unpack_halves(packed: np.ndarray) -> np.ndarray:
 
 
 def unpack_guide_geometry(stored: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """rnlm_guide as stored (H x W x 4 uint32) -> (guide, geometry), H x W x 4 float32 each."""
-    return unpack_halves(stored[..., 2:4]), unpack_halves(stored[..., 0:2])
+    """rnlm_guide as stored (H x W x 4 uint32) -> (guide, geometry), H x W x 4 float32 each; the
+    geometry's depth is its magnitude (its sign is the contact flag: guide_contact)."""
+    geometry = unpack_halves(stored[..., 0:2])
+    geometry[..., 2] = np.abs(geometry[..., 2])
+    return unpack_halves(stored[..., 2:4]), geometry
+
+
+def guide_contact(stored: np.ndarray) -> np.ndarray:
+    """rnlm_guide as stored -> H x W bool, its contact flag (the depth half's sign bit;
+    glsl/lib/packed.glsl packed_contact)."""
+    return (np.asarray(stored, np.uint32)[..., 1] & 0x8000) != 0
 
 
 PACKINGS = ("octahedral_normal", "normal_depth", "guide_geometry", "halves")

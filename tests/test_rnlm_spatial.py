@@ -17,6 +17,8 @@ from conftest import SCENES
 from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
 
+from mgl_gi.buffers import guide_contact
+
 
 @pytest.fixture(scope="module")
 def room():
@@ -30,6 +32,11 @@ def with_material(scene, name, **changes):
 
 
 INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "position", "material", "ao", "do")
+
+
+def spatial_inputs(pipe, names) -> dict:
+    """The oracle's inputs: the buffers, and the guide's contact flag (rnlm_guide's depth sign)."""
+    return {**snapshot(pipe, names), "contact": guide_contact(pipe.buffers.read_stored("rnlm_guide"))}
 
 # (id, scene file, pass params, frames before)
 GUIDES_ON = {"ssao": Ssao.Params(enabled=True), "ssdo": Ssdo.Params(enabled=True)}
@@ -62,7 +69,7 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
     plain = ("no_guides", "full_window", "wide_first_frame")
     assert use_ao == (case not in plain)
     assert use_do == (case not in plain + ("no_specular_lobe",))     # cornell has no glossy surface
-    inp = snapshot(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
+    inp = spatial_inputs(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
     if fc.has_run("rnlm_young"):     # a cold frame: the young-history filter's output in the history's place
         lobes = pipe.read("young_lobes").astype(np.float64)     # history_lobes' layout: diffuse, specular
         inp.update(history_diffuse=lobes[..., 0:4], history_specular=lobes[..., 4:8])
@@ -93,7 +100,7 @@ def test_the_frame_jitter_hands_over_sooner(gl_ctx, room):
         render(pipe, f)
     fc, sp = run_until(pipe, 4, "rnlm_spatial")
     assert fc.settings.frame_jitter and sp.fade_frames(True) != sp.fade_frames(False)
-    inp = snapshot(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    inp = spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")])
     sp.run(fc)
     got = pipe.read("denoised_diffuse")
     right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, frame_jitter=True)
@@ -176,7 +183,7 @@ def test_the_occluder_tilt_is_applied(gl_ctx, room):
         render(pipe, f)
     fc, sp = run_until(pipe, 3, "rnlm_spatial")
     assert sp.params.occluder_tilt == 1.0
-    inp = snapshot(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    inp = spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")])
     sp.run(fc)
     got = pipe.read("denoised_diffuse")
     right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular)
@@ -184,3 +191,26 @@ def test_the_occluder_tilt_is_applied(gl_ctx, room):
                           fc.features.has_specular)
     assert close_fraction(got, right["denoised_diffuse"], RTOL, ATOL) >= MIN_FRACTION
     assert close_fraction(got, wrong["denoised_diffuse"], RTOL, ATOL) < 0.9
+
+
+def test_taps_are_narrow_at_contacts(gl_ctx, room):
+    """Where the guide flags a contact (an occluder in the pixel's 3x3: rnlm_temporal's
+    contact_plane_min / _max) the taps are 1 pixel apart whatever the history length. On the
+    first frames (histories < wide_frames: taps 2-3 pixels apart elsewhere) GL agrees with the
+    oracle (tolerances: test_spatial_matches_oracle's) and not with the oracle that ignores the
+    flag, on the flagged pixels (paper_room at 64x36, frame 1: its furniture on the floor, the
+    walls' corners; more than 2% of the pixels flagged)."""
+    pipe = make_pipeline(room, gl_ctx)
+    render(pipe, 0)
+    fc, sp = run_until(pipe, 1, "rnlm_spatial")
+    assert sp.params.narrow_at_contacts
+    inp = spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    flagged = inp["contact"]
+    assert flagged.mean() > 0.02, f"{flagged.mean():.3%} of the pixels flagged"
+    sp.run(fc)
+    got = pipe.read("denoised_diffuse")
+    right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular)
+    wrong = oracle.filter(inp, dataclasses.replace(sp.params, narrow_at_contacts=False), fc.camera_uniforms,
+                          fc.features.has_specular)
+    assert close_fraction(got, right["denoised_diffuse"], RTOL, ATOL) >= MIN_FRACTION
+    assert close_fraction(got[flagged], wrong["denoised_diffuse"][flagged], RTOL, ATOL) < 0.5

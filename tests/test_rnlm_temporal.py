@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import mgl_gi
-from mgl_gi.buffers import unpack_guide_geometry
+from mgl_gi.buffers import guide_contact, unpack_guide_geometry
 from mgl_gi.oracle import rnlm_temporal as oracle
 from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
 from mgl_gi.scene.model import CameraKey
@@ -104,6 +104,12 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     # what the next frame's reprojection test and rnlm_spatial's taps read as history_geometry
     np.testing.assert_array_equal(unpack_guide_geometry(pipe.buffers.read_stored("rnlm_guide"))[1],
                                   pipe.read("history_geometry"))
+    # ... and the contact flag in the depth's sign (float32 against float64 plane distances: a
+    # neighbour within rounding of a band edge may flip; none did in the cases measured)
+    flag = guide_contact(pipe.buffers.read_stored("rnlm_guide"))
+    want_flag = oracle.contact(pipe.read("history_geometry"), fc.camera_uniforms, rt.params.contact_plane_min,
+                               rt.params.contact_plane_max)
+    assert np.mean(flag == want_flag) >= 0.999, f"{case}: contact flags agree on {np.mean(flag == want_flag):.3%}"
 
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):

@@ -17,6 +17,9 @@ uvec4 pack_halves(vec4 lo, vec4 hi) {
 // guide (rnlm_temporal_guide.glsl: block means of the history's luminance and their variance,
 // d, var, s, var) in z, w. One fetch of it gives rnlm_spatial's taps both (four halves each
 // were a fetch of their own), and next frame's rnlm_temporal last frame's geometry and guide.
-vec4 packed_geometry(uvec4 t) { return unpack_lo(t); }
+// The geometry's depth carries the contact flag in its sign (rnlm_temporal_guide.glsl): the
+// depth is its magnitude, the flag its sign bit (bit 15 of .y, the depth's half).
+vec4 packed_geometry(uvec4 t) { vec4 g = unpack_lo(t); return vec4(g.xy, abs(g.z), g.w); }
+bool packed_contact(uvec4 t) { return (t.y & 0x8000u) != 0u; }
 vec4 packed_guide(uvec4 t) { return unpack_hi(t); }
 uvec4 pack_guide_geometry(vec4 geometry, vec4 guide) { return pack_halves(geometry, guide); }

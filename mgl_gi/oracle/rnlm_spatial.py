@@ -38,7 +38,8 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
            use_do: bool = False, frame_jitter: bool = False) -> dict:
     """denoised_diffuse, denoised_specular (H x W x 4) from the temporal output (its .a the history
     length), the geometry of its samples (history_geometry: octahedral normal, view depth, object
-    id), its guide and the G-buffer's position and material (the centre's). The neighbours' fade
+    id), its guide and contact flag (`contact`, H x W bool), the G-buffer's position and material
+    (the centre's). The neighbours' fade
     hands over after params.fade_frames, or fade_frames_jitter with the frame jitter."""
     P = params
     pos = inp["position"].astype(np.float64)
@@ -67,6 +68,8 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
     # The step between taps: 1, or 2 / 3 pixels for histories shorter than wide_frames / half of it.
     step = 1 + (length[..., 0] < P.wide_frames) + (length[..., 0] < 0.5 * P.wide_frames)
+    if P.narrow_at_contacts:     # 1 next to an occluder (the guide's contact flag)
+        step = np.where(inp["contact"], 1, step)
 
     # The occluder tilt (diffuse): occluder taps' offsets summed, the window's first moments.
     occ = np.zeros((h, w, 2))

@@ -3,7 +3,8 @@
 `fuse` is the main dispatch (glsl/rnlm_temporal.glsl: the history resampled over the
 reprojected footprint with per-texel confidence, a virtual motion for reflections, the
 radiance test, the in-frame NLM sum, the recursion); `guide` the second one
-(glsl/rnlm_temporal_guide.glsl: block means of the new history). `fuse` follows the
+(glsl/rnlm_temporal_guide.glsl: block means of the new history), with `contact` its contact
+flag. `fuse` follows the
 shader's steps and its split: what the diffuse and specular lobes do not share is a
 `Lobe` each, and each per-lobe step is one function called for both. Inputs are dicts of
 buffer name -> H x W x C arrays as mgl_gi.buffers.BufferPool.read returns them (the
@@ -17,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .screen import (camera_ray, clamp_luminance, gather, luminance, pixel_footprint, project, sanitize, shift,
-                     view_depth)
+from .screen import (camera_ray, clamp_luminance, gather, luminance, pixel_footprint, project, sample_points,
+                     sanitize, shift, view_depth)
 
 EPS_VAR = 1e-6
 CAP_FLOOR = 1e-3
@@ -67,6 +68,28 @@ def guide(rnlm_lum, history_geometry, block_radius: int = 1) -> np.ndarray:
             acc += v * m[..., None]
             count += m
     return np.stack([acc[..., 0] / count, acc[..., 1] / count ** 2, acc[..., 2] / count, acc[..., 3] / count ** 2], -1)
+
+
+def contact(history_geometry, camera: dict, plane_min: float, plane_max: float) -> np.ndarray:
+    """H x W bool, the guide's contact flag: a surface pixel with a 3x3 neighbour (not the sky)
+    whose point lies between plane_min and plane_max pixel footprints in front of the pixel's
+    tangent plane, both points rebuilt from their samples' view depths (sample_points)."""
+    h = history_geometry.shape[0]
+    g = history_geometry.astype(np.float64)
+    oid = g[..., 3]
+    n = oct_decode(g[..., :2])
+    p = sample_points(g, camera)
+    fp = pixel_footprint(view_depth(p, camera), camera, h)
+    flag = np.zeros(oid.shape, bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx == 0 and dy == 0:
+                continue
+            pq, m = shift(p, dx, dy)
+            oq, _ = shift(oid, dx, dy, fill=-1.0)
+            signed = np.sum(n * (pq - p), -1) / np.maximum(fp, 1e-30)     # fp 0: the sky, masked
+            flag |= m & (oq >= 0.0) & (signed > plane_min) & (signed < plane_max)
+    return flag & (oid >= 0.0)
 
 
 def _ring_cap(lum, ok, k_ring):

@@ -65,6 +65,12 @@ class RnlmSpatial(RenderPass):
         # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
         # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
         sparse: bool = param(True, boolean)
+        # Taps 1 pixel apart where the guide flags a contact (rnlm_temporal's contact_plane_min /
+        # _max: an occluder in the pixel's 3x3), whatever the history length: a contact shadow
+        # falls off over about the distance to its occluder, and taps 2-3 pixels apart averaged
+        # the lit surface into it (tools/error_breakdown.py: the floor's pixels next to objects
+        # too bright by 5% on moving_object's warm frames, unbiased before this pass).
+        narrow_at_contacts: bool = param(True, boolean)
         # Neighbour weights x fade / (fade + n), n = history length: the display filter hands
         # over to the history, at a rate that depends on what the history is. Without the frame
         # jitter (the default) each history is its pixel centre's radiance, and the box-filtered
@@ -169,6 +175,8 @@ class RnlmSpatial(RenderPass):
             d["NORMAL_POWER_16"] = 1
         if self.params.sparse and self.params.radius == 2:
             d["SPARSE"] = 1
+        if self.params.narrow_at_contacts:
+            d["NARROW_AT_CONTACTS"] = 1
         if self.compose is not None:
             d.update(self.compose.defines(features, settings))     # its tone map, TO_RESOLVE
             d["COMPOSE"] = 1

@@ -109,6 +109,12 @@ class RnlmTemporal(RenderPass):
         # ... of the virtual motion of reflections (a curved mirror shows them elsewhere on itself)
         virtual_normal_tol: float = param(0.8, in_range(-1.0, 1.0, closed=False), uniform=True)
         block_radius: int = param(1, integer(0, 3))     # the guide's blocks: (2r+1)^2
+        # The guide's contact flag (glsl/rnlm_temporal_guide.glsl; rnlm_spatial's taps 1 pixel
+        # apart there): a 3x3 neighbour this many pixel footprints in front of the pixel's
+        # tangent plane, and fewer than the max, is an occluder at contact (rnlm_spatial's
+        # occluder band, occluder_plane_min / _max).
+        contact_plane_min: float = param(2.0, at_least(0.0))
+        contact_plane_max: float = param(8.0, at_least(0.0))
         # Block distance (squared z-score) above which history fades. 4 (2 sigma), not 16: a
         # moving shadow (scenes/moving_object.toml, the ball's) left a lagging bright trail at
         # 16; tools/sweep.py, 160x90, 16 frames, box references: moving_object relMSE 0.0171 ->
@@ -165,4 +171,6 @@ class RnlmTemporal(RenderPass):
             .write(*HISTORY_BUFFERS, GEOMETRY.name, LUMINANCE.name, *aovs) \
             .uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
         # The block means of the new history: this frame's spatial filter and next frame's radiance test.
-        self.call(fc, self.more_glsl[0]).read(*GUIDE_INPUTS).write("rnlm_guide").dispatch()
+        self.call(fc, self.more_glsl[0]).read(*GUIDE_INPUTS).write("rnlm_guide") \
+            .uniforms(u_contact_plane_min=self.params.contact_plane_min,
+                      u_contact_plane_max=self.params.contact_plane_max).dispatch()
