@@ -4,6 +4,7 @@
     PYTHONPATH=. python tools/bench_frame.py [--scene scenes/paper_room.toml]
         [--sizes 320x180 1280x720] [--denoise rnlm svgf oidn none] [--frames 21] [--warmup 2]
         [--baseline /tmp/base_checkout] [--variants] [--json out/bench_frame.json]
+        [--set ssao.enabled=true ...] [--baseline-set ssao.enabled=true ...]
 
 For each --denoise and size, one Renderer per checkout (1 spp, the scene's bounces, the
 default precision, `aovs=()`: the beauty alone, as the CLI's PNG output) renders frames
@@ -19,7 +20,9 @@ the same frames in its own process, interleaved with this one frame by frame (wh
 alternates), so the machine's load hits both alike; the table adds the baseline's ms and the
 speed-up (baseline / this) per pass and for the frame. --variants also times this checkout
 with the prepass's generic loop instead of the scene's generated code (Prepass.Params
-scene_code=False) as a third interleaved side. Every side is its own process (one GL context
+scene_code=False) as a third interleaved side. --set PASS.PARAM=VALUE changes a pass parameter of
+this checkout's side; --baseline-set adds a side, the baseline with those parameters (e.g.
+an option's cost before and after a change, in one run). Every side is its own process (one GL context
 each, its own mgl_gi and glsl/ on the path, this interpreter's packages).
 """
 from __future__ import annotations
@@ -120,6 +123,26 @@ def _sizes(texts):
     return out
 
 
+def _set(text: str) -> tuple[str, str, object]:
+    """'pass.param=value' -> (pass, param, value); the value as JSON where it parses (numbers, true)."""
+    key, eq, value = text.partition("=")
+    name, dot, param = key.partition(".")
+    if not (eq and dot and name and param):
+        raise argparse.ArgumentTypeError(f"expected pass.param=value, got {text!r}")
+    try:
+        value = json.loads(value)
+    except json.JSONDecodeError:
+        pass
+    return name, param, value
+
+
+def _params(sets) -> dict | None:
+    out: dict = {}
+    for name, param, value in sets:
+        out.setdefault(name, {})[param] = value
+    return out or None
+
+
 def measure(sides: list[Side], scene: str, size, denoise: str, frames: int, warmup: int) -> dict:
     """{side: {"passes": {pass: median ms}, "frame": median ms, "bytes_per_pixel": n, ...}}, interleaved."""
     runs = {s.name: [] for s in sides}
@@ -183,8 +206,14 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=2)
     ap.add_argument("--baseline", type=Path, help="an earlier checkout, rendered interleaved in the same run")
     ap.add_argument("--variants", action="store_true", help="also this checkout with the prepass's generic loop")
+    ap.add_argument("--set", type=_set, action="append", default=[], metavar="PASS.PARAM=VALUE",
+                    help="a pass parameter of this checkout's side")
+    ap.add_argument("--baseline-set", type=_set, action="append", default=[], metavar="PASS.PARAM=VALUE",
+                    help="adds a side: the baseline with these pass parameters")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
+    if args.baseline_set and not args.baseline:
+        ap.error("--baseline-set needs --baseline")
     try:
         args.sizes = _sizes(args.sizes)
     except ValueError:
@@ -192,11 +221,13 @@ def main(argv=None) -> int:
     if args.frames < 1 or args.warmup < 0:
         ap.error("--frames must be positive, --warmup not negative")
     scene = str(Path(args.scene).resolve())
-    sides = [Side("this", ROOT)]
+    sides = [Side("this", ROOT, _params(args.set))]
     if args.baseline:
         if not (args.baseline / "mgl_gi").is_dir():
             ap.error(f"--baseline {args.baseline}: not a checkout of mgl_gi")
         sides.append(Side("baseline", args.baseline.resolve()))
+        if args.baseline_set:
+            sides.append(Side("baseline+set", args.baseline.resolve(), _params(args.baseline_set)))
     if args.variants:
         sides.append(Side("generic prepass", ROOT, {"prepass": {"scene_code": False}}))
     results: dict = {}
