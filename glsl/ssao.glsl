@@ -6,8 +6,8 @@
 // front of it by more than the bias, weighted by a range check so that distant geometry
 // in front does not count, and the sample must lie below the tangent plane of the surface
 // seen at its pixel. ao = 1 - occluded fraction (1: open, 0: closed).
-// -> ao_raw; glossy pixels (SSDO's) and the sky get 1. The second dispatch, ssao_blur.glsl,
-// filters it into `ao`.
+// -> ao_raw; glossy pixels (SSDO's) and the sky get -1 (not matte: the second dispatch,
+// ssao_blur.glsl, which filters it into `ao`, reads the side from the sign).
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
@@ -25,7 +25,7 @@ OUTPUT(r32f, ao_raw)
 void shade(ivec2 pixel) {
     vec4 pos = gbuffer_position4(pixel);
     if (pos.w <= 0.0 || gbuffer_material(pixel).w > 0.5) {
-        STORE(ao_raw, pixel, vec4(1.0));
+        STORE(ao_raw, pixel, vec4(-1.0));
         return;
     }
     vec3 p = pos.xyz;

@@ -16,7 +16,8 @@ def _smoothstep(e0, e1, x):
 
 
 def raw(inp: dict, params, camera: dict) -> np.ndarray:
-    """ao_raw, H x W: 1 - occluded fraction of the hemisphere samples."""
+    """ao_raw, H x W: 1 - occluded fraction of the hemisphere samples; -1 off matte surfaces
+    (glossy, the sky: the blur reads the side from the sign)."""
     P = params
     pos = inp["position"].astype(np.float64)
     h, w = pos.shape[:2]
@@ -39,14 +40,14 @@ def raw(inp: dict, params, camera: dict) -> np.ndarray:
         below = np.sum(n[qy, qx] * (s - p[qy, qx]), -1) < 0.0
         hit = on & (dq > 0.0) & (dq < view_depth(s, camera) - P.bias * P.radius) & below
         occ += np.where(hit, _smoothstep(0.0, 1.0, P.radius / np.maximum(np.abs(zp - dq), 1e-6)), 0.0)
-    return np.where(matte, 1.0 - occ / P.samples, 1.0)
+    return np.where(matte, 1.0 - occ / P.samples, -1.0)
 
 
 def blur(inp: dict, ao_raw: np.ndarray, camera: dict) -> np.ndarray:
-    """ao, H x W: the 3x3 geometry-aware box over ao_raw."""
+    """ao, H x W: the 3x3 geometry-aware box over ao_raw's matte pixels (ao_raw >= 0); 1 elsewhere."""
     pos = inp["position"].astype(np.float64)
     h = pos.shape[0]
-    matte = (pos[..., 3] > 0.0) & (inp["material"][..., 3] <= 0.5)
+    matte = ao_raw >= 0.0
     n = inp["normal"][..., :3].astype(np.float64)
     fp = pixel_footprint(view_depth(pos[..., :3], camera), camera, h)
     s, wsum = ao_raw.astype(np.float64).copy(), np.ones(ao_raw.shape)

@@ -32,6 +32,11 @@ AO = BufferSpec("ao", "r32f", "screen-space ambient occlusion, 1 open .. 0 close
 class Ssao(RenderPass):
     name = "ssao"
     more_glsl = ("ssao_blur.glsl",)
+    # The scene's tables as constants (SCENE_TABLES) in ssao.glsl, where the scene has them: its
+    # matte test reads the material of the pixel's object (a varying-index buffer read is a
+    # gather per lane on llvmpipe).
+    scene_code = True
+    scene_tables = True
 
     @dataclass(frozen=True)
     class Params(PassParams):
