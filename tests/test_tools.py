@@ -238,6 +238,16 @@ def test_compare_error_renders_each_side_with_its_own_checkout(tmp_path):
     rows = {r["side"]: r for r in res["rows"]}
     assert set(rows) == {"this", "baseline"} and rows["this"]["relmse"] > 0
     assert rows["this"]["relmse"] == rows["baseline"]["relmse"] and rows["this"]["flip"] == rows["baseline"]["flip"]
+    # --set reaches its side's passes (an option on against off, this checkout on both sides),
+    # --baseline-set the baseline's: the same parameters on both give the same errors again
+    on = _run("compare_error.py", "--scene", "scenes/cornell.toml", "--size", "16x9", "--frames", "2", "--ref-spp",
+              "4", "--cache", str(tmp_path / "cache"), "--set", "ssao.enabled=true", tmp_path=tmp_path)
+    rows = {r["side"]: r for r in on["rows"]}
+    assert rows["baseline"]["relmse"] == res["rows"][0]["relmse"] and rows["this"]["relmse"] != rows["baseline"]["relmse"]
+    both = _run("compare_error.py", "--scene", "scenes/cornell.toml", "--size", "16x9", "--frames", "2", "--ref-spp",
+                "4", "--cache", str(tmp_path / "cache"), "--set", "ssao.enabled=true", "--baseline-set",
+                "ssao.enabled=true", tmp_path=tmp_path)
+    assert both["rows"][0]["relmse"] == both["rows"][1]["relmse"] == rows["this"]["relmse"]
 
 
 def test_error_breakdown_splits_the_whole_error(tmp_path):
@@ -316,3 +326,11 @@ def test_probe_pass_variants_reruns_the_same_frame(tmp_path):
     rows = {line.split("|")[1].strip(): line.split("|") for line in proc.stdout.splitlines() if line.startswith("| ")}
     assert rows["same"][5].strip() == "0", proc.stdout
     assert int(rows["half"][5]) > 0, proc.stdout
+    # --set: an option's pass (ssao runs only when enabled) can be probed
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_pass_variants.py"), "--scene",
+                           str(ROOT / "scenes" / "paper_room.toml"), "--size", "32x18", "--pass", "ssao", "--rounds", "1",
+                           "--set", "ssao.enabled=true", "--variant", "same=ssao.glsl:ssao.glsl"],
+                          capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = {line.split("|")[1].strip(): line.split("|") for line in proc.stdout.splitlines() if line.startswith("| ")}
+    assert rows["same"][5].strip() == "0", proc.stdout

@@ -3,7 +3,7 @@
 
     PYTHONPATH=. python tools/probe_pass_variants.py --pass rnlm_spatial \
         [--variant NAME=STAGE:FILE ...] [--scene scenes/paper_room.toml] [--size 1280x720]
-        [--frames 3] [--rounds 9] [--read composed]
+        [--frames 3] [--rounds 9] [--read composed] [--set ssao.enabled=true ...]
 
 Per run, renders --frames frames from a fresh history (the default pipeline, 1 spp, `aovs=()`),
 the last one's passes up to the one pass untimed and the one pass timed; --rounds runs per
@@ -12,7 +12,9 @@ calls, the median per variant and its ratio to the first (the checkout's own sha
 A variant replaces a stage file by another file of glsl/ (`rnlm_spatial.glsl:_try_spatial.glsl`;
 several for one variant with `,`), in every frame of its runs. After each run the --read
 buffers (default: what the pass writes) are compared with the base's: the largest absolute
-difference and the count of differing values (an identical variant: 0).
+difference and the count of differing values (an identical variant: 0). --set PASS.PARAM=VALUE
+(tools/bench_frame.py's syntax) changes a pass parameter for every variant (an option's pass:
+ssao.enabled=true).
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 
 import mgl_gi  # noqa: E402
+import bench_frame  # noqa: E402  (--set's syntax; tools/ is this script's folder on the path)
 from mgl_gi.options import image_size  # noqa: E402
 
 
@@ -42,6 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rounds", type=int, default=9)
     ap.add_argument("--read", nargs="+", default=[])
     ap.add_argument("--denoise", default="rnlm")
+    ap.add_argument("--set", type=bench_frame._set, action="append", default=[], metavar="PASS.PARAM=VALUE")
     args = ap.parse_args(argv)
     w, h = args.size
     if args.frames < 1:
@@ -50,7 +54,12 @@ def main(argv=None) -> int:
         scene = mgl_gi.load_scene(args.scene)
     except mgl_gi.MglGiError as e:
         ap.error(str(e))
-    r = mgl_gi.Renderer(scene, width=w, height=h, spp=1, denoise=args.denoise, aovs=())
+    params = None
+    if args.set:
+        from mgl_gi.pipeline import build_passes
+        classes = {p.name: type(p) for p in build_passes(args.denoise)}
+        params = {k: classes[k].Params(**v) for k, v in bench_frame._params(args.set).items()}
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=1, denoise=args.denoise, aovs=(), pass_params=params)
     pipe = r.pipeline
     target = next((p for p in pipe.passes if p.name == args.pass_name), None)
     if target is None:
