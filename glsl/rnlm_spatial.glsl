@@ -24,7 +24,8 @@
 // same object (its material). A neighbour's geometry and guide are one fetch: the temporal
 // pass's rnlm_guide of this frame, its guide packed with its geometry sample (lib/packed.glsl:
 // octahedral normal, view depth: its point rebuilt along its film point's ray; object id).
-// USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse) or
+// USE_AO / USE_DO: a neighbour's value is rescaled by ao_i / ao_j (diffuse; where both have
+// an estimate: ssao.glsl computes it only where the history is short, -1 elsewhere) or
 // lum(do_i) / lum(do_j) (glossy specular), clamped to [1/ratio_max, ratio_max] and raised to
 // 1 / (1 + n / guide_history) (n: the pixel's history length), so the screen-space estimate
 // shapes the result only where the temporal confidence is low: the filter then averages
@@ -151,10 +152,12 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     uvec4 lq = texelFetch(u_history_lobes, q, 0);      // one fetch: both lobes
     vec3 vd = unpack_lo(lq).rgb;
 #ifdef USE_AO
+    float ao_q = texelFetch(u_ao, q, 0).r;
+    bool ao_ok = c_ao >= 0.0 && ao_q >= 0.0;          // both have an estimate (ssao.glsl: -1 none)
 #ifdef GUIDE_WEIGHT
-    wd *= guide_weight(c_ao, texelFetch(u_ao, q, 0).r, false);
+    wd *= ao_ok ? guide_weight(c_ao, ao_q, false) : 1.0;
 #else
-    vd *= guide_ratio(c_ao, texelFetch(u_ao, q, 0).r, c_strength.x);
+    vd *= ao_ok ? guide_ratio(c_ao, ao_q, c_strength.x) : 1.0;
 #endif
 #endif
     sum_d += wd * vd;

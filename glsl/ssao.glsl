@@ -6,11 +6,21 @@
 // front of it by more than the bias, weighted by a range check so that distant geometry
 // in front does not count, and the sample must lie below the tangent plane of the surface
 // seen at its pixel. ao = 1 - occluded fraction (1: open, 0: closed).
-// -> ao_raw; glossy pixels (SSDO's) and the sky get -1 (not matte: the second dispatch,
-// ssao_blur.glsl, which filters it into `ao`, reads the side from the sign).
+// Computed only where it is used: rnlm_spatial rescales by the AO ratio with the strength
+// 1 / (1 + n / guide_history), n the diffuse history length (this frame's, after
+// rnlm_temporal), so a pixel whose history is u_max_history frames or longer gets none (-1).
+// Measured (tools/probe_pass_variants.py --set ssao.enabled=true, 640x360, medians of 9): this
+// pass 0.75x on a still view (cornell_sphere_light, frame 11: 83.9 against 112.0 ms), 0.99x
+// along paper_room's path (frame 10: 88.1 against 87.4: the short histories are scattered, 85%
+// of the 4x4 blocks hold one, and a block runs the loop if one lane does; a loop of `count`
+// iterations, 0 on a long history, instead of the early return: 0.985x there, 1.06x on the
+// still view); the error is the same to 1e-5 (tools/compare_error.py, the four sweep scenes).
+// -> ao_raw; glossy pixels (SSDO's), the sky and the long histories get -1 (no estimate: the
+// second dispatch, ssao_blur.glsl, which filters it into `ao`, reads that from the sign).
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
+#include "lib/packed.glsl"
 
 #ifndef SAMPLES
 #define SAMPLES 8
@@ -20,11 +30,14 @@ const float GOLDEN_ANGLE = 2.39996323;
 
 uniform float u_radius;        // metres
 uniform float u_bias;          // fraction of the radius
+uniform float u_max_history;   // frames: no estimate where the diffuse history is this long
+uniform usampler2D u_history_lobes;   // this frame's temporal RNLM state; lo.a: the diffuse history length
 OUTPUT(r32f, ao_raw)
 
 void shade(ivec2 pixel) {
     vec4 pos = gbuffer_position4(pixel);
-    if (pos.w <= 0.0 || gbuffer_material(pixel).w > 0.5) {
+    if (pos.w <= 0.0 || gbuffer_material(pixel).w > 0.5 ||
+        unpack_lo(texelFetch(u_history_lobes, pixel, 0)).a >= u_max_history) {
         STORE(ao_raw, pixel, vec4(-1.0));
         return;
     }

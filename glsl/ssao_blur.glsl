@@ -2,9 +2,9 @@
 // mgl_gi/oracle/ssao.py, blur): the 3x3 geometry-aware box that removes the interleave
 // pattern of ao_raw -> `ao`: the weighted mean of the centre and of the matte neighbours on
 // its surface, a neighbour's weight exp(-(its distance from the pixel's tangent plane in
-// pixel footprints)^2) max(n.n_q, 0)^16 (lib/blur3x3.glsl's surface_weight). Glossy pixels
-// (SSDO's) and the sky get ao = 1.
-// Which pixels are matte is ao_raw's sign (ssao.glsl writes -1 elsewhere), and a neighbour's
+// pixel footprints)^2) max(n.n_q, 0)^16 (lib/blur3x3.glsl's surface_weight). Where ao_raw
+// has no estimate (glossy pixels, the sky, long histories: -1) so has `ao`.
+// Which pixels have one is ao_raw's sign (ssao.glsl writes -1 elsewhere), and a neighbour's
 // plane distance is lib/screen.glsl's tap_plane from its stored depth: a neighbour is two
 // fetches (ao_raw, the normal and depth texel), where lib/blur3x3.glsl's material test per
 // neighbour (its object id, then the material table indexed per lane) made this dispatch
@@ -42,7 +42,7 @@ void shade(ivec2 pixel) {
     blur_tap(pixel, ivec2(-1, -1)); blur_tap(pixel, ivec2(0, -1)); blur_tap(pixel, ivec2(1, -1));
     blur_tap(pixel, ivec2(-1, 0));                                 blur_tap(pixel, ivec2(1, 0));
     blur_tap(pixel, ivec2(-1, 1));  blur_tap(pixel, ivec2(0, 1));  blur_tap(pixel, ivec2(1, 1));
-    STORE(ao, pixel, vec4(a0 >= 0.0 ? c_sum / c_wsum : 1.0));
+    STORE(ao, pixel, vec4(a0 >= 0.0 ? c_sum / c_wsum : -1.0));
 }
 
 #include "lib/entry.glsl"

@@ -1,6 +1,6 @@
 """The frame graph: the only module that knows the order of the passes.
 
-    prepass -> pathtrace -> [(ssao) -> (ssdo) -> rnlm_temporal -> (rnlm_young) -> rnlm_spatial+compose] -> resolve   denoise="rnlm"
+    prepass -> pathtrace -> [(ssdo) -> rnlm_temporal -> (rnlm_young) -> (ssao) -> rnlm_spatial+compose] -> resolve   denoise="rnlm"
     prepass -> pathtrace -> [svgf_temporal -> svgf_variance -> svgf_atrous] -> compose  -> resolve   denoise="svgf"
     prepass -> pathtrace -> [oidn (CPU)]                                     -> compose               denoise="oidn"
     prepass -> pathtrace                                                     -> compose               denoise="none"
@@ -12,9 +12,10 @@ everywhere (the first, a reset, a camera cut) the young-history filter (rnlm_you
 between them, a-trous levels that rnlm_spatial reads in the history's place. Why temporal before spatial: a display
 filter's bias then never enters the recursion, so a static view keeps converging
 (tools/eval_paper_claim.py measures both claims). SSAO and SSDO (options, off by default:
-measured, they do not lower the error for their cost) need only the G-buffer and, for
-SSDO, last frame's `color`, so both run before compose overwrites it; they enter as
-confidence-weighted guides of the spatial filter.
+measured, they do not lower the error for their cost; passes/ssao.py) enter as
+confidence-weighted guides of the spatial filter. SSDO needs the G-buffer and last frame's
+`color`, so it runs before compose overwrites it; SSAO runs after rnlm_temporal, whose new
+history length says where the guide has any strength (it computes nothing elsewhere).
 
 With rnlm, compose is folded into the spatial filter (rnlm_spatial+compose: its dispatch writes
 compose's colour from the lobes it filtered; RnlmSpatial.Params.fuse_compose=False keeps the
@@ -67,7 +68,7 @@ from .scene.features import scene_features
 from .scene.load import scene_warnings
 from .scene.gpu import camera_uniforms, pack_scene, scene_extent
 from .settings import DEFAULT_DENOISER, DENOISERS, LIMITS, check, check_frame_settings, frame_settings  # noqa: F401
-RECONSTRUCTION_PASSES = (Ssao, Ssdo, RnlmTemporal, RnlmYoung, RnlmSpatial)
+RECONSTRUCTION_PASSES = (Ssdo, RnlmTemporal, RnlmYoung, Ssao, RnlmSpatial)
 SVGF_PASSES = (SvgfTemporal, SvgfVariance, SvgfAtrous)
 
 # Buffers the reconstruction writes that are worth saving as AOVs (the CLI's --aov).

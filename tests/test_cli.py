@@ -92,7 +92,10 @@ def test_ssao_ssdo_flags_add_their_passes_and_aovs(tmp_path):
     assert {"ssao", "ssdo"} <= set(doc["passes_run"])      # paper_room has matte and glossy surfaces
     layers = io.read_exr(out)
     assert "ao" in layers and "do" in layers
-    assert 0.0 <= layers["ao"].min() and layers["ao"].max() <= 1.0
+    # an estimate in [0, 1], or -1 where there is none (glossy, the sky, a history of
+    # Ssao.Params.max_history frames or more: the CLI's warm-up makes most histories long)
+    ao = layers["ao"]
+    assert np.all((ao == -1.0) | ((0.0 <= ao) & (ao <= 1.0))) and ao.max() >= 0.0
 
 
 def test_aov_writes_the_reconstruction_buffers(tmp_path):

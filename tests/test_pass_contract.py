@@ -106,7 +106,7 @@ def test_lifetimes_say_what_persists(features):
     g = FrameGraph(passes, glossy, _settings("rnlm"))
     life = g.lifetimes()
     names = [p.name for p in passes]
-    assert names == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_young", "rnlm_spatial", "resolve"]   # compose folded in
+    assert names == ["prepass", "pathtrace", "ssdo", "rnlm_temporal", "rnlm_young", "ssao", "rnlm_spatial", "resolve"]   # compose folded in
     assert life["history_lobes"].kind == "history" and g.specs["history_lobes"].history
     assert life["color"].kind == "persistent"          # SSDO reads last frame's colour
     assert life["rnlm_guide"].kind == "persistent"     # the next frame's radiance and reprojection tests read it
@@ -274,7 +274,7 @@ def test_the_frame_context_says_which_passes_ran(gl_ctx):
     fc = pipe.frame_context(0)
     for p in pipe.passes:
         if p.name == "rnlm_spatial":
-            assert fc.ran == ["prepass", "pathtrace", "ssao", "ssdo", "rnlm_temporal", "rnlm_young"]   # frame 0: cold
+            assert fc.ran == ["prepass", "pathtrace", "ssdo", "rnlm_temporal", "rnlm_young", "ssao"]   # frame 0: cold
             assert p.guides(fc) == (True, True)
         p.run(fc)
     assert fc.ran == pipe.pass_names

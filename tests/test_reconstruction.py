@@ -44,9 +44,9 @@ RNLM = ["rnlm_temporal", "rnlm_young", "rnlm_spatial"]
 SELECTION = [
     # (id, scene builder, denoise, params, expected passes between pathtrace and compose)
     ("paper_room_default", lambda room, cornell: room, "rnlm", None, RNLM),   # SSAO/SSDO are options
-    ("paper_room_all", lambda room, cornell: room, "rnlm", ON, ["ssao", "ssdo"] + RNLM),
+    ("paper_room_all", lambda room, cornell: room, "rnlm", ON, ["ssdo"] + RNLM[:2] + ["ssao"] + RNLM[2:]),   # ssao reads the new history
     ("none", lambda room, cornell: room, "none", ON, []),
-    ("cornell_no_glossy", lambda room, cornell: cornell, "rnlm", ON, ["ssao"] + RNLM),
+    ("cornell_no_glossy", lambda room, cornell: cornell, "rnlm", ON, RNLM[:2] + ["ssao"] + RNLM[2:]),
     ("all_glossy_no_matte", lambda room, cornell: only_glossy(room), "rnlm", ON, ["ssdo"] + RNLM),
     ("ssao_off", lambda room, cornell: room, "rnlm", {"ssdo": Ssdo.Params(enabled=True)}, ["ssdo"] + RNLM),
 ]

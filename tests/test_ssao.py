@@ -30,13 +30,26 @@ FLOOR = m.Quad("white", (-3.0, 0.0, -3.0), (0.0, 0.0, 6.0), (6.0, 0.0, 0.0))
 WALL = m.Quad("white", (-3.0, 0.0, -0.5), (6.0, 0.0, 0.0), (0.0, 3.0, 0.0))
 
 
+# (scene, frame, frames rendered before it, ssao params): a fresh history (every matte pixel
+# has an estimate), and a moving object after 4 frames with the cut at 3 frames (the
+# disocclusions short, the rest long: both sides of the cut in one frame)
+ORACLE_CASES = [("paper_room.toml", 0, 0, ON["ssao"]), ("cornell.toml", 0, 0, ON["ssao"]),
+                ("moving_object.toml", 4, 4, Ssao.Params(enabled=True, max_history=3.0))]
+
+
 @on_both_backends
-@pytest.mark.parametrize("scene_file,frame", [("paper_room.toml", 0), ("cornell.toml", 0)])
-def test_ssao_matches_oracle(gl_ctx, scene_file, frame):
+@pytest.mark.parametrize("scene_file,frame,before,params", ORACLE_CASES, ids=[f"{c[0]}-{c[1]}" for c in ORACLE_CASES])
+def test_ssao_matches_oracle(gl_ctx, scene_file, frame, before, params):
     scene = mgl_gi.load_scene(SCENES / scene_file)
-    pipe = make_pipeline(scene, gl_ctx, params=ON)
+    pipe = make_pipeline(scene, gl_ctx, params={"ssao": params})
+    for f in range(frame - before, frame):
+        render(pipe, f)
     fc, ssao = run_until(pipe, frame, "ssao")
     inp = snapshot(pipe, ("position", "normal", "material", "depth"))
+    inp["history_length"] = pipe.read("history_diffuse")[..., 3].astype(np.float64)   # this frame's (after rnlm_temporal)
+    matte = (inp["position"][..., 3] > 0) & (inp["material"][..., 3] <= 0.5)
+    short = matte & (inp["history_length"] < params.max_history)
+    assert short.sum() > 50 and (before == 0 or (matte & ~short).sum() > 50)
     ssao.run(fc)
     raw = oracle.raw(inp, ssao.params, fc.camera_uniforms)
     # A sample's occlusion is a depth comparison at a projected pixel: float32 projection can
@@ -72,9 +85,42 @@ def test_corner_is_occluded_and_fades_with_distance(gl_ctx):
 
 
 def test_glossy_pixels_get_no_ao(gl_ctx):
+    """Glossy pixels (SSDO's) have no estimate: -1 (rnlm_spatial applies no AO ratio there)."""
     sphere = m.Sphere("glossy", (0.0, 0.5, 0.0), 0.5)
     pipe = make_pipeline(scene_of([FLOOR, sphere], (WHITE, GLOSSY)), gl_ctx, params=ON)
     render(pipe, 0)
     glossy = pipe.read("material")[..., 3] > 0.5
     assert glossy.sum() > 20
-    np.testing.assert_array_equal(pipe.read("ao")[..., 0][glossy], 1.0)
+    np.testing.assert_array_equal(pipe.read("ao")[..., 0][glossy], -1.0)
+
+
+@pytest.mark.parametrize("max_history", [3.0, 8.0])
+def test_ao_only_where_the_history_is_short(gl_ctx, max_history):
+    """The estimate is made only where rnlm_spatial would use it: a diffuse history shorter
+    than max_history frames (this frame's, after rnlm_temporal), -1 elsewhere. On a still view
+    every history grows past the cut, so frame 0 has an estimate on every matte pixel, a frame
+    past the cut none; in between the GL pass still follows the oracle (test_ssao_matches_oracle's
+    tolerances) with the cut applied."""
+    on = {"ssao": Ssao.Params(enabled=True, max_history=max_history)}
+    pipe = make_pipeline(scene_of([FLOOR, WALL]), gl_ctx, params=on)
+    n_frames = int(max_history) + 1
+    for f in range(n_frames + 1):
+        fc, ssao = run_until(pipe, f, "ssao")
+        inp = snapshot(pipe, ("position", "normal", "material", "depth"))
+        inp["history_length"] = pipe.read("history_diffuse")[..., 3].astype(np.float64)
+        ssao.run(fc)
+        for p in pipe.passes[pipe.passes.index(ssao) + 1:]:
+            p.run(fc)
+        ao_raw, ao = pipe.read("ao_raw")[..., 0], pipe.read("ao")[..., 0]
+        hit = inp["position"][..., 3] > 0
+        short = hit & (inp["history_length"] < max_history)
+        np.testing.assert_array_equal(ao_raw[~short], -1.0)
+        np.testing.assert_array_equal(ao[~short], -1.0)
+        assert np.all(ao_raw[short] >= 0.0) and np.all(ao[short] >= 0.0)
+        if f == 0:
+            assert short.sum() == hit.sum() > 500
+        if f == n_frames:
+            assert short.sum() == 0
+        raw = oracle.raw(inp, ssao.params, fc.camera_uniforms)
+        assert close_fraction(ao_raw, raw, 1e-5, 1e-5) >= 0.98
+        np.testing.assert_allclose(ao, oracle.blur(inp, ao_raw, fc.camera_uniforms), rtol=1e-5, atol=1e-5)

@@ -92,10 +92,11 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
         vd, _ = at(yd, dx, dy)
         if use_ao:
             aq, _ = at(ao, dx, dy)
+            both = (ao >= 0.0) & (aq >= 0.0)          # both have an estimate (ssao: -1 none)
             if P.guide_mode == "weight":
-                wd = wd * _guide_weight(ao, aq, P.guide_sigma, False)
+                wd = wd * np.where(both, _guide_weight(ao, aq, P.guide_sigma, False), 1.0)
             else:
-                vd = vd * _ratio(ao, aq, P.ratio_max, strength[..., 0])[..., None]
+                vd = vd * np.where(both, _ratio(ao, aq, P.ratio_max, strength[..., 0]), 1.0)[..., None]
         sum_d += wd[..., None] * vd
         w_d += wd
         m_d += wd[..., None] * np.array([dx, dy], np.float64)

@@ -16,12 +16,13 @@ def _smoothstep(e0, e1, x):
 
 
 def raw(inp: dict, params, camera: dict) -> np.ndarray:
-    """ao_raw, H x W: 1 - occluded fraction of the hemisphere samples; -1 off matte surfaces
-    (glossy, the sky: the blur reads the side from the sign)."""
+    """ao_raw, H x W: 1 - occluded fraction of the hemisphere samples; -1 (no estimate) off
+    matte surfaces (glossy, the sky) and where the diffuse history (inp["history_length"]) is
+    params.max_history frames or longer."""
     P = params
     pos = inp["position"].astype(np.float64)
     h, w = pos.shape[:2]
-    matte = (pos[..., 3] > 0.0) & (inp["material"][..., 3] <= 0.5)
+    matte = (pos[..., 3] > 0.0) & (inp["material"][..., 3] <= 0.5) & (inp["history_length"] < P.max_history)
     p, n = pos[..., :3], inp["normal"][..., :3].astype(np.float64)
     t, b = make_basis(n)
     zp = view_depth(p, camera)
@@ -44,7 +45,8 @@ def raw(inp: dict, params, camera: dict) -> np.ndarray:
 
 
 def blur(inp: dict, ao_raw: np.ndarray, camera: dict) -> np.ndarray:
-    """ao, H x W: the 3x3 geometry-aware box over ao_raw's matte pixels (ao_raw >= 0); 1 elsewhere."""
+    """ao, H x W: the 3x3 geometry-aware box over ao_raw's estimates (ao_raw >= 0); -1 where
+    the pixel has none."""
     pos = inp["position"].astype(np.float64)
     h = pos.shape[0]
     matte = ao_raw >= 0.0
@@ -63,4 +65,4 @@ def blur(inp: dict, ao_raw: np.ndarray, camera: dict) -> np.ndarray:
             wq = np.where(m & mq, np.exp(-plane ** 2) * np.maximum(np.sum(n * nq, -1), 0.0) ** 16.0, 0.0)
             s += wq * aq
             wsum += wq
-    return np.where(matte, s / wsum, 1.0)
+    return np.where(matte, s / wsum, -1.0)

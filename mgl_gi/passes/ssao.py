@@ -26,7 +26,7 @@ from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, integer, param, positive
 
 AO_RAW = BufferSpec("ao_raw", "r32f", "SSAO before its 3x3 filter")
-AO = BufferSpec("ao", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces)")
+AO = BufferSpec("ao", "r32f", "screen-space ambient occlusion, 1 open .. 0 closed (matte surfaces with a short history; -1: none)")
 
 
 class Ssao(RenderPass):
@@ -45,6 +45,12 @@ class Ssao(RenderPass):
         samples: int = param(8, integer(1, 64))                  # hemisphere samples per pixel (x9: 3x3 interleave)
         radius: float = param(0.5, positive, uniform=True)       # metres
         bias: float = param(0.05, at_least(0.0), uniform=True)   # depth bias, fraction of the radius
+        # no estimate where the diffuse history is this many frames or longer: rnlm_spatial's AO
+        # ratio has the strength 1 / (1 + n / guide_history), 1/9 there at guide_history 1.
+        # Against the estimate everywhere: relMSE the same to 1e-5 on the four sweep scenes
+        # (moving_object 0.00687 / 0.00686, paper_room 0.00633 / 0.00633), this pass 0.75x on
+        # a still view, 0.99x along paper_room's path (glsl/ssao.glsl)
+        max_history: float = param(8.0, positive, uniform=True)
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.enabled and features.has_matte
@@ -53,12 +59,12 @@ class Ssao(RenderPass):
         return {"SAMPLES": self.params.samples}
 
     def reflect(self, features, settings) -> Reflection:
-        return (Reflection(self.name).read("position", "normal", "material", "depth").write(AO_RAW)
+        return (Reflection(self.name).read("position", "normal", "material", "depth", "history_lobes").write(AO_RAW)
                 .read("ao_raw").write(AO))           # the 3x3 filter: a second dispatch
 
     def run(self, fc: FrameContext) -> None:
         cam = fc.camera_uniforms
-        self.call(fc).read("position", "normal", "material", "depth").write("ao_raw") \
+        self.call(fc).read("position", "normal", "material", "depth", "history_lobes").write("ao_raw") \
             .uniforms(**cam, **self.params.uniforms()).dispatch()
-        self.call(fc, self.more_glsl[0]).read("position", "normal", "material", "ao_raw").write("ao") \
+        self.call(fc, self.more_glsl[0]).read("position", "normal", "ao_raw").write("ao") \
             .uniforms(**cam).dispatch()
