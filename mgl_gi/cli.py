@@ -55,10 +55,11 @@ def _add_render(sub):
                         "single frame 0 looks like frame 16 of a sequence), or what the frames before START "
                         "lack of N")
     p.add_argument("--ssao", action="store_true",
-                   help="with rnlm: add SSAO on matte surfaces (an option: it lowered the paper scene's error "
-                        "by under 1%% for its cost, so it is off by default)")
+                   help="with rnlm: add SSAO on matte surfaces (an option, off by default: relMSE -3.5%% on "
+                        "moving_object, -1.1%% on paper_room, for 1.5x the filter's time at 1280x720)")
     p.add_argument("--ssdo", action="store_true",
-                   help="with rnlm: add SSDO along the specular lobe of glossy surfaces (an option, like --ssao)")
+                   help="with rnlm: add SSDO along the specular lobe of glossy surfaces (an option, off by default: "
+                        "it changed no measured error, for more than the path trace's time)")
     p.add_argument("--aov", action="store_true",
                    help="also write the reconstruction's intermediate buffers (" + ", ".join(EXTRA_AOVS or ("none yet",)) +
                         ") into the EXR (docs/exr-layers.md lists every layer)")

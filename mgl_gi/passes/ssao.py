@@ -8,11 +8,17 @@ averages a neighbour's diffuse radiance rescaled by (ao_i / ao_j)^s, s = 1 / (1 
 history of n frames: the occlusion estimate shapes the result only where the temporal
 confidence is low (the paper's suggestion), so contact shadows are not blurred away there.
 
-It is an option, off by default, because it does not earn its cost: along paper_room's
-camera path it lowers the error by a fraction of a percent (most on a frame without history)
-for a sizeable share of the filter's time; the README's results (the sweep's rnlm+ao/do row)
-give both, `tools/eval_paper_claim.py --ablation` the error and `tools/bench_reconstruction.py`
-the cost. Applied at full strength (no confidence weighting), or as an edge-stopping
+It is an option, off by default, because it does not earn its cost (README, results: "SSAO
+and SSDO"). Measured where the paper says it matters (tools/compare_error.py --set
+ssao.enabled=true, 160x90, 16 frames, 1024-spp references; relMSE off -> on): the
+disocclusion-heavy moving_object 0.00712 -> 0.00687 (-3.5%), but the ball's trail, the
+disocclusions themselves, 0.01994 -> 0.02054 (+3.0%); paper_room 0.00640 -> 0.00633
+(-1.1%, FLIP 0.0688 -> 0.0690); cornell_sphere_light and corridor_lamps -0.7%; a fast camera
+(paper_room's path in 16 frames, cornell_sphere_light orbiting 90 degrees) -0.6% and -1.0%.
+moving_object stays above OIDN's 0.00593 with it. The cost at 1280x720 (tools/bench_frame.py
+--set ssao.enabled=true, paper_room, interleaved, two runs): the frame 1.33x / 1.34x, the
+filter passes 1.50x / 1.51x; this pass alone costs about the path trace (212.8 against 208.7
+ms) and rnlm_spatial's per-tap guide 1.27-1.35x of that pass. Applied at full strength (no confidence weighting), or as an edge-stopping
 feature instead of a ratio (guide_mode="weight"), it raised the error (the same ablation
 tool, variant guides_as_weights): hence the confidence-weighted ratio.
 """
@@ -40,7 +46,8 @@ class Ssao(RenderPass):
 
     @dataclass(frozen=True)
     class Params(PassParams):
-        # an option: measured, it does not lower the error for its cost (module doc)
+        # an option, kept off: -3.5% relMSE on moving_object, -1.1% on paper_room, for 1.5x the
+        # filter passes' time at 1280x720 (module doc)
         enabled: bool = param(False, boolean)
         samples: int = param(8, integer(1, 64))                  # hemisphere samples per pixel (x9: 3x3 interleave)
         radius: float = param(0.5, positive, uniform=True)       # metres

@@ -10,11 +10,13 @@ relative to what the screen says is reflected there. Its one-bounce radiance com
 previous frame's `color`, so it runs before compose; without a previous frame it gives no
 estimate (sky visibility alone, measured, raised the first frame's error).
 
-It is an option, off by default, because it does not earn its cost: along paper_room's
-camera path it changes the error by well under a percent, alone or with SSAO, for its own
-dispatches and the guide's share of rnlm_spatial; the README's results (the sweep's
-rnlm+ao/do row) give both, `tools/eval_paper_claim.py --ablation` (with_ssdo,
-with_ssao_ssdo) the error and `tools/bench_reconstruction.py` the cost.
+It is an option, off by default, because it does not earn its cost (README, results: "SSAO
+and SSDO"): on the four sweep scenes (tools/compare_error.py --set ssdo.enabled=true, 160x90,
+16 frames) it changes relMSE and FLIP in no 5th digit, alone or with SSAO (moving_object,
+whose copper and glossy spheres it shades, 0.00712 / 0.0680 either way: ~850 pixels a frame
+change, by at most 0.002), for its own dispatches (378 / 592 ms at 1280x720 on paper_room,
+more than the path trace) and the guide's share of rnlm_spatial: the frame 1.86x / 1.92x
+with both options against 1.33x / 1.34x with SSAO alone (tools/bench_frame.py, two runs).
 """
 from __future__ import annotations
 
