@@ -301,10 +301,10 @@ PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
 // object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
 // normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
 // the tolerances (plane within one, normals within half the cone).
-float texel_confidence(ivec2 base, ivec2 o, vec3 n, float id, PlaneFit pf, float normal_tol, bool plane_test) {
+float texel_confidence(ivec2 base, ivec2 o, uvec4 texel, vec3 n, float id, PlaneFit pf, float normal_tol, bool plane_test) {
     // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
     ivec2 q = base + o;
-    vec4 g = packed_geometry(texelFetch(u_rnlm_guide_prev, clamp(q, ivec2(0), u_size - 1), 0));
+    vec4 g = packed_geometry(texel);
     vec3 nq = oct_decode_unnormalized(g.xy);
     float nd = dot(n, nq) * inversesqrt(dot(nq, nq));      // the cosine: one reciprocal square root
     // smoothstep(normal_tol, (1 + normal_tol) / 2, nd), its division a multiplication
@@ -335,6 +335,7 @@ float footprint_quality(vec3 p, vec3 p_before, vec3 n) {
 // bilinear weights times their confidence.
 struct Footprint {
     ivec2 texel[4];
+    uvec4 guide[4];  // the texels of u_rnlm_guide_prev (geometry for the test, guide for resample_guide)
     float w[4];
     float total;     // summed weight: the footprint's confidence
 };
@@ -350,8 +351,9 @@ Footprint footprint(vec2 P, vec3 p_before, vec3 n, float id, float fp, float nor
     for (int k = 0; k < 4; ++k) {
         ivec2 o = ivec2(k & 1, k >> 1);
         f.texel[k] = base + o;
+        f.guide[k] = texelFetch(u_rnlm_guide_prev, clamp(f.texel[k], ivec2(0), u_size - 1), 0);
         float b = (o.x == 1 ? t.x : 1.0 - t.x) * (o.y == 1 ? t.y : 1.0 - t.y);
-        f.w[k] = b * texel_confidence(base, o, n, id, pf, normal_tol, plane_test);
+        f.w[k] = b * texel_confidence(base, o, f.guide[k], n, id, pf, normal_tol, plane_test);
         f.total += f.w[k];
     }
     return f;
@@ -377,11 +379,12 @@ void resample_lobes(Footprint f, out vec4 d, out vec4 s) {
     s /= max(f.total, 1e-20);
 }
 
-// Last frame's guide resampled over `f` (resample's sum, of rnlm_guide's guide halves).
+// Last frame's guide resampled over `f` (resample's sum, of rnlm_guide's guide halves): the
+// texels the geometric test fetched (not left to the compiler to merge the same fetches).
 vec4 resample_guide(Footprint f) {
     vec4 v = vec4(0.0);
     for (int k = 0; k < 4; ++k)
-        v += f.w[k] * packed_guide(texelFetch(u_rnlm_guide_prev, clamp(f.texel[k], ivec2(0), u_size - 1), 0));
+        v += f.w[k] * packed_guide(f.guide[k]);
     return v / max(f.total, 1e-20);
 }
 
@@ -567,8 +570,9 @@ void shade(ivec2 pixel) {
     // ... and, for reflections, at the virtual motion's texel, where that is the more confident.
     vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
     ivec2 qv = ivec2(floor(project_previous(virtual_point - u_prev_cam_pos) - u_jitter));   // the texel it lands in
-    float cv = texel_confidence(qv, ivec2(0), n, id, PlaneFit(0.0, 0.0, vec2(0.0)), u_virtual_normal_tol, false);
-    vec4 gv = packed_guide(texelFetch(u_rnlm_guide_prev, clamp(qv, ivec2(0), u_size - 1), 0));
+    uvec4 tv = texelFetch(u_rnlm_guide_prev, clamp(qv, ivec2(0), u_size - 1), 0);
+    float cv = texel_confidence(qv, ivec2(0), tv, n, id, PlaneFit(0.0, 0.0, vec2(0.0)), u_virtual_normal_tol, false);
+    vec4 gv = packed_guide(tv);
     float conf_v = cv >= MIN_FOOTPRINT ? min(cv, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
                                             : 0.0;
     bool use_virtual = found && rough_t < 1.0 && conf_v > s.conf;
