@@ -104,7 +104,7 @@ void shade(ivec2 pixel) {
         young_tap(pixel, ivec2(0, 2), C);   young_tap(pixel, ivec2(2, 2), K);
     }
     // rounded to half floats first (lib/common.glsl half_round), as rnlm_temporal stores the
-    // history: packHalf2x16's own rounding is then moot (the oracle rounds the same way)
+    // history: pack_halves takes halves (lib/packed.glsl; the oracle rounds the same way)
     STORE(dst_lobes, pixel, pack_halves(half_round(vec4(sum_d / w_d, hd.a)), half_round(vec4(sum_s / w_s, hs.a))));
 }
 

@@ -208,7 +208,7 @@ def unpack_surface(material_index: np.ndarray, materials: np.ndarray) -> tuple:
 
 
 # ------------------------------------------- the temporal RNLM's guide with its geometry ----
-# rnlm_guide (rgba32ui): two half floats a channel (packHalf2x16: the first in the low 16 bits),
+# rnlm_guide (rgba32ui): two half floats a channel (glsl/lib/packed.glsl: the first in the low 16 bits),
 # this frame's geometry sample (history_geometry's four halves: octahedral normal, view depth,
 # object id) in x, y and the guide (rnlm_temporal_guide.glsl's four halves) in z, w: one fetch a
 # tap gives rnlm_spatial both, and next frame's rnlm_temporal the previous frame's geometry.
