@@ -193,6 +193,44 @@ def test_an_unattached_output_and_a_feedback_loop_are_refused(gl_ctx, out_stage)
         prog.call().read_as("u_src", a).write_as("img_a", a).write_as("img_b", b).dispatch(7, 5)
 
 
+_UINT_STAGE = """#include "lib/common.glsl"
+#include "lib/outputs.glsl"
+OUTPUT(rgba32f, a)
+OUTPUT_UINT(rgba32ui, u)
+OUTPUT_UINT(rgba32ui, v)
+void shade(ivec2 pixel) {
+    STORE(a, pixel, vec4(pixel, 0.5, 1.0));
+    STORE(u, pixel, uvec4(pixel, 7u, 0xFFFFFFFFu));
+    STORE(v, pixel, uvec4(9u, pixel.yx, 123456789u));
+}
+#include "lib/entry.glsl"
+"""
+
+
+def test_unsigned_integer_outputs_after_another_output_land_in_their_own_buffers(gl_ctx, tmp_path, monkeypatch):
+    """Two OUTPUT_UINTs after a float OUTPUT: each writes its own texture on both entries. On
+    the compute entry an image's unit comes from its declaration (layout binding): moderngl
+    5.13 cannot set a uimage2D uniform's unit (it stayed 0, so both uint images stored into
+    the float output's texture, unit 0)."""
+    from mgl_gi.resources import glsl_dir
+    (tmp_path / "lib").symlink_to(glsl_dir() / "lib")
+    (tmp_path / "uint_stage.glsl").write_text(_UINT_STAGE)
+    import mgl_gi.gl.preprocess as pre
+    monkeypatch.setattr(pre, "glsl_dir", lambda: tmp_path)
+    w, h = 7, 5
+    ys, xs = np.mgrid[0:h, 0:w]
+    want_a = np.stack([xs, ys, np.full((h, w), 0.5), np.ones((h, w))], -1).astype(np.float32)
+    want_u = np.stack([xs, ys, np.full((h, w), 7), np.full((h, w), 0xFFFFFFFF)], -1).astype(np.uint32)
+    want_v = np.stack([np.full((h, w), 9), ys, xs, np.full((h, w), 123456789)], -1).astype(np.uint32)
+    for entry in ("compute", "fragment"):
+        prog = ShaderCache(gl_ctx, entry=entry).get("uint_stage.glsl")
+        a, u, v = _tex(gl_ctx, 4, "f4"), _tex(gl_ctx, 4, "u4"), _tex(gl_ctx, 4, "u4")
+        prog.call().write_as("img_a", a).write_as("img_u", u).write_as("img_v", v).dispatch(w, h)
+        assert np.array_equal(np.frombuffer(a.read(), np.float32).reshape(h, w, 4), want_a), entry
+        assert np.array_equal(np.frombuffer(u.read(), np.uint32).reshape(h, w, 4), want_u), entry
+        assert np.array_equal(np.frombuffer(v.read(), np.uint32).reshape(h, w, 4), want_v), entry
+
+
 def test_more_outputs_than_draw_buffers_is_a_clear_error(gl_ctx, tmp_path, monkeypatch):
     from mgl_gi.resources import glsl_dir
     (tmp_path / "lib").symlink_to(glsl_dir() / "lib")

@@ -4,8 +4,9 @@
 //     ...
 //     STORE(position, pixel, vec4(p, 1.0));     // in shade(): this pixel's value
 //
-// On the compute entry an OUTPUT is `layout(fmt) uniform writeonly image2D img_<name>` and
-// STORE an imageStore. On the fragment entry it is a colour attachment of the draw's
+// On the compute entry an OUTPUT is `layout(fmt, binding = k) uniform writeonly image2D
+// img_<name>` (k, IMG_UNIT_<name>, defined by mgl_gi/gl/dispatch.py with_image_units: the
+// declaration's unit, as moderngl cannot set a uimage2D uniform's) and STORE an imageStore. On the fragment entry it is a colour attachment of the draw's
 // framebuffer (`out vec4 out_<name>`, its location given by the dispatcher in declaration
 // order; at most GL_MAX_DRAW_BUFFERS = 8 active ones) and STORE an assignment: on llvmpipe
 // about 7x cheaper than an imageStore for 8 rgba32f outputs (tools/probe_writes.py).
@@ -19,7 +20,7 @@
 #define OUTPUT_UINT(FMT, NAME) out uvec4 out_##NAME;
 #define STORE(NAME, PIXEL, VALUE) out_##NAME = (VALUE)
 #else
-#define OUTPUT(FMT, NAME) layout(FMT) uniform writeonly image2D img_##NAME;
-#define OUTPUT_UINT(FMT, NAME) layout(FMT) uniform writeonly uimage2D img_##NAME;
+#define OUTPUT(FMT, NAME) layout(FMT, binding = IMG_UNIT_##NAME) uniform writeonly image2D img_##NAME;
+#define OUTPUT_UINT(FMT, NAME) layout(FMT, binding = IMG_UNIT_##NAME) uniform writeonly uimage2D img_##NAME;
 #define STORE(NAME, PIXEL, VALUE) imageStore(img_##NAME, PIXEL, VALUE)
 #endif

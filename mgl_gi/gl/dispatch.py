@@ -62,6 +62,32 @@ def image_formats(source: str, defines: dict) -> dict[str, str]:
     return out
 
 
+def image_units(source: str) -> dict[str, int]:
+    """{image uniform: its image unit} on the compute entry: every image the driver compiles in
+    this source (an `OUTPUT(format, name)`'s `img_<name>`, a plain `image2D`), numbered in
+    declaration order (conditional directives evaluated)."""
+    units: dict[str, int] = {}
+    for line in active_lines(source):
+        m = _OUTPUT_DECL.match(line)
+        name = f"img_{m.group(2)}" if m else next((n for _, n in _IMAGE_DECL.findall(line)), None)
+        if name is not None and name not in units:
+            units[name] = len(units)
+    return units
+
+
+def with_image_units(source: str) -> tuple[str, dict[str, int]]:
+    """The compute entry's source with each OUTPUT's unit defined (`#define IMG_UNIT_<name> k`
+    after the #version line: lib/outputs.glsl declares it `layout(format, binding = k)`), and
+    the units (`image_units`). An OUTPUT's unit is its declaration's, not a uniform's value:
+    moderngl 5.13 does not set a uimage2D uniform (it stays 0, so an OUTPUT_UINT after another
+    output stored into that one's texture). The #line directives keep the driver's line numbers."""
+    units = image_units(source)
+    outputs = [f"#define IMG_UNIT_{m.group(2)} {units[f'img_{m.group(2)}']}"
+               for line in active_lines(source) if (m := _OUTPUT_DECL.match(line))]
+    version, _, rest = source.partition("\n")
+    return "\n".join([version, *outputs, rest]), units
+
+
 def declared_outputs(source: str) -> list[str]:
     """The buffer names of the `OUTPUT(format, name)` declarations the driver compiles in
     this source (conditional directives evaluated), in declaration order."""
@@ -111,6 +137,14 @@ class StageProgram:
                               f"colour attachments: split the stage or pack its outputs")
         self.attachment_location = {f"img_{n}": i for i, n in enumerate(outputs)}
         self.attachments = frozenset(self.attachment_location)
+        # The compute entry's images: unit by declaration (with_image_units); OUTPUTs bound by
+        # their layout, a plain image2D by its uniform's value (a float image's is set right).
+        self.image_unit: dict[str, int] = {}
+        self._unit_in_layout: frozenset = frozenset()
+        if entry == ENTRY_COMPUTE:
+            self.source, self.image_unit = with_image_units(self.source)
+            self._unit_in_layout = frozenset(f"img_{m.group(2)}" for line in active_lines(self.source)
+                                             if (m := _OUTPUT_DECL.match(line)))
         try:
             if entry == ENTRY_COMPUTE:
                 self.program = ctx.compute_shader(self.source)
@@ -143,7 +177,6 @@ class Dispatch:
     def __init__(self, stage: StageProgram):
         self.stage = stage
         self._texture_unit = 0
-        self._image_unit = 0
         self.bound: set[str] = set()      # the texture uniforms bound so far
         self._attached: dict[int, object] = {}   # location -> texture (the fragment entry's outputs)
         self._sampled: list = []                 # textures bound to samplers
@@ -174,9 +207,10 @@ class Dispatch:
             self._attached[location] = texture
             self.bound.add(uniform)
         elif uniform in self.stage._members:
-            texture.bind_to_image(self._image_unit, read=True, write=True)
-            self._set(uniform, self._image_unit)
-            self._image_unit += 1
+            unit = self.stage.image_unit[uniform]
+            texture.bind_to_image(unit, read=True, write=True)
+            if uniform not in self.stage._unit_in_layout:
+                self._set(uniform, unit)
             self.bound.add(uniform)
         return self
 
