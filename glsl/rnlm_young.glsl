@@ -12,6 +12,12 @@
 // 1/6, 2/3, 1; the 8 taps left out weigh 1/9 each: the same errors, 2/3 the taps), a = 1 - (n - 1) / u_young_frames (1 on the first
 // frame of a history, handing over to it), and
 //   w = exp(-plane^2) max(n_i.n_j, 0)^16 exp(-|u_i - u_j| / (sigma_l sqrt(v_i + v_j + eps))),
+// sigma_l = u_sigma_l for a history of one frame, u_sigma_l_old from two frames on (mixed by
+// n - 1 between): v is rnlm_temporal's variance, sigma^2 (n + r) / (n + 1)^2, which takes the
+// history as n independent samples, but its first frame was an in-frame sum of variance ratio
+// r < 1 (and the reprojection resamples it over 2 x 2 texels), so from the second frame on v
+// over-states the noise (the per-pixel variance over 24 seeds, moving_object 160x90: right at
+// n = 1, 2.1x at n = 2, 2.3-2.7x at n = 3-5),
 // plane the plane distance in u_plane_sigma pixel footprints, u the lobe's 3x3 block mean of
 // the history's luminance and v that mean's variance (rnlm_guide). The edge-stopping compares
 // block means, not the pixels' own values: at 1 spp a pixel's value is mostly noise, and
@@ -36,7 +42,8 @@ uniform usampler2D u_rnlm_guide;  // this frame's geometry samples (octahedral n
 OUTPUT_UINT(rgba32ui, dst_lobes)
 
 uniform float u_young_frames;   // histories shorter than 1 + this are filtered, fading with their length
-uniform float u_sigma_l;        // edge-stopping on the block means, in their noise sigmas
+uniform float u_sigma_l;        // edge-stopping on the block means, in their noise sigmas (a 1-frame history)
+uniform float u_sigma_l_old;    // ... for a history of 2 frames or more (between: mixed by n - 1)
 uniform float u_plane_sigma;    // plane distance scale, pixel footprints
 uniform float u_rough_ref;      // roughness at which the specular gets the full filter
 uniform int u_step;             // the a-trous step, pixels
@@ -89,7 +96,7 @@ void shade(ivec2 pixel) {
         vec3 p = u_cam_pos + c_g0.z * u_depth_unit * camera_plane_ray(film_point(pixel));
         c_plane = tap_plane(pixel, p, c_n, u_step, u_plane_sigma);   // lib/screen.glsl: a tap's plane distance
         c_gi = packed_guide(t0);
-        c_inv_sl = 1.0 / u_sigma_l;
+        c_inv_sl = 1.0 / mix(u_sigma_l, u_sigma_l_old, clamp(n_len - 1.0, 0.0, 1.0));
         c_spec = c_a * clamp(gbuffer_material(pixel).x / u_rough_ref, 0.0, 1.0);
         // 16 taps: the 3x3 ring (B3 weights 2/3 x 1, 2/3 x 2/3) and the outer ring's edge
         // centres (1/6) and corners (1/36)

@@ -10,6 +10,7 @@ import mgl_gi
 from mgl_gi.oracle import rnlm_spatial as oracle
 from mgl_gi.oracle.compose import remodulate
 from mgl_gi.passes.rnlm_spatial import RnlmSpatial
+from mgl_gi.passes.rnlm_young import RnlmYoung
 from mgl_gi.passes.ssao import Ssao
 from mgl_gi.passes.ssdo import Ssdo
 
@@ -57,6 +58,16 @@ CASES = [
 RTOL, ATOL, MIN_FRACTION = 1e-4, 1e-6, 0.995
 
 
+def with_young(pipe, fc, inp: dict) -> dict:
+    """The spatial filter's inputs as it reads them: on a cold frame (rnlm_young ran: the first
+    young_frames frames of a history or from a cut) the young-history filter's output in the
+    history's place."""
+    if fc.has_run("rnlm_young"):
+        lobes = pipe.read("young_lobes").astype(np.float64)     # history_lobes' layout: diffuse, specular
+        inp.update(history_diffuse=lobes[..., 0:4], history_specular=lobes[..., 4:8])
+    return inp
+
+
 @on_both_backends
 @pytest.mark.parametrize("case,scene_file,params,before", CASES, ids=[c[0] for c in CASES])
 def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
@@ -69,10 +80,7 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
     plain = ("no_guides", "full_window", "wide_first_frame")
     assert use_ao == (case not in plain)
     assert use_do == (case not in plain + ("no_specular_lobe",))     # cornell has no glossy surface
-    inp = spatial_inputs(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)])
-    if fc.has_run("rnlm_young"):     # a cold frame: the young-history filter's output in the history's place
-        lobes = pipe.read("young_lobes").astype(np.float64)     # history_lobes' layout: diffuse, specular
-        inp.update(history_diffuse=lobes[..., 0:4], history_specular=lobes[..., 4:8])
+    inp = with_young(pipe, fc, spatial_inputs(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)]))
     sp.run(fc)
     want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do,
                          fc.settings.frame_jitter)
@@ -100,7 +108,7 @@ def test_the_frame_jitter_hands_over_sooner(gl_ctx, room):
         render(pipe, f)
     fc, sp = run_until(pipe, 4, "rnlm_spatial")
     assert fc.settings.frame_jitter and sp.fade_frames(True) != sp.fade_frames(False)
-    inp = spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    inp = with_young(pipe, fc, spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")]))
     sp.run(fc)
     got = pipe.read("denoised_diffuse")
     right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, frame_jitter=True)
@@ -133,8 +141,10 @@ def test_compose_folded_in_renders_what_the_compose_pass_did_and_keeps_the_lobes
 
 def test_radius_0_passes_the_temporal_output_through(gl_ctx, room):
     """radius 0 (the sweep's rnlm-no-spatial) is the identity on the temporal output, exactly:
-    one weight, the pixel's own, normalised."""
-    pipe = make_pipeline(room, gl_ctx, params={"rnlm_spatial": RnlmSpatial.Params(radius=0)})
+    one weight, the pixel's own, normalised (the young-history filter left out, as the sweep's
+    ablation does: it would be this pass's input on frames 0-5)."""
+    pipe = make_pipeline(room, gl_ctx, params={"rnlm_spatial": RnlmSpatial.Params(radius=0),
+                                               "rnlm_young": RnlmYoung.Params(levels=0)})
     for f in range(3):
         render(pipe, f)
     for lobe in ("diffuse", "specular"):
@@ -183,7 +193,7 @@ def test_the_occluder_tilt_is_applied(gl_ctx, room):
         render(pipe, f)
     fc, sp = run_until(pipe, 3, "rnlm_spatial")
     assert sp.params.occluder_tilt == 1.0
-    inp = spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    inp = with_young(pipe, fc, spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")]))
     sp.run(fc)
     got = pipe.read("denoised_diffuse")
     right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular)
@@ -204,7 +214,7 @@ def test_taps_are_narrow_at_contacts(gl_ctx, room):
     render(pipe, 0)
     fc, sp = run_until(pipe, 1, "rnlm_spatial")
     assert sp.params.narrow_at_contacts
-    inp = spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")])
+    inp = with_young(pipe, fc, spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")]))
     flagged = inp["contact"]
     assert flagged.mean() > 0.02, f"{flagged.mean():.3%} of the pixels flagged"
     sp.run(fc)

@@ -92,17 +92,45 @@ def test_a_long_history_passes_through(gl_ctx):
 
 
 def test_it_runs_on_the_cold_frames_only(gl_ctx):
-    """moving_object: frame 0 and the camera cut at frame 8 (RnlmYoung.cold), not the frames
-    between, where it would cost its taps wherever scattered histories are short."""
+    """moving_object: the young_frames (6) frames from frame 0 and from the camera cut at frame 8
+    (RnlmYoung.cold), not the frames between, where it would cost its taps wherever scattered
+    histories are short; all its levels on the first of each, later_levels (1) on the others."""
     scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
     pipe = make_pipeline(scene, gl_ctx, width=32, height=18)
-    ran = []
-    for f in range(10):
+    yp = next(p for p in pipe.passes if p.name == "rnlm_young")
+    assert (yp.params.young_frames, yp.params.levels, yp.params.later_levels) == (6.0, 2, 1)
+    ran = {}
+    for f in range(16):
         fc = pipe.frame_context(f)
         for p in pipe.passes:
             p.run(fc)
-        ran.append(fc.has_run("rnlm_young"))
-    assert [f for f in range(10) if ran[f]] == [0, 8]
+        if fc.has_run("rnlm_young"):
+            ran[f] = yp.frame_levels(fc)
+    assert ran == {0: 2, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, 8: 2, 9: 1, 10: 1, 11: 1, 12: 1, 13: 1}
+
+
+def test_older_histories_take_sigma_l_old(gl_ctx):
+    """A history of 2 frames or more is edge-stopped with sigma_l_old, not sigma_l: GL agrees
+    with the oracle, and not with the oracle given sigma_l_old = sigma_l (the stop of before),
+    on the young pixels whose history holds 2 frames or more (moving_object's frame 2)."""
+    scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
+    params = RnlmYoung.Params(young_frames=4.0, levels=1, sigma_l=2.0, sigma_l_old=1.0)
+    pipe = make_pipeline(scene, gl_ctx, params={"rnlm_young": params})
+    for f in (0, 1):
+        render(pipe, f)
+    fc, yp = run_until(pipe, 2, "rnlm_young")
+    inp = young_inputs(pipe)
+    yp.dispatch(fc, 1)
+    got = young_output(pipe)["young_diffuse"]
+    older = (inp["history_diffuse"][..., 3] >= 2.0) & (inp["history_diffuse"][..., 3] < 5.0) \
+        & (inp["history_geometry"][..., 3] >= 0.0)
+    assert older.mean() > 0.3, older.mean()
+    want = oracle.filter(inp, params, fc.camera_uniforms, 1)["young_diffuse"]
+    same_sigma = oracle.filter(inp, RnlmYoung.Params(young_frames=4.0, levels=1, sigma_l=2.0, sigma_l_old=2.0),
+                               fc.camera_uniforms, 1)["young_diffuse"]
+    assert close_fraction(got[older], want[older], RTOL, ATOL) >= MIN_FRACTION
+    # the two stops differ on most of these pixels, by more than the tolerance
+    assert close_fraction(got[older], same_sigma[older], RTOL, ATOL) < 0.5
 
 
 @pytest.mark.parametrize("young_frames, order, want", [

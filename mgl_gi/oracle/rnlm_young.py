@@ -28,6 +28,8 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
     young = ~sky & (n_len < 1.0 + P.young_frames)
     a = np.where(young, np.clip(1.0 - (n_len - 1.0) / P.young_frames, 0.0, 1.0), 0.0)
     gi = inp["rnlm_guide"].astype(np.float64)
+    # the edge-stopping's sigmas: sigma_l for a 1-frame history, sigma_l_old from 2 frames on
+    sigma_l = P.sigma_l + (P.sigma_l_old - P.sigma_l) * np.clip(n_len - 1.0, 0.0, 1.0)
     spec = a * np.clip(inp["material"][..., 0].astype(np.float64) / P.rough_ref, 0.0, 1.0)
     sum_d, sum_s = src_d[..., :3].copy(), src_s[..., :3].copy()
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
@@ -40,7 +42,7 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
         gn = np.maximum(np.sum(n * oct_decode(gq[..., :2]), -1), 0.0) ** 16
         ok = on & (gq[..., 3] >= 0.0) & (gn > 0.0)
         g = np.where(ok, B3[abs(dx)] * B3[abs(dy)] * gn * np.exp(-np.minimum(plane ** 2, 1e30)), 0.0)
-        sl = P.sigma_l * np.sqrt(gi[..., [1, 3]] + gj[..., [1, 3]] + EPS_V)
+        sl = sigma_l[..., None] * np.sqrt(gi[..., [1, 3]] + gj[..., [1, 3]] + EPS_V)
         wd = a * g * np.exp(-np.abs(gi[..., 0] - gj[..., 0]) / sl[..., 0])
         same = np.abs(gq[..., 3] - hg[..., 3]) <= 0.5
         ws = np.where(same, spec * g * np.exp(-np.abs(gi[..., 2] - gj[..., 2]) / sl[..., 1]), 0.0)
@@ -58,12 +60,13 @@ def _half(x: np.ndarray) -> np.ndarray:
     return np.asarray(x, np.float64).astype(np.float16).astype(np.float64)
 
 
-def filter(inp: dict, params, camera: dict) -> dict:
+def filter(inp: dict, params, camera: dict, levels: int | None = None) -> dict:
     """young_diffuse, young_specular (H x W x 4, .a the history length; the pass stores them
     together as young_lobes) from the temporal output (history_diffuse / _specular, .a its
     length), history_geometry (this frame's geometry samples), rnlm_guide (the guide) and the
-    G-buffer's material: params.levels levels, steps 1, 2, 4, ... (the pass's schedule)."""
+    G-buffer's material: `levels` (default params.levels) levels, steps 1, 2, 4, ... (the pass's
+    schedule; RnlmYoung.frame_levels: params.later_levels after a restart's or a cut's first frame)."""
     d, s = inp["history_diffuse"], inp["history_specular"]
-    for i in range(params.levels):
+    for i in range(params.levels if levels is None else levels):
         d, s = level(d, s, inp, params, camera, 1 << i)
     return {"young_diffuse": d, "young_specular": s}

@@ -3,8 +3,9 @@
 Between the temporal RNLM and the spatial one (issue 13: the cold frames held ~2/3 of rnlm's
 gap to OIDN on moving_object): a-trous levels (steps 1, 2; the B3 spline, edge-stopping on the
 plane distance, normals and the guide's block means in their noise sigmas) over the new
-history where it is short, on the frames whose history is short everywhere (`cold`: frame 0,
-a reset, a camera cut). The spatial filter reads the result (`young_lobes`: history_lobes'
+history where it is short, on the frames whose history is short everywhere (`cold`: the first
+young_frames frames from frame 0, a reset, a camera cut; all levels on the first, later_levels on
+the others). The spatial filter reads the result (`young_lobes`: history_lobes'
 layout, both lobes as half floats, .a the history length) in place of the history on those frames; it is
 never fed back, so a still view keeps converging (tools/eval_paper_claim.py claim 2: relMSE
 at 1 / 4 / 16 / 64 / 256 frames 0.01325 / 0.00455 / 0.00269 / 0.00183 / 0.00170 ->
@@ -79,14 +80,45 @@ class RnlmYoung(RenderPass):
         levels: int = param(2, integer(0, 4))
         # Histories shorter than 1 + this are filtered, the neighbours' weight a = 1 - (n - 1) /
         # young_frames, and the pass runs on the first young_frames frames after a restart or a
-        # cut. 1, not 2: 2 helps the frame after (moving_object's frames 1 / 9: 0.0086 / 0.0089
-        # -> 0.0084 / 0.0083, mean 0.00730) but corridor_lamps goes 0.00208 / 0.0278 -> 0.00210 /
-        # 0.0279 (its frame 1 0.0049 -> 0.0051).
-        young_frames: float = param(1.0, positive, uniform=True)
+        # cut. 1: 2 alone helped the frame after (moving_object's frames 1 / 9: 0.0086 / 0.0089
+        # -> 0.0084 / 0.0083, mean 0.00730) but corridor_lamps went 0.00208 / 0.0278 -> 0.00210 /
+        # 0.0279 (its frame 1 0.0049 -> 0.0051). 6, with sigma_l_old 1 and later_levels 1 (frame
+        # 1, 2 samples, was barely better than frame 0, 1 sample with this filter: 0.0080 / 0.0087
+        # on moving_object): tools/compare_error.py (160x90, 16 frames, 1024-spp box references),
+        # relMSE / FLIP, main 5db93e7 (young_frames 1) -> this: moving_object 0.00696 / 0.0679 ->
+        # 0.00665 / 0.0674 (frames 1-5 0.0080 0.0074 0.0068 0.0066 0.0057 -> 0.0074 0.0069 0.0063
+        # 0.0061 0.0054, 9-13 likewise), paper_room 0.00635 / 0.0689 -> 0.00619 / 0.0687,
+        # cornell_sphere_light 0.00288 / 0.0579 -> 0.00282 / 0.0579, corridor_lamps 0.004048 /
+        # 0.0495 -> 0.004054 / 0.0494. young_frames 4 / 8: moving_object 0.00675 / 0.00656,
+        # paper_room 0.00624 / 0.00614, cornell 0.00284 / 0.00279, corridor 0.00405 / 0.00406.
+        # Cost: one level (later_levels) on frames 1-5 after a restart or a cut, 214 ms of a 1090
+        # ms frame at 1280x720 (tools/bench_frame.py, moving_object frames 1-5, against main's 845);
+        # none in steady state (the pass does not dispatch).
+        young_frames: float = param(6.0, positive, uniform=True)
         # Edge-stopping on the block means, in their noise sigmas: 1 / 2 / 4 gave moving_object
         # 0.00740 / 0.00738 / 0.00737 and paper_room 0.00652 / 0.00649 / 0.00648 (one level of 24 taps,
         # before the default's two levels of 16), cornell_sphere_light's FLIP 0.0582 at all three.
         sigma_l: float = param(2.0, positive, uniform=True)
+        # ... for a history of 2 frames or more (mixed by n - 1 between): the guide's variance,
+        # rnlm_temporal's sigma^2 (n + r) / (n + 1)^2, takes the history as n independent samples,
+        # but its first frame was an in-frame sum of variance ratio r < 1, so it over-states the
+        # noise of a young history, and the reprojection resamples it over 2 x 2 texels (over 24
+        # seeds, moving_object 160x90: the reported variance right at n = 1, 2.1x the per-pixel
+        # variance at n = 2, 2.3-2.7x at n = 3-5), so sigma_l's stop lets too much through.
+        # A smaller variance in rnlm_temporal itself (n - 0.6 for n: corrected for the first
+        # frame) also feeds its radiance test, which then rejected more: paper_room 0.00635 ->
+        # 0.00653, cornell 0.00288 -> 0.00295. Measured (tools/compare_error.py's protocol:
+        # 160x90, 16 frames, 1024-spp box references, relMSE; young_frames 6, later_levels 1),
+        # sigma_l_old 2 (= sigma_l) / 1.4 / 1 / 0.7: corridor_lamps 0.00409 / 0.00407 / 0.00405 /
+        # 0.00404, moving_object 0.00668 / 0.00665 / 0.00665 / 0.00666, paper_room 0.00620 /
+        # 0.00619 / 0.00619 / 0.00619, cornell_sphere_light 0.00282 at all four.
+        sigma_l_old: float = param(1.0, positive, uniform=True)
+        # a-trous levels on the cold frames after the first of a restart or a cut (their
+        # histories hold 2 frames or more but where disoccluded): the step-2 level spread
+        # corridor_lamps' lamp-lit walls. young_frames 6, later_levels 2 / 1: corridor_lamps
+        # 0.00408 / 0.00405, moving_object 0.00662 / 0.00665, paper_room 0.00613 / 0.00619,
+        # cornell_sphere_light 0.00283 / 0.00282 (and 1 costs one level on those frames, not two).
+        later_levels: int = param(1, integer(0, 4))
         plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
         rough_ref: float = param(0.5, positive, uniform=True)      # roughness at which specular is filtered fully
 
@@ -96,10 +128,11 @@ class RnlmYoung(RenderPass):
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.levels > 0
 
-    def schedule(self) -> list[tuple[int, str, str]]:
-        """(step, source, destination) per level: the history into MID / OUT alternately, OUT last."""
+    def schedule(self, levels: int | None = None) -> list[tuple[int, str, str]]:
+        """(step, source, destination) per level (`levels`, default params.levels): the history
+        into MID / OUT alternately, OUT last."""
         out, src = [], SOURCE
-        n = self.params.levels
+        n = self.params.levels if levels is None else levels
         for i in range(n):
             # the last level writes OUT; before it, levels alternate so that the last-but-one is MID
             dst = OUT.name if (n - 1 - i) % 2 == 0 else MID.name
@@ -125,11 +158,24 @@ class RnlmYoung(RenderPass):
         weighted histories are short (183 ms of a 1460 ms frame at 1280x720, tools/bench_frame.py);
         disocclusions are left to rnlm_spatial's wide taps. (A query: the cut it counts from is
         the one run() recorded, `note_cut`, this frame's included.)"""
+        age = self.age(fc)
+        return age is not None and age < 1.0 + self.params.young_frames
+
+    def age(self, fc: FrameContext):
+        """Frames since the history restarted or the camera cut, this one included (1: the first;
+        None without a temporal history)."""
         h = fc.histories.get("rnlm_temporal")
         if h is None:
-            return False
+            return None
         since_cut = fc.frame - self._cut + 1 if self._cut is not None and fc.frame >= self._cut else None
-        return min(h.age, since_cut or h.age) < 1.0 + self.params.young_frames
+        return min(h.age, since_cut or h.age)
+
+    def frame_levels(self, fc: FrameContext) -> int:
+        """The levels this cold frame takes: `levels` on the first of a restart or a cut,
+        `later_levels` (at most `levels`) on the ones after."""
+        age = self.age(fc)
+        p = self.params
+        return p.levels if age is None or age <= 1 else min(p.later_levels, p.levels)
 
     def note_cut(self, fc: FrameContext) -> None:
         """Remembers this frame if the camera cut to it, for the young_frames frames after; a
@@ -143,11 +189,12 @@ class RnlmYoung(RenderPass):
 
     def run(self, fc: FrameContext) -> None:
         self.note_cut(fc)
-        if self.cold(fc):
-            self.dispatch(fc)   # else rnlm_spatial reads the history (fc.has_run)
+        if self.cold(fc) and self.frame_levels(fc) > 0:
+            self.dispatch(fc, self.frame_levels(fc))   # else rnlm_spatial reads the history (fc.has_run)
 
-    def dispatch(self, fc: FrameContext) -> None:
-        """The levels' dispatches (whether or not the frame is cold: the tests' way in)."""
-        for step, src, dst in self.schedule():
+    def dispatch(self, fc: FrameContext, levels: int | None = None) -> None:
+        """The levels' dispatches (`levels`, default params.levels; whether or not the frame is
+        cold: the tests' way in)."""
+        for step, src, dst in self.schedule(levels):
             self.call(fc).read_as("u_src_lobes", src).read(*GUIDES).write_as("img_dst_lobes", dst) \
                 .uniforms(u_step=step, **self.params.uniforms()).dispatch()
