@@ -82,15 +82,20 @@ class RnlmYoung(RenderPass):
         # young_frames, and the pass runs on the first young_frames frames after a restart or a
         # cut. 1: 2 alone helped the frame after (moving_object's frames 1 / 9: 0.0086 / 0.0089
         # -> 0.0084 / 0.0083, mean 0.00730) but corridor_lamps went 0.00208 / 0.0278 -> 0.00210 /
-        # 0.0279 (its frame 1 0.0049 -> 0.0051). 6, with sigma_l_old 1 and later_levels 1 (frame
+        # 0.0279 (its frame 1 0.0049 -> 0.0051). 6, with sigma_l_old 0.7 and later_levels 1 (frame
         # 1, 2 samples, was barely better than frame 0, 1 sample with this filter: 0.0080 / 0.0087
         # on moving_object): tools/compare_error.py (160x90, 16 frames, 1024-spp box references),
-        # relMSE / FLIP, main 5db93e7 (young_frames 1) -> this: moving_object 0.00696 / 0.0679 ->
-        # 0.00665 / 0.0674 (frames 1-5 0.0080 0.0074 0.0068 0.0066 0.0057 -> 0.0074 0.0069 0.0063
-        # 0.0061 0.0054, 9-13 likewise), paper_room 0.00635 / 0.0689 -> 0.00619 / 0.0687,
-        # cornell_sphere_light 0.00288 / 0.0579 -> 0.00282 / 0.0579, corridor_lamps 0.004048 /
-        # 0.0495 -> 0.004054 / 0.0494. young_frames 4 / 8: moving_object 0.00675 / 0.00656,
-        # paper_room 0.00624 / 0.00614, cornell 0.00284 / 0.00279, corridor 0.00405 / 0.00406.
+        # relMSE / FLIP, main 5db93e7 (young_frames 1) -> this: moving_object 0.006963 / 0.0679 ->
+        # 0.006662 / 0.0675 (frames 1-5 0.0080 0.0074 0.0068 0.0066 0.0057 -> 0.0074 0.0069 0.0063
+        # 0.0061 0.0055, 9-13 likewise), paper_room 0.006353 / 0.0689 -> 0.006193 / 0.0687,
+        # cornell_sphere_light 0.002879 / 0.0579 -> 0.002819 / 0.0580, corridor_lamps 0.004048 /
+        # 0.0495 -> 0.004041 / 0.0494; flicker (mgl_gi.metrics.temporal_flicker) 0.0469 -> 0.0418,
+        # 0.0632 -> 0.0596, 0.0501 -> 0.0496, 0.0408 -> 0.0406. The still view (paper_room's
+        # camera held, against its frame-0 reference) frames 2-6 lower (frame 2 0.0075 -> 0.0067),
+        # the same from 7 on (not fed back). young_frames 4 / 8 / 10 (sigma_l_old 1 / 0.7 / 0.7):
+        # moving_object 0.00675 / 0.00658 / 0.00656, paper_room 0.00624 / 0.00615 / 0.00611,
+        # cornell 0.00284 / 0.00279 / 0.00276, corridor 0.00405 / 0.00404 / 0.00405 (longer: more
+        # frames with the pass's cost after each cut).
         # Cost: one level (later_levels) on frames 1-5 after a restart or a cut, 214 ms of a 1090
         # ms frame at 1280x720 (tools/bench_frame.py, moving_object frames 1-5, against main's 845);
         # none in steady state (the pass does not dispatch).
@@ -109,10 +114,13 @@ class RnlmYoung(RenderPass):
         # frame) also feeds its radiance test, which then rejected more: paper_room 0.00635 ->
         # 0.00653, cornell 0.00288 -> 0.00295. Measured (tools/compare_error.py's protocol:
         # 160x90, 16 frames, 1024-spp box references, relMSE; young_frames 6, later_levels 1),
-        # sigma_l_old 2 (= sigma_l) / 1.4 / 1 / 0.7: corridor_lamps 0.00409 / 0.00407 / 0.00405 /
-        # 0.00404, moving_object 0.00668 / 0.00665 / 0.00665 / 0.00666, paper_room 0.00620 /
-        # 0.00619 / 0.00619 / 0.00619, cornell_sphere_light 0.00282 at all four.
-        sigma_l_old: float = param(1.0, positive, uniform=True)
+        # sigma_l_old 2 (= sigma_l) / 1.4 / 1 / 0.7 / 0.5: corridor_lamps 0.00409 / 0.00407 /
+        # 0.00405 / 0.00404 / 0.00403, moving_object 0.00668 / 0.00665 / 0.00665 / 0.00666 /
+        # 0.00668, paper_room 0.00620 / 0.00619 / 0.00619 / 0.00619 / 0.00620, cornell_sphere_light
+        # 0.00282 at all; on corridor_lamps' still view (camera held) 1 left frames 1-5 0.7-2% above main,
+        # 0.7 within 0.2% (frame 1 0.004352 -> 0.004360, the others lower), 0.5 lower on all but
+        # paper_room's still view 1% above 0.7's.
+        sigma_l_old: float = param(0.7, positive, uniform=True)
         # a-trous levels on the cold frames after the first of a restart or a cut (their
         # histories hold 2 frames or more but where disoccluded): the step-2 level spread
         # corridor_lamps' lamp-lit walls. young_frames 6, later_levels 2 / 1: corridor_lamps
