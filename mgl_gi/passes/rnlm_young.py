@@ -96,9 +96,10 @@ class RnlmYoung(RenderPass):
         # moving_object 0.00675 / 0.00658 / 0.00656, paper_room 0.00624 / 0.00615 / 0.00611,
         # cornell 0.00284 / 0.00279 / 0.00276, corridor 0.00405 / 0.00404 / 0.00405 (longer: more
         # frames with the pass's cost after each cut).
-        # Cost: one level (later_levels) on frames 1-5 after a restart or a cut, 214 ms of a 1090
-        # ms frame at 1280x720 (tools/bench_frame.py, moving_object frames 1-5, against main's 845);
-        # none in steady state (the pass does not dispatch).
+        # Cost: one level (later_levels) on frames 1-5 after a restart or a cut, 111 ms at 1280x720,
+        # 0.87x rnlm_spatial's 127 (tools/bench_frame.py --baseline 5db93e7, moving_object frames
+        # 1-13, medians: the frame 567 vs 446 ms); none in steady state (the pass does not
+        # dispatch: paper_room frames 8-16, 426.5 vs 428.1 ms).
         young_frames: float = param(6.0, positive, uniform=True)
         # Edge-stopping on the block means, in their noise sigmas: 1 / 2 / 4 gave moving_object
         # 0.00740 / 0.00738 / 0.00737 and paper_room 0.00652 / 0.00649 / 0.00648 (one level of 24 taps,
