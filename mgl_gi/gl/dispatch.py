@@ -62,13 +62,15 @@ def image_formats(source: str, defines: dict) -> dict[str, str]:
     return out
 
 
-def image_units(source: str) -> dict[str, int]:
-    """{image uniform: its image unit} on the compute entry: every image the driver compiles in
-    this source (an `OUTPUT(format, name)`'s `img_<name>`, a plain `image2D`), numbered in
-    declaration order (conditional directives evaluated)."""
+def image_units(source: str, outputs: bool = True) -> dict[str, int]:
+    """{image uniform: its image unit}: every image the driver compiles in this source (a plain
+    `image2D`, and with `outputs` an `OUTPUT(format, name)`'s `img_<name>`, the compute entry's
+    images), numbered in declaration order (conditional directives evaluated)."""
     units: dict[str, int] = {}
     for line in active_lines(source):
         m = _OUTPUT_DECL.match(line)
+        if m and not outputs:
+            continue
         name = f"img_{m.group(2)}" if m else next((n for _, n in _IMAGE_DECL.findall(line)), None)
         if name is not None and name not in units:
             units[name] = len(units)
@@ -137,9 +139,10 @@ class StageProgram:
                               f"colour attachments: split the stage or pack its outputs")
         self.attachment_location = {f"img_{n}": i for i, n in enumerate(outputs)}
         self.attachments = frozenset(self.attachment_location)
-        # The compute entry's images: unit by declaration (with_image_units); OUTPUTs bound by
-        # their layout, a plain image2D by its uniform's value (a float image's is set right).
-        self.image_unit: dict[str, int] = {}
+        # Image units by declaration (with_image_units); on the compute entry OUTPUTs are bound
+        # by their layout, a plain image2D (either entry) by its uniform's value (a float
+        # image's is set right).
+        self.image_unit: dict[str, int] = image_units(self.source, outputs=False)
         self._unit_in_layout: frozenset = frozenset()
         if entry == ENTRY_COMPUTE:
             self.source, self.image_unit = with_image_units(self.source)
