@@ -43,9 +43,11 @@ CASES = [
     ("static", "static", [0, 1, 2], 3, {}),      # progressive accumulation, no search
     ("jump", "moving", [0, 1], 5, {}),           # frames out of order: the history restarts
     ("no_reuse", "moving", [0, 1, 2], 3, {"reuse_history": False}),   # the no-temporal ablation: restarts
-    ("cut", "cut", [0, 1], 2, {}),               # a camera cut from high above: footprint_quality < 1
+    # a camera cut from high above, the history kept: footprint_quality < 1
+    ("cut", "cut", [0, 1], 2, {"restart_at_cut": False}),
+    ("cut_restarts", "cut", [0, 1], 2, {}),      # the same cut by default: the history restarts (camera_cut)
 ]
-RESTARTS = ("first_frame", "jump", "no_reuse")
+RESTARTS = ("first_frame", "jump", "no_reuse", "cut_restarts")
 
 # Tolerances: the shader runs in float32 and the oracle in float64, and the history buffers
 # are half floats (2^-11 relative rounding, 4.9e-4). The NLM weights are exponentials of

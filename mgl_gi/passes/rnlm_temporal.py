@@ -23,6 +23,7 @@ from ..buffers import BufferSpec, ViewSpec
 from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, in_range, integer, param, positive
+from .rnlm_young import camera_cut
 
 # The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev),
 # half floats (the oracle tests hold the shader to float64 within half-float rounding).
@@ -126,6 +127,20 @@ class RnlmTemporal(RenderPass):
         # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM
         # alone, then the spatial filter)
         reuse_history: bool = param(True, boolean)
+        # A camera cut (passes/rnlm_young.py camera_cut: turned, jumped or zoomed) restarts the
+        # history, as frame 0 does. Across moving_object's cut (frame 8) the footprint and
+        # radiance tests kept the history on 52% of the pixels, and what they kept was biased:
+        # the floor 2.2% too bright in the temporal output, 3.0% after the spatial filter
+        # (tools/error_breakdown.py --only 8, default seed; restarted: -1.5% / -0.5%), frame 8's
+        # relMSE 0.00888 -> 0.00782, and the bias stayed in the frames after. Measured
+        # (tools/compare_error.py --baseline main da3b65d: 160x90, 16 frames, 1024-spp box
+        # references), relMSE / FLIP, False -> True: moving_object 0.006662 / 0.0675 -> 0.006417
+        # / 0.0661 (-3.7%); paper_room, cornell_sphere_light and corridor_lamps bit-identical (no
+        # cut on their paths, so they do not test this). Over 8 seeds (paired): moving_object
+        # -3.3% (+-0.3%), frame 8 0.00927 -> 0.00834, frames 10-15 0.00630 -> 0.00609. Steady
+        # state unchanged (only a cut frame takes the restart). A fast free flight whose frames
+        # pass for cuts (camera_cut's docstring) restarts on each of them.
+        restart_at_cut: bool = param(True, boolean)
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
@@ -156,7 +171,10 @@ class RnlmTemporal(RenderPass):
         return self.history(fc).continues(fc)
 
     def restarts(self, fc: FrameContext) -> bool:
-        """Whether this frame starts the history afresh: no valid history, or reuse is off."""
+        """Whether this frame starts the history afresh: no valid history, reuse off, or a camera
+        cut (restart_at_cut; passes/rnlm_young.py camera_cut)."""
+        if self.params.restart_at_cut and fc.features.has_motion and camera_cut(fc.camera_uniforms):
+            return True
         return not (self.params.reuse_history and self.history_valid(fc))
 
     def run(self, fc: FrameContext) -> None:
