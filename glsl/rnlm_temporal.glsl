@@ -124,6 +124,8 @@ uniform float u_plane_sigma;     // plane distance scale of the in-frame weights
 uniform float u_plane_tol;       // reprojection: plane distance tolerance, pixel footprints
 uniform float u_normal_tol;      // reprojection: smallest cosine between normals
 uniform float u_virtual_normal_tol;   // ... for the virtual motion of reflections
+uniform float u_view_tol;        // reprojection: smallest cosine between last frame's and this frame's view of the point
+uniform float u_spec_view_lobes; // specular history fades as the view turns by this many GGX alphas (the pass's spec_view_lobes)
 uniform float u_reject_z2;       // squared z-score of the block distance above which history fades
 uniform float u_reject_z2_spec;  // ... for the specular of a surface with roughness 0 (grows to u_reject_z2 at u_rough_ref)
 uniform float u_k_ring;          // firefly cap without history: k_n x robust 3x3 mean
@@ -323,12 +325,34 @@ float texel_confidence(ivec2 base, ivec2 o, uvec4 texel, vec3 n, float id, Plane
 // depth squared over the cosine to the view) over this frame's, at full confidence up to
 // MAX_MAGNIFICATION, falling as MAX_MAGNIFICATION / ratio beyond. Under a camera cut a surface seen far or grazing last
 // frame left a history that is a blur at this pixel's scale (moving_object's floor after its
-// cut at frame 8, issue 13); along a smooth path the ratio stays near 1.
-float footprint_quality(vec3 p, vec3 p_before, vec3 n) {
+// cut at frame 8, issue 13); along a smooth path the ratio stays near 1. Times the view test:
+// the point seen last frame from a direction within the cone u_view_tol of this frame's
+// (smoothstep from u_view_tol to (1 + u_view_tol) / 2, as the normal test), else the history
+// holds other footprints and another view of the lobes (the pass's view_tol).
+float footprint_quality(vec3 p, vec3 p_before, vec3 n, float view_cos) {
     vec3 to_prev = u_prev_cam_pos - p_before, to_now = u_cam_pos - p;
     float z_prev = max(-dot(to_prev, u_prev_cam_forward), 1e-6), z_now = max(view_depth(p), 1e-6);
     float cos_prev = max(abs(dot(n, normalize(to_prev))), 1e-3), cos_now = max(abs(dot(n, normalize(to_now))), 1e-3);
-    return min(1.0, MAX_MAGNIFICATION * (z_now * z_now * cos_prev) / (z_prev * z_prev * cos_now));
+    float t = clamp((view_cos - u_view_tol) * (2.0 / (1.0 - u_view_tol)), 0.0, 1.0);
+    return min(1.0, MAX_MAGNIFICATION * (z_now * z_now * cos_prev) / (z_prev * z_prev * cos_now))
+           * (t * t * (3.0 - 2.0 * t));
+}
+
+// The cosine between the directions from which the point is seen this frame and was seen last
+// frame (p_before: where it was).
+float view_cosine(vec3 p, vec3 p_before) {
+    return dot(normalize(u_prev_cam_pos - p_before), normalize(u_cam_pos - p));
+}
+
+// The specular history's view test: a reflection moves with the view, its direction turning
+// by the angle theta between the views (the point and its normal fixed), and a GGX lobe of
+// alpha = roughness^2 spans about 2 alpha of reflected directions (alpha in half-vector angle),
+// so the history of the surface motion fades as exp(-theta^2 / (u_spec_view_lobes alpha)^2),
+// theta^2 ~ 2 (1 - cos). 1 for a still view; 0 for a turning mirror (its virtual motion's
+// history, where found, is taken instead).
+float specular_view_confidence(float view_cos, float rough) {
+    float lobe = u_spec_view_lobes * rough * rough;
+    return exp(-2.0 * max(1.0 - view_cos, 0.0) / max(lobe * lobe, 1e-12));
 }
 
 // The 2 x 2 texels around a point of the previous frame's image (pixels), with their
@@ -552,7 +576,8 @@ void shade(ivec2 pixel) {
     vec4 hist_d = found ? lobe_d : vec4(0.0);
     float c = found ? min(f.total, 1.0) : 0.0;
 #ifndef STATIC
-    c *= footprint_quality(p, p_before, n);
+    float view_cos = view_cosine(p, p_before);
+    c *= footprint_quality(p, p_before, n, view_cos);
 #endif
 #ifdef STATIC
     d.conf = s.conf = c;                // static lighting: no radiance test (exact accumulation)
@@ -576,7 +601,10 @@ void shade(ivec2 pixel) {
     float conf_v = cv >= MIN_FOOTPRINT ? min(cv, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
                                             : 0.0;
     bool use_virtual = found && rough_t < 1.0 && conf_v > s.conf;
-    s.conf = use_virtual ? conf_v : s.conf;
+    // The surface motion's specular history times its view test, after the choice: the test
+    // is just under 1 on a slow path, and the virtual texel (nearest, not resampled) would then
+    // win wherever it is fully confident (moving_object relMSE +9% when the test came first).
+    s.conf = use_virtual ? conf_v : s.conf * specular_view_confidence(view_cos, rough);
     hist_s = use_virtual ? unpack_hi(texelFetch(u_history_lobes_prev, clamp(qv, ivec2(0), u_size - 1), 0)) : hist_s;
 #endif
     take_history(d, hist_d, mom.xy);

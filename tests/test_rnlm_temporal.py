@@ -36,6 +36,14 @@ def cut_scene(room):
     return replace(room, camera=replace(room.camera, keys=keys))
 
 
+def fast_scene(room):
+    """paper_room's path 10x faster (its keys at frames 0, 3, 5): the view of a point turns by
+    ~10 degrees a frame, about the glossy gold sphere's lobe (roughness 0.2, alpha 0.04: 2 alpha
+    is 4.6 degrees), so its specular history's view test is well below 1 there."""
+    keys = tuple(CameraKey(k.frame // 10, k.position, k.look_at) for k in room.camera.keys)
+    return replace(room, camera=replace(room.camera, keys=keys))
+
+
 # (case id, scene variant, frames rendered before the checked one, checked frame, Params)
 CASES = [
     ("first_frame", "moving", [], 0, {}),        # no history: single-frame NLM (Ali & Hardie's first frame)
@@ -43,11 +51,10 @@ CASES = [
     ("static", "static", [0, 1, 2], 3, {}),      # progressive accumulation, no search
     ("jump", "moving", [0, 1], 5, {}),           # frames out of order: the history restarts
     ("no_reuse", "moving", [0, 1, 2], 3, {"reuse_history": False}),   # the no-temporal ablation: restarts
-    # a camera cut from high above, the history kept: footprint_quality < 1
-    ("cut", "cut", [0, 1], 2, {"restart_at_cut": False}),
-    ("cut_restarts", "cut", [0, 1], 2, {}),      # the same cut by default: the history restarts (camera_cut)
+    ("cut", "cut", [0, 1], 2, {}),               # a camera cut from high above: footprint_quality < 1, the view test
+    ("fast", "fast", [0, 1], 2, {}),             # a fast pan: the specular view test on the glossy sphere
 ]
-RESTARTS = ("first_frame", "jump", "no_reuse", "cut_restarts")
+RESTARTS = ("first_frame", "jump", "no_reuse")
 
 # Tolerances: the shader runs in float32 and the oracle in float64, and the history buffers
 # are half floats (2^-11 relative rounding, 4.9e-4). The NLM weights are exponentials of
@@ -68,7 +75,7 @@ FLOAT = ("rnlm_lum", "history_length", "variance")
 @on_both_backends
 @pytest.mark.parametrize("case,variant,before,frame,params", CASES, ids=[c[0] for c in CASES])
 def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, params):
-    scene = {"moving": room, "static": room.with_camera_held(), "cut": cut_scene(room)}[variant]
+    scene = {"moving": room, "static": room.with_camera_held(), "cut": cut_scene(room), "fast": fast_scene(room)}[variant]
     pipe = make_pipeline(scene, gl_ctx, params={"rnlm_temporal": RnlmTemporal.Params(**params)})
     for f in before:
         render(pipe, f)
@@ -112,6 +119,32 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     want_flag = oracle.contact(pipe.read("history_geometry"), fc.camera_uniforms, rt.params.contact_plane_min,
                                rt.params.contact_plane_max)
     assert np.mean(flag == want_flag) >= 0.999, f"{case}: contact flags agree on {np.mean(flag == want_flag):.3%}"
+
+
+def test_a_turning_view_drops_the_glossy_history_not_the_matte(gl_ctx, room):
+    """The view tests (RnlmTemporal.Params view_tol, spec_view_lobes): along the fast pan the
+    glossy sphere's specular history fades (its reflection has moved by more than its lobe) while
+    the diffuse history of the same pixels is kept; with the tests opened up it is kept too."""
+    scene = fast_scene(room)
+    gold = [i for i, o in enumerate(scene.objects) if o.material == "glossy_gold"]
+    assert len(gold) == 1, "paper_room's glossy sphere"
+
+    def confidence(params):
+        pipe = make_pipeline(scene, gl_ctx, params={"rnlm_temporal": RnlmTemporal.Params(**params)})
+        for f in range(3):
+            render(pipe, f)
+        sphere = pipe.read("object_id")[..., 0] == gold[0]
+        assert sphere.sum() > 20, "the sphere should be in view"
+        conf = pipe.read("confidence")
+        return np.median(conf[..., 0][sphere]), np.median(conf[..., 1][sphere])
+
+    diffuse, specular = confidence({})
+    assert diffuse > 0.5, f"the sphere's diffuse history should be kept (median confidence {diffuse:.3f})"
+    assert specular < 0.2, f"its specular history should fade (median confidence {specular:.3f})"
+    diffuse_open, specular_open = confidence({"spec_view_lobes": 1e3, "view_tol": -0.99})
+    assert specular_open > 2.0 * specular + 0.1, (
+        f"without the view tests the specular history should be kept ({specular_open:.3f} against {specular:.3f})")
+    assert abs(diffuse_open - diffuse) < 0.1
 
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):

@@ -186,15 +186,34 @@ def _footprint(P, p_before, n, oid, fp, hist_geo, normal_tol, plane_test, plane_
     return texels, weights, sum(weights)
 
 
-def _footprint_quality(p, p_before, n, camera):
+def _view_cosine(p, p_before, camera):
+    """The cosine between the directions towards this frame's camera and last frame's."""
+    unit = lambda d: d / np.linalg.norm(d, axis=-1, keepdims=True)  # noqa: E731
+    return np.sum(unit(np.asarray(camera["u_prev_cam_pos"], np.float64) - p_before)
+                  * unit(np.asarray(camera["u_cam_pos"], np.float64) - p), -1)
+
+
+def _specular_view_confidence(view_cos, rough, lobes):
+    """exp(-theta^2 / (lobes alpha)^2), alpha = roughness^2, theta^2 taken as 2 (1 - cos): the
+    reflection turns with the view, over a GGX lobe about 2 alpha wide."""
+    lobe = lobes * rough * rough
+    return np.exp(-2.0 * np.maximum(1.0 - view_cos, 0.0) / np.maximum(lobe * lobe, 1e-12))
+
+
+def _footprint_quality(p, p_before, n, camera, view_tol):
     """min(1, MAX_MAGNIFICATION x this frame's pixel area on the surface / last frame's): view
-    depth squared over the cosine between the normal and the direction to the camera."""
+    depth squared over the cosine between the normal and the direction to the camera; times
+    the view test, a smoothstep of the cosine between the directions to last frame's and this
+    frame's camera from view_tol to (1 + view_tol) / 2."""
     to_prev = np.asarray(camera["u_prev_cam_pos"], np.float64) - p_before
     to_now = np.asarray(camera["u_cam_pos"], np.float64) - p
     z_prev = np.maximum(-(to_prev @ np.asarray(camera["u_prev_cam_forward"], np.float64)), 1e-6)
     z_now = np.maximum(view_depth(p, camera), 1e-6)
-    cos = lambda d: np.maximum(np.abs(np.sum(n * d, -1)) / np.linalg.norm(d, axis=-1), 1e-3)  # noqa: E731
-    return np.minimum(1.0, MAX_MAGNIFICATION * (z_now ** 2 * cos(to_prev)) / (z_prev ** 2 * cos(to_now)))
+    unit = lambda d: d / np.linalg.norm(d, axis=-1, keepdims=True)  # noqa: E731
+    dir_prev, dir_now = unit(to_prev), unit(to_now)
+    cos = lambda d: np.maximum(np.abs(np.sum(n * d, -1)), 1e-3)  # noqa: E731
+    area = np.minimum(1.0, MAX_MAGNIFICATION * (z_now ** 2 * cos(dir_prev)) / (z_prev ** 2 * cos(dir_now)))
+    return area * _smoothstep(view_tol, 0.5 * (1.0 + view_tol), np.sum(dir_prev * dir_now, -1))
 
 
 def _resample(history, texels, weights, total):
@@ -339,7 +358,8 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     hist_d = _resample(inp["history_diffuse"].astype(np.float64), texels, weights, total)
     c = np.minimum(total, 1.0)
     if not static:
-        c = c * _footprint_quality(p, p_before, n, camera)
+        view_cos = _view_cosine(p, p_before, camera)
+        c = c * _footprint_quality(p, p_before, n, camera, P.view_tol)
     reject_spec = P.reject_z2_spec + (P.reject_z2 - P.reject_z2_spec) * geo["rough_t"]
     if static:
         d.conf = np.where(found, c, 0.0)
@@ -369,7 +389,8 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
         conf_v = np.where(conf_q >= MIN_FOOTPRINT, np.minimum(conf_q, 1.0)
                           * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), reject_spec), 0.0)
         use = found & (geo["rough_t"] < 1.0) & (conf_v > s.conf)
-        s.conf = np.where(use, conf_v, s.conf)
+        # the surface motion's specular times its view test, after the choice (as the shader)
+        s.conf = np.where(use, conf_v, s.conf * _specular_view_confidence(view_cos, rough, P.spec_view_lobes))
         hv, _ = gather(inp["history_specular"].astype(np.float64), qv[..., 0], qv[..., 1])
         _take_history(s, use, hv, mom[..., 2:])
     for l, cap in ((d, P.n_max), (s, P.n_max_spec + (P.n_max - P.n_max_spec) * geo["rough_t"])):

@@ -23,7 +23,6 @@ from ..buffers import BufferSpec, ViewSpec
 from ..graph import Reflection
 from .base import FrameContext, RenderPass
 from .params import PassParams, at_least, boolean, in_range, integer, param, positive
-from .rnlm_young import camera_cut
 
 # The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev),
 # half floats (the oracle tests hold the shader to float64 within half-float rounding).
@@ -109,6 +108,38 @@ class RnlmTemporal(RenderPass):
         normal_tol: float = param(0.9, in_range(0.0, 1.0, closed=False), uniform=True)   # reprojection: smallest cosine between normals
         # ... of the virtual motion of reflections (a curved mirror shows them elsewhere on itself)
         virtual_normal_tol: float = param(0.8, in_range(-1.0, 1.0, closed=False), uniform=True)
+        # Reprojection: the smallest cosine between the directions from which the point was
+        # seen last frame and is seen now (full confidence within half the cone, as normal_tol).
+        # A history gathered from another side is the radiance of other pixel footprints (their
+        # in-frame sums, their anisotropy on the surface) and another view of the lobes: across
+        # moving_object's cut (frame 8, the view turned ~56 degrees) the footprint and radiance
+        # tests kept the history on 52% of the pixels, the floor 2.2% too bright in the
+        # temporal output and 3.0% after the spatial filter (tools/error_breakdown.py --only 8),
+        # and the bias stayed in the frames after. Per pixel, not per frame: a fast pan keeps
+        # its history (tests/test_reconstruction.py, the paper_room path 10x faster: ~10
+        # degrees a frame), where restarting on a camera cut (rnlm_young's camera_cut, which
+        # the 10x pan passes for) discarded it. tools/compare_error.py (160x90, 16 frames,
+        # 1024-spp box references), relMSE / FLIP, without the test -> 0.9: moving_object
+        # 0.00666 / 0.0675 -> 0.00641 / 0.0661 (-3.7%; the restart at cuts: 0.00642); paper_room,
+        # cornell_sphere_light and corridor_lamps the same to all digits (smooth paths: a few
+        # degrees a frame); the test on the specular lobe alone: moving_object 0.00662 (the
+        # diffuse history carried the bias too). 0.97: 0.00642.
+        view_tol: float = param(0.9, in_range(-1.0, 1.0, closed=False), uniform=True)
+        # The specular history of the surface motion fades as the view turns by about the GGX
+        # lobe: exp(-theta^2 / (spec_view_lobes alpha)^2), theta the angle between the views of
+        # the point, alpha = roughness^2 (a reflection turns with the view; a lobe of alpha in
+        # half-vector angle spans ~2 alpha of reflected directions). Along a fast camera the
+        # glossy gold sphere of paper_room kept 6-12 frames of a reflection that had moved
+        # (tools/error_breakdown.py, the path 10x faster, frames 4-5: the sphere 11% of the
+        # pixels, 75% of the error, relMSE 0.15, twice the cold frame's). tools/compare_error.py
+        # (160x90, 16 frames, 1024-spp box references), relMSE / FLIP, without -> 2: the paper_room
+        # path 4x faster 0.01382 / 0.0809 -> 0.00840 / 0.0784, 10x faster (then held) 0.01015 /
+        # 0.0757 -> 0.00713 / 0.0728 (OIDN 0.00786); the sweep's paths moving_object 0.00642 ->
+        # 0.00641, paper_room 0.00619 -> 0.00622, cornell_sphere_light and corridor_lamps the
+        # same (no glossy surface under a turning view), cornell_sphere_light orbiting 90 degrees
+        # the same (0.00184). 1: 0.00843 / 0.00714, paper_room 0.00628; 4: 0.01001 / 0.00699,
+        # paper_room 0.00620.
+        spec_view_lobes: float = param(2.0, positive, uniform=True)
         block_radius: int = param(1, integer(0, 3))     # the guide's blocks: (2r+1)^2
         # The guide's contact flag (glsl/rnlm_temporal_guide.glsl; rnlm_spatial's taps 1 pixel
         # apart there): a 3x3 neighbour this many pixel footprints in front of the pixel's
@@ -127,20 +158,6 @@ class RnlmTemporal(RenderPass):
         # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM
         # alone, then the spatial filter)
         reuse_history: bool = param(True, boolean)
-        # A camera cut (passes/rnlm_young.py camera_cut: turned, jumped or zoomed) restarts the
-        # history, as frame 0 does. Across moving_object's cut (frame 8) the footprint and
-        # radiance tests kept the history on 52% of the pixels, and what they kept was biased:
-        # the floor 2.2% too bright in the temporal output, 3.0% after the spatial filter
-        # (tools/error_breakdown.py --only 8, default seed; restarted: -1.5% / -0.5%), frame 8's
-        # relMSE 0.00888 -> 0.00782, and the bias stayed in the frames after. Measured
-        # (tools/compare_error.py --baseline main da3b65d: 160x90, 16 frames, 1024-spp box
-        # references), relMSE / FLIP, False -> True: moving_object 0.006662 / 0.0675 -> 0.006417
-        # / 0.0661 (-3.7%); paper_room, cornell_sphere_light and corridor_lamps bit-identical (no
-        # cut on their paths, so they do not test this). Over 8 seeds (paired): moving_object
-        # -3.3% (+-0.3%), frame 8 0.00927 -> 0.00834, frames 10-15 0.00630 -> 0.00609. Steady
-        # state unchanged (only a cut frame takes the restart). A fast free flight whose frames
-        # pass for cuts (camera_cut's docstring) restarts on each of them.
-        restart_at_cut: bool = param(True, boolean)
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm"
@@ -171,10 +188,7 @@ class RnlmTemporal(RenderPass):
         return self.history(fc).continues(fc)
 
     def restarts(self, fc: FrameContext) -> bool:
-        """Whether this frame starts the history afresh: no valid history, reuse off, or a camera
-        cut (restart_at_cut; passes/rnlm_young.py camera_cut)."""
-        if self.params.restart_at_cut and fc.features.has_motion and camera_cut(fc.camera_uniforms):
-            return True
+        """Whether this frame starts the history afresh: no valid history, or reuse is off."""
         return not (self.params.reuse_history and self.history_valid(fc))
 
     def run(self, fc: FrameContext) -> None:
