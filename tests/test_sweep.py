@@ -124,3 +124,19 @@ def test_ghosting_measures(gl_ctx, monkeypatch):
     m = sweep.motion_measures(spec, scene, off, refs, [0.01] * 8 + [0.5] * 4)
     assert m["recover_frames"] == [None]
     assert m["trail_relmse"] == pytest.approx(0.05 ** 2 / (0.25 + 0.01))
+
+
+def test_path_speed_runs_the_camera_keys_faster():
+    """--path-speed N: paper_room's keys (frames 0, 30, 59) at 0, 8, 15 for N = 4 (rounded, each
+    after the one before), the same positions; its references under a key of their own, and
+    the path at its own speed under the key it always had."""
+    sweep = _sweep_module()
+    spec = {"scene": str(ROOT / "scenes" / "paper_room.toml"), "size": [32, 18], "frames": 16, "orbit": 20.0,
+            "bounces": None}
+    base, fast = sweep.load_path_scene(spec), sweep.load_path_scene({**spec, "path_speed": 4.0})
+    assert [k.frame for k in base.camera.keys] == [0, 30, 59]
+    assert [k.frame for k in fast.camera.keys] == [0, 8, 15]
+    assert [k.position for k in fast.camera.keys] == [k.position for k in base.camera.keys]
+    assert [k.frame for k in sweep.faster_keys(base.camera.keys, 100.0)] == [0, 1, 2]
+    assert sweep.scene_key({**spec, "path_speed": 4.0}) != sweep.scene_key(spec)
+    assert sweep.scene_key({**spec, "path_speed": 1.0}) == sweep.scene_key(spec)

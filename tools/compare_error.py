@@ -3,7 +3,7 @@
 
     PYTHONPATH=. python tools/compare_error.py [--baseline /tmp/base_checkout]
         [--scene scenes/paper_room.toml scenes/moving_object.toml] [--size 160x90] [--frames 16]
-        [--denoise rnlm] [--orbit 20] [--ref-spp 1024] [--cache .cache/sweep] [--out out/compare_error]
+        [--denoise rnlm] [--orbit 20] [--path-speed 1] [--ref-spp 1024] [--cache .cache/sweep] [--out out/compare_error]
         [--set ssao.enabled=true ...] [--baseline-set ssao.enabled=true ...]
 
 Both checkouts render the same camera paths (tools/sweep.py's: the scene's own keys, or a
@@ -80,6 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--denoise", default="rnlm")
     ap.add_argument("--orbit", type=float, default=20.0,
                     help="degrees of the orbit over the frames, for a scene without camera keys (a fast camera: 90)")
+    ap.add_argument("--path-speed", type=float, default=1.0,
+                    help="the scene's camera keys this many times faster (a fast camera: 4)")
     ap.add_argument("--ref-spp", type=int, default=1024)
     ap.add_argument("--cache", default=str(ROOT / ".cache" / "sweep"))
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare_error", help="results.json goes here")
@@ -95,7 +97,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for scene in args.scene:
             spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames,
-                    "orbit": args.orbit, "bounces": None, "reference": "box", "denoise": args.denoise}
+                    "orbit": args.orbit, "bounces": None, "reference": "box", "denoise": args.denoise,
+                    "path_speed": args.path_speed}
             refs = [np.load(sweep.reference_job(spec, f, args.ref_spp, args.cache)["path"])[..., :3]
                     for f in range(args.frames)]
             for side, (checkout, params) in sides.items():
@@ -107,7 +110,7 @@ def main(argv=None) -> int:
                       flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps({"denoise": args.denoise, "size": list(args.size), "frames": args.frames,
-                                          "orbit": args.orbit, "ref_spp": args.ref_spp, "baseline": str(args.baseline),
+                                          "orbit": args.orbit, "path_speed": args.path_speed, "ref_spp": args.ref_spp, "baseline": str(args.baseline),
                                           "set": bench_frame._params(args.set), "baseline_set": bench_frame._params(args.baseline_set),
                                           "rows": rows},
                                          indent=1))

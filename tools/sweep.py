@@ -2,7 +2,7 @@
 """The benchmark sweep: error against time for every method along a scene's camera path.
 
     PYTHONPATH=. python tools/sweep.py [--scene scenes/paper_room.toml ...] [--size 160x90]
-        [--frames 16] [--orbit 20] [--spp 1 2 4 8 16 32 64] [--methods rnlm svgf oidn ...]
+        [--frames 16] [--orbit 20] [--path-speed 1] [--spp 1 2 4 8 16 32 64] [--methods rnlm svgf oidn ...]
         [--ref-spp 1024] [--reference box|centre] [--timing-rounds 21]
         [--workers 1 | --scheduler ADDRESS] [--out out/sweep] [--cache .cache/sweep]
     PYTHONPATH=. python tools/sweep.py --out docs/results          # the README's results
@@ -86,8 +86,18 @@ REFERENCES = ("box", "centre")
 
 # ------------------------------------------------------------------ scenes ------
 
+def faster_keys(keys, speed: float):
+    """Camera keys `speed` times faster: key frame f at round(f / speed), each after the one before."""
+    out = []
+    for k in keys:
+        frame = int(round(k.frame / speed))
+        out.append(replace(k, frame=max(frame, out[-1].frame + 1) if out else frame))
+    return tuple(out)
+
+
 def load_path_scene(spec: dict):
-    """The scene of a job: the file, with an orbit camera path when it has none of its own."""
+    """The scene of a job: the file, with an orbit camera path when it has none of its own, its
+    camera keys `path_speed` times faster where that is given (a fast camera)."""
     import mgl_gi
     from mgl_gi.scene import model as m
     scene = mgl_gi.load_scene(spec["scene"])
@@ -104,17 +114,23 @@ def load_path_scene(spec: dict):
             pos = tuple(float(c + r) for c, r in zip(cam.look_at, rot))
             keys.append(m.CameraKey(frame, pos, cam.look_at))
         scene = replace(scene, camera=replace(cam, keys=tuple(keys)))
+    speed = spec.get("path_speed") or 1.0
+    if speed != 1.0 and scene.camera.keys:
+        scene = replace(scene, camera=replace(scene.camera, keys=faster_keys(scene.camera.keys, speed)))
     return scene
 
 
 def scene_key(spec: dict) -> str:
     """Stem and a hash of what changes the images: file content, orbit, bounces, frames (orbit
-    speed), the reference kind (a box-filtered one keeps the key it always had)."""
+    speed), path speed, the reference kind (a box-filtered one keeps the key it always had, and
+    so does the path at its own speed)."""
     text = Path(spec["scene"]).read_bytes()
     parts = [spec.get("orbit") or 0.0, spec.get("bounces"), spec["frames"] if spec.get("orbit") else 0,
              REFERENCE_VERSION]
     if spec.get("reference", "box") != "box":
         parts.append(spec["reference"])
+    if (spec.get("path_speed") or 1.0) != 1.0:
+        parts.append(["path_speed", spec["path_speed"]])
     extra = json.dumps(parts)
     digest = hashlib.sha1(text + extra.encode()).hexdigest()[:10]
     return f"{Path(spec['scene']).stem}-{digest}"
@@ -372,7 +388,7 @@ def methods_for(args) -> tuple[list[str], dict]:
 def run_sweep(args) -> dict:
     methods, skipped = methods_for(args)
     specs = [{"scene": str(Path(s).resolve()), "size": list(args.size), "frames": args.frames, "orbit": args.orbit,
-              "bounces": args.bounces, "reference": args.reference} for s in args.scene]
+              "bounces": args.bounces, "reference": args.reference, "path_speed": args.path_speed} for s in args.scene]
     for spec in specs:                  # fail here, with one line, before any job starts
         load_path_scene(spec)
     client, cluster = make_client(args)
@@ -398,7 +414,7 @@ def run_sweep(args) -> dict:
     from mgl_gi.gl.context import context_info
     info = context_info(worker_context())
     return {"meta": {"size": f"{args.size[0]}x{args.size[1]}", "frames": args.frames, "orbit": args.orbit,
-                     "ref_spp": args.ref_spp, "reference": args.reference, "timing_rounds": args.timing_rounds,
+                     "path_speed": args.path_speed, "ref_spp": args.ref_spp, "reference": args.reference, "timing_rounds": args.timing_rounds,
                      "renderer": info.get("GL_RENDERER", "?"),
                      "scheduler": args.scheduler or f"LocalCluster({args.workers} worker)",
                      "seconds": time.perf_counter() - t0,
@@ -419,7 +435,8 @@ def markdown(result: dict) -> str:
     meta, rows = result["meta"], result["rows"]
     lines = [f"Sweep: {meta['size']}, {meta['frames']} frames, orbit {meta['orbit']} deg, reference {meta['ref_spp']} spp "
              f"({meta.get('reference', 'box')}), "
-             f"{meta['renderer']}. ms per frame: median of the GL-timed pass sums over {meta['timing_rounds']} "
+             + (f"camera keys {meta['path_speed']:g}x faster, " if meta.get("path_speed", 1.0) != 1.0 else "")
+             + f"{meta['renderer']}. ms per frame: median of the GL-timed pass sums over {meta['timing_rounds']} "
              f"interleaved rounds; filter ms: its passes alone (no prepass, pathtrace, compose); errors: means over "
              f"the frames.", ""]
     for scene in sorted({r["scene"] for r in rows}):
@@ -575,6 +592,8 @@ def parse_args(argv=None):
     ap.add_argument("--frames", type=int, default=16)
     ap.add_argument("--orbit", type=float, default=20.0,
                     help="degrees the camera orbits its look_at over the frames, for scenes without camera keys")
+    ap.add_argument("--path-speed", type=float, default=1.0,
+                    help="the scene's camera keys this many times faster (key frame f at f / N): a fast camera")
     ap.add_argument("--bounces", type=int, default=None, help="override the scene's bounces")
     ap.add_argument("--spp", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64], help="raw N spp methods")
     ap.add_argument("--methods", nargs="*", default=None, help=f"default: all of {', '.join(METHODS)}")

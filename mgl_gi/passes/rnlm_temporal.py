@@ -133,8 +133,9 @@ class RnlmTemporal(RenderPass):
         # (tools/error_breakdown.py, the path 10x faster, frames 4-5: the sphere 11% of the
         # pixels, 75% of the error, relMSE 0.15, twice the cold frame's). tools/compare_error.py
         # (160x90, 16 frames, 1024-spp box references), relMSE / FLIP, without -> 2: the paper_room
-        # path 4x faster 0.01382 / 0.0809 -> 0.00840 / 0.0784, 10x faster (then held) 0.01015 /
-        # 0.0757 -> 0.00713 / 0.0728 (OIDN 0.00786); the sweep's paths moving_object 0.00642 ->
+        # path 4x faster (--path-speed 4) 0.01382 / 0.0809 -> 0.00840 / 0.0784, 10x faster (then
+        # held) 0.01015 / 0.0757 -> 0.00713 / 0.0728 (OIDN 0.00786); moving_object 4x 0.00625 /
+        # 0.0644 -> 0.00617 / 0.0653, 10x 0.00646 / 0.0645 -> 0.00638 / 0.0657; the sweep's paths moving_object 0.00642 ->
         # 0.00641, paper_room 0.00619 -> 0.00622, cornell_sphere_light and corridor_lamps the
         # same (no glossy surface under a turning view), cornell_sphere_light orbiting 90 degrees
         # the same (0.00184). 1: 0.00843 / 0.00714, paper_room 0.00628; 4: 0.01001 / 0.00699,
