@@ -147,6 +147,34 @@ def test_a_turning_view_drops_the_glossy_history_not_the_matte(gl_ctx, room):
     assert abs(diffuse_open - diffuse) < 0.1
 
 
+def test_a_mirror_is_left_to_its_cap_and_virtual_motion(gl_ctx, room):
+    """The specular view test skips a delta lobe (GGX alpha below MIRROR_ALPHA, the renderer's
+    mirror threshold): the gold sphere polished to roughness 0 keeps its specular history along
+    the fast pan (median confidence 1; with the lobe test on it, 0 on 84% of its pixels:
+    glossy.toml's mirror had lost its history to it)."""
+    import re
+    from mgl_gi.resources import glsl_dir
+    from mgl_gi.scene import codegen
+    m = re.search(r"const float MIRROR_ALPHA = ([0-9.eE+-]+);", (glsl_dir() / "rnlm_temporal.glsl").read_text())
+    assert m and float(m.group(1)) == codegen.DELTA_ALPHA == oracle.MIRROR_ALPHA
+    fast = fast_scene(room)
+    mats = dict(fast.materials)
+    mats["glossy_gold"] = replace(mats["glossy_gold"], roughness=0.0)
+    scene = replace(fast, materials=mats)
+
+    gold = [i for i, o in enumerate(scene.objects) if o.material == "glossy_gold"][0]
+
+    def specular_confidence():
+        pipe = make_pipeline(scene, gl_ctx)
+        for f in range(3):
+            render(pipe, f)
+        return pipe.read("confidence")[..., 1], pipe.read("object_id")[..., 0] == gold
+
+    got, sphere = specular_confidence()
+    assert sphere.sum() > 20, "the sphere should be in view"
+    assert np.median(got[sphere]) > 0.5, f"the mirror's specular confidence: median {np.median(got[sphere]):.3f}"
+
+
 def test_static_recursion_is_the_running_mean(gl_ctx, room):
     """With the in-frame neighbours off, a static view's history is exactly the mean of its inputs."""
     scene = room.with_camera_held()

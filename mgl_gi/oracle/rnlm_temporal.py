@@ -25,6 +25,7 @@ EPS_VAR = 1e-6
 CAP_FLOOR = 1e-3
 MIN_FOOTPRINT = 0.01
 MAX_MAGNIFICATION = 2.0
+MIRROR_ALPHA = 1e-3          # the GGX alpha below which a lobe is a mirror (the renderer's delta lobe)
 INF = 1e30
 
 
@@ -195,9 +196,11 @@ def _view_cosine(p, p_before, camera):
 
 def _specular_view_confidence(view_cos, rough, lobes):
     """exp(-theta^2 / (lobes alpha)^2), alpha = roughness^2, theta^2 taken as 2 (1 - cos): the
-    reflection turns with the view, over a GGX lobe about 2 alpha wide."""
-    lobe = lobes * rough * rough
-    return np.exp(-2.0 * np.maximum(1.0 - view_cos, 0.0) / np.maximum(lobe * lobe, 1e-12))
+    reflection turns with the view, over a GGX lobe about 2 alpha wide; 1 for a mirror (alpha
+    below MIRROR_ALPHA: a delta lobe's reflection changes with what it reflects, not its width)."""
+    alpha = rough * rough
+    lobe = lobes * np.maximum(alpha, MIRROR_ALPHA)
+    return np.where(alpha < MIRROR_ALPHA, 1.0, np.exp(-2.0 * np.maximum(1.0 - view_cos, 0.0) / (lobe * lobe)))
 
 
 def _footprint_quality(p, p_before, n, camera, view_tol):

@@ -139,7 +139,12 @@ class RnlmTemporal(RenderPass):
         # 0.00641, paper_room 0.00619 -> 0.00622, cornell_sphere_light and corridor_lamps the
         # same (no glossy surface under a turning view), cornell_sphere_light orbiting 90 degrees
         # the same (0.00184). 1: 0.00843 / 0.00714, paper_room 0.00628; 4: 0.01001 / 0.00699,
-        # paper_room 0.00620.
+        # paper_room 0.00620. A mirror (GGX alpha under the renderer's delta threshold, 1e-3) is
+        # left out: a delta lobe blurs nothing, so its reflection changes as fast as what it
+        # reflects, whatever its width, and it keeps n_max_spec and the virtual motion. With the
+        # test on mirrors, glossy.toml (a scene not tuned on: a mirror, roughness 0.15 / 0.35 /
+        # 0.6 / 0.8) orbiting 20 degrees went 0.01091 -> 0.01478; without it 0.01089 (90
+        # degrees: 0.01688 -> 0.01689), mesh_cornell the same to all digits.
         spec_view_lobes: float = param(2.0, positive, uniform=True)
         block_radius: int = param(1, integer(0, 3))     # the guide's blocks: (2r+1)^2
         # The guide's contact flag (glsl/rnlm_temporal_guide.glsl; rnlm_spatial's taps 1 pixel
