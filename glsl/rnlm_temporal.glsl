@@ -92,8 +92,7 @@
 const float EPS_VAR = 1e-6;    // keeps the noise-normalised distances finite on black regions
 const float CAP_FLOOR = 1e-3;  // the smallest firefly cap (luminance)
 const float MIN_FOOTPRINT = 0.01;   // the least summed texel weight that counts as a history (SVGF's)
-const float MAX_MAGNIFICATION = 2.0;
-const float MIRROR_ALPHA = 1e-3;    // lib/brdf.glsl's DELTA_ALPHA: below this GGX alpha the lobe is a mirror   // history texel area over this pixel's, on the surface, at full confidence
+const float MAX_MAGNIFICATION = 2.0;   // history texel area over this pixel's, on the surface, at full confidence
 
 uniform sampler2D u_diffuse;
 uniform sampler2D u_specular;
@@ -127,6 +126,7 @@ uniform float u_normal_tol;      // reprojection: smallest cosine between normal
 uniform float u_virtual_normal_tol;   // ... for the virtual motion of reflections
 uniform float u_view_tol;        // reprojection: smallest cosine between last frame's and this frame's view of the point
 uniform float u_spec_view_lobes; // specular history fades as the view turns by this many GGX alphas (the pass's spec_view_lobes)
+uniform float u_spec_view_min_alpha;  // ... alphas of at least this (the pass's spec_view_min_alpha)
 uniform float u_reject_z2;       // squared z-score of the block distance above which history fades
 uniform float u_reject_z2_spec;  // ... for the specular of a surface with roughness 0 (grows to u_reject_z2 at u_rough_ref)
 uniform float u_k_ring;          // firefly cap without history: k_n x robust 3x3 mean
@@ -349,14 +349,13 @@ float view_cosine(vec3 p, vec3 p_before) {
 // by the angle theta between the views (the point and its normal fixed), and a GGX lobe of
 // alpha = roughness^2 spans about 2 alpha of reflected directions (alpha in half-vector angle),
 // so the history of the surface motion fades as exp(-theta^2 / (u_spec_view_lobes alpha)^2),
-// theta^2 ~ 2 (1 - cos). 1 for a still view. 1 for a mirror too (alpha below MIRROR_ALPHA): a
-// delta lobe does not blur what it reflects, so how fast its reflection changes is the reflected
-// scene's own detail, not the lobe's width; a mirror keeps its short cap (u_n_max_spec) and its
-// virtual motion (glossy.toml's mirror lost its history to this test: relMSE +35%).
+// theta^2 ~ 2 (1 - cos). 1 for a still view. Alpha is taken as at least u_spec_view_min_alpha:
+// a lobe narrower than that blurs less than the reflected scene's own detail, which then sets
+// how fast the reflection changes, and such a surface keeps its short cap (u_n_max_spec) and
+// its virtual motion (with alpha itself, glossy.toml's mirror lost its history: relMSE +35%).
 float specular_view_confidence(float view_cos, float rough) {
-    float alpha = rough * rough;
-    float lobe = u_spec_view_lobes * alpha;
-    return alpha < MIRROR_ALPHA ? 1.0 : exp(-2.0 * max(1.0 - view_cos, 0.0) / max(lobe * lobe, 1e-12));
+    float lobe = u_spec_view_lobes * max(rough * rough, u_spec_view_min_alpha);
+    return exp(-2.0 * max(1.0 - view_cos, 0.0) / max(lobe * lobe, 1e-12));
 }
 
 // The 2 x 2 texels around a point of the previous frame's image (pixels), with their

@@ -147,32 +147,26 @@ def test_a_turning_view_drops_the_glossy_history_not_the_matte(gl_ctx, room):
     assert abs(diffuse_open - diffuse) < 0.1
 
 
-def test_a_mirror_is_left_to_its_cap_and_virtual_motion(gl_ctx, room):
-    """The specular view test skips a delta lobe (GGX alpha below MIRROR_ALPHA, the renderer's
-    mirror threshold): the gold sphere polished to roughness 0 keeps its specular history along
-    the fast pan (median confidence 1; with the lobe test on it, 0 on 84% of its pixels:
-    glossy.toml's mirror had lost its history to it)."""
-    import re
-    from mgl_gi.resources import glsl_dir
-    from mgl_gi.scene import codegen
-    m = re.search(r"const float MIRROR_ALPHA = ([0-9.eE+-]+);", (glsl_dir() / "rnlm_temporal.glsl").read_text())
-    assert m and float(m.group(1)) == codegen.DELTA_ALPHA == oracle.MIRROR_ALPHA
-    fast = fast_scene(room)
-    mats = dict(fast.materials)
+def test_a_mirror_keeps_its_history_along_a_slow_path(gl_ctx, room):
+    """The specular view test takes alpha as at least spec_view_min_alpha: the gold sphere
+    polished to roughness 0 keeps its specular history along paper_room's own (slow) path
+    (median confidence 0.985; with alpha itself, 0: glossy.toml's mirror had lost its history
+    so), and loses it along the fast pan (0.05: its reflection has moved)."""
+    mats = dict(room.materials)
     mats["glossy_gold"] = replace(mats["glossy_gold"], roughness=0.0)
-    scene = replace(fast, materials=mats)
+    gold = [i for i, o in enumerate(room.objects) if o.material == "glossy_gold"][0]
 
-    gold = [i for i, o in enumerate(scene.objects) if o.material == "glossy_gold"][0]
-
-    def specular_confidence():
-        pipe = make_pipeline(scene, gl_ctx)
-        for f in range(3):
+    def specular_confidence(scene):
+        pipe = make_pipeline(replace(scene, materials=mats), gl_ctx)
+        for f in range(4):
             render(pipe, f)
-        return pipe.read("confidence")[..., 1], pipe.read("object_id")[..., 0] == gold
+        sphere = pipe.read("object_id")[..., 0] == gold
+        assert sphere.sum() > 20, "the sphere should be in view"
+        return float(np.median(pipe.read("confidence")[..., 1][sphere]))
 
-    got, sphere = specular_confidence()
-    assert sphere.sum() > 20, "the sphere should be in view"
-    assert np.median(got[sphere]) > 0.5, f"the mirror's specular confidence: median {np.median(got[sphere]):.3f}"
+    slow, fast = specular_confidence(room), specular_confidence(fast_scene(room))
+    assert slow > 0.5, f"the mirror's specular confidence on the slow path: median {slow:.3f}"
+    assert fast < 0.2, f"... and on the fast pan: median {fast:.3f}"
 
 
 def test_static_recursion_is_the_running_mean(gl_ctx, room):

@@ -25,7 +25,6 @@ EPS_VAR = 1e-6
 CAP_FLOOR = 1e-3
 MIN_FOOTPRINT = 0.01
 MAX_MAGNIFICATION = 2.0
-MIRROR_ALPHA = 1e-3          # the GGX alpha below which a lobe is a mirror (the renderer's delta lobe)
 INF = 1e30
 
 
@@ -194,13 +193,11 @@ def _view_cosine(p, p_before, camera):
                   * unit(np.asarray(camera["u_cam_pos"], np.float64) - p), -1)
 
 
-def _specular_view_confidence(view_cos, rough, lobes):
-    """exp(-theta^2 / (lobes alpha)^2), alpha = roughness^2, theta^2 taken as 2 (1 - cos): the
-    reflection turns with the view, over a GGX lobe about 2 alpha wide; 1 for a mirror (alpha
-    below MIRROR_ALPHA: a delta lobe's reflection changes with what it reflects, not its width)."""
-    alpha = rough * rough
-    lobe = lobes * np.maximum(alpha, MIRROR_ALPHA)
-    return np.where(alpha < MIRROR_ALPHA, 1.0, np.exp(-2.0 * np.maximum(1.0 - view_cos, 0.0) / (lobe * lobe)))
+def _specular_view_confidence(view_cos, rough, lobes, min_alpha):
+    """exp(-theta^2 / (lobes alpha)^2), alpha = max(roughness^2, min_alpha), theta^2 taken as
+    2 (1 - cos): the reflection turns with the view, over a GGX lobe about 2 alpha wide."""
+    lobe = lobes * np.maximum(rough * rough, min_alpha)
+    return np.exp(-2.0 * np.maximum(1.0 - view_cos, 0.0) / np.maximum(lobe * lobe, 1e-12))
 
 
 def _footprint_quality(p, p_before, n, camera, view_tol):
@@ -393,7 +390,8 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
                           * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), reject_spec), 0.0)
         use = found & (geo["rough_t"] < 1.0) & (conf_v > s.conf)
         # the surface motion's specular times its view test, after the choice (as the shader)
-        s.conf = np.where(use, conf_v, s.conf * _specular_view_confidence(view_cos, rough, P.spec_view_lobes))
+        s.conf = np.where(use, conf_v, s.conf * _specular_view_confidence(view_cos, rough, P.spec_view_lobes,
+                                                                                  P.spec_view_min_alpha))
         hv, _ = gather(inp["history_specular"].astype(np.float64), qv[..., 0], qv[..., 1])
         _take_history(s, use, hv, mom[..., 2:])
     for l, cap in ((d, P.n_max), (s, P.n_max_spec + (P.n_max - P.n_max_spec) * geo["rough_t"])):

@@ -131,21 +131,27 @@ class RnlmTemporal(RenderPass):
         # half-vector angle spans ~2 alpha of reflected directions). Along a fast camera the
         # glossy gold sphere of paper_room kept 6-12 frames of a reflection that had moved
         # (tools/error_breakdown.py, the path 10x faster, frames 4-5: the sphere 11% of the
-        # pixels, 75% of the error, relMSE 0.15, twice the cold frame's). tools/compare_error.py
-        # (160x90, 16 frames, 1024-spp box references), relMSE / FLIP, without -> 2: the paper_room
-        # path 4x faster (--path-speed 4) 0.01382 / 0.0809 -> 0.00840 / 0.0784, 10x faster (then
-        # held) 0.01015 / 0.0757 -> 0.00713 / 0.0728 (OIDN 0.00786); moving_object 4x 0.00625 /
-        # 0.0644 -> 0.00617 / 0.0653, 10x 0.00646 / 0.0645 -> 0.00638 / 0.0657; the sweep's paths moving_object 0.00642 ->
-        # 0.00641, paper_room 0.00619 -> 0.00622, cornell_sphere_light and corridor_lamps the
-        # same (no glossy surface under a turning view), cornell_sphere_light orbiting 90 degrees
-        # the same (0.00184). 1: 0.00843 / 0.00714, paper_room 0.00628; 4: 0.01001 / 0.00699,
-        # paper_room 0.00620. A mirror (GGX alpha under the renderer's delta threshold, 1e-3) is
-        # left out: a delta lobe blurs nothing, so its reflection changes as fast as what it
-        # reflects, whatever its width, and it keeps n_max_spec and the virtual motion. With the
-        # test on mirrors, glossy.toml (a scene not tuned on: a mirror, roughness 0.15 / 0.35 /
-        # 0.6 / 0.8) orbiting 20 degrees went 0.01091 -> 0.01478; without it 0.01089 (90
-        # degrees: 0.01688 -> 0.01689), mesh_cornell the same to all digits.
+        # pixels, 75% of the error, relMSE 0.15, twice the cold frame's).
         spec_view_lobes: float = param(2.0, positive, uniform=True)
+        # ... alpha taken as at least this: a narrower lobe blurs less than the reflected scene's
+        # own detail, which then sets how fast the reflection changes, and such a surface keeps
+        # its short cap (n_max_spec) and its virtual motion. With alpha itself, glossy.toml (a
+        # scene not tuned on: a mirror, roughness 0.15 / 0.35 / 0.6 / 0.8) orbiting 20 degrees
+        # lost its mirror's history, relMSE 0.01091 -> 0.01478, and with that mirror at roughness
+        # 0.06 0.01102 -> 0.01141.
+        # tools/compare_error.py (160x90, 16 frames, 1024-spp box references), relMSE, without
+        # the test -> lobes 2 with min_alpha 0 / 0.02 / 0.04 / 0.06 / 0.08: glossy.toml 0.01091 ->
+        # 0.01478 / 0.01094 / 0.01093 / 0.01092 / 0.01092, orbiting 90 degrees 0.01688 -> 0.01865 /
+        # 0.01864 / 0.01726 / 0.01642 / 0.01631, its mirror at 0.06 0.01102 -> 0.01141 / 0.01062 /
+        # 0.01088 / 0.01085 / 0.01096 (orbiting 90: 0.01707 -> 0.01586 at 0.04, 0.01597 at 0.06);
+        # paper_room's path 4x faster (--path-speed 4) 0.01382 -> 0.00840 at 0.04, 0.00914 at
+        # 0.06, 0.01001 at 0.08; 10x faster (then held) 0.01015 -> 0.00713 / 0.00707
+        # (OIDN 0.00786). 0.06: no scene measured above its error without the test by more than
+        # 0.2%. With it: moving_object 4x / 10x 0.00625 / 0.0644 -> 0.00617 / 0.0653 and 0.00646
+        # / 0.0645 -> 0.00638 / 0.0657 (relMSE / FLIP); the sweep's paths paper_room 0.00619 ->
+        # 0.00620, moving_object, cornell_sphere_light (also orbiting 90 degrees), corridor_lamps
+        # and mesh_cornell the same to all digits.
+        spec_view_min_alpha: float = param(0.06, at_least(0.0), uniform=True)
         block_radius: int = param(1, integer(0, 3))     # the guide's blocks: (2r+1)^2
         # The guide's contact flag (glsl/rnlm_temporal_guide.glsl; rnlm_spatial's taps 1 pixel
         # apart there): a 3x3 neighbour this many pixel footprints in front of the pixel's
