@@ -16,13 +16,16 @@
 // Texels of another surface drop out and the others are renormalised, so a silhouette keeps
 // the history of its own side; the summed weight is the footprint's confidence (1: all four
 // texels on this surface), times footprint_quality (last frame's pixel on the surface no more
-// than MAX_MAGNIFICATION times this one's area). Reflections (the specular lobe of glossy surfaces) also try a
+// than MAX_MAGNIFICATION times this one's area) and seen last frame from within a cone
+// (u_view_tol) of this frame's view of it (a history from another side holds other footprints
+// and another view of the lobes). Reflections (the specular lobe of glossy surfaces) also try a
 // virtual motion (NRD's ReBLUR/ReLAX): the reflected point, at the reflection distance that
 // the path tracer leaves in specular.w, seen behind the surface, reprojected with last frame's
 // camera; the one texel it lands in (nearest, not a 2 x 2 footprint: that one cost 7% of this
 // pass at 720p for sweep errors within 0.2%, tools/compare_error.py) is tested for object and
 // normal only (a curved mirror shows a reflection's history elsewhere on itself), and it
-// replaces the surface motion's where it is the more confident.
+// replaces the surface motion's where it is the more confident; the surface motion's specular
+// then fades as the view turns by about its lobe (specular_view_confidence).
 // Confidence (per lobe) is then the footprint's, times a radiance test: the block mean of the
 // history's luminance there (rnlm_guide, written by rnlm_temporal_guide.glsl last frame,
 // resampled over the footprint like the history) against this frame's block mean of y_k, a

@@ -200,11 +200,10 @@ def _specular_view_confidence(view_cos, rough, lobes, min_alpha):
     return np.exp(-2.0 * np.maximum(1.0 - view_cos, 0.0) / np.maximum(lobe * lobe, 1e-12))
 
 
-def _footprint_quality(p, p_before, n, camera, view_tol):
+def _footprint_quality(p, p_before, n, camera, view_cos, view_tol):
     """min(1, MAX_MAGNIFICATION x this frame's pixel area on the surface / last frame's): view
     depth squared over the cosine between the normal and the direction to the camera; times
-    the view test, a smoothstep of the cosine between the directions to last frame's and this
-    frame's camera from view_tol to (1 + view_tol) / 2."""
+    the view test, a smoothstep of view_cos (_view_cosine) from view_tol to (1 + view_tol) / 2."""
     to_prev = np.asarray(camera["u_prev_cam_pos"], np.float64) - p_before
     to_now = np.asarray(camera["u_cam_pos"], np.float64) - p
     z_prev = np.maximum(-(to_prev @ np.asarray(camera["u_prev_cam_forward"], np.float64)), 1e-6)
@@ -213,7 +212,7 @@ def _footprint_quality(p, p_before, n, camera, view_tol):
     dir_prev, dir_now = unit(to_prev), unit(to_now)
     cos = lambda d: np.maximum(np.abs(np.sum(n * d, -1)), 1e-3)  # noqa: E731
     area = np.minimum(1.0, MAX_MAGNIFICATION * (z_now ** 2 * cos(dir_prev)) / (z_prev ** 2 * cos(dir_now)))
-    return area * _smoothstep(view_tol, 0.5 * (1.0 + view_tol), np.sum(dir_prev * dir_now, -1))
+    return area * _smoothstep(view_tol, 0.5 * (1.0 + view_tol), view_cos)
 
 
 def _resample(history, texels, weights, total):
@@ -359,7 +358,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     c = np.minimum(total, 1.0)
     if not static:
         view_cos = _view_cosine(p, p_before, camera)
-        c = c * _footprint_quality(p, p_before, n, camera, P.view_tol)
+        c = c * _footprint_quality(p, p_before, n, camera, view_cos, P.view_tol)
     reject_spec = P.reject_z2_spec + (P.reject_z2 - P.reject_z2_spec) * geo["rough_t"]
     if static:
         d.conf = np.where(found, c, 0.0)
