@@ -454,16 +454,13 @@ float inframe_weight(float lam, float gn, float plane2, float block_diff, float 
 }
 
 // What the in-frame sum's neighbours share (per pixel): the lobes' strengths, noise and
-// reciprocal denominators, and the plane distance as one multiply-add per neighbour: its
-// point is the camera plus its view depth z_q times its film point's ray scaled to unit depth
-// (lib/camera.glsl camera_plane_ray), and that ray is linear in the offset (dx, dy), so
-// n.(p_q - p) = z_q (ray_n + dx step_n.x + dy step_n.y) - depth_n (rnlm_spatial.glsl's
-// form; a position rebuilt per neighbour cost two divisions and a ray each).
+// reciprocal denominators, and the plane distance as one multiply-add per neighbour
+// (lib/screen.glsl tap_plane, as the spatial filters' taps; a position rebuilt per neighbour
+// cost two divisions and a ray each).
 struct Inframe {
     vec4 lam_v;      // lambda_d, lambda_s, v_d, v_s
     vec2 inv_den;    // 1 / (eps + k^2 v) of each lobe
-    float ray_n, depth_n, inv_plane;
-    vec2 step_n;
+    TapPlane plane;  // a neighbour's plane distance in u_plane_sigma footprints (lib/screen.glsl)
 };
 
 void accumulate(inout Lobe l, float w, vec3 v) {
@@ -481,8 +478,8 @@ void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 n, Inframe c, inout Lob
     ivec2 q = clamp(pixel + o, ivec2(0), u_size - 1);
     float zq = gbuffer_depth(q);          // one fetch with the normal (the G-buffer's normal.w)
     bool ok = tile_w[k] > 0.0 && zq > 0.0;
-    vec2 dq = vec2(q - pixel);            // the clamped offset: the neighbour's own film point
-    float plane = (zq * (c.ray_n + dq.x * c.step_n.x + dq.y * c.step_n.y) - c.depth_n) * c.inv_plane;
+    // the clamped offset: the neighbour's own film point; its depth in u_depth_unit, as stored
+    float plane = tap_plane_distance(c.plane, zq / u_depth_unit, q - pixel);
     float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz), NORMAL_POWER);
     // the luminance of a sample clamped to the cap is min(lum, cap)
     float wd = inframe_weight(c.lam_v.x, gn, plane * plane, min(lum_d[k], d.cap) - d.yc, c.lam_v.z, c.inv_den.x);
@@ -494,7 +491,7 @@ void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 n, Inframe c, inout Lob
 // 4. The in-frame sum of eq. 2 for both lobes: NLM weights on the neighbours' samples against
 // the centre's block mean, guided by the G-buffer (shared by the lobes); the centre has weight 1
 // (0 if its sample was not finite). Without INFRAME_NEIGHBOURS (lambda 0) the centre alone.
-void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t, inout Lobe d, inout Lobe s) {
+void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float nb, float rough_t, inout Lobe d, inout Lobe s) {
     int kc = tidx(0, 0);
     accumulate(d, tile_w[kc], clamp_luminance_known(tile_d[kc], lum_d[kc], d.cap));
     accumulate(s, tile_w[kc], clamp_luminance_known(tile_s[kc], lum_s[kc], s.cap));
@@ -503,12 +500,7 @@ void inframe_sum(ivec2 pixel, vec3 p, vec3 n, float fp, float nb, float rough_t,
     c.lam_v = vec4(u_lambda / (1.0 + d.n), u_lambda / (1.0 + s.n) * rough_t,
                    d.sv * (1.0 + 1.0 / nb), s.sv * (1.0 + 1.0 / nb));
     c.inv_den = 1.0 / (EPS_VAR + u_k_inframe * u_k_inframe * c.lam_v.zw);
-    float aspect = float(u_size.x) / float(u_size.y);
-    c.ray_n = dot(n, camera_plane_ray(film_point(pixel)));
-    c.step_n = vec2(dot(n, u_cam_right) * 2.0 * u_tan_half_fov * aspect / float(u_size.x),
-                    -dot(n, u_cam_up) * 2.0 * u_tan_half_fov / float(u_size.y));
-    c.depth_n = dot(n, p - u_cam_pos);
-    c.inv_plane = 1.0 / (u_plane_sigma * fp);
+    c.plane = tap_plane(pixel, p, n, 1, u_plane_sigma);
     inframe_neighbour(pixel, ivec2(0, -1), tidx(0, -1), n, c, d, s);      // the cross
     inframe_neighbour(pixel, ivec2(-1, 0), tidx(-1, 0), n, c, d, s);
     inframe_neighbour(pixel, ivec2(1, 0), tidx(1, 0), n, c, d, s);
@@ -626,7 +618,7 @@ void shade(ivec2 pixel) {
     s.yc = st_s.x; s.sv = st_s.y;
 
     // 4. The in-frame sum of eq. 2.
-    inframe_sum(pixel, p, n, fp, nb, rough_t, d, s);
+    inframe_sum(pixel, p, n, nb, rough_t, d, s);
 
     // 5. The recursion.
     int kc = tidx(0, 0);

@@ -50,8 +50,8 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
     n = oct_decode(hg[..., :2])
     rough = inp["material"][..., 0].astype(np.float64)
     # Each sample's point rebuilt from its view depth along its film point's ray (the jitter's).
-    geo = np.concatenate([sample_points(hg, camera), hg[..., 3:4]], -1)
-    ys_, xs_ = np.mgrid[0:h, 0:w]        # point, object id (-1: the sky)
+    geo = np.concatenate([sample_points(hg, camera), hg[..., 3:4]], -1)   # point, object id (-1: the sky)
+    ys_, xs_ = np.mgrid[0:h, 0:w]
     nr = np.concatenate([oct_decode(hg[..., :2]), hg[..., 3:4]], -1)
     fp = pixel_footprint(view_depth(p, camera), camera, h)
     gi = inp["rnlm_guide"].astype(np.float64)

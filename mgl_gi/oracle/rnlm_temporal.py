@@ -186,11 +186,14 @@ def _footprint(P, p_before, n, oid, fp, hist_geo, normal_tol, plane_test, plane_
     return texels, weights, sum(weights)
 
 
+def _unit(d):
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
 def _view_cosine(p, p_before, camera):
     """The cosine between the directions towards this frame's camera and last frame's."""
-    unit = lambda d: d / np.linalg.norm(d, axis=-1, keepdims=True)  # noqa: E731
-    return np.sum(unit(np.asarray(camera["u_prev_cam_pos"], np.float64) - p_before)
-                  * unit(np.asarray(camera["u_cam_pos"], np.float64) - p), -1)
+    return np.sum(_unit(np.asarray(camera["u_prev_cam_pos"], np.float64) - p_before)
+                  * _unit(np.asarray(camera["u_cam_pos"], np.float64) - p), -1)
 
 
 def _specular_view_confidence(view_cos, rough, lobes, min_alpha):
@@ -208,10 +211,8 @@ def _footprint_quality(p, p_before, n, camera, view_cos, view_tol):
     to_now = np.asarray(camera["u_cam_pos"], np.float64) - p
     z_prev = np.maximum(-(to_prev @ np.asarray(camera["u_prev_cam_forward"], np.float64)), 1e-6)
     z_now = np.maximum(view_depth(p, camera), 1e-6)
-    unit = lambda d: d / np.linalg.norm(d, axis=-1, keepdims=True)  # noqa: E731
-    dir_prev, dir_now = unit(to_prev), unit(to_now)
-    cos = lambda d: np.maximum(np.abs(np.sum(n * d, -1)), 1e-3)  # noqa: E731
-    area = np.minimum(1.0, MAX_MAGNIFICATION * (z_now ** 2 * cos(dir_prev)) / (z_prev ** 2 * cos(dir_now)))
+    cos = lambda d: np.maximum(np.abs(np.sum(n * _unit(d), -1)), 1e-3)  # noqa: E731
+    area = np.minimum(1.0, MAX_MAGNIFICATION * (z_now ** 2 * cos(to_prev)) / (z_prev ** 2 * cos(to_now)))
     return area * _smoothstep(view_tol, 0.5 * (1.0 + view_tol), view_cos)
 
 
