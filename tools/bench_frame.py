@@ -43,6 +43,9 @@ import json, sys, time
 tree = sys.argv[1]
 sys.path.insert(0, tree)
 import mgl_gi
+sys.path.insert(1, "@TOOLS@")
+import sweep            # this checkout's tools: renderer_arguments (plain pass parameters -> Params)
+assert mgl_gi.__file__.startswith(tree), (mgl_gi.__file__, tree)
 renderers = {}
 for line in sys.stdin:
     cmd = json.loads(line)
@@ -51,12 +54,8 @@ for line in sys.stdin:
     key = json.dumps([cmd["scene"], cmd["size"], cmd["denoise"], cmd.get("pass_params")], sort_keys=True)
     r = renderers.get(key)
     if r is None:
-        params = None
-        if cmd.get("pass_params"):
-            from mgl_gi.pipeline import build_passes
-            classes = {p.name: type(p) for p in build_passes(cmd["denoise"])}
-            params = {k: classes[k].Params(**v) for k, v in cmd["pass_params"].items()}
-        kw = dict(width=cmd["size"][0], height=cmd["size"][1], spp=1, denoise=cmd["denoise"], pass_params=params)
+        kw = dict(width=cmd["size"][0], height=cmd["size"][1], spp=1,
+                  **sweep.renderer_arguments({"denoise": cmd["denoise"], "pass_params": cmd.get("pass_params")}))
         scene = mgl_gi.load_scene(cmd["scene"])
         try:            # the beauty alone: shared storage (a checkout from before Renderer(aovs=) has none)
             r = mgl_gi.Renderer(scene, aovs=(), **kw)
@@ -76,7 +75,7 @@ for line in sys.stdin:
     if cmd.get("last"):
         r.release()
         del renderers[key]
-"""
+""".replace("@TOOLS@", str(ROOT / "tools"))
 
 
 class Side:

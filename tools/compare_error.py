@@ -46,13 +46,8 @@ sys.path.insert(1, spec.pop("tools"))
 import mgl_gi, sweep
 assert mgl_gi.__file__.startswith(spec["checkout"]), (mgl_gi.__file__, spec["checkout"])
 w, h = spec["size"]
-params = None
-if spec.get("pass_params"):
-    from mgl_gi.pipeline import build_passes
-    classes = {p.name: type(p) for p in build_passes(spec["denoise"])}
-    params = {k: classes[k].Params(**v) for k, v in spec["pass_params"].items()}
-r = mgl_gi.Renderer(sweep.load_path_scene(spec), width=w, height=h, spp=1, denoise=spec["denoise"],
-                    **({"pass_params": params} if params else {}))
+r = mgl_gi.Renderer(sweep.load_path_scene(spec), width=w, height=h, spp=1,
+                    **sweep.renderer_arguments({"denoise": spec["denoise"], "pass_params": spec.get("pass_params")}))
 np.save(out, np.stack([r.render(f, aovs=())["color"][..., :3] for f in range(spec["frames"])]).astype(np.float32))
 r.release()
 """

@@ -32,6 +32,7 @@ import numpy as np  # noqa: E402
 
 import mgl_gi  # noqa: E402
 import bench_frame  # noqa: E402  (--set's syntax; tools/ is this script's folder on the path)
+import sweep  # noqa: E402  (renderer_arguments: plain pass parameters -> Params)
 from mgl_gi.options import image_size  # noqa: E402
 
 
@@ -54,12 +55,8 @@ def main(argv=None) -> int:
         scene = mgl_gi.load_scene(args.scene)
     except mgl_gi.MglGiError as e:
         ap.error(str(e))
-    params = None
-    if args.set:
-        from mgl_gi.pipeline import build_passes
-        classes = {p.name: type(p) for p in build_passes(args.denoise)}
-        params = {k: classes[k].Params(**v) for k, v in bench_frame._params(args.set).items()}
-    r = mgl_gi.Renderer(scene, width=w, height=h, spp=1, denoise=args.denoise, aovs=(), pass_params=params)
+    r = mgl_gi.Renderer(scene, width=w, height=h, spp=1, aovs=(),
+                        **sweep.renderer_arguments({"denoise": args.denoise, "pass_params": bench_frame._params(args.set)}))
     pipe = r.pipeline
     target = next((p for p in pipe.passes if p.name == args.pass_name), None)
     if target is None:
