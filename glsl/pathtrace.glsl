@@ -11,6 +11,8 @@
 // mean, a later one (ACCUMULATE: more samples than one dispatch takes) blends its mean in.
 // Their random numbers are those of sample indices u_sample_offset + u_sample + i: the offset is
 // 0 for the frame's own render and k * spp for the k-th warm-up render of a still frame.
+// BLUE_NOISE: the first BSDF sample's direction is blue-noise dithered across pixels
+// (lib/rng.glsl blue_noise_2d, mgl_gi/blue_noise.py), the rest independent.
 #include "lib/lights.glsl"
 #include "lib/camera.glsl"
 #include "lib/rng.glsl"
@@ -136,6 +138,9 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
     // The bound is tested at the bottom (u_bounces > 0 above: a uniform): on llvmpipe a loop
     // whose condition is tested at its top runs its body once more, every lane masked off,
     // after the condition turns false (measured: 17% of the pass's CPU time at 4 bounces).
+#ifdef BLUE_NOISE
+    vec2 first_direction = blue_noise_2d(pixel, sample_index);   // fetched once, selected at k = 0
+#endif
     for (int k = 0; u_bounces > 0; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);
         vec3 lm, lg;
@@ -156,6 +161,9 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 #endif
 
         vec4 u_bsdf = rand4(pixel, sample_index, 2u + 2u * uint(k));
+#ifdef BLUE_NOISE
+        u_bsdf.yz = k == 0 ? first_direction : u_bsdf.yz;
+#endif
         BrdfSample bs = brdf_sample(s, n, wo, u_bsdf, pg);
 #ifdef HAS_SPECULAR
         vec3 w_sum = bs.weight_matte + bs.weight_glossy;

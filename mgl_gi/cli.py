@@ -60,6 +60,11 @@ def _add_render(sub):
     p.add_argument("--ssdo", action="store_true",
                    help="with rnlm: add SSDO along the specular lobe of glossy surfaces (an option, off by default: "
                         "it changed no measured error, for more than the path trace's time)")
+    p.add_argument("--sampler", choices=("blue_noise", "independent"), default="blue_noise",
+                   help="random numbers of the first bounce's direction: blue_noise (dithered across pixels and "
+                        "along frames, so that neighbouring pixels' errors cancel: the denoised error is lower at "
+                        "the same cost; README 'Blue-noise dithered sampling') or independent; both unbiased "
+                        "(default blue_noise)")
     p.add_argument("--aov", action="store_true",
                    help="also write the reconstruction's intermediate buffers (" + ", ".join(EXTRA_AOVS or ("none yet",)) +
                         ") into the EXR (docs/exr-layers.md lists every layer)")
@@ -188,9 +193,12 @@ def _render_frames(args, renderer, scene, paths: list[str]) -> int:
 
 def _pass_params(args) -> dict:
     """Pass parameters chosen on the command line (SSAO and SSDO are off unless asked)."""
+    from .passes.pathtrace import Pathtrace
     from .passes.ssao import Ssao
     from .passes.ssdo import Ssdo
     params = {}
+    if getattr(args, "sampler", "blue_noise") != "blue_noise":
+        params["pathtrace"] = Pathtrace.Params(sampler=args.sampler)
     if args.ssao:
         params["ssao"] = Ssao.Params(enabled=True)
     if args.ssdo:

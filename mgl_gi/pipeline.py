@@ -416,6 +416,8 @@ class Pipeline:
         self._released = True
         make_current(self.ctx)
         self.buffers.release()
+        for p in self.passes:
+            p.release()
         for b in self._ssbos.values():
             b.release()
         self._ssbos.clear()

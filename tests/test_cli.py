@@ -98,6 +98,21 @@ def test_ssao_ssdo_flags_add_their_passes_and_aovs(tmp_path):
     assert np.all((ao == -1.0) | ((0.0 <= ao) & (ao <= 1.0))) and ao.max() >= 0.0
 
 
+def test_sampler_flag_chooses_the_first_bounce_numbers(tmp_path):
+    """--sampler independent renders other numbers than the default blue_noise (the raw 1-spp
+    images differ) of the same image (their means within 5%: 576 one-sample pixels); an unknown
+    sampler is refused by argparse (exit 2)."""
+    outs = {}
+    for sampler in ("blue_noise", "independent"):
+        outs[sampler] = tmp_path / f"{sampler}.npy"
+        assert main(["render", "--width", "32", "--height", "18", "--denoise", "none", "--sampler", sampler,
+                     "--out", str(outs[sampler]), "-q"]) == 0
+    a, b = (np.load(outs[k])[..., :3] for k in ("blue_noise", "independent"))
+    assert not np.array_equal(a, b)
+    assert abs(a.mean() - b.mean()) < 0.05 * b.mean()
+    assert main(["render", "--sampler", "sobol", "--out", str(tmp_path / "x.png")]) == 2
+
+
 def test_aov_writes_the_reconstruction_buffers(tmp_path):
     """--aov adds the reconstruction's buffers; its (diffuse, specular) pairs become two layers."""
     pattern = str(tmp_path / "a_{frame}.exr")

@@ -42,6 +42,13 @@ def test_py_typed_is_shipped():
     assert "py.typed" in PYPROJECT["tool"]["setuptools"]["package-data"]["mgl_gi"]
 
 
+def test_blue_noise_masks_are_shipped():
+    """The path tracer's default sampler reads mgl_gi/data/blue_noise_64.npy: it is package data."""
+    from mgl_gi.blue_noise import MASK_FILE
+    assert MASK_FILE.is_file() and MASK_FILE.parent == ROOT / "mgl_gi" / "data"
+    assert "data/*.npy" in PYPROJECT["tool"]["setuptools"]["package-data"]["mgl_gi"]
+
+
 def test_openexr_minimum_has_file():
     """The declared minimum is 3.3: tools/check_openexr_versions.py found 3.2.12 without
     OpenEXR.File and 3.3.0 writing and reading mgl_gi's EXR files."""

@@ -102,13 +102,16 @@ CASES = [
     Case("20-torus-b4-jitter", "torus", 4, jitter=True),
     # The Mandelbulb: secondary rays march a fractal whose float32 and float64 distance
     # estimates part in its crevices, so more paths part, shadow rays included (measured
-    # 99.6% agree at 1 bounce, 94% at 2; means within 0.2%).
-    Case("21-mandelbulb-b1", "mandelbulb", 1, mean=5e-3),
-    Case("22-mandelbulb-b2", "mandelbulb", 2, frac=0.90, mean=1e-2),
+    # 99.5% agree at 1 bounce, 94-95% at 2). The parted paths' values are unrelated samples,
+    # so the means differ by their noise: over seeds 7, 8, 9 the diffuse means within 0.25 /
+    # 0.41% at 1 bounce (independent / blue-noise sampler) and 0.73 / 1.11% at 2.
+    Case("21-mandelbulb-b1", "mandelbulb", 1, mean=1e-2),
+    Case("22-mandelbulb-b2", "mandelbulb", 2, frac=0.90, mean=2e-2),
     # End to end: the oracle's own G-buffer. Pixel centres exactly on the Cornell box's
     # corner edges (16 of 2304) pick the other wall on float rounding (test_prepass), and
-    # their paths part: 98%.
-    Case("23-cornell-b4-own-gbuffer", "cornell", 4, frac=0.98, own_gbuffer=True),
+    # their paths part: 98%. Those are unrelated 1-spp samples, and they move the means: over
+    # seeds 7-11 by up to 0.34% (independent sampler) / 0.65% (blue noise).
+    Case("23-cornell-b4-own-gbuffer", "cornell", 4, frac=0.98, mean=1e-2, own_gbuffer=True),
     # More samples than one dispatch takes (passes/pathtrace.SAMPLES_PER_DISPATCH = 16): the second
     # dispatch blends its 4 samples' mean into the first one's 16 (ACCUMULATE).
     Case("24-cornell-b2-jitter-spp20", "cornell", 2, jitter=True, spp=20),
@@ -118,16 +121,21 @@ CASES = [
 # The stage's two variants (Pathtrace.Params.scene_code): the scene's generated code (the
 # default: every ray, its materials and lights as constants; mgl_gi/scene/codegen.py) and the
 # generic loops over the scene's buffers. Both are held to the same oracle and tolerances.
+# The sampler (Pathtrace.Params.sampler): blue-noise dithered first directions (the default)
+# or independent numbers throughout; the oracle is told the same.
 SPECIALIZED = {"pathtrace": Pathtrace.Params(scene_code=True)}
 GENERIC = {"pathtrace": Pathtrace.Params(scene_code=False)}
+INDEPENDENT = {"pathtrace": Pathtrace.Params(scene_code=True, sampler="independent")}
 
 
 def _run(gl_ctx, c: Case, pass_params=None):
     s = variant(c.scene)
+    pass_params = pass_params or SPECIALIZED
     _, gl = render_gl(gl_ctx, s, W, H, bounces=c.bounces, seed=c.seed, spp=c.spp, jitter=c.jitter, frame=c.frame,
-                      pass_params=pass_params or SPECIALIZED)
+                      pass_params=pass_params)
     gbuffer = None if (c.jitter or c.own_gbuffer) else gl
-    ref = pathtrace(s, W, H, c.bounces, c.seed, frame=c.frame, spp=c.spp, jitter=c.jitter, gbuffer=gbuffer)
+    ref = pathtrace(s, W, H, c.bounces, c.seed, frame=c.frame, spp=c.spp, jitter=c.jitter, gbuffer=gbuffer,
+                    sampler=pass_params["pathtrace"].sampler)
     return s, gl, ref
 
 
@@ -154,6 +162,13 @@ def test_radiance_matches_oracle(gl_ctx, c):
 def test_generic_variant_matches_oracle(gl_ctx, c):
     """The generic variant (the scene's buffers, for what is not specialized) on the default backend."""
     s, gl, ref = _run(gl_ctx, c, GENERIC)
+    _check(c, gl, ref)
+
+
+@pytest.mark.parametrize("c", CASES, ids=[c.id for c in CASES])
+def test_independent_sampler_matches_oracle(gl_ctx, c):
+    """The independent sampler (every number from rand4) on the default backend."""
+    s, gl, ref = _run(gl_ctx, c, INDEPENDENT)
     _check(c, gl, ref)
 
 
@@ -203,6 +218,48 @@ void shade(ivec2 pixel) { imageStore(img_out, pixel, rand4(pixel, u_sample, u_st
         got = np.frombuffer(tex.read(), dtype=np.float32).reshape(h, w, 4)
         want = rand4(px.ravel(), py.ravel(), sample, stream, frame, seed).reshape(h, w, 4)
         assert np.array_equal(got.astype(np.float64), want), (frame, seed, sample, stream)
+    tex.release()
+    prog.release()
+
+
+def test_blue_noise_matches_glsl(gl_ctx):
+    """blue_noise_2d of the oracle is bit for bit the GLSL's (glsl/lib/rng.glsl), over more
+    than one mask tile, for several samples, frames and seeds (the wrap of t * R2 included):
+    exact equality."""
+    from mgl_gi.blue_noise import masks
+    from mgl_gi.oracle.lib.rng import blue_noise_2d
+    from mgl_gi.passes.pathtrace import Pathtrace as PT
+    probe = """
+#include "lib/common.glsl"
+#define BLUE_NOISE 1
+#include "lib/rng.glsl"
+uniform uint u_sample;
+layout(rgba32f) uniform writeonly image2D img_out;
+void shade(ivec2 pixel) { imageStore(img_out, pixel, vec4(blue_noise_2d(pixel, u_sample), 0.0, 0.0)); }
+#include "lib/entry.glsl"
+"""
+    with tempfile.TemporaryDirectory() as tmp:
+        os.symlink(glsl_dir() / "lib", Path(tmp) / "lib")
+        (Path(tmp) / "bn_probe.glsl").write_text(probe)
+        src, _ = preprocess("bn_probe.glsl", {"ENTRY_COMPUTE": 1, "LOCAL_SIZE": 8}, root=Path(tmp))
+    prog = gl_ctx.compute_shader(src)
+    w, h = 150, 70
+    tex = gl_ctx.texture((w, h), 4, dtype="f4")
+    tex.bind_to_image(0, read=False, write=True)
+    mask = PT().blue_noise_texture(gl_ctx)
+    mask.use(1)
+    px, py = np.meshgrid(np.arange(w), np.arange(h))
+    for frame, seed, sample in [(0, 0, 0), (1, 7, 0), (5, 11, 2), (123456, 2**32 - 1, 9), (2**32 - 1, 3, 5)]:
+        seed_hash = (seed * 0x9E3779B9) & 0xFFFFFFFF
+        for name, v in (("u_size", (w, h)), ("u_frame", frame), ("u_seed_hash", seed_hash),
+                        ("u_sample", sample), ("img_out", 0), ("u_blue_noise", 1)):
+            prog[name].value = v
+        prog.run((w + 7) // 8, (h + 7) // 8, 1)
+        gl_ctx.finish()
+        got = np.frombuffer(tex.read(), dtype=np.float32).reshape(h, w, 4)[..., :2]
+        want = blue_noise_2d(px.ravel(), py.ravel(), sample, frame, seed, masks()).reshape(h, w, 2)
+        assert np.array_equal(got.astype(np.float64), want), (frame, seed, sample)
+    mask.release()
     tex.release()
     prog.release()
 

@@ -3,7 +3,8 @@
 
     PYTHONPATH=. python tools/compare_error.py [--baseline /tmp/base_checkout]
         [--scene scenes/paper_room.toml scenes/moving_object.toml] [--size 160x90] [--frames 16]
-        [--denoise rnlm] [--orbit 20] [--path-speed 1] [--ref-spp 1024] [--cache .cache/sweep] [--out out/compare_error]
+        [--denoise rnlm] [--orbit 20] [--path-speed 1] [--seeds 1] [--ref-spp 1024] [--cache .cache/sweep]
+        [--out out/compare_error]
         [--set ssao.enabled=true ...] [--baseline-set ssao.enabled=true ...]
 
 Both checkouts render the same camera paths (tools/sweep.py's: the scene's own keys, or a
@@ -16,6 +17,9 @@ relMSE and FLIP, the sweep's metrics, printed and written to --out/results.json.
 tools/bench_frame.py's job, not this one's. --set PASS.PARAM=VALUE changes a pass parameter of
 this checkout's side, --baseline-set of the baseline's (bench_frame's syntax); without
 --baseline the baseline is this checkout: an option on against off on the same frames.
+--seeds N renders each side with seeds 0..N-1 and reports the mean over them and its standard
+error: one seed's 16 frames move relMSE by a few percent (cornell_sphere_light, blue-noise
+sampler against independent: +3.9% on the default seed, -0.3% over 4 seeds).
 """
 from __future__ import annotations
 
@@ -46,16 +50,20 @@ sys.path.insert(1, spec.pop("tools"))
 import mgl_gi, sweep
 assert mgl_gi.__file__.startswith(spec["checkout"]), (mgl_gi.__file__, spec["checkout"])
 w, h = spec["size"]
-r = mgl_gi.Renderer(sweep.load_path_scene(spec), width=w, height=h, spp=1,
-                    **sweep.renderer_arguments({"denoise": spec["denoise"], "pass_params": spec.get("pass_params")}))
-np.save(out, np.stack([r.render(f, aovs=())["color"][..., :3] for f in range(spec["frames"])]).astype(np.float32))
-r.release()
+runs = []
+for seed in spec.get("seeds") or [None]:       # None: the renderer's default seed
+    r = mgl_gi.Renderer(sweep.load_path_scene(spec), width=w, height=h, spp=1, seed=seed,
+                        **sweep.renderer_arguments({"denoise": spec["denoise"], "pass_params": spec.get("pass_params")}))
+    runs.append(np.stack([r.render(f, aovs=())["color"][..., :3] for f in range(spec["frames"])]).astype(np.float32))
+    r.release()
+np.save(out, np.stack(runs))
 """
 
 
 def render_side(checkout: Path, spec: dict, out: Path, pass_params: dict | None = None) -> np.ndarray:
-    """Frames 0..N-1 of `spec` rendered by `checkout`'s mgl_gi (N x H x W x 3), with
-    `pass_params` ({pass: {param: value}}) where given."""
+    """Frames 0..N-1 of `spec` rendered by `checkout`'s mgl_gi, once per seed of spec["seeds"]
+    (S x N x H x W x 3; S = 1 and the renderer's default seed without it), with `pass_params`
+    ({pass: {param: value}}) where given."""
     env = {**os.environ, "PYTHONPATH": str(checkout)}
     child = {**spec, "tools": str(ROOT / "tools"), "checkout": str(checkout), "pass_params": pass_params}
     # cwd: `python -c` puts the working folder first on sys.path, which must be the checkout
@@ -77,6 +85,10 @@ def main(argv=None) -> int:
                     help="degrees of the orbit over the frames, for a scene without camera keys (a fast camera: 90)")
     ap.add_argument("--path-speed", type=float, default=1.0,
                     help="the scene's camera keys this many times faster (a fast camera: 4)")
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="render each side with seeds 0..N-1 and report the mean over them with its standard "
+                         "error (one seed's 16 frames move relMSE by a few percent between seeds; default 1: "
+                         "the renderer's default seed)")
     ap.add_argument("--ref-spp", type=int, default=1024)
     ap.add_argument("--cache", default=str(ROOT / ".cache" / "sweep"))
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "compare_error", help="results.json goes here")
@@ -93,19 +105,27 @@ def main(argv=None) -> int:
         for scene in args.scene:
             spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames,
                     "orbit": args.orbit, "bounces": None, "reference": "box", "denoise": args.denoise,
-                    "path_speed": args.path_speed}
+                    "path_speed": args.path_speed, "seeds": list(range(args.seeds)) if args.seeds > 1 else None}
             refs = [np.load(sweep.reference_job(spec, f, args.ref_spp, args.cache)["path"])[..., :3]
                     for f in range(args.frames)]
             for side, (checkout, params) in sides.items():
-                imgs = render_side(checkout, spec, Path(tmp) / f"{side}.npy", params)
-                rows.append({"scene": Path(scene).stem, "side": side,
-                             "relmse": float(np.mean([metrics.relmse(i, r) for i, r in zip(imgs, refs)])),
-                             "flip": float(np.mean([metrics.flip(i, r) for i, r in zip(imgs, refs)]))})
-                print(f"{rows[-1]['scene']:<16} {side:<9} relMSE {rows[-1]['relmse']:.5f}  FLIP {rows[-1]['flip']:.4f}",
-                      flush=True)
+                runs = render_side(checkout, spec, Path(tmp) / f"{side}.npy", params)
+                # per seed: the mean over the frames
+                rel = [float(np.mean([metrics.relmse(i, r) for i, r in zip(imgs, refs)])) for imgs in runs]
+                flip = [float(np.mean([metrics.flip(i, r) for i, r in zip(imgs, refs)])) for imgs in runs]
+                row = {"scene": Path(scene).stem, "side": side, "relmse": float(np.mean(rel)), "flip": float(np.mean(flip))}
+                text = f"{row['scene']:<16} {side:<9} relMSE {row['relmse']:.5f}  FLIP {row['flip']:.4f}"
+                if len(runs) > 1:
+                    row.update(seeds=len(runs), relmse_se=float(np.std(rel, ddof=1) / np.sqrt(len(rel))),
+                               flip_se=float(np.std(flip, ddof=1) / np.sqrt(len(flip))), relmse_seeds=rel, flip_seeds=flip)
+                    text = (f"{row['scene']:<16} {side:<9} relMSE {row['relmse']:.5f} +- {row['relmse_se']:.5f}  "
+                            f"FLIP {row['flip']:.4f} +- {row['flip_se']:.4f}  ({len(runs)} seeds)")
+                rows.append(row)
+                print(text, flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps({"denoise": args.denoise, "size": list(args.size), "frames": args.frames,
-                                          "orbit": args.orbit, "path_speed": args.path_speed, "ref_spp": args.ref_spp, "baseline": str(args.baseline),
+                                          "orbit": args.orbit, "path_speed": args.path_speed, "seeds": args.seeds,
+                                          "ref_spp": args.ref_spp, "baseline": str(args.baseline),
                                           "set": bench_frame._params(args.set), "baseline_set": bench_frame._params(args.baseline_set),
                                           "rows": rows},
                                          indent=1))

@@ -11,7 +11,9 @@ docstring gives the details of its part):
 
 - Random numbers: rand4(pixel, sample, stream) of oracle/lib/rng.py; stream 0 is
   the film jitter, 1 + 2k the light sample, 2 + 2k the BSDF sample and 33 + k the
-  extra light sample (alias coins) at scattering event k = 0 .. bounces - 1.
+  extra light sample (alias coins) at scattering event k = 0 .. bounces - 1. With
+  sampler "blue_noise" (the default, as the GL pass's), the first BSDF sample's direction
+  numbers (.y, .z of stream 2 at k = 0) are lib/rng.blue_noise_2d's (mgl_gi/blue_noise.py).
 - Primary vertex: with `jitter`, a ray through pixel + u.xy (stream 0), traced;
   without, the G-buffer (pixel centres): its position, its camera-facing normal
   (used as both shading and geometric normal) and its object id. On the sky the
@@ -42,11 +44,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..blue_noise import masks
 from ..scene import model as m
 from .lib.brdf import brdf_sample, demodulation_factors, dot, glossy_lobe_probability
 from .lib.camera import make_view, pixel_grid, ray_directions
 from .lib.lights import direct_light, escaped_radiance, light_hit_pdf, power_heuristic
-from .lib.rng import STREAM_JITTER, rand4, stream_bsdf, stream_light, stream_light_extra
+from .lib.rng import STREAM_JITTER, blue_noise_2d, rand4, stream_bsdf, stream_light, stream_light_extra
 from .lib.shapes import trace
 from .lib.world import World, build_world, offset_ray
 from .prepass import prepass
@@ -64,7 +67,8 @@ def _finite_or_zero(v: np.ndarray) -> np.ndarray:
     return np.where(np.all(np.isfinite(v), axis=1, keepdims=True), v, 0.0)
 
 
-def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer, frame_jitter=(0.0, 0.0)):
+def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer, frame_jitter=(0.0, 0.0),
+                ranks=None):
     N = len(px)
     out = {k: np.zeros((N, 3)) for k in BUFFERS}
     out["reflection_t"] = np.zeros((N, 1))
@@ -112,6 +116,8 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
             acc_d[alive] += bd * (lm + lg)
             acc_g[alive] += bg * (lm + lg)
         u_bsdf = rand4(qx, qy, sample, stream_bsdf(k), frame, seed)
+        if k == 0 and ranks is not None:
+            u_bsdf[:, 1:3] = blue_noise_2d(qx, qy, sample, frame, seed, ranks)
         bs = brdf_sample(S, Nn, WO, u_bsdf, pg, world.has_specular)
         glossy_pick = u_bsdf[:, 0] < pg
         if k == 0:
@@ -162,7 +168,8 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
 def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, frame: int = 0, spp: int = 1,
               jitter: bool = False, gbuffer: dict | None = None, sdf_max_steps: int = 256,
               sdf_rel_eps: float = 2e-4, light_selection: str = "auto",
-              frame_jitter: tuple[float, float] = (0.0, 0.0), first_sample: int = 0) -> dict[str, np.ndarray]:
+              frame_jitter: tuple[float, float] = (0.0, 0.0), first_sample: int = 0,
+              sampler: str = "blue_noise") -> dict[str, np.ndarray]:
     """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples, and
     reflection_t (H x W: the first sample's, the specular buffer's .w).
 
@@ -174,8 +181,12 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
     normal, object_id, e.g. the GL prepass read back), or from oracle.prepass when
     it is None, whose rays go through the pixel centres moved by `frame_jitter` (pixels:
     mgl_gi/jitter.py). `light_selection` as the GL pass's parameter of that name (auto,
-    uniform, power, importance).
+    uniform, power, importance), `sampler` as its parameter of that name (blue_noise,
+    independent).
     """
+    if sampler not in ("blue_noise", "independent"):
+        raise ValueError(f"pathtrace: unknown sampler '{sampler}' (blue_noise, independent)")
+    ranks = masks() if sampler == "blue_noise" else None
     world = build_world(scene, frame, sdf_max_steps, sdf_rel_eps, light_selection)
     view = make_view(scene.camera.at(frame), width, height)
     px, py = pixel_grid(width, height)
@@ -183,7 +194,7 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
         gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps, frame_jitter)
     sums = {k: np.zeros((width * height, 3)) for k in BUFFERS}
     for s in range(first_sample, first_sample + spp):
-        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter)
+        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter, ranks)
         for k in BUFFERS:
             sums[k] += _finite_or_zero(one[k])
         if s == first_sample:

@@ -178,3 +178,7 @@ class RenderPass:
 
     def run(self, fc: FrameContext) -> None:
         raise NotImplementedError
+
+    def release(self) -> None:
+        """Frees GL objects the pass made itself, outside the pool (Pipeline.release calls it;
+        none by default)."""

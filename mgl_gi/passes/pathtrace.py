@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from .. import blue_noise
 from ..buffers import BufferSpec
 from ..graph import Reflection
 from ..scene.light_selection import LIGHT_SELECTIONS, resolve_light_selection
@@ -22,6 +25,7 @@ RADIANCE = (
 FULL_ESTIMATE = BufferSpec("radiance", "rgba32f", "the path tracer's full estimate", half_ok=True)
 
 GOLDEN = 0x9E3779B9
+SAMPLERS = ("blue_noise", "independent")
 # Samples one dispatch loops over (the shader averages them and writes once). More samples take
 # more dispatches, each blending its mean into the buffers: a read-modify-write per 16 samples
 # instead of per sample (an imageStore costs ~6x a colour attachment on llvmpipe), and short
@@ -45,14 +49,39 @@ class Pathtrace(RenderPass):
         # Every ray (primary, NEE, BSDF) through the scene's generated code (mgl_gi/scene/codegen.py)
         # rather than the generic loop over the object buffer: the same tests, the same images.
         scene_code: bool = param(True, boolean)
+        # The random numbers of the first BSDF sample's direction (mgl_gi/blue_noise.py):
+        # "blue_noise" dithers them across pixels with blue-noise masks (and along frames by the
+        # R2 sequence), "independent" draws them as every other number (lib/rng.glsl rand4).
+        # Unbiased either way; what differs is how the errors are spread. tools/compare_error.py
+        # (160x90, 16 frames, 1024-spp box references), relMSE / FLIP of the default RNLM,
+        # independent -> blue_noise: see README's "Blue-noise dithered sampling".
+        sampler: str = param("blue_noise", one_of(*SAMPLERS))
 
     def __init__(self, params=None):
         super().__init__(params)
         self.scene_code = self.params.scene_code
+        self._blue_noise = None        # (context, texture) of the masks, made on first use
+
+    def blue_noise_texture(self, ctx):
+        """The blue-noise masks (mgl_gi/blue_noise.py) as an rg16ui texture of `ctx`, uploaded once."""
+        if self._blue_noise is None or self._blue_noise[0] is not ctx:
+            ranks = blue_noise.masks()
+            tex = ctx.texture((ranks.shape[1], ranks.shape[0]), ranks.shape[2], np.ascontiguousarray(ranks).tobytes(),
+                              dtype="u2")
+            tex.filter = (ctx.NEAREST, ctx.NEAREST)        # an integer texture must not filter
+            self._blue_noise = (ctx, tex)
+        return self._blue_noise[1]
+
+    def release(self) -> None:
+        if self._blue_noise is not None:
+            self._blue_noise[1].release()
+            self._blue_noise = None
 
     def defines(self, features, settings) -> dict:
         # Jittered samples trace their own primary rays; otherwise the G-buffer is the first hit.
         d = {"JITTER": 1} if settings.jitter else {"PRIMARY_FROM_GBUFFER": 1}
+        if self.params.sampler == "blue_noise":
+            d["BLUE_NOISE"] = 1
         mode = resolve_light_selection(self.params.light_selection, features.num_lights)
         d[f"LIGHT_SELECT_{mode.upper()}"] = 1
         if mode == "importance":
@@ -78,7 +107,10 @@ class Pathtrace(RenderPass):
                 extra["SAMPLE_LOOP"] = 1
             if FULL_ESTIMATE.name in writes:
                 extra["WRITE_RADIANCE"] = 1
-            self.call(fc, extra=extra).read(*r.reads).write(*writes).uniforms(
+            call = self.call(fc, extra=extra)
+            if self.params.sampler == "blue_noise":
+                call.read_texture("u_blue_noise", self.blue_noise_texture(fc.ctx))
+            call.read(*r.reads).write(*writes).uniforms(
                 u_bounces=s.bounces, u_sample=done, u_samples=n, u_sample_offset=fc.sample_offset, u_frame=fc.frame & 0xFFFFFFFF,
                 u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             done += n

@@ -10,6 +10,9 @@ Streams (the shared protocol of oracle/pathtrace.py and glsl/pathtrace.glsl):
 0 = the primary jitter (u.xy), 1 + 2k = the light sample of scattering event k,
 2 + 2k = the BSDF sample of scattering event k, 33 + k = the extra light sample of
 scattering event k (alias-table coins); 64 streams per sample (k < 16).
+
+With the blue-noise sampler, the first BSDF sample's direction numbers (stream 2's .y,
+.z) are `blue_noise_2d`'s instead: mgl_gi/blue_noise.py's protocol, in uint32 fixed point.
 """
 from __future__ import annotations
 
@@ -65,3 +68,28 @@ def rand4(px, py, sample: int, stream: int, frame: int = 0, seed: int = 0) -> np
     v[..., 3] = np.uint32((int(sample) * STREAMS_PER_SAMPLE + int(stream)) & 0xFFFFFFFF)
     h = pcg4d(v)
     return (h >> np.uint32(8)).astype(np.float64) * (1.0 / 16777216.0)
+
+
+BLUE_NOISE_SEED_TAG = 0x626E
+R2_STEPS = (3242174889, 2447445414)     # 2^32 / g, 2^32 / g^2 (g: the plastic number), rounded down
+
+
+def blue_noise_2d(px, py, sample: int, frame: int, seed: int, ranks: np.ndarray) -> np.ndarray:
+    """The blue-noise dithered pair of mgl_gi/blue_noise.py per pixel, (N, 2) float64 in [0, 1):
+
+        u_c = ((rank_c(q) << 20) + 2^19 + shift_c + (frame + sample) * R2_c  mod 2^32) >> 8, / 2^24
+
+    with (shift, offset) from h = pcg4d(seed_hash, BLUE_NOISE_SEED_TAG, 0, 0): shift = h.xy,
+    offset = h.zw >> 26, q = (pixel + offset) mod the mask's size. `ranks`: size x size x 2
+    (row y, column x), a power-of-two size (mgl_gi.blue_noise.masks())."""
+    size = ranks.shape[0]
+    h = pcg4d(np.array([seed_hash(seed), BLUE_NOISE_SEED_TAG, 0, 0], dtype=np.uint32))
+    qx = (np.asarray(px, dtype=np.int64) + int(h[2] >> np.uint32(26))) % size
+    qy = (np.asarray(py, dtype=np.int64) + int(h[3] >> np.uint32(26))) % size
+    t = (int(frame) + int(sample)) & 0xFFFFFFFF
+    out = np.empty(np.shape(qx) + (2,), dtype=np.float64)
+    for c in range(2):
+        v = (ranks[qy, qx, c].astype(np.uint64) << np.uint64(20)) + (1 << 19) + int(h[c]) + t * R2_STEPS[c]
+        v &= np.uint64(0xFFFFFFFF)
+        out[..., c] = (v >> np.uint64(8)).astype(np.float64) * (1.0 / 16777216.0)
+    return out
