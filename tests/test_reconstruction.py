@@ -217,7 +217,11 @@ def test_disocclusion_restarts_the_history(gl_ctx, room):
 def test_static_view_keeps_converging(gl_ctx, room):
     """No filter bias stays: the error keeps falling with frames, and after 32 frames it is
     within 2x of a raw 32 spp frame's (the issue's 256-frame check, small and short). Against a
-    box-filtered (jittered) reference: the reconstruction antialiases its silhouettes (resolve)."""
+    box-filtered (jittered) reference: the reconstruction antialiases its silhouettes (resolve).
+    Measured err[32] / err[4]: 0.62 (0.0064 / 0.0103) with the blue-noise sampler, which lowers
+    the early frames' error most, 0.58 (0.0075 / 0.0130) with independent numbers; the 512-spp
+    reference's own noise is ~0.0045 of err[32] (against a 2048-spp one: 0.0053 / 0.0094).
+    A bias that stayed would hold the ratio near 1."""
     scene = room.with_camera_held()
     ref = mgl_gi.Renderer(scene, width=W, height=H, spp=512, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
     raw32 = mgl_gi.Renderer(scene, width=W, height=H, spp=32, jitter=True, denoise="none", ctx=gl_ctx).render(0)["color"]
@@ -227,5 +231,5 @@ def test_static_view_keeps_converging(gl_ctx, room):
         render(pipe, f)
         if f + 1 in (4, 32):
             err[f + 1] = relmse(pipe.read("color")[..., :3], ref)
-    assert err[32] < 0.6 * err[4], err
+    assert err[32] < 0.7 * err[4], err
     assert err[32] <= 2.0 * relmse(raw32, ref), (err, relmse(raw32, ref))

@@ -361,16 +361,20 @@ def test_constant_input_stays_constant(gl_ctx):
 
 def test_svgf_lowers_the_error_of_one_sample(gl_ctx):
     """Four frames of a static camera: SVGF's relMSE against a 256-spp reference is at least
-    4x below raw 1 spp (measured here: about 10x on this scene)."""
+    4x below raw 1 spp's (measured here: about 7x on this scene). Raw 1 spp's is the mean over 8
+    seeds: one frame's is heavy-tailed (the quad light hit by BSDF rays: fireflies), 0.075 to
+    0.31 between seeds."""
     from mgl_gi import Renderer
     from mgl_gi.metrics import relmse
     scene = glossy_sphere()
     ref = Renderer(scene, width=64, height=40, spp=256, jitter=False, denoise="none", ctx=gl_ctx).render(3)["color"]
-    raw = Renderer(scene, width=64, height=40, denoise="none", ctx=gl_ctx).render(3)["color"]
+    raw = np.mean([relmse(Renderer(scene, width=64, height=40, denoise="none", seed=seed, ctx=gl_ctx).render(3)["color"],
+                          ref) for seed in range(8)])
     r = Renderer(scene, width=64, height=40, denoise="svgf", ctx=gl_ctx)
     for f in range(4):
         out = r.render(f)["color"]
-    assert relmse(out, ref) * 4 < relmse(raw, ref)
+    print("svgf", relmse(out, ref), "raw 1 spp (8 seeds)", raw)
+    assert relmse(out, ref) * 4 < raw
 
 
 def test_nan_frame_does_not_poison_the_history(gl_ctx):
