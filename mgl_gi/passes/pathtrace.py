@@ -53,8 +53,11 @@ class Pathtrace(RenderPass):
         # "blue_noise" dithers them across pixels with blue-noise masks (and along frames by the
         # R2 sequence), "independent" draws them as every other number (lib/rng.glsl rand4).
         # Unbiased either way; what differs is how the errors are spread. tools/compare_error.py
-        # (160x90, 16 frames, 1024-spp box references), relMSE / FLIP of the default RNLM,
-        # independent -> blue_noise: see README's "Blue-noise dithered sampling".
+        # --seeds 4 (160x90, 16 frames, 1024-spp box references), relMSE of the default RNLM,
+        # independent -> blue_noise: moving_object 0.00664 -> 0.00587, paper_room 0.00627 ->
+        # 0.00590, cornell_sphere_light 0.00286 -> 0.00279 (its FLIP 0.0579 -> 0.0599, the one
+        # number that rose), corridor_lamps 0.00407 -> 0.00394; OIDN gains as much (README's
+        # "Blue-noise dithered sampling"). The path trace 0.97x at 1280x720.
         sampler: str = param("blue_noise", one_of(*SAMPLERS))
 
     def __init__(self, params=None):

@@ -109,6 +109,11 @@ class Prepass(RenderPass):
             call.read_texture("u_visibility", self._raster.draw(fc))
         call.write(*self.reflection(fc).writes).uniforms(**self.params.uniforms()).dispatch()
 
+    def release(self) -> None:
+        if self._raster is not None:
+            self._raster.release()
+            self._raster = None
+
 
 class MeshRasterizer:
     """Draws all mesh triangles into a visibility buffer (R32I: 1 + triangle id, 0 = none)."""
@@ -137,6 +142,15 @@ class MeshRasterizer:
             depth = self.ctx.depth_renderbuffer((width, height))
             self._targets[(width, height)] = (vis, self.ctx.framebuffer([vis], depth))
         return self._targets[(width, height)]
+
+    def release(self) -> None:
+        """Frees the program, the vertex array and the visibility targets."""
+        for vis, fbo in self._targets.values():
+            fbo.release()
+            vis.release()
+        self._targets.clear()
+        self.vao.release()
+        self.program.release()
 
     def draw(self, fc: FrameContext):
         """Rasterizes this frame's meshes; returns the visibility texture."""
