@@ -21,15 +21,16 @@ seed, the two numbers of the first BSDF sample's direction (stream 2's .y, .z) a
 - rank_c: two independent 64 x 64 void-and-cluster masks (`void_and_cluster`, shipped as
   mgl_gi/data/blue_noise_64.npy; tools/make_blue_noise.py writes it), each a permutation of
   0 .. 4095; (rank + 1/2) / 4096 is the mask's value, 2^20 = 2^32 / 4096.
-- q = (pixel + offset) mod 64, offset and shift from the seed: h = pcg4d(seed_hash,
-  SEED_TAG, 0, 0) (lib/rng's hash), shift = h.xy, offset = (h.z >> 26, h.w >> 26). A random
-  toroidal shift (Cranley & Patterson's rotation) makes every sample uniform over [0, 1)^2
-  across seeds, so the estimator stays unbiased; only the pixels' errors are correlated.
+- q = (pixel + offset) mod 64, offset and shift from the seed: h = pcg4d(seed_hash, 0x626E,
+  0, 0) (lib/rng's hash; 0x626E, "bn", tells it from rand4's inputs), shift = h.xy, offset =
+  (h.z >> 26, h.w >> 26). A random toroidal shift (Cranley & Patterson's rotation) makes every
+  sample uniform over [0, 1)^2 across seeds, so the estimator stays unbiased; only the pixels'
+  errors are correlated.
 - t = f + s (mod 2^32), A = the R2 sequence's constants (Roberts 2018; the plastic number's
-  1 / g, 1 / g^2) in 32-bit fixed point: over frames (and over a reference's samples) a pixel's
-  own directions follow a 2D low-discrepancy sequence, so its temporal average converges
-  faster than independent samples' too, and every frame's values are the mask shifted by one
-  constant (still blue noise).
+  1 / g, 1 / g^2) in 32-bit fixed point, to the nearest: 3242174889, 2447445414. Over frames (and
+  over a reference's samples) a pixel's own directions follow a 2D low-discrepancy sequence, so
+  its temporal average converges faster than independent samples' too, and every frame's
+  values are the mask shifted by one constant (still blue noise).
 
 Everything else (the lobe choice, the light samples, later bounces) stays independent: a
 dithered lobe choice measured no better (moving_object relMSE -1.5%, paper_room +0.5%), the
@@ -45,12 +46,10 @@ import numpy as np
 MASK_SIZE = 64                  # pixels: a power of two (the shader wraps with & 63)
 MASK_CHANNELS = 2               # the direction's two numbers
 MASK_FILE = Path(__file__).resolve().parent / "data" / f"blue_noise_{MASK_SIZE}.npy"
-SEED_TAG = 0x626E               # "bn": the hash input that tells this stream from rand4's
-# R2 (Roberts 2018): 1 / g and 1 / g^2 with g the plastic number, times 2^32 (rounded down)
-R2_STEPS = (3242174889, 2447445414)
 # The Gaussian energy filter's sigma, pixels (Ulichney's 1.5 makes the tightest masks; 1.9 cancels
-# more of the 1-spp error in 4 x 4 blocks, tests/test_blue_noise.py's scene: 0.535 / 0.554 / 0.637
-# of independent numbers' at 1.9 / 1.5 / 2.5, and lowered the sweep's relMSE 1-2% against 1.5:
+# more of the 1-spp error in 4 x 4 blocks, on a floor-and-ball scene like tests/test_blue_noise.py's:
+# 0.535 / 0.554 / 0.637 of independent numbers' at 1.9 / 1.5 / 2.5, and lowered the sweep's relMSE
+# 1-2% against 1.5:
 # tools/compare_error.py --seeds 4, moving_object 0.00599 -> 0.00587, paper_room 0.00595 -> 0.00590,
 # cornell_sphere_light 0.00285 -> 0.00279)
 VOID_CLUSTER_SIGMA = 1.9

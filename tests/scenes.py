@@ -208,9 +208,21 @@ material = "ground"
 """
 
 
-def sky_plane() -> m.Scene:
-    """An infinite Lambert plane under a uniform sky, nothing else."""
-    return from_toml(_PLANE, "<sky_plane>")
+# A ball of the plane's material resting on it (sky_plane(ball=True)).
+_BALL = """
+[[objects]]
+shape = "sphere"
+center = [0.0, 0.5, 0.0]
+radius = 0.5
+material = "ground"
+"""
+
+
+def sky_plane(ball: bool = False) -> m.Scene:
+    """An infinite Lambert plane under a uniform sky, nothing else; `ball`: with a ball
+    (radius 0.5) resting on it, which hides a different part of the sky from each point of
+    the plane around it."""
+    return from_toml(_PLANE + (_BALL if ball else ""), "<sky_plane>")
 
 
 # A glossy sphere on a matte floor under a quad light (the SVGF tests' scene).

@@ -14,32 +14,11 @@ import mgl_gi
 from mgl_gi import blue_noise
 from mgl_gi.passes.pathtrace import Pathtrace
 
-from scenes import from_toml
+from scenes import sky_plane
 
-# A Lambert floor under a uniform sky with a sphere resting on it: at one bounce a floor pixel's
-# value is albedo x sky x the visible fraction of its hemisphere, which the sphere cuts by a
+# A Lambert floor under a uniform sky with a ball resting on it: at one bounce a floor pixel's
+# value is albedo x sky x the visible fraction of its hemisphere, which the ball cuts by a
 # different amount at every pixel around it (a one-sample estimate is 0 or the sky's).
-_SCENE = """
-[camera]
-position = [0.0, 1.6, 2.6]
-look_at = [0.0, 0.2, 0.0]
-fov_y = 50.0
-[environment]
-radiance = [1.0, 1.0, 1.0]
-[materials.ground]
-albedo = [0.8, 0.8, 0.8]
-specular = 0.0
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "ground"
-[[objects]]
-shape = "sphere"
-center = [0.0, 0.5, 0.0]
-radius = 0.5
-material = "ground"
-"""
 W, H = 96, 64
 
 
@@ -86,7 +65,7 @@ def test_03_void_and_cluster_makes_a_blue_permutation():
 
 
 def _render(ctx, sampler: str, spp: int, seed: int, frame: int = 0) -> np.ndarray:
-    with mgl_gi.Renderer(from_toml(_SCENE), width=W, height=H, spp=spp, bounces=1, seed=seed, denoise="none",
+    with mgl_gi.Renderer(sky_plane(ball=True), width=W, height=H, spp=spp, bounces=1, seed=seed, denoise="none",
                          ctx=ctx, pass_params={"pathtrace": Pathtrace.Params(sampler=sampler)}) as r:
         r.render(frame, aovs=())
         return r.pipeline.read("radiance")[..., 0].astype(np.float64)
@@ -106,7 +85,7 @@ def truth(gl_ctx):
 
 def test_04_neighbours_errors_cancel_at_one_spp(gl_ctx, truth):
     """At 1 spp, 4 x 4 blocks' means: with blue noise their squared error against the truth is
-    under 0.75x that of independent numbers (measured 0.54x over 4 seeds; independent against
+    under 0.75x that of independent numbers (measured 0.58x over 4 seeds; independent against
     itself ~1 +- 0.05 over these 1536 blocks), while each pixel's own error stays that of one
     sample (the per-pixel squared error within 25%: measured 0.99x)."""
     mse_block, mse_pixel = {}, {}
@@ -123,7 +102,7 @@ def test_04_neighbours_errors_cancel_at_one_spp(gl_ctx, truth):
 def test_05_a_pixels_samples_converge_faster_and_unbiased(gl_ctx, truth):
     """64 samples of a pixel (sample indices 0..63: the R2 sequence's first 64 points, dithered)
     against the truth: the per-pixel squared error under half that of 64 independent samples
-    (measured 0.27x: a low-discrepancy sequence), and the image mean within 0.5% of the truth's
+    (measured 0.28x: a low-discrepancy sequence), and the image mean within 0.5% of the truth's
     (unbiased; 64 x 6144 samples hold it to ~0.1%)."""
     ind = _render(gl_ctx, "independent", 64, seed=3)
     bn = _render(gl_ctx, "blue_noise", 64, seed=3)
@@ -136,7 +115,7 @@ def test_05_a_pixels_samples_converge_faster_and_unbiased(gl_ctx, truth):
 def test_06_unbiased_over_seeds(gl_ctx, truth):
     """The seed's toroidal shift makes every sample uniform: 1-spp frames of 32 seeds average to
     the truth per 8 x 8 block (the blocks' RMS error under 1.5x that of 32 independent frames'
-    average: measured 0.67x; a bias of ~1.5% of the floor's value would exceed it), and the
+    average: measured 0.63x; a bias of ~1.5% of the plane's value would exceed it), and the
     image mean within 1%."""
     bn = np.mean([_render(gl_ctx, "blue_noise", 1, seed) for seed in range(32)], axis=0)
     ind = np.mean([_render(gl_ctx, "independent", 1, seed) for seed in range(100, 132)], axis=0)

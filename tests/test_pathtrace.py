@@ -187,39 +187,56 @@ def test_every_material_agrees(gl_ctx):
         assert frac >= 0.98, f"object {i} ({o.material}): {frac:.4f} of its pixels agree"
 
 
+class _RngProbe:
+    """A compute shader that stores one lib/rng.glsl function's values per pixel into a w x h
+    float texture (`body`: the shade() body's expression, a vec4), run per set of uniforms."""
+
+    def __init__(self, gl_ctx, body: str, w: int, h: int, defines: str = "", uniforms: str = ""):
+        probe = f"""
+#include "lib/common.glsl"
+{defines}
+#include "lib/rng.glsl"
+{uniforms}
+layout(rgba32f) uniform writeonly image2D img_out;
+void shade(ivec2 pixel) {{ imageStore(img_out, pixel, {body}); }}
+#include "lib/entry.glsl"
+"""
+        with tempfile.TemporaryDirectory() as tmp:
+            os.symlink(glsl_dir() / "lib", Path(tmp) / "lib")
+            (Path(tmp) / "rng_probe.glsl").write_text(probe)
+            src, _ = preprocess("rng_probe.glsl", {"ENTRY_COMPUTE": 1, "LOCAL_SIZE": 8}, root=Path(tmp))
+        self.ctx, self.w, self.h = gl_ctx, w, h
+        self.prog = gl_ctx.compute_shader(src)
+        self.tex = gl_ctx.texture((w, h), 4, dtype="f4")
+
+    def run(self, frame: int, seed: int, **uniforms) -> np.ndarray:
+        """H x W x 4 float32 values for this frame and seed (and the probe's own uniforms)."""
+        self.tex.bind_to_image(0, read=False, write=True)
+        seed_hash = (seed * 0x9E3779B9) & 0xFFFFFFFF
+        for name, v in (("u_size", (self.w, self.h)), ("u_frame", frame), ("u_seed_hash", seed_hash),
+                        ("img_out", 0), *uniforms.items()):
+            self.prog[name].value = v
+        self.prog.run((self.w + 7) // 8, (self.h + 7) // 8, 1)
+        self.ctx.finish()
+        return np.frombuffer(self.tex.read(), dtype=np.float32).reshape(self.h, self.w, 4)
+
+    def release(self):
+        self.tex.release()
+        self.prog.release()
+
+
 def test_rng_matches_glsl(gl_ctx):
     """rand4 of the oracle is bit for bit the GLSL's (glsl/lib/rng.glsl), for several pixels,
     samples, streams, frames and seeds: exact equality (24-bit values are exact in float32)."""
-    probe = """
-#include "lib/common.glsl"
-#include "lib/rng.glsl"
-uniform uint u_sample;
-uniform uint u_stream;
-layout(rgba32f) uniform writeonly image2D img_out;
-void shade(ivec2 pixel) { imageStore(img_out, pixel, rand4(pixel, u_sample, u_stream)); }
-#include "lib/entry.glsl"
-"""
-    with tempfile.TemporaryDirectory() as tmp:
-        os.symlink(glsl_dir() / "lib", Path(tmp) / "lib")
-        (Path(tmp) / "rng_probe.glsl").write_text(probe)
-        src, _ = preprocess("rng_probe.glsl", {"ENTRY_COMPUTE": 1, "LOCAL_SIZE": 8}, root=Path(tmp))
-    prog = gl_ctx.compute_shader(src)
     w, h = 37, 11
-    tex = gl_ctx.texture((w, h), 4, dtype="f4")
-    tex.bind_to_image(0, read=False, write=True)
+    probe = _RngProbe(gl_ctx, "rand4(pixel, u_sample, u_stream)", w, h,
+                      uniforms="uniform uint u_sample;\nuniform uint u_stream;")
     px, py = np.meshgrid(np.arange(w), np.arange(h))
     for frame, seed, sample, stream in [(0, 0, 0, 0), (0, 7, 0, 1), (5, 11, 2, 6), (123456, 2**32 - 1, 9, 63)]:
-        seed_hash = (seed * 0x9E3779B9) & 0xFFFFFFFF
-        for name, v in (("u_size", (w, h)), ("u_frame", frame), ("u_seed_hash", seed_hash),
-                        ("u_sample", sample), ("u_stream", stream), ("img_out", 0)):
-            prog[name].value = v
-        prog.run((w + 7) // 8, (h + 7) // 8, 1)
-        gl_ctx.finish()
-        got = np.frombuffer(tex.read(), dtype=np.float32).reshape(h, w, 4)
+        got = probe.run(frame, seed, u_sample=sample, u_stream=stream)
         want = rand4(px.ravel(), py.ravel(), sample, stream, frame, seed).reshape(h, w, 4)
         assert np.array_equal(got.astype(np.float64), want), (frame, seed, sample, stream)
-    tex.release()
-    prog.release()
+    probe.release()
 
 
 def test_blue_noise_matches_glsl(gl_ctx):
@@ -228,40 +245,18 @@ def test_blue_noise_matches_glsl(gl_ctx):
     exact equality."""
     from mgl_gi.blue_noise import masks
     from mgl_gi.oracle.lib.rng import blue_noise_2d
-    from mgl_gi.passes.pathtrace import Pathtrace as PT
-    probe = """
-#include "lib/common.glsl"
-#define BLUE_NOISE 1
-#include "lib/rng.glsl"
-uniform uint u_sample;
-layout(rgba32f) uniform writeonly image2D img_out;
-void shade(ivec2 pixel) { imageStore(img_out, pixel, vec4(blue_noise_2d(pixel, u_sample), 0.0, 0.0)); }
-#include "lib/entry.glsl"
-"""
-    with tempfile.TemporaryDirectory() as tmp:
-        os.symlink(glsl_dir() / "lib", Path(tmp) / "lib")
-        (Path(tmp) / "bn_probe.glsl").write_text(probe)
-        src, _ = preprocess("bn_probe.glsl", {"ENTRY_COMPUTE": 1, "LOCAL_SIZE": 8}, root=Path(tmp))
-    prog = gl_ctx.compute_shader(src)
     w, h = 150, 70
-    tex = gl_ctx.texture((w, h), 4, dtype="f4")
-    tex.bind_to_image(0, read=False, write=True)
-    mask = PT().blue_noise_texture(gl_ctx)
+    probe = _RngProbe(gl_ctx, "vec4(blue_noise_2d(pixel, u_sample), 0.0, 0.0)", w, h,
+                      defines="#define BLUE_NOISE 1", uniforms="uniform uint u_sample;")
+    mask = Pathtrace().blue_noise_texture(gl_ctx)
     mask.use(1)
     px, py = np.meshgrid(np.arange(w), np.arange(h))
     for frame, seed, sample in [(0, 0, 0), (1, 7, 0), (5, 11, 2), (123456, 2**32 - 1, 9), (2**32 - 1, 3, 5)]:
-        seed_hash = (seed * 0x9E3779B9) & 0xFFFFFFFF
-        for name, v in (("u_size", (w, h)), ("u_frame", frame), ("u_seed_hash", seed_hash),
-                        ("u_sample", sample), ("img_out", 0), ("u_blue_noise", 1)):
-            prog[name].value = v
-        prog.run((w + 7) // 8, (h + 7) // 8, 1)
-        gl_ctx.finish()
-        got = np.frombuffer(tex.read(), dtype=np.float32).reshape(h, w, 4)[..., :2]
+        got = probe.run(frame, seed, u_sample=sample, u_blue_noise=1)[..., :2]
         want = blue_noise_2d(px.ravel(), py.ravel(), sample, frame, seed, masks()).reshape(h, w, 2)
         assert np.array_equal(got.astype(np.float64), want), (frame, seed, sample)
     mask.release()
-    tex.release()
-    prog.release()
+    probe.release()
 
 
 def test_tiny_sun_is_a_delta_sun(gl_ctx):

@@ -71,7 +71,7 @@ def rand4(px, py, sample: int, stream: int, frame: int = 0, seed: int = 0) -> np
 
 
 BLUE_NOISE_SEED_TAG = 0x626E
-R2_STEPS = (3242174889, 2447445414)     # 2^32 / g, 2^32 / g^2 (g: the plastic number), rounded down
+R2_STEPS = (3242174889, 2447445414)     # 2^32 / g, 2^32 / g^2 (g: the plastic number), to the nearest
 
 
 def blue_noise_2d(px, py, sample: int, frame: int, seed: int, ranks: np.ndarray) -> np.ndarray:
