@@ -30,17 +30,26 @@ vec4 rand4(ivec2 pixel, uint sample_index, uint stream) {
 #ifdef BLUE_NOISE
 // The blue-noise dithered pair of mgl_gi/blue_noise.py, in 32-bit fixed point (bit for bit the
 // oracle's): the masks' ranks at the pixel (toroidally offset by the seed), as fractions of
-// 2^32, plus the seed's shift and the R2 sequence's t-th point, t = frame + sample.
+// 2^32, plus the seed's shift and the R2 sequence's t-th point (t: blue_noise_index).
 uniform usampler2D u_blue_noise;     // MASK_SIZE^2 ranks, two channels (rg16ui)
 const int BLUE_NOISE_MASK = 63;      // MASK_SIZE - 1
 const uint BLUE_NOISE_SEED_TAG = 0x626Eu;
 const uvec2 R2_STEPS = uvec2(3242174889u, 2447445414u);
 
-vec2 blue_noise_2d(ivec2 pixel, uint sample_index) {
+// The pixel's index t in the R2 sequence of sample `sample_index` of `frame` at `spp` samples
+// a frame, whose render starts at sample `sample_offset` (k spp for the k-th warm-up render of
+// a still frame): (frame - k) spp + j, j the sample's index within the render, mod 2^32. Every
+// frame continues the sequence, and a still frame's warm-up renders come before it as frames
+// -1, -2, ..., so that none repeats a later frame's points.
+uint blue_noise_index(uint frame, uint spp, uint sample_index, uint sample_offset) {
+    return frame * spp + sample_index - 2u * sample_offset;
+}
+
+vec2 blue_noise_2d(ivec2 pixel, uint t) {
     uvec4 h = pcg4d(uvec4(u_seed_hash, BLUE_NOISE_SEED_TAG, 0u, 0u));   // the same for every pixel
     ivec2 q = (pixel + ivec2(h.zw >> 26u)) & BLUE_NOISE_MASK;
     uvec2 rank = texelFetch(u_blue_noise, q, 0).xy;
-    uvec2 v = (rank << 20u) + (1u << 19u) + h.xy + (u_frame + sample_index) * R2_STEPS;
+    uvec2 v = (rank << 20u) + (1u << 19u) + h.xy + t * R2_STEPS;
     return vec2(v >> 8u) * (1.0 / 16777216.0);
 }
 #endif

@@ -13,7 +13,8 @@ docstring gives the details of its part):
   the film jitter, 1 + 2k the light sample, 2 + 2k the BSDF sample and 33 + k the
   extra light sample (alias coins) at scattering event k = 0 .. bounces - 1. With
   sampler "blue_noise" (the default, as the GL pass's), the first BSDF sample's direction
-  numbers (.y, .z of stream 2 at k = 0) are lib/rng.blue_noise_2d's (mgl_gi/blue_noise.py).
+  numbers (.y, .z of stream 2 at k = 0) are lib/rng.blue_noise_2d's (mgl_gi/blue_noise.py),
+  at the sequence index lib/rng.blue_noise_index(frame, spp, sample, first_sample).
 - Primary vertex: with `jitter`, a ray through pixel + u.xy (stream 0), traced;
   without, the G-buffer (pixel centres): its position, its camera-facing normal
   (used as both shading and geometric normal) and its object id. On the sky the
@@ -49,7 +50,7 @@ from ..scene import model as m
 from .lib.brdf import brdf_sample, demodulation_factors, dot, glossy_lobe_probability
 from .lib.camera import make_view, pixel_grid, ray_directions
 from .lib.lights import direct_light, escaped_radiance, light_hit_pdf, power_heuristic
-from .lib.rng import STREAM_JITTER, blue_noise_2d, rand4, stream_bsdf, stream_light, stream_light_extra
+from .lib.rng import STREAM_JITTER, blue_noise_2d, blue_noise_index, rand4, stream_bsdf, stream_light, stream_light_extra
 from .lib.shapes import trace
 from .lib.world import World, build_world, offset_ray
 from .prepass import prepass
@@ -68,7 +69,7 @@ def _finite_or_zero(v: np.ndarray) -> np.ndarray:
 
 
 def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter, gbuffer, frame_jitter=(0.0, 0.0),
-                ranks=None):
+                ranks=None, blue_noise_t=0):
     N = len(px)
     out = {k: np.zeros((N, 3)) for k in BUFFERS}
     out["reflection_t"] = np.zeros((N, 1))
@@ -117,7 +118,7 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
             acc_g[alive] += bg * (lm + lg)
         u_bsdf = rand4(qx, qy, sample, stream_bsdf(k), frame, seed)
         if k == 0 and ranks is not None:
-            u_bsdf[:, 1:3] = blue_noise_2d(qx, qy, sample, frame, seed, ranks)
+            u_bsdf[:, 1:3] = blue_noise_2d(qx, qy, blue_noise_t, seed, ranks)
         bs = brdf_sample(S, Nn, WO, u_bsdf, pg, world.has_specular)
         glossy_pick = u_bsdf[:, 0] < pg
         if k == 0:
@@ -194,7 +195,8 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
         gbuffer = prepass(scene, width, height, frame, sdf_max_steps, sdf_rel_eps, frame_jitter)
     sums = {k: np.zeros((width * height, 3)) for k in BUFFERS}
     for s in range(first_sample, first_sample + spp):
-        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter, ranks)
+        one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter, ranks,
+                          blue_noise_index(frame, spp, s, first_sample))
         for k in BUFFERS:
             sums[k] += _finite_or_zero(one[k])
         if s == first_sample:

@@ -74,19 +74,27 @@ BLUE_NOISE_SEED_TAG = 0x626E
 R2_STEPS = (3242174889, 2447445414)     # 2^32 / g, 2^32 / g^2 (g: the plastic number), to the nearest
 
 
-def blue_noise_2d(px, py, sample: int, frame: int, seed: int, ranks: np.ndarray) -> np.ndarray:
+def blue_noise_index(frame: int, spp: int, sample: int, first_sample: int) -> int:
+    """The pixel's index t in the R2 sequence for sample `sample` of a render of `frame` at `spp`
+    samples a frame whose samples start at `first_sample` (k spp for the k-th warm-up render of
+    a still frame): (frame - k) spp + (sample - first_sample), mod 2^32, i.e. frame spp + sample
+    - 2 first_sample. The warm-up renders of a still frame take the places of frames -1, -2, ...."""
+    return (int(frame) * int(spp) + int(sample) - 2 * int(first_sample)) & 0xFFFFFFFF
+
+
+def blue_noise_2d(px, py, t: int, seed: int, ranks: np.ndarray) -> np.ndarray:
     """The blue-noise dithered pair of mgl_gi/blue_noise.py per pixel, (N, 2) float64 in [0, 1):
 
-        u_c = ((rank_c(q) << 20) + 2^19 + shift_c + (frame + sample) * R2_c  mod 2^32) >> 8, / 2^24
+        u_c = ((rank_c(q) << 20) + 2^19 + shift_c + t * R2_c  mod 2^32) >> 8, / 2^24
 
     with (shift, offset) from h = pcg4d(seed_hash, BLUE_NOISE_SEED_TAG, 0, 0): shift = h.xy,
-    offset = h.zw >> 26, q = (pixel + offset) mod the mask's size. `ranks`: size x size x 2
-    (row y, column x), a power-of-two size (mgl_gi.blue_noise.masks())."""
+    offset = h.zw >> 26, q = (pixel + offset) mod the mask's size; t from blue_noise_index.
+    `ranks`: size x size x 2 (row y, column x), a power-of-two size (mgl_gi.blue_noise.masks())."""
     size = ranks.shape[0]
     h = pcg4d(np.array([seed_hash(seed), BLUE_NOISE_SEED_TAG, 0, 0], dtype=np.uint32))
     qx = (np.asarray(px, dtype=np.int64) + int(h[2] >> np.uint32(26))) % size
     qy = (np.asarray(py, dtype=np.int64) + int(h[3] >> np.uint32(26))) % size
-    t = (int(frame) + int(sample)) & 0xFFFFFFFF
+    t = int(t) & 0xFFFFFFFF
     out = np.empty(np.shape(qx) + (2,), dtype=np.float64)
     for c in range(2):
         v = (ranks[qy, qx, c].astype(np.uint64) << np.uint64(20)) + (1 << 19) + int(h[c]) + t * R2_STEPS[c]
