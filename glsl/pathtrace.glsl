@@ -23,7 +23,6 @@ uniform int u_bounces;
 uniform uint u_sample;         // the frame's first sample in this dispatch
 uniform int u_samples;         // how many this dispatch adds (the pass's SAMPLES_PER_DISPATCH at most)
 uniform uint u_sample_offset;  // the render's first sample index (FrameContext.sample_offset)
-uniform uint u_spp;            // the frame's samples per pixel (the blue-noise sequence's index)
 const float SKY_DISTANCE = 1e4;    // specular.w of a reflection that escaped (metres; half floats hold it)
 
 #ifdef PRIMARY_FROM_GBUFFER
@@ -141,7 +140,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
     // after the condition turns false (measured: 17% of the pass's CPU time at 4 bounces).
 #ifdef BLUE_NOISE
     // fetched once, selected at k = 0
-    vec2 first_direction = blue_noise_2d(pixel, blue_noise_index(u_frame, u_spp, sample_index, u_sample_offset));
+    vec2 first_direction = blue_noise_2d(pixel, blue_noise_index(u_frame, sample_index));
 #endif
     for (int k = 0; u_bounces > 0; ++k) {
         float pg = glossy_lobe_probability(s, n, wo);

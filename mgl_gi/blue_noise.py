@@ -26,15 +26,16 @@ numbers of the first BSDF sample's direction (stream 2's .y, .z) are
   (h.z >> 26, h.w >> 26). A random toroidal shift (Cranley & Patterson's rotation) makes every
   sample uniform over [0, 1)^2 across seeds, so the estimator stays unbiased; only the pixels'
   errors are correlated.
-- t = (f - k) spp + j (mod 2^32), j the sample's index within its render and k the render's
-  warm-up pass (0 for the frame itself; the k-th warm-up render of a still frame, whose samples
-  start at k spp, takes the place of frame -k, so no warm-up repeats a later frame's points):
-  glsl/lib/rng.glsl blue_noise_index. A = the R2 sequence's constants (Roberts 2018; the
-  plastic number's 1 / g, 1 / g^2) in 32-bit fixed point, to the nearest: 3242174889,
-  2447445414. Over frames (and over a reference's samples) a pixel's own directions follow a 2D
-  low-discrepancy sequence, so its temporal average converges faster than independent
-  samples' too, and every frame's values are the mask shifted by one constant (still blue
-  noise).
+- t = f - s (mod 2^32), s the sample's index (glsl/lib/rng.glsl blue_noise_index): at 1 spp
+  each frame takes the next point of the sequence; the k-th warm-up render of a still frame 0
+  (samples from k spp on) takes points before frame 0's, so none repeats a later frame's; a
+  frame's samples are one run of it; and, like rand4, it depends on the sample index alone.
+  A = the R2 sequence's constants (Roberts 2018; the plastic number's 1 / g, 1 / g^2) in 32-bit
+  fixed point, to the nearest: 3242174889, 2447445414. Over frames (and over a reference's
+  samples) a pixel's own directions follow a 2D low-discrepancy sequence, so its temporal
+  average converges faster than independent samples' too, and every frame's values are the
+  mask shifted by one constant (still blue noise). (At spp > 1 consecutive frames share
+  spp - 1 points: the temporal filters run at 1 spp.)
 
 Everything else (the lobe choice, the light samples, later bounces) stays independent: a
 dithered lobe choice measured no better (moving_object relMSE -1.5%, paper_room +0.5%), the

@@ -128,13 +128,15 @@ def test_06_unbiased_over_seeds(gl_ctx, truth):
 
 def test_07_warm_up_renders_do_not_repeat_later_frames():
     """A still frame 0's warm-up renders (sample passes k = 1..16, samples from k spp) and the
-    frames after it (0..40, pass 0) take distinct places in the R2 sequence, at 1 and at 4 spp
-    (the index mirrors glsl/lib/rng.glsl's blue_noise_index, bit for bit:
-    tests/test_pathtrace.py test_blue_noise_matches_glsl): with t = frame + sample a warm-up
-    repeat k drew the directions of frame k again."""
+    frames after it (0..40, pass 0) take distinct places in the R2 sequence at 1 spp, the frames
+    one unbroken run from 0; at 4 spp no warm-up point is a frame's (the index mirrors
+    glsl/lib/rng.glsl's blue_noise_index, bit for bit: tests/test_pathtrace.py
+    test_blue_noise_matches_glsl). With t = frame + sample, warm-up repeat k drew the
+    directions of frame k again."""
     from mgl_gi.oracle.lib.rng import blue_noise_index
     for spp in (1, 4):
-        renders = [(0, k) for k in range(1, 17)] + [(f, 0) for f in range(41)]
-        ts = [blue_noise_index(f, spp, k * spp + j, k * spp) for f, k in renders for j in range(spp)]
-        assert len(set(ts)) == len(ts), spp
-        assert sorted(ts[16 * spp:]) == list(range(41 * spp))      # the frames: one unbroken run from 0
+        warm = [blue_noise_index(0, k * spp + j) for k in range(1, 17) for j in range(spp)]
+        frames = [blue_noise_index(f, j) for f in range(41) for j in range(spp)]
+        assert len(set(warm)) == len(warm) and not set(warm) & set(frames), spp
+        if spp == 1:
+            assert frames == list(range(41))

@@ -241,23 +241,20 @@ def test_rng_matches_glsl(gl_ctx):
 
 def test_blue_noise_matches_glsl(gl_ctx):
     """blue_noise_2d and blue_noise_index of the oracle are bit for bit the GLSL's
-    (glsl/lib/rng.glsl), over more than one mask tile, for several samples, frames, sample
-    counts, warm-up offsets and seeds (the wrap of t and of t * R2 included): exact equality."""
+    (glsl/lib/rng.glsl), over more than one mask tile, for several samples, frames and seeds
+    (the wrap of t and of t * R2 included): exact equality."""
     from mgl_gi.blue_noise import masks
     from mgl_gi.oracle.lib.rng import blue_noise_2d, blue_noise_index
     w, h = 150, 70
-    probe = _RngProbe(gl_ctx, "vec4(blue_noise_2d(pixel, blue_noise_index(u_frame, u_spp, u_sample, u_offset)), 0, 0)",
-                      w, h, defines="#define BLUE_NOISE 1",
-                      uniforms="uniform uint u_sample;\nuniform uint u_spp;\nuniform uint u_offset;")
+    probe = _RngProbe(gl_ctx, "vec4(blue_noise_2d(pixel, blue_noise_index(u_frame, u_sample)), 0.0, 0.0)", w, h,
+                      defines="#define BLUE_NOISE 1", uniforms="uniform uint u_sample;")
     mask = Pathtrace().blue_noise_texture(gl_ctx)
     mask.use(1)
     px, py = np.meshgrid(np.arange(w), np.arange(h))
-    for frame, seed, spp, sample, offset in [(0, 0, 1, 0, 0), (1, 7, 1, 0, 0), (5, 11, 4, 2, 0), (0, 2, 1, 3, 3),
-                                             (0, 5, 8, 37, 32), (123456, 2**32 - 1, 16, 9, 0), (2**32 - 1, 3, 1, 5, 0)]:
-        got = probe.run(frame, seed, u_sample=sample, u_spp=spp, u_offset=offset, u_blue_noise=1)[..., :2]
-        t = blue_noise_index(frame, spp, sample, offset)
-        want = blue_noise_2d(px.ravel(), py.ravel(), t, seed, masks()).reshape(h, w, 2)
-        assert np.array_equal(got.astype(np.float64), want), (frame, seed, spp, sample, offset)
+    for frame, seed, sample in [(0, 0, 0), (1, 7, 0), (5, 11, 2), (0, 2, 3), (123456, 2**32 - 1, 9), (2**32 - 1, 3, 5)]:
+        got = probe.run(frame, seed, u_sample=sample, u_blue_noise=1)[..., :2]
+        want = blue_noise_2d(px.ravel(), py.ravel(), blue_noise_index(frame, sample), seed, masks()).reshape(h, w, 2)
+        assert np.array_equal(got.astype(np.float64), want), (frame, seed, sample)
     mask.release()
     probe.release()
 

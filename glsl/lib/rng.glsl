@@ -36,13 +36,13 @@ const int BLUE_NOISE_MASK = 63;      // MASK_SIZE - 1
 const uint BLUE_NOISE_SEED_TAG = 0x626Eu;
 const uvec2 R2_STEPS = uvec2(3242174889u, 2447445414u);
 
-// The pixel's index t in the R2 sequence of sample `sample_index` of `frame` at `spp` samples
-// a frame, whose render starts at sample `sample_offset` (k spp for the k-th warm-up render of
-// a still frame): (frame - k) spp + j, j the sample's index within the render, mod 2^32. Every
-// frame continues the sequence, and a still frame's warm-up renders come before it as frames
-// -1, -2, ..., so that none repeats a later frame's points.
-uint blue_noise_index(uint frame, uint spp, uint sample_index, uint sample_offset) {
-    return frame * spp + sample_index - 2u * sample_offset;
+// The pixel's index t in the R2 sequence for sample `sample_index` of `frame`: frame - sample,
+// mod 2^32. At 1 spp each frame takes the next point; a still frame's warm-up renders (their
+// samples from k spp on) take the points before frame 0's, so none repeats a later frame's; a
+// frame's samples are a run of the sequence; and it depends on the sample index alone, as rand4
+// does (a 2-spp render is two 1-spp renders' samples).
+uint blue_noise_index(uint frame, uint sample_index) {
+    return frame - sample_index;
 }
 
 vec2 blue_noise_2d(ivec2 pixel, uint t) {

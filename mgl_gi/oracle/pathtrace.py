@@ -14,7 +14,7 @@ docstring gives the details of its part):
   extra light sample (alias coins) at scattering event k = 0 .. bounces - 1. With
   sampler "blue_noise" (the default, as the GL pass's), the first BSDF sample's direction
   numbers (.y, .z of stream 2 at k = 0) are lib/rng.blue_noise_2d's (mgl_gi/blue_noise.py),
-  at the sequence index lib/rng.blue_noise_index(frame, spp, sample, first_sample).
+  at the sequence index lib/rng.blue_noise_index(frame, sample).
 - Primary vertex: with `jitter`, a ray through pixel + u.xy (stream 0), traced;
   without, the G-buffer (pixel centres): its position, its camera-facing normal
   (used as both shading and geometric normal) and its object id. On the sky the
@@ -196,7 +196,7 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
     sums = {k: np.zeros((width * height, 3)) for k in BUFFERS}
     for s in range(first_sample, first_sample + spp):
         one = _one_sample(world, view, px, py, s, frame, seed, bounces, jitter, gbuffer, frame_jitter, ranks,
-                          blue_noise_index(frame, spp, s, first_sample))
+                          blue_noise_index(frame, s))
         for k in BUFFERS:
             sums[k] += _finite_or_zero(one[k])
         if s == first_sample:

@@ -114,7 +114,7 @@ class Pathtrace(RenderPass):
             if self.params.sampler == "blue_noise":
                 call.read_texture("u_blue_noise", self.blue_noise_texture(fc.ctx))
             call.read(*r.reads).write(*writes).uniforms(
-                u_bounces=s.bounces, u_sample=done, u_samples=n, u_sample_offset=fc.sample_offset, u_spp=s.spp,
+                u_bounces=s.bounces, u_sample=done, u_samples=n, u_sample_offset=fc.sample_offset,
                 u_frame=fc.frame & 0xFFFFFFFF, u_seed_hash=seed_hash(s.seed), **self.params.uniforms()).dispatch()
             done += n
             if fc.progress is not None:

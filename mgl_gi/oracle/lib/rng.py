@@ -74,12 +74,11 @@ BLUE_NOISE_SEED_TAG = 0x626E
 R2_STEPS = (3242174889, 2447445414)     # 2^32 / g, 2^32 / g^2 (g: the plastic number), to the nearest
 
 
-def blue_noise_index(frame: int, spp: int, sample: int, first_sample: int) -> int:
-    """The pixel's index t in the R2 sequence for sample `sample` of a render of `frame` at `spp`
-    samples a frame whose samples start at `first_sample` (k spp for the k-th warm-up render of
-    a still frame): (frame - k) spp + (sample - first_sample), mod 2^32, i.e. frame spp + sample
-    - 2 first_sample. The warm-up renders of a still frame take the places of frames -1, -2, ...."""
-    return (int(frame) * int(spp) + int(sample) - 2 * int(first_sample)) & 0xFFFFFFFF
+def blue_noise_index(frame: int, sample: int) -> int:
+    """The pixel's index t in the R2 sequence for sample `sample` of `frame`: frame - sample, mod
+    2^32 (a still frame's warm-up renders, samples from k spp on, take the points before frame
+    0's; like rand4 it depends on the sample index alone)."""
+    return (int(frame) - int(sample)) & 0xFFFFFFFF
 
 
 def blue_noise_2d(px, py, t: int, seed: int, ranks: np.ndarray) -> np.ndarray:
