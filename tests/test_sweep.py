@@ -66,6 +66,26 @@ def test_smoke_sweep_runs_through_dask(tmp_path):
         assert (out / name).stat().st_size > 1000
 
 
+def test_seeds_average_the_errors(tmp_path):
+    """--seeds 2 renders every method twice (seeds 0 and 1): each row keeps both seeds' mean
+    relMSE and FLIP, reports their mean, and the two differ (other random numbers)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = tmp_path / "sweep"
+    proc = subprocess.run([sys.executable, str(SWEEP), "--smoke", "--seeds", "2", "--methods", "rnlm",
+                           "--scene", str(ROOT / "scenes" / "moving_object.toml"), "--scheduler", "synchronous",
+                           "--no-plots", "--out", str(out), "--cache", str(tmp_path / "cache")],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads((out / "results.json").read_text())
+    assert result["meta"]["seeds"] == 2
+    for r in result["rows"]:
+        assert r["seeds"] == 2 and len(r["relmse_seeds"]) == 2 and len(r["flip_seeds"]) == 2, r["method"]
+        assert r["relmse_seeds"][0] != r["relmse_seeds"][1]
+        assert r["relmse"] == pytest.approx(np.mean(r["relmse_seeds"]), rel=1e-9)
+        assert r["flip"] == pytest.approx(np.mean(r["flip_seeds"]), rel=1e-9)
+    assert "over seeds 0-1" in (out / "results.md").read_text()
+
+
 def test_reference_cache_is_keyed_and_reused(gl_ctx, tmp_path, monkeypatch):
     sweep = _sweep_module()
     monkeypatch.setattr(sweep, "_LOCAL_CTX", gl_ctx)

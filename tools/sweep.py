@@ -3,7 +3,7 @@
 
     PYTHONPATH=. python tools/sweep.py [--scene scenes/paper_room.toml ...] [--size 160x90]
         [--frames 16] [--orbit 20] [--path-speed 1] [--spp 1 2 4 8 16 32 64] [--methods rnlm svgf oidn ...]
-        [--ref-spp 1024] [--reference box|centre] [--timing-rounds 21]
+        [--ref-spp 1024] [--reference box|centre] [--seeds 1] [--timing-rounds 21]
         [--workers 1 | --scheduler ADDRESS] [--out out/sweep] [--cache .cache/sweep]
     PYTHONPATH=. python tools/sweep.py --out docs/results          # the README's results
     PYTHONPATH=. python tools/sweep.py --smoke --out /tmp/sweep     # tiny; what CI runs
@@ -26,7 +26,9 @@ compose), mean relMSE, PSNR, SSIM, FLIP over the frames, the temporal flicker
 (mgl_gi.metrics.temporal_flicker) and, where the scene has them, the ghosting measures:
 `trail_relmse`, the relMSE over the pixels a moving object uncovered in the last 3 frames
 (their history is short or wrong), and `recover_frames`, the frames after a camera cut until
-the error is back within 1.2x of its level before the cut. Writes results.json,
+the error is back within 1.2x of its level before the cut. --seeds N renders each method's
+path with seeds 0..N-1 and reports the means over them (each row keeps every seed's mean
+relMSE and FLIP): one seed's numbers move by a few percent. Writes results.json,
 results.md, and per scene error_vs_time_<scene>.png and error_per_frame_<scene>.png.
 
 Jobs (references, then one per scene x method) are independent and run through Dask: a
@@ -205,28 +207,46 @@ def renderer_arguments(settings: dict) -> dict:
 
 
 def method_job(spec: dict, method: str, settings: dict, refs: list[str]) -> dict:
-    """Renders the camera path once with one method (Renderer keyword arguments `settings`);
-    per-frame metrics against the references. Its times are in timing_job."""
+    """Renders the camera path with one method (Renderer keyword arguments `settings`), once
+    per seed of spec["seeds"] (one run with the renderer's default seed without it); per-frame
+    metrics against the references, averaged over the seeds (the flicker and the trail too; the
+    frames to recover from the seeds' mean per-frame relMSE). Its times are in timing_job."""
     import mgl_gi
     from mgl_gi import metrics
     w, h = spec["size"]
     frames = spec["frames"]
     scene = load_path_scene(spec)
-    r = mgl_gi.Renderer(scene, width=w, height=h, ctx=worker_context(), **renderer_arguments(settings))
-    pass_names = r.pipeline.pass_names
-    images = [r.render(frame, aovs=())["color"] for frame in range(frames)]
-    r.release()
     refs_img = [np.load(p) for p in refs]
-    per_frame = []
-    for frame, (img, ref) in enumerate(zip(images, refs_img)):
-        vals = metrics.compare(img, ref)
-        per_frame.append({"frame": frame, **{k: vals[k] for k in METRICS}, "nonfinite": vals["nonfinite"]})
-    flicker = metrics.temporal_flicker(images, refs_img) if frames > 1 else math.nan
-    motion = motion_measures(spec, scene, images, refs_img, [f["relmse"] for f in per_frame])
-    return {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames, "passes": pass_names,
-            **{k: _mean([f[k] for f in per_frame]) for k in METRICS},
-            "flicker": flicker, "nonfinite": sum(f["nonfinite"] for f in per_frame), **motion,
-            "per_frame": per_frame}
+    seeds = spec.get("seeds") or [None]
+    runs = []
+    for seed in seeds:
+        r = mgl_gi.Renderer(scene, width=w, height=h, seed=seed, ctx=worker_context(), **renderer_arguments(settings))
+        pass_names = r.pipeline.pass_names
+        images = [r.render(frame, aovs=())["color"] for frame in range(frames)]
+        r.release()
+        per_frame = []
+        for frame, (img, ref) in enumerate(zip(images, refs_img)):
+            vals = metrics.compare(img, ref)
+            per_frame.append({"frame": frame, **{k: vals[k] for k in METRICS}, "nonfinite": vals["nonfinite"]})
+        flicker = metrics.temporal_flicker(images, refs_img) if frames > 1 else math.nan
+        motion = motion_measures(spec, scene, images, refs_img, [f["relmse"] for f in per_frame])
+        runs.append((per_frame, flicker, motion))
+    per_frame = [{"frame": f, **{k: _mean([run[0][f][k] for run in runs]) for k in METRICS},
+                  "nonfinite": sum(run[0][f]["nonfinite"] for run in runs)} for f in range(frames)]
+    motion = runs[0][2]
+    if len(runs) > 1:
+        motion = motion_measures(spec, scene, None, refs_img, [f["relmse"] for f in per_frame])
+        motion["trail_relmse"] = _mean([run[2]["trail_relmse"] for run in runs])
+        motion["trail_pixels"] = runs[0][2]["trail_pixels"]
+    row = {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames, "passes": pass_names,
+           **{k: _mean([f[k] for f in per_frame]) for k in METRICS},
+           "flicker": _mean([run[1] for run in runs]), "nonfinite": sum(f["nonfinite"] for f in per_frame), **motion,
+           "per_frame": per_frame}
+    if len(runs) > 1:          # each seed's mean over the frames, for their spread
+        row["seeds"] = len(runs)
+        row["relmse_seeds"] = [_mean([f["relmse"] for f in run[0]]) for run in runs]
+        row["flip_seeds"] = [_mean([f["flip"] for f in run[0]]) for run in runs]
+    return row
 
 
 def camera_cuts(scene, frames: int, jump: float = 0.5, turn_deg: float = 20.0) -> list[int]:
@@ -243,22 +263,23 @@ def camera_cuts(scene, frames: int, jump: float = 0.5, turn_deg: float = 20.0) -
     return cuts
 
 
-def motion_measures(spec: dict, scene, images: list, refs: list, per_frame_relmse: list, window: int = 3) -> dict:
+def motion_measures(spec: dict, scene, images: list | None, refs: list, per_frame_relmse: list,
+                    window: int = 3) -> dict:
     """Ghosting and lag: `trail_relmse`, the mean relMSE over the pixels that show a static object
     but showed a moving one (velocity != 0) in one of the `window` frames before, over the frames
-    with no cut among those (None without a moving object); `recover_frames` (per cut): frames
-    after the cut until the frame's relMSE is within 1.2x of the frame's before the cut (None:
-    not within the path)."""
+    with no cut among those (None without a moving object, or without `images`: the cuts and
+    frames to recover alone); `recover_frames` (per cut): frames after the cut until the frame's
+    relMSE is within 1.2x of the frame's before the cut (None: not within the path)."""
     import mgl_gi
     moving = {i for i, o in enumerate(scene.objects) if any(getattr(o, "velocity", (0, 0, 0)))}
-    cuts = camera_cuts(scene, len(images))
+    cuts = camera_cuts(scene, len(per_frame_relmse))
     out = {"cuts": cuts, "trail_relmse": None, "trail_pixels": 0,
            "recover_frames": [None] * len(cuts)}
     for k, c in enumerate(cuts):
         before = per_frame_relmse[c - 1]
-        after = [f for f in range(c, len(images)) if per_frame_relmse[f] <= 1.2 * before]
+        after = [f for f in range(c, len(per_frame_relmse)) if per_frame_relmse[f] <= 1.2 * before]
         out["recover_frames"][k] = after[0] - c if after else None
-    if not moving:
+    if not moving or images is None:
         return out
     w, h = spec["size"]
     r = mgl_gi.Renderer(scene, width=w, height=h, denoise="none", ctx=worker_context())
@@ -388,7 +409,8 @@ def methods_for(args) -> tuple[list[str], dict]:
 def run_sweep(args) -> dict:
     methods, skipped = methods_for(args)
     specs = [{"scene": str(Path(s).resolve()), "size": list(args.size), "frames": args.frames, "orbit": args.orbit,
-              "bounces": args.bounces, "reference": args.reference, "path_speed": args.path_speed} for s in args.scene]
+              "bounces": args.bounces, "reference": args.reference, "path_speed": args.path_speed,
+              "seeds": list(range(args.seeds)) if args.seeds > 1 else None} for s in args.scene]
     for spec in specs:                  # fail here, with one line, before any job starts
         load_path_scene(spec)
     client, cluster = make_client(args)
@@ -414,7 +436,8 @@ def run_sweep(args) -> dict:
     from mgl_gi.gl.context import context_info
     info = context_info(worker_context())
     return {"meta": {"size": f"{args.size[0]}x{args.size[1]}", "frames": args.frames, "orbit": args.orbit,
-                     "path_speed": args.path_speed, "ref_spp": args.ref_spp, "reference": args.reference, "timing_rounds": args.timing_rounds,
+                     "path_speed": args.path_speed, "seeds": args.seeds, "ref_spp": args.ref_spp,
+                     "reference": args.reference, "timing_rounds": args.timing_rounds,
                      "renderer": info.get("GL_RENDERER", "?"),
                      "scheduler": args.scheduler or f"LocalCluster({args.workers} worker)",
                      "seconds": time.perf_counter() - t0,
@@ -438,7 +461,7 @@ def markdown(result: dict) -> str:
              + (f"camera keys {meta['path_speed']:g}x faster, " if meta.get("path_speed", 1.0) != 1.0 else "")
              + f"{meta['renderer']}. ms per frame: median of the GL-timed pass sums over {meta['timing_rounds']} "
              f"interleaved rounds; filter ms: its passes alone (no prepass, pathtrace, compose); errors: means over "
-             f"the frames.", ""]
+             f"the frames" + (f" and over seeds 0-{meta['seeds'] - 1}" if meta.get("seeds", 1) > 1 else "") + ".", ""]
     for scene in sorted({r["scene"] for r in rows}):
         sub = [r for r in rows if r["scene"] == scene]
         oidn = next((r["ms_per_frame"] for r in sub if r["method"] == "oidn"), None)
@@ -598,6 +621,9 @@ def parse_args(argv=None):
     ap.add_argument("--spp", type=int, nargs="+", default=[1, 2, 4, 8, 16, 32, 64], help="raw N spp methods")
     ap.add_argument("--methods", nargs="*", default=None, help=f"default: all of {', '.join(METHODS)}")
     ap.add_argument("--ref-spp", type=int, default=1024)
+    ap.add_argument("--seeds", type=int, default=1,
+                    help="render every method's path with seeds 0..N-1 and average the errors over them (one "
+                         "seed's 16 frames move relMSE by a few percent; default 1: the renderer's default seed)")
     ap.add_argument("--reference", choices=REFERENCES, default="box",
                     help="box: each reference sample through a random point of its pixel (a box filter, "
                          "the default); centre: through the pixel centres")
@@ -613,8 +639,9 @@ def parse_args(argv=None):
     args = ap.parse_args(argv)
     if args.smoke:
         args.size, args.frames, args.spp, args.ref_spp, args.timing_rounds = (32, 18), 2, [1, 2], 16, 1
-    if args.frames < 1 or min(args.size) < 1 or args.ref_spp < 1 or min(args.spp) < 1 or args.timing_rounds < 1:
-        ap.error("--frames, --size, --ref-spp, --spp and --timing-rounds must be positive")
+    if args.frames < 1 or min(args.size) < 1 or args.ref_spp < 1 or min(args.spp) < 1 or args.timing_rounds < 1 \
+            or args.seeds < 1:
+        ap.error("--frames, --size, --ref-spp, --spp, --seeds and --timing-rounds must be positive")
     return args
 
 
