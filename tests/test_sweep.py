@@ -83,7 +83,10 @@ def test_seeds_average_the_errors(tmp_path):
         assert r["relmse_seeds"][0] != r["relmse_seeds"][1]
         assert r["relmse"] == pytest.approx(np.mean(r["relmse_seeds"]), rel=1e-9)
         assert r["flip"] == pytest.approx(np.mean(r["flip_seeds"]), rel=1e-9)
-    assert "over seeds 0-1" in (out / "results.md").read_text()
+    md = (out / "results.md").read_text()
+    # 2 frames hold no trail (its window is 3 frames) and no cut: no ghosting columns, as with one seed
+    assert "over seeds 0-1" in md and "trail relMSE" not in md
+    assert all(r["trail_relmse"] is None for r in result["rows"])
 
 
 def test_reference_cache_is_keyed_and_reused(gl_ctx, tmp_path, monkeypatch):

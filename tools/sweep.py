@@ -236,7 +236,8 @@ def method_job(spec: dict, method: str, settings: dict, refs: list[str]) -> dict
     motion = runs[0][2]
     if len(runs) > 1:
         motion = motion_measures(spec, scene, None, refs_img, [f["relmse"] for f in per_frame])
-        motion["trail_relmse"] = _mean([run[2]["trail_relmse"] for run in runs])
+        trails = [run[2]["trail_relmse"] for run in runs if run[2]["trail_relmse"] is not None]
+        motion["trail_relmse"] = _mean(trails) if trails else None
         motion["trail_pixels"] = runs[0][2]["trail_pixels"]
     row = {"scene": Path(spec["scene"]).stem, "method": method, "frames": frames, "passes": pass_names,
            **{k: _mean([f[k] for f in per_frame]) for k in METRICS},
