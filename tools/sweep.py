@@ -5,7 +5,7 @@
         [--frames 16] [--orbit 20] [--path-speed 1] [--spp 1 2 4 8 16 32 64] [--methods rnlm svgf oidn ...]
         [--ref-spp 1024] [--reference box|centre] [--seeds 1] [--timing-rounds 21]
         [--workers 1 | --scheduler ADDRESS] [--out out/sweep] [--cache .cache/sweep]
-    PYTHONPATH=. python tools/sweep.py --out docs/results          # the README's results
+    PYTHONPATH=. python tools/sweep.py --seeds 4 --out docs/results   # the README's results
     PYTHONPATH=. python tools/sweep.py --smoke --out /tmp/sweep     # tiny; what CI runs
 
 The default scenes are the paper's study case (scenes/paper_room.toml) and a ball rolling
