@@ -60,7 +60,7 @@
 //
 // Robustness: NaN/Inf samples are dropped, negative channels clamped to 0, luminance clamped
 // to a cap (fireflies): without history, k_ring times a robust mean of the 3x3 block (its
-// three largest values left out); with one, at least mean + k_hist sigma sqrt(n + 1), which
+// ring_drop largest values left out); with one, at least mean + k_hist sigma sqrt(n + 1), which
 // grows with n so that a long accumulation is (nearly) unclamped. The luminance mean and
 // standard deviation of the clamped input are carried in history_moments; the variance of
 // the estimate itself is sigma^2 (n + r) / (n + 1)^2 (the history taken as the mean of n
@@ -133,6 +133,7 @@ uniform float u_spec_view_min_alpha;  // ... alphas of at least this (the pass's
 uniform float u_reject_z2;       // squared z-score of the block distance above which history fades
 uniform float u_reject_z2_spec;  // ... for the specular of a surface with roughness 0 (grows to u_reject_z2 at u_rough_ref)
 uniform float u_k_ring;          // firefly cap without history: k_n x robust 3x3 mean
+uniform int u_ring_drop;         // ... the mean without this many of the largest values (1..3)
 uniform float u_k_hist;          // firefly cap with history: mean + k_h sigma sqrt(n + 1)
 
 // The 3 x 3 raw tile around the pixel: values, their luminance (computed once), validity (0/1).
@@ -222,8 +223,9 @@ float load_tile(ivec2 pixel) {
     return inv_t > 0.0 ? count_t / inv_t : 0.0;
 }
 
-// Robust firefly cap from the 3x3 block: k times its mean without its three largest values
-// (so up to three fireflies around a pixel, itself included, do not raise the cap).
+// Robust firefly cap from the 3x3 block: k times its mean without its u_ring_drop largest
+// values (so up to that many fireflies around a pixel, itself included, do not raise the cap;
+// fewer than 2 u_ring_drop valid values: without the largest).
 float ring_cap(bool spec) {
     // The three largest are kept apart and everything else summed in `rest`, so that no
     // large value is ever subtracted (float32 cancellation next to a 1e6 firefly).
@@ -237,7 +239,9 @@ float ring_cap(bool spec) {
         float l2 = min(m2, l1); m2 = max(m2, l1);
         rest += min(m3, l2); m3 = max(m3, l2);
     }
-    float robust = c >= 6.0 ? rest / (c - 3.0) : (c > 1.0 ? (rest + m2 + m3) / (c - 1.0) : m1);
+    float drop = float(u_ring_drop);
+    float kept = rest + (u_ring_drop < 3 ? m3 : 0.0) + (u_ring_drop < 2 ? m2 : 0.0);   // the top `drop` left out
+    float robust = c >= 2.0 * drop ? kept / (c - drop) : (c > 1.0 ? (rest + m2 + m3) / (c - 1.0) : m1);
     return u_k_ring * robust + CAP_FLOOR;
 }
 

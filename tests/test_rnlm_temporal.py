@@ -53,8 +53,10 @@ CASES = [
     ("no_reuse", "moving", [0, 1, 2], 3, {"reuse_history": False}),   # the no-temporal ablation: restarts
     ("cut", "cut", [0, 1], 2, {}),               # a camera cut from high above: footprint_quality < 1, the view test
     ("fast", "fast", [0, 1], 2, {}),             # a fast pan: the specular view test on the glossy sphere
+    ("first_frame_drop1", "moving", [], 0, {"ring_drop": 1}),   # the firefly cap's robust mean, other drops
+    ("first_frame_drop3", "moving", [], 0, {"ring_drop": 3}),
 ]
-RESTARTS = ("first_frame", "jump", "no_reuse")
+RESTARTS = ("first_frame", "jump", "no_reuse", "first_frame_drop1", "first_frame_drop3")
 
 # Tolerances: the shader runs in float32 and the oracle in float64, and the history buffers
 # are half floats (2^-11 relative rounding, 4.9e-4). The NLM weights are exponentials of
@@ -216,6 +218,26 @@ def test_without_reuse_the_history_never_grows(gl_ctx, room):
     render(fresh, 3)
     np.testing.assert_array_equal(pipe.read("history_length"), fresh.read("history_length"))
     assert pipe.read("history_length").max() <= 1.0          # one frame, not four
+
+
+@pytest.mark.parametrize("drop,block,kept", [
+    (2, [0.0] * 6 + [10.0] * 3, True),     # a signal in 3 of 9 samples (stratified): kept at 2 ...
+    (3, [0.0] * 6 + [10.0] * 3, False),    # ... clipped to the floor at 3 (the mean of the rest is 0)
+    (2, [1.0] * 8 + [1000.0], False),      # one firefly among ones: clipped to 8 x 1 either way
+    (3, [1.0] * 8 + [1000.0], False),
+    (2, [1.0] * 7 + [1000.0] * 2, False),  # two fireflies next to each other: still clipped at 2
+    (1, [1.0] * 7 + [1000.0] * 2, True),   # ... not at 1 (the second raises the cap)
+])
+def test_ring_cap_leaves_out_the_largest(drop, block, kept):
+    """The firefly cap without history (oracle; the shader is held to it above): k_ring (8) times
+    the 3x3 block's mean without its `ring_drop` largest values. The centre pixel holds the block's
+    largest value; `kept`: it is below its cap."""
+    values = np.array(sorted(block)).reshape(3, 3)[[0, 2, 1]][:, [0, 2, 1]]    # the largest in the centre
+    lum = np.pad(values, 1)
+    ok = np.pad(np.ones((3, 3), bool), 1)
+    cap = oracle._ring_cap(lum, ok, 8.0, drop)[2, 2]
+    assert lum[2, 2] == max(block)
+    assert (lum[2, 2] <= cap) == kept, cap
 
 
 def test_bad_params_are_one_line_errors():

@@ -92,8 +92,9 @@ def contact(history_geometry, camera: dict, plane_min: float, plane_max: float) 
     return flag & (oid >= 0.0)
 
 
-def _ring_cap(lum, ok, k_ring):
-    """k times the mean of the valid 3x3 values without the three largest (fewer than 6: the largest)."""
+def _ring_cap(lum, ok, k_ring, drop):
+    """k times the mean of the valid 3x3 values without the `drop` largest (fewer than 2 drop
+    valid values: without the largest)."""
     vals = []
     for dy in (-1, 0, 1):
         for dx in (-1, 0, 1):
@@ -104,7 +105,7 @@ def _ring_cap(lum, ok, k_ring):
     c = np.sum(~np.isnan(v), -1)
     s = np.nansum(v, -1)
     top = -np.sort(-np.nan_to_num(v, nan=0.0), axis=-1)        # descending, missing as 0
-    robust = np.where(c >= 6, (s - top[..., 0] - top[..., 1] - top[..., 2]) / np.maximum(c - 3, 1),
+    robust = np.where(c >= 2 * drop, (s - top[..., :drop].sum(-1)) / np.maximum(c - drop, 1),
                       np.where(c > 1, (s - top[..., 0]) / np.maximum(c - 1, 1), s))
     return k_ring * robust + CAP_FLOOR
 
@@ -334,7 +335,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     d, s = (Lobe(y, luminance(y), None) for y in (yd, ys))
     nb = np.maximum(sum(m.astype(np.float64) for m in masks.values()), 1.0)
     for l in (d, s):
-        l.cap = _ring_cap(l.lum, ok, P.k_ring)
+        l.cap = _ring_cap(l.lum, ok, P.k_ring, P.ring_drop)
         l.yb = _tile_stats(l.lum, masks, l.cap)[0]
         l.var_yb = _tile_stats(l.lum, masks, INF)[1] / nb
         l.conf, l.n = np.zeros((h, w)), np.zeros((h, w))

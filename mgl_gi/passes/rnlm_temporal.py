@@ -166,6 +166,26 @@ class RnlmTemporal(RenderPass):
         reject_z2: float = param(4.0, positive, uniform=True)
         reject_z2_spec: float = param(2.0, positive, uniform=True)   # ... for the specular of a mirror (grows to reject_z2)
         k_ring: float = param(8.0, positive, uniform=True)       # firefly cap without history: k x robust mean of the 3x3 block
+        # ... that mean without this many of the block's largest values (up to that many
+        # fireflies around a pixel leave the cap where it was). 2, not 3: a signal carried by a
+        # few samples in each block (a small bright emitter hit by BSDF rays, a glossy lobe
+        # picked with a low probability) has its largest values in the top three, and with
+        # blue-noise dithered samples every block holds its share of them, so without three the
+        # mean is near 0 and the cap clipped the signal itself: on cold frames the temporal
+        # output's specular was 4-18% low (moving_object frame 0, 8 seeds: copper -3.6%, floor
+        # -5.9%, the ball -17.7%), and cornell_sphere_light's FLIP rose with the blue noise.
+        # tools/compare_error.py --seeds 4 (160x90, 16 frames, 1024-spp box references),
+        # relMSE / FLIP at 3 / 2 / 1: moving_object 0.00587 / 0.0612, 0.00582 / 0.0601,
+        # 0.00596 / 0.0601; paper_room 0.00590 / 0.0655, 0.00586 / 0.0647, 0.00602 / 0.0645;
+        # cornell_sphere_light 0.00279 / 0.0599, 0.00264 / 0.0558, 0.00259 / 0.0515;
+        # corridor_lamps 0.00394 / 0.0487, 0.00398 / 0.0488, 0.00398 / 0.0489 (k_ring 12 with 3:
+        # cornell 0.0553, moving_object and paper_room relMSE +3-4%). 3 -> 2 paired over 6 seeds:
+        # relMSE / FLIP moving_object -0.5% +- 0.6% / -1.7%, paper_room -0.5% / -1.2%, cornell
+        # -5.9% / -6.9%, corridor +0.9% / +0.2%; scenes not tuned on (2 seeds): glossy.toml
+        # -3.1% / -2.6% (its 90-degree orbit, one seed: -12.6% / -8.4%), mesh_cornell -2.0% /
+        # -2.9%; but the 4x faster paths (2 seeds), where more pixels start without a history:
+        # paper_room +4.2% / -1.6%, moving_object +1.1% / -0.8% (more of a firefly gets through).
+        ring_drop: int = param(2, integer(1, 3), uniform=True)
         k_hist: float = param(4.0, positive, uniform=True)       # firefly cap with history: mean + k sigma sqrt(n + 1)
         # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM
         # alone, then the spatial filter)
