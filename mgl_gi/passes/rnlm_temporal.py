@@ -173,7 +173,8 @@ class RnlmTemporal(RenderPass):
         # blue-noise dithered samples every block holds its share of them, so without three the
         # mean is near 0 and the cap clipped the signal itself: on cold frames the temporal
         # output's specular was 4-18% low (moving_object frame 0, 8 seeds: copper -3.6%, floor
-        # -5.9%, the ball -17.7%), and cornell_sphere_light's FLIP rose with the blue noise.
+        # -5.9%, the ball -17.7%; with 2: -2.8%, -5.6%, -12.0%, the rest the in-frame weights'
+        # and the cap's at 2), and cornell_sphere_light's FLIP rose with the blue noise.
         # tools/compare_error.py --seeds 4 (160x90, 16 frames, 1024-spp box references),
         # relMSE / FLIP at 3 / 2 / 1: moving_object 0.00587 / 0.0612, 0.00582 / 0.0601,
         # 0.00596 / 0.0601; paper_room 0.00590 / 0.0655, 0.00586 / 0.0647, 0.00602 / 0.0645;
