@@ -311,15 +311,20 @@ PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
 // object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
 // normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
 // the tolerances (plane within one, normals within half the cone).
+// A cosine's confidence against a cone of tolerance tol: smoothstep(tol, (1 + tol) / 2, cosine),
+// its division a multiplication (0 outside the cone, 1 within half of it).
+float cone_confidence(float cosine, float tol) {
+    float t = clamp((cosine - tol) * (2.0 / (1.0 - tol)), 0.0, 1.0);
+    return t * t * (3.0 - 2.0 * t);
+}
+
 float texel_confidence(ivec2 base, ivec2 o, uvec4 texel, vec3 n, float id, PlaneFit pf, float normal_tol, bool plane_test) {
     // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
     ivec2 q = base + o;
     vec4 g = packed_geometry(texel);
     vec3 nq = oct_decode_unnormalized(g.xy);
     float nd = dot(n, nq) * inversesqrt(dot(nq, nq));      // the cosine: one reciprocal square root
-    // smoothstep(normal_tol, (1 + normal_tol) / 2, nd), its division a multiplication
-    float t = clamp((nd - normal_tol) * (2.0 / (1.0 - normal_tol)), 0.0, 1.0);
-    float c = t * t * (3.0 - 2.0 * t);
+    float c = cone_confidence(nd, normal_tol);
     bool ok = on_screen(q) && abs(g.w - id) <= 0.5 && nd >= normal_tol;
     if (plane_test) {      // a constant at each call: no branch is left
         float plane = abs(pf.offset_n + g.z * (pf.ray_n + float(o.x) * pf.step_n.x + float(o.y) * pf.step_n.y));
@@ -335,15 +340,14 @@ float texel_confidence(ivec2 base, ivec2 o, uvec4 texel, vec3 n, float id, Plane
 // frame left a history that is a blur at this pixel's scale (moving_object's floor after its
 // cut at frame 8, issue 13); along a smooth path the ratio stays near 1. Times the view test:
 // the point seen last frame from a direction within the cone u_view_tol of this frame's
-// (smoothstep from u_view_tol to (1 + u_view_tol) / 2, as the normal test), else the history
+// (cone_confidence, as the normal test), else the history
 // holds other footprints and another view of the lobes (the pass's view_tol).
 float footprint_quality(vec3 p, vec3 p_before, vec3 n, float view_cos) {
     vec3 to_prev = u_prev_cam_pos - p_before, to_now = u_cam_pos - p;
     float z_prev = max(-dot(to_prev, u_prev_cam_forward), 1e-6), z_now = max(view_depth(p), 1e-6);
     float cos_prev = max(abs(dot(n, normalize(to_prev))), 1e-3), cos_now = max(abs(dot(n, normalize(to_now))), 1e-3);
-    float t = clamp((view_cos - u_view_tol) * (2.0 / (1.0 - u_view_tol)), 0.0, 1.0);
     return min(1.0, MAX_MAGNIFICATION * (z_now * z_now * cos_prev) / (z_prev * z_prev * cos_now))
-           * (t * t * (3.0 - 2.0 * t));
+           * cone_confidence(view_cos, u_view_tol);
 }
 
 // The cosine between the directions from which the point is seen this frame and was seen last

@@ -197,7 +197,7 @@ def _pass_params(args) -> dict:
     from .passes.ssao import Ssao
     from .passes.ssdo import Ssdo
     params = {}
-    if getattr(args, "sampler", "blue_noise") != "blue_noise":
+    if args.sampler != "blue_noise":
         params["pathtrace"] = Pathtrace.Params(sampler=args.sampler)
     if args.ssao:
         params["ssao"] = Ssao.Params(enabled=True)

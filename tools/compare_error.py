@@ -105,7 +105,7 @@ def main(argv=None) -> int:
         for scene in args.scene:
             spec = {"scene": str(Path(scene).resolve()), "size": list(args.size), "frames": args.frames,
                     "orbit": args.orbit, "bounces": None, "reference": "box", "denoise": args.denoise,
-                    "path_speed": args.path_speed, "seeds": list(range(args.seeds)) if args.seeds > 1 else None}
+                    "path_speed": args.path_speed, "seeds": sweep.seed_list(args.seeds)}
             refs = [np.load(sweep.reference_job(spec, f, args.ref_spp, args.cache)["path"])[..., :3]
                     for f in range(args.frames)]
             for side, (checkout, params) in sides.items():

@@ -184,6 +184,12 @@ def reference_job(spec: dict, frame: int, spp: int, cache: str) -> dict:
     return {"frame": frame, "path": str(path), "cached": False, "seconds": time.perf_counter() - t0}
 
 
+def seed_list(seeds: int) -> list[int] | None:
+    """The seeds of --seeds N as a job spec holds them: 0..N-1, or None for one run with the
+    renderer's default seed (N = 1)."""
+    return list(range(seeds)) if seeds > 1 else None
+
+
 def method_settings(method: str) -> dict:
     """Renderer keyword arguments of a method name: raw<N> (N spp, no denoiser) or a METHODS name
     (pass parameters as plain values: `renderer_arguments` makes them Params)."""
@@ -411,7 +417,7 @@ def run_sweep(args) -> dict:
     methods, skipped = methods_for(args)
     specs = [{"scene": str(Path(s).resolve()), "size": list(args.size), "frames": args.frames, "orbit": args.orbit,
               "bounces": args.bounces, "reference": args.reference, "path_speed": args.path_speed,
-              "seeds": list(range(args.seeds)) if args.seeds > 1 else None} for s in args.scene]
+              "seeds": seed_list(args.seeds)} for s in args.scene]
     for spec in specs:                  # fail here, with one line, before any job starts
         load_path_scene(spec)
     client, cluster = make_client(args)
