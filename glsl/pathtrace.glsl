@@ -71,7 +71,7 @@ vec3 demodulate(vec3 v, vec3 factor) {
 
 // One sample of the pixel: its four estimates (not demodulated: radiance; demodulated: the rest).
 void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 out_specular, out vec3 out_emission,
-                 out vec3 out_radiance, out float out_reflection_t) {
+                 out vec3 out_radiance, out float out_reflection_t, out float out_visibility) {
 #ifdef JITTER
     vec2 film = vec2(pixel) + rand4(pixel, sample_index, 0u).xy;
 #else
@@ -104,6 +104,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
         out_emission = sky;
         out_radiance = sky;
         out_reflection_t = 0.0;
+        out_visibility = 0.0;
         return;
     }
 #ifdef PRIMARY_FROM_GBUFFER
@@ -135,6 +136,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
     // the first scattering picked the matte lobe or ended): specular.w, the temporal RNLM's
     // virtual motion of reflections.
     float reflection_t = 0.0;
+    float visibility = 0.0;
     // The bound is tested at the bottom (u_bounces > 0 above: a uniform): on llvmpipe a loop
     // whose condition is tested at its top runs its body once more, every lane masked off,
     // after the condition turns false (measured: 17% of the pass's CPU time at 4 bounces).
@@ -152,6 +154,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
         vec4 v = vec4(0.0);
 #endif
         direct_light(s, p, n, ng, wo, pg, rand4(pixel, sample_index, 1u + 2u * uint(k)), v, lm, lg, lv);
+        visibility = k == 0 ? lv.visibility : visibility;
         // Selects rather than branches inside the loop (on llvmpipe a branch costs both sides).
 #ifdef HAS_SPECULAR
         bool first = k == 0;
@@ -215,6 +218,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
     out_emission = emission;
     out_radiance = emission + acc_d + acc_g;
     out_reflection_t = reflection_t;
+    out_visibility = visibility;
 }
 
 // This dispatch's samples of the pixel, each estimate's non-finite samples taken as 0, averaged
@@ -224,6 +228,7 @@ void path_sample(ivec2 pixel, uint sample_index, out vec3 out_diffuse, out vec3 
 // bottom as the bounces' (u_samples >= 1).
 void shade(ivec2 pixel) {
     vec3 sum_d = vec3(0.0), sum_s = vec3(0.0), sum_e = vec3(0.0), sum_r = vec3(0.0);
+    float visibility = 0.0;
     float reflection_t = 0.0;      // this dispatch's first sample's (the frame's sample 0 in the first)
 #ifdef SAMPLE_LOOP
     for (int i = 0; ; ++i) {
@@ -231,8 +236,9 @@ void shade(ivec2 pixel) {
     { int i = 0;
 #endif
         vec3 d, sp, e, r;
-        float t;
-        path_sample(pixel, u_sample_offset + u_sample + uint(i), d, sp, e, r, t);
+        float t, vis;
+        path_sample(pixel, u_sample_offset + u_sample + uint(i), d, sp, e, r, t, vis);
+        visibility = i == 0 ? vis : visibility;
         reflection_t = i == 0 ? t : reflection_t;
         sum_d += finite_or_zero(d);
         sum_s += finite_or_zero(sp);
@@ -243,7 +249,7 @@ void shade(ivec2 pixel) {
 #endif
     }
     float n = float(u_samples);
-    accumulate(diffuse, pixel, sum_d / n);
+    accumulate_w(diffuse, pixel, sum_d / n, visibility);
     accumulate_w(specular, pixel, sum_s / n, reflection_t);
     // emission is stored in rgba16f (its one reader, compose, adds it once): rounded to nearest
     // (lib/common.glsl half_round: llvmpipe's conversion truncates, a 2^-10 bias downwards that

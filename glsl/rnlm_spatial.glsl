@@ -52,6 +52,7 @@
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 #include "lib/packed.glsl"
+#include "lib/shadow.glsl"
 #ifdef COMPOSE
 #include "lib/remodulate.glsl"
 #endif
@@ -69,6 +70,9 @@ const float EPS_VAR = 1e-6;
 // this frame's history (after the swap), both lobes (lib/packed.glsl), a: history length; on a
 // cold frame rnlm_young's output in the same layout (passes/rnlm_spatial.py binds it instead)
 uniform usampler2D u_history_lobes;
+#ifdef SHADOW_STOP
+uniform sampler2D u_diffuse;            // .w: the first vertex's delta-light visibility (lib/shadow.glsl)
+#endif
 uniform usampler2D u_rnlm_guide;        // this frame's geometry samples and guide (lib/packed.glsl)
 #ifdef USE_AO
 uniform sampler2D u_ao;
@@ -113,6 +117,7 @@ float guide_weight(float ai, float aj, bool relative) {
 // its normal, geometry sample and guide, the lobes' NLM denominators' own parts, guide
 // strengths, the specular footprint's 1 / (2 sigma^2) in steps, the step, the sums.
 vec3 c_n;
+float c_shadow;        // the pixel's delta-light visibility code (SHADOW_STOP)
 float c_ao, c_do;
 // The plane distance in pixel footprints of a neighbour at offset o (steps): lib/screen.glsl
 // tap_plane. An off-screen tap weighs 0, so its offset need not be the clamped one.
@@ -146,6 +151,9 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     float plane = tap_plane_distance(c_plane, hq.z, o);
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
+#ifdef SHADOW_STOP
+    ok = ok && !across_shadow_edge(c_shadow, texelFetch(u_diffuse, q, 0).w);   // the other side of a hard shadow's edge
+#endif
     vec4 gj = packed_guide(tq);
     float plane2 = plane * plane;
     vec2 of = vec2(o);
@@ -213,6 +221,9 @@ void shade(ivec2 pixel) {
         uvec4 t0 = texelFetch(u_rnlm_guide, pixel, 0);
         c_g0 = packed_geometry(t0);
         c_n = oct_decode(c_g0.xy);
+#ifdef SHADOW_STOP
+        c_shadow = texelFetch(u_diffuse, pixel, 0).w;
+#endif
         float rough = gbuffer_material(pixel).x;
         c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);
 #ifdef NARROW_AT_CONTACTS

@@ -87,6 +87,7 @@
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"
 #include "lib/packed.glsl"
+#include "lib/shadow.glsl"
 
 #ifndef NORMAL_POWER
 #define NORMAL_POWER 16.0   // exponent of n_i.n_j in the NLM weights (the pass's normal_power)
@@ -142,6 +143,7 @@ vec3 tile_s[9];
 float lum_d[9];
 float lum_s[9];
 float tile_w[9];
+float tile_v[9];     // the first vertex's delta-light visibility codes (diffuse.w, lib/shadow.glsl)
 
 int tidx(int dx, int dy) { return (dy + 1) * 3 + (dx + 1); }
 
@@ -204,7 +206,9 @@ float load_tile(ivec2 pixel) {
             ivec2 q0 = pixel + ivec2(dx, dy);
             ivec2 q = clamp(q0, ivec2(0), u_size - 1);      // branch-free: off the screen weighs 0
             bool on = on_screen(q0), okd = false, oks = true;
-            tile_d[k] = sanitize(texelFetch(u_diffuse, q, 0).rgb, okd);
+            vec4 dq = texelFetch(u_diffuse, q, 0);
+            tile_v[k] = dq.w;
+            tile_d[k] = sanitize(dq.rgb, okd);
 #ifdef HAS_SPECULAR
             vec4 sp = texelFetch(u_specular, q, 0);
             tile_s[k] = sanitize(sp.rgb, oks);
@@ -486,6 +490,9 @@ void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 n, Inframe c, inout Lob
     ivec2 q = clamp(pixel + o, ivec2(0), u_size - 1);
     float zq = gbuffer_depth(q);          // one fetch with the normal (the G-buffer's normal.w)
     bool ok = tile_w[k] > 0.0 && zq > 0.0;
+#ifdef SHADOW_STOP
+    ok = ok && !across_shadow_edge(tile_v[tidx(0, 0)], tile_v[k]);    // the other side of a hard shadow's edge
+#endif
     // the clamped offset: the neighbour's own film point; its depth in u_depth_unit, as stored
     float plane = tap_plane_distance(c.plane, zq / u_depth_unit, q - pixel);
     float gn = normal_weight(dot(n, gbuffer_normal4(q).xyz), NORMAL_POWER);

@@ -21,11 +21,13 @@ def test_builtin_scenes_load(scenes_dir, name):
     ("cornell", dict(has_glossy=False, has_matte=True, has_specular=False, has_sdf=False, has_quad_light=True,
                      has_motion=False, has_emissive=True)),
     ("glossy", dict(has_glossy=True, has_matte=True, has_specular=True, has_torus=True, has_sdf=True,
-                    has_point_light=True)),
-    ("mandelbulb", dict(has_mandelbulb=True, has_sdf=True, has_sun=True, has_motion=True, has_environment=True)),
+                    has_point_light=True, has_delta_light=True)),
+    ("mandelbulb", dict(has_mandelbulb=True, has_sdf=True, has_sun=True, has_motion=True, has_environment=True,
+                        has_delta_light=False)),
     ("paper_room", dict(has_glossy=True, has_matte=True, has_emissive=True, has_motion=True, has_sun=True,
-                        has_box_light=True, has_sphere_light=False, num_lights=2)),
-    ("cornell_sphere_light", dict(has_quad_light=False, has_sphere_light=True, has_emissive=True, num_lights=1)),
+                        has_box_light=True, has_sphere_light=False, num_lights=2, has_delta_light=True)),
+    ("cornell_sphere_light", dict(has_quad_light=False, has_sphere_light=True, has_emissive=True, num_lights=1,
+                                  has_delta_light=False)),
     ("corridor_lamps", dict(has_sphere_light=True, has_environment=False, num_lights=8)),
 ])
 def test_features(scenes_dir, name, expected):

@@ -69,6 +69,7 @@ layout(std430, binding = 8) readonly buffer EmitterTriangleBuffer { EmitterTrian
 // escaped_radiance): the selection's sum of importance, and the one box light's face weights at p.
 struct LightVertex {
     float select_total;
+    float visibility;    // the light sample was a delta light's, index i: i + 1 visible, -(i + 1) not; 0: not a delta light
 #ifdef BOX_WEIGHTS_AT_VERTEX
     vec3 box_w;
 #endif
@@ -288,6 +289,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     L_matte = vec3(0.0);
     L_glossy = vec3(0.0);
     lv.select_total = 0.0;
+    lv.visibility = 0.0;
 #ifdef BOX_WEIGHTS_AT_VERTEX
     vec3 box_o;
     lv.box_w = box_face_weights(light_at(LIGHT_ROW_BOX), p, box_o);
@@ -436,6 +438,8 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     brdf_eval(s, n, wo, wi, fm, fg);
     ok = ok && !(nol <= 0.0) && !(max3(fm + fg) <= 0.0);
     bool visible = !occluded(ro, wi, dist);
+    bool delta_light = li >= 0 && pdf_light <= 0.0;
+    lv.visibility = delta_light ? float(li + 1) * (ok && visible ? 1.0 : -1.0) : 0.0;
     float w = pdf_light > 0.0 ? power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy)) : 1.0;
     L_matte = ok && visible ? fm * nol * Li * w : vec3(0.0);
     L_glossy = ok && visible ? fg * nol * Li * w : vec3(0.0);

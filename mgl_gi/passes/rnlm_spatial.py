@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from .base import FrameContext, RenderPass
+from .base import SHADOW_CODES, FrameContext, RenderPass, shadow_stop_on
 from .compose import GBUFFER_INPUTS
 from .params import PassParams, at_least, boolean, in_range, integer, one_of, param, positive
 
@@ -138,6 +138,10 @@ class RnlmSpatial(RenderPass):
         use_do: bool = param(True, boolean)   # rescale glossy neighbours by the SSDO ratio (when ssdo runs)
         # write compose's output in this dispatch (the pipeline then runs no compose pass)
         fuse_compose: bool = param(True, boolean)
+        # Taps on the other side of a delta light's shadow edge weigh 0 (SHADOW_STOP, glsl/lib/
+        # shadow.glsl: the path tracer's exact first-vertex visibility codes; scenes with a point
+        # light or a sun of angle 0). The same stop in rnlm_young and rnlm_temporal's in-frame sum.
+        shadow_stop: bool = param(True, boolean)
 
     def __init__(self, params=None):
         super().__init__(params)
@@ -158,6 +162,8 @@ class RnlmSpatial(RenderPass):
     def reflect(self, features, settings) -> Reflection:
         # The guides exist only with the SSAO / SSDO options.
         r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do", YOUNG)
+        if shadow_stop_on(self.params.shadow_stop, features):
+            r.read(SHADOW_CODES)
         if self.compose is None:
             return r.write(*DENOISED)
         r.read("emission", *GBUFFER_INPUTS)
@@ -177,6 +183,8 @@ class RnlmSpatial(RenderPass):
             d["SPARSE"] = 1
         if self.params.narrow_at_contacts:
             d["NARROW_AT_CONTACTS"] = 1
+        if shadow_stop_on(self.params.shadow_stop, features):
+            d["SHADOW_STOP"] = 1
         if self.compose is not None:
             d.update(self.compose.defines(features, settings))     # its tone map, TO_RESOLVE
             d["COMPOSE"] = 1
@@ -192,7 +200,7 @@ class RnlmSpatial(RenderPass):
             d["USE_DO"] = 1
         if p.guide_mode == "weight":
             d["GUIDE_WEIGHT"] = 1
-        guides = ("ao",) * use_ao + ("do",) * use_do
+        guides = ("ao",) * use_ao + ("do",) * use_do + (SHADOW_CODES,) * shadow_stop_on(p.shadow_stop, fc.features)
         writes: tuple = tuple(b.name for b in DENOISED)
         uniforms = {}
         if self.compose is not None:

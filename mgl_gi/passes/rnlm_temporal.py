@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec, ViewSpec
 from ..graph import Reflection
-from .base import FrameContext, RenderPass
+from .base import FrameContext, RenderPass, shadow_stop_on
 from .params import PassParams, at_least, boolean, in_range, integer, param, positive
 
 # The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev),
@@ -188,6 +188,10 @@ class RnlmTemporal(RenderPass):
         # paper_room +4.2% / -1.6%, moving_object +1.1% / -0.8% (more of a firefly gets through).
         ring_drop: int = param(2, integer(1, 3), uniform=True)
         k_hist: float = param(4.0, positive, uniform=True)       # firefly cap with history: mean + k sigma sqrt(n + 1)
+        # The in-frame sum's neighbours on the other side of a delta light's shadow edge weigh 0
+        # (SHADOW_STOP, glsl/lib/shadow.glsl; rnlm_spatial's). The codes are in the diffuse
+        # input's .w, fetched with it.
+        shadow_stop: bool = param(True, boolean)
         # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM
         # alone, then the spatial filter)
         reuse_history: bool = param(True, boolean)
@@ -201,7 +205,9 @@ class RnlmTemporal(RenderPass):
         if self.params.normal_power == 16.0:
             d["NORMAL_POWER_16"] = 1
         if self.params.lam > 0.0:
-            d["INFRAME_NEIGHBOURS"] = 1   # lam 0: the in-frame sum is the centre alone, its neighbours not fetched
+            d["INFRAME_NEIGHBOURS"] = 1
+        if shadow_stop_on(self.params.shadow_stop, features):
+            d["SHADOW_STOP"] = 1   # lam 0: the in-frame sum is the centre alone, its neighbours not fetched
         if not features.has_motion:
             d["STATIC"] = 1          # progressive accumulation, no resampling
         return d

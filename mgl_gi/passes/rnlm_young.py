@@ -30,8 +30,8 @@ import numpy as np
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from .base import FrameContext, RenderPass
-from .params import PassParams, at_least, integer, param, positive
+from .base import SHADOW_CODES, FrameContext, RenderPass, shadow_stop_on
+from .params import PassParams, at_least, boolean, integer, param, positive
 
 # history_lobes' layout (rgba32ui, lib/packed.glsl: both lobes' (e, n) as half floats): one
 # fetch a tap for both lobes, and rnlm_spatial reads it as it reads the history.
@@ -130,9 +130,18 @@ class RnlmYoung(RenderPass):
         later_levels: int = param(1, integer(0, 4))
         plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
         rough_ref: float = param(0.5, positive, uniform=True)      # roughness at which specular is filtered fully
+        # taps across a delta light's shadow edge weigh 0 (SHADOW_STOP, glsl/lib/shadow.glsl; rnlm_spatial's)
+        shadow_stop: bool = param(True, boolean)
 
     def defines(self, features, settings) -> dict:
-        return {"NORMAL_POWER_16": 1}     # lib/screen.glsl normal_weight: n.n^16 as four squarings, not pow
+        d = {"NORMAL_POWER_16": 1}     # lib/screen.glsl normal_weight: n.n^16 as four squarings, not pow
+        if shadow_stop_on(self.params.shadow_stop, features):
+            d["SHADOW_STOP"] = 1
+        return d
+
+    def guides(self, features) -> tuple[str, ...]:
+        """The buffers every level reads besides its source."""
+        return GUIDES + (SHADOW_CODES,) * shadow_stop_on(self.params.shadow_stop, features)
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.levels > 0
@@ -150,7 +159,7 @@ class RnlmYoung(RenderPass):
         return out
 
     def reflect(self, features, settings) -> Reflection:
-        r = Reflection(self.name).read(SOURCE, *GUIDES).write(OUT)
+        r = Reflection(self.name).read(SOURCE, *self.guides(features)).write(OUT)
         if self.params.levels >= 2:     # a level reads the one before it
             r.write(MID).read(MID.name)
         if self.params.levels >= 3:
@@ -205,5 +214,5 @@ class RnlmYoung(RenderPass):
         """The levels' dispatches (`levels`, default params.levels; whether or not the frame is
         cold: the tests' way in)."""
         for step, src, dst in self.schedule(levels):
-            self.call(fc).read_as("u_src_lobes", src).read(*GUIDES).write_as("img_dst_lobes", dst) \
+            self.call(fc).read_as("u_src_lobes", src).read(*self.guides(fc.features)).write_as("img_dst_lobes", dst) \
                 .uniforms(u_step=step, **self.params.uniforms()).dispatch()

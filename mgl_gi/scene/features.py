@@ -28,6 +28,9 @@ class SceneFeatures:
     has_box_light: bool = False
     has_mesh_light: bool = False
     num_lights: int = 0     # lights NEE picks from: the scene's lights and the emitters above
+    # a point light or a sun of angle 0: the path tracer's first-vertex visibility codes (diffuse.w,
+    # glsl/lib/shadow.glsl) can be non-zero, and the filters' SHADOW_STOP reads them
+    has_delta_light: bool = False
 
     def defines(self) -> dict[str, int]:
         """The shader #defines that these features switch on."""
@@ -96,4 +99,6 @@ def scene_features(scene: m.Scene) -> SceneFeatures:
         has_box_light=any(isinstance(o, m.Box) for o in emitters),
         has_mesh_light=any(isinstance(o, m.Mesh) for o in emitters),
         num_lights=len(scene.lights) + len(emitters),
+        has_delta_light=any(isinstance(l, m.PointLight) or (isinstance(l, m.SunLight) and l.angle == 0.0)
+                            for l in scene.lights),
     )
