@@ -99,6 +99,7 @@ uniform float u_ratio_max;
 uniform float u_guide_sigma;     // GUIDE_WEIGHT: AO difference scale; DO relative difference scale
 uniform float u_guide_history;   // the guides' strength is 1 / (1 + n / u_guide_history), n the history length
 uniform float u_fade_frames;     // neighbour weights x fade / (fade + n): the filter hands over to the history
+uniform float u_shadow_frames;   // SHADOW_STOP: histories shorter than this stop at shadow edges (frame jitter: 1e30)
 uniform float u_wide_frames;     // histories shorter than this (half of it) take taps 2 (3) pixels apart
 
 // The ratio, raised to the strength: the guides act where the history is short (low confidence).
@@ -118,6 +119,7 @@ float guide_weight(float ai, float aj, bool relative) {
 // strengths, the specular footprint's 1 / (2 sigma^2) in steps, the step, the sums.
 vec3 c_n;
 float c_shadow;        // the pixel's delta-light visibility code (SHADOW_STOP)
+bool c_stop;           // ... and whether its history is young enough for this frame's code to describe it
 float c_ao, c_do;
 // The plane distance in pixel footprints of a neighbour at offset o (steps): lib/screen.glsl
 // tap_plane. An off-screen tap weighs 0, so its offset need not be the clamped one.
@@ -152,7 +154,7 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
 #ifdef SHADOW_STOP
-    ok = ok && !across_shadow_edge(c_shadow, texelFetch(u_diffuse, q, 0).w);   // the other side of a hard shadow's edge
+    ok = ok && !(c_stop && across_shadow_edge(c_shadow, texelFetch(u_diffuse, q, 0).w));
 #endif
     vec4 gj = packed_guide(tq);
     float plane2 = plane * plane;
@@ -223,6 +225,7 @@ void shade(ivec2 pixel) {
         c_n = oct_decode(c_g0.xy);
 #ifdef SHADOW_STOP
         c_shadow = texelFetch(u_diffuse, pixel, 0).w;
+        c_stop = hd.a < u_shadow_frames;
 #endif
         float rough = gbuffer_material(pixel).x;
         c_step = 1 + (hd.a < u_wide_frames ? 1 : 0) + (hd.a < 0.5 * u_wide_frames ? 1 : 0);

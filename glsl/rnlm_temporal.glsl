@@ -135,6 +135,7 @@ uniform float u_reject_z2;       // squared z-score of the block distance above 
 uniform float u_reject_z2_spec;  // ... for the specular of a surface with roughness 0 (grows to u_reject_z2 at u_rough_ref)
 uniform float u_k_ring;          // firefly cap without history: k_n x robust 3x3 mean
 uniform int u_ring_drop;         // ... the mean without this many of the largest values (1..3)
+uniform float u_shadow_frames;   // SHADOW_STOP: histories shorter than this stop at shadow edges (frame jitter: 1e30)
 uniform float u_k_hist;          // firefly cap with history: mean + k_h sigma sqrt(n + 1)
 
 // The 3 x 3 raw tile around the pixel: values, their luminance (computed once), validity (0/1).
@@ -491,7 +492,7 @@ void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 n, Inframe c, inout Lob
     float zq = gbuffer_depth(q);          // one fetch with the normal (the G-buffer's normal.w)
     bool ok = tile_w[k] > 0.0 && zq > 0.0;
 #ifdef SHADOW_STOP
-    ok = ok && !across_shadow_edge(tile_v[tidx(0, 0)], tile_v[k]);    // the other side of a hard shadow's edge
+    ok = ok && !(d.n < u_shadow_frames && across_shadow_edge(tile_v[tidx(0, 0)], tile_v[k]));    // the other side of a hard shadow's edge
 #endif
     // the clamped offset: the neighbour's own film point; its depth in u_depth_unit, as stored
     float plane = tap_plane_distance(c.plane, zq / u_depth_unit, q - pixel);

@@ -148,6 +148,10 @@ def _check(c: Case, gl, ref):
             err = rel_mean_error(a, ref[k])
             assert err <= c.mean, f"{c.id}: {k} means differ by {err:.2e} (tolerance {c.mean})"
     assert np.isfinite(gl["radiance"]).all()
+    # The first sample's delta-light visibility codes (diffuse.w, glsl/lib/shadow.glsl), exactly:
+    # the same light and shadow ray on both sides wherever the primary vertex agrees.
+    same = float(np.mean(gl["diffuse"][..., 3] == ref["shadow_codes"]))
+    assert same >= c.frac, f"{c.id}: shadow codes agree on {same:.4f} of the pixels (need {c.frac})"
 
 
 @on_both_backends

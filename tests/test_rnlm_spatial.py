@@ -32,7 +32,8 @@ def with_material(scene, name, **changes):
     return dataclasses.replace(scene, materials=mats)
 
 
-INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "position", "material", "ao", "do")
+INPUTS = ("history_diffuse", "history_specular", "history_geometry", "rnlm_guide", "position", "material", "ao", "do",
+          "diffuse")     # diffuse: the path tracer's shadow codes in .w (SHADOW_STOP)
 
 
 def spatial_inputs(pipe, names) -> dict:
@@ -50,6 +51,8 @@ CASES = [
     ("wide_first_frame", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(sparse=False)}, []),   # taps 3 px apart
     ("first_frame", "paper_room.toml", GUIDES_ON, []),
     ("no_specular_lobe", "cornell.toml", GUIDES_ON, [0]),
+    # the shadow stop (lib/shadow.glsl: a sun-lit scene) for histories shorter than 2 frames only
+    ("shadow_frames_2", "moving_object.toml", {"rnlm_spatial": RnlmSpatial.Params(shadow_frames=2.0)}, [0, 1, 2]),
 ]
 
 # float32 against float64: sums of <= 25 weighted terms whose weights are exponentials of
@@ -77,13 +80,17 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
         render(pipe, f)
     fc, sp = run_until(pipe, len(before), "rnlm_spatial")
     use_ao, use_do = sp.guides(fc)
-    plain = ("no_guides", "full_window", "wide_first_frame")
+    plain = ("no_guides", "full_window", "wide_first_frame", "shadow_frames_2")
     assert use_ao == (case not in plain)
     assert use_do == (case not in plain + ("no_specular_lobe",))     # cornell has no glossy surface
     inp = with_young(pipe, fc, spatial_inputs(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)]))
     sp.run(fc)
     want = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, use_ao, use_do,
                          fc.settings.frame_jitter)
+    if case == "shadow_frames_2":       # the case has pixels on both sides of the length test
+        every = oracle.filter(inp, dataclasses.replace(sp.params, shadow_frames=1e30), fc.camera_uniforms,
+                              fc.features.has_specular)
+        assert close_fraction(want["denoised_diffuse"], every["denoised_diffuse"], RTOL, ATOL) < 0.99
     for name in ("denoised_diffuse", "denoised_specular"):
         if name == "denoised_specular" and not fc.features.has_specular:
             continue
@@ -115,6 +122,25 @@ def test_the_frame_jitter_hands_over_sooner(gl_ctx, room):
     wrong = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, frame_jitter=False)
     assert close_fraction(got, right["denoised_diffuse"], RTOL, ATOL) >= MIN_FRACTION
     assert close_fraction(got, wrong["denoised_diffuse"], RTOL, ATOL) < 0.9
+
+
+def test_the_frame_jitter_stops_at_shadow_edges_at_every_history_length(gl_ctx):
+    """With the frame jitter the shadow stop holds for histories of any length, not only below
+    shadow_frames (passes/base.py shadow_frames_for): the oracle told so agrees (tolerances:
+    test_spatial_matches_oracle's), the oracle on pixel centres' rule does not."""
+    scene = mgl_gi.load_scene(SCENES / "moving_object.toml")
+    pipe = make_pipeline(scene, gl_ctx, frame_jitter=True, params={"rnlm_spatial": RnlmSpatial.Params(shadow_frames=2.0)})
+    for f in range(3):
+        render(pipe, f)
+    fc, sp = run_until(pipe, 3, "rnlm_spatial")
+    inp = with_young(pipe, fc, spatial_inputs(pipe, [n for n in INPUTS if n not in ("ao", "do")]))
+    sp.run(fc)
+    got = pipe.read("denoised_diffuse")
+    right = oracle.filter(inp, sp.params, fc.camera_uniforms, fc.features.has_specular, frame_jitter=True)
+    centres = oracle.filter(inp, dataclasses.replace(sp.params, fade_frames=sp.params.fade_frames_jitter),
+                            fc.camera_uniforms, fc.features.has_specular, frame_jitter=False)
+    assert close_fraction(got, right["denoised_diffuse"], RTOL, ATOL) >= MIN_FRACTION
+    assert close_fraction(got, centres["denoised_diffuse"], RTOL, ATOL) < 0.99
 
 
 def test_compose_folded_in_renders_what_the_compose_pass_did_and_keeps_the_lobes_as_aovs(gl_ctx, room):

@@ -55,6 +55,9 @@ CASES = [
     ("fast", "fast", [0, 1], 2, {}),             # a fast pan: the specular view test on the glossy sphere
     ("first_frame_drop1", "moving", [], 0, {"ring_drop": 1}),   # the firefly cap's robust mean, other drops
     ("first_frame_drop3", "moving", [], 0, {"ring_drop": 3}),
+    # the shadow stop (lib/shadow.glsl) for histories shorter than 2 frames only: both sides of
+    # the length test in one frame (the default's 10 is longer than these histories)
+    ("shadow_frames_2", "moving", [0, 1, 2], 3, {"shadow_frames": 2.0}),
 ]
 RESTARTS = ("first_frame", "jump", "no_reuse", "first_frame_drop1", "first_frame_drop3")
 
@@ -90,7 +93,12 @@ def test_temporal_matches_oracle(gl_ctx, room, case, variant, before, frame, par
     assert reset == (case in RESTARTS)
     rt.run(fc)
     want = oracle.fuse(inp, rt.params, fc.camera_uniforms, velocities(scene, frame), reset,
-                       static=not fc.features.has_motion, has_specular=fc.features.has_specular)
+                       static=not fc.features.has_motion, has_specular=fc.features.has_specular,
+                       frame_jitter=fc.settings.frame_jitter)
+    if case == "shadow_frames_2":       # the case has pixels on both sides of the length test
+        every = oracle.fuse(inp, replace(rt.params, shadow_frames=1e30), fc.camera_uniforms, velocities(scene, frame),
+                            reset, static=False, has_specular=fc.features.has_specular)
+        assert close_fraction(want["history_diffuse"], every["history_diffuse"], RTOL_HALF, ATOL) < 0.999
     for names_, rtol in ((HALF, RTOL_HALF), (FLOAT, RTOL)):
         for name in names_:
             got = pipe.read(name)

@@ -14,7 +14,7 @@ from conftest import SCENES
 from gl_backends import on_both_backends
 from recon_util import close_fraction, make_pipeline, render, run_until, snapshot
 
-INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "material")
+INPUTS = ("history_diffuse", "history_specular", "rnlm_guide", "material", "diffuse")   # diffuse: shadow codes (.w)
 
 
 def young_inputs(pipe) -> dict:

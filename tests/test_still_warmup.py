@@ -78,17 +78,18 @@ def test_sample_pass_out_of_range_is_one_line(gl_ctx):
 @pytest.mark.parametrize("denoise, most", [("rnlm", 0.85), ("svgf", 0.9)])
 def test_the_warmup_brings_a_still_frame_0_closer_to_converged(gl_ctx, denoise, most):
     """paper_room made still, 64x36, 1 spp: frame 0 after the 16 repeats is closer to a 256-spp
-    reference than frame 0 cold. The warmed frame's history averages 17 independent frames (rnlm's
-    static variant: a progressive mean; svgf: its alpha-0.2 moving average, about 9 frames' worth),
-    so its noise variance falls by that much; but the cold frame's error is mostly the in-frame
+    box-filtered reference (what the reconstruction aims at, its silhouettes antialiased) than
+    frame 0 cold. The warmed frame's history averages 17 independent frames (rnlm's static
+    variant: a progressive mean; svgf: its alpha-0.2 moving average, about 9 frames' worth), so
+    its noise variance falls by that much; but the cold frame's error is mostly the in-frame
     filter's bias (its smoothing of a 1-spp frame), not noise, and that shrinks only as the
-    history's weight grows, so the ratio is far above 1/17. Measured (this commit, relMSE):
-    rnlm 0.0665 -> 0.0471 (0.71; 64 repeats: 0.60), svgf 0.163 -> 0.123 (0.75); the reference's
-    own noise is ~0.005 (256 vs 4096 spp). The bounds leave room for other machines' rounding,
+    history's weight grows, so the ratio is far above 1/17. Measured (relMSE): rnlm 0.0142 ->
+    0.0077 (0.54; before the shadow stop 0.0248 -> 0.0083: the stop lowered the cold frame
+    most), svgf 0.0977 -> 0.0740 (0.76). The bounds leave room for other machines' rounding,
     and a warm-up that did nothing (ratio 1) fails them."""
     scene = mgl_gi.load_scene(builtin_scene("paper_room")).with_camera_held().with_render(width=64, height=36,
                                                                                           spp=1)
-    ref_r = mgl_gi.Renderer(scene.with_render(spp=256), ctx=gl_ctx, denoise="none", jitter=False)
+    ref_r = mgl_gi.Renderer(scene.with_render(spp=256), ctx=gl_ctx, denoise="none", jitter=True)
     ref = ref_r.render(0, aovs=())["color"]
     ref_r.release()
     errs = {}
@@ -105,16 +106,16 @@ def test_the_warmup_brings_a_still_frame_0_closer_to_converged(gl_ctx, denoise, 
 def test_a_camera_path_takes_the_repeats_of_frame_0_as_history(gl_ctx, denoise):
     """paper_room as it is (its camera moves, nothing else; the camera is held before frame 0):
     the moving-scene filters take a repeat of frame 0 (FrameContext.repeat) as history, so the
-    warmed frame 0 is closer to a 256-spp reference, by about what the still scene gets (the same
-    view and filter settings but the moving variants: rnlm's motion cap of 32 frames is not
-    reached; measured rnlm 0.0665 -> 0.0485, svgf 0.163 -> 0.123; at 160x90 against 1024 spp
-    rnlm 0.0248 -> 0.0161). A history that restarted at each repeat would give the cold frame
-    itself: the bound 0.9 fails it. And frame 1 continues the warmed history (closer than frame
-    1 after a cold frame 0)."""
+    warmed frame 0 is closer to a 256-spp box-filtered reference, by about what the still scene
+    gets (the same view and filter settings but the moving variants: rnlm's motion cap of 32
+    frames is not reached; measured rnlm 0.0142 -> 0.0080, svgf 0.0977 -> 0.0740). A history
+    that restarted at each repeat would give the cold frame itself: the bound 0.9 fails it. And
+    frame 1 continues the warmed history (closer than frame 1 after a cold frame 0: rnlm 0.0084
+    against 0.0113)."""
     scene = mgl_gi.load_scene(builtin_scene("paper_room")).with_render(width=64, height=36, spp=1)
     refs = []
     for f in (0, 1):
-        ref_r = mgl_gi.Renderer(scene.with_render(spp=256), ctx=gl_ctx, denoise="none", jitter=False)
+        ref_r = mgl_gi.Renderer(scene.with_render(spp=256), ctx=gl_ctx, denoise="none", jitter=True)
         refs.append(ref_r.render(f, aovs=())["color"])
         ref_r.release()
     errs = {}

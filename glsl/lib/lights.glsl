@@ -69,7 +69,7 @@ layout(std430, binding = 8) readonly buffer EmitterTriangleBuffer { EmitterTrian
 // escaped_radiance): the selection's sum of importance, and the one box light's face weights at p.
 struct LightVertex {
     float select_total;
-    float visibility;    // the light sample was a delta light's, index i: i + 1 visible, -(i + 1) not; 0: not a delta light
+    float visibility;    // a delta light's sample (index i): i + 1 where it lights p, -(i + 1) where not; 0: another sample (lib/shadow.glsl)
 #ifdef BOX_WEIGHTS_AT_VERTEX
     vec3 box_w;
 #endif
@@ -309,6 +309,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     float dist = INF;
     vec3 Li = vec3(0.0);   // radiance (area, disc) or intensity-like term, already divided by the pdf
     float pdf_light = 0.0; // solid-angle pdf, 0 for delta lights (no MIS)
+    bool delta_light = false;   // a point light or a delta sun: lv.visibility's code
     // Area emitters give a point y with normal nl and its area density (the face choice included).
     bool on_area = false;
     vec3 y = vec3(0.0), nl = vec3(0.0, 1.0, 0.0);
@@ -399,6 +400,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         dist = sqrt(d2);
         wi = d / dist;
         Li = l.radiance.rgb * (1.0 / (d2 * select));
+        delta_light = true;
     }
 #endif
 #ifdef HAS_SUN
@@ -408,6 +410,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
         if (ls.b.x >= 1.0) {                     // a delta sun: irradiance (one sun: a constant condition)
             wi = ls.a.xyz;
             Li = l.radiance.rgb * (1.0 / select);
+            delta_light = true;
         } else {                                 // a sun disc: uniform in its cone
             float cos_t = 1.0 - u.y * (1.0 - ls.b.x);
             float sin_t = sqrt(max(0.0, 1.0 - cos_t * cos_t));
@@ -438,8 +441,8 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     brdf_eval(s, n, wo, wi, fm, fg);
     ok = ok && !(nol <= 0.0) && !(max3(fm + fg) <= 0.0);
     bool visible = !occluded(ro, wi, dist);
-    bool delta_light = li >= 0 && pdf_light <= 0.0;
-    lv.visibility = delta_light ? float(li + 1) * (ok && visible ? 1.0 : -1.0) : 0.0;
+    // glsl/lib/shadow.glsl: the sample's light index, signed by whether it lights p
+    lv.visibility = li >= 0 && delta_light ? float(li + 1) * (ok && visible ? 1.0 : -1.0) : 0.0;
     float w = pdf_light > 0.0 ? power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy)) : 1.0;
     L_matte = ok && visible ? fm * nol * Li * w : vec3(0.0);
     L_glossy = ok && visible ? fg * nol * Li * w : vec3(0.0);

@@ -40,6 +40,10 @@ docstring gives the details of its part):
 - `reflection_t` (the GL side's specular.w, sample 0's): the distance to what the first
   BSDF ray hit when that first sample picked the glossy lobe (SKY_DISTANCE when it
   escaped), 0 otherwise (matte lobe, or the path ended before the ray).
+- `shadow_codes` (the GL side's diffuse.w, sample 0's): the primary vertex's NEE sample as a
+  delta-light visibility code (glsl/lib/shadow.glsl): i + 1 where it was delta light i's (a
+  point light, a sun of angle 0) and that light lights the point, -(i + 1) where it does not
+  (occluded, facing away), 0 for an area light's sample, none, or the sky.
 """
 from __future__ import annotations
 
@@ -73,6 +77,7 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
     N = len(px)
     out = {k: np.zeros((N, 3)) for k in BUFFERS}
     out["reflection_t"] = np.zeros((N, 1))
+    out["shadow_codes"] = np.zeros(N)
     if jitter:
         film = np.stack([px, py], axis=1) + rand4(px, py, sample, STREAM_JITTER, frame, seed)[:, :2]
         rd = ray_directions(view, film)
@@ -108,9 +113,10 @@ def _one_sample(world: World, view, px, py, sample, frame, seed, bounces, jitter
             break
         qx, qy = px[pix[alive]], py[pix[alive]]
         pg = glossy_lobe_probability(S, Nn, WO, world.has_specular)
-        lm, lg = direct_light(world, S, P, Nn, NG, WO, pg, rand4(qx, qy, sample, stream_light(k), frame, seed),
-                              rand4(qx, qy, sample, stream_light_extra(k), frame, seed))
+        lm, lg, codes = direct_light(world, S, P, Nn, NG, WO, pg, rand4(qx, qy, sample, stream_light(k), frame, seed),
+                                     rand4(qx, qy, sample, stream_light_extra(k), frame, seed))
         if k == 0:
+            out["shadow_codes"][pix[alive]] = codes
             acc_d[alive] += lm
             acc_g[alive] += lg
         else:
@@ -171,8 +177,10 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
               sdf_rel_eps: float = 2e-4, light_selection: str = "auto",
               frame_jitter: tuple[float, float] = (0.0, 0.0), first_sample: int = 0,
               sampler: str = "blue_noise") -> dict[str, np.ndarray]:
-    """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples, and
-    reflection_t (H x W: the first sample's, the specular buffer's .w).
+    """diffuse, specular, emission, radiance (each H x W x 3, float64) of `spp` samples,
+    reflection_t (H x W: the first sample's, the specular buffer's .w) and shadow_codes (H x W:
+    the first sample's first-vertex delta-light visibility codes, glsl/lib/shadow.glsl, the
+    diffuse buffer's .w).
 
     The samples are the frame's sample indices first_sample .. first_sample + spp - 1 (the
     GL pass's FrameContext.sample_offset: a still frame's warm-up renders it again with
@@ -201,6 +209,8 @@ def pathtrace(scene: m.Scene, width: int, height: int, bounces: int, seed: int, 
             sums[k] += _finite_or_zero(one[k])
         if s == first_sample:
             reflection_t = one["reflection_t"].reshape(height, width)
+            shadow_codes = one["shadow_codes"].reshape(height, width)
     out = {k: (v / spp).reshape(height, width, 3) for k, v in sums.items()}
     out["reflection_t"] = reflection_t
+    out["shadow_codes"] = shadow_codes
     return out

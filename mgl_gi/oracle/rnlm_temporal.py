@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .lib.shadow import across_shadow_edge, codes_of
 from .screen import (camera_ray, clamp_luminance, gather, luminance, pixel_footprint, project, sample_points,
                      sanitize, shift, view_depth)
 
@@ -246,7 +247,7 @@ def _inframe_weight(lam, g, diff, v, k2):
     return lam * g * np.exp(-np.maximum(dist, 0.0))
 
 
-def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
+def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe, frame_jitter: bool = False):
     """The in-frame sum of eq. 2 for both lobes over the centre and its four edge neighbours (the
     3x3's cross); the G-buffer weight is shared, the centre weighs 1."""
     pos, p, n, fp = geo["pos"], geo["p"], geo["n"], geo["fp"]
@@ -256,6 +257,9 @@ def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
     k2 = P.k_inframe ** 2
     for l in (d, s):
         l.sum, l.w, l.w2 = np.zeros((h, w, 3)), np.zeros((h, w)), np.zeros((h, w))
+    codes = codes_of(inp) if P.shadow_stop else None
+    # the stop for histories shorter than shadow_frames on pixel centres, every one with the jitter
+    stops = d.n < (np.inf if frame_jitter else P.shadow_frames)
     for (dx, dy), m in masks.items():
         if dx and dy:
             continue                  # the diagonals are not in eps(i)
@@ -268,6 +272,8 @@ def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe):
             pq, _ = shift(pos, dx, dy)
             nq, _ = shift(inp["normal"][..., :3].astype(np.float64), dx, dy)
             m = m & (pq[..., 3] > 0.0)
+            if codes is not None:     # the other side of a delta light's shadow edge (lib/shadow.py)
+                m = m & ~(stops & across_shadow_edge(codes, shift(codes, dx, dy)[0]))
             plane = np.abs(np.sum(n * (pq[..., :3] - p), -1)) / (P.plane_sigma * fp)
             g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq, -1), 0.0) ** P.normal_power
             wd = np.where(m, _inframe_weight(lam_d, g, luminance(vd) - d.yc, v_d, k2), 0.0)
@@ -297,12 +303,13 @@ def _recurse(l: Lobe, center_ok):
 
 
 def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, static: bool,
-         has_specular: bool = True) -> dict:
+         has_specular: bool = True, frame_jitter: bool = False) -> dict:
     """The outputs of the main dispatch, by buffer name: this frame's history_* (the halves it
     writes), rnlm_lum, and the AOVs confidence, history_length and variance.
 
     `reset`: the history is not used (no valid previous frame, or params.reuse_history off:
-    the pass then restarts every frame, which is all that flag does).
+    the pass then restarts every frame, which is all that flag does). `frame_jitter`: the shadow
+    stop holds for every history length, not only below params.shadow_frames.
     """
     P = params
     pos = inp["position"].astype(np.float64)
@@ -406,7 +413,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
         l.yc, l.sv = _tile_stats(l.lum, masks, l.cap)
 
     # 4. The in-frame sum of eq. 2.
-    _inframe_sum(inp, P, geo, masks, nb, d, s)
+    _inframe_sum(inp, P, geo, masks, nb, d, s, frame_jitter)
 
     # 5. The recursion.
     center_ok = masks[0, 0]

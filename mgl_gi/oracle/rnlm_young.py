@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .rnlm_temporal import oct_decode
+from .lib.shadow import across_shadow_edge, codes_of
 from .rnlm_spatial import SPARSE_TAPS
 from .screen import camera_axes, gather, pixel_footprint, sample_points
 
@@ -34,13 +35,14 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
     sum_d, sum_s = src_d[..., :3].copy(), src_s[..., :3].copy()
     w_d, w_s = np.ones((h, w)), np.ones((h, w))
     ys, xs = np.mgrid[0:h, 0:w]
-    per_tap = np.concatenate([p, hg, gi, src_d[..., :3], src_s[..., :3]], -1)
+    codes = codes_of(inp) if P.shadow_stop else np.zeros((h, w))
+    per_tap = np.concatenate([p, hg, gi, src_d[..., :3], src_s[..., :3], codes[..., None]], -1)
     for dx, dy in SPARSE_TAPS:      # 16 taps: the 3x3 ring, the outer ring's corners and edge centres
         t, on = gather(per_tap, xs + step * dx, ys + step * dy)
         pq, gq, gj, vd, vs = t[..., 0:3], t[..., 3:7], t[..., 7:11], t[..., 11:14], t[..., 14:17]
         plane = np.sum(n * (pq - p), -1) / (P.plane_sigma * fp)
         gn = np.maximum(np.sum(n * oct_decode(gq[..., :2]), -1), 0.0) ** 16
-        ok = on & (gq[..., 3] >= 0.0) & (gn > 0.0)
+        ok = on & (gq[..., 3] >= 0.0) & (gn > 0.0) & ~across_shadow_edge(codes, t[..., 17])   # lib/shadow.py
         g = np.where(ok, B3[abs(dx)] * B3[abs(dy)] * gn * np.exp(-np.minimum(plane ** 2, 1e30)), 0.0)
         sl = sigma_l[..., None] * np.sqrt(gi[..., [1, 3]] + gj[..., [1, 3]] + EPS_V)
         wd = a * g * np.exp(-np.abs(gi[..., 0] - gj[..., 0]) / sl[..., 0])

@@ -85,6 +85,19 @@ def shadow_stop_on(enabled: bool, features: SceneFeatures) -> bool:
     return enabled and features.has_delta_light
 
 
+def shadow_frames_for(shadow_frames: float, frame_jitter: bool) -> float:
+    """The history length below which the filters stop at shadow edges (u_shadow_frames): the
+    `shadow_frames` parameter on pixel centres; every history with the frame jitter. A centre
+    sample is one side of an edge or the other, and a long history of it converges to that side,
+    where the box-filtered image mixes both by the pixel's coverage: the filters' blur of the
+    edge's own pixels then stands in for the pixel's area, and the stop would leave the edge
+    aliased (paper_room held, 160x90, relMSE at 256 frames against a 4096-spp box reference:
+    0.00192 stopping at every length, 0.00169 below 10 frames, 0.00167 without the stop). With
+    the frame jitter the history averages the pixel's area itself, and the blur is bias: the stop
+    at every length is lower at every frame count."""
+    return float(shadow_frames) if not frame_jitter else 1e30
+
+
 @dataclass(frozen=True)
 class SdfParams(PassParams):
     """Sphere tracing of SDF shapes (glsl/lib/sdf.glsl), for every pass that traces rays."""

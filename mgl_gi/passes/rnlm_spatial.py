@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from .base import SHADOW_CODES, FrameContext, RenderPass, shadow_stop_on
+from .base import SHADOW_CODES, FrameContext, RenderPass, shadow_frames_for, shadow_stop_on
 from .compose import GBUFFER_INPUTS
 from .params import PassParams, at_least, boolean, in_range, integer, one_of, param, positive
 
@@ -142,6 +142,9 @@ class RnlmSpatial(RenderPass):
         # shadow.glsl: the path tracer's exact first-vertex visibility codes; scenes with a point
         # light or a sun of angle 0). The same stop in rnlm_young and rnlm_temporal's in-frame sum.
         shadow_stop: bool = param(True, boolean)
+        # ... for histories shorter than this (without the frame jitter; with it, every history:
+        # `shadow_frames_for`).
+        shadow_frames: float = param(10.0, at_least(0.0))
 
     def __init__(self, params=None):
         super().__init__(params)
@@ -210,6 +213,8 @@ class RnlmSpatial(RenderPass):
             guides += ("emission",) + GBUFFER_INPUTS
             uniforms["u_exposure"] = float(fc.settings.exposure)
         uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades
+        if shadow_stop_on(p.shadow_stop, fc.features):
+            uniforms["u_shadow_frames"] = shadow_frames_for(p.shadow_frames, fc.settings.frame_jitter)
         call = self.call(fc, extra=d)
         if fc.has_run("rnlm_young"):     # bound first: read() below skips a sampler already bound
             call.read_as("u_history_lobes", YOUNG)

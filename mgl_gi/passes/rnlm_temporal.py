@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec, ViewSpec
 from ..graph import Reflection
-from .base import FrameContext, RenderPass, shadow_stop_on
+from .base import FrameContext, RenderPass, shadow_frames_for, shadow_stop_on
 from .params import PassParams, at_least, boolean, in_range, integer, param, positive
 
 # The recursion's state: ping-pong pairs (this frame's written, last frame's read as u_<name>_prev),
@@ -192,6 +192,8 @@ class RnlmTemporal(RenderPass):
         # (SHADOW_STOP, glsl/lib/shadow.glsl; rnlm_spatial's). The codes are in the diffuse
         # input's .w, fetched with it.
         shadow_stop: bool = param(True, boolean)
+        # ... for histories shorter than this (without the frame jitter; with it, every history)
+        shadow_frames: float = param(10.0, at_least(0.0))
         # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM
         # alone, then the spatial filter)
         reuse_history: bool = param(True, boolean)
@@ -240,7 +242,9 @@ class RnlmTemporal(RenderPass):
         extra = {f"WRITE_{n.upper()}": 1 for n in aovs}
         self.call(fc, extra=extra).read(*INPUTS).read_previous(*HISTORY_BUFFERS, "rnlm_guide") \
             .write(*HISTORY_BUFFERS, GEOMETRY.name, LUMINANCE.name, *aovs) \
-            .uniforms(u_reset=int(reset), **self.params.uniforms()).dispatch()
+            .uniforms(u_reset=int(reset), u_shadow_frames=shadow_frames_for(self.params.shadow_frames,
+                                                                             fc.settings.frame_jitter),
+                      **self.params.uniforms()).dispatch()
         # The block means of the new history: this frame's spatial filter and next frame's radiance test.
         self.call(fc, self.more_glsl[0]).read(*GUIDE_INPUTS).write("rnlm_guide") \
             .uniforms(u_contact_plane_min=self.params.contact_plane_min,

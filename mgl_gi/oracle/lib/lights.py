@@ -221,14 +221,17 @@ def escaped_radiance(world: World, rd: np.ndarray, pdf_brdf: np.ndarray, p=None,
 
 
 def direct_light(world: World, s: Surfaces, p, n, ng, wo, p_glossy, u, v=None):
-    """Direct light at shading points (N,): (L_matte, L_glossy), each (N, 3), the two
-    lobes of f |n.wi| Li / pdf, MIS-weighted. u: (N, 4) the light stream's numbers, v the
-    extra light stream's (needed for power selection)."""
+    """Direct light at shading points (N,): (L_matte, L_glossy, codes), L each (N, 3), the two
+    lobes of f |n.wi| Li / pdf, MIS-weighted, and codes (N,) the delta-light visibility codes
+    (glsl/lib/shadow.glsl: i + 1 where the sample was delta light i's and it reaches the point
+    with a contribution, -(i + 1) where it does not, 0 for any other sample). u: (N, 4) the
+    light stream's numbers, v the extra light stream's (needed for power selection)."""
     N = len(p)
     L_m, L_g = np.zeros((N, 3)), np.zeros((N, 3))
+    codes = np.zeros(N)
     nl_count = len(world.lights)
     if nl_count == 0 or N == 0:
-        return L_m, L_g
+        return L_m, L_g, codes
     v = np.zeros((N, 4)) if v is None else v
     li, select = select_light(world, u[:, 0], v[:, 0], p, n)
     wi = np.tile([0.0, 1.0, 0.0], (N, 1))
@@ -236,6 +239,7 @@ def direct_light(world: World, s: Surfaces, p, n, ng, wo, p_glossy, u, v=None):
     Li = np.zeros((N, 3))
     pdf_l = np.zeros(N)
     valid = li >= 0
+    delta = np.zeros(N, bool)                   # a point light's or a delta sun's sample
     for k in np.unique(li[li >= 0]):
         lt = world.lights[k]
         i = np.nonzero(li == k)[0]
@@ -309,10 +313,12 @@ def direct_light(world: World, s: Surfaces, p, n, ng, wo, p_glossy, u, v=None):
             r = np.sqrt(d2)
             wi[i], dist[i] = d / r[:, None], r
             Li[i] = lt.intensity / (d2 * sel)[:, None]
+            delta[i] = True
         else:
             if lt.delta:
                 wi[i] = lt.direction
                 Li[i] = lt.radiance / sel[:, None]
+                delta[i] = True
             else:
                 cos_t = 1.0 - u[i, 1] * (1.0 - lt.cos_max)
                 sin_t = np.sqrt(np.maximum(0.0, 1.0 - cos_t * cos_t))
@@ -325,11 +331,13 @@ def direct_light(world: World, s: Surfaces, p, n, ng, wo, p_glossy, u, v=None):
     valid &= nol > 0.0
     fm, fg = brdf_eval(s, n, wo, wi, world.has_specular)
     valid &= np.max(fm + fg, axis=1) > 0.0
+    codes = np.where(delta, -(li + 1.0), 0.0)     # unless it is valid and unblocked, below
     i = np.nonzero(valid)[0]
     if len(i) == 0:
-        return L_m, L_g
+        return L_m, L_g, codes
     blocked = occluded(world, offset_ray(world, p[i], ng[i], wi[i]), wi[i], dist[i])
     i = i[~blocked]
+    codes[i] = np.where(delta[i], li[i] + 1.0, 0.0)
     w = np.ones(len(i))
     mis = pdf_l[i] > 0.0
     if mis.any():
@@ -338,4 +346,4 @@ def direct_light(world: World, s: Surfaces, p, n, ng, wo, p_glossy, u, v=None):
     scale = (nol[i] * w)[:, None] * Li[i]
     L_m[i] = fm[i] * scale
     L_g[i] = fg[i] * scale
-    return L_m, L_g
+    return L_m, L_g, codes

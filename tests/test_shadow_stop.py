@@ -1,0 +1,181 @@
+"""The shadow stop (glsl/lib/shadow.glsl): the path tracer's first-vertex delta-light visibility
+codes, and the filters that give a tap across a hard shadow's edge weight 0.
+
+The scene: a floor plane under a sun straight overhead (angle 0: a delta light) with a ball
+(radius 0.5, centre 1 m up) above it, seen from above at an angle. Its shadow on the floor is
+the disc x^2 + z^2 < 0.25, exactly; the ball's upper half is lit and its lower half faces away.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import mgl_gi
+from mgl_gi.passes.base import FrameSettings
+from mgl_gi.passes.rnlm_spatial import RnlmSpatial
+from mgl_gi.passes.rnlm_temporal import RnlmTemporal
+from mgl_gi.passes.rnlm_young import RnlmYoung
+from mgl_gi.scene.features import scene_features
+from scenes import from_toml
+
+W, H = 64, 48
+
+_SCENE = """
+[camera]
+position = [0.0, 3.0, 2.4]
+look_at = [0.0, 0.0, 0.0]
+fov_y = 40.0
+[environment]
+radiance = [0.3, 0.35, 0.4]
+[materials.floor]
+albedo = [0.6, 0.6, 0.6]
+[materials.ball]
+albedo = [0.7, 0.3, 0.2]
+[[objects]]
+shape = "plane"
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 1.0, 0.0]
+material = "floor"
+[[objects]]
+shape = "sphere"
+center = [0.0, 1.0, 0.0]
+radius = 0.5
+material = "ball"
+"""
+
+SUN = """
+[[lights]]
+kind = "sun"
+direction = [0.0, 1.0, 0.0]
+irradiance = [3.0, 3.0, 3.0]
+angle = {angle}
+"""
+
+POINT = """
+[[lights]]
+kind = "point"
+position = [{x}, 2.5, 0.0]
+intensity = [2.0, 2.0, 2.0]
+"""
+
+QUAD = """
+[[lights]]
+kind = "quad"
+corner = [-0.5, 3.0, -0.5]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 0.0, 1.0]
+radiance = [5.0, 5.0, 5.0]
+"""
+
+
+def shadow_scene(lights: str = SUN.format(angle=0.0)):
+    return from_toml(_SCENE + lights, "<shadow_scene>")
+
+
+def render_raw(ctx, scene, spp=1, seed=0):
+    """The path tracer's buffers (no filter): diffuse (its .w the codes), position, object id."""
+    with mgl_gi.Renderer(scene, width=W, height=H, spp=spp, bounces=2, seed=seed, denoise="none", ctx=ctx) as r:
+        r.render(0, aovs=())
+        return {n: r.pipeline.read(n).astype(np.float64) for n in ("diffuse", "position", "normal", "object_id")}
+
+
+def test_01_a_delta_suns_codes_are_its_shadow(gl_ctx):
+    """Codes +1 where the sun lights the point, -1 in the ball's shadow on the floor (the disc
+    x^2 + z^2 < r^2) and on the ball's lower half (facing away), 0 on any sky; exactly, but for
+    floor pixels within 0.02 m of the shadow's rim (a pixel there is ~0.05 m wide: its centre
+    may fall either side of the rim in float32)."""
+    b = render_raw(gl_ctx, shadow_scene())
+    codes, pos, nrm = b["diffuse"][..., 3], b["position"], b["normal"]
+    oid = np.rint(b["object_id"]).reshape(H, W)
+    sky, floor, ball = oid < 0, oid == 0, oid == 1
+    assert floor.mean() > 0.3 and ball.mean() > 0.05
+    r = np.hypot(pos[..., 0], pos[..., 2])
+    clear = floor & (np.abs(r - 0.5) > 0.02)
+    want_floor = np.where(r < 0.5, -1.0, 1.0)
+    np.testing.assert_array_equal(codes[clear], want_floor[clear])
+    assert (codes[floor] == -1.0).sum() > 20 and (codes[floor] == 1.0).sum() > 200   # both sides are there
+    side = ball & (np.abs(nrm[..., 1]) > 0.05)       # off the terminator
+    np.testing.assert_array_equal(codes[side], np.where(nrm[..., 1] > 0.0, 1.0, -1.0)[side])
+    np.testing.assert_array_equal(codes[sky], 0.0)      # (this view sees little or no sky)
+
+
+@pytest.mark.parametrize("lights", [SUN.format(angle=5.0), QUAD], ids=["sun_disc", "quad_light"])
+def test_02_area_lights_leave_no_codes(gl_ctx, lights):
+    """A sun disc or a quad light is sampled at a random point: its visibility is noise, not an
+    edge, and every code is 0 (nothing for the filters to stop at); such a scene has no delta
+    light, so the filters do not compile the stop (SHADOW_STOP)."""
+    scene = shadow_scene(lights)
+    b = render_raw(gl_ctx, scene)
+    np.testing.assert_array_equal(b["diffuse"][..., 3], 0.0)
+    features = scene_features(scene)
+    assert not features.has_delta_light
+    settings = FrameSettings(W, H, 1, 2, 0, False, "rnlm")
+    for p in (RnlmSpatial(), RnlmYoung(), RnlmTemporal()):
+        assert "SHADOW_STOP" not in p.defines(features, settings), p.name
+
+
+def test_03_codes_name_their_light(gl_ctx):
+    """Two point lights (indices 0 and 1, one picked per pixel): a code is +-1 or +-2, the light
+    it sampled, so codes of different lights never stop a tap (lib/shadow.glsl); both lights and
+    both signs appear (the ball shadows each light's own disc). 0 where neither light can reach
+    the point (the importance selection picks none: under the ball)."""
+    scene = shadow_scene(POINT.format(x=-0.3) + POINT.format(x=0.3))
+    b = render_raw(gl_ctx, scene)
+    codes = b["diffuse"][..., 3]
+    hit = np.rint(b["object_id"]).reshape(H, W) >= 0
+    found = set(np.unique(codes[hit]))
+    assert {-2.0, -1.0, 1.0, 2.0} <= found <= {-2.0, -1.0, 0.0, 1.0, 2.0}, found
+    assert scene_features(scene).has_delta_light
+    settings = FrameSettings(W, H, 1, 2, 0, False, "rnlm")
+    for p in (RnlmSpatial(), RnlmYoung(), RnlmTemporal()):
+        assert "SHADOW_STOP" in p.defines(scene_features(scene), settings), p.name
+        off = type(p)(type(p).Params(shadow_stop=False))
+        assert "SHADOW_STOP" not in off.defines(scene_features(scene), settings), p.name
+
+
+def _edge_band(pos, oid):
+    """Floor pixels inside the ball's shadow within 0.15 m of its rim, and outside it likewise."""
+    r = np.hypot(pos[..., 0], pos[..., 2])
+    floor = np.rint(oid).reshape(H, W) == 0
+    return floor & (r < 0.48) & (r > 0.33), floor & (r > 0.52) & (r < 0.67)
+
+
+@pytest.fixture(scope="module")
+def reference(gl_ctx):
+    """The scene's radiance at 1024 spp, the pixels' centres (the filters' own target): its noise
+    is ~1/32 of one sample's, far below the biases measured below."""
+    with mgl_gi.Renderer(shadow_scene(), width=W, height=H, spp=1024, bounces=2, seed=9, denoise="none",
+                         ctx=gl_ctx) as r:
+        out = r.render(0, aovs=())
+        return {"color": out["color"][..., :3].astype(np.float64), "position": r.pipeline.read("position"),
+                "object_id": r.pipeline.read("object_id")}
+
+
+def _denoised_bias(ctx, stop: bool, reference, seeds=4):
+    """The default RNLM's first frame (every filter at its strongest: no history), the mean
+    relative error of the shadow's inner band and of the lit band around it, over `seeds`."""
+    params = {"rnlm_spatial": RnlmSpatial.Params(shadow_stop=stop), "rnlm_young": RnlmYoung.Params(shadow_stop=stop),
+              "rnlm_temporal": RnlmTemporal.Params(shadow_stop=stop)}
+    inner, outer = _edge_band(reference["position"], reference["object_id"])
+    ref = reference["color"]
+    biases = []
+    for seed in range(seeds):
+        with mgl_gi.Renderer(shadow_scene(), width=W, height=H, bounces=2, seed=seed, ctx=ctx,
+                             pass_params=params) as r:
+            img = r.render(0, aovs=())["color"][..., :3].astype(np.float64)
+        biases.append([img[band].mean() / ref[band].mean() - 1.0 for band in (inner, outer)])
+    return np.mean(biases, axis=0)
+
+
+def test_04_the_filters_keep_a_hard_shadow_dark(gl_ctx, reference):
+    """On the first frame the filters' taps reach 2-6 pixels; without the stop, the lit floor
+    next to the shadow brightens its inner band (the sky and the sun against the sky alone: the
+    lit floor is ~10x brighter) and the lit band darkens. With it, the inner band's bias is at
+    most a third of what it was, and under 10% (measured, 4 seeds: +26% without, -2% with; the
+    lit band -3% without, +1% with)."""
+    off = _denoised_bias(gl_ctx, False, reference)
+    on = _denoised_bias(gl_ctx, True, reference)
+    print("inner / outer band bias, stop off", off, "on", on)
+    assert off[0] > 0.1, off                     # the case is a test: without the stop, the shadow fills in
+    assert abs(on[0]) < abs(off[0]) / 3.0 and abs(on[0]) < 0.1, (on, off)
+    assert abs(on[1]) <= abs(off[1]) + 0.01, (on, off)     # and the lit side loses nothing
