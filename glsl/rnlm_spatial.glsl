@@ -70,9 +70,6 @@ const float EPS_VAR = 1e-6;
 // this frame's history (after the swap), both lobes (lib/packed.glsl), a: history length; on a
 // cold frame rnlm_young's output in the same layout (passes/rnlm_spatial.py binds it instead)
 uniform usampler2D u_history_lobes;
-#ifdef SHADOW_STOP
-uniform sampler2D u_diffuse;            // .w: the first vertex's delta-light visibility (lib/shadow.glsl)
-#endif
 uniform usampler2D u_rnlm_guide;        // this frame's geometry samples and guide (lib/packed.glsl)
 #ifdef USE_AO
 uniform sampler2D u_ao;
@@ -154,7 +151,7 @@ void spatial_tap(ivec2 pixel, ivec2 o) {
     float gn = normal_weight(dot(c_n, oct_decode(hq.xy)), NORMAL_POWER);
     bool ok = on_screen(q0) && hq.w >= 0.0 && gn > 0.0;
 #ifdef SHADOW_STOP
-    ok = ok && !(c_stop && across_shadow_edge(c_shadow, texelFetch(u_diffuse, q, 0).w));
+    ok = ok && !(c_stop && across_shadow_edge(c_shadow, packed_shadow_code(tq)));
 #endif
     vec4 gj = packed_guide(tq);
     float plane2 = plane * plane;
@@ -224,7 +221,7 @@ void shade(ivec2 pixel) {
         c_g0 = packed_geometry(t0);
         c_n = oct_decode(c_g0.xy);
 #ifdef SHADOW_STOP
-        c_shadow = texelFetch(u_diffuse, pixel, 0).w;
+        c_shadow = packed_shadow_code(t0);
         c_stop = hd.a < u_shadow_frames;
 #endif
         float rough = gbuffer_material(pixel).x;

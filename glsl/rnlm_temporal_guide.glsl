@@ -22,6 +22,9 @@
 
 uniform sampler2D u_rnlm_lum;          // lum(e_d), var_d, lum(e_s), var_s
 uniform sampler2D u_history_geometry;  // this frame's samples: octahedral normal, view depth, object id
+#ifdef SHADOW_STOP
+uniform sampler2D u_diffuse;           // .w: this frame's shadow code (lib/shadow.glsl), packed with the guide
+#endif
 OUTPUT_UINT(rgba32ui, rnlm_guide)
 uniform float u_contact_plane_min;    // a neighbour this many footprints in front of the pixel's plane ...
 uniform float u_contact_plane_max;    // ... and fewer than this is an occluder at contact
@@ -66,7 +69,12 @@ void shade(ivec2 pixel) {
     // Block mean, and the variance of that mean (independent pixels); count >= 1 (the centre).
     float inv = 1.0 / count;
     g0.z = surface && contact ? -g0.z : g0.z;      // the flag in the depth's sign (a depth is > 0)
-    STORE(rnlm_guide, pixel, pack_guide_geometry(g0, half_round(sum * vec4(inv, inv * inv, inv, inv * inv))));
+#ifdef SHADOW_STOP
+    float code = texelFetch(u_diffuse, pixel, 0).w;
+#else
+    float code = 0.0;
+#endif
+    STORE(rnlm_guide, pixel, pack_guide_geometry(g0, half_round(sum * vec4(inv, inv * inv, inv, inv * inv)), code));
 }
 
 #include "lib/entry.glsl"

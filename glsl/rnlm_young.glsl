@@ -37,9 +37,6 @@ const float EPS_V = 1e-8;    // keeps the block means' noise sigma above 0 (blac
 // history_lobes' layout (lib/packed.glsl): the diffuse lobe's (e, n) in the low half, the
 // specular's in the high half, as half floats
 uniform usampler2D u_src_lobes;   // history_lobes or the previous level's (a: the history length)
-#ifdef SHADOW_STOP
-uniform sampler2D u_diffuse;      // .w: the first vertex's delta-light visibility (lib/shadow.glsl)
-#endif
 uniform usampler2D u_rnlm_guide;  // this frame's geometry samples (octahedral normal, view depth, object id) and
                                   // the block means of the history's luminance, their variance (d, var, s, var)
 
@@ -72,7 +69,7 @@ void young_tap(ivec2 pixel, ivec2 o, float h) {
     float gn = normal_weight(dot(c_n, oct_decode(gq.xy)), 16.0);
     bool ok = on_screen(q0) && gq.w >= 0.0 && gn > 0.0;
 #ifdef SHADOW_STOP
-    ok = ok && !across_shadow_edge(c_shadow, texelFetch(u_diffuse, q, 0).w);   // the other side of a hard shadow's edge
+    ok = ok && !across_shadow_edge(c_shadow, packed_shadow_code(tq));   // the other side of a hard shadow's edge
 #endif
     float g = ok ? h * gn : 0.0;
     vec4 gj = packed_guide(tq);
@@ -102,7 +99,7 @@ void shade(ivec2 pixel) {
         c_a = clamp(1.0 - (n_len - 1.0) / u_young_frames, 0.0, 1.0);
         c_n = oct_decode(c_g0.xy);
 #ifdef SHADOW_STOP
-        c_shadow = texelFetch(u_diffuse, pixel, 0).w;
+        c_shadow = packed_shadow_code(t0);
 #endif
         vec3 p = u_cam_pos + c_g0.z * u_depth_unit * camera_plane_ray(film_point(pixel));
         c_plane = tap_plane(pixel, p, c_n, u_step, u_plane_sigma);   // lib/screen.glsl: a tap's plane distance

@@ -226,10 +226,20 @@ def unpack_halves(packed: np.ndarray) -> np.ndarray:
 
 def unpack_guide_geometry(stored: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """rnlm_guide as stored (H x W x 4 uint32) -> (guide, geometry), H x W x 4 float32 each; the
-    geometry's depth is its magnitude (its sign is the contact flag: guide_contact)."""
+    geometry's depth is its magnitude (its sign is the contact flag: guide_contact), the guide's
+    values theirs (their signs are the shadow code: guide_shadow_code)."""
     geometry = unpack_halves(stored[..., 0:2])
     geometry[..., 2] = np.abs(geometry[..., 2])
-    return unpack_halves(stored[..., 2:4]), geometry
+    return unpack_halves(np.asarray(stored, np.uint32)[..., 2:4] & np.uint32(0x7FFF7FFF)), geometry
+
+
+def guide_shadow_code(stored: np.ndarray) -> np.ndarray:
+    """rnlm_guide as stored -> H x W float32, the pixel's shadow code (glsl/lib/shadow.glsl) in the
+    guide halves' sign bits (glsl/lib/packed.glsl packed_shadow_code): bit 15 of z whether its
+    light lights the pixel, bits 31 of z, 15 and 31 of w the light's index + 1."""
+    t = np.asarray(stored, np.uint32)
+    index = ((t[..., 2] >> 31) & 1) | (((t[..., 3] >> 15) & 1) << 1) | ((t[..., 3] >> 31) << 2)
+    return np.where((t[..., 2] & 0x8000) != 0, index, -index.astype(np.int64)).astype(np.float32)
 
 
 def guide_contact(stored: np.ndarray) -> np.ndarray:

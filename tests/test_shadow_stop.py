@@ -179,3 +179,28 @@ def test_04_the_filters_keep_a_hard_shadow_dark(gl_ctx, reference):
     assert off[0] > 0.1, off                     # the case is a test: without the stop, the shadow fills in
     assert abs(on[0]) < abs(off[0]) / 3.0 and abs(on[0]) < 0.1, (on, off)
     assert abs(on[1]) <= abs(off[1]) + 0.01, (on, off)     # and the lit side loses nothing
+
+
+def test_05_the_guide_carries_the_codes_in_its_sign_bits(gl_ctx):
+    """rnlm_spatial and rnlm_young read a tap's code from the guide texel they fetch anyway
+    (glsl/lib/packed.glsl: the guide halves' sign bits; buffers.guide_shadow_code its twin): it is
+    the path tracer's code of that pixel, exactly, and the guide's values read back unsigned."""
+    from mgl_gi.buffers import guide_shadow_code, unpack_guide_geometry
+    from recon_util import make_pipeline, render
+    scene = shadow_scene(SUN.format(angle=0.0) + POINT.format(x=0.3))      # two delta lights: indices 0, 1
+    pipe = make_pipeline(scene, gl_ctx, W, H)
+    render(pipe, 0)
+    stored = pipe.buffers.read_stored("rnlm_guide")
+    codes = pipe.read("diffuse")[..., 3]
+    assert set(np.unique(codes)) >= {-2.0, -1.0, 1.0, 2.0}
+    np.testing.assert_array_equal(guide_shadow_code(stored), codes)
+    guide, _ = unpack_guide_geometry(stored)
+    assert (guide >= 0.0).all() and np.array_equal(guide, pipe.read("rnlm_guide"))
+
+
+def test_06_codes_go_to_the_first_seven_lights(gl_ctx):
+    """The guide carries a light's index + 1 in 3 bits: of 9 point lights, samples of lights 7
+    and 8 get code 0 (no stop), the others theirs."""
+    lights = "".join(POINT.format(x=-0.8 + 0.2 * i) for i in range(9))
+    codes = render_raw(gl_ctx, shadow_scene(lights))["diffuse"][..., 3]
+    assert np.abs(codes).max() == 7.0 and set(np.abs(np.unique(codes))) == {0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0}

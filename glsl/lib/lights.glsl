@@ -15,6 +15,7 @@
 //   LIGHT_SELECT_NONE        no NEE: BSDF sampling alone (a reference for tests)
 // Each kind's code is compiled only where the scene has that kind (HAS_SUN, HAS_BOX_LIGHT, ...):
 // on llvmpipe a branch inside the path loop costs about all of its sides.
+#include "lib/shadow.glsl"
 #include "lib/intersect.glsl"
 #include "lib/brdf.glsl"
 
@@ -442,7 +443,7 @@ void direct_light(Surface s, vec3 p, vec3 n, vec3 ng, vec3 wo, float p_glossy, v
     ok = ok && !(nol <= 0.0) && !(max3(fm + fg) <= 0.0);
     bool visible = !occluded(ro, wi, dist);
     // glsl/lib/shadow.glsl: the sample's light index, signed by whether it lights p
-    lv.visibility = li >= 0 && delta_light ? float(li + 1) * (ok && visible ? 1.0 : -1.0) : 0.0;
+    lv.visibility = li >= 0 && li < MAX_SHADOW_CODE && delta_light ? float(li + 1) * (ok && visible ? 1.0 : -1.0) : 0.0;
     float w = pdf_light > 0.0 ? power_heuristic(pdf_light, brdf_pdf(s, n, wo, wi, p_glossy)) : 1.0;
     L_matte = ok && visible ? fm * nol * Li * w : vec3(0.0);
     L_glossy = ok && visible ? fg * nol * Li * w : vec3(0.0);

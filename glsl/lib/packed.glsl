@@ -42,7 +42,22 @@ uvec4 pack_halves(vec4 lo, vec4 hi) {
 // were a fetch of their own), and next frame's rnlm_temporal last frame's geometry and guide.
 // The geometry's depth carries the contact flag in its sign (rnlm_temporal_guide.glsl): the
 // depth is its magnitude, the flag its sign bit (bit 15 of .y, the depth's half).
+// The guide's four halves are luminance block means and variances, all >= 0: their sign bits
+// carry the pixel's shadow code (lib/shadow.glsl, from the path tracer's diffuse.w) for the
+// spatial filters' taps, which fetch this texel anyway (the code's own fetch a tap cost 0.82x
+// rnlm_spatial's time at 1280x720): bit 15 of .z whether the light lights the pixel, bits 31
+// of .z and 15, 31 of .w its index + 1 (0..7; the path tracer gives codes to lights 0..6 only).
 vec4 packed_geometry(uvec4 t) { vec4 g = unpack_lo(t); return vec4(g.xy, abs(g.z), g.w); }
 bool packed_contact(uvec4 t) { return (t.y & 0x8000u) != 0u; }
-vec4 packed_guide(uvec4 t) { return unpack_hi(t); }
-uvec4 pack_guide_geometry(vec4 geometry, vec4 guide) { return pack_halves(geometry, guide); }
+vec4 packed_guide(uvec4 t) { return unpack_hi(uvec4(t.xy, t.zw & 0x7FFF7FFFu)); }
+float packed_shadow_code(uvec4 t) {
+    uint index = ((t.z >> 31) & 1u) | (((t.w >> 15) & 1u) << 1) | ((t.w >> 31) << 2);
+    return (t.z & 0x8000u) != 0u ? float(index) : -float(index);
+}
+uvec4 pack_guide_geometry(vec4 geometry, vec4 guide, float shadow_code) {
+    uvec4 t = pack_halves(geometry, guide);
+    uint index = uint(abs(shadow_code));
+    t.z |= (shadow_code > 0.0 ? 0x8000u : 0u) | ((index & 1u) << 31);
+    t.w |= (((index >> 1) & 1u) << 15) | (((index >> 2) & 1u) << 31);
+    return t;
+}

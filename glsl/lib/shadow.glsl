@@ -13,6 +13,10 @@
 // averaged the lit floor into the shadow (scenes/moving_object.toml: the floor's pixels at edges
 // held 56% of the error, too bright). Codes of different lights, or of area lights, say nothing
 // about each other and do not stop a tap.
+// Codes go to the first MAX_SHADOW_CODE lights of the light table (lib/packed.glsl carries an
+// index + 1 of 3 bits with the guide); a sample of a later delta light gets 0, as an area light's.
+const int MAX_SHADOW_CODE = 7;
+
 bool across_shadow_edge(float code_a, float code_b) {
     return code_a == -code_b && code_a != 0.0;
 }

@@ -73,11 +73,6 @@ class FrameContext:
         return pass_name in self.ran
 
 
-# The path tracer's first-vertex delta-light visibility codes ride in its diffuse buffer's .w
-# (glsl/lib/shadow.glsl); the filters that stop at hard shadows' edges read them from there.
-SHADOW_CODES = "diffuse"
-
-
 def shadow_stop_on(enabled: bool, features: SceneFeatures) -> bool:
     """Whether a filter compiles SHADOW_STOP (glsl/lib/shadow.glsl): its `shadow_stop` parameter
     `enabled`, in a scene with a delta light (without one every code is 0, the test never fires,

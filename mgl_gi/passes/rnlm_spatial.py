@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from .base import SHADOW_CODES, FrameContext, RenderPass, shadow_frames_for, shadow_stop_on
+from .base import FrameContext, RenderPass, shadow_frames_for, shadow_stop_on
 from .compose import GBUFFER_INPUTS
 from .params import PassParams, at_least, boolean, in_range, integer, one_of, param, positive
 
@@ -165,8 +165,6 @@ class RnlmSpatial(RenderPass):
     def reflect(self, features, settings) -> Reflection:
         # The guides exist only with the SSAO / SSDO options.
         r = Reflection(self.name).read(*INPUTS).read_optional("ao", "do", YOUNG)
-        if shadow_stop_on(self.params.shadow_stop, features):
-            r.read(SHADOW_CODES)
         if self.compose is None:
             return r.write(*DENOISED)
         r.read("emission", *GBUFFER_INPUTS)
@@ -203,7 +201,7 @@ class RnlmSpatial(RenderPass):
             d["USE_DO"] = 1
         if p.guide_mode == "weight":
             d["GUIDE_WEIGHT"] = 1
-        guides = ("ao",) * use_ao + ("do",) * use_do + (SHADOW_CODES,) * shadow_stop_on(p.shadow_stop, fc.features)
+        guides = ("ao",) * use_ao + ("do",) * use_do
         writes: tuple = tuple(b.name for b in DENOISED)
         uniforms = {}
         if self.compose is not None:

@@ -61,7 +61,7 @@ AOVS = (
 GUIDE = BufferSpec("rnlm_guide", "rgba32ui", "3x3 block means of the history's luminance and their variance "
                    "(d, var, s, var), with this frame's history_geometry (halves)", packing="guide_geometry")
 INPUTS = ("position", "normal", "material", "motion", "object_id", "diffuse", "specular")
-GUIDE_INPUTS = ("rnlm_lum", "history_geometry")
+GUIDE_INPUTS = ("rnlm_lum", "history_geometry", "diffuse")   # diffuse: its .w, the shadow codes (SHADOW_STOP)
 
 
 class RnlmTemporal(RenderPass):

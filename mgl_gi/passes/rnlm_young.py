@@ -30,7 +30,7 @@ import numpy as np
 
 from ..buffers import BufferSpec
 from ..graph import Reflection
-from .base import SHADOW_CODES, FrameContext, RenderPass, shadow_stop_on
+from .base import FrameContext, RenderPass, shadow_stop_on
 from .params import PassParams, at_least, boolean, integer, param, positive
 
 # history_lobes' layout (rgba32ui, lib/packed.glsl: both lobes' (e, n) as half floats): one
@@ -139,9 +139,6 @@ class RnlmYoung(RenderPass):
             d["SHADOW_STOP"] = 1
         return d
 
-    def guides(self, features) -> tuple[str, ...]:
-        """The buffers every level reads besides its source."""
-        return GUIDES + (SHADOW_CODES,) * shadow_stop_on(self.params.shadow_stop, features)
 
     def needed(self, features, settings) -> bool:
         return settings.denoise == "rnlm" and self.params.levels > 0
@@ -159,7 +156,7 @@ class RnlmYoung(RenderPass):
         return out
 
     def reflect(self, features, settings) -> Reflection:
-        r = Reflection(self.name).read(SOURCE, *self.guides(features)).write(OUT)
+        r = Reflection(self.name).read(SOURCE, *GUIDES).write(OUT)
         if self.params.levels >= 2:     # a level reads the one before it
             r.write(MID).read(MID.name)
         if self.params.levels >= 3:
@@ -214,5 +211,5 @@ class RnlmYoung(RenderPass):
         """The levels' dispatches (`levels`, default params.levels; whether or not the frame is
         cold: the tests' way in)."""
         for step, src, dst in self.schedule(levels):
-            self.call(fc).read_as("u_src_lobes", src).read(*self.guides(fc.features)).write_as("img_dst_lobes", dst) \
+            self.call(fc).read_as("u_src_lobes", src).read(*GUIDES).write_as("img_dst_lobes", dst) \
                 .uniforms(u_step=step, **self.params.uniforms()).dispatch()

@@ -51,6 +51,7 @@ from __future__ import annotations
 import numpy as np
 
 from .brdf import Surfaces, brdf_eval, brdf_pdf, dot, local_to_world, make_basis
+from .shadow import MAX_SHADOW_CODE
 from .shapes import occluded, rotate_y
 from .world import World, offset_ray
 
@@ -331,6 +332,7 @@ def direct_light(world: World, s: Surfaces, p, n, ng, wo, p_glossy, u, v=None):
     valid &= nol > 0.0
     fm, fg = brdf_eval(s, n, wo, wi, world.has_specular)
     valid &= np.max(fm + fg, axis=1) > 0.0
+    delta &= li < MAX_SHADOW_CODE                 # codes for the first 7 lights (lib/shadow.glsl)
     codes = np.where(delta, -(li + 1.0), 0.0)     # unless it is valid and unblocked, below
     i = np.nonzero(valid)[0]
     if len(i) == 0:
