@@ -167,13 +167,11 @@ def test_a_lean_renderer_renders_the_same_images_and_refuses_an_overwritten_buff
             with mgl_gi.Renderer(paper_room(), width=48, height=27, denoise=denoise, ctx=gl_ctx, aovs=aovs) as r:
                 images[aovs] = [r.render(f) for f in range(3)]
                 if aovs == () and denoise == "rnlm":
-                    # (the specular input, not the diffuse: the filters read the diffuse's shadow
-                    # codes until rnlm_spatial, which writes `composed`)
-                    assert r.pipeline.buffers.shares_with("specular") == ("composed",)
+                    assert r.pipeline.buffers.shares_with("diffuse") == ("composed",)
                     # the colour, read after the frame, is the last user of a G-buffer texture
                     assert r.pipeline.buffers.shares_with("color") == ("normal",)
-                    with pytest.raises(MglGiError, match="'specular' shares its storage with 'composed'"):
-                        r.pipeline.read("specular")
+                    with pytest.raises(MglGiError, match="'diffuse' shares its storage with 'composed'"):
+                        r.pipeline.read("diffuse")
                     lean = r.pipeline.buffers.bytes_per_pixel()[0]
                 if aovs is None and denoise == "rnlm":
                     full = r.pipeline.buffers.bytes_per_pixel()[0]
