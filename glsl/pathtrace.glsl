@@ -3,7 +3,8 @@
 // sampled per lobe (eq. 5, GGX).
 // Radiance reflected at the primary hit is split by the lobe that the first scattering
 // chose and stored demodulated (eq. 7, 8): diffuse / kd, specular / ks (lib/brdf.glsl);
-// specular.w holds sample 0's reflection distance (see reflection_t).
+// specular.w holds sample 0's reflection distance (see reflection_t), diffuse.w its shadow code:
+// the primary vertex's NEE sample's delta-light visibility (lib/shadow.glsl), for the filters.
 // `radiance` is the full estimate, remodulated per sample (WRITE_RADIANCE: where it is read).
 // Variants: PRIMARY_FROM_GBUFFER starts from the prepass (its film points); JITTER traces its
 // own primary ray through a random point of the pixel (a box filter, for references).

@@ -44,6 +44,10 @@
 // sqrt 2) (t = occluder_tilt in [0, 1]: within [0, 2]), giving the occluder's side the weight the
 // cut took from it; linear in o, it needs only the window's first moments (sum w o, sum w o v),
 // applied once at the end. No occluder (or a symmetric ring of them): no tilt.
+// SHADOW_STOP: a tap on the other side of a delta light's shadow edge weighs 0 (lib/shadow.glsl:
+// the path tracer's shadow codes, the tap's from the guide texel's sign bits, lib/packed.glsl),
+// where the pixel's history is shorter than u_shadow_frames (every history with the frame jitter:
+// passes/base.py shadow_frames_for). The occluder tilt's occluders are counted before the stop.
 // COMPOSE (mgl_gi/pipeline.py select_passes folds compose into this pass where it remodulates
 // this pass's output): the pixel's colour is composed here (lib/remodulate.glsl) instead of in
 // a pass of its own, which read back the two lobes this one wrote; they are still written

@@ -47,6 +47,11 @@
 // paper_room -3%, moving_object -1.5%, cornell_sphere_light -4%, corridor_lamps -10%; about what
 // halving lambda with all eight gives, so the diagonals' weight was too much in-frame smoothing).
 //
+// SHADOW_STOP: a neighbour on the other side of a delta light's shadow edge (lib/shadow.glsl: the
+// path tracer's shadow codes in diffuse.w) weighs 0 while the history is shorter than
+// u_shadow_frames (every history with the frame jitter); the guide dispatch packs the pixel's
+// code into rnlm_guide's sign bits for the spatial filters.
+//
 // Weights: the recursive weight is w_e = n W_y, n = the history length at p_k(i) times the
 // confidence, so e_k = (n e_{k-1} + S_k) / (n + 1) with S_k the normalised in-frame
 // estimate, whose neighbour weights shrink as lambda / (1 + n). The first frame (n = 0) is

@@ -12,6 +12,9 @@
 // meeting the floor). Its radiance falls off over about the distance to that occluder (a contact
 // shadow), so rnlm_spatial takes its taps 1 pixel apart there, not 2 or 3 (its wide window for
 // short histories): taps 2-6 pixels away average the lit surface into the shadow.
+// The shadow code (SHADOW_STOP: this pixel's, the path tracer's diffuse.w, lib/shadow.glsl) in the
+// guide halves' sign bits (lib/packed.glsl pack_guide_geometry): rnlm_spatial's and rnlm_young's
+// taps read it from the texel they fetch for the guide.
 #include "lib/screen.glsl"
 #include "lib/outputs.glsl"
 #include "lib/packed.glsl"

@@ -139,11 +139,21 @@ class RnlmSpatial(RenderPass):
         # write compose's output in this dispatch (the pipeline then runs no compose pass)
         fuse_compose: bool = param(True, boolean)
         # Taps on the other side of a delta light's shadow edge weigh 0 (SHADOW_STOP, glsl/lib/
-        # shadow.glsl: the path tracer's exact first-vertex visibility codes; scenes with a point
-        # light or a sun of angle 0). The same stop in rnlm_young and rnlm_temporal's in-frame sum.
+        # shadow.glsl: the path tracer's exact first-vertex visibility codes, carried in the
+        # guide's sign bits; scenes with a point light or a sun of angle 0). The same stop in
+        # rnlm_young and rnlm_temporal's in-frame sum. tools/compare_error.py --seeds 4 (160x90,
+        # 16 frames, 1024-spp box references), relMSE / FLIP, all three off -> on: moving_object
+        # 0.00582 / 0.0601 -> 0.00441 / 0.0576, paper_room 0.00586 / 0.0647 -> 0.00527 / 0.0633
+        # (this pass's stop alone: 0.00462, 0.00529 over 8 / 4 seeds); scenes lit by area
+        # emitters alone have no codes and are unchanged.
         shadow_stop: bool = param(True, boolean)
-        # ... for histories shorter than this (without the frame jitter; with it, every history:
-        # `shadow_frames_for`).
+        # ... for histories shorter than this on pixel centres, every history with the frame
+        # jitter (passes/base.py shadow_frames_for: why, with the still view's numbers). 10 with
+        # rnlm_temporal's: the sweep's paths (relMSE, 4 seeds) paper_room 0.00527 (every length:
+        # 0.00516), moving_object 0.00441 (the same); the still view (paper_room held, 160x90,
+        # against a 4096-spp box reference, 2 seeds) at 1 / 16 / 64 / 256 frames 0.00586 / 0.00229
+        # / 0.00175 / 0.00169 (every length: 0.00586 / 0.00269 / 0.00215 / 0.00192; no stop:
+        # 0.00723 / 0.00241 / 0.00172 / 0.00167; 4: 0.00586 / 0.00232 / 0.00173 / 0.00168).
         shadow_frames: float = param(10.0, at_least(0.0))
 
     def __init__(self, params=None):

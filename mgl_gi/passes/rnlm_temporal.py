@@ -189,10 +189,13 @@ class RnlmTemporal(RenderPass):
         ring_drop: int = param(2, integer(1, 3), uniform=True)
         k_hist: float = param(4.0, positive, uniform=True)       # firefly cap with history: mean + k sigma sqrt(n + 1)
         # The in-frame sum's neighbours on the other side of a delta light's shadow edge weigh 0
-        # (SHADOW_STOP, glsl/lib/shadow.glsl; rnlm_spatial's). The codes are in the diffuse
-        # input's .w, fetched with it.
+        # (SHADOW_STOP, glsl/lib/shadow.glsl; rnlm_spatial's, with its numbers). The codes are in
+        # the diffuse input's .w, fetched with it; the guide dispatch packs this pixel's into
+        # rnlm_guide's sign bits for the spatial filters' taps. With rnlm_young's: moving_object
+        # 0.00462 -> 0.00441, paper_room 0.00529 -> 0.00516 after rnlm_spatial's (8 / 4 seeds).
         shadow_stop: bool = param(True, boolean)
-        # ... for histories shorter than this (without the frame jitter; with it, every history)
+        # ... for histories shorter than this on pixel centres, every one with the frame jitter
+        # (rnlm_spatial's shadow_frames)
         shadow_frames: float = param(10.0, at_least(0.0))
         # False: every frame restarts the history (the no-temporal ablation: eq. 2's in-frame NLM
         # alone, then the spatial filter)

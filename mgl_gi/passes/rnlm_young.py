@@ -130,7 +130,8 @@ class RnlmYoung(RenderPass):
         later_levels: int = param(1, integer(0, 4))
         plane_sigma: float = param(1.0, positive, uniform=True)    # plane distance scale, pixel footprints
         rough_ref: float = param(0.5, positive, uniform=True)      # roughness at which specular is filtered fully
-        # taps across a delta light's shadow edge weigh 0 (SHADOW_STOP, glsl/lib/shadow.glsl; rnlm_spatial's)
+        # taps across a delta light's shadow edge weigh 0 (SHADOW_STOP, glsl/lib/shadow.glsl;
+        # rnlm_spatial's, with its numbers; the codes from the guide texels the taps fetch)
         shadow_stop: bool = param(True, boolean)
 
     def defines(self, features, settings) -> dict:
