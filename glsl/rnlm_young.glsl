@@ -25,8 +25,9 @@
 // cornell_sphere_light's FLIP 0.0582 -> 0.0590 with the pixels' luminance and SVGF's sigma, ->
 // 0.0582 with the block means; tools/compare_error.py's protocol). Specular: the same object,
 // w scaled by roughness / rough_ref (a mirror is not filtered). SHADOW_STOP: a tap on the other
-// side of a delta light's shadow edge weighs 0 (lib/shadow.glsl; its code from the guide texel). Elsewhere (a longer history, the
-// sky) y' = y. Not fed back: the recursion's state stays unfiltered (a still view keeps converging).
+// side of a delta light's shadow edge weighs 0 (lib/shadow.glsl; its code from the guide texel).
+// Elsewhere (a longer history, the sky) y' = y. Not fed back: the recursion's state stays
+// unfiltered (a still view keeps converging).
 #include "lib/screen.glsl"
 #include "lib/gbuffer.glsl"
 #include "lib/outputs.glsl"

@@ -75,8 +75,8 @@ class FrameContext:
 
 def shadow_stop_on(enabled: bool, features: SceneFeatures) -> bool:
     """Whether a filter compiles SHADOW_STOP (glsl/lib/shadow.glsl): its `shadow_stop` parameter
-    `enabled`, in a scene with a delta light (without one every code is 0, the test never fires,
-    and the fetch of the codes is left out)."""
+    `enabled`, in a scene with a delta light (without one every code is 0 and the test never
+    fires: the guide dispatch's fetch of the codes and the taps' tests are left out)."""
     return enabled and features.has_delta_light
 
 

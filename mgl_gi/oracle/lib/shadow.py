@@ -3,8 +3,9 @@
 The path tracer leaves, per pixel, the code of its first sample's NEE at the primary hit
 (oracle/pathtrace.py `shadow_codes`, the GL side's diffuse.w): i + 1 where it sampled delta
 light i < MAX_SHADOW_CODE (a point light, a sun of angle 0) and that light lights the point,
--(i + 1) where it does not, 0 for any other sample. Two codes of the same light with opposite signs lie on the
-two sides of its shadow edge; the filters (SHADOW_STOP) give such a neighbour weight 0.
+-(i + 1) where it does not, 0 for any other sample. Two codes of the same light with opposite
+signs lie on the two sides of its shadow edge; the filters (SHADOW_STOP) give such a neighbour
+weight 0.
 """
 from __future__ import annotations
 
