@@ -54,6 +54,10 @@ VARIANTS = {
     "no_spatial": {"rnlm_spatial": RnlmSpatial.Params(radius=0), "rnlm_young": RnlmYoung.Params(levels=0)},
     "spatial_radius3": {"rnlm_spatial": RnlmSpatial.Params(radius=3, k=3.0)},
     "no_fade": {"rnlm_spatial": RnlmSpatial.Params(fade_frames=1e9, fade_frames_jitter=1e9)},
+    # taps across delta lights' shadow edges (glsl/lib/shadow.glsl) in all three filters
+    "no_shadow_stop": {"rnlm_temporal": RnlmTemporal.Params(shadow_stop=False),
+                       "rnlm_young": RnlmYoung.Params(shadow_stop=False),
+                       "rnlm_spatial": RnlmSpatial.Params(shadow_stop=False)},
 }
 
 

@@ -66,7 +66,8 @@ METRICS = ("relmse", "psnr", "ssim", "flip")
 # (off by default), radius 0 makes the spatial filter the identity (and levels 0 leaves out the
 # young-history filter of the cold frames, a spatial filter too), reuse_history=False
 # restarts the temporal recursion every frame (eq. 2's in-frame NLM alone), resolve off shows
-# each pixel's centre surface (no antialiasing), and +jitter takes the frames through the
+# each pixel's centre surface (no antialiasing), -no-shadow-stop lets the filters' taps cross
+# delta lights' shadow edges (glsl/lib/shadow.glsl), and +jitter takes the frames through the
 # frame jitter (Halton subpixel offsets) with the temporal antialiasing.
 METHODS = {
     "rnlm": ("rnlm", {}, {}),
@@ -74,6 +75,8 @@ METHODS = {
     "rnlm-no-spatial": ("rnlm", {"rnlm_spatial": {"radius": 0}, "rnlm_young": {"levels": 0}}, {}),
     "rnlm-no-temporal": ("rnlm", {"rnlm_temporal": {"reuse_history": False}}, {}),
     "rnlm-no-aa": ("rnlm", {"resolve": {"enabled": False}}, {}),
+    "rnlm-no-shadow-stop": ("rnlm", {p: {"shadow_stop": False} for p in ("rnlm_temporal", "rnlm_young", "rnlm_spatial")},
+                            {}),
     "rnlm+jitter": ("rnlm", {}, {"frame_jitter": True}),
     "svgf": ("svgf", {}, {}),
     "oidn": ("oidn", {}, {}),
