@@ -9,10 +9,11 @@
 // shadow edge, and their radiance differs by its direct light however alike their noisy block
 // means look. The reconstruction's filters (rnlm_temporal's in-frame sum, rnlm_young,
 // rnlm_spatial; SHADOW_STOP) give such a neighbour weight 0: at 1 spp their NLM distances, in
-// units of the noise, let a tap across a hard shadow's edge keep ~0.6 of its weight, which
-// averaged the lit floor into the shadow (scenes/moving_object.toml: the floor's pixels at edges
-// held 56% of the error, too bright). Codes of different lights, or of area lights, say nothing
-// about each other and do not stop a tap.
+// units of the noise, let a tap across a hard shadow's edge keep much of its weight (~0.6 by
+// rnlm_spatial's formula for an edge of 60% contrast in a 4-frame history), which averaged the
+// lit floor into the shadow (scenes/moving_object.toml: the floor's pixels at edges held 56% of
+// the bias^2, too bright). Codes of different lights, or of area lights, say nothing about each
+// other and do not stop a tap.
 // Codes go to the first MAX_SHADOW_CODE lights of the light table (lib/packed.glsl carries an
 // index + 1 of 3 bits with the guide); a sample of a later delta light gets 0, as an area light's.
 const int MAX_SHADOW_CODE = 7;
