@@ -497,7 +497,8 @@ void inframe_neighbour(ivec2 pixel, ivec2 o, int k, vec3 n, Inframe c, inout Lob
     float zq = gbuffer_depth(q);          // one fetch with the normal (the G-buffer's normal.w)
     bool ok = tile_w[k] > 0.0 && zq > 0.0;
 #ifdef SHADOW_STOP
-    ok = ok && !(d.n < u_shadow_frames && across_shadow_edge(tile_v[tidx(0, 0)], tile_v[k]));    // the other side of a hard shadow's edge
+    // the other side of a hard shadow's edge, while the history is young (lib/shadow.glsl)
+    ok = ok && !(d.n < u_shadow_frames && across_shadow_edge(tile_v[tidx(0, 0)], tile_v[k]));
 #endif
     // the clamped offset: the neighbour's own film point; its depth in u_depth_unit, as stored
     float plane = tap_plane_distance(c.plane, zq / u_depth_unit, q - pixel);

@@ -225,6 +225,69 @@ def sky_plane(ball: bool = False) -> m.Scene:
     return from_toml(_PLANE + (_BALL if ball else ""), "<sky_plane>")
 
 
+# A ball hovering 1 m above a floor, seen from above at an angle (tests/test_shadow_stop.py):
+# under a sun straight overhead its shadow is the disc x^2 + z^2 < 0.25 exactly. The lights
+# are the caller's (sun_overhead, point_light, QUAD_ABOVE).
+_HOVERING_BALL = """
+[camera]
+position = [0.0, 3.0, 2.4]
+look_at = [0.0, 0.0, 0.0]
+fov_y = 40.0
+[environment]
+radiance = [0.3, 0.35, 0.4]
+[materials.floor]
+albedo = [0.6, 0.6, 0.6]
+[materials.ball]
+albedo = [0.7, 0.3, 0.2]
+[[objects]]
+shape = "plane"
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 1.0, 0.0]
+material = "floor"
+[[objects]]
+shape = "sphere"
+center = [0.0, 1.0, 0.0]
+radius = 0.5
+material = "ball"
+"""
+
+# A quad light above the hovering ball (an area light: no shadow codes).
+QUAD_ABOVE = """
+[[lights]]
+kind = "quad"
+corner = [-0.5, 3.0, -0.5]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 0.0, 1.0]
+radiance = [5.0, 5.0, 5.0]
+"""
+
+
+def sun_overhead(angle: float = 0.0) -> str:
+    """A sun straight overhead (TOML to append to a scene); angle 0: a delta light."""
+    return f"""
+[[lights]]
+kind = "sun"
+direction = [0.0, 1.0, 0.0]
+irradiance = [3.0, 3.0, 3.0]
+angle = {angle}
+"""
+
+
+def point_light(x: float) -> str:
+    """A point light 2.5 m up at (x, 0) (TOML to append to a scene)."""
+    return f"""
+[[lights]]
+kind = "point"
+position = [{x}, 2.5, 0.0]
+intensity = [2.0, 2.0, 2.0]
+"""
+
+
+def hovering_ball(lights: str | None = None) -> m.Scene:
+    """The ball above the floor, under `lights` (TOML; default: the delta sun overhead)."""
+    return from_toml(_HOVERING_BALL + (sun_overhead(0.0) if lights is None else lights), "<hovering_ball>")
+
+
 # A glossy sphere on a matte floor under a quad light (the SVGF tests' scene).
 _GLOSSY_SCENE = """
 [camera]

@@ -16,61 +16,9 @@ from mgl_gi.passes.rnlm_spatial import RnlmSpatial
 from mgl_gi.passes.rnlm_temporal import RnlmTemporal
 from mgl_gi.passes.rnlm_young import RnlmYoung
 from mgl_gi.scene.features import scene_features
-from scenes import from_toml
+from scenes import QUAD_ABOVE, hovering_ball, point_light, sun_overhead
 
 W, H = 64, 48
-
-_SCENE = """
-[camera]
-position = [0.0, 3.0, 2.4]
-look_at = [0.0, 0.0, 0.0]
-fov_y = 40.0
-[environment]
-radiance = [0.3, 0.35, 0.4]
-[materials.floor]
-albedo = [0.6, 0.6, 0.6]
-[materials.ball]
-albedo = [0.7, 0.3, 0.2]
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "floor"
-[[objects]]
-shape = "sphere"
-center = [0.0, 1.0, 0.0]
-radius = 0.5
-material = "ball"
-"""
-
-SUN = """
-[[lights]]
-kind = "sun"
-direction = [0.0, 1.0, 0.0]
-irradiance = [3.0, 3.0, 3.0]
-angle = {angle}
-"""
-
-POINT = """
-[[lights]]
-kind = "point"
-position = [{x}, 2.5, 0.0]
-intensity = [2.0, 2.0, 2.0]
-"""
-
-QUAD = """
-[[lights]]
-kind = "quad"
-corner = [-0.5, 3.0, -0.5]
-edge1 = [1.0, 0.0, 0.0]
-edge2 = [0.0, 0.0, 1.0]
-radiance = [5.0, 5.0, 5.0]
-"""
-
-
-def shadow_scene(lights: str = SUN.format(angle=0.0)):
-    return from_toml(_SCENE + lights, "<shadow_scene>")
-
 
 def render_raw(ctx, scene, spp=1, seed=0):
     """The path tracer's buffers (no filter): diffuse (its .w the codes), position, object id."""
@@ -84,7 +32,7 @@ def test_01_a_delta_suns_codes_are_its_shadow(gl_ctx):
     x^2 + z^2 < r^2) and on the ball's lower half (facing away), 0 on any sky; exactly, but for
     floor pixels within 0.02 m of the shadow's rim (a pixel there is ~0.05 m wide: its centre
     may fall either side of the rim in float32)."""
-    b = render_raw(gl_ctx, shadow_scene())
+    b = render_raw(gl_ctx, hovering_ball())
     codes, pos, nrm = b["diffuse"][..., 3], b["position"], b["normal"]
     oid = np.rint(b["object_id"]).reshape(H, W)
     sky, floor, ball = oid < 0, oid == 0, oid == 1
@@ -99,12 +47,12 @@ def test_01_a_delta_suns_codes_are_its_shadow(gl_ctx):
     np.testing.assert_array_equal(codes[sky], 0.0)      # (this view sees little or no sky)
 
 
-@pytest.mark.parametrize("lights", [SUN.format(angle=5.0), QUAD], ids=["sun_disc", "quad_light"])
+@pytest.mark.parametrize("lights", [sun_overhead(5.0), QUAD_ABOVE], ids=["sun_disc", "quad_light"])
 def test_02_area_lights_leave_no_codes(gl_ctx, lights):
     """A sun disc or a quad light is sampled at a random point: its visibility is noise, not an
     edge, and every code is 0 (nothing for the filters to stop at); such a scene has no delta
     light, so the filters do not compile the stop (SHADOW_STOP)."""
-    scene = shadow_scene(lights)
+    scene = hovering_ball(lights)
     b = render_raw(gl_ctx, scene)
     np.testing.assert_array_equal(b["diffuse"][..., 3], 0.0)
     features = scene_features(scene)
@@ -119,7 +67,7 @@ def test_03_codes_name_their_light(gl_ctx):
     it sampled, so codes of different lights never stop a tap (lib/shadow.glsl); both lights and
     both signs appear (the ball shadows each light's own disc). 0 where neither light can reach
     the point (the importance selection picks none: under the ball)."""
-    scene = shadow_scene(POINT.format(x=-0.3) + POINT.format(x=0.3))
+    scene = hovering_ball(point_light(-0.3) + point_light(0.3))
     b = render_raw(gl_ctx, scene)
     codes = b["diffuse"][..., 3]
     hit = np.rint(b["object_id"]).reshape(H, W) >= 0
@@ -144,7 +92,7 @@ def _edge_band(pos, oid):
 def reference(gl_ctx):
     """The scene's radiance at 1024 spp, the pixels' centres (the filters' own target): its noise
     is ~1/32 of one sample's, far below the biases measured below."""
-    with mgl_gi.Renderer(shadow_scene(), width=W, height=H, spp=1024, bounces=2, seed=9, denoise="none",
+    with mgl_gi.Renderer(hovering_ball(), width=W, height=H, spp=1024, bounces=2, seed=9, denoise="none",
                          ctx=gl_ctx) as r:
         out = r.render(0, aovs=())
         return {"color": out["color"][..., :3].astype(np.float64), "position": r.pipeline.read("position"),
@@ -160,7 +108,7 @@ def _denoised_bias(ctx, stop: bool, reference, seeds=4):
     ref = reference["color"]
     biases = []
     for seed in range(seeds):
-        with mgl_gi.Renderer(shadow_scene(), width=W, height=H, bounces=2, seed=seed, ctx=ctx,
+        with mgl_gi.Renderer(hovering_ball(), width=W, height=H, bounces=2, seed=seed, ctx=ctx,
                              pass_params=params) as r:
             img = r.render(0, aovs=())["color"][..., :3].astype(np.float64)
         biases.append([img[band].mean() / ref[band].mean() - 1.0 for band in (inner, outer)])
@@ -187,7 +135,7 @@ def test_05_the_guide_carries_the_codes_in_its_sign_bits(gl_ctx):
     the path tracer's code of that pixel, exactly, and the guide's values read back unsigned."""
     from mgl_gi.buffers import guide_shadow_code, unpack_guide_geometry
     from recon_util import make_pipeline, render
-    scene = shadow_scene(SUN.format(angle=0.0) + POINT.format(x=0.3))      # two delta lights: indices 0, 1
+    scene = hovering_ball(sun_overhead(0.0) + point_light(0.3))      # two delta lights: indices 0, 1
     pipe = make_pipeline(scene, gl_ctx, W, H)
     render(pipe, 0)
     stored = pipe.buffers.read_stored("rnlm_guide")
@@ -201,6 +149,6 @@ def test_05_the_guide_carries_the_codes_in_its_sign_bits(gl_ctx):
 def test_06_codes_go_to_the_first_seven_lights(gl_ctx):
     """The guide carries a light's index + 1 in 3 bits: of 9 point lights, samples of lights 7
     and 8 get code 0 (no stop), the others theirs."""
-    lights = "".join(POINT.format(x=-0.8 + 0.2 * i) for i in range(9))
-    codes = render_raw(gl_ctx, shadow_scene(lights))["diffuse"][..., 3]
+    lights = "".join(point_light(-0.8 + 0.2 * i) for i in range(9))
+    codes = render_raw(gl_ctx, hovering_ball(lights))["diffuse"][..., 3]
     assert np.abs(codes).max() == 7.0 and set(np.abs(np.unique(codes))) == {0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0}

@@ -69,14 +69,14 @@ METRICS = ("relmse", "psnr", "ssim", "flip")
 # each pixel's centre surface (no antialiasing), -no-shadow-stop lets the filters' taps cross
 # delta lights' shadow edges (glsl/lib/shadow.glsl), and +jitter takes the frames through the
 # frame jitter (Halton subpixel offsets) with the temporal antialiasing.
+SHADOW_STOP_PASSES = ("rnlm_temporal", "rnlm_young", "rnlm_spatial")    # the filters with a shadow_stop
 METHODS = {
     "rnlm": ("rnlm", {}, {}),
     "rnlm+ao/do": ("rnlm", {"ssao": {"enabled": True}, "ssdo": {"enabled": True}}, {}),
     "rnlm-no-spatial": ("rnlm", {"rnlm_spatial": {"radius": 0}, "rnlm_young": {"levels": 0}}, {}),
     "rnlm-no-temporal": ("rnlm", {"rnlm_temporal": {"reuse_history": False}}, {}),
     "rnlm-no-aa": ("rnlm", {"resolve": {"enabled": False}}, {}),
-    "rnlm-no-shadow-stop": ("rnlm", {p: {"shadow_stop": False} for p in ("rnlm_temporal", "rnlm_young", "rnlm_spatial")},
-                            {}),
+    "rnlm-no-shadow-stop": ("rnlm", {p: {"shadow_stop": False} for p in SHADOW_STOP_PASSES}, {}),
     "rnlm+jitter": ("rnlm", {}, {"frame_jitter": True}),
     "svgf": ("svgf", {}, {}),
     "oidn": ("oidn", {}, {}),

@@ -54,7 +54,8 @@ from ..scene import model as m
 from .lib.brdf import brdf_sample, demodulation_factors, dot, glossy_lobe_probability
 from .lib.camera import make_view, pixel_grid, ray_directions
 from .lib.lights import direct_light, escaped_radiance, light_hit_pdf, power_heuristic
-from .lib.rng import STREAM_JITTER, blue_noise_2d, blue_noise_index, rand4, stream_bsdf, stream_light, stream_light_extra
+from .lib.rng import (STREAM_JITTER, blue_noise_2d, blue_noise_index, rand4, stream_bsdf, stream_light,
+                      stream_light_extra)
 from .lib.shapes import trace
 from .lib.world import World, build_world, offset_ray
 from .prepass import prepass

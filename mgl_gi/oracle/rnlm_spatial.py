@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .lib.shadow import across_shadow_edge, codes_of
+from .lib.shadow import across_shadow_edge, codes_of, stops
 from .rnlm_temporal import oct_decode
 from .screen import gather, luminance, pixel_footprint, sample_points, view_depth
 
@@ -82,8 +82,7 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
         return gather(a, xs_ + step * dx, ys_ + step * dy)
 
     codes = codes_of(inp) if P.shadow_stop else None
-    # the stop for histories shorter than shadow_frames on pixel centres, every one with the jitter
-    stops = length[..., 0] < (np.inf if frame_jitter else P.shadow_frames)
+    young = stops(length[..., 0], P.shadow_frames, frame_jitter)
     for dx, dy in taps(P.radius, P.sparse):
         gq, m = at(geo, dx, dy)
         m = m & (gq[..., 3] >= 0.0)
@@ -92,8 +91,8 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
         plane = np.abs(signed)
         is_occ = m & (signed > P.occluder_plane_min) & (signed < P.occluder_plane_max)
         occ += np.where(is_occ[..., None], np.array([dx, dy], np.float64), 0.0)
-        if codes is not None:         # the other side of a delta light's shadow edge (lib/shadow.py); occluders count still
-            m = m & ~(stops & across_shadow_edge(codes, at(codes, dx, dy)[0]))
+        if codes is not None:         # across a delta light's shadow edge (lib/shadow.py; occluders counted above)
+            m = m & ~(young & across_shadow_edge(codes, at(codes, dx, dy)[0]))
         g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq[..., :3], -1), 0.0) ** P.normal_power
         m = m & (np.maximum(np.sum(n * nq[..., :3], -1), 0.0) > 0.0)
         gj, _ = at(gi, dx, dy)

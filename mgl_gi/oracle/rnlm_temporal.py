@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lib.shadow import across_shadow_edge, codes_of
+from .lib.shadow import across_shadow_edge, codes_of, stops
 from .screen import (camera_ray, clamp_luminance, gather, luminance, pixel_footprint, project, sample_points,
                      sanitize, shift, view_depth)
 
@@ -258,8 +258,7 @@ def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe, frame_jitter: bool = 
     for l in (d, s):
         l.sum, l.w, l.w2 = np.zeros((h, w, 3)), np.zeros((h, w)), np.zeros((h, w))
     codes = codes_of(inp) if P.shadow_stop else None
-    # the stop for histories shorter than shadow_frames on pixel centres, every one with the jitter
-    stops = d.n < (np.inf if frame_jitter else P.shadow_frames)
+    young = stops(d.n, P.shadow_frames, frame_jitter)
     for (dx, dy), m in masks.items():
         if dx and dy:
             continue                  # the diagonals are not in eps(i)
@@ -273,7 +272,7 @@ def _inframe_sum(inp, P, geo, masks, nb, d: Lobe, s: Lobe, frame_jitter: bool = 
             nq, _ = shift(inp["normal"][..., :3].astype(np.float64), dx, dy)
             m = m & (pq[..., 3] > 0.0)
             if codes is not None:     # the other side of a delta light's shadow edge (lib/shadow.py)
-                m = m & ~(stops & across_shadow_edge(codes, shift(codes, dx, dy)[0]))
+                m = m & ~(young & across_shadow_edge(codes, shift(codes, dx, dy)[0]))
             plane = np.abs(np.sum(n * (pq[..., :3] - p), -1)) / (P.plane_sigma * fp)
             g = np.exp(-plane ** 2) * np.maximum(np.sum(n * nq, -1), 0.0) ** P.normal_power
             wd = np.where(m, _inframe_weight(lam_d, g, luminance(vd) - d.yc, v_d, k2), 0.0)

@@ -221,8 +221,7 @@ class RnlmSpatial(RenderPass):
             guides += ("emission",) + GBUFFER_INPUTS
             uniforms["u_exposure"] = float(fc.settings.exposure)
         uniforms["u_fade_frames"] = self.fade_frames(fc.settings.frame_jitter)     # one of the two fades
-        if shadow_stop_on(p.shadow_stop, fc.features):
-            uniforms["u_shadow_frames"] = shadow_frames_for(p.shadow_frames, fc.settings.frame_jitter)
+        uniforms["u_shadow_frames"] = shadow_frames_for(p.shadow_frames, fc.settings.frame_jitter)   # (SHADOW_STOP)
         call = self.call(fc, extra=d)
         if fc.has_run("rnlm_young"):     # bound first: read() below skips a sampler already bound
             call.read_as("u_history_lobes", YOUNG)

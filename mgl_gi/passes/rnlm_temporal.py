@@ -210,9 +210,9 @@ class RnlmTemporal(RenderPass):
         if self.params.normal_power == 16.0:
             d["NORMAL_POWER_16"] = 1
         if self.params.lam > 0.0:
-            d["INFRAME_NEIGHBOURS"] = 1
+            d["INFRAME_NEIGHBOURS"] = 1   # lam 0: the in-frame sum is the centre alone, its neighbours not fetched
         if shadow_stop_on(self.params.shadow_stop, features):
-            d["SHADOW_STOP"] = 1   # lam 0: the in-frame sum is the centre alone, its neighbours not fetched
+            d["SHADOW_STOP"] = 1
         if not features.has_motion:
             d["STATIC"] = 1          # progressive accumulation, no resampling
         return d

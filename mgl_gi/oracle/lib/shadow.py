@@ -25,3 +25,9 @@ def across_shadow_edge(code_a: np.ndarray, code_b: np.ndarray) -> np.ndarray:
 def codes_of(inp: dict) -> np.ndarray:
     """The codes as the filters read them: the diffuse input's .w (H x W, float64)."""
     return np.asarray(inp["diffuse"], np.float64)[..., 3]
+
+
+def stops(length: np.ndarray, shadow_frames: float, frame_jitter: bool) -> np.ndarray:
+    """Where the filters stop at shadow edges: histories shorter than `shadow_frames` on pixel
+    centres, every one with the frame jitter (the passes' u_shadow_frames)."""
+    return np.asarray(length) < (np.inf if frame_jitter else shadow_frames)
