@@ -187,6 +187,40 @@ def furnace(albedo: float, emission: float, inner: str = "wall", extra: str = ""
     return from_toml(_BOX.format(a=albedo, e=emission, inner=inner) + extra, "<furnace>")
 
 
+def _floor_plane(material: str) -> str:
+    """TOML: the plane y = 0, facing up."""
+    return f"""
+[[objects]]
+shape = "plane"
+point = [0.0, 0.0, 0.0]
+normal = [0.0, 1.0, 0.0]
+material = "{material}"
+"""
+
+
+def _sphere(center_y: float, radius: float, material: str) -> str:
+    """TOML: a sphere above the origin."""
+    return f"""
+[[objects]]
+shape = "sphere"
+center = [0.0, {center_y}, 0.0]
+radius = {radius}
+material = "{material}"
+"""
+
+
+def _quad_light(height: float, radiance: float) -> str:
+    """TOML: a 1 m square quad light at `height`, centred over the origin, facing down."""
+    return f"""
+[[lights]]
+kind = "quad"
+corner = [-0.5, {height}, -0.5]
+edge1 = [1.0, 0.0, 0.0]
+edge2 = [0.0, 0.0, 1.0]
+radiance = [{radiance}, {radiance}, {radiance}]
+"""
+
+
 _PLANE = """
 [camera]
 position = [0.0, 1.0, 3.0]
@@ -199,23 +233,11 @@ radiance = [0.8, 0.9, 1.0]
 [materials.ground]
 albedo = [0.7, 0.5, 0.3]
 specular = 0.0
-
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "ground"
-"""
+""" + _floor_plane("ground")
 
 
 # A ball of the plane's material resting on it (sky_plane(ball=True)).
-_BALL = """
-[[objects]]
-shape = "sphere"
-center = [0.0, 0.5, 0.0]
-radius = 0.5
-material = "ground"
-"""
+_BALL = _sphere(0.5, 0.5, "ground")
 
 
 def sky_plane(ball: bool = False) -> m.Scene:
@@ -239,27 +261,10 @@ radiance = [0.3, 0.35, 0.4]
 albedo = [0.6, 0.6, 0.6]
 [materials.ball]
 albedo = [0.7, 0.3, 0.2]
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "floor"
-[[objects]]
-shape = "sphere"
-center = [0.0, 1.0, 0.0]
-radius = 0.5
-material = "ball"
-"""
+""" + _floor_plane("floor") + _sphere(1.0, 0.5, "ball")
 
 # A quad light above the hovering ball (an area light: no shadow codes).
-QUAD_ABOVE = """
-[[lights]]
-kind = "quad"
-corner = [-0.5, 3.0, -0.5]
-edge1 = [1.0, 0.0, 0.0]
-edge2 = [0.0, 0.0, 1.0]
-radiance = [5.0, 5.0, 5.0]
-"""
+QUAD_ABOVE = _quad_light(3.0, 5.0)
 
 
 def sun_overhead(angle: float = 0.0) -> str:
@@ -300,23 +305,7 @@ albedo = [0.6, 0.6, 0.6]
 albedo = [0.8, 0.3, 0.2]
 roughness = 0.3
 specular = 0.5
-[[objects]]
-shape = "plane"
-point = [0.0, 0.0, 0.0]
-normal = [0.0, 1.0, 0.0]
-material = "floor"
-[[objects]]
-shape = "sphere"
-center = [0.0, 0.6, 0.0]
-radius = 0.6
-material = "shiny"
-[[lights]]
-kind = "quad"
-corner = [-0.5, 2.5, -0.5]
-edge1 = [1.0, 0.0, 0.0]
-edge2 = [0.0, 0.0, 1.0]
-radiance = [10.0, 10.0, 10.0]
-"""
+""" + _floor_plane("floor") + _sphere(0.6, 0.6, "shiny") + _quad_light(2.5, 10.0)
 _ORBIT = _GLOSSY_SCENE.replace("fov_y = 45.0", """fov_y = 45.0
 [[camera.keys]]
 frame = 0
