@@ -2,8 +2,8 @@
 // fed back: the recursion's state stays the unfiltered running estimate, so a static view
 // keeps converging). Oracle: mgl_gi/oracle/rnlm_spatial.py.
 //
-// For every pixel i, a (2 RADIUS + 1)^2 search window (SPARSE: 16 of the 5 x 5's taps, the 3 x 3
-// ring and every other pixel of the outer ring), its taps 1 pixel apart, or 2 and 3 where the
+// For every pixel i, a (2 RADIUS + 1)^2 search window (SPARSE: 12 of the 5 x 5's taps, the 3 x 3
+// ring and the outer ring's edge centres; OUTER_CORNERS adds its corners), its taps 1 pixel apart, or 2 and 3 where the
 // history is shorter than u_wide_frames and half of it (the first frame, disocclusions: a
 // wider window where the history is short), but 1 at a contact (NARROW_AT_CONTACTS: the guide's
 // contact flag, glsl/rnlm_temporal_guide.glsl: an occluder next to the pixel, whose shadow
@@ -252,15 +252,19 @@ void shade(ivec2 pixel) {
         w_d = 0.0; w_s = 0.0;
         c_occ = vec2(0.0); m_d = vec2(0.0); sx_d = vec3(0.0); sy_d = vec3(0.0);
 #ifdef SPARSE
-        // The sparse window: the 3 x 3 ring and the 5 x 5's corners and edge centres (16 taps).
+        // The sparse window: the 3 x 3 ring and the 5 x 5's edge centres (12 taps), and with
+        // OUTER_CORNERS its corners (16; passes/rnlm_spatial.py outer_corners: what they cost
+        // and change).
         spatial_tap(pixel, ivec2(-1, -1)); spatial_tap(pixel, ivec2(0, -1));
         spatial_tap(pixel, ivec2(1, -1));  spatial_tap(pixel, ivec2(-1, 0));
         spatial_tap(pixel, ivec2(1, 0));   spatial_tap(pixel, ivec2(-1, 1));
         spatial_tap(pixel, ivec2(0, 1));   spatial_tap(pixel, ivec2(1, 1));
-        spatial_tap(pixel, ivec2(-2, -2)); spatial_tap(pixel, ivec2(0, -2));
-        spatial_tap(pixel, ivec2(2, -2));  spatial_tap(pixel, ivec2(-2, 0));
-        spatial_tap(pixel, ivec2(2, 0));   spatial_tap(pixel, ivec2(-2, 2));
-        spatial_tap(pixel, ivec2(0, 2));   spatial_tap(pixel, ivec2(2, 2));
+        spatial_tap(pixel, ivec2(0, -2));  spatial_tap(pixel, ivec2(-2, 0));
+        spatial_tap(pixel, ivec2(2, 0));   spatial_tap(pixel, ivec2(0, 2));
+#ifdef OUTER_CORNERS
+        spatial_tap(pixel, ivec2(-2, -2)); spatial_tap(pixel, ivec2(2, -2));
+        spatial_tap(pixel, ivec2(-2, 2));  spatial_tap(pixel, ivec2(2, 2));
+#endif
 #else
         for (int dy = -RADIUS; dy <= RADIUS; ++dy)
             for (int dx = -RADIUS; dx <= RADIUS; ++dx)

@@ -48,6 +48,8 @@ CASES = [
      [0, 1, 2]),
     ("no_guides", "paper_room.toml", {}, [0, 1, 2]),       # the default: SSAO and SSDO are options
     ("full_window", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(sparse=False, wide_frames=0.0)}, [0, 1, 2]),
+    # the sparse window with its outer ring's corners (16 taps; the default is 12)
+    ("outer_corners", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(outer_corners=True)}, [0, 1, 2]),
     ("wide_first_frame", "paper_room.toml", {"rnlm_spatial": RnlmSpatial.Params(sparse=False)}, []),   # taps 3 px apart
     ("first_frame", "paper_room.toml", GUIDES_ON, []),
     ("no_specular_lobe", "cornell.toml", GUIDES_ON, [0]),
@@ -80,7 +82,7 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
         render(pipe, f)
     fc, sp = run_until(pipe, len(before), "rnlm_spatial")
     use_ao, use_do = sp.guides(fc)
-    plain = ("no_guides", "full_window", "wide_first_frame", "shadow_frames_2")
+    plain = ("no_guides", "full_window", "wide_first_frame", "shadow_frames_2", "outer_corners")
     assert use_ao == (case not in plain)
     assert use_do == (case not in plain + ("no_specular_lobe",))     # cornell has no glossy surface
     inp = with_young(pipe, fc, spatial_inputs(pipe, [n for n in INPUTS if (n != "ao" or use_ao) and (n != "do" or use_do)]))
@@ -91,6 +93,10 @@ def test_spatial_matches_oracle(gl_ctx, case, scene_file, params, before):
         every = oracle.filter(inp, dataclasses.replace(sp.params, shadow_frames=1e30), fc.camera_uniforms,
                               fc.features.has_specular)
         assert close_fraction(want["denoised_diffuse"], every["denoised_diffuse"], RTOL, ATOL) < 0.99
+    if case == "outer_corners":         # the corners change the result: the 12-tap oracle disagrees
+        twelve = oracle.filter(inp, dataclasses.replace(sp.params, outer_corners=False), fc.camera_uniforms,
+                               fc.features.has_specular)
+        assert close_fraction(want["denoised_diffuse"], twelve["denoised_diffuse"], RTOL, ATOL) < 0.9
     for name in ("denoised_diffuse", "denoised_specular"):
         if name == "denoised_specular" and not fc.features.has_specular:
             continue

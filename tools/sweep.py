@@ -67,8 +67,10 @@ METRICS = ("relmse", "psnr", "ssim", "flip")
 # young-history filter of the cold frames, a spatial filter too), reuse_history=False
 # restarts the temporal recursion every frame (eq. 2's in-frame NLM alone), resolve off shows
 # each pixel's centre surface (no antialiasing), -no-shadow-stop lets the filters' taps cross
-# delta lights' shadow edges (glsl/lib/shadow.glsl), and +jitter takes the frames through the
-# frame jitter (Halton subpixel offsets) with the temporal antialiasing.
+# delta lights' shadow edges (glsl/lib/shadow.glsl), +corners gives the spatial filter's sparse
+# window its outer ring's corners back (16 taps, the default before issue 13's stop 23; 12 now),
+# and +jitter takes the frames through the frame jitter (Halton subpixel offsets) with the
+# temporal antialiasing.
 SHADOW_STOP_PASSES = ("rnlm_temporal", "rnlm_young", "rnlm_spatial")    # the filters with a shadow_stop
 METHODS = {
     "rnlm": ("rnlm", {}, {}),
@@ -77,6 +79,7 @@ METHODS = {
     "rnlm-no-temporal": ("rnlm", {"rnlm_temporal": {"reuse_history": False}}, {}),
     "rnlm-no-aa": ("rnlm", {"resolve": {"enabled": False}}, {}),
     "rnlm-no-shadow-stop": ("rnlm", {p: {"shadow_stop": False} for p in SHADOW_STOP_PASSES}, {}),
+    "rnlm+corners": ("rnlm", {"rnlm_spatial": {"outer_corners": True}}, {}),
     "rnlm+jitter": ("rnlm", {}, {"frame_jitter": True}),
     "svgf": ("svgf", {}, {}),
     "oidn": ("oidn", {}, {}),

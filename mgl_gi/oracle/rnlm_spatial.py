@@ -8,16 +8,20 @@ from .rnlm_temporal import oct_decode
 from .screen import gather, luminance, pixel_footprint, sample_points, view_depth
 
 EPS_VAR = 1e-6
-# The sparse window: the 3x3 ring and every other pixel of the 5x5 ring (16 taps instead of 24).
-SPARSE_TAPS = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1),
-               (-2, -2), (0, -2), (2, -2), (-2, 0), (2, 0), (-2, 2), (0, 2), (2, 2)]
+# The sparse window: the 3x3 ring and the 5x5 ring's edge centres (12 taps instead of 24), and
+# with outer_corners that ring's corners (16, SPARSE16_TAPS: rnlm_young's window as well).
+RING_TAPS = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)]
+EDGE_CENTRE_TAPS = [(0, -2), (-2, 0), (2, 0), (0, 2)]
+CORNER_TAPS = [(-2, -2), (2, -2), (-2, 2), (2, 2)]
+SPARSE_TAPS = RING_TAPS + EDGE_CENTRE_TAPS
+SPARSE16_TAPS = SPARSE_TAPS + CORNER_TAPS
 
 
-def taps(radius: int, sparse: bool) -> list[tuple[int, int]]:
+def taps(radius: int, sparse: bool, outer_corners: bool = False) -> list[tuple[int, int]]:
     """The window's offsets in steps: every pixel of the (2r+1)^2 but the centre, or (radius 2,
-    sparse) SPARSE_TAPS."""
+    sparse) SPARSE_TAPS, SPARSE16_TAPS with outer_corners."""
     if sparse and radius == 2:
-        return SPARSE_TAPS
+        return SPARSE16_TAPS if outer_corners else SPARSE_TAPS
     return [(dx, dy) for dy in range(-radius, radius + 1) for dx in range(-radius, radius + 1) if dx or dy]
 
 
@@ -83,7 +87,7 @@ def filter(inp: dict, params, camera: dict, has_specular: bool = True, use_ao: b
 
     codes = codes_of(inp) if P.shadow_stop else None
     young = stops(length[..., 0], P.shadow_frames, frame_jitter)
-    for dx, dy in taps(P.radius, P.sparse):
+    for dx, dy in taps(P.radius, P.sparse, P.outer_corners):
         gq, m = at(geo, dx, dy)
         m = m & (gq[..., 3] >= 0.0)
         nq, _ = at(nr, dx, dy)

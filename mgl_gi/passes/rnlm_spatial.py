@@ -62,9 +62,24 @@ class RnlmSpatial(RenderPass):
         # 0.0285 -> 0.00223 / 0.0285 (8: 0.00666, 0.00721, 0.00295, 0.00223; 12: 0.00657,
         # 0.00726, 0.00293, 0.00223; 16: 0.00658, 0.00731, 0.00294, 0.00223).
         wide_frames: float = param(10.0, at_least(0.0), uniform=True)
-        # radius 2: 16 taps (the 3x3 ring, every other pixel of the 5x5 ring) instead of 24:
-        # 0.6x the pass's time at 640x360 for +2% relMSE on the paper_room path (one run)
+        # radius 2: 12 taps (the 3x3 ring and the 5x5 ring's edge centres; outer_corners: and its
+        # corners, 16) instead of 24: the 16 cost 0.6x the pass's time at 640x360 for +2% relMSE
+        # on the paper_room path (one run)
         sparse: bool = param(True, boolean)
+        # The sparse window's 4 outer corners, (+-2, +-2) steps (16 taps, the default before issue
+        # 13's stop 23). Off: 12 taps, 0.83x this pass's time at 1280x720 (tools/probe_pass_variants.py,
+        # paper_room, 11 rounds: 130.4 -> 108.5 ms). tools/compare_error.py (160x90, 16 frames,
+        # 1024-spp box references; 4 seeds, glossy and --path-speed 4 2 seeds), relMSE / FLIP,
+        # corners on -> off: paper_room 0.00527 / 0.0633 -> 0.00531 / 0.0641, moving_object
+        # 0.00441 / 0.0576 -> 0.00443 / 0.0590, cornell_sphere_light 0.00264 / 0.0558 -> 0.00257 /
+        # 0.0553, corridor_lamps 0.00398 / 0.0488 -> 0.00393 / 0.0485, glossy.toml 0.01027 /
+        # 0.0631 -> 0.01022 / 0.0640, paper_room at 4x speed 0.00887 / 0.0727 -> 0.00894 / 0.0738,
+        # moving_object at 4x 0.00453 / 0.0567 -> 0.00457 / 0.0581: relMSE within +-1% but on the
+        # held-out rooms (-2.7%, -1.3%: a corner 2-3 steps of 2-3 pixels away is 6-8 pixels off
+        # on a young history), FLIP +1-2.5% (the fewer taps' residual noise) but there. The
+        # ring alone (8 taps, 0.62x) cost +3.5-5% relMSE, the ring and the corners without the
+        # edge centres +2-6%; k 4 with the 12 did not win the FLIP back (0.0589 on moving_object).
+        outer_corners: bool = param(False, boolean)
         # Taps 1 pixel apart where the guide flags a contact (rnlm_temporal's contact_plane_min /
         # _max: an occluder in the pixel's 3x3), whatever the history length: a contact shadow
         # falls off over about the distance to its occluder, and taps 2-3 pixels apart averaged
@@ -192,6 +207,8 @@ class RnlmSpatial(RenderPass):
             d["NORMAL_POWER_16"] = 1
         if self.params.sparse and self.params.radius == 2:
             d["SPARSE"] = 1
+            if self.params.outer_corners:
+                d["OUTER_CORNERS"] = 1
         if self.params.narrow_at_contacts:
             d["NARROW_AT_CONTACTS"] = 1
         if shadow_stop_on(self.params.shadow_stop, features):
