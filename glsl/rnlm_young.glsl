@@ -7,10 +7,13 @@
 // For a pixel whose history holds n < 1 + u_young_frames frames (the diffuse lobe's length), each
 // lobe becomes
 //   y'_i = (y_i + a sum_j h(j) w(i,j) y_j) / (1 + a sum_j h(j) w(i,j)),
-// over 16 taps of the 5 x 5 window u_step pixels apart, the 3x3 ring and the outer ring's
-// corners and edge centres (h: the B3 spline's 1/16, 1/4, 3/8 over its centre's 3/8, per axis:
-// 1/6, 2/3, 1; the 8 taps left out weigh 1/9 each: the same errors, 2/3 the taps), a = 1 - (n - 1) / u_young_frames (1 on the first
-// frame of a history, handing over to it), and
+// over 12 taps of the 5 x 5 window u_step pixels apart, the 3x3 ring and the outer ring's
+// edge centres (h: the B3 spline's 1/16, 1/4, 3/8 over its centre's 3/8, per axis: 1/6, 2/3, 1;
+// the 8 taps between the edge centres and the corners, 1/9 each, left out: the same errors, 2/3
+// the taps; the corners, 1/36, too (issue 13's stop 23): 0.79x the pass's time at 1280x720,
+// tools/probe_pass_variants.py, and relMSE / FLIP within 0.4% on the sweep's four scenes,
+// tools/compare_error.py, 2 seeds), a = 1 - (n - 1) / u_young_frames (1 on the first frame of a
+// history, handing over to it), and
 //   w = exp(-plane^2) max(n_i.n_j, 0)^16 exp(-|u_i - u_j| / (sigma_l sqrt(v_i + v_j + eps))),
 // sigma_l = u_sigma_l for a history of one frame, u_sigma_l_old from two frames on (mixed by
 // n - 1 between): v is rnlm_temporal's variance, sigma^2 (n + r) / (n + 1)^2, which takes the
@@ -108,17 +111,15 @@ void shade(ivec2 pixel) {
         c_gi = packed_guide(t0);
         c_inv_sl = 1.0 / mix(u_sigma_l, u_sigma_l_old, clamp(n_len - 1.0, 0.0, 1.0));
         c_spec = c_a * clamp(gbuffer_material(pixel).x / u_rough_ref, 0.0, 1.0);
-        // 16 taps: the 3x3 ring (B3 weights 2/3 x 1, 2/3 x 2/3) and the outer ring's edge
-        // centres (1/6) and corners (1/36)
-        const float E = 2.0 / 3.0, D = 4.0 / 9.0, C = 1.0 / 6.0, K = 1.0 / 36.0;
+        // 12 taps: the 3x3 ring (B3 weights 2/3 x 1, 2/3 x 2/3) and the outer ring's edge
+        // centres (1/6)
+        const float E = 2.0 / 3.0, D = 4.0 / 9.0, C = 1.0 / 6.0;
         young_tap(pixel, ivec2(-1, -1), D); young_tap(pixel, ivec2(0, -1), E);
         young_tap(pixel, ivec2(1, -1), D);  young_tap(pixel, ivec2(-1, 0), E);
         young_tap(pixel, ivec2(1, 0), E);   young_tap(pixel, ivec2(-1, 1), D);
         young_tap(pixel, ivec2(0, 1), E);   young_tap(pixel, ivec2(1, 1), D);
-        young_tap(pixel, ivec2(-2, -2), K); young_tap(pixel, ivec2(0, -2), C);
-        young_tap(pixel, ivec2(2, -2), K);  young_tap(pixel, ivec2(-2, 0), C);
-        young_tap(pixel, ivec2(2, 0), C);   young_tap(pixel, ivec2(-2, 2), K);
-        young_tap(pixel, ivec2(0, 2), C);   young_tap(pixel, ivec2(2, 2), K);
+        young_tap(pixel, ivec2(0, -2), C);  young_tap(pixel, ivec2(-2, 0), C);
+        young_tap(pixel, ivec2(2, 0), C);   young_tap(pixel, ivec2(0, 2), C);
     }
     // rounded to half floats first (lib/common.glsl half_round), as rnlm_temporal stores the
     // history: pack_halves takes halves (lib/packed.glsl; the oracle rounds the same way)

@@ -9,7 +9,7 @@ from .screen import gather, luminance, pixel_footprint, sample_points, view_dept
 
 EPS_VAR = 1e-6
 # The sparse window: the 3x3 ring and the 5x5 ring's edge centres (12 taps instead of 24), and
-# with outer_corners that ring's corners (16, SPARSE16_TAPS: rnlm_young's window as well).
+# with outer_corners that ring's corners (16, SPARSE16_TAPS); rnlm_young's window is SPARSE_TAPS too.
 RING_TAPS = [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)]
 EDGE_CENTRE_TAPS = [(0, -2), (-2, 0), (2, 0), (0, 2)]
 CORNER_TAPS = [(-2, -2), (2, -2), (-2, 2), (2, 2)]

@@ -5,7 +5,7 @@ import numpy as np
 
 from .rnlm_temporal import oct_decode
 from .lib.shadow import across_shadow_edge, codes_of
-from .rnlm_spatial import SPARSE16_TAPS
+from .rnlm_spatial import SPARSE_TAPS
 from .screen import camera_axes, gather, pixel_footprint, sample_points
 
 EPS_V = 1e-8
@@ -37,7 +37,7 @@ def level(src_d, src_s, inp: dict, params, camera: dict, step: int):
     ys, xs = np.mgrid[0:h, 0:w]
     codes = codes_of(inp) if P.shadow_stop else np.zeros((h, w))
     per_tap = np.concatenate([p, hg, gi, src_d[..., :3], src_s[..., :3], codes[..., None]], -1)
-    for dx, dy in SPARSE16_TAPS:    # 16 taps: the 3x3 ring, the outer ring's edge centres and corners
+    for dx, dy in SPARSE_TAPS:      # 12 taps: the 3x3 ring and the outer ring's edge centres
         t, on = gather(per_tap, xs + step * dx, ys + step * dy)
         pq, gq, gj, vd, vs = t[..., 0:3], t[..., 3:7], t[..., 7:11], t[..., 11:14], t[..., 14:17]
         plane = np.sum(n * (pq - p), -1) / (P.plane_sigma * fp)
