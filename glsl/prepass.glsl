@@ -65,7 +65,7 @@ void shade(ivec2 pixel) {
 #ifdef HAS_TEXTURES
     STORE(albedo, pixel, vec4(surface_at(h).albedo, 1.0));
 #endif
-    vec3 previous = p - objects[h.object].velocity.xyz;
+    vec3 previous = p - object_velocity(h.object);
     float depth = dot(p - u_cam_pos, u_cam_forward);
     STORE(normal, pixel, vec4(n, front ? depth : -depth));
     STORE(motion, pixel, vec4(film - project_previous(previous - u_prev_cam_pos), 0.0, 0.0));

@@ -224,7 +224,7 @@ vec3 temporal_resolve(ivec2 pixel, vec3 current, vec4 pos) {
         vec4 pq = gbuffer_position4(q);
         float z = SKY_DEPTH;
         if (pq.w > 0.0) {
-            vec3 before = pq.xyz - objects[int(id + 0.5)].velocity.xyz;
+            vec3 before = pq.xyz - object_velocity(int(id + 0.5));
             z = dot(before - u_prev_cam_pos, u_prev_cam_forward);
         }
         z_range = vec2(min(z_range.x, z), max(z_range.y, z));

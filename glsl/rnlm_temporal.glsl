@@ -581,7 +581,7 @@ void shade(ivec2 pixel) {
     vec3 p_before = p;
 #else
     vec2 P = vec2(pixel) + 0.5 - gbuffer_motion(pixel);    // last frame's position of the pixel centre
-    vec3 velocity = objects[int(id + 0.5)].velocity.xyz;
+    vec3 velocity = object_velocity(int(id + 0.5));
     vec3 p_before = p - velocity;          // where this point was
 #endif
     Footprint f = footprint(P, p_before, n, id, fp, u_normal_tol, true);

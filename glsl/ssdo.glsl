@@ -33,7 +33,7 @@ OUTPUT(rgba32f, do_raw)
 // Radiance leaving the occluder seen at pixel q, from last frame's output.
 vec3 occluder_radiance(ivec2 q) {
     int id = int(gbuffer_object_id(q) + 0.5);
-    vec3 w = gbuffer_position4(q).xyz - objects[id].velocity.xyz;
+    vec3 w = gbuffer_position4(q).xyz - object_velocity(id);
     ivec2 pq = ivec2(floor(project_previous(w - u_prev_cam_pos)));
     return on_screen(pq) ? texelFetch(u_color_prev, pq, 0).rgb : vec3(0.0);
 }

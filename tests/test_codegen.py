@@ -132,6 +132,41 @@ def test_tables_are_constants_and_moving_emitters_are_read_from_the_buffer():
     assert "return materials[i];" in many and "return lights[i];" in many
 
 
+def test_object_velocities_are_constants_of_each_object():
+    """object_velocity(i) in the tables is each object's velocity as float32 literals (moving or
+    not: a velocity is a constant of the scene), selected by the index, with no buffer read: the
+    values the object buffer holds, which the shaders without the tables read; a scene where
+    nothing moves gets the zero vector without a select."""
+    s = scene("emitters")
+    objs = list(s.objects)
+    objs[4] = dataclasses.replace(objs[4], velocity=(0.1, 0.0, -0.03))
+    objs[1] = dataclasses.replace(objs[1], velocity=(0.0, 0.2, 0.0))
+    packed = pack_scene(dataclasses.replace(s, objects=tuple(objs)), 3.0)
+    line = next(ln for ln in scene_tables_glsl(packed).splitlines() if ln.startswith("vec3 object_velocity(int i)"))
+    body = line.split("return vec3(", 1)[1].rsplit("); }", 1)[0]
+    comps = _split_top_level(body)
+    assert len(comps) == 3 and "objects[" not in line
+    # every object the buffer holds (the scene's, then its quad lights' quads) as the buffer has it
+    for i in range(packed.num_objects):
+        got = [np.float32(float(_eval_select(c, i))) for c in comps]
+        assert got == list(packed.objects["velocity"][i][:3]), i
+    assert [float(_eval_select(c, 4)) for c in comps] == [float(np.float32(v)) for v in (0.1, 0.0, -0.03)]
+    assert [float(_eval_select(c, 1)) for c in comps] == [0.0, float(np.float32(0.2)), 0.0]
+    still = scene_tables_glsl(pack_scene(s, 0.0))
+    assert "vec3 object_velocity(int i) { return vec3(0.0, 0.0, 0.0); }" in still
+
+
+def _split_top_level(text: str) -> list[str]:
+    """The comma-separated parts of `text` outside parentheses."""
+    parts, depth, start = [], 0, 0
+    for k, ch in enumerate(text):
+        depth += (ch == "(") - (ch == ")")
+        if ch == "," and depth == 0:
+            parts.append(text[start:k].strip())
+            start = k + 1
+    return parts + [text[start:].strip()]
+
+
 def test_the_generic_path_tracer_compiles_no_scene_code(gl_ctx):
     """Pathtrace.Params(scene_code=False): the generic variant, neither generated file."""
     s = cornell()

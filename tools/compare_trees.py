@@ -64,8 +64,15 @@ CASES = {
     "glossy_svgf_compute": ("scenes/glossy.toml", {"width": 40, "height": 24, "denoise": "svgf"}, [0, 1], {},
                             {"MGL_GI_ENTRY": "compute"}),
     "cornell_oidn": ("scenes/cornell.toml", {"width": 32, "height": 32, "denoise": "oidn"}, [0], {}, {}),
+    # a moving object (its velocity in the motion vectors, the reprojection, SSDO's samples) and,
+    # with the frame jitter, in the temporal antialiasing's history
+    "moving_rnlm_ao_do": ("scenes/moving_object.toml", {"width": 48, "height": 27}, [0, 1, 2, 9],
+                          {"ssao": {"enabled": True}, "ssdo": {"enabled": True}}, {}),
+    "moving_rnlm_jitter": ("scenes/moving_object.toml", {"width": 48, "height": 27, "frame_jitter": True},
+                           [0, 1, 2, 3], {}, {}),
 }
-QUICK = ("paper_rnlm", "paper_rnlm_ao_do", "glossy_svgf", "cornell_ref_reinhard", "mesh_cornell_rnlm")
+QUICK = ("paper_rnlm", "paper_rnlm_ao_do", "glossy_svgf", "cornell_ref_reinhard", "mesh_cornell_rnlm",
+         "moving_rnlm_ao_do", "moving_rnlm_jitter")
 
 # Runs inside the checkout under test: argv = checkout, case name, case JSON, output .npz.
 _RENDER = r"""

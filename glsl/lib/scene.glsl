@@ -67,8 +67,8 @@ uniform vec3 u_env_radiance;
 uniform float u_scene_eps;     // absolute part of the ray offset, from the scene's extent
 
 // The scene's tables, read through these accessors: material_at(i), light_at(i),
-// light_select_at(i), object_material(object), object_light(object) (-1: not a light), and the
-// counts NUM_LIGHTS and NUM_SUNS. With SCENE_TABLES (the path tracer's specialized variant) they
+// light_select_at(i), object_material(object), object_light(object) (-1: not a light),
+// object_velocity(object) (metres per frame), and the counts NUM_LIGHTS and NUM_SUNS. With SCENE_TABLES (the path tracer's specialized variant) they
 // are generated for the scene (mgl_gi/scene/codegen.py): constants, selected by the index, and
 // the counts literals, so that llvmpipe folds what does not vary (a varying-index buffer read is
 // a gather per lane); otherwise they read the buffers above.
@@ -80,6 +80,7 @@ Light light_at(int i) { return lights[i]; }
 LightSelect light_select_at(int i) { return light_select[i]; }
 int object_material(int object_index) { return objects[object_index].info.y; }
 int object_light(int object_index) { return objects[object_index].info.z; }
+vec3 object_velocity(int object_index) { return objects[object_index].velocity.xyz; }
 #define NUM_LIGHTS u_num_lights
 #define NUM_SUNS u_num_suns
 #endif

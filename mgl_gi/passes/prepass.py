@@ -66,6 +66,10 @@ MESH_PRIMARY = ("auto", "raster", "ray")
 class Prepass(RenderPass):
     name = "prepass"
     more_glsl = ("prepass_raster.glsl",)           # MeshRasterizer's vertex and fragment shaders
+    # With scene_code, the scene's tables as constants too: each pixel's object velocity for its
+    # motion vector (lib/scene.glsl object_velocity; a buffer read at the pixel's object is a
+    # gather per lane on llvmpipe: this pass 0.53x its time at 1280x720 on paper_room without it)
+    scene_tables = True
 
     @dataclass(frozen=True)
     class Params(SdfParams):

@@ -39,6 +39,7 @@ COVERAGE_INPUTS = ("composed", "object_id")
 class Resolve(RenderPass):
     name = "resolve"
     scene_code = True          # the subsample rays go through the scene's generated intersection code
+    scene_tables = True        # ... and the objects' velocities are constants (the frame jitter's history)
 
     @dataclass(frozen=True)
     class Params(PassParams):

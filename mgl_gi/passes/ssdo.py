@@ -35,6 +35,10 @@ INPUTS = ("position", "normal", "material", "depth", "object_id")
 class Ssdo(RenderPass):
     name = "ssdo"
     more_glsl = ("ssdo_blur.glsl",)
+    # the scene's tables as constants (its material and its samples' object velocities per pixel:
+    # buffer reads at per-pixel indices are gathers per lane on llvmpipe)
+    scene_code = True
+    scene_tables = True
 
     @dataclass(frozen=True)
     class Params(PassParams):

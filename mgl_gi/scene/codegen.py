@@ -303,7 +303,7 @@ def _table(struct: str, fname: str, buffer: str, table: np.ndarray, fields: list
 def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> str:
     """GLSL of the scene's tables as functions of their index (glsl/lib/scene.glsl's accessors
     under SCENE_TABLES): material_at, light_at, light_select_at, object_material, object_light,
-    and NUM_LIGHTS / NUM_SUNS as constants. Only what moves is read from the buffers: the
+    object_velocity, and NUM_LIGHTS / NUM_SUNS as constants. Only what moves is read from the buffers: the
     light records of emitters whose object moves (their position and bound at this frame);
     a table of more than `max_rows` rows stays in its buffer."""
     n_obj = packed.num_objects
@@ -345,6 +345,13 @@ def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> st
                  + "; }")
     lines.append("int object_light(int i) { return " + (_select("i", [str(int(v[2])) for v in info]) if n_obj else "-1")
                  + "; }")
+    # Each object's velocity (metres per frame: a constant of the scene, moving or not), read per
+    # pixel by the passes that reproject (the prepass's motion vectors, rnlm_temporal, resolve):
+    # as a buffer read at the pixel's object it was a gather per lane (the prepass 0.53x its
+    # time at 1280x720 on paper_room without it, rnlm_temporal 0.94x).
+    velocity = packed.objects["velocity"][:n_obj]
+    comps = [_select("i", [_f(v[c]) for v in velocity]) if n_obj else "0.0" for c in range(3)]
+    lines.append("vec3 object_velocity(int i) { return vec3(" + ", ".join(comps) + "); }")
     return "\n".join(lines) + "\n"
 
 
