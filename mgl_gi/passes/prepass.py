@@ -68,7 +68,7 @@ class Prepass(RenderPass):
     more_glsl = ("prepass_raster.glsl",)           # MeshRasterizer's vertex and fragment shaders
     # With scene_code, the scene's tables as constants too: each pixel's object velocity for its
     # motion vector (lib/scene.glsl object_velocity; a buffer read at the pixel's object is a
-    # gather per lane on llvmpipe: this pass 0.53x its time at 1280x720 on paper_room without it)
+    # gather per lane on llvmpipe: this pass 0.57x its time at 1280x720 on paper_room without it)
     scene_tables = True
 
     @dataclass(frozen=True)

@@ -347,8 +347,9 @@ def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> st
                  + "; }")
     # Each object's velocity (metres per frame: a constant of the scene, moving or not), read per
     # pixel by the passes that reproject (the prepass's motion vectors, rnlm_temporal, resolve):
-    # as a buffer read at the pixel's object it was a gather per lane (the prepass 0.53x its
-    # time at 1280x720 on paper_room without it, rnlm_temporal 0.94x).
+    # as a buffer read at the pixel's object it was a gather per lane (tools/probe_pass_variants.py,
+    # 1280x720, paper_room, the read against the constant: the prepass 26.6 -> 15.1 ms,
+    # rnlm_temporal 156.2 -> 151.4 ms over 21 rounds).
     velocity = packed.objects["velocity"][:n_obj]
     comps = [_select("i", [_f(v[c]) for v in velocity]) if n_obj else "0.0" for c in range(3)]
     lines.append("vec3 object_velocity(int i) { return vec3(" + ", ".join(comps) + "); }")
