@@ -3,7 +3,8 @@
 // keeps converging). Oracle: mgl_gi/oracle/rnlm_spatial.py.
 //
 // For every pixel i, a (2 RADIUS + 1)^2 search window (SPARSE: 12 of the 5 x 5's taps, the 3 x 3
-// ring and the outer ring's edge centres; OUTER_CORNERS adds its corners), its taps 1 pixel apart, or 2 and 3 where the
+// ring and the outer ring's edge centres; OUTER_CORNERS adds its corners), its taps 1 pixel
+// apart, or 2 and 3 where the
 // history is shorter than u_wide_frames and half of it (the first frame, disocclusions: a
 // wider window where the history is short), but 1 at a contact (NARROW_AT_CONTACTS: the guide's
 // contact flag, glsl/rnlm_temporal_guide.glsl: an occluder next to the pixel, whose shadow

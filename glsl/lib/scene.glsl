@@ -68,7 +68,8 @@ uniform float u_scene_eps;     // absolute part of the ray offset, from the scen
 
 // The scene's tables, read through these accessors: material_at(i), light_at(i),
 // light_select_at(i), object_material(object), object_light(object) (-1: not a light),
-// object_velocity(object) (metres per frame), and the counts NUM_LIGHTS and NUM_SUNS. With SCENE_TABLES (the path tracer's specialized variant) they
+// object_velocity(object) (metres per frame), and the counts NUM_LIGHTS and NUM_SUNS. With
+// SCENE_TABLES (a pass's specialized variant: passes/base.py RenderPass.scene_tables) they
 // are generated for the scene (mgl_gi/scene/codegen.py): constants, selected by the index, and
 // the counts literals, so that llvmpipe folds what does not vary (a varying-index buffer read is
 // a gather per lane); otherwise they read the buffers above.

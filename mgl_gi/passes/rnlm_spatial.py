@@ -74,9 +74,10 @@ class RnlmSpatial(RenderPass):
         # 0.00441 / 0.0576 -> 0.00443 / 0.0590, cornell_sphere_light 0.00264 / 0.0558 -> 0.00257 /
         # 0.0553, corridor_lamps 0.00398 / 0.0488 -> 0.00393 / 0.0485, glossy.toml 0.01027 /
         # 0.0631 -> 0.01022 / 0.0640, paper_room at 4x speed 0.00887 / 0.0727 -> 0.00894 / 0.0738,
-        # moving_object at 4x 0.00453 / 0.0567 -> 0.00457 / 0.0581: relMSE within +-1% but on the
-        # held-out rooms (-2.7%, -1.3%: a corner 2-3 steps of 2-3 pixels away is 6-8 pixels off
-        # on a young history), FLIP +1-2.5% (the fewer taps' residual noise) but there. The
+        # moving_object at 4x 0.00453 / 0.0567 -> 0.00457 / 0.0581: relMSE within +-1% except on
+        # the held-out rooms (-2.7%, -1.3%; a guess: on a young history, taps 2-3 pixels apart, a
+        # corner is 6-8 pixels off), FLIP +1-2.5% except there (a guess: fewer taps, more
+        # noise left). The
         # ring alone (8 taps, 0.62x) cost +3.5-5% relMSE, the ring and the corners without the
         # edge centres +2-6%; k 4 with the 12 did not win the FLIP back (0.0589 on moving_object).
         outer_corners: bool = param(False, boolean)

@@ -23,8 +23,9 @@ only the objects `shadow_occluders` keeps; the path tracer does, for every ray
 
 `scene_tables_glsl` writes the scene's tables (SCENE_TABLES_FILE) for the path tracer, which
 compiles with SCENE_TABLES (glsl/lib/scene.glsl's accessors): its materials, lights,
-light-selection records and each object's material and light index as functions of their
-index, each component a chain of selects over the distinct literals (one value: the literal
+light-selection records, each object's material and light index and its velocity as functions
+of their index (the other passes that ask for them, RenderPass.scene_tables, compile with the
+same file), each component a chain of selects over the distinct literals (one value: the literal
 alone), and the light counts as literals, so that NEE's selection folds for the scene (one
 light: no selection at all) and a material's unused lobes fold away. Only what moves is read
 from the buffers (the records of emitters whose object moves); a table over `MAX_TABLE_ROWS`
@@ -303,9 +304,9 @@ def _table(struct: str, fname: str, buffer: str, table: np.ndarray, fields: list
 def scene_tables_glsl(packed: PackedScene, max_rows: int = MAX_TABLE_ROWS) -> str:
     """GLSL of the scene's tables as functions of their index (glsl/lib/scene.glsl's accessors
     under SCENE_TABLES): material_at, light_at, light_select_at, object_material, object_light,
-    object_velocity, and NUM_LIGHTS / NUM_SUNS as constants. Only what moves is read from the buffers: the
-    light records of emitters whose object moves (their position and bound at this frame);
-    a table of more than `max_rows` rows stays in its buffer."""
+    object_velocity, and NUM_LIGHTS / NUM_SUNS as constants. Only what moves is read from the
+    buffers: the light records of emitters whose object moves (their position and bound at this
+    frame); a table of more than `max_rows` rows stays in its buffer."""
     n_obj = packed.num_objects
     moving_object = [_moving(packed.objects[i]) for i in range(n_obj)]
     n_lights = packed.num_lights
