@@ -151,6 +151,16 @@ def test_probe_writes_runs(tmp_path):
     assert {(2, "fragment_mrt"), (2, "fragment_image"), (2, "compute_image(local 8)")} <= kinds
 
 
+def test_probe_reads_and_skips_runs(tmp_path):
+    out = tmp_path / "probe.json"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, str(ROOT / "tools" / "probe_reads_and_skips.py"), "--size", "32x18",
+                           "--rounds", "1", "--json", str(out)], env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    kinds = {(r["group"], r["kernel"]) for r in json.loads(out.read_text())}
+    assert {("read", "storage_buffer"), ("read", "texel_fetch"), ("skip", "loop64_half"), ("skip", "vote_half")} <= kinds
+
+
 def _run_json(tool, *args, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = tmp_path / "figures.json"
