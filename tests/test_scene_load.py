@@ -3,11 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mgl_gi import load_scene, scene_features
 from mgl_gi.scene import model as m
-from mgl_gi.scene.load import parse_scene
+from mgl_gi.scene.load import parse_scene, scene_warnings
 
 
 @pytest.mark.parametrize("name", ["cornell", "paper_room", "mandelbulb", "glossy", "cornell_sphere_light",
@@ -63,3 +64,23 @@ def test_glossy_threshold_option():
     assert scene_features(parse_scene(data, Path("s.toml"))).has_glossy
     data["options"] = {"glossy_threshold": 0.2}
     assert not scene_features(parse_scene(data, Path("s.toml"))).has_glossy
+
+
+@pytest.mark.parametrize("spheres, quad_lights, warned", [(2049, 0, False), (2050, 0, True), (2048, 2, True)],
+                         ids=["2049_objects", "2050_objects", "2048_objects_and_2_quad_lights"])
+def test_a_scene_past_the_exact_half_object_index_is_warned_about(spheres, quad_lights, warned):
+    """rnlm's history keeps object indices as half floats, exact up to index 2048 (2049 objects; a
+    quad light is an object of its own on the GPU): one scene warning past that, naming the count
+    and the file."""
+    data = {"materials": {"white": {"albedo": [0.7, 0.7, 0.7]}},
+            "objects": [{"shape": "sphere", "center": [float(i), 0.0, 0.0], "radius": 0.4, "material": "white"}
+                        for i in range(spheres)],
+            "lights": [{"kind": "quad", "corner": [0.0, 3.0, float(k)], "edge1": [1.0, 0.0, 0.0],
+                        "edge2": [0.0, 0.0, 0.5], "radiance": [1.0, 1.0, 1.0]} for k in range(quad_lights)]}
+    # the limit is the half float's: every index up to 2048 exact, 2049 not (indices are 0-based:
+    # 2049 objects use 0..2048; the sky's -1 is exact too)
+    assert float(np.float16(2048.0)) == 2048.0 and float(np.float16(2049.0)) != 2049.0
+    said = [w for w in scene_warnings(parse_scene(data, Path("many.toml"))) if "half floats" in w]
+    assert len(said) == int(warned)
+    if warned:
+        assert said[0].startswith("many.toml: ") and f"{spheres + quad_lights} objects" in said[0]

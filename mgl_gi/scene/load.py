@@ -387,14 +387,27 @@ def _plain(value, where: str):
     return value
 
 
+# The largest object index that the half floats of rnlm's history geometry hold exactly
+# (rnlm_temporal's history_geometry and rnlm_guide: 11 significant bits; 2049 rounds to 2048).
+MAX_EXACT_HALF_INDEX = 2048
+
+
 def scene_warnings(scene: m.Scene) -> list[str]:
     """What is missing from a scene that renders without error but cannot show anything useful:
-    no objects (only the sky shows), or nothing that emits light (the image is black).
+    no objects (only the sky shows), or nothing that emits light (the image is black); and a
+    scene with more objects than rnlm's history tells apart (indices past MAX_EXACT_HALF_INDEX).
     One line each, naming the file; the CLI prints them, `Renderer` warns with SceneWarning."""
     where = f"{scene.path}: " if scene.path else ""
     out = []
     if not scene.objects:
         out.append(f"{where}the scene has no [[objects]]: only the sky shows")
+    # quad lights are objects of their own on the GPU (scene/gpu.py pack_scene), after the file's
+    n_objects = len(scene.objects) + sum(isinstance(li, m.QuadLight) for li in scene.lights)
+    if n_objects - 1 > MAX_EXACT_HALF_INDEX:
+        out.append(f"{where}the scene has {n_objects} objects (its quad lights counted): rnlm's history keeps "
+                   f"object indices as half floats, exact up to index {MAX_EXACT_HALF_INDEX}, so objects past "
+                   "that lose their history (noisier) or take a neighbouring index's (ghosting); svgf and oidn "
+                   "are not affected")
     light_power = [max(getattr(li, k)) for li in scene.lights
                    for k in ("radiance", "intensity", "irradiance") if hasattr(li, k)]
     used = {o.material for o in scene.objects}
