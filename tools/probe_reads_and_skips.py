@@ -27,15 +27,13 @@ Measured on Mesa 22.3's llvmpipe (issue 13's stop 23): a storage-buffer read ~10
 and of the skips only the loops end early (after one pass of the body with every lane masked:
 loop_half pays the body everywhere, loop64_half one sixty-fourth of it on the left half).
 Rounds interleave the kernels (the machine's load hits all alike); medians in ms. Timing: CPU
-time between two glFinish calls (tools/probe_writes.py's time_ms).
+time between two glFinish calls (tools/probe_writes.py's interleaved_medians).
 """
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -47,6 +45,7 @@ import numpy as np  # noqa: E402
 
 from mgl_gi.gl.context import context_info, create_context  # noqa: E402
 from mgl_gi.options import image_size  # noqa: E402
+from probe_writes import interleaved_medians  # noqa: E402  (warm-up, interleaved rounds, medians)
 
 _VS = """#version 430
 void main() { vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2); gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0); }
@@ -119,14 +118,6 @@ class Kernel:
         self.vao.render(moderngl.TRIANGLES, vertices=3)
 
 
-def time_ms(ctx, k: Kernel) -> float:
-    ctx.finish()
-    t0 = time.perf_counter()
-    k.run()
-    ctx.finish()
-    return (time.perf_counter() - t0) * 1e3
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=image_size, default="1280x720")
@@ -141,13 +132,7 @@ def main(argv=None) -> int:
     storage = ctx.buffer(data.tobytes())
     kernels = {("read", k): Kernel(ctx, read_source(k), args.size, texture, storage) for k in READS}
     kernels.update({("skip", k): Kernel(ctx, skip_source(k), args.size, texture, storage) for k in SKIPS})
-    for k in kernels.values():            # warm-up (first-use compilation)
-        time_ms(ctx, k)
-    times = {key: [] for key in kernels}
-    for _ in range(args.rounds):
-        for key, k in kernels.items():
-            times[key].append(time_ms(ctx, k))
-    med = {key: statistics.median(v) for key, v in times.items()}
+    med = interleaved_medians(ctx, kernels, args.rounds)
     print(f"{context_info(ctx).get('GL_RENDERER', '?')}, {w}x{h}, medians of {args.rounds} rounds")
     for group, base in (("read", "texel_fetch"), ("skip", "work")):
         print(f"\n| {group} | ms | / {base} |\n|---|---:|---:|")

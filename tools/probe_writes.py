@@ -112,6 +112,19 @@ def time_ms(ctx, k: Kernel) -> float:
     return (time.perf_counter() - t0) * 1e3
 
 
+def interleaved_medians(ctx, kernels: dict, rounds: int) -> dict:
+    """The median ms of each kernel (anything with run()) over `rounds` rounds, the kernels in turn
+    within a round (the machine's load hits all alike), after one untimed run each (first-use
+    compilation)."""
+    for k in kernels.values():
+        time_ms(ctx, k)
+    times = {key: [] for key in kernels}
+    for _ in range(rounds):
+        for key, k in kernels.items():
+            times[key].append(time_ms(ctx, k))
+    return {key: statistics.median(v) for key, v in times.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=image_size, default="1280x720")
@@ -131,13 +144,7 @@ def main(argv=None) -> int:
             kernels[(fmt, n, "fragment_image")] = Kernel(ctx, "fragment_image", n, fmt, size)
             kernels[(fmt, n, "fragment_mrt")] = Kernel(ctx, "fragment_mrt", n, fmt, size)
     kernels[("rgba32f", 1, "fragment_mrt+fetch1")] = Kernel(ctx, "fragment_mrt", 1, "rgba32f", size, fetch=True)
-    for k in kernels.values():            # warm-up (first-use compilation)
-        time_ms(ctx, k)
-    times = {key: [] for key in kernels}
-    for _ in range(args.rounds):
-        for key, k in kernels.items():
-            times[key].append(time_ms(ctx, k))
-    med = {key: statistics.median(v) for key, v in times.items()}
+    med = interleaved_medians(ctx, kernels, args.rounds)
     print(f"{context_info(ctx).get('GL_RENDERER', '?')}, {size[0]}x{size[1]}, medians of {args.rounds} rounds, "
           f"GL_MAX_DRAW_BUFFERS {ctx.info.get('GL_MAX_DRAW_BUFFERS')}")
     print("| format | outputs | kernel | ms | / fragment_mrt |\n|---|---:|---|---:|---:|")
