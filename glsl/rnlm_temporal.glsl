@@ -562,6 +562,10 @@ void shade(ivec2 pixel) {
     vec3 n = gbuffer_normal4(pixel).xyz;
     float rough = gbuffer_material(pixel).x;
     float id = gbuffer_object_id(pixel);
+    // The history holds object ids as half floats (history_geometry, rnlm_guide: exact up to 2048);
+    // its object test compares this frame's id rounded the same way, so that an object past 2048
+    // keeps its history (objects whose ids round alike are then one object to the test).
+    float id_h = half_round(id);
     float fp = pixel_footprint(view_depth(p));
     float rough_t = clamp(rough / u_rough_ref, 0.0, 1.0);
 
@@ -584,7 +588,7 @@ void shade(ivec2 pixel) {
     vec3 velocity = object_velocity(int(id + 0.5));
     vec3 p_before = p - velocity;          // where this point was
 #endif
-    Footprint f = footprint(P, p_before, n, id, fp, u_normal_tol, true);
+    Footprint f = footprint(P, p_before, n, id_h, fp, u_normal_tol, true);
     float reject_spec = mix(u_reject_z2_spec, u_reject_z2, rough_t);   // highlights move over glossy surfaces
     bool found = u_reset == 0 && f.total >= MIN_FOOTPRINT;
     // Branch-free: everything is fetched and computed, `found` selects (llvmpipe runs both
@@ -616,7 +620,7 @@ void shade(ivec2 pixel) {
     vec3 virtual_point = p + normalize(p - u_cam_pos) * reflection_t - velocity;
     ivec2 qv = ivec2(floor(project_previous(virtual_point - u_prev_cam_pos) - u_jitter));   // the texel it lands in
     uvec4 tv = texelFetch(u_rnlm_guide_prev, clamp(qv, ivec2(0), u_size - 1), 0);
-    float cv = texel_confidence(qv, ivec2(0), tv, n, id, PlaneFit(0.0, 0.0, vec2(0.0)), u_virtual_normal_tol, false);
+    float cv = texel_confidence(qv, ivec2(0), tv, n, id_h, PlaneFit(0.0, 0.0, vec2(0.0)), u_virtual_normal_tol, false);
     vec4 gv = packed_guide(tv);
     float conf_v = cv >= MIN_FOOTPRINT ? min(cv, 1.0) * radiance_confidence(block_z2(gv.z, gv.w, s), reject_spec)
                                             : 0.0;

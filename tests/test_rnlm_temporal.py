@@ -7,6 +7,7 @@ from __future__ import annotations
 
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ import mgl_gi
 from mgl_gi.buffers import guide_contact, unpack_guide_geometry
 from mgl_gi.oracle import rnlm_temporal as oracle
 from mgl_gi.passes.rnlm_temporal import HISTORY_BUFFERS, RnlmTemporal
+from mgl_gi.scene.load import parse_scene
 from mgl_gi.scene.model import CameraKey
 
 from conftest import SCENES
@@ -255,3 +257,27 @@ def test_bad_params_are_one_line_errors():
         RnlmTemporal.Params(block_radius=9)
     with pytest.raises(mgl_gi.MglGiError, match="normal_tol"):
         RnlmTemporal.Params(normal_tol=1.0)
+
+
+@pytest.mark.parametrize("index", [2049, 2051], ids=["index_2049", "index_2051"])
+def test_an_object_past_index_2048_keeps_its_history(gl_ctx, index):
+    """The history holds object ids as half floats (exact up to 2048; 2049 rounds to 2048, 2051 to
+    2052): the object test compares this frame's id rounded alike, so a still view of an object
+    with such an index accumulates (history length = frames) instead of restarting every frame
+    (its exact id against the rounded one: length 1, as before the test rounded)."""
+    tiny = [{"shape": "sphere", "center": [float(i % 50), -50.0 - i // 50, 0.0], "radius": 0.01, "material": "white"}
+            for i in range(index)]                          # far below the view, out of sight
+    data = {"camera": {"position": [0.0, 0.0, 3.0], "look_at": [0.0, 0.0, 0.0], "fov_y": 40.0},
+            "render": {"bounces": 1},
+            "environment": {"radiance": [1.0, 1.0, 1.0]},
+            "materials": {"white": {"albedo": [0.7, 0.7, 0.7]}},
+            "objects": tiny + [{"shape": "sphere", "center": [0.0, 0.0, 0.0], "radius": 0.8, "material": "white"}]}
+    scene = parse_scene(data, Path("many.toml"))
+    pipe = make_pipeline(scene, gl_ctx, width=16, height=9)
+    for f in range(4):
+        render(pipe, f)
+    ids = pipe.read("object_id")[..., 0]
+    assert (ids == index).mean() > 0.2                      # the sphere fills a quarter of the view
+    length = pipe.read("history_length")[..., 0][ids == index]
+    assert np.all(length == 4.0), np.unique(length)
+    pipe.release()

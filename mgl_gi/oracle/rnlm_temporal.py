@@ -356,7 +356,9 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
     else:
         Pk, p_before = centre - inp["motion"][..., :2].astype(np.float64), p - vel
     hist_geo = inp["history_geometry"].astype(np.float64)
-    texels, weights, total = _footprint(Pk, p_before, n, oid, fp, hist_geo, P.normal_tol, True, P.plane_tol,
+    # the history's ids are half floats: its object test takes this frame's id rounded alike
+    oid_h = oid.astype(np.float16).astype(np.float64)
+    texels, weights, total = _footprint(Pk, p_before, n, oid_h, fp, hist_geo, P.normal_tol, True, P.plane_tol,
                                               camera)
     found = geo["hit"] & (not reset) & (total >= MIN_FOOTPRINT)
     # The history's block means resampled over the footprint, like the history itself.
@@ -391,7 +393,7 @@ def fuse(inp: dict, params, camera: dict, velocities: np.ndarray, reset: bool, s
         gq, on = gather(hist_geo, qv[..., 0], qv[..., 1])
         nd = np.sum(n * oct_decode(gq[..., :2]), -1)
         tol = P.virtual_normal_tol
-        conf_q = np.where(on & (np.abs(gq[..., 3] - oid) <= 0.5) & (nd >= tol), _smoothstep(tol, 0.5 * (1.0 + tol), nd), 0.0)
+        conf_q = np.where(on & (np.abs(gq[..., 3] - oid_h) <= 0.5) & (nd >= tol), _smoothstep(tol, 0.5 * (1.0 + tol), nd), 0.0)
         gv, _ = gather(inp["rnlm_guide"].astype(np.float64), qv[..., 0], qv[..., 1])
         conf_v = np.where(conf_q >= MIN_FOOTPRINT, np.minimum(conf_q, 1.0)
                           * _radiance_confidence(_block_z2(gv[..., 2], gv[..., 3], s), reject_spec), 0.0)

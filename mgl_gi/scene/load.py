@@ -405,9 +405,10 @@ def scene_warnings(scene: m.Scene) -> list[str]:
     n_objects = len(scene.objects) + sum(isinstance(li, m.QuadLight) for li in scene.lights)
     if n_objects - 1 > MAX_EXACT_HALF_INDEX:
         out.append(f"{where}the scene has {n_objects} objects (its quad lights counted): rnlm's history keeps "
-                   f"object indices as half floats, exact up to index {MAX_EXACT_HALF_INDEX}, so objects past "
-                   "that lose their history (noisier) or take a neighbouring index's (ghosting); svgf and oidn "
-                   "are not affected")
+                   f"object indices as half floats, exact up to index {MAX_EXACT_HALF_INDEX}, so past that "
+                   "objects whose indices round to the same half float are one object to its tests and may "
+                   "take each other's history where they touch on screen (ghosting); svgf and oidn are not "
+                   "affected")
     light_power = [max(getattr(li, k)) for li in scene.lights
                    for k in ("radiance", "intensity", "irradiance") if hasattr(li, k)]
     used = {o.material for o in scene.objects}
