@@ -4,11 +4,10 @@
 //
 // For every pixel i, a (2 RADIUS + 1)^2 search window (SPARSE: 12 of the 5 x 5's taps, the 3 x 3
 // ring and the outer ring's edge centres; OUTER_CORNERS adds its corners), its taps 1 pixel
-// apart, or 2 and 3 where the
-// history is shorter than u_wide_frames and half of it (the first frame, disocclusions: a
-// wider window where the history is short), but 1 at a contact (NARROW_AT_CONTACTS: the guide's
-// contact flag, glsl/rnlm_temporal_guide.glsl: an occluder next to the pixel, whose shadow
-// falls off within a few pixels); neighbour j gets
+// apart, or 2 and 3 where the history is shorter than u_wide_frames and half of it (the first
+// frame, disocclusions: a wider window where the history is short), but 1 at a contact
+// (NARROW_AT_CONTACTS: the guide's contact flag, glsl/rnlm_temporal_guide.glsl: an occluder
+// next to the pixel, whose shadow falls off within a few pixels); neighbour j gets
 //   w(i,j) = G(i,j) exp(-max(0, d2(i,j))),
 //   G = exp(-(plane distance / (plane_sigma footprint))^2) max(n_i.n_j, 0)^normal_power,
 //   d2 = ((u_i - u_j)^2 - (v_i + min(v_i, v_j))) / (eps + k^2 (v_i + v_j))

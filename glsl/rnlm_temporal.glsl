@@ -317,10 +317,6 @@ PlaneFit plane_fit(ivec2 base, vec3 p_before, vec3 n, float fp) {
     return f;
 }
 
-// The geometric confidence of history texel base + o for this pixel's surface (its normal,
-// object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
-// normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
-// the tolerances (plane within one, normals within half the cone).
 // A cosine's confidence against a cone of tolerance tol: smoothstep(tol, (1 + tol) / 2, cosine),
 // its division a multiplication (0 outside the cone, 1 within half of it).
 float cone_confidence(float cosine, float tol) {
@@ -328,6 +324,10 @@ float cone_confidence(float cosine, float tol) {
     return t * t * (3.0 - 2.0 * t);
 }
 
+// The geometric confidence of history texel base + o for this pixel's surface (its normal,
+// object id; `plane_test`: its plane where it was last frame, `pf`): 0 for another object, a
+// normal beyond the cone `normal_tol` or a point beyond 3 tolerances of the plane; 1 inside
+// the tolerances (plane within one, normals within half the cone).
 float texel_confidence(ivec2 base, ivec2 o, uvec4 texel, vec3 n, float id, PlaneFit pf, float normal_tol, bool plane_test) {
     // Branch-free (selects, the fetch clamped to the screen): llvmpipe runs every branch.
     ivec2 q = base + o;

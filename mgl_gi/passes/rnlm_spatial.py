@@ -77,9 +77,9 @@ class RnlmSpatial(RenderPass):
         # moving_object at 4x 0.00453 / 0.0567 -> 0.00457 / 0.0581: relMSE within +-1% except on
         # the held-out rooms (-2.7%, -1.3%; a guess: on a young history, taps 2-3 pixels apart, a
         # corner is 6-8 pixels off), FLIP +1-2.5% except there (a guess: fewer taps, more
-        # noise left). The
-        # ring alone (8 taps, 0.62x) cost +3.5-5% relMSE, the ring and the corners without the
-        # edge centres +2-6%; k 4 with the 12 did not win the FLIP back (0.0589 on moving_object).
+        # noise left). The ring alone (8 taps, 0.62x) cost +3.5-5% relMSE, the ring and the
+        # corners without the edge centres +2-6%; k 4 with the 12 did not win the FLIP back
+        # (0.0589 on moving_object).
         outer_corners: bool = param(False, boolean)
         # Taps 1 pixel apart where the guide flags a contact (rnlm_temporal's contact_plane_min /
         # _max: an occluder in the pixel's 3x3), whatever the history length: a contact shadow
